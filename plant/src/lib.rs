@@ -1,0 +1,1 @@
+//! The simulated axis (placeholder while the workspace is laid).
