@@ -1,0 +1,775 @@
+//! The typed model file: every parameter of one simulated axis, with its unit
+//! in its name, a documented default for a representative inner axis, and
+//! validation on load.
+//!
+//! The file is TOML; unknown keys are refused (`deny_unknown_fields`), each
+//! effect is switched on by listing it under `[[effects]]` with its own
+//! parameters, and `--set path=value` edits any scalar by its dotted path
+//! (`load.inertia_kg_m2=2`, `effects.valve_stiction.static_frac=0.004`,
+//! `controller.structure.kp_per_s=80`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::PlantError;
+
+/// One simulated axis: controller, servo amplifier, servo valve, actuator,
+/// load, sensors and the effects switched on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    /// Run metadata written into every log of this axis.
+    #[serde(default)]
+    pub run: RunInfo,
+    pub limiter: LimiterParams,
+    pub controller: ControllerParams,
+    pub amplifier: AmplifierParams,
+    pub valve: ValveParams,
+    pub actuator: ActuatorParams,
+    pub load: LoadParams,
+    pub sensors: SensorParams,
+    #[serde(default)]
+    pub simulation: SimulationParams,
+    /// Physical effects switched on, each with its parameters.
+    #[serde(default)]
+    pub effects: Vec<Effect>,
+}
+
+/// Run metadata (log-format.md "Run metadata").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunInfo {
+    pub table: String,
+    pub axis: String,
+    /// RFC 3339 start of the run. Default: a fixed instant, so that runs are
+    /// deterministic; the CLI may set it.
+    pub started_at: String,
+}
+
+impl Default for RunInfo {
+    fn default() -> Self {
+        Self {
+            table: "fms-sim".into(),
+            axis: "inner".into(),
+            started_at: "2026-01-01T00:00:00Z".into(),
+        }
+    }
+}
+
+/// Command limiter (seed 2.1, Fig. 1): keeps the command inside the axis'
+/// displacement, velocity and acceleration envelope.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimiterParams {
+    /// Off: command = demand (the peak-rate test switches it off).
+    pub enabled: bool,
+    /// Displacement limit, ± [deg]. Default 170.
+    pub pos_limit_deg: f64,
+    /// Velocity limit, ± [deg/s]. Default 500.
+    pub vel_limit_deg_s: f64,
+    /// Acceleration limit, ± [deg/s²]. Default 60 000.
+    pub acc_limit_deg_s2: f64,
+}
+
+/// The motion controller: sampled at `rate_hz`, separate from the physics step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerParams {
+    /// Controller sample rate [Hz], 1–10 kHz. Default 4000.
+    pub rate_hz: f64,
+    /// Drive saturation, ± [V]. Default 10.
+    pub drive_limit_v: f64,
+    /// Cut-off of the 2nd-order Butterworth filter on the differenced
+    /// displacement that estimates the rate [Hz]. Default 250.
+    pub rate_filter_hz: f64,
+    /// Scale of the pressure demand in volts, for the inner-loop stiction
+    /// test's amplitude [bar/V] (10 V = supply pressure). Default 21.
+    pub pressure_scale_bar_per_v: f64,
+    /// Dither superimposed on the drive: frequency [Hz] (seed: 300–400).
+    pub dither_freq_hz: f64,
+    /// Dither amplitude [V]; 0 = off. Default 0.
+    pub dither_amp_v: f64,
+    /// Optional notch filter on the drive against a structural resonance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notch: Option<NotchParams>,
+    /// Which loops are closed, with their gains.
+    pub structure: Structure,
+}
+
+/// A second-order notch (bilinear, pre-warped) on the drive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NotchParams {
+    /// Centre frequency [Hz].
+    pub freq_hz: f64,
+    /// −3 dB width [Hz].
+    pub width_hz: f64,
+}
+
+/// The four controller structures of seed 4.3, each with its gains.
+///
+/// Errors: `e = command_pos − pos` [deg], rate error `command_vel − vel`
+/// [deg/s], pressure error `dp_demand − dp` [bar]; the drive is in volts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Structure {
+    /// Displacement loop only (seed 4.3.1, Fig. 25): P or PD, optional gain
+    /// scheduling by the inverse valve characteristic (Fig. 28).
+    Displacement {
+        /// Proportional gain [V/deg].
+        kp_v_per_deg: f64,
+        /// Derivative gain on the rate error [V/(deg/s)].
+        kd_v_per_deg_s: f64,
+        /// Multiply the drive by 1/sqrt(1 − sgn(drive)·dp/Ps), the inverse of
+        /// the orifice characteristic (needs the measured dp).
+        gain_scheduling: bool,
+    },
+    /// Displacement outer (PD), differential pressure inner (PI) (seed 4.3.2).
+    DisplacementPressure {
+        /// [bar/deg]
+        kp_bar_per_deg: f64,
+        /// [bar/(deg/s)]
+        kd_bar_per_deg_s: f64,
+        /// Pressure-loop proportional gain [V/bar].
+        kpp_v_per_bar: f64,
+        /// Pressure-loop integral gain [V/(bar·s)].
+        ki_v_per_bar_s: f64,
+    },
+    /// Displacement, rate and differential pressure loops, all P (seed 4.3.3).
+    PressureRate {
+        /// Displacement gain: rate demand per displacement error [1/s].
+        kp_per_s: f64,
+        /// Rate gain: pressure demand per rate error [bar/(deg/s)].
+        kr_bar_per_deg_s: f64,
+        /// Pressure gain [V/bar].
+        kpp_v_per_bar: f64,
+    },
+    /// As `pressure_rate` plus demanded-rate feed-forward (seed 4.3.4).
+    PressureRateFf {
+        /// [1/s]
+        kp_per_s: f64,
+        /// [bar/(deg/s)]
+        kr_bar_per_deg_s: f64,
+        /// [V/bar]
+        kpp_v_per_bar: f64,
+        /// Feed-forward of the command rate into the rate demand [-].
+        kff: f64,
+    },
+}
+
+/// Names of the structures, in the seed's order.
+pub const STRUCTURE_NAMES: [&str; 4] = [
+    "displacement",
+    "displacement_pressure",
+    "pressure_rate",
+    "pressure_rate_ff",
+];
+
+impl Structure {
+    /// The structure's name as written in the model file.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Displacement { .. } => STRUCTURE_NAMES[0],
+            Self::DisplacementPressure { .. } => STRUCTURE_NAMES[1],
+            Self::PressureRate { .. } => STRUCTURE_NAMES[2],
+            Self::PressureRateFf { .. } => STRUCTURE_NAMES[3],
+        }
+    }
+
+    /// The default gains of a structure for the default axis.
+    pub fn default_for(name: &str) -> Result<Self, PlantError> {
+        Ok(match name {
+            "displacement" => Self::Displacement {
+                kp_v_per_deg: 1.0,
+                kd_v_per_deg_s: 0.0,
+                gain_scheduling: false,
+            },
+            "displacement_pressure" => Self::DisplacementPressure {
+                kp_bar_per_deg: 60.0,
+                kd_bar_per_deg_s: 0.5,
+                kpp_v_per_bar: 0.015,
+                ki_v_per_bar_s: 0.2,
+            },
+            "pressure_rate" => Self::PressureRate {
+                kp_per_s: 300.0,
+                kr_bar_per_deg_s: 0.5,
+                kpp_v_per_bar: 0.015,
+            },
+            "pressure_rate_ff" => Self::PressureRateFf {
+                kp_per_s: 300.0,
+                kr_bar_per_deg_s: 0.5,
+                kpp_v_per_bar: 0.015,
+                kff: 1.0,
+            },
+            other => {
+                return Err(PlantError::UnknownName {
+                    what: "structure",
+                    name: other.into(),
+                    valid: STRUCTURE_NAMES.join(", "),
+                });
+            }
+        })
+    }
+
+    /// Whether the structure closes a differential-pressure loop.
+    pub fn has_pressure_loop(&self) -> bool {
+        !matches!(self, Self::Displacement { .. })
+    }
+}
+
+/// Servo amplifier: drive voltage → valve current.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AmplifierParams {
+    /// Valve current at full drive (`drive_limit_v`) [mA]. Default 15.
+    pub rated_current_ma: f64,
+}
+
+/// Two-stage servo valve: spool dynamics and the flow law.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValveParams {
+    /// Spool natural frequency [Hz] (typ. 100–300). Default 200.
+    pub natural_freq_hz: f64,
+    /// Spool damping ratio [-]. Default 0.7.
+    pub damping_ratio: f64,
+    /// Rated flow at full opening [L/min]. Default 40.
+    pub rated_flow_lpm: f64,
+    /// Valve pressure drop at which the rated flow is given [bar]. Default 70.
+    pub rated_drop_bar: f64,
+    /// Null flow-pressure coefficient Kc (leakage of a real critically-centred
+    /// spool) [m³/(s·Pa)]. Default 2e-12.
+    pub kc_m3_per_s_pa: f64,
+}
+
+/// Rotary actuator with its trapped oil.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorParams {
+    /// Volumetric displacement Dm [m³/rad]. Default 1e-4.
+    pub dm_m3_per_rad: f64,
+    /// Total trapped volume of both chambers Vt [m³]. Default 1.5e-4.
+    pub volume_m3: f64,
+    /// Effective bulk modulus β [Pa]. Default 1.2e9.
+    pub bulk_modulus_pa: f64,
+    /// Supply pressure Ps [bar]. Default 210.
+    pub supply_pressure_bar: f64,
+}
+
+/// The load on the axis (table + unit under test).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadParams {
+    /// Total inertia J [kg·m²]. Default 1.
+    pub inertia_kg_m2: f64,
+    /// Bearing viscous friction B [N·m·s/rad]. Default 30.
+    pub viscous_n_m_s_per_rad: f64,
+}
+
+/// Sensors: displacement (Inductosyn/resolver) and differential pressure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorParams {
+    /// Displacement quantisation step [deg]; 0 = none. Default 2e-5.
+    pub pos_resolution_deg: f64,
+    /// Displacement noise, 1σ [deg]. Default 1e-5.
+    pub pos_noise_deg: f64,
+    /// Differential-pressure noise, 1σ [bar]. Default 0.2.
+    pub dp_noise_bar: f64,
+    /// Seed of the noise generator: same model and seed, same output bit for bit.
+    pub seed: u64,
+}
+
+/// Integration settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationParams {
+    /// Largest physics step [s]; the controller period is split into the
+    /// fewest equal RK4 steps not longer than this. Default 62.5e-6.
+    pub max_step_s: f64,
+}
+
+impl Default for SimulationParams {
+    fn default() -> Self {
+        Self {
+            max_step_s: 62.5e-6,
+        }
+    }
+}
+
+/// The catalogue of physical effects, each switched on by name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Effect {
+    /// Square-root pressure-flow law of the orifice (seed 2.1.2); off = linear valve.
+    OrificeNonlinearity {
+        /// Pressure drop below which the law turns laminar (regularises the
+        /// infinite slope of the square root at zero drop) [bar]. Default 1.
+        laminar_drop_bar: f64,
+    },
+    /// Stick-slip of the spool (seed 2.1.1): Karnopp static + Coulomb
+    /// friction between spool and sleeve, in fractions of the full-drive force.
+    ValveStiction {
+        /// Breakaway force / full-drive force [-]. Default 0.004.
+        static_frac: f64,
+        /// Sliding (Coulomb) force / full-drive force [-]. Default 0.002.
+        coulomb_frac: f64,
+    },
+    /// Coulomb + Stribeck + viscous friction on the load (Karnopp stick-slip).
+    LoadFriction {
+        /// Sliding friction torque Tc [N·m]. Default 20.
+        coulomb_n_m: f64,
+        /// Breakaway torque Ts ≥ Tc [N·m]. Default 30.
+        static_n_m: f64,
+        /// Stribeck velocity [deg/s]. Default 2.
+        stribeck_vel_deg_s: f64,
+        /// Extra viscous friction [N·m·s/rad]. Default 10.
+        viscous_n_m_s_per_rad: f64,
+    },
+    /// Cross-port leakage across the actuator, Ctp [m³/(s·Pa)].
+    InternalLeakage {
+        /// Default 5e-12.
+        ctp_m3_per_s_pa: f64,
+    },
+    /// Spool null offset: a constant added to the normalised spool command.
+    ValveNullBias {
+        /// Fraction of the spool span [-]. Default 0.01.
+        bias_frac: f64,
+    },
+    /// Pure delay in the drive path (controller → valve).
+    TransportDelay {
+        /// [s]; need not be a whole number of controller periods. Default 0.5e-3.
+        delay_s: f64,
+    },
+    /// Two-inertia load: actuator side and table side joined by a torsional
+    /// spring; the displacement sensor sits on the table side.
+    StructuralResonance {
+        /// Table-side natural frequency with the actuator side held [Hz]. Default 120.
+        freq_hz: f64,
+        /// Damping ratio of the spring [-]. Default 0.05.
+        damping_ratio: f64,
+        /// Share of the total inertia on the table side [-], (0, 1). Default 0.6.
+        table_inertia_frac: f64,
+    },
+    /// First-order lag of the differential-pressure transducer.
+    PressureSensorLag {
+        /// [s]. Default 0.5e-3.
+        time_constant_s: f64,
+    },
+}
+
+/// Names of the effects of the catalogue, in a fixed order.
+pub const EFFECT_NAMES: [&str; 8] = [
+    "orifice_nonlinearity",
+    "valve_stiction",
+    "load_friction",
+    "internal_leakage",
+    "valve_null_bias",
+    "transport_delay",
+    "structural_resonance",
+    "pressure_sensor_lag",
+];
+
+impl Effect {
+    /// The effect's catalogue name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::OrificeNonlinearity { .. } => EFFECT_NAMES[0],
+            Self::ValveStiction { .. } => EFFECT_NAMES[1],
+            Self::LoadFriction { .. } => EFFECT_NAMES[2],
+            Self::InternalLeakage { .. } => EFFECT_NAMES[3],
+            Self::ValveNullBias { .. } => EFFECT_NAMES[4],
+            Self::TransportDelay { .. } => EFFECT_NAMES[5],
+            Self::StructuralResonance { .. } => EFFECT_NAMES[6],
+            Self::PressureSensorLag { .. } => EFFECT_NAMES[7],
+        }
+    }
+
+    /// An effect with its documented default parameters.
+    pub fn default_for(name: &str) -> Result<Self, PlantError> {
+        Ok(match name {
+            "orifice_nonlinearity" => Self::OrificeNonlinearity {
+                laminar_drop_bar: 1.0,
+            },
+            "valve_stiction" => Self::ValveStiction {
+                static_frac: 0.004,
+                coulomb_frac: 0.002,
+            },
+            "load_friction" => Self::LoadFriction {
+                coulomb_n_m: 20.0,
+                static_n_m: 30.0,
+                stribeck_vel_deg_s: 2.0,
+                viscous_n_m_s_per_rad: 10.0,
+            },
+            "internal_leakage" => Self::InternalLeakage {
+                ctp_m3_per_s_pa: 5e-12,
+            },
+            "valve_null_bias" => Self::ValveNullBias { bias_frac: 0.01 },
+            "transport_delay" => Self::TransportDelay { delay_s: 0.5e-3 },
+            "structural_resonance" => Self::StructuralResonance {
+                freq_hz: 120.0,
+                damping_ratio: 0.05,
+                table_inertia_frac: 0.6,
+            },
+            "pressure_sensor_lag" => Self::PressureSensorLag {
+                time_constant_s: 0.5e-3,
+            },
+            other => {
+                return Err(PlantError::UnknownName {
+                    what: "effect",
+                    name: other.into(),
+                    valid: EFFECT_NAMES.join(", "),
+                });
+            }
+        })
+    }
+}
+
+impl Model {
+    /// The documented default: a representative inner axis (physics.md
+    /// "Orders of magnitude") under `structure`, with exactly `effects` on.
+    pub fn default_with(structure: &str, effects: &[&str]) -> Result<Self, PlantError> {
+        let mut model = Self {
+            run: RunInfo::default(),
+            limiter: LimiterParams {
+                enabled: true,
+                pos_limit_deg: 170.0,
+                vel_limit_deg_s: 500.0,
+                acc_limit_deg_s2: 60_000.0,
+            },
+            controller: ControllerParams {
+                rate_hz: 4000.0,
+                drive_limit_v: 10.0,
+                rate_filter_hz: 250.0,
+                pressure_scale_bar_per_v: 21.0,
+                dither_freq_hz: 350.0,
+                dither_amp_v: 0.0,
+                notch: None,
+                structure: Structure::default_for(structure)?,
+            },
+            amplifier: AmplifierParams {
+                rated_current_ma: 15.0,
+            },
+            valve: ValveParams {
+                natural_freq_hz: 200.0,
+                damping_ratio: 0.7,
+                rated_flow_lpm: 40.0,
+                rated_drop_bar: 70.0,
+                kc_m3_per_s_pa: 2e-12,
+            },
+            actuator: ActuatorParams {
+                dm_m3_per_rad: 1e-4,
+                volume_m3: 1.5e-4,
+                bulk_modulus_pa: 1.2e9,
+                supply_pressure_bar: 210.0,
+            },
+            load: LoadParams {
+                inertia_kg_m2: 1.0,
+                viscous_n_m_s_per_rad: 30.0,
+            },
+            sensors: SensorParams {
+                pos_resolution_deg: 2e-5,
+                pos_noise_deg: 1e-5,
+                dp_noise_bar: 0.2,
+                seed: 1,
+            },
+            simulation: SimulationParams::default(),
+            effects: Vec::new(),
+        };
+        for name in effects {
+            model.add_effect(name)?;
+        }
+        model.validate()?;
+        Ok(model)
+    }
+
+    /// The default axis: `pressure_rate` (the seed's recommendation) with the
+    /// orifice nonlinearity on, as every real servo valve has it.
+    pub fn default_axis() -> Self {
+        Self::default_with("pressure_rate", &["orifice_nonlinearity"])
+            .expect("the default model is valid")
+    }
+
+    /// Parse and validate a model file.
+    pub fn from_toml(text: &str) -> Result<Self, PlantError> {
+        let model: Self = toml::from_str(text).map_err(|e| PlantError::Parse(e.to_string()))?;
+        model.validate()?;
+        Ok(model)
+    }
+
+    /// Parse, apply `--set path=value` overrides and `--effect` names, validate.
+    pub fn from_toml_with(
+        text: &str,
+        sets: &[(String, String)],
+        effects: &[String],
+    ) -> Result<Self, PlantError> {
+        let mut value: toml::Value =
+            toml::from_str(text).map_err(|e| PlantError::Parse(e.to_string()))?;
+        // Effects first, so that `--set effects.NAME.x=` may tune one just added.
+        let mut model: Self = value
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| PlantError::Parse(e.to_string()))?;
+        for name in effects {
+            model.add_effect(name)?;
+        }
+        if !effects.is_empty() {
+            value = toml::Value::try_from(&model).map_err(|e| PlantError::Parse(e.to_string()))?;
+        }
+        for (path, raw) in sets {
+            crate::overrides::set_path(&mut value, path, raw)?;
+        }
+        let model: Self = value
+            .try_into()
+            .map_err(|e: toml::de::Error| PlantError::Parse(e.to_string()))?;
+        model.validate()?;
+        Ok(model)
+    }
+
+    /// The model as TOML, the way `fmscope model` prints it.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a model always serialises")
+    }
+
+    /// Switch an effect on with its default parameters.
+    pub fn add_effect(&mut self, name: &str) -> Result<(), PlantError> {
+        let effect = Effect::default_for(name)?;
+        if self.effect(name).is_some() {
+            return Err(PlantError::DuplicateEffect(name.into()));
+        }
+        self.effects.push(effect);
+        Ok(())
+    }
+
+    /// The effect of that name, if it is on.
+    pub fn effect(&self, name: &str) -> Option<&Effect> {
+        self.effects.iter().find(|e| e.name() == name)
+    }
+
+    /// Check every parameter against its physical range.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        let mut seen: Vec<&str> = Vec::new();
+        for e in &self.effects {
+            if seen.contains(&e.name()) {
+                return Err(PlantError::DuplicateEffect(e.name().into()));
+            }
+            seen.push(e.name());
+        }
+        let c = &self.controller;
+        check("controller.rate_hz", c.rate_hz, 1000.0, 10_000.0)?;
+        positive("controller.drive_limit_v", c.drive_limit_v)?;
+        check(
+            "controller.rate_filter_hz",
+            c.rate_filter_hz,
+            1.0,
+            0.45 * c.rate_hz,
+        )?;
+        positive(
+            "controller.pressure_scale_bar_per_v",
+            c.pressure_scale_bar_per_v,
+        )?;
+        non_negative("controller.dither_amp_v", c.dither_amp_v)?;
+        check(
+            "controller.dither_freq_hz",
+            c.dither_freq_hz,
+            1.0,
+            0.5 * c.rate_hz,
+        )?;
+        if let Some(n) = &c.notch {
+            check("controller.notch.freq_hz", n.freq_hz, 1.0, 0.45 * c.rate_hz)?;
+            check("controller.notch.width_hz", n.width_hz, 0.1, n.freq_hz)?;
+        }
+        match &c.structure {
+            Structure::Displacement {
+                kp_v_per_deg,
+                kd_v_per_deg_s,
+                ..
+            } => {
+                non_negative("controller.structure.kp_v_per_deg", *kp_v_per_deg)?;
+                non_negative("controller.structure.kd_v_per_deg_s", *kd_v_per_deg_s)?;
+            }
+            Structure::DisplacementPressure {
+                kp_bar_per_deg,
+                kd_bar_per_deg_s,
+                kpp_v_per_bar,
+                ki_v_per_bar_s,
+            } => {
+                non_negative("controller.structure.kp_bar_per_deg", *kp_bar_per_deg)?;
+                non_negative("controller.structure.kd_bar_per_deg_s", *kd_bar_per_deg_s)?;
+                non_negative("controller.structure.kpp_v_per_bar", *kpp_v_per_bar)?;
+                non_negative("controller.structure.ki_v_per_bar_s", *ki_v_per_bar_s)?;
+            }
+            Structure::PressureRate {
+                kp_per_s,
+                kr_bar_per_deg_s,
+                kpp_v_per_bar,
+            } => {
+                non_negative("controller.structure.kp_per_s", *kp_per_s)?;
+                non_negative("controller.structure.kr_bar_per_deg_s", *kr_bar_per_deg_s)?;
+                non_negative("controller.structure.kpp_v_per_bar", *kpp_v_per_bar)?;
+            }
+            Structure::PressureRateFf {
+                kp_per_s,
+                kr_bar_per_deg_s,
+                kpp_v_per_bar,
+                kff,
+            } => {
+                non_negative("controller.structure.kp_per_s", *kp_per_s)?;
+                non_negative("controller.structure.kr_bar_per_deg_s", *kr_bar_per_deg_s)?;
+                non_negative("controller.structure.kpp_v_per_bar", *kpp_v_per_bar)?;
+                check("controller.structure.kff", *kff, 0.0, 100.0)?;
+            }
+        }
+        let l = &self.limiter;
+        positive("limiter.pos_limit_deg", l.pos_limit_deg)?;
+        positive("limiter.vel_limit_deg_s", l.vel_limit_deg_s)?;
+        positive("limiter.acc_limit_deg_s2", l.acc_limit_deg_s2)?;
+        positive(
+            "amplifier.rated_current_ma",
+            self.amplifier.rated_current_ma,
+        )?;
+        let v = &self.valve;
+        check("valve.natural_freq_hz", v.natural_freq_hz, 1.0, 5000.0)?;
+        check("valve.damping_ratio", v.damping_ratio, 0.05, 5.0)?;
+        positive("valve.rated_flow_lpm", v.rated_flow_lpm)?;
+        positive("valve.rated_drop_bar", v.rated_drop_bar)?;
+        non_negative("valve.kc_m3_per_s_pa", v.kc_m3_per_s_pa)?;
+        let a = &self.actuator;
+        positive("actuator.dm_m3_per_rad", a.dm_m3_per_rad)?;
+        positive("actuator.volume_m3", a.volume_m3)?;
+        positive("actuator.bulk_modulus_pa", a.bulk_modulus_pa)?;
+        positive("actuator.supply_pressure_bar", a.supply_pressure_bar)?;
+        positive("load.inertia_kg_m2", self.load.inertia_kg_m2)?;
+        non_negative(
+            "load.viscous_n_m_s_per_rad",
+            self.load.viscous_n_m_s_per_rad,
+        )?;
+        let s = &self.sensors;
+        non_negative("sensors.pos_resolution_deg", s.pos_resolution_deg)?;
+        non_negative("sensors.pos_noise_deg", s.pos_noise_deg)?;
+        non_negative("sensors.dp_noise_bar", s.dp_noise_bar)?;
+        check(
+            "simulation.max_step_s",
+            self.simulation.max_step_s,
+            1e-7,
+            1e-3,
+        )?;
+        for e in &self.effects {
+            match e {
+                Effect::OrificeNonlinearity { laminar_drop_bar } => check(
+                    "effects.orifice_nonlinearity.laminar_drop_bar",
+                    *laminar_drop_bar,
+                    1e-6,
+                    0.5 * a.supply_pressure_bar,
+                )?,
+                Effect::ValveStiction {
+                    static_frac,
+                    coulomb_frac,
+                } => {
+                    check("effects.valve_stiction.static_frac", *static_frac, 0.0, 0.5)?;
+                    check(
+                        "effects.valve_stiction.coulomb_frac",
+                        *coulomb_frac,
+                        0.0,
+                        *static_frac,
+                    )?;
+                }
+                Effect::LoadFriction {
+                    coulomb_n_m,
+                    static_n_m,
+                    stribeck_vel_deg_s,
+                    viscous_n_m_s_per_rad,
+                } => {
+                    non_negative("effects.load_friction.coulomb_n_m", *coulomb_n_m)?;
+                    check(
+                        "effects.load_friction.static_n_m",
+                        *static_n_m,
+                        *coulomb_n_m,
+                        f64::MAX,
+                    )?;
+                    positive(
+                        "effects.load_friction.stribeck_vel_deg_s",
+                        *stribeck_vel_deg_s,
+                    )?;
+                    non_negative(
+                        "effects.load_friction.viscous_n_m_s_per_rad",
+                        *viscous_n_m_s_per_rad,
+                    )?;
+                }
+                Effect::InternalLeakage { ctp_m3_per_s_pa } => {
+                    non_negative("effects.internal_leakage.ctp_m3_per_s_pa", *ctp_m3_per_s_pa)?
+                }
+                Effect::ValveNullBias { bias_frac } => {
+                    check("effects.valve_null_bias.bias_frac", *bias_frac, -0.5, 0.5)?
+                }
+                Effect::TransportDelay { delay_s } => {
+                    check("effects.transport_delay.delay_s", *delay_s, 0.0, 0.1)?
+                }
+                Effect::StructuralResonance {
+                    freq_hz,
+                    damping_ratio,
+                    table_inertia_frac,
+                } => {
+                    check(
+                        "effects.structural_resonance.freq_hz",
+                        *freq_hz,
+                        1.0,
+                        2000.0,
+                    )?;
+                    check(
+                        "effects.structural_resonance.damping_ratio",
+                        *damping_ratio,
+                        0.0,
+                        2.0,
+                    )?;
+                    check(
+                        "effects.structural_resonance.table_inertia_frac",
+                        *table_inertia_frac,
+                        0.01,
+                        0.99,
+                    )?;
+                }
+                Effect::PressureSensorLag { time_constant_s } => check(
+                    "effects.pressure_sensor_lag.time_constant_s",
+                    *time_constant_s,
+                    0.0,
+                    0.1,
+                )?,
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), PlantError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else if hi == f64::MAX {
+        Err(range(key, value, format!("a finite value ≥ {lo}")))
+    } else {
+        Err(range(key, value, format!("a finite value in [{lo}, {hi}]")))
+    }
+}
+
+fn positive(key: &str, value: f64) -> Result<(), PlantError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(range(key, value, "a finite value > 0".into()))
+    }
+}
+
+fn non_negative(key: &str, value: f64) -> Result<(), PlantError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(range(key, value, "a finite value ≥ 0".into()))
+    }
+}
+
+fn range(key: &str, value: f64, expected: String) -> PlantError {
+    PlantError::Range {
+        key: key.into(),
+        value,
+        expected,
+    }
+}

@@ -1,0 +1,77 @@
+//! `--set path=value`: edit one scalar of a model file by its dotted path
+//! before the file is typed and validated, so an override obeys exactly the
+//! same schema and ranges as the file itself.
+
+use crate::PlantError;
+
+/// Set the scalar at `path` (dotted; `effects.NAME.param` addresses the effect
+/// of that kind) to `raw`, parsed as the type the file already has there.
+pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), PlantError> {
+    let err = |reason: String| PlantError::Override {
+        path: path.into(),
+        reason,
+    };
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(err("empty path segment".into()));
+    }
+    let mut node = root;
+    let mut i = 0;
+    while i + 1 < parts.len() {
+        let key = parts[i];
+        let toml::Value::Table(t) = node else {
+            return Err(err(format!("`{key}` is not inside a table")));
+        };
+        let child = t
+            .get_mut(key)
+            .ok_or_else(|| err(format!("no table `{key}` in the model")))?;
+        node = if key == "effects" {
+            let toml::Value::Array(items) = child else {
+                return Err(err("`effects` is not a list".into()));
+            };
+            {
+                let name = parts[i + 1];
+                i += 1;
+                items
+                    .iter_mut()
+                    .find(|e| e.get("kind").and_then(toml::Value::as_str) == Some(name))
+                    .ok_or_else(|| {
+                        err(format!(
+                            "effect `{name}` is not on in this model (add it with --effect {name})"
+                        ))
+                    })?
+            }
+        } else {
+            child
+        };
+        i += 1;
+    }
+    let leaf = parts[parts.len() - 1];
+    let table = node
+        .as_table_mut()
+        .ok_or_else(|| err("the parent of the last segment is not a table".into()))?;
+    let old = table
+        .get(leaf)
+        .ok_or_else(|| err(format!("no parameter `{leaf}` here")))?;
+    let new = match old {
+        toml::Value::Float(_) | toml::Value::Integer(_) if leaf != "seed" => raw
+            .trim()
+            .parse::<f64>()
+            .map(toml::Value::Float)
+            .map_err(|_| err(format!("`{raw}` is not a number")))?,
+        toml::Value::Integer(_) => raw
+            .trim()
+            .parse::<i64>()
+            .map(toml::Value::Integer)
+            .map_err(|_| err(format!("`{raw}` is not a whole number")))?,
+        toml::Value::Boolean(_) => raw
+            .trim()
+            .parse::<bool>()
+            .map(toml::Value::Boolean)
+            .map_err(|_| err(format!("`{raw}` is not true or false")))?,
+        toml::Value::String(_) => toml::Value::String(raw.into()),
+        _ => return Err(err("only scalars can be set".into())),
+    };
+    table.insert(leaf.into(), new);
+    Ok(())
+}

@@ -1,0 +1,612 @@
+//! The closed-loop simulation: controller samples at its own rate, the
+//! continuous plant integrated between them with fixed-step RK4.
+//!
+//! Continuous state (SI): spool `x`, `ẋ`; load pressure `PL` [Pa]; actuator
+//! side `θm` [rad], `ωm` [rad/s]; table side `θt`, `ωt` (two-inertia load
+//! only); lagged pressure reading `Ps_meas` [Pa] (sensor lag only). The
+//! discrete stick/slip states of spool and load are committed once per step.
+//! Same model, test and seed give bit-identical output.
+
+use std::f64::consts::PI;
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+
+use crate::PlantError;
+use crate::actuator::Actuator;
+use crate::controller::{Controller, Mode};
+use crate::friction::{StickSlip, Stribeck};
+use crate::limiter::CommandLimiter;
+use crate::load::{Load, Resonance};
+use crate::model::{Effect, Model};
+use crate::procedure::{Generator, Procedure, SampledDemand};
+use crate::trace::{SIGNALS, Signal, Trace};
+use crate::valve::ServoValve;
+
+const BAR: f64 = 1e5;
+const DEG: f64 = PI / 180.0;
+/// m³/s → L/min.
+const LPM: f64 = 60_000.0;
+
+/// Indices into the continuous state.
+const X: usize = 0;
+const XD: usize = 1;
+const PL: usize = 2;
+const TH_M: usize = 3;
+const W_M: usize = 4;
+const TH_T: usize = 5;
+const W_T: usize = 6;
+const P_MEAS: usize = 7;
+const N: usize = 8;
+const STATE_NAMES: [&str; N] = [
+    "spool_pos",
+    "spool_vel",
+    "load_pressure",
+    "actuator_angle",
+    "actuator_rate",
+    "table_angle",
+    "table_rate",
+    "pressure_reading",
+];
+
+type State = [f64; N];
+
+/// Options of one run besides the model and the test.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Length of the run [s]; default: the test's own.
+    pub duration_s: Option<f64>,
+    /// Demand samples of a `replay FILE` test, read by the caller.
+    pub replay: Option<SampledDemand>,
+}
+
+/// The continuous plant: servo valve, actuator, load, pressure sensor.
+#[derive(Debug, Clone)]
+struct Plant {
+    valve: ServoValve,
+    actuator: Actuator,
+    load: Load,
+    /// 1/τ of the pressure sensor lag [1/s], if on.
+    sensor_lag_inv_s: Option<f64>,
+}
+
+impl Plant {
+    fn from_model(m: &Model) -> Self {
+        let ps = m.actuator.supply_pressure_bar * BAR;
+        let kv = m.valve.rated_flow_lpm / LPM / (m.valve.rated_drop_bar * BAR).sqrt();
+        let j = m.load.inertia_kg_m2;
+        let mut valve = ServoValve {
+            wv: 2.0 * PI * m.valve.natural_freq_hz,
+            zeta: m.valve.damping_ratio,
+            kv,
+            kq: kv * ps.sqrt(),
+            kc: m.valve.kc_m3_per_s_pa,
+            ps,
+            orifice: None,
+            stiction: None,
+            bias: 0.0,
+        };
+        let mut actuator = Actuator {
+            dm: m.actuator.dm_m3_per_rad,
+            four_beta_over_vt: 4.0 * m.actuator.bulk_modulus_pa / m.actuator.volume_m3,
+            ctp: 0.0,
+        };
+        let mut load = Load {
+            jm: j,
+            b: m.load.viscous_n_m_s_per_rad,
+            friction: None,
+            resonance: None,
+        };
+        let mut sensor_lag_inv_s = None;
+        for e in &m.effects {
+            match *e {
+                Effect::OrificeNonlinearity { laminar_drop_bar } => {
+                    valve.orifice = Some(laminar_drop_bar * BAR)
+                }
+                Effect::ValveStiction {
+                    static_frac,
+                    coulomb_frac,
+                } => {
+                    let w2 = valve.wv * valve.wv;
+                    valve.stiction = Some(Stribeck {
+                        coulomb: coulomb_frac * w2,
+                        stat: static_frac * w2,
+                        // A sharp Stribeck drop: the data-driven stick-slip
+                        // models jump straight from static to sliding.
+                        vel_s: 1e-3,
+                        viscous: 0.0,
+                    });
+                }
+                Effect::LoadFriction {
+                    coulomb_n_m,
+                    static_n_m,
+                    stribeck_vel_deg_s,
+                    viscous_n_m_s_per_rad,
+                } => {
+                    load.friction = Some(Stribeck {
+                        coulomb: coulomb_n_m,
+                        stat: static_n_m,
+                        vel_s: stribeck_vel_deg_s * DEG,
+                        viscous: viscous_n_m_s_per_rad,
+                    })
+                }
+                Effect::InternalLeakage { ctp_m3_per_s_pa } => actuator.ctp = ctp_m3_per_s_pa,
+                Effect::ValveNullBias { bias_frac } => valve.bias = bias_frac,
+                Effect::TransportDelay { .. } => {}
+                Effect::StructuralResonance {
+                    freq_hz,
+                    damping_ratio,
+                    table_inertia_frac,
+                } => {
+                    let jt = table_inertia_frac * j;
+                    load.jm = j - jt;
+                    let k = jt * (2.0 * PI * freq_hz).powi(2);
+                    load.resonance = Some(Resonance {
+                        jt,
+                        k,
+                        c: 2.0 * damping_ratio * (k * jt).sqrt(),
+                    });
+                }
+                Effect::PressureSensorLag { time_constant_s } => {
+                    if time_constant_s > 0.0 {
+                        sensor_lag_inv_s = Some(1.0 / time_constant_s)
+                    }
+                }
+            }
+        }
+        Self {
+            valve,
+            actuator,
+            load,
+            sensor_lag_inv_s,
+        }
+    }
+
+    /// Torque applied to the actuator side other than friction and viscosity.
+    #[inline]
+    fn load_applied(&self, s: &State) -> f64 {
+        let t = self.actuator.torque(s[PL]);
+        match &self.load.resonance {
+            Some(r) => t - r.torque(s[TH_M], s[W_M], s[TH_T], s[W_T]),
+            None => t,
+        }
+    }
+
+    /// The state derivative with spool command `u` and committed stick states.
+    #[inline]
+    fn deriv(&self, s: &State, u: f64, spool: &StickSlip, load: &StickSlip) -> State {
+        let mut d = [0.0; N];
+        let spool_moving = !(self.valve.stiction.is_some() && spool.stuck);
+        if spool_moving {
+            d[X] = s[XD];
+            d[XD] = self.valve.spool_accel(s[X], s[XD], u, spool);
+        }
+        let q = self.valve.flow(s[X], s[PL]);
+        d[PL] = self.actuator.dpl_dt(q, s[W_M], s[PL]);
+        let load_moving = !(self.load.friction.is_some() && load.stuck);
+        let ts = match &self.load.resonance {
+            Some(r) => {
+                let ts = r.torque(s[TH_M], s[W_M], s[TH_T], s[W_T]);
+                d[TH_T] = s[W_T];
+                d[W_T] = ts / r.jt;
+                ts
+            }
+            None => 0.0,
+        };
+        if load_moving {
+            let mut torque = self.actuator.torque(s[PL]) - self.load.b * s[W_M] - ts;
+            if let Some(f) = &self.load.friction {
+                torque -= f.sliding(load.dir, s[W_M]);
+            }
+            d[TH_M] = s[W_M];
+            d[W_M] = torque / self.load.jm;
+        }
+        if self.load.resonance.is_none() {
+            d[TH_T] = d[TH_M];
+            d[W_T] = d[W_M];
+        }
+        d[P_MEAS] = match self.sensor_lag_inv_s {
+            Some(inv) => (s[PL] - s[P_MEAS]) * inv,
+            None => d[PL],
+        };
+        d
+    }
+}
+
+/// One hydraulic FMS axis in closed loop, running one test.
+///
+/// ```
+/// use fmscope_plant::{Model, Procedure, RunOptions, Simulation};
+/// let model = Model::default_axis();
+/// let test = Procedure::parse("step 1").unwrap();
+/// let trace = Simulation::new(&model, &test, RunOptions::default()).unwrap().run().unwrap();
+/// let pos = trace.column("pos").unwrap();
+/// assert!((pos[pos.len() - 1] - 1.0).abs() < 0.01);
+/// ```
+pub struct Simulation {
+    plant: Plant,
+    controller: Controller,
+    limiter: Option<CommandLimiter>,
+    generator: Generator,
+    mode_inner: Option<(f64, f64)>,
+    state: State,
+    spool_slip: StickSlip,
+    load_slip: StickSlip,
+    rng: Pcg64Mcg,
+    fs_hz: f64,
+    n_samples: usize,
+    k: usize,
+    substeps: usize,
+    h_s: f64,
+    drive_limit_v: f64,
+    current_ma_per_v: f64,
+    pos_resolution_deg: f64,
+    pos_noise_deg: f64,
+    dp_noise_bar: f64,
+    ps_bar: f64,
+    /// Delay of the drive path [s] and the history of drives (ring buffer).
+    delay_s: f64,
+    drive_hist: Vec<f64>,
+    has_dp_demand: bool,
+    meta: Vec<(String, String)>,
+}
+
+impl Simulation {
+    /// Build a run of `test` on `model`.
+    pub fn new(model: &Model, test: &Procedure, opts: RunOptions) -> Result<Self, PlantError> {
+        model.validate()?;
+        let fs_hz = model.controller.rate_hz;
+        let generator = Generator::new(test, opts.replay.as_ref())?;
+        let duration_s = opts
+            .duration_s
+            .or_else(|| generator.sampled_span_s())
+            .unwrap_or_else(|| test.default_duration_s());
+        if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
+            return Err(PlantError::Range {
+                key: "--duration".into(),
+                value: duration_s,
+                expected: "a duration in (0, 86400] s".into(),
+            });
+        }
+        let mode_inner = match test {
+            Procedure::InnerStiction { freq_hz, amp_v } => {
+                if !model.controller.structure.has_pressure_loop() {
+                    return Err(PlantError::Test {
+                        arg: "inner-stiction".into(),
+                        reason: format!(
+                            "the `{}` structure has no pressure loop to excite; use displacement_pressure, pressure_rate or pressure_rate_ff",
+                            model.controller.structure.name()
+                        ),
+                        grammar: crate::procedure::GRAMMAR,
+                    });
+                }
+                Some((
+                    2.0 * PI * freq_hz,
+                    amp_v * model.controller.pressure_scale_bar_per_v,
+                ))
+            }
+            _ => None,
+        };
+        let plant = Plant::from_model(model);
+        let period = 1.0 / fs_hz;
+        let substeps = (period / model.simulation.max_step_s).ceil().max(1.0) as usize;
+        let delay_s = match model.effect("transport_delay") {
+            Some(Effect::TransportDelay { delay_s }) => *delay_s,
+            _ => 0.0,
+        };
+        let hist_len = (delay_s * fs_hz).ceil() as usize + 2;
+        let limiter = (model.limiter.enabled && !test.bypasses_limiter())
+            .then(|| CommandLimiter::new(&model.limiter, period));
+        let has_dp_demand = model.controller.structure.has_pressure_loop();
+        let effects: Vec<&str> = model.effects.iter().map(|e| e.name()).collect();
+        let meta = vec![
+            ("table".into(), model.run.table.clone()),
+            ("axis".into(), model.run.axis.clone()),
+            ("started_at".into(), model.run.started_at.clone()),
+            ("test".into(), test_label(test)),
+            (
+                "structure".into(),
+                model.controller.structure.name().to_string(),
+            ),
+            (
+                "notes".into(),
+                format!(
+                    "simulated by fmscope-plant {}; effects: {}; seed {}",
+                    env!("CARGO_PKG_VERSION"),
+                    if effects.is_empty() {
+                        "none".to_string()
+                    } else {
+                        effects.join(",")
+                    },
+                    model.sensors.seed
+                ),
+            ),
+            ("effects".into(), effects.join(",")),
+            ("seed".into(), model.sensors.seed.to_string()),
+            ("controller_rate_hz".into(), fs_hz.to_string()),
+        ];
+        Ok(Self {
+            plant,
+            controller: Controller::new(&model.controller, model.actuator.supply_pressure_bar),
+            limiter,
+            generator,
+            mode_inner,
+            state: [0.0; N],
+            spool_slip: StickSlip::at_rest(),
+            load_slip: StickSlip::at_rest(),
+            rng: Pcg64Mcg::seed_from_u64(model.sensors.seed),
+            fs_hz,
+            n_samples: (duration_s * fs_hz).round() as usize + 1,
+            k: 0,
+            substeps,
+            h_s: period / substeps as f64,
+            drive_limit_v: model.controller.drive_limit_v,
+            current_ma_per_v: model.amplifier.rated_current_ma / model.controller.drive_limit_v,
+            pos_resolution_deg: model.sensors.pos_resolution_deg,
+            pos_noise_deg: model.sensors.pos_noise_deg,
+            dp_noise_bar: model.sensors.dp_noise_bar,
+            ps_bar: model.actuator.supply_pressure_bar,
+            delay_s,
+            drive_hist: vec![0.0; hist_len],
+            has_dp_demand,
+            meta,
+        })
+    }
+
+    /// Number of controller samples the run will produce.
+    pub fn len(&self) -> usize {
+        self.n_samples
+    }
+
+    /// Whether the run produces no samples (never, for a valid duration).
+    pub fn is_empty(&self) -> bool {
+        self.n_samples == 0
+    }
+
+    /// The signals every sample carries, in order.
+    pub fn signals(&self) -> Vec<Signal> {
+        SIGNALS
+            .iter()
+            .copied()
+            .filter(|s| self.has_dp_demand || s.name != "dp_demand")
+            .collect()
+    }
+
+    /// Run metadata (log-format.md keys, then extras), in a fixed order.
+    pub fn metadata(&self) -> &[(String, String)] {
+        &self.meta
+    }
+
+    /// Advance one controller period; the values of [`Simulation::signals`]
+    /// at the sample's time, or `None` after the last sample.
+    pub fn step(&mut self) -> Result<Option<Vec<f64>>, PlantError> {
+        let mut row = [0.0; SIGNALS.len()];
+        if !self.step_into(&mut row)? {
+            return Ok(None);
+        }
+        Ok(Some(
+            SIGNALS
+                .iter()
+                .zip(row)
+                .filter(|(s, _)| self.has_dp_demand || s.name != "dp_demand")
+                .map(|(_, v)| v)
+                .collect(),
+        ))
+    }
+
+    /// Run to the end and collect every signal.
+    pub fn run(mut self) -> Result<Trace, PlantError> {
+        let mut columns: Vec<Vec<f64>> = (0..SIGNALS.len())
+            .map(|_| Vec::with_capacity(self.n_samples))
+            .collect();
+        let mut row = [0.0; SIGNALS.len()];
+        while self.step_into(&mut row)? {
+            for (c, v) in columns.iter_mut().zip(row) {
+                c.push(v);
+            }
+        }
+        let signals = self.signals();
+        let columns = SIGNALS
+            .iter()
+            .zip(columns)
+            .filter(|(s, _)| self.has_dp_demand || s.name != "dp_demand")
+            .map(|(_, c)| c)
+            .collect();
+        Ok(Trace::new(signals, columns, self.meta))
+    }
+
+    /// One controller sample into `row` (all of [`SIGNALS`]); false at the end.
+    fn step_into(&mut self, row: &mut [f64; SIGNALS.len()]) -> Result<bool, PlantError> {
+        if self.k >= self.n_samples {
+            return Ok(false);
+        }
+        let t = self.k as f64 / self.fs_hz;
+        self.check_state(t)?;
+        let demand = self.generator.at(t);
+        let cmd = match &mut self.limiter {
+            Some(l) => l.update(demand),
+            None => demand,
+        };
+        let s = self.state;
+        let true_pos_deg = s[TH_T] / DEG;
+        let mut pos = true_pos_deg + self.pos_noise_deg * self.gauss();
+        if self.pos_resolution_deg > 0.0 {
+            pos = (pos / self.pos_resolution_deg).round() * self.pos_resolution_deg;
+        }
+        let dp = s[P_MEAS] / BAR + self.dp_noise_bar * self.gauss();
+        let mode = match self.mode_inner {
+            Some((w, amp_bar)) => Mode::PressureOnly {
+                dp_demand_bar: amp_bar * (w * t).sin(),
+            },
+            None => Mode::Track,
+        };
+        let out = self
+            .controller
+            .update(t, cmd.pos_deg, cmd.vel_deg_s, pos, dp, mode);
+        let n_hist = self.drive_hist.len();
+        self.drive_hist[self.k % n_hist] = out.drive_v;
+        let q = self.plant.valve.flow(s[X], s[PL]);
+        *row = [
+            t,
+            demand.pos_deg,
+            demand.vel_deg_s,
+            demand.acc_deg_s2,
+            cmd.pos_deg,
+            cmd.vel_deg_s,
+            cmd.acc_deg_s2,
+            pos,
+            out.vel_deg_s,
+            dp,
+            out.dp_demand_bar,
+            out.drive_v,
+            out.drive_v * self.current_ma_per_v,
+            self.ps_bar,
+            s[X],
+            q * LPM,
+            true_pos_deg,
+            s[W_T] / DEG,
+            s[PL] / BAR,
+        ];
+        for j in 0..self.substeps {
+            let ts = t + j as f64 * self.h_s;
+            let drive = self.delayed_drive(ts);
+            let u = drive / self.drive_limit_v + self.plant.valve.bias;
+            self.rk4(u);
+        }
+        self.k += 1;
+        Ok(true)
+    }
+
+    /// The drive reaching the valve at time `ts`: the controller's
+    /// zero-order-held output at `ts − delay`.
+    #[inline]
+    fn delayed_drive(&self, ts: f64) -> f64 {
+        if self.delay_s == 0.0 {
+            return self.drive_hist[self.k % self.drive_hist.len()];
+        }
+        let tau = ts - self.delay_s;
+        if tau < 0.0 {
+            return 0.0;
+        }
+        // Index of the controller sample in force at tau (guard rounding at
+        // exact sample instants).
+        let m = ((tau * self.fs_hz) + 1e-9).floor() as usize;
+        let m = m.min(self.k);
+        self.drive_hist[m % self.drive_hist.len()]
+    }
+
+    /// One RK4 step of the continuous plant, with the stick/slip states
+    /// committed before and after it.
+    fn rk4(&mut self, u: f64) {
+        let p = &self.plant;
+        let h = self.h_s;
+        let s = self.state;
+        if p.valve.stiction.is_some() {
+            let applied = p.valve.spool_applied(s[X], u);
+            self.spool_slip
+                .begin_step(s[XD], applied, p.valve.spool_breakaway());
+        }
+        if p.load.friction.is_some() {
+            self.load_slip
+                .begin_step(s[W_M], p.load_applied(&s), p.load.breakaway());
+        }
+        let (sp, ld) = (self.spool_slip, self.load_slip);
+        let k1 = p.deriv(&s, u, &sp, &ld);
+        let k2 = p.deriv(&axpy(&s, 0.5 * h, &k1), u, &sp, &ld);
+        let k3 = p.deriv(&axpy(&s, 0.5 * h, &k2), u, &sp, &ld);
+        let k4 = p.deriv(&axpy(&s, h, &k3), u, &sp, &ld);
+        let mut n = s;
+        for i in 0..N {
+            n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        // Spool stroke end stops.
+        if n[X].abs() > 1.0 {
+            n[X] = n[X].clamp(-1.0, 1.0);
+            n[XD] = 0.0;
+        }
+        if p.valve.stiction.is_some() {
+            let applied = p.valve.spool_applied(n[X], u);
+            self.spool_slip
+                .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
+        }
+        if p.load.friction.is_some() {
+            let applied = p.load_applied(&n);
+            self.load_slip
+                .end_step(&mut n[W_M], applied, p.load.breakaway());
+            if p.load.resonance.is_none() {
+                n[W_T] = n[W_M];
+            }
+        }
+        self.state = n;
+    }
+
+    #[inline]
+    fn gauss(&mut self) -> f64 {
+        StandardNormal.sample(&mut self.rng)
+    }
+
+    /// Stop with the time and the state that left the physical envelope.
+    fn check_state(&self, t_s: f64) -> Result<(), PlantError> {
+        let ps = self.ps_bar * BAR;
+        for (i, &v) in self.state.iter().enumerate() {
+            let (limit, why) = match i {
+                X => (1.0 + 1e-9, "spool beyond its stroke"),
+                XD => (1e7, "spool velocity beyond any physical value"),
+                PL | P_MEAS => (4.0 * ps, "pressure above four times the supply pressure"),
+                W_M | W_T => (2000.0, "rate above 2000 rad/s"),
+                _ => (1e7, "angle beyond 1e7 rad"),
+            };
+            if !v.is_finite() {
+                return Err(PlantError::Diverged {
+                    t_s,
+                    state: STATE_NAMES[i],
+                    value: v,
+                    why: "not finite",
+                });
+            }
+            if v.abs() > limit {
+                return Err(PlantError::Diverged {
+                    t_s,
+                    state: STATE_NAMES[i],
+                    value: v,
+                    why,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[inline]
+fn axpy(s: &State, h: f64, k: &State) -> State {
+    let mut o = *s;
+    for i in 0..N {
+        o[i] += h * k[i];
+    }
+    o
+}
+
+fn test_label(p: &Procedure) -> String {
+    match p {
+        Procedure::Step { amp_deg } => format!("step {amp_deg} deg"),
+        Procedure::Sine { freq_hz, amp_deg } => format!("sine {freq_hz} Hz {amp_deg} deg"),
+        Procedure::Chirp {
+            f0_hz,
+            f1_hz,
+            amp_deg,
+            duration_s,
+        } => format!("chirp {f0_hz}-{f1_hz} Hz {amp_deg} deg {duration_s} s"),
+        Procedure::Multisine {
+            f0_hz,
+            f1_hz,
+            amp_deg,
+            duration_s,
+        } => format!("multisine {f0_hz}-{f1_hz} Hz {amp_deg} deg {duration_s} s"),
+        Procedure::PeakRate => "peak-rate (90 deg step, limiter off)".into(),
+        Procedure::InnerStiction { freq_hz, amp_v } => {
+            format!("inner-stiction {freq_hz} Hz {amp_v} V (outer loops open)")
+        }
+        Procedure::Replay { path } => format!("replay {path}"),
+    }
+}

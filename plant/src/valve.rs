@@ -1,0 +1,91 @@
+//! Two-stage servo valve: spool dynamics and the pressure-flow law.
+//!
+//! Spool, normalised `x ∈ [−1, 1]` (1 = fully open), commanded by the
+//! normalised current `u = drive/drive_limit + bias`:
+//! `ẍ = ωv²(u − x) − 2ζv·ωv·ẋ − f_spool` (Merritt, *Hydraulic Control
+//! Systems*, 1967, §5; Jelali & Kroll, *Hydraulic Servo-systems*, 2003, §3.3),
+//! where `f_spool` is the spool friction of the `valve_stiction` effect
+//! (Karnopp static + Coulomb, in units of the full-drive force ωv²).
+//!
+//! Load flow of a critically-centred 4-way valve [m³/s]:
+//! - `orifice_nonlinearity` on (turbulent orifices):
+//!   `Q = Kv·x·√(Ps − sgn(x)·PL) − Kc·PL`, `Kv = Q_rated/√Δp_rated`;
+//! - off (linear valve): `Q = Kq·x − Kc·PL`, `Kq = Kv·√Ps` (the no-load
+//!   flow gain of the same valve).
+//!
+//! WARNING: the square root is made laminar (linear in the drop) below
+//! `laminar_drop_bar`, to bound its slope at zero drop; beyond `PL = Ps`
+//! the flow reverses with the square root of the excess.
+//! WARNING: the spool is clamped to its stroke ±1 with zero velocity at the
+//! stops; flow forces on the spool and overlap/underlap are not modelled.
+
+use crate::friction::{StickSlip, Stribeck};
+
+/// Servo valve with its parameters in SI.
+#[derive(Debug, Clone)]
+pub struct ServoValve {
+    /// Spool natural frequency ωv [rad/s].
+    pub wv: f64,
+    /// Spool damping ratio ζv [-].
+    pub zeta: f64,
+    /// Orifice coefficient Kv [m³/(s·√Pa)].
+    pub kv: f64,
+    /// Linear flow gain Kq [m³/s] per unit spool.
+    pub kq: f64,
+    /// Null flow-pressure coefficient Kc [m³/(s·Pa)].
+    pub kc: f64,
+    /// Supply pressure Ps [Pa].
+    pub ps: f64,
+    /// Laminar transition drop [Pa] when the orifice law is on.
+    pub orifice: Option<f64>,
+    /// Spool friction (valve_stiction), in units of ωv² (force per full drive).
+    pub stiction: Option<Stribeck>,
+    /// Null bias added to the normalised command [-].
+    pub bias: f64,
+}
+
+impl ServoValve {
+    /// Force on the spool from the torque motor and feedback spring, per unit
+    /// mass (its static friction acts against this).
+    #[inline]
+    pub fn spool_applied(&self, x: f64, u: f64) -> f64 {
+        self.wv * self.wv * (u - x)
+    }
+
+    /// Breakaway level of the spool friction (same unit as `spool_applied`).
+    #[inline]
+    pub fn spool_breakaway(&self) -> f64 {
+        self.stiction.map_or(0.0, |s| s.stat)
+    }
+
+    /// Spool acceleration [1/s²] for spool `x`, velocity `xd`, command `u`.
+    #[inline]
+    pub fn spool_accel(&self, x: f64, xd: f64, u: f64, slip: &StickSlip) -> f64 {
+        let mut a = self.spool_applied(x, u) - 2.0 * self.zeta * self.wv * xd;
+        if let Some(f) = &self.stiction {
+            if slip.stuck {
+                return 0.0;
+            }
+            a -= f.sliding(slip.dir, xd);
+        }
+        a
+    }
+
+    /// Load flow [m³/s] at spool `x` and load pressure `pl` [Pa].
+    #[inline]
+    pub fn flow(&self, x: f64, pl: f64) -> f64 {
+        let q = match self.orifice {
+            Some(p_lam) => {
+                let drop = self.ps - x.signum() * pl;
+                let root = if drop.abs() >= p_lam {
+                    drop.signum() * drop.abs().sqrt()
+                } else {
+                    drop / p_lam.sqrt()
+                };
+                self.kv * x * root
+            }
+            None => self.kq * x,
+        };
+        q - self.kc * pl
+    }
+}
