@@ -309,9 +309,9 @@ pub enum Effect {
     /// Stick-slip of the spool (seed 2.1.1): Karnopp static + Coulomb
     /// friction between spool and sleeve, in fractions of the full-drive force.
     ValveStiction {
-        /// Breakaway force / full-drive force [-]. Default 0.004.
+        /// Breakaway force / full-drive force [-]. Default 0.01.
         static_frac: f64,
-        /// Sliding (Coulomb) force / full-drive force [-]. Default 0.002.
+        /// Sliding (Coulomb) force / full-drive force [-]. Default 0.005.
         coulomb_frac: f64,
     },
     /// Coulomb + Stribeck + viscous friction on the load (Karnopp stick-slip).
@@ -391,8 +391,8 @@ impl Effect {
                 laminar_drop_bar: 1.0,
             },
             "valve_stiction" => Self::ValveStiction {
-                static_frac: 0.004,
-                coulomb_frac: 0.002,
+                static_frac: 0.01,
+                coulomb_frac: 0.005,
             },
             "load_friction" => Self::LoadFriction {
                 coulomb_n_m: 20.0,
