@@ -1,0 +1,10 @@
+//! Integration tests of fmscope-analysis, one binary, a module per topic.
+//! Names say the truth checked: `val_python_control_*`, `val_scipy_*`
+//! (independent implementations on the same data), `val_analytic_*` (closed
+//! forms), `inv_*` (invariants and bad-input behaviour).
+
+mod support;
+
+mod sine;
+mod step;
+mod welch;
