@@ -179,7 +179,7 @@ impl Structure {
     pub fn default_for(name: &str) -> Result<Self, PlantError> {
         Ok(match name {
             "displacement" => Self::Displacement {
-                kp_v_per_deg: 1.0,
+                kp_v_per_deg: 1.3,
                 kd_v_per_deg_s: 0.0,
                 gain_scheduling: false,
             },
@@ -190,12 +190,12 @@ impl Structure {
                 ki_v_per_bar_s: 0.2,
             },
             "pressure_rate" => Self::PressureRate {
-                kp_per_s: 300.0,
+                kp_per_s: 400.0,
                 kr_bar_per_deg_s: 0.5,
                 kpp_v_per_bar: 0.015,
             },
             "pressure_rate_ff" => Self::PressureRateFf {
-                kp_per_s: 300.0,
+                kp_per_s: 400.0,
                 kr_bar_per_deg_s: 0.5,
                 kpp_v_per_bar: 0.015,
                 kff: 1.0,

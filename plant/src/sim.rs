@@ -59,6 +59,13 @@ pub struct RunOptions {
     pub duration_s: Option<f64>,
     /// Demand samples of a `replay FILE` test, read by the caller.
     pub replay: Option<SampledDemand>,
+    /// Open loop: hold the drive at this value [V] instead of running the
+    /// controller (physical-invariant tests, valve characterisation).
+    pub open_loop_drive_v: Option<f64>,
+    /// Initial rate of the load [deg/s] (default 0: at rest).
+    pub initial_rate_deg_s: f64,
+    /// Initial load pressure [bar] (default 0).
+    pub initial_dp_bar: f64,
 }
 
 /// The continuous plant: servo valve, actuator, load, pressure sensor.
@@ -230,6 +237,7 @@ pub struct Simulation {
     limiter: Option<CommandLimiter>,
     generator: Generator,
     mode_inner: Option<(f64, f64)>,
+    open_loop_drive_v: Option<f64>,
     state: State,
     spool_slip: StickSlip,
     load_slip: StickSlip,
@@ -300,6 +308,31 @@ impl Simulation {
             .then(|| CommandLimiter::new(&model.limiter, period));
         let has_dp_demand = model.controller.structure.has_pressure_loop();
         let effects: Vec<&str> = model.effects.iter().map(|e| e.name()).collect();
+        for (key, v) in [
+            ("open_loop_drive_v", opts.open_loop_drive_v.unwrap_or(0.0)),
+            ("initial_rate_deg_s", opts.initial_rate_deg_s),
+            ("initial_dp_bar", opts.initial_dp_bar),
+        ] {
+            if !v.is_finite() {
+                return Err(PlantError::Range {
+                    key: key.into(),
+                    value: v,
+                    expected: "a finite value".into(),
+                });
+            }
+        }
+        let mut state = [0.0; N];
+        state[W_M] = opts.initial_rate_deg_s * DEG;
+        state[W_T] = state[W_M];
+        state[PL] = opts.initial_dp_bar * BAR;
+        state[P_MEAS] = state[PL];
+        let mut load_slip = StickSlip::at_rest();
+        if state[W_M] != 0.0 {
+            load_slip = StickSlip {
+                stuck: false,
+                dir: state[W_M].signum(),
+            };
+        }
         let meta = vec![
             ("table".into(), model.run.table.clone()),
             ("axis".into(), model.run.axis.clone()),
@@ -332,9 +365,10 @@ impl Simulation {
             limiter,
             generator,
             mode_inner,
-            state: [0.0; N],
+            open_loop_drive_v: opts.open_loop_drive_v,
+            state,
             spool_slip: StickSlip::at_rest(),
-            load_slip: StickSlip::at_rest(),
+            load_slip,
             rng: Pcg64Mcg::seed_from_u64(model.sensors.seed),
             fs_hz,
             n_samples: (duration_s * fs_hz).round() as usize + 1,
@@ -441,9 +475,13 @@ impl Simulation {
             },
             None => Mode::Track,
         };
-        let out = self
+        let mut out = self
             .controller
             .update(t, cmd.pos_deg, cmd.vel_deg_s, pos, dp, mode);
+        if let Some(v) = self.open_loop_drive_v {
+            out.drive_v = v.clamp(-self.drive_limit_v, self.drive_limit_v);
+            out.dp_demand_bar = 0.0;
+        }
         let n_hist = self.drive_hist.len();
         self.drive_hist[self.k % n_hist] = out.drive_v;
         let q = self.plant.valve.flow(s[X], s[PL]);

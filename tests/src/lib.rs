@@ -1,0 +1,110 @@
+//! Helpers shared by the cross-crate tests: run a test procedure on a model
+//! and measure what the seed's figures show.
+
+use fmscope_analysis::step::{StepOptions, step_metrics};
+use fmscope_analysis::welch::{WelchOptions, cross_spectra};
+use fmscope_plant::{Model, Procedure, RunOptions, Simulation, Trace};
+
+/// Run `test` for `duration_s` on `model`.
+pub fn run(model: &Model, test: &str, duration_s: f64) -> Trace {
+    let p = Procedure::parse(test).expect("test grammar");
+    Simulation::new(
+        model,
+        &p,
+        RunOptions {
+            duration_s: Some(duration_s),
+            ..Default::default()
+        },
+    )
+    .expect("valid run")
+    .run()
+    .expect("simulation stays finite")
+}
+
+/// The default model of a structure with the given effects on.
+pub fn model(structure: &str, effects: &[&str]) -> Model {
+    Model::default_with(structure, effects).expect("valid default")
+}
+
+/// A column of a trace.
+pub fn col<'a>(tr: &'a Trace, name: &str) -> &'a [f64] {
+    tr.column(name).unwrap_or_else(|| panic!("signal {name}"))
+}
+
+/// Step metrics (seed 2.2.2) of the step at `t_step_s` in a `step` run:
+/// (rise time [s], overshoot [%], settling time [s]). A response that has not
+/// settled by the end of the run counts as settling at the end (a lower
+/// bound, which only understates how badly it settles).
+pub fn step_info(tr: &Trace, t_step_s: f64) -> (f64, f64, f64) {
+    let t = col(tr, "t");
+    let i0 = t.partition_point(|&x| x < t_step_s);
+    let pos = col(tr, "pos");
+    let d = col(tr, "demand_pos");
+    let m = step_metrics(
+        &t[i0..],
+        &pos[i0..],
+        pos[i0.saturating_sub(1)],
+        d[i0.saturating_sub(1)],
+        d[d.len() - 1],
+        &StepOptions::default(),
+    )
+    .expect("step metrics");
+    (
+        *m.rise_time_s.value().expect("rise time"),
+        *m.overshoot_pct.value().expect("overshoot"),
+        m.settling_time_s
+            .value()
+            .copied()
+            .unwrap_or(t[t.len() - 1] - t_step_s),
+    )
+}
+
+/// Magnitude-squared coherence of `y` with `x` at the bin nearest `f_hz`,
+/// Welch with 1 s segments and 50 % overlap.
+pub fn coherence_at(x: &[f64], y: &[f64], fs_hz: f64, f_hz: f64) -> f64 {
+    let n = fs_hz.round() as usize;
+    let s = cross_spectra(x, y, fs_hz, &WelchOptions::half_overlap(n)).expect("welch");
+    let c = s.coherence();
+    let k = s
+        .freq_hz
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1 - f_hz).abs().total_cmp(&(b.1 - f_hz).abs()))
+        .map(|(k, _)| k)
+        .expect("bins");
+    c[k]
+}
+
+/// Velocity [deg/s] of the measured displacement by a central difference
+/// over `span` samples on each side (offline, non-causal).
+pub fn central_rate(t: &[f64], pos: &[f64], span: usize) -> Vec<f64> {
+    let n = pos.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(span), (i + span).min(n - 1));
+            (pos[b] - pos[a]) / (t[b] - t[a])
+        })
+        .collect()
+}
+
+/// Pearson correlation of two equally long series.
+pub fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
+
+/// RMS of `a − b` from sample `from` on.
+pub fn rms_diff(a: &[f64], b: &[f64], from: usize) -> f64 {
+    let n = (a.len() - from) as f64;
+    (a[from..]
+        .iter()
+        .zip(&b[from..])
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt()
+}

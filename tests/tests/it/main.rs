@@ -1,0 +1,7 @@
+//! All cross-crate tests in one binary, a module per topic (ripgrep style).
+//! Names say which truth they check: `val_seed_fig*` the seed's figures,
+//! `inv_*` physical invariants, `regress_*` our own earlier output.
+
+mod bad_input;
+mod invariants;
+mod seed_figures;
