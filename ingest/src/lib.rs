@@ -1,0 +1,111 @@
+//! `ingest` reads every test-run log into one table per axis, whatever the
+//! container: MCAP, Parquet or CSV, plus live capture from the table over UDP
+//! ([`live`]). The principal type is [`RunLog`]: a polars `DataFrame` with
+//! `t` first, the run metadata, and every warning the reader raised. The
+//! contract for names and units is `shared/log-format.md`.
+//!
+//! ```
+//! use std::collections::BTreeMap;
+//! let t: Vec<f64> = (0..400).map(|i| i as f64 / 4000.0).collect();
+//! let demand: Vec<f64> = t.iter().map(|t| (6.0 * t).sin()).collect();
+//! let log = ingest::RunLog::from_columns(
+//!     "inner",
+//!     BTreeMap::from([("table".to_string(), "fms-2".to_string())]),
+//!     vec![("t".into(), t), ("demand_pos".into(), demand.clone()), ("pos".into(), demand)],
+//! )?;
+//! let dir = tempfile::tempdir().unwrap();
+//! let path = dir.path().join("run.mcap");
+//! ingest::write(&path, &[log])?;
+//! let back = ingest::read(&path, Some("inner"))?;
+//! assert_eq!(back.len(), 400);
+//! assert_eq!(back.meta["table"], "fms-2");
+//! # Ok::<(), ingest::IngestError>(())
+//! ```
+
+pub mod csv;
+mod error;
+pub mod live;
+pub mod mcap;
+pub mod parquet;
+mod runlog;
+
+use std::path::Path;
+
+pub use error::{IngestError, Warning};
+pub use runlog::{REQUIRED, RunLog, SIGNALS, unit_of};
+
+/// The three containers, chosen by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Mcap,
+    Parquet,
+    Csv,
+}
+
+impl Format {
+    /// The format of a path by its extension (case-insensitive).
+    pub fn of(path: &Path) -> Result<Format, IngestError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("mcap") => Ok(Format::Mcap),
+            Some("parquet") => Ok(Format::Parquet),
+            Some("csv") => Ok(Format::Csv),
+            _ => Err(IngestError::UnsupportedFormat {
+                file: path.display().to_string(),
+            }),
+        }
+    }
+}
+
+/// Reads one axis of a log. `axis: None` takes the file's only axis (an
+/// MCAP file with several axes then is an error that lists them).
+pub fn read(path: &Path, axis: Option<&str>) -> Result<RunLog, IngestError> {
+    let format = Format::of(path)?;
+    let bytes = std::fs::read(path).map_err(|e| IngestError::io(path, "read", e))?;
+    read_bytes(format, path, &bytes, axis)
+}
+
+/// [`read`] on bytes already in memory (`path` names them in messages).
+pub fn read_bytes(
+    format: Format,
+    path: &Path,
+    bytes: &[u8],
+    axis: Option<&str>,
+) -> Result<RunLog, IngestError> {
+    match format {
+        Format::Mcap => mcap::read_bytes(path, bytes, axis),
+        Format::Parquet => parquet::read_bytes(path, bytes, axis),
+        Format::Csv => csv::read_bytes(path, bytes, axis),
+    }
+}
+
+/// Reads every axis of a log (CSV and Parquet hold one).
+pub fn read_all(path: &Path) -> Result<Vec<RunLog>, IngestError> {
+    match Format::of(path)? {
+        Format::Mcap => mcap::read_all(path),
+        _ => Ok(vec![read(path, None)?]),
+    }
+}
+
+/// Writes logs, the format chosen by extension; CSV and Parquet take exactly one axis.
+pub fn write(path: &Path, logs: &[RunLog]) -> Result<(), IngestError> {
+    let format = Format::of(path)?;
+    let one = |name: &'static str| -> Result<&RunLog, IngestError> {
+        match logs {
+            [l] => Ok(l),
+            _ => Err(IngestError::OneAxisOnly {
+                file: path.display().to_string(),
+                format: name,
+                count: logs.len(),
+            }),
+        }
+    };
+    match format {
+        Format::Mcap => mcap::write(path, logs),
+        Format::Parquet => parquet::write(path, one("Parquet")?),
+        Format::Csv => csv::write(path, one("CSV")?),
+    }
+}

@@ -1,0 +1,136 @@
+//! Parquet: one float64 column per signal, run metadata in the file's
+//! key-value metadata under the log-format keys. Numeric columns of other
+//! types are cast to f64; non-numeric columns are dropped with a warning.
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::path::Path;
+
+use polars::prelude::*;
+
+use crate::csv::pick_axis;
+use crate::error::{IngestError, Warning, origin};
+use crate::runlog::{RawColumn, RowLabel, RunLog};
+
+const MAGIC: &[u8; 4] = b"PAR1";
+
+/// Reads a Parquet log held in memory (`path` names it in messages).
+pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, IngestError> {
+    let file = origin(path);
+    if bytes.len() < 4 || &bytes[..4] != MAGIC {
+        return Err(IngestError::BadMagic {
+            file,
+            offset: 0,
+            expected: "PAR1",
+            found: format!("{:02x?}", &bytes[..bytes.len().min(4)]),
+        });
+    }
+    if bytes.len() < 12 || &bytes[bytes.len() - 4..] != MAGIC {
+        return Err(IngestError::Truncated {
+            file,
+            offset: bytes.len() as u64,
+            detail: "no `PAR1` footer magic at the end: the file is cut short (Parquet keeps its schema in the footer, so no row can be recovered)".into(),
+        });
+    }
+    let footer_len = u32::from_le_bytes(
+        bytes[bytes.len() - 8..bytes.len() - 4]
+            .try_into()
+            .expect("4 bytes"),
+    ) as u64;
+    if footer_len + 12 > bytes.len() as u64 {
+        return Err(IngestError::Truncated {
+            file,
+            offset: bytes.len() as u64 - 8,
+            detail: format!(
+                "footer claims {footer_len} bytes but the file has {}",
+                bytes.len()
+            ),
+        });
+    }
+    let pq_err = |e: PolarsError| IngestError::Parquet {
+        file: file.clone(),
+        detail: e.to_string(),
+    };
+    // polars is robust on malformed input in practice; the unwind guard
+    // turns a panic deep in a decoder into an error instead of a crash.
+    let result =
+        std::panic::catch_unwind(|| -> PolarsResult<(DataFrame, Vec<(String, String)>)> {
+            let mut reader = ParquetReader::new(Cursor::new(bytes));
+            let kv = reader
+                .get_metadata()?
+                .key_value_metadata()
+                .as_ref()
+                .map(|kv| {
+                    kv.iter()
+                        .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                        .collect()
+                })
+                .unwrap_or_default();
+            Ok((reader.finish()?, kv))
+        });
+    let (df, kv) = match result {
+        Ok(r) => r.map_err(pq_err)?,
+        Err(_) => {
+            return Err(IngestError::Parquet {
+                file,
+                detail: "the Parquet decoder failed on malformed data".into(),
+            });
+        }
+    };
+    let mut meta = BTreeMap::new();
+    let mut warnings = Vec::new();
+    for (k, v) in kv {
+        // Arrow's own schema blob is an implementation detail, not run metadata.
+        if k == "ARROW:schema" {
+            continue;
+        }
+        meta.insert(k, v);
+    }
+    let mut columns = Vec::with_capacity(df.width());
+    for col in df.columns() {
+        let name = col.name().to_string();
+        if !col.dtype().is_primitive_numeric() && !col.dtype().is_bool() {
+            warnings.push(Warning {
+                file: file.clone(),
+                location: format!("column {name}"),
+                message: format!(
+                    "type {} is not numeric: dropped this column ({} rows)",
+                    col.dtype(),
+                    col.len()
+                ),
+            });
+            continue;
+        }
+        let cast = col.cast(&DataType::Float64).map_err(pq_err)?;
+        let ca = cast.as_materialized_series().f64().map_err(pq_err)?.clone();
+        let nulls = ca.null_count();
+        let values: Vec<f64> = ca.iter().map(|v| v.unwrap_or(0.0)).collect();
+        let valid = (nulls > 0).then(|| ca.iter().map(|v| v.is_some()).collect());
+        columns.push(RawColumn {
+            name,
+            values,
+            valid,
+        });
+    }
+    let axis = pick_axis(&file, &meta, axis)?;
+    RunLog::from_raw(&file, axis, meta, columns, RowLabel::Row, warnings)
+}
+
+/// Writes one axis as Parquet (zstd), metadata (with `axis`) as key-value metadata.
+pub fn write(path: &Path, log: &RunLog) -> Result<(), IngestError> {
+    let file = origin(path);
+    let mut meta = log.meta.clone();
+    meta.insert("axis".into(), log.axis.clone());
+    let kv = KeyValueMetadata::from_static(meta.into_iter().collect());
+    let f = std::fs::File::create(path).map_err(|e| IngestError::io(path, "create", e))?;
+    let mut df = log.frame.clone();
+    ParquetWriter::new(f)
+        .with_compression(ParquetCompression::Zstd(None))
+        .with_key_value_metadata(Some(kv))
+        .finish(&mut df)
+        .map_err(|e| IngestError::Parquet {
+            file,
+            detail: e.to_string(),
+        })?;
+    Ok(())
+}

@@ -1,0 +1,451 @@
+#![allow(clippy::needless_range_loop)] // row loops index several parallel columns
+//! [`RunLog`]: one axis of one test run as a polars table, and the single
+//! place where every reader's raw columns are validated and cleaned.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use polars::prelude::*;
+
+use crate::error::{IngestError, Warning};
+
+/// The signals of the log-format contract: `(name, unit, required)`.
+pub const SIGNALS: &[(&str, &str, bool)] = &[
+    ("t", "s", true),
+    ("demand_pos", "deg", true),
+    ("demand_vel", "deg/s", false),
+    ("demand_acc", "deg/s²", false),
+    ("command_pos", "deg", false),
+    ("command_vel", "deg/s", false),
+    ("command_acc", "deg/s²", false),
+    ("pos", "deg", true),
+    ("vel", "deg/s", false),
+    ("dp", "bar", false),
+    ("dp_demand", "bar", false),
+    ("drive", "V", false),
+    ("current", "mA", false),
+    ("supply_pressure", "bar", false),
+    ("oil_temp", "°C", false),
+];
+
+/// The signals every log must carry.
+pub const REQUIRED: [&str; 3] = ["t", "demand_pos", "pos"];
+
+/// The unit of a contract signal, `None` for a column outside the contract.
+pub fn unit_of(name: &str) -> Option<&'static str> {
+    SIGNALS.iter().find(|s| s.0 == name).map(|s| s.1)
+}
+
+/// Position of a signal in the contract's table (unknown columns sort after).
+pub(crate) fn contract_rank(name: &str) -> usize {
+    SIGNALS
+        .iter()
+        .position(|s| s.0 == name)
+        .unwrap_or(SIGNALS.len())
+}
+
+/// One axis of one run: the table (column `t` first, all columns f64; an
+/// optional signal may have missing values, never NaN), the run metadata
+/// (always holding `axis`), and every warning the reader raised.
+#[derive(Debug, Clone)]
+pub struct RunLog {
+    pub axis: String,
+    pub frame: DataFrame,
+    pub meta: BTreeMap<String, String>,
+    pub warnings: Vec<Warning>,
+}
+
+/// How rows are named in messages: CSV lines, Parquet rows, MCAP times.
+#[derive(Debug, Clone)]
+pub(crate) enum RowLabel {
+    /// Row `i` is on line `lines[i]` of a text file.
+    Lines(Vec<usize>),
+    /// Row `i` is on line `i + first_line` of a text file.
+    Line { first_line: usize },
+    /// Row `i` is row `i` (0-based) of the file's table.
+    Row,
+    /// Rows are named by their time stamp.
+    Time,
+}
+
+/// A column as a reader found it: values with a validity mask (`None` = all present).
+#[derive(Debug, Clone)]
+pub(crate) struct RawColumn {
+    pub name: String,
+    pub values: Vec<f64>,
+    pub valid: Option<Vec<bool>>,
+}
+
+impl RawColumn {
+    pub fn full(name: String, values: Vec<f64>) -> Self {
+        RawColumn {
+            name,
+            values,
+            valid: None,
+        }
+    }
+    fn is_valid(&self, i: usize) -> bool {
+        self.valid.as_ref().is_none_or(|v| v[i])
+    }
+}
+
+/// Collects the rows dropped or blanked for one reason, to say exactly which.
+#[derive(Default)]
+struct Tally {
+    count: usize,
+    first: Vec<String>,
+}
+
+impl Tally {
+    const SHOWN: usize = 5;
+    fn add(&mut self, label: impl FnOnce() -> String) {
+        self.count += 1;
+        if self.first.len() < Self::SHOWN {
+            self.first.push(label());
+        }
+    }
+    fn describe(&self) -> String {
+        let mut s = self.first.join(", ");
+        if self.count > self.first.len() {
+            let _ = write!(s, " and {} more", self.count - self.first.len());
+        }
+        s
+    }
+}
+
+impl RunLog {
+    /// Builds a log from complete columns, strictly: the required signals
+    /// `t`, `demand_pos`, `pos` must be present, every value finite, `t`
+    /// strictly increasing, all columns as long as `t`. `meta["axis"]` is set
+    /// to `axis`.
+    pub fn from_columns(
+        axis: impl Into<String>,
+        mut meta: BTreeMap<String, String>,
+        columns: Vec<(String, Vec<f64>)>,
+    ) -> Result<RunLog, IngestError> {
+        let axis = axis.into();
+        let file = "(in memory: RunLog::from_columns)".to_string();
+        let found = columns
+            .iter()
+            .map(|c| c.0.as_str())
+            .collect::<Vec<_>>()
+            .join(", ");
+        for (i, (name, _)) in columns.iter().enumerate() {
+            if columns[..i].iter().any(|c| &c.0 == name) {
+                return Err(IngestError::DuplicateColumn {
+                    file,
+                    column: name.clone(),
+                });
+            }
+        }
+        for req in REQUIRED {
+            if !columns.iter().any(|c| c.0 == req) {
+                return Err(IngestError::MissingSignal {
+                    file,
+                    axis,
+                    signal: req,
+                    found,
+                });
+            }
+        }
+        let t = &columns.iter().find(|c| c.0 == "t").expect("checked").1;
+        for (name, values) in &columns {
+            if values.len() != t.len() {
+                return Err(IngestError::LengthMismatch {
+                    file,
+                    column: name.clone(),
+                    len: values.len(),
+                    expected: t.len(),
+                });
+            }
+            if let Some(row) = values.iter().position(|v| !v.is_finite()) {
+                return Err(IngestError::NonFinite {
+                    file,
+                    column: name.clone(),
+                    row,
+                    value: values[row],
+                });
+            }
+        }
+        if let Some(row) = (1..t.len()).find(|&i| t[i] <= t[i - 1]) {
+            return Err(IngestError::NonMonotonicTime {
+                file,
+                column: "t".into(),
+                row,
+                t_s: t[row],
+                prev_s: t[row - 1],
+            });
+        }
+        if t.is_empty() {
+            return Err(IngestError::NoSamples {
+                file,
+                axis,
+                why: "the columns are empty".into(),
+            });
+        }
+        let height = t.len();
+        meta.insert("axis".into(), axis.clone());
+        let mut ordered = columns;
+        let ti = ordered.iter().position(|c| c.0 == "t").expect("checked");
+        let tcol = ordered.remove(ti);
+        ordered.insert(0, tcol);
+        let cols = ordered
+            .into_iter()
+            .map(|(n, v)| Float64Chunked::from_vec(n.as_str().into(), v).into_column())
+            .collect();
+        let frame = DataFrame::new(height, cols).map_err(|e| IngestError::Parse {
+            file: "(in memory: RunLog::from_columns)".into(),
+            location: "frame".into(),
+            detail: e.to_string(),
+        })?;
+        Ok(RunLog {
+            axis,
+            frame,
+            meta,
+            warnings: Vec::new(),
+        })
+    }
+
+    /// A complete column as a slice: `None` if the column is absent or has
+    /// missing values (see [`RunLog::column_with_gaps`]). The required
+    /// signals are always complete.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        let col = self.frame.column(name).ok()?;
+        col.as_materialized_series().f64().ok()?.cont_slice().ok()
+    }
+
+    /// Any f64 column, with `None` where a value is missing (a gap in a
+    /// slower channel, a blanked NaN).
+    pub fn column_with_gaps(&self, name: &str) -> Option<Vec<Option<f64>>> {
+        let col = self.frame.column(name).ok()?;
+        Some(col.as_materialized_series().f64().ok()?.iter().collect())
+    }
+
+    /// Column names in table order (`t` first).
+    pub fn signals(&self) -> Vec<String> {
+        self.frame
+            .get_column_names()
+            .into_iter()
+            .map(|s| s.to_string())
+            .collect()
+    }
+
+    /// Number of samples (rows).
+    pub fn len(&self) -> usize {
+        self.frame.height()
+    }
+
+    /// True when the log holds no sample (never true for a log a reader returned).
+    pub fn is_empty(&self) -> bool {
+        self.frame.height() == 0
+    }
+
+    /// The time column, seconds since the run started.
+    pub fn t_s(&self) -> &[f64] {
+        self.column("t")
+            .expect("a RunLog always has a complete f64 `t` column")
+    }
+
+    /// Validates and cleans what a reader found, keeping the sound part:
+    /// rows with a non-finite, repeated or backwards `t` are dropped; rows
+    /// where a required signal is missing or non-finite are dropped; a
+    /// non-finite optional value becomes missing. Each such action becomes a
+    /// [`Warning`] that names the column and the first rows concerned.
+    pub(crate) fn from_raw(
+        file: &str,
+        axis: String,
+        mut meta: BTreeMap<String, String>,
+        columns: Vec<RawColumn>,
+        label: RowLabel,
+        mut warnings: Vec<Warning>,
+    ) -> Result<RunLog, IngestError> {
+        let found = columns
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ");
+        for (i, c) in columns.iter().enumerate() {
+            if columns[..i].iter().any(|d| d.name == c.name) {
+                return Err(IngestError::DuplicateColumn {
+                    file: file.into(),
+                    column: c.name.clone(),
+                });
+            }
+        }
+        for req in REQUIRED {
+            if !columns.iter().any(|c| c.name == req) {
+                return Err(IngestError::MissingSignal {
+                    file: file.into(),
+                    axis,
+                    signal: req,
+                    found,
+                });
+            }
+        }
+        let ti = columns.iter().position(|c| c.name == "t").expect("checked");
+        let n = columns[ti].values.len();
+        let t = &columns[ti];
+        let name_row = |i: usize| -> String {
+            match &label {
+                RowLabel::Lines(l) => format!("line {}", l[i]),
+                RowLabel::Line { first_line } => format!("line {}", i + first_line),
+                RowLabel::Row => format!("row {i}"),
+                RowLabel::Time => format!("t={} s", t.values[i]),
+            }
+        };
+        let req_idx: Vec<usize> = columns
+            .iter()
+            .enumerate()
+            .filter(|(i, c)| *i != ti && REQUIRED.contains(&c.name.as_str()))
+            .map(|(i, _)| i)
+            .collect();
+        let mut keep = vec![false; n];
+        let mut t_bad = Tally::default();
+        let mut t_order = Tally::default();
+        let mut req_missing: Vec<Tally> = req_idx.iter().map(|_| Tally::default()).collect();
+        let mut last_t = f64::NEG_INFINITY;
+        for i in 0..n {
+            let ti_v = t.values[i];
+            if !t.is_valid(i) || !ti_v.is_finite() {
+                t_bad.add(|| name_row(i));
+                continue;
+            }
+            if ti_v <= last_t {
+                t_order.add(|| format!("{} (t={} s after {} s)", name_row(i), ti_v, last_t));
+                continue;
+            }
+            let mut ok = true;
+            for (k, &ci) in req_idx.iter().enumerate() {
+                let c = &columns[ci];
+                if !c.is_valid(i) || !c.values[i].is_finite() {
+                    req_missing[k].add(|| {
+                        if c.is_valid(i) {
+                            format!("{} ({})", name_row(i), c.values[i])
+                        } else {
+                            name_row(i)
+                        }
+                    });
+                    ok = false;
+                }
+            }
+            if ok {
+                keep[i] = true;
+                last_t = ti_v;
+            }
+        }
+        let warn = |warnings: &mut Vec<Warning>, location: String, message: String| {
+            warnings.push(Warning {
+                file: file.into(),
+                location,
+                message,
+            })
+        };
+        if t_bad.count > 0 {
+            warn(
+                &mut warnings,
+                "column t".into(),
+                format!(
+                    "dropped {} rows whose time is missing or not finite: {}",
+                    t_bad.count,
+                    t_bad.describe()
+                ),
+            );
+        }
+        if t_order.count > 0 {
+            warn(
+                &mut warnings,
+                "column t".into(),
+                format!(
+                    "dropped {} rows whose time repeats or goes backwards: {}",
+                    t_order.count,
+                    t_order.describe()
+                ),
+            );
+        }
+        for (k, &ci) in req_idx.iter().enumerate() {
+            if req_missing[k].count > 0 {
+                warn(
+                    &mut warnings,
+                    format!("column {}", columns[ci].name),
+                    format!(
+                        "dropped {} rows where this required signal is missing or not finite: {}",
+                        req_missing[k].count,
+                        req_missing[k].describe()
+                    ),
+                );
+            }
+        }
+        let kept = keep.iter().filter(|k| **k).count();
+        if kept == 0 {
+            return Err(IngestError::NoSamples {
+                file: file.into(),
+                axis,
+                why: if n == 0 {
+                    "the file holds no sample".into()
+                } else {
+                    format!("all {n} rows were dropped; see the warnings: {warnings:?}")
+                },
+            });
+        }
+        // Column order: t first, then as the reader found them.
+        let mut order: Vec<usize> = (0..columns.len()).filter(|&i| i != ti).collect();
+        order.insert(0, ti);
+        let mut cols = Vec::with_capacity(columns.len());
+        for ci in order {
+            let c = &columns[ci];
+            let mut blanked = Tally::default();
+            let mut values = Vec::with_capacity(kept);
+            let mut valid = Vec::with_capacity(kept);
+            let mut any_missing = false;
+            for i in 0..n {
+                if !keep[i] {
+                    continue;
+                }
+                let present = c.is_valid(i);
+                let v = c.values[i];
+                if present && !v.is_finite() {
+                    blanked.add(|| format!("{} ({v})", name_row(i)));
+                }
+                let ok = present && v.is_finite();
+                any_missing |= !ok;
+                values.push(if ok { v } else { 0.0 });
+                valid.push(ok);
+            }
+            if blanked.count > 0 {
+                warn(
+                    &mut warnings,
+                    format!("column {}", c.name),
+                    format!(
+                        "{} non-finite values left missing: {}",
+                        blanked.count,
+                        blanked.describe()
+                    ),
+                );
+            }
+            let series = if any_missing {
+                let mut ca: Float64Chunked = values
+                    .iter()
+                    .zip(&valid)
+                    .map(|(v, ok)| ok.then_some(*v))
+                    .collect();
+                ca.rename(c.name.as_str().into());
+                ca
+            } else {
+                Float64Chunked::from_vec(c.name.as_str().into(), values)
+            };
+            cols.push(series.into_column());
+        }
+        let frame = DataFrame::new(kept, cols).map_err(|e| IngestError::Parse {
+            file: file.into(),
+            location: "frame".into(),
+            detail: e.to_string(),
+        })?;
+        meta.insert("axis".into(), axis.clone());
+        Ok(RunLog {
+            axis,
+            frame,
+            meta,
+            warnings,
+        })
+    }
+}

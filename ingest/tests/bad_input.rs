@@ -1,0 +1,365 @@
+//! Bad input: an error naming file, channel/column and row/offset, or the
+//! sound part plus a warning that says what was dropped. Never a panic.
+
+use std::collections::BTreeMap;
+
+use ingest::mcap::McapSink;
+
+use crate::common::{make_log, tmp};
+
+fn warnings(log: &ingest::RunLog) -> String {
+    log.warnings
+        .iter()
+        .map(|w| w.to_string())
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn inv_truncated_mcap_reads_a_prefix_at_every_cut() {
+    let dir = tmp();
+    let full = dir.path().join("full.mcap");
+    let log = make_log("inner", 20_000);
+    ingest::write(&full, std::slice::from_ref(&log)).unwrap();
+    let bytes = std::fs::read(&full).unwrap();
+    let cut_path = dir.path().join("cut.mcap");
+    let mut some_ok = 0;
+    let mut last_len = 0;
+    for k in 1..40 {
+        let cut = bytes.len() * k / 40;
+        match ingest::read_bytes(ingest::Format::Mcap, &cut_path, &bytes[..cut], None) {
+            Ok(back) => {
+                some_ok += 1;
+                assert!(back.len() < log.len(), "cut {cut}");
+                assert!(
+                    back.len() >= last_len,
+                    "a longer prefix never reads fewer rows"
+                );
+                last_len = back.len();
+                // The rows read are exactly the first rows of the original.
+                assert_eq!(
+                    back.column("pos").unwrap(),
+                    &log.column("pos").unwrap()[..back.len()]
+                );
+                let w = warnings(&back);
+                assert!(
+                    w.contains("cut.mcap") && w.contains("byte offset"),
+                    "cut {cut}: {w}"
+                );
+            }
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.contains("cut.mcap"), "{e}");
+                assert_eq!(
+                    last_len, 0,
+                    "errors only before the first complete chunk: {e}"
+                );
+            }
+        }
+    }
+    // 1 MiB chunks of ~5 MB of JSON: every cut after the first chunk reads.
+    assert!(
+        some_ok >= 30,
+        "most cuts keep a sound prefix ({some_ok} of 39)"
+    );
+}
+
+#[test]
+fn inv_wrong_magic_is_an_error_with_offset() {
+    let dir = tmp();
+    let p = dir.path().join("bad.mcap");
+    std::fs::write(&p, b"PK\x03\x04 definitely not an mcap file").unwrap();
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("bad.mcap") && e.contains("wrong magic at byte offset 0"),
+        "{e}"
+    );
+    let p = dir.path().join("bad.parquet");
+    std::fs::write(&p, b"not parquet at all").unwrap();
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("bad.parquet") && e.contains("wrong magic at byte offset 0"),
+        "{e}"
+    );
+}
+
+#[test]
+fn inv_bad_chunk_crc_drops_that_chunk_only() {
+    let dir = tmp();
+    let p = dir.path().join("crc.mcap");
+    // Uncompressed chunks so that a flipped byte reaches the CRC check.
+    let f = std::fs::File::create(&p).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(4096))
+        .create(std::io::BufWriter::new(f))
+        .unwrap();
+    let sid = w.add_schema("s", "jsonschema", b"{}").unwrap();
+    let cid = w
+        .add_channel(sid, "/fms/inner/measured", "json", &BTreeMap::new())
+        .unwrap();
+    for i in 0..2000u64 {
+        let body = format!("{{\"demand_pos\":{i},\"pos\":{i}}}");
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: 0,
+                log_time: i * 1000,
+                publish_time: 0,
+            },
+            body.as_bytes(),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let mut bytes = std::fs::read(&p).unwrap();
+    // Flip a digit in the middle of the file: inside some chunk's data.
+    let mid = bytes.len() / 2;
+    let at = mid
+        + bytes[mid..]
+            .iter()
+            .position(|b| b.is_ascii_digit())
+            .unwrap();
+    bytes[at] = if bytes[at] == b'1' { b'2' } else { b'1' };
+    std::fs::write(&p, &bytes).unwrap();
+    let back = ingest::read(&p, None).unwrap();
+    let w = warnings(&back);
+    assert!(
+        w.contains("CRC mismatch") && w.contains("dropped this chunk"),
+        "{w}"
+    );
+    assert!(back.len() < 2000 && back.len() > 1800, "{}", back.len());
+    // What remains is sound: pos equals its time index.
+    for (&t, &pos) in back.t_s().iter().zip(back.column("pos").unwrap()) {
+        assert_eq!(pos, (t * 1e6).round());
+    }
+}
+
+#[test]
+fn inv_missing_required_signal_names_it() {
+    let dir = tmp();
+    let p = dir.path().join("nopos.csv");
+    std::fs::write(&p, "# axis: inner\nt,demand_pos,vel\n0,1,2\n0.1,1,2\n").unwrap();
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("nopos.csv") && e.contains("`pos`") && e.contains("t, demand_pos, vel"),
+        "{e}"
+    );
+    let e = ingest::RunLog::from_columns("x", BTreeMap::new(), vec![("t".into(), vec![0.0])])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("`demand_pos`"), "{e}");
+}
+
+#[test]
+fn inv_non_monotonic_and_duplicate_times_are_dropped_with_rows_named() {
+    let dir = tmp();
+    let p = dir.path().join("time.csv");
+    std::fs::write(
+        &p,
+        "t,demand_pos,pos\n0,0,0\n1,1,1\n1,9,9\n0.5,9,9\n2,2,2\n",
+    )
+    .unwrap();
+    let log = ingest::read(&p, None).unwrap();
+    assert_eq!(log.t_s(), &[0.0, 1.0, 2.0]);
+    assert_eq!(log.column("pos").unwrap(), &[0.0, 1.0, 2.0]);
+    let w = warnings(&log);
+    assert!(
+        w.contains("dropped 2 rows whose time repeats or goes backwards: line 4")
+            && w.contains("line 5"),
+        "{w}"
+    );
+    let e = ingest::RunLog::from_columns(
+        "x",
+        BTreeMap::new(),
+        vec![
+            ("t".into(), vec![0.0, 1.0, 1.0]),
+            ("demand_pos".into(), vec![0.0; 3]),
+            ("pos".into(), vec![0.0; 3]),
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("row 2") && e.contains("column `t`"), "{e}");
+}
+
+#[test]
+fn inv_nan_and_inf_never_reach_the_table() {
+    let dir = tmp();
+    let p = dir.path().join("nan.csv");
+    std::fs::write(
+        &p,
+        "t,demand_pos,pos,vel\n0,0,0,1\n1,1,NaN,1\n2,2,2,inf\ninf,3,3,3\n4,4,4,4\n",
+    )
+    .unwrap();
+    let log = ingest::read(&p, None).unwrap();
+    assert_eq!(log.t_s(), &[0.0, 2.0, 4.0]);
+    assert_eq!(
+        log.column_with_gaps("vel").unwrap(),
+        vec![Some(1.0), None, Some(4.0)]
+    );
+    let w = warnings(&log);
+    assert!(
+        w.contains("column pos: dropped 1 rows") && w.contains("line 3 (NaN)"),
+        "{w}"
+    );
+    assert!(
+        w.contains("column vel: 1 non-finite values left missing: line 4 (inf)"),
+        "{w}"
+    );
+    assert!(
+        w.contains("column t: dropped 1 rows whose time is missing or not finite: line 5"),
+        "{w}"
+    );
+    let e = ingest::RunLog::from_columns(
+        "x",
+        BTreeMap::new(),
+        vec![
+            ("t".into(), vec![0.0, 1.0]),
+            ("demand_pos".into(), vec![0.0, f64::NAN]),
+            ("pos".into(), vec![0.0; 2]),
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("column `demand_pos` row 1"), "{e}");
+}
+
+#[test]
+fn inv_unknown_encoding_is_named() {
+    let dir = tmp();
+    let p = dir.path().join("enc.mcap");
+    let f = std::fs::File::create(&p).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .create(std::io::BufWriter::new(f))
+        .unwrap();
+    let sid = w.add_schema("s", "protobuf", b"\x00").unwrap();
+    let cid = w
+        .add_channel(sid, "/fms/inner/measured", "protobuf", &BTreeMap::new())
+        .unwrap();
+    for i in 0..10u64 {
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: 0,
+                log_time: i,
+                publish_time: 0,
+            },
+            b"\x08\x01",
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let e = ingest::read(&p, Some("inner")).unwrap_err().to_string();
+    assert!(
+        e.contains("enc.mcap") && e.contains("/fms/inner/measured") && e.contains("`protobuf`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn inv_unknown_encoding_beside_a_sound_channel_is_a_warning() {
+    let dir = tmp();
+    let p = dir.path().join("mixed.mcap");
+    let f = std::fs::File::create(&p).unwrap();
+    let mut sink = McapSink::new("t", std::io::BufWriter::new(f), 1 << 16).unwrap();
+    let m = sink
+        .channel("inner", "measured", vec!["demand_pos".into(), "pos".into()])
+        .unwrap();
+    for i in 0..100u64 {
+        sink.sample(&m, 0, i * 1000, [Some(1.0), Some(2.0)].into_iter())
+            .unwrap();
+    }
+    let mut w = sink.finish().unwrap();
+    std::io::Write::flush(&mut w).unwrap();
+    drop(w);
+    // Append nothing: instead write a second file with an extra cbor channel.
+    let p2 = dir.path().join("mixed2.mcap");
+    let f = std::fs::File::create(&p2).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .create(std::io::BufWriter::new(f))
+        .unwrap();
+    let sid = w.add_schema("s", "jsonschema", b"{}").unwrap();
+    let good = w
+        .add_channel(sid, "/fms/inner/measured", "json", &BTreeMap::new())
+        .unwrap();
+    let bad = w
+        .add_channel(0, "/fms/inner/extra", "cbor", &BTreeMap::new())
+        .unwrap();
+    for i in 0..100u64 {
+        let hdr = |c| mcap::records::MessageHeader {
+            channel_id: c,
+            sequence: 0,
+            log_time: i * 1000,
+            publish_time: 0,
+        };
+        w.write_to_known_channel(&hdr(good), br#"{"demand_pos":1,"pos":2}"#)
+            .unwrap();
+        w.write_to_known_channel(&hdr(bad), b"\xa0").unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let log = ingest::read(&p2, None).unwrap();
+    assert_eq!(log.len(), 100);
+    let w = warnings(&log);
+    assert!(w.contains("channel /fms/inner/extra: message encoding `cbor` is not `json`: dropped its 100 messages"), "{w}");
+    assert_eq!(ingest::read(&p, None).unwrap().len(), 100);
+}
+
+#[test]
+fn inv_axis_not_in_file_lists_the_axes() {
+    let dir = tmp();
+    for ext in ["mcap", "csv", "parquet"] {
+        let p = dir.path().join(format!("axes.{ext}"));
+        ingest::write(&p, &[make_log("inner", 10)]).unwrap();
+        let e = ingest::read(&p, Some("outer")).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("axes.{ext}"))
+                && e.contains("axis `outer` is not in the file")
+                && e.contains("inner"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn inv_truncated_csv_and_parquet() {
+    let dir = tmp();
+    let log = make_log("inner", 1000);
+    let p = dir.path().join("t.csv");
+    ingest::write(&p, std::slice::from_ref(&log)).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    // Cut inside the last line's last number but one field short.
+    let cut = &bytes[..bytes.len() - 30];
+    let back = ingest::read_bytes(ingest::Format::Csv, &p, cut, None).unwrap();
+    assert_eq!(back.len(), 999);
+    assert!(
+        warnings(&back).contains("the file is truncated; dropped this line"),
+        "{}",
+        warnings(&back)
+    );
+    let p = dir.path().join("t.parquet");
+    ingest::write(&p, std::slice::from_ref(&log)).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    let e = ingest::read_bytes(ingest::Format::Parquet, &p, &bytes[..bytes.len() / 2], None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("t.parquet") && e.contains("truncated at byte offset"),
+        "{e}"
+    );
+}
+
+#[test]
+fn inv_csv_bad_number_names_line_and_column() {
+    let dir = tmp();
+    let p = dir.path().join("num.csv");
+    std::fs::write(&p, "t,demand_pos,pos\n0,0,0\n1,1,1.2.3\n2,2,2\n").unwrap();
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("num.csv") && e.contains("line 3 column `pos`") && e.contains("`1.2.3`"),
+        "{e}"
+    );
+}
