@@ -1,1 +1,41 @@
-fn main() {}
+//! `fmscope`: the command line. Glue only — every capability lives in the
+//! library crates (plant, ingest, analysis); one file per subcommand.
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+
+/// Data logging and replay analysis for hydraulic flight motion simulators.
+#[derive(Parser)]
+#[command(name = "fmscope", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The whole story on the embedded defaults: the seed's standard test
+    /// set on the simulated axis, with its metrics.
+    Demo(commands::demo::Args),
+    /// Print a model file (the documented default, or a checked copy of one).
+    Model(commands::model::Args),
+    /// Run a test procedure on the simulated axis and write the log.
+    Simulate(commands::simulate::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Demo(a) => commands::demo::run(a),
+        Command::Model(a) => commands::model::run(a),
+        Command::Simulate(a) => commands::simulate::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,58 @@
+//! One module per subcommand, plus the model options they share.
+
+pub mod demo;
+pub mod model;
+pub mod simulate;
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use fmscope_plant::Model;
+
+/// How a command gets its model: a file or the default, then overrides.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ModelArgs {
+    /// Model file (TOML); default: the documented default axis.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Controller structure of the default model: displacement,
+    /// displacement_pressure, pressure_rate or pressure_rate_ff.
+    #[arg(long, value_name = "S", conflicts_with = "model")]
+    pub structure: Option<String>,
+    /// Switch an effect on with its default parameters (repeatable).
+    #[arg(long = "effect", value_name = "NAME")]
+    pub effects: Vec<String>,
+    /// Override one parameter by its dotted path, e.g. load.inertia_kg_m2=2 (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub sets: Vec<String>,
+    /// Seed of the sensor noise.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl ModelArgs {
+    /// The model these arguments describe, validated.
+    pub fn load(&self) -> anyhow::Result<Model> {
+        let text = match (&self.model, &self.structure) {
+            (Some(path), _) => std::fs::read_to_string(path)
+                .with_context(|| format!("reading model file {}", path.display()))?,
+            (None, Some(s)) => Model::default_with(s, &["orifice_nonlinearity"])?.to_toml(),
+            (None, None) => Model::default_axis().to_toml(),
+        };
+        let mut sets = Vec::new();
+        for s in &self.sets {
+            let (path, value) = s
+                .split_once('=')
+                .with_context(|| format!("--set {s}: expected PATH=VALUE"))?;
+            sets.push((path.trim().to_string(), value.trim().to_string()));
+        }
+        if let Some(seed) = self.seed {
+            sets.push(("sensors.seed".into(), seed.to_string()));
+        }
+        let what = self
+            .model
+            .as_ref()
+            .map_or("the default model".to_string(), |p| p.display().to_string());
+        Model::from_toml_with(&text, &sets, &self.effects).with_context(|| format!("in {what}"))
+    }
+}

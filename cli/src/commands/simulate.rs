@@ -1,0 +1,82 @@
+//! `fmscope simulate`: run a test procedure on the simulated axis.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use fmscope_plant::{Procedure, RunOptions, SampledDemand, Simulation, Trace};
+
+use super::ModelArgs;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// The test procedure: `step AMP_DEG`, `sine FREQ_HZ AMP_DEG`,
+    /// `chirp F0_HZ F1_HZ AMP_DEG DURATION_S`, `multisine F0_HZ F1_HZ AMP_DEG DURATION_S`,
+    /// `peak-rate`, `inner-stiction FREQ_HZ AMP_V`, `replay FILE`.
+    #[arg(long, value_name = "TEST")]
+    pub test: String,
+    /// Length of the run [s]; default: the test's own.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// The log to write: .csv, .parquet or .mcap.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let model = a.model.load()?;
+    let test = Procedure::parse(&a.test)?;
+    let replay = match &test {
+        Procedure::Replay { path } => Some(read_demand(Path::new(path))?),
+        _ => None,
+    };
+    let sim = Simulation::new(
+        &model,
+        &test,
+        RunOptions {
+            duration_s: a.duration,
+            replay,
+            ..Default::default()
+        },
+    )?;
+    let n = sim.len();
+    let trace = sim.run()?;
+    let log = to_runlog(trace)?;
+    ingest::write(&a.out, &[log]).with_context(|| format!("writing {}", a.out.display()))?;
+    eprintln!(
+        "wrote {} samples ({:.3} s at {} Hz) to {}",
+        n,
+        (n - 1) as f64 / model.controller.rate_hz,
+        model.controller.rate_hz,
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// A simulated run as a log table (the log's names and units already).
+pub fn to_runlog(trace: Trace) -> anyhow::Result<ingest::RunLog> {
+    let (signals, columns, meta) = trace.into_parts();
+    let meta: BTreeMap<String, String> = meta.into_iter().collect();
+    let axis = meta.get("axis").cloned().unwrap_or_else(|| "inner".into());
+    let columns = signals
+        .iter()
+        .zip(columns)
+        .map(|(s, c)| (s.name.to_string(), c))
+        .collect();
+    Ok(ingest::RunLog::from_columns(axis, meta, columns)?)
+}
+
+/// The demand columns of a log, for `replay FILE`.
+fn read_demand(path: &Path) -> anyhow::Result<SampledDemand> {
+    let log = ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
+    let get = |name: &str| log.column(name).map(<[f64]>::to_vec);
+    Ok(SampledDemand {
+        t_s: log.t_s().to_vec(),
+        pos_deg: get("demand_pos")
+            .with_context(|| format!("replay {}: no `demand_pos` column", path.display()))?,
+        vel_deg_s: get("demand_vel"),
+        acc_deg_s2: get("demand_acc"),
+    })
+}

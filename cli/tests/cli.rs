@@ -1,0 +1,205 @@
+//! The `fmscope` binary end to end: what a test engineer types.
+
+use std::process::Command;
+
+fn fmscope(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_fmscope"))
+        .args(args)
+        .output()
+        .expect("run fmscope");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn simulate_writes_every_format_with_the_same_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut logs = Vec::new();
+    for ext in ["csv", "parquet", "mcap"] {
+        let path = dir.path().join(format!("run.{ext}"));
+        let p = path.to_str().unwrap();
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--test",
+            "sine 5 2",
+            "--duration",
+            "0.5",
+            "--out",
+            p,
+        ]);
+        assert_eq!(code, 0, "{err}");
+        logs.push(ingest::read(&path, None).unwrap());
+    }
+    let n = logs[0].len();
+    assert_eq!(n, 2001); // 0.5 s at 4 kHz, both ends
+    for l in &logs[1..] {
+        assert_eq!(l.len(), n);
+        for s in ["t", "demand_pos", "pos", "dp", "drive", "spool_pos"] {
+            assert_eq!(l.column(s).unwrap(), logs[0].column(s).unwrap(), "{s}");
+        }
+        assert_eq!(l.meta["structure"], "pressure_rate");
+        assert_eq!(l.meta["test"], "sine 5 Hz 2 deg");
+    }
+}
+
+#[test]
+fn replay_feeds_the_demand_of_a_log_back_in() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("profile.csv");
+    let b = dir.path().join("replayed.parquet");
+    let (code, _, err) = fmscope(&[
+        "simulate",
+        "--test",
+        "chirp 1 20 3 1",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let test = format!("replay {}", a.display());
+    let (code, _, err) = fmscope(&["simulate", "--test", &test, "--out", b.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let (x, y) = (
+        ingest::read(&a, None).unwrap(),
+        ingest::read(&b, None).unwrap(),
+    );
+    assert_eq!(x.len(), y.len());
+    // Same demand at the same sample instants: the interpolation of a
+    // profile at its own samples is exact up to the time arithmetic.
+    let worst = x
+        .column("demand_pos")
+        .unwrap()
+        .iter()
+        .zip(y.column("demand_pos").unwrap())
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "{worst}");
+    // The same model and seed then give the same response.
+    let worst = x
+        .column("pos")
+        .unwrap()
+        .iter()
+        .zip(y.column("pos").unwrap())
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-6, "{worst}");
+}
+
+#[test]
+fn model_default_switches_on_exactly_the_named_effects() {
+    let (code, out, err) = fmscope(&[
+        "model",
+        "--default",
+        "--structure",
+        "displacement",
+        "--effects",
+        "valve_stiction,load_friction",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let m = fmscope_plant::Model::from_toml(&out).unwrap();
+    let names: Vec<&str> = m.effects.iter().map(|e| e.name()).collect();
+    assert_eq!(names, ["valve_stiction", "load_friction"]);
+    assert_eq!(m.controller.structure.name(), "displacement");
+}
+
+#[test]
+fn bad_input_exits_non_zero_and_names_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.csv");
+    let o = out.to_str().unwrap();
+    let bad_model = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad_model,
+        fmscope_plant::Model::default_axis()
+            .to_toml()
+            .replace("[load]", "[load]\nmass_kg = 1.0"),
+    )
+    .unwrap();
+    for (args, needle) in [
+        (
+            vec!["simulate", "--test", "stepp 1", "--out", o],
+            "unknown test `stepp`",
+        ),
+        (
+            vec![
+                "simulate",
+                "--test",
+                "step 1",
+                "--set",
+                "load.inertia_kg_m2=0",
+                "--out",
+                o,
+            ],
+            "load.inertia_kg_m2",
+        ),
+        (
+            vec![
+                "simulate",
+                "--test",
+                "step 1",
+                "--effect",
+                "cavitation",
+                "--out",
+                o,
+            ],
+            "cavitation",
+        ),
+        (
+            vec![
+                "simulate",
+                "--test",
+                "step 1",
+                "--structure",
+                "pid",
+                "--out",
+                o,
+            ],
+            "pid",
+        ),
+        (
+            vec![
+                "simulate",
+                "--model",
+                bad_model.to_str().unwrap(),
+                "--test",
+                "step 1",
+                "--out",
+                o,
+            ],
+            "mass_kg",
+        ),
+        (
+            vec!["simulate", "--test", "step 1", "--out", "x.txt"],
+            "x.txt",
+        ),
+        (
+            vec!["simulate", "--test", "replay /nonexistent.csv", "--out", o],
+            "/nonexistent.csv",
+        ),
+        (
+            vec!["model", "--check", bad_model.to_str().unwrap()],
+            "mass_kg",
+        ),
+    ] {
+        let (code, _, err) = fmscope(&args);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    assert!(!out.exists(), "nothing is written on error");
+}
+
+#[test]
+fn demo_prints_the_standard_tests() {
+    let (code, out, err) = fmscope(&["demo"]);
+    assert_eq!(code, 0, "{err}");
+    for needle in [
+        "Step response",
+        "frequency response",
+        "pressure_rate",
+        "dither",
+    ] {
+        assert!(out.contains(needle), "{needle} missing from:\n{out}");
+    }
+}
