@@ -10,7 +10,7 @@
 //!
 //! WARNING: a velocity reversal inside a step is caught at the end of that
 //! step (the velocity is set to zero there), so the event time is resolved to
-//! one physics step (62.5 µs by default). This can only remove kinetic
+//! one physics step (125 µs by default). This can only remove kinetic
 //! energy, never add it.
 
 /// Stick/slip state of one body.

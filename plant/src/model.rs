@@ -284,15 +284,17 @@ pub struct SensorParams {
 #[serde(deny_unknown_fields)]
 pub struct SimulationParams {
     /// Largest physics step [s]; the controller period is split into the
-    /// fewest equal RK4 steps not longer than this. Default 62.5e-6.
+    /// fewest equal RK4 steps not longer than this. Default 125e-6 (two
+    /// steps per 4 kHz period): against 15.6 µs steps it changes `pos` by
+    /// < 3e-6 deg and `dp` by < 3e-3 bar on the peak-rate step, far below
+    /// the sensor noise (`cargo run --release -p fmscope-plant --example
+    /// stepsize`). Stick-slip events are resolved to one step.
     pub max_step_s: f64,
 }
 
 impl Default for SimulationParams {
     fn default() -> Self {
-        Self {
-            max_step_s: 62.5e-6,
-        }
+        Self { max_step_s: 125e-6 }
     }
 }
 

@@ -77,7 +77,7 @@ fn inv_blocked_actuator_pressure_rises_at_4beta_over_vt_times_flow() {
     let (t, p, q) = (col(&tr, "t"), col(&tr, "true_dp"), col(&tr, "flow_lpm"));
     let k = 4.0 * m.actuator.bulk_modulus_pa / m.actuator.volume_m3;
     // After the spool has settled (20 ms ≫ 1/ωv), compare the slope over one
-    // period with the flow at its midpoint: RK4 at 62.5 µs keeps this 1e-4.
+    // period with the flow at its midpoint: RK4 at 125 µs keeps this < 1e-3.
     for i in [100, 150, 199] {
         let slope_pa_s = (p[i + 1] - p[i - 1]) * 1e5 / (t[i + 1] - t[i - 1]);
         let expect = k * q[i] / 60_000.0;
