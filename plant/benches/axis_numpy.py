@@ -18,7 +18,7 @@ import numpy as np
 BAR = 1e5
 DEG = math.pi / 180.0
 FS = 4000.0
-SUB = 4
+SUB = 2
 H = 1.0 / FS / SUB
 PS = 210.0 * BAR
 KV = 40.0 / 60000.0 / math.sqrt(70.0 * BAR)

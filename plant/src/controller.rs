@@ -192,7 +192,11 @@ impl Controller {
             Some(n) => n.step(drive),
             None => drive,
         };
-        let dither = self.dither_amp_v * (self.dither_w * t_s).sin();
+        let dither = if self.dither_amp_v == 0.0 {
+            0.0
+        } else {
+            self.dither_amp_v * (self.dither_w * t_s).sin()
+        };
         let lim = self.drive_limit_v;
         ControlOutput {
             vel_deg_s: vel,

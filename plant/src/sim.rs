@@ -76,6 +76,8 @@ struct Plant {
     load: Load,
     /// 1/τ of the pressure sensor lag [1/s], if on.
     sensor_lag_inv_s: Option<f64>,
+    /// 1/Jm [1/(kg·m²)].
+    inv_jm: f64,
 }
 
 impl Plant {
@@ -163,6 +165,7 @@ impl Plant {
             }
         }
         Self {
+            inv_jm: 1.0 / load.jm,
             valve,
             actuator,
             load,
@@ -181,7 +184,7 @@ impl Plant {
     }
 
     /// The state derivative with spool command `u` and committed stick states.
-    #[inline]
+    #[inline(always)]
     fn deriv(&self, s: &State, u: f64, spool: &StickSlip, load: &StickSlip) -> State {
         let mut d = [0.0; N];
         let spool_moving = !(self.valve.stiction.is_some() && spool.stuck);
@@ -207,7 +210,7 @@ impl Plant {
                 torque -= f.sliding(load.dir, s[W_M]);
             }
             d[TH_M] = s[W_M];
-            d[W_M] = torque / self.load.jm;
+            d[W_M] = torque * self.inv_jm;
         }
         if self.load.resonance.is_none() {
             d[TH_T] = d[TH_M];
@@ -585,8 +588,27 @@ impl Simulation {
     }
 
     /// Stop with the time and the state that left the physical envelope.
+    #[inline]
     fn check_state(&self, t_s: f64) -> Result<(), PlantError> {
+        // Fast path: one pass that the compiler vectorises.
         let ps = self.ps_bar * BAR;
+        let s = &self.state;
+        if s[X].abs() <= 1.0 + 1e-9
+            && s[XD].abs() <= 1e7
+            && s[PL].abs() <= 4.0 * ps
+            && s[P_MEAS].abs() <= 4.0 * ps
+            && s[W_M].abs() <= 2000.0
+            && s[W_T].abs() <= 2000.0
+            && s[TH_M].abs() <= 1e7
+            && s[TH_T].abs() <= 1e7
+        {
+            return Ok(());
+        }
+        self.diverged(t_s, ps)
+    }
+
+    #[cold]
+    fn diverged(&self, t_s: f64, ps: f64) -> Result<(), PlantError> {
         for (i, &v) in self.state.iter().enumerate() {
             let (limit, why) = match i {
                 X => (1.0 + 1e-9, "spool beyond its stroke"),
