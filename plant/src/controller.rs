@@ -227,3 +227,57 @@ impl Controller {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Steady-state gain of a biquad at `f_hz`, by filtering a sine.
+    fn gain(mut b: Biquad, f_hz: f64, fs_hz: f64) -> f64 {
+        let n = (fs_hz * 2.0) as usize;
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..n {
+            let x = (2.0 * PI * f_hz * i as f64 / fs_hz).sin();
+            let y = b.step(x);
+            if i >= n / 2 {
+                num += y * y;
+                den += x * x;
+            }
+        }
+        (num / den).sqrt()
+    }
+
+    #[test]
+    fn butterworth_is_3db_down_at_its_cutoff_and_flat_below() {
+        let fs = 4000.0;
+        // Bilinear with pre-warping: exactly 1/√2 at fc (to the sine's
+        // windowing error, < 1e-3).
+        assert!((gain(Biquad::lowpass(250.0, fs), 250.0, fs) - 0.5f64.sqrt()).abs() < 1e-3);
+        assert!((gain(Biquad::lowpass(250.0, fs), 10.0, fs) - 1.0).abs() < 1e-3);
+        assert!(gain(Biquad::lowpass(250.0, fs), 1000.0, fs) < 0.07);
+    }
+
+    #[test]
+    fn notch_removes_its_frequency_and_passes_the_rest() {
+        let fs = 4000.0;
+        assert!(gain(Biquad::notch(120.0, 20.0, fs), 120.0, fs) < 0.01);
+        assert!((gain(Biquad::notch(120.0, 20.0, fs), 10.0, fs) - 1.0).abs() < 2e-3);
+        assert!((gain(Biquad::notch(120.0, 20.0, fs), 130.0, fs) - 0.5f64.sqrt()).abs() < 0.05);
+    }
+
+    #[test]
+    fn gain_scheduling_inverts_the_orifice_law() {
+        let mut p = crate::Model::default_with("displacement", &[])
+            .unwrap()
+            .controller;
+        p.structure = Structure::Displacement {
+            kp_v_per_deg: 1.0,
+            kd_v_per_deg_s: 0.0,
+            gain_scheduling: true,
+        };
+        let mut c = Controller::new(&p, 210.0);
+        // Error 1 deg, dp = 105 bar aiding the motion: drive × 1/√(1 − 0.5).
+        let out = c.update(0.0, 1.0, 0.0, 0.0, 105.0, Mode::Track);
+        assert!((out.drive_v - 2f64.sqrt()).abs() < 1e-12, "{}", out.drive_v);
+    }
+}

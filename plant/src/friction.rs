@@ -82,3 +82,52 @@ impl Stribeck {
         dir * (self.coulomb + (self.stat - self.coulomb) * (-r * r).exp()) + self.viscous * v
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stuck_body_breaks_away_only_above_the_static_level() {
+        let mut s = StickSlip::at_rest();
+        s.begin_step(0.0, 0.9, 1.0);
+        assert!(s.stuck);
+        s.begin_step(0.0, -1.1, 1.0);
+        assert!(!s.stuck && s.dir == -1.0);
+    }
+
+    #[test]
+    fn sliding_body_stops_at_zero_velocity_and_sticks_below_breakaway() {
+        let mut s = StickSlip {
+            stuck: false,
+            dir: 1.0,
+        };
+        let mut v = -1e-6; // crossed zero during the step
+        s.end_step(&mut v, 0.5, 1.0);
+        assert_eq!(v, 0.0);
+        assert!(s.stuck);
+        let mut s = StickSlip {
+            stuck: false,
+            dir: 1.0,
+        };
+        let mut v = -1e-6;
+        s.end_step(&mut v, -2.0, 1.0);
+        assert!(!s.stuck && s.dir == -1.0 && v == 0.0);
+    }
+
+    #[test]
+    fn stribeck_friction_opposes_sliding_and_drops_to_coulomb() {
+        let f = Stribeck {
+            coulomb: 20.0,
+            stat: 30.0,
+            vel_s: 0.1,
+            viscous: 0.0,
+        };
+        assert!((f.sliding(1.0, 0.0) - 30.0).abs() < 1e-12);
+        assert!((f.sliding(1.0, 1.0) - 20.0).abs() < 1e-9);
+        // Friction power F·v ≥ 0: it only dissipates.
+        for v in [-2.0, -0.05, 0.05, 2.0] {
+            assert!(f.sliding(f64::signum(v), v) * v > 0.0);
+        }
+    }
+}

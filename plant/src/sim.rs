@@ -250,6 +250,7 @@ pub struct Simulation {
     k: usize,
     substeps: usize,
     h_s: f64,
+    max_step_s: f64,
     drive_limit_v: f64,
     current_ma_per_v: f64,
     pos_resolution_deg: f64,
@@ -378,6 +379,7 @@ impl Simulation {
             k: 0,
             substeps,
             h_s: period / substeps as f64,
+            max_step_s: model.simulation.max_step_s,
             drive_limit_v: model.controller.drive_limit_v,
             current_ma_per_v: model.amplifier.rated_current_ma / model.controller.drive_limit_v,
             pos_resolution_deg: model.sensors.pos_resolution_deg,
@@ -509,39 +511,62 @@ impl Simulation {
             s[W_T] / DEG,
             s[PL] / BAR,
         ];
-        for j in 0..self.substeps {
-            let ts = t + j as f64 * self.h_s;
-            let drive = self.delayed_drive(ts);
-            let u = drive / self.drive_limit_v + self.plant.valve.bias;
-            self.rk4(u);
-        }
+        self.integrate_period();
         self.k += 1;
         Ok(true)
     }
 
-    /// The drive reaching the valve at time `ts`: the controller's
-    /// zero-order-held output at `ts − delay`.
+    /// Integrate the plant over one controller period. The valve sees the
+    /// controller's zero-order-held drive `delay` later; with a delay of
+    /// `n + f` periods (`0 ≤ f < 1`) that drive changes once inside the
+    /// period, at fraction `f`, so the period is split there and each part
+    /// integrated with its own drive: a delay that is not a whole number of
+    /// samples is exact, not rounded to the physics step.
     #[inline]
-    fn delayed_drive(&self, ts: f64) -> f64 {
+    fn integrate_period(&mut self) {
         if self.delay_s == 0.0 {
-            return self.drive_hist[self.k % self.drive_hist.len()];
+            let u = self.valve_command(self.drive_hist[self.k % self.drive_hist.len()]);
+            for _ in 0..self.substeps {
+                self.rk4(u, self.h_s);
+            }
+            return;
         }
-        let tau = ts - self.delay_s;
-        if tau < 0.0 {
-            return 0.0;
+        let d = self.delay_s * self.fs_hz;
+        let n = d.floor();
+        let f = d - n;
+        let period = 1.0 / self.fs_hz;
+        let drive_at = |sim: &Self, back: f64| -> f64 {
+            let m = sim.k as f64 - back;
+            if m < 0.0 {
+                0.0
+            } else {
+                sim.drive_hist[m as usize % sim.drive_hist.len()]
+            }
+        };
+        // [0, f): the sample n + 1 back; [f, 1): the sample n back.
+        for (back, len_s) in [(n + 1.0, f * period), (n, (1.0 - f) * period)] {
+            if len_s <= 1e-12 * period {
+                continue;
+            }
+            let u = self.valve_command(drive_at(self, back));
+            let steps = (len_s / self.max_step_s).ceil().max(1.0) as usize;
+            let h = len_s / steps as f64;
+            for _ in 0..steps {
+                self.rk4(u, h);
+            }
         }
-        // Index of the controller sample in force at tau (guard rounding at
-        // exact sample instants).
-        let m = ((tau * self.fs_hz) + 1e-9).floor() as usize;
-        let m = m.min(self.k);
-        self.drive_hist[m % self.drive_hist.len()]
+    }
+
+    /// Normalised spool command from a drive [V] (null bias included).
+    #[inline]
+    fn valve_command(&self, drive_v: f64) -> f64 {
+        drive_v / self.drive_limit_v + self.plant.valve.bias
     }
 
     /// One RK4 step of the continuous plant, with the stick/slip states
     /// committed before and after it.
-    fn rk4(&mut self, u: f64) {
+    fn rk4(&mut self, u: f64, h: f64) {
         let p = &self.plant;
-        let h = self.h_s;
         let s = self.state;
         if p.valve.stiction.is_some() {
             let applied = p.valve.spool_applied(s[X], u);

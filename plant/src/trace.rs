@@ -37,6 +37,9 @@ pub const SIGNALS: [Signal; 19] = [
     sig("true_dp", "bar"),
 ];
 
+/// A run taken apart: signals, their columns, and the metadata.
+pub type TraceParts = (Vec<Signal>, Vec<Vec<f64>>, Vec<(String, String)>);
+
 /// The columns of one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trace {
@@ -92,7 +95,7 @@ impl Trace {
     }
 
     /// Consume into (signals, columns, metadata).
-    pub fn into_parts(self) -> (Vec<Signal>, Vec<Vec<f64>>, Vec<(String, String)>) {
+    pub fn into_parts(self) -> TraceParts {
         (self.signals, self.columns, self.meta)
     }
 }

@@ -3,5 +3,6 @@
 //! `inv_*` physical invariants, `regress_*` our own earlier output.
 
 mod bad_input;
+mod effects;
 mod invariants;
 mod seed_figures;
