@@ -5,4 +5,5 @@
 mod bad_input;
 mod effects;
 mod invariants;
+mod layering;
 mod seed_figures;

@@ -1,0 +1,80 @@
+//! Dependencies point one way (ARCHITECTURE.md): a low crate never depends
+//! on a higher one, and the plant stays free of I/O, tables and async.
+
+use std::collections::BTreeMap;
+use std::process::Command;
+
+/// Normal (non-dev) dependencies of every workspace member, by package name.
+fn workspace_deps() -> BTreeMap<String, Vec<String>> {
+    let out = Command::new(env!("CARGO"))
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .output()
+        .expect("cargo metadata");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["packages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            let deps = p["dependencies"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|d| d["kind"].is_null())
+                .map(|d| d["name"].as_str().unwrap().to_string())
+                .collect();
+            (p["name"].as_str().unwrap().to_string(), deps)
+        })
+        .collect()
+}
+
+#[test]
+fn inv_dependencies_point_down() {
+    let deps = workspace_deps();
+    let forbidden: [(&str, &[&str]); 3] = [
+        (
+            "fmscope-plant",
+            &[
+                "fmscope-ingest",
+                "fmscope-analysis",
+                "fmscope-viewer",
+                "polars",
+                "rerun",
+                "tokio",
+                "mcap",
+                "pyo3",
+            ],
+        ),
+        (
+            "fmscope-ingest",
+            &["fmscope-analysis", "fmscope-viewer", "rerun", "pyo3"],
+        ),
+        (
+            "fmscope-analysis",
+            &["fmscope-ingest", "fmscope-viewer", "rerun", "tokio", "pyo3"],
+        ),
+    ];
+    for (krate, banned) in forbidden {
+        let Some(d) = deps.get(krate) else {
+            panic!("{krate} is not in the workspace")
+        };
+        for b in banned {
+            assert!(
+                !d.iter().any(|x| x == b),
+                "{krate} depends on {b}: dependencies must point down"
+            );
+        }
+    }
+}
