@@ -11,12 +11,21 @@ fn run(m: &Model, test: &str) -> Trace {
         duration_s: Some(1.0),
         ..Default::default()
     };
-    Simulation::new(m, &p, opts).expect("run").run().expect("finite")
+    Simulation::new(m, &p, opts)
+        .expect("run")
+        .run()
+        .expect("finite")
 }
 
 fn max_diff(a: &Trace, b: &Trace, signal: &str) -> f64 {
-    let (x, y) = (a.column(signal).expect("signal"), b.column(signal).expect("signal"));
-    x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max)
+    let (x, y) = (
+        a.column(signal).expect("signal"),
+        b.column(signal).expect("signal"),
+    );
+    x.iter()
+        .zip(y)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max)
 }
 
 fn main() {
@@ -24,7 +33,12 @@ fn main() {
     println!("|---|---|---|---|");
     for effects in [
         vec!["orifice_nonlinearity"],
-        vec!["orifice_nonlinearity", "structural_resonance", "valve_stiction", "load_friction"],
+        vec![
+            "orifice_nonlinearity",
+            "structural_resonance",
+            "valve_stiction",
+            "load_friction",
+        ],
     ] {
         for test in ["step 10", "chirp 1 60 1 2", "peak-rate"] {
             let mut reference = Model::default_with("pressure_rate", &effects).expect("model");

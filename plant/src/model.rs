@@ -311,9 +311,9 @@ pub enum Effect {
     /// Stick-slip of the spool (seed 2.1.1): Karnopp static + Coulomb
     /// friction between spool and sleeve, in fractions of the full-drive force.
     ValveStiction {
-        /// Breakaway force / full-drive force [-]. Default 0.01.
+        /// Breakaway force / full-drive force [-]. Default 0.014.
         static_frac: f64,
-        /// Sliding (Coulomb) force / full-drive force [-]. Default 0.005.
+        /// Sliding (Coulomb) force / full-drive force [-]. Default 0.007.
         coulomb_frac: f64,
     },
     /// Coulomb + Stribeck + viscous friction on the load (Karnopp stick-slip).
@@ -393,8 +393,8 @@ impl Effect {
                 laminar_drop_bar: 1.0,
             },
             "valve_stiction" => Self::ValveStiction {
-                static_frac: 0.01,
-                coulomb_frac: 0.005,
+                static_frac: 0.014,
+                coulomb_frac: 0.007,
             },
             "load_friction" => Self::LoadFriction {
                 coulomb_n_m: 20.0,

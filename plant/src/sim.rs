@@ -183,6 +183,20 @@ impl Plant {
         }
     }
 
+    /// One classical RK4 step of length `h` from `s`, friction branches fixed.
+    #[inline(always)]
+    fn rk4(&self, s: &State, u: f64, h: f64, sp: &StickSlip, ld: &StickSlip) -> State {
+        let k1 = self.deriv(s, u, sp, ld);
+        let k2 = self.deriv(&axpy(s, 0.5 * h, &k1), u, sp, ld);
+        let k3 = self.deriv(&axpy(s, 0.5 * h, &k2), u, sp, ld);
+        let k4 = self.deriv(&axpy(s, h, &k3), u, sp, ld);
+        let mut n = *s;
+        for i in 0..N {
+            n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        n
+    }
+
     /// The state derivative with spool command `u` and committed stick states.
     #[inline(always)]
     fn deriv(&self, s: &State, u: f64, spool: &StickSlip, load: &StickSlip) -> State {
@@ -566,27 +580,67 @@ impl Simulation {
     /// One RK4 step of the continuous plant, with the stick/slip states
     /// committed before and after it.
     fn rk4(&mut self, u: f64, h: f64) {
+        self.rk4_located(u, h, 2);
+    }
+
+    /// One RK4 step with the stick/slip states committed before it. When a
+    /// sliding body's velocity crosses zero inside the step, the crossing
+    /// time is located (linear interpolation of that velocity), the step is
+    /// redone up to it, the body stops there (and sticks unless the applied
+    /// force still breaks it away), and the rest of the step is integrated
+    /// anew — up to `depth` events per step.
+    fn rk4_located(&mut self, u: f64, h: f64, depth: u8) {
         let p = &self.plant;
         let s = self.state;
-        if p.valve.stiction.is_some() {
+        let (has_spool, has_load) = (p.valve.stiction.is_some(), p.load.friction.is_some());
+        if has_spool {
             let applied = p.valve.spool_applied(s[X], u);
             self.spool_slip
                 .begin_step(s[XD], applied, p.valve.spool_breakaway());
         }
-        if p.load.friction.is_some() {
+        if has_load {
             self.load_slip
                 .begin_step(s[W_M], p.load_applied(&s), p.load.breakaway());
         }
         let (sp, ld) = (self.spool_slip, self.load_slip);
-        let k1 = p.deriv(&s, u, &sp, &ld);
-        let k2 = p.deriv(&axpy(&s, 0.5 * h, &k1), u, &sp, &ld);
-        let k3 = p.deriv(&axpy(&s, 0.5 * h, &k2), u, &sp, &ld);
-        let k4 = p.deriv(&axpy(&s, h, &k3), u, &sp, &ld);
-        let mut n = s;
-        for i in 0..N {
-            n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        let mut n = p.rk4(&s, u, h, &sp, &ld);
+        if depth > 0 {
+            // Fraction of the step at which a sliding body's velocity hits zero.
+            let crossing = |on: bool, slip: &StickSlip, v0: f64, v1: f64| -> Option<f64> {
+                (on && !slip.stuck && v0 * slip.dir > 0.0 && v1 * slip.dir <= 0.0)
+                    .then(|| v0 / (v0 - v1))
+            };
+            let f = [
+                crossing(has_spool, &sp, s[XD], n[XD]),
+                crossing(has_load, &ld, s[W_M], n[W_M]),
+            ]
+            .into_iter()
+            .flatten()
+            .fold(f64::INFINITY, f64::min);
+            if f > 1e-3 && f < 1.0 - 1e-3 {
+                let tau = f * h;
+                let mut e = p.rk4(&s, u, tau, &sp, &ld);
+                // Land exactly on the event for the body that caused it.
+                if crossing(has_spool, &sp, s[XD], n[XD]).is_some_and(|g| g == f) {
+                    e[XD] = 0.0;
+                }
+                if crossing(has_load, &ld, s[W_M], n[W_M]).is_some_and(|g| g == f) {
+                    e[W_M] = 0.0;
+                }
+                self.finish_step(&mut e, u);
+                self.state = e;
+                self.rk4_located(u, h - tau, depth - 1);
+                return;
+            }
         }
-        // Spool stroke end stops.
+        self.finish_step(&mut n, u);
+        self.state = n;
+    }
+
+    /// End of a step: stroke end stops, then the stick/slip commits.
+    #[inline]
+    fn finish_step(&mut self, n: &mut State, u: f64) {
+        let p = &self.plant;
         if n[X].abs() > 1.0 {
             n[X] = n[X].clamp(-1.0, 1.0);
             n[XD] = 0.0;
@@ -597,14 +651,13 @@ impl Simulation {
                 .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
         }
         if p.load.friction.is_some() {
-            let applied = p.load_applied(&n);
+            let applied = p.load_applied(n);
             self.load_slip
                 .end_step(&mut n[W_M], applied, p.load.breakaway());
             if p.load.resonance.is_none() {
                 n[W_T] = n[W_M];
             }
         }
-        self.state = n;
     }
 
     #[inline]

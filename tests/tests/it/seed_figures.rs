@@ -43,8 +43,25 @@ fn val_seed_fig05_08_stiction_sticks_at_quarter_degree_not_at_30_deg() {
         &["orifice_nonlinearity", "valve_stiction"],
     );
     let clean = model("displacement_pressure", &["orifice_nonlinearity"]);
-    let (frac, n, v_break) = stick_slip(&sticky);
-    let (frac0, n0, _) = stick_slip(&clean);
+    // The rests' lengths are sensitive to the exact event times (the noise
+    // seed changes them), so average over four seeds.
+    let avg = |m: &Model| {
+        let runs: Vec<(f64, usize, f64)> = (1..=4)
+            .map(|seed| {
+                let mut m = m.clone();
+                m.sensors.seed = seed;
+                stick_slip(&m)
+            })
+            .collect();
+        let k = runs.len() as f64;
+        (
+            runs.iter().map(|r| r.0).sum::<f64>() / k,
+            (runs.iter().map(|r| r.1).sum::<usize>() as f64 / k).round() as usize,
+            runs.iter().map(|r| r.2).sum::<f64>() / k,
+        )
+    };
+    let (frac, n, v_break) = avg(&sticky);
+    let (frac0, n0, _) = avg(&clean);
     eprintln!(
         "fig5-6: sticky valve stuck {:.1} % of the time, {n} breakaways at mean |demand_vel| {v_break:.2} deg/s; clean valve stuck {:.1} %, {n0} breakaways",
         100.0 * frac,
@@ -57,11 +74,11 @@ fn val_seed_fig05_08_stiction_sticks_at_quarter_degree_not_at_30_deg() {
         (0.7..1.4).contains(&v_break),
         "breakaway demanded velocity {v_break} deg/s"
     );
-    // Measured: 9.6 % against 3.8 % (the clean valve rests only at the
+    // Measured: 12.2 % against 3.9 % (the clean valve rests only at the
     // reversals). A critically-centred spool frozen at ±(Coulomb share) off
-    // null lets the axis creep at up to 0.005·662 ≈ 3 deg/s, so most rests
+    // null lets the axis creep at up to 0.007·662 ≈ 5 deg/s, so many rests
     // are creeps rather than full stops: see the closing notes of issue 2.
-    assert!(frac > 0.05 && frac > 2.0 * frac0, "stuck {frac} vs {frac0}");
+    assert!(frac > 0.08 && frac > 2.5 * frac0, "stuck {frac} vs {frac0}");
 
     // Fig. 7–8: at 30 deg the same sticky axis is sinusoidal.
     let tr = run(&sticky, "sine 1 30", 3.0);
