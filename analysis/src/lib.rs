@@ -18,10 +18,15 @@
 //! ```
 
 pub mod error;
+pub mod frf;
 pub mod metric;
+pub mod rate;
+pub mod report;
+pub mod segment;
 pub mod signal;
 pub mod sine;
 pub mod step;
+pub mod stiction;
 pub mod welch;
 
 pub use error::{AnalysisError, Result};

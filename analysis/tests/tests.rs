@@ -5,6 +5,7 @@
 
 mod support;
 
+mod frf;
 mod sine;
 mod step;
 mod welch;
