@@ -24,10 +24,12 @@ pub struct PeakRateAcc {
 }
 
 /// Resamples `rate` [deg/s] (at times `t` [s]) onto a uniform grid at
-/// `resample_hz`: each new sample is the mean of the original samples within
-/// ±half a new interval when the original rate is more than 1.5 times faster
-/// (a boxcar that also averages a glitch away), linear interpolation
-/// otherwise.
+/// `resample_hz` starting at `t[0]`. When the original rate is more than 1.5
+/// times faster, each new sample is the mean of the (linearly interpolated)
+/// rate over ±half a new interval — a continuous boxcar, exact for the
+/// piecewise-linear signal, which also averages a glitch away; otherwise
+/// plain linear interpolation. Before `t[0]` and after the last sample the
+/// rate is held.
 pub fn resample_rate(t: &[f64], rate: &[f64], resample_hz: f64) -> Result<(Vec<f64>, Vec<f64>)> {
     check_time(t)?;
     check_finite("vel", rate)?;
@@ -39,38 +41,51 @@ pub fn resample_rate(t: &[f64], rate: &[f64], resample_hz: f64) -> Result<(Vec<f
             expected: "finite and > 0",
         });
     }
+    let n = t.len();
     let h = 1.0 / resample_hz;
-    let n_new = ((t[t.len() - 1] - t[0]) / h).floor() as usize + 1;
+    let n_new = ((t[n - 1] - t[0]) / h).floor() as usize + 1;
     let grid: Vec<f64> = (0..n_new).map(|k| t[0] + k as f64 * h).collect();
-    let fs = if t.len() > 1 {
-        (t.len() - 1) as f64 / (t[t.len() - 1] - t[0])
+    let fs = if n > 1 {
+        (n - 1) as f64 / (t[n - 1] - t[0])
     } else {
         0.0
     };
-    if fs > 1.5 * resample_hz {
-        let mut out = Vec::with_capacity(n_new);
-        let mut lo = 0usize;
-        for &tk in &grid {
-            while lo < t.len() && t[lo] < tk - 0.5 * h {
-                lo += 1;
-            }
-            let mut hi = lo;
-            let mut sum = 0.0;
-            while hi < t.len() && t[hi] < tk + 0.5 * h {
-                sum += rate[hi];
-                hi += 1;
-            }
-            out.push(if hi > lo {
-                sum / (hi - lo) as f64
-            } else {
-                interp_linear(t, rate, &[tk])[0]
-            });
-        }
-        Ok((grid, out))
-    } else {
+    if fs <= 1.5 * resample_hz {
         let out = interp_linear(t, rate, &grid);
-        Ok((grid, out))
+        return Ok((grid, out));
     }
+    // Running integral of the piecewise-linear rate at the samples.
+    let mut cum = vec![0.0; n];
+    for i in 1..n {
+        cum[i] = cum[i - 1] + 0.5 * (rate[i] + rate[i - 1]) * (t[i] - t[i - 1]);
+    }
+    let mut j = 0usize;
+    let mut integral = |tau: f64| -> f64 {
+        if tau <= t[0] {
+            return (tau - t[0]) * rate[0];
+        }
+        if tau >= t[n - 1] {
+            return cum[n - 1] + (tau - t[n - 1]) * rate[n - 1];
+        }
+        while t[j + 1] < tau {
+            j += 1;
+        }
+        while t[j] > tau {
+            j -= 1;
+        }
+        let s = tau - t[j];
+        let slope = (rate[j + 1] - rate[j]) / (t[j + 1] - t[j]);
+        cum[j] + rate[j] * s + 0.5 * slope * s * s
+    };
+    let out = grid
+        .iter()
+        .map(|&tk| {
+            let lo = integral(tk - 0.5 * h);
+            let hi = integral(tk + 0.5 * h);
+            (hi - lo) / h
+        })
+        .collect();
+    Ok((grid, out))
 }
 
 /// Peak rate and acceleration of a step response from its estimated rate

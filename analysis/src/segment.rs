@@ -138,7 +138,15 @@ fn detect_range(t: &[f64], d: &[f64], lo: usize, hi: usize, opts: &SegmentOption
     };
     while i < hi {
         let jump = (d[i] - d[i - 1]).abs();
-        if jump > opts.min_step_deg {
+        // A jump is a step only out of a hold, or when it dwarfs the motion
+        // just before it (a step straight out of a sine); a moving demand
+        // that stops is not a step.
+        let before = if i >= 2 {
+            (d[i - 1] - d[i - 2]).abs()
+        } else {
+            0.0
+        };
+        if jump > opts.min_step_deg && (before <= opts.flat_tol_deg || jump > 10.0 * before) {
             // Step if a flat hold of at least min_hold_s follows.
             let mut j = i + 1;
             while j < hi && is_flat(d, j, opts.flat_tol_deg) {
@@ -195,6 +203,11 @@ fn classify_moving(
     let mid = 0.5 * (mn + mx);
     // Crossing sample indices (first sample on the new side) and instants.
     let mut cross: Vec<(usize, f64)> = Vec::new();
+    // A sine that starts rising exactly at its mid level (the usual
+    // generator start) crosses at its first sample.
+    if b > a + 1 && (d[a] - mid).abs() <= 1e-9 * (mx - mn) && d[a + 1] > d[a] {
+        cross.push((a, t[a]));
+    }
     for i in a + 1..b {
         let (p, q) = (d[i - 1] - mid, d[i] - mid);
         if (p < 0.0 && q >= 0.0) || (p >= 0.0 && q < 0.0) {

@@ -153,17 +153,25 @@ pub fn dwell_stiction(
 /// coherence is 1 whatever the data).
 pub const MIN_COHERENCE_SEGMENTS: usize = 8;
 
-/// Magnitude-squared coherence between `input` and `output` at the Welch bin
-/// nearest `freq_hz` (the inner-loop test of seed Figs. 3–4: `dp_demand`
-/// → `dp`). Segments hold at least two periods; at least
-/// [`MIN_COHERENCE_SEGMENTS`] are averaged, else the dwell is too short.
+/// Magnitude-squared coherence between `input` and `output` at the
+/// excitation frequency `freq_hz` (the inner-loop test of seed Figs. 3–4:
+/// `dp_demand` → `dp`), from the one Welch estimator. Each segment spans a
+/// whole number `m` of periods (2 ≤ m ≤ 4, as many as allow
+/// [`MIN_COHERENCE_SEGMENTS`] half-overlapping segments), so the excitation
+/// falls on bin `m`; a dwell shorter than 8 segments of 2 periods is too short.
 pub fn coherence_at(input: &[f64], output: &[f64], fs_hz: f64, freq_hz: f64) -> Result<f64> {
     check_finite("dp_demand", input)?;
     check_finite("dp", output)?;
     check_same_len("dp_demand", input, "dp", output)?;
-    let nperseg = (2 * input.len()) / (MIN_COHERENCE_SEGMENTS + 1);
-    let needed = (2.0 * fs_hz / freq_hz).ceil() as usize;
-    if nperseg < needed.max(8) {
+    let period = fs_hz / freq_hz;
+    let periods_total = input.len() as f64 / period;
+    let m = ((2.0 * periods_total / (MIN_COHERENCE_SEGMENTS + 1) as f64).floor()).min(4.0);
+    let nperseg = (m * period).round() as usize;
+    let needed = (2.0 * period).ceil() as usize;
+    if m < 2.0
+        || nperseg < needed.max(8)
+        || WelchOptions::half_overlap(nperseg).segments(input.len()) < MIN_COHERENCE_SEGMENTS
+    {
         return Err(AnalysisError::TooShort {
             what: "coherence at the excitation frequency",
             needed: format!(

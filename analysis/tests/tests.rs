@@ -6,6 +6,9 @@
 mod support;
 
 mod frf;
+mod rate;
+mod segment;
 mod sine;
 mod step;
+mod stiction;
 mod welch;
