@@ -47,7 +47,7 @@ pub struct FrequencyResponse {
     /// How the points were estimated (`sine_dwell` or `welch_h1`).
     pub estimator: &'static str,
     /// Demanded amplitude [deg] the points belong to (dwells: fundamental
-    /// amplitude; sweeps: peak demand about its mean).
+    /// amplitude; sweeps: half the peak-to-peak demand).
     pub amplitude_deg: f64,
     /// The points, in increasing frequency.
     pub points: Vec<FrfPoint>,

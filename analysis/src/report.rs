@@ -63,9 +63,11 @@ pub struct ReportOptions {
     /// Frequency-response points with a lower coherence are not trusted
     /// (default 0.9).
     pub min_coherence: f64,
-    /// Periods skipped at the start of each dwell for the transient
-    /// (default 1).
-    pub dwell_settle_periods: f64,
+    /// Time skipped at the start of each dwell for the transient [s]
+    /// (default 0.5 s, at least one period; less if fewer than 3 periods
+    /// would remain). A transient decaying as `exp(-ζ wn t)` is down to
+    /// 5e-5 after 0.5 s for `ζ fn ≥ 3.2 Hz`.
+    pub dwell_settle_s: f64,
     /// Welch segment length for sweeps [s] (default 4 s: 0.25 Hz bins); cut
     /// down so that at least 8 segments are averaged.
     pub welch_segment_s: f64,
@@ -88,7 +90,7 @@ impl Default for ReportOptions {
             segment: SegmentOptions::default(),
             step: StepOptions::default(),
             min_coherence: 0.9,
-            dwell_settle_periods: 1.0,
+            dwell_settle_s: 0.5,
             welch_segment_s: 4.0,
             max_overshoot_pct: 10.0,
             max_steady_state_error_pct: 10.0,
@@ -437,7 +439,10 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
         else {
             continue;
         };
-        let skip = ((opts.dwell_settle_periods / freq_hz) * fs).round() as usize;
+        let period_s = 1.0 / freq_hz;
+        let keep_s = (seg.t_end_s - seg.t_start_s) - 3.0 * period_s;
+        let skip_s = opts.dwell_settle_s.max(period_s).min(keep_s).max(0.0);
+        let skip = (skip_s * fs).round() as usize;
         let a = (seg.start + skip).min(seg.end);
         let (ts, ds, ps) = (&t[a..seg.end], &demand[a..seg.end], &pos[a..seg.end]);
         let f = sine::estimate_frequency_hz(ts, ds).unwrap_or(freq_hz);
@@ -454,16 +459,21 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
         }
         if amplitude_deg <= opts.stiction.low_amplitude_deg {
             let r = &t[seg.start..seg.end];
-            match stiction::dwell_stiction(
-                r,
-                &demand[seg.start..seg.end],
-                &pos[seg.start..seg.end],
-                f,
-                amplitude_deg,
-                &opts.stiction,
-            ) {
-                Ok(s) => stiction_dwells.push((s, seg.t_end_s - seg.t_start_s)),
-                Err(e) => warnings.push(format!("stiction at {:.3} s skipped: {e}", seg.t_start_s)),
+            // (with room for the fitted frequency's rounding)
+            if f <= opts.stiction.max_freq_hz * (1.0 + 1e-6) {
+                match stiction::dwell_stiction(
+                    r,
+                    &demand[seg.start..seg.end],
+                    &pos[seg.start..seg.end],
+                    f,
+                    amplitude_deg,
+                    &opts.stiction,
+                ) {
+                    Ok(s) => stiction_dwells.push((s, seg.t_end_s - seg.t_start_s)),
+                    Err(e) => {
+                        warnings.push(format!("stiction at {:.3} s skipped: {e}", seg.t_start_s))
+                    }
+                }
             }
             if let (Some(dd), Some(dpm)) = (dp_demand, dp) {
                 inner_loop.push(InnerLoopDwell {

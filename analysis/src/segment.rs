@@ -7,9 +7,10 @@
 //! more than [`SegmentOptions::min_step_deg`] into a flat hold of at least
 //! [`SegmentOptions::min_hold_s`], and *moving* elsewhere. A moving stretch
 //! is cut at its crossings of its mid-range level; runs of at least
-//! [`SegmentOptions::min_dwell_periods`] periods whose half-periods and
-//! half-cycle peaks agree within [`SegmentOptions::dwell_tolerance`] are sine
-//! dwells, the rest sweeps.
+//! [`SegmentOptions::min_dwell_periods`] periods whose half-periods agree
+//! within [`SegmentOptions::dwell_tolerance`] and half-cycle peaks within
+//! [`SegmentOptions::dwell_amplitude_tolerance`] are sine dwells, the rest
+//! sweeps.
 
 use serde::Serialize;
 
@@ -36,7 +37,7 @@ pub enum SegmentKind {
     },
     /// Any other moving demand: broadband analysis only.
     Sweep {
-        /// Largest |demand − mean| [deg].
+        /// Half the peak-to-peak demand [deg].
         amplitude_deg: f64,
     },
 }
@@ -68,10 +69,14 @@ pub struct SegmentOptions {
     pub min_hold_s: f64,
     /// Fewest whole periods of a sine dwell (default 3).
     pub min_dwell_periods: usize,
-    /// Relative agreement of half-periods and half-cycle peaks within a
-    /// dwell (default 0.002: a generated dwell agrees to rounding, while a
+    /// Relative agreement of the half-periods within a dwell (default 2e-4:
+    /// a generated dwell's interpolated crossings agree far better, while a
     /// chirp's half-periods drift past it within a few cycles).
     pub dwell_tolerance: f64,
+    /// Relative agreement of the half-cycle peaks within a dwell (default
+    /// 0.02: sampled peaks of a sine at `f` miss the true peak by up to
+    /// `(π f / fs)² / 2`, 1.2 % at `fs / 20`).
+    pub dwell_amplitude_tolerance: f64,
     /// Shortest moving stretch outside dwells that is kept as a sweep [s]
     /// (default 1.0); shorter ones (ramps into a dwell) are dropped.
     pub min_sweep_s: f64,
@@ -84,7 +89,8 @@ impl Default for SegmentOptions {
             min_step_deg: 1e-3,
             min_hold_s: 0.05,
             min_dwell_periods: 3,
-            dwell_tolerance: 0.002,
+            dwell_tolerance: 2e-4,
+            dwell_amplitude_tolerance: 0.02,
             min_sweep_s: 1.0,
         }
     }
@@ -115,6 +121,16 @@ pub enum WindowKind {
     Sweep,
 }
 
+/// Half the peak-to-peak value of `x`.
+fn half_peak_to_peak(x: &[f64]) -> f64 {
+    let (mn, mx) = x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
+    0.5 * (mx - mn)
+}
+
 fn is_flat(d: &[f64], i: usize, tol: f64) -> bool {
     i > 0 && (d[i] - d[i - 1]).abs() <= tol
 }
@@ -127,8 +143,31 @@ pub fn detect_segments(t: &[f64], demand: &[f64], opts: &SegmentOptions) -> Resu
     Ok(detect_range(t, demand, 0, t.len(), opts))
 }
 
+/// Consecutive flat sample differences that make a hold: a sine sampled
+/// symmetrically about its peak has one zero difference there, which must
+/// not cut the sine in two.
+const MIN_HOLD_SAMPLES: usize = 3;
+
 fn detect_range(t: &[f64], d: &[f64], lo: usize, hi: usize, opts: &SegmentOptions) -> Vec<Segment> {
     let mut out = Vec::new();
+    // hold[i]: sample i ends a flat difference that belongs to a run of at
+    // least MIN_HOLD_SAMPLES flat differences.
+    let mut hold = vec![false; hi];
+    let mut i = lo + 1;
+    while i < hi {
+        if is_flat(d, i, opts.flat_tol_deg) {
+            let mut j = i;
+            while j < hi && is_flat(d, j, opts.flat_tol_deg) {
+                j += 1;
+            }
+            if j - i >= MIN_HOLD_SAMPLES {
+                hold[i..j].iter_mut().for_each(|h| *h = true);
+            }
+            i = j;
+        } else {
+            i += 1;
+        }
+    }
     let mut i = lo + 1;
     let mut moving_start: Option<usize> = None;
     let flush = |out: &mut Vec<Segment>, a: usize, b: usize| {
@@ -170,7 +209,7 @@ fn detect_range(t: &[f64], d: &[f64], lo: usize, hi: usize, opts: &SegmentOption
                 continue;
             }
         }
-        if is_flat(d, i, opts.flat_tol_deg) {
+        if hold[i] {
             if let Some(a) = moving_start.take() {
                 flush(&mut out, a, i);
             }
@@ -234,7 +273,7 @@ fn classify_moving(
         let mut j1 = j0 + 1;
         while j1 < halves.len()
             && ((halves[j1].0 - h0) / h0).abs() <= tol
-            && ((halves[j1].1 - p0) / p0.max(1e-300)).abs() <= tol
+            && ((halves[j1].1 - p0) / p0.max(1e-300)).abs() <= opts.dwell_amplitude_tolerance
         {
             j1 += 1;
         }
@@ -250,8 +289,7 @@ fn classify_moving(
     let mut cursor = a;
     let sweep = |out: &mut Vec<Segment>, s: usize, e: usize| {
         if e > s + 2 && t[e - 1] - t[s] >= opts.min_sweep_s {
-            let m = d[s..e].iter().sum::<f64>() / (e - s) as f64;
-            let amp = d[s..e].iter().map(|v| (v - m).abs()).fold(0.0, f64::max);
+            let amp = half_peak_to_peak(&d[s..e]);
             out.push(Segment {
                 kind: SegmentKind::Sweep { amplitude_deg: amp },
                 start: s,
@@ -313,8 +351,7 @@ pub fn segments_from_windows(
             continue;
         }
         let seg = &demand[s..e];
-        let m = seg.iter().sum::<f64>() / seg.len() as f64;
-        let amp = seg.iter().map(|v| (v - m).abs()).fold(0.0, f64::max);
+        let amp = half_peak_to_peak(seg);
         match w.kind {
             WindowKind::Auto => out.extend(detect_range(t, demand, s, e, opts)),
             WindowKind::Step => {

@@ -25,6 +25,11 @@ pub struct StictionOptions {
     /// Shortest stuck episode that counts as a stick for the breakaway
     /// velocity, as a fraction of the period (default 0.05).
     pub min_stick_period_fraction: f64,
+    /// Highest dwell frequency analysed for stuck time and breakaway [Hz]
+    /// (default 1.0, the seed's outer-loop stiction test). WARNING: the
+    /// moving-demand mask assumes the axis lags the demand by less than
+    /// about 5°; at higher frequencies a healthy axis's lag reads as stuck.
+    pub max_freq_hz: f64,
 }
 
 impl Default for StictionOptions {
@@ -34,6 +39,7 @@ impl Default for StictionOptions {
             stuck_rate_fraction: 0.1,
             moving_demand_fraction: 0.2,
             min_stick_period_fraction: 0.05,
+            max_freq_hz: 1.0,
         }
     }
 }

@@ -157,3 +157,150 @@ pub fn f64s(v: &serde_json::Value) -> Vec<f64> {
         .map(|x| x.as_f64().expect("number"))
         .collect()
 }
+
+/// One block of a synthetic test programme (demand in deg).
+#[derive(Debug, Clone, Copy)]
+pub enum Block {
+    /// Hold the current level for `dur_s`.
+    Hold { dur_s: f64 },
+    /// Step to `level_deg`, then hold for `dur_s`.
+    Step { level_deg: f64, dur_s: f64 },
+    /// `periods` of `amp_deg sin(2π f (t - t0))` about the current level.
+    Dwell {
+        freq_hz: f64,
+        amp_deg: f64,
+        periods: f64,
+    },
+    /// Linear chirp `f0 → f1` over `dur_s` about the current level.
+    Chirp {
+        f0_hz: f64,
+        f1_hz: f64,
+        amp_deg: f64,
+        dur_s: f64,
+    },
+}
+
+/// A test programme as a continuous-time demand.
+pub struct Programme {
+    /// (start time, level before, block)
+    blocks: Vec<(f64, f64, Block)>,
+    pub duration_s: f64,
+}
+
+impl Programme {
+    pub fn new(blocks: &[Block]) -> Self {
+        let (mut t0, mut level) = (0.0, 0.0);
+        let mut out = Vec::new();
+        for &b in blocks {
+            out.push((t0, level, b));
+            t0 += match b {
+                Block::Hold { dur_s } => dur_s,
+                Block::Step { level_deg, dur_s } => {
+                    level = level_deg;
+                    dur_s
+                }
+                Block::Dwell {
+                    freq_hz, periods, ..
+                } => periods / freq_hz,
+                Block::Chirp { dur_s, .. } => dur_s,
+            };
+        }
+        Programme {
+            blocks: out,
+            duration_s: t0,
+        }
+    }
+
+    /// The demand at time `t` [deg].
+    pub fn demand(&self, t: f64) -> f64 {
+        let i = self.blocks.partition_point(|b| b.0 <= t).saturating_sub(1);
+        let (t0, level, b) = self.blocks[i];
+        let tau = t - t0;
+        match b {
+            Block::Hold { .. } => level,
+            Block::Step { level_deg, .. } => level_deg,
+            Block::Dwell {
+                freq_hz, amp_deg, ..
+            } => level + amp_deg * (TWO_PI * freq_hz * tau).sin(),
+            Block::Chirp {
+                f0_hz,
+                f1_hz,
+                amp_deg,
+                dur_s,
+            } => {
+                let k = (f1_hz - f0_hz) / dur_s;
+                level + amp_deg * (TWO_PI * (f0_hz * tau + 0.5 * k * tau * tau)).sin()
+            }
+        }
+    }
+}
+
+/// A simulated run: channels at `fs_hz` of a second-order axis (`wn`, `zeta`)
+/// following `prog`, with `pos` noise `sigma_deg`; `dp_demand` and `dp` from a
+/// stand-in inner loop (`dp_demand` = 50 bar/deg × error, `dp` = 0.9 ×
+/// dp_demand plus 0.2 bar noise).
+pub struct SimRun {
+    pub t: Vec<f64>,
+    pub demand_pos: Vec<f64>,
+    pub pos: Vec<f64>,
+    pub vel: Vec<f64>,
+    pub dp_demand: Vec<f64>,
+    pub dp: Vec<f64>,
+}
+
+pub fn simulate_run(
+    prog: &Programme,
+    fs_hz: f64,
+    wn: f64,
+    zeta: f64,
+    sigma_deg: f64,
+    seed: u64,
+) -> SimRun {
+    let n = (prog.duration_s * fs_hz).floor() as usize;
+    let t = time_grid(n, fs_hz);
+    let demand_pos: Vec<f64> = t.iter().map(|&ti| prog.demand(ti)).collect();
+    // RK4 with the demand in continuous time, two steps per sample.
+    let (mut x, mut v) = (0.0f64, 0.0f64);
+    let mut pos = Vec::with_capacity(n);
+    let mut vel = Vec::with_capacity(n);
+    let f = |tt: f64, x: f64, v: f64| (v, wn * wn * (prog.demand(tt) - x) - 2.0 * zeta * wn * v);
+    let h = 0.5 / fs_hz;
+    for &ti in &t {
+        pos.push(x);
+        vel.push(v);
+        let mut tt = ti;
+        for _ in 0..2 {
+            // The demand is piecewise: evaluate the right-hand limit at a
+            // block start so a step at a sample acts from that sample on.
+            let (k1x, k1v) = f(tt, x, v);
+            let (k2x, k2v) = f(tt + 0.5 * h, x + 0.5 * h * k1x, v + 0.5 * h * k1v);
+            let (k3x, k3v) = f(tt + 0.5 * h, x + 0.5 * h * k2x, v + 0.5 * h * k2v);
+            let (k4x, k4v) = f(tt + h * (1.0 - 1e-12), x + h * k3x, v + h * k3v);
+            x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+            v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+            tt += h;
+        }
+    }
+    let mut nz = Noise::new(seed);
+    let pos: Vec<f64> = pos
+        .into_iter()
+        .map(|p| p + sigma_deg * nz.gauss())
+        .collect();
+    let dp_demand: Vec<f64> = demand_pos
+        .iter()
+        .zip(&pos)
+        .map(|(d, p)| 50.0 * (d - p))
+        .collect();
+    let dp: Vec<f64> = dp_demand
+        .iter()
+        .map(|p| 0.9 * p + 0.2 * nz.gauss())
+        .collect();
+    SimRun {
+        t,
+        demand_pos,
+        pos,
+        vel,
+        dp_demand,
+        dp,
+    }
+}

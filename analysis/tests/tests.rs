@@ -7,6 +7,7 @@ mod support;
 
 mod frf;
 mod rate;
+mod report;
 mod segment;
 mod sine;
 mod step;
