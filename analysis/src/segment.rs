@@ -8,9 +8,10 @@
 //! [`SegmentOptions::min_hold_s`], and *moving* elsewhere. A moving stretch
 //! is cut at its crossings of its mid-range level; runs of at least
 //! [`SegmentOptions::min_dwell_periods`] periods whose half-periods agree
-//! within [`SegmentOptions::dwell_tolerance`] and half-cycle peaks within
-//! [`SegmentOptions::dwell_amplitude_tolerance`] are sine dwells, the rest
-//! sweeps.
+//! within [`SegmentOptions::dwell_tolerance`] without drifting (a chirp
+//! drifts, [`SegmentOptions::dwell_drift_tolerance`]) and whose half-cycle
+//! peaks agree within [`SegmentOptions::dwell_amplitude_tolerance`] are sine
+//! dwells, the rest sweeps.
 
 use serde::Serialize;
 
@@ -69,10 +70,17 @@ pub struct SegmentOptions {
     pub min_hold_s: f64,
     /// Fewest whole periods of a sine dwell (default 3).
     pub min_dwell_periods: usize,
-    /// Relative agreement of the half-periods within a dwell (default 2e-4:
-    /// a generated dwell's interpolated crossings agree far better, while a
-    /// chirp's half-periods drift past it within a few cycles).
+    /// Relative agreement of each half-period of a dwell with its first
+    /// (default 0.01; linear interpolation of the crossings errs by up to
+    /// ~`(2π f/fs)³/24 / π` of a half-period, 4e-4 at `fs / 20`).
     pub dwell_tolerance: f64,
+    /// Largest relative drift of the half-periods over a dwell: the least
+    /// squares slope of half-period against its index times the count, over
+    /// the mean (default 2e-4). A chirp is locally sine-like but its
+    /// half-periods drift (the last 0.2 s of a 0.3 Hz/s chirp ending at 60 Hz:
+    /// 1e-3); a dwell's drift only by crossing-interpolation scatter, below
+    /// 1e-5 up to `fs / 80`.
+    pub dwell_drift_tolerance: f64,
     /// Relative agreement of the half-cycle peaks within a dwell (default
     /// 0.02: sampled peaks of a sine at `f` miss the true peak by up to
     /// `(π f / fs)² / 2`, 1.2 % at `fs / 20`).
@@ -89,7 +97,8 @@ impl Default for SegmentOptions {
             min_step_deg: 1e-3,
             min_hold_s: 0.05,
             min_dwell_periods: 3,
-            dwell_tolerance: 2e-4,
+            dwell_tolerance: 0.01,
+            dwell_drift_tolerance: 2e-4,
             dwell_amplitude_tolerance: 0.02,
             min_sweep_s: 1.0,
         }
@@ -119,6 +128,25 @@ pub enum WindowKind {
     SineDwell,
     /// One sweep over the whole window.
     Sweep,
+}
+
+/// Relative drift of half-period durations `h.0` over the run: least-squares
+/// slope against the index, times the count, over the mean.
+fn drift(h: &[(f64, f64)]) -> f64 {
+    let m = h.len() as f64;
+    let xm = 0.5 * (m - 1.0);
+    let ym = h.iter().map(|v| v.0).sum::<f64>() / m;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, v) in h.iter().enumerate() {
+        let dx = i as f64 - xm;
+        sxy += dx * (v.0 - ym);
+        sxx += dx * dx;
+    }
+    if sxx == 0.0 {
+        0.0
+    } else {
+        (sxy / sxx * m / ym).abs()
+    }
 }
 
 /// Half the peak-to-peak value of `x`.
@@ -277,7 +305,9 @@ fn classify_moving(
         {
             j1 += 1;
         }
-        if j1 - j0 >= 2 * opts.min_dwell_periods {
+        if j1 - j0 >= 2 * opts.min_dwell_periods
+            && drift(&halves[j0..j1]) <= opts.dwell_drift_tolerance
+        {
             // Keep an even number of half-periods: whole periods.
             let j1e = j0 + 2 * ((j1 - j0) / 2);
             dwells.push((j0, j1e));

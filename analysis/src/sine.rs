@@ -39,9 +39,23 @@ pub struct SineFit {
 /// more than unknowns; the highest harmonic must lie below the Nyquist
 /// frequency.
 pub fn fit_sine(t: &[f64], x: &[f64], freq_hz: f64, n_harmonics: usize) -> Result<SineFit> {
+    let mut fits = fit_sines(t, &[x], freq_hz, n_harmonics)?;
+    Ok(fits.remove(0))
+}
+
+/// [`fit_sine`] of several signals sampled at the same `t`: the regressors
+/// and the normal matrix are built once and shared.
+pub fn fit_sines(
+    t: &[f64],
+    xs: &[&[f64]],
+    freq_hz: f64,
+    n_harmonics: usize,
+) -> Result<Vec<SineFit>> {
     check_time(t)?;
-    check_finite("signal", x)?;
-    check_same_len("t", t, "signal", x)?;
+    for x in xs {
+        check_finite("signal", x)?;
+        check_same_len("t", t, "signal", x)?;
+    }
     if !(freq_hz.is_finite() && freq_hz > 0.0) {
         return Err(AnalysisError::InvalidOption {
             name: "freq_hz",
@@ -77,14 +91,25 @@ pub fn fit_sine(t: &[f64], x: &[f64], freq_hz: f64, n_harmonics: usize) -> Resul
     }
     // Normal equations, accumulated sample by sample (the regressors are
     // bounded and near-orthogonal over >= 1 period, so the m x m system is
-    // well conditioned); harmonics by the angle-addition recurrence.
+    // well conditioned); harmonics by the angle-addition recurrence. On a
+    // uniform grid the fundamental advances by a fixed rotation, re-anchored
+    // to an exact sin_cos every 256 samples so rounding cannot accumulate.
     let w = 2.0 * std::f64::consts::PI * freq_hz;
     let t0 = t[0];
-    let mut ata = DMatrix::<f64>::zeros(m, m);
-    let mut aty = DVector::<f64>::zeros(m);
+    let dt = duration_s / (n - 1) as f64;
+    let uniform = t
+        .iter()
+        .enumerate()
+        .all(|(i, &ti)| (ti - t0 - i as f64 * dt).abs() <= 1e-9 * dt);
+    let (sd, cd) = (w * dt).sin_cos();
+    let mut ata = vec![0.0; m * m];
+    let mut aty = vec![0.0; m * xs.len()];
     let mut row = vec![0.0; m];
-    for (&ti, &xi) in t.iter().zip(x) {
-        let (s1, c1) = (w * (ti - t0)).sin_cos();
+    let (mut s1, mut c1) = (0.0f64, 1.0f64);
+    for (i, &ti) in t.iter().enumerate() {
+        if !uniform || i % 256 == 0 {
+            (s1, c1) = (w * (ti - t0)).sin_cos();
+        }
         row[0] = 1.0;
         let (mut ck, mut sk) = (c1, s1);
         for k in 0..n_harmonics {
@@ -94,47 +119,60 @@ pub fn fit_sine(t: &[f64], x: &[f64], freq_hz: f64, n_harmonics: usize) -> Resul
             sk = sk * c1 + ck * s1;
             ck = c_next;
         }
-        for i in 0..m {
-            aty[i] += row[i] * xi;
-            for j in i..m {
-                ata[(i, j)] += row[i] * row[j];
+        for a in 0..m {
+            let ra = row[a];
+            for b in a..m {
+                ata[a * m + b] += ra * row[b];
             }
         }
-    }
-    for i in 0..m {
-        for j in 0..i {
-            ata[(i, j)] = ata[(j, i)];
+        for (j, x) in xs.iter().enumerate() {
+            let xi = x[i];
+            for a in 0..m {
+                aty[j * m + a] += row[a] * xi;
+            }
         }
+        // Next sample's fundamental by rotation.
+        let c_next = c1 * cd - s1 * sd;
+        s1 = s1 * cd + c1 * sd;
+        c1 = c_next;
     }
-    let coef = ata
+    let ata = DMatrix::<f64>::from_fn(m, m, |a, b| ata[a.min(b) * m + a.max(b)]);
+    let chol = ata
         .clone()
         .cholesky()
-        .map(|c| c.solve(&aty))
         .ok_or_else(|| AnalysisError::Degenerate("sine fit: singular normal equations".into()))?;
-    // Residual RMS from the normal equations: |x|² - 2 c·Aᵀx + cᵀAᵀAc.
-    let xx: f64 = x.iter().map(|v| v * v).sum();
-    let rss = (xx - 2.0 * coef.dot(&aty) + coef.dot(&(&ata * &coef))).max(0.0);
-    let amplitudes: Vec<f64> = (0..n_harmonics)
-        .map(|k| coef[1 + 2 * k].hypot(coef[2 + 2 * k]))
-        .collect();
-    // a cos + b sin = A sin(θ + φ) with φ = atan2(a, b).
-    let phases_deg: Vec<f64> = (0..n_harmonics)
-        .map(|k| coef[1 + 2 * k].atan2(coef[2 + 2 * k]).to_degrees())
-        .collect();
-    let harm: f64 = amplitudes.iter().skip(1).map(|a| a * a).sum::<f64>().sqrt();
-    let thd_pct = if amplitudes[0] > 0.0 {
-        harm / amplitudes[0] * 100.0
-    } else {
-        0.0
-    };
-    Ok(SineFit {
-        freq_hz,
-        offset: coef[0],
-        amplitudes,
-        phases_deg,
-        thd_pct,
-        residual_rms: (rss / n as f64).sqrt(),
-    })
+    Ok(xs
+        .iter()
+        .enumerate()
+        .map(|(j, x)| {
+            let aty = DVector::<f64>::from_column_slice(&aty[j * m..(j + 1) * m]);
+            let coef = chol.solve(&aty);
+            // Residual from the normal equations: |x|² - 2 c·Aᵀx + cᵀAᵀAc.
+            let xx: f64 = x.iter().map(|v| v * v).sum();
+            let rss = (xx - 2.0 * coef.dot(&aty) + coef.dot(&(&ata * &coef))).max(0.0);
+            let amplitudes: Vec<f64> = (0..n_harmonics)
+                .map(|k| coef[1 + 2 * k].hypot(coef[2 + 2 * k]))
+                .collect();
+            // a cos + b sin = A sin(θ + φ) with φ = atan2(a, b).
+            let phases_deg: Vec<f64> = (0..n_harmonics)
+                .map(|k| coef[1 + 2 * k].atan2(coef[2 + 2 * k]).to_degrees())
+                .collect();
+            let harm: f64 = amplitudes.iter().skip(1).map(|a| a * a).sum::<f64>().sqrt();
+            let thd_pct = if amplitudes[0] > 0.0 {
+                harm / amplitudes[0] * 100.0
+            } else {
+                0.0
+            };
+            SineFit {
+                freq_hz,
+                offset: coef[0],
+                amplitudes,
+                phases_deg,
+                thd_pct,
+                residual_rms: (rss / n as f64).sqrt(),
+            }
+        })
+        .collect())
 }
 
 /// Wraps an angle [deg] into (-180, 180].
@@ -195,8 +233,9 @@ pub fn dwell_response(
     let fs_hz = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
     let k_max = ((0.5 * fs_hz / freq_hz).ceil() as usize).saturating_sub(1);
     let k = DWELL_HARMONICS.min(k_max).max(1);
-    let u = fit_sine(t, demand, freq_hz, k)?;
-    let y = fit_sine(t, output, freq_hz, k)?;
+    let mut fits = fit_sines(t, &[demand, output], freq_hz, k)?;
+    let y = fits.pop().expect("two fits");
+    let u = fits.pop().expect("two fits");
     if u.amplitudes[0] <= 0.0 {
         return Err(AnalysisError::Degenerate(
             "sine dwell: the demand has no component at the excitation frequency".into(),
@@ -216,8 +255,9 @@ pub fn dwell_response(
 
 /// Frequency [Hz] of a sampled sinusoid: first the mean-crossing rate, then
 /// refined by a golden-section search for the least residual of a
-/// fundamental-only [`fit_sine`] within a quarter of the spectral main lobe
-/// (`f / periods`) of that estimate.
+/// fundamental-only [`fit_sine`] (on at most ~4096 evenly strided samples)
+/// within a quarter of the spectral main lobe (`f / periods`) of that
+/// estimate.
 pub fn estimate_frequency_hz(t: &[f64], x: &[f64]) -> Result<f64> {
     check_time(t)?;
     check_finite("demand_pos", x)?;
@@ -238,8 +278,17 @@ pub fn estimate_frequency_hz(t: &[f64], x: &[f64]) -> Result<f64> {
         });
     }
     let f0 = (ups.len() - 1) as f64 / (ups[ups.len() - 1] - ups[0]);
+    // The search fits a strided subset of at most ~4096 samples, keeping at
+    // least 8 samples per period: the least-squares optimum of a sinusoid
+    // does not need every sample, and a long dwell stays cheap.
+    let fs = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
+    let stride = (t.len() / 4096)
+        .min((fs / (8.0 * f0)).floor() as usize)
+        .max(1);
+    let ts: Vec<f64> = t.iter().step_by(stride).copied().collect();
+    let xs: Vec<f64> = x.iter().step_by(stride).copied().collect();
     let cost = |f: f64| {
-        fit_sine(t, x, f, 1)
+        fit_sine(&ts, &xs, f, 1)
             .map(|s| s.residual_rms)
             .unwrap_or(f64::INFINITY)
     };
@@ -265,7 +314,8 @@ pub fn estimate_frequency_hz(t: &[f64], x: &[f64]) -> Result<f64> {
             c2 = a + g * (b - a);
             f2 = cost(c2);
         }
-        if (b - a) < 1e-10 * f0 {
+        // 1e-7 of the main lobe: a phase error below 1e-7 cycle at the ends.
+        if (b - a) < 1e-7 * f0 / periods.max(1.0) {
             break;
         }
     }
