@@ -89,11 +89,13 @@ pub fn fit_sines(
             expected: "highest fitted harmonic below the Nyquist frequency",
         });
     }
-    // Normal equations, accumulated sample by sample (the regressors are
-    // bounded and near-orthogonal over >= 1 period, so the m x m system is
-    // well conditioned); harmonics by the angle-addition recurrence. On a
-    // uniform grid the fundamental advances by a fixed rotation, re-anchored
-    // to an exact sin_cos every 256 samples so rounding cannot accumulate.
+    // Normal equations. On a uniform grid (the usual case) AᵀA is formed in
+    // closed form from the Dirichlet sums Σ cos(qθ_i), Σ sin(qθ_i),
+    // q = 0..2K (products of harmonics are sums of harmonics), and the
+    // fundamental advances by a fixed rotation, re-anchored to an exact
+    // sin_cos every 256 samples so rounding cannot accumulate; otherwise AᵀA
+    // is accumulated sample by sample. The regressors are bounded and
+    // near-orthogonal over >= 1 period: the m x m system is well conditioned.
     let w = 2.0 * std::f64::consts::PI * freq_hz;
     let t0 = t[0];
     let dt = duration_s / (n - 1) as f64;
@@ -119,10 +121,12 @@ pub fn fit_sines(
             sk = sk * c1 + ck * s1;
             ck = c_next;
         }
-        for a in 0..m {
-            let ra = row[a];
-            for b in a..m {
-                ata[a * m + b] += ra * row[b];
+        if !uniform {
+            for a in 0..m {
+                let ra = row[a];
+                for b in a..m {
+                    ata[a * m + b] += ra * row[b];
+                }
             }
         }
         for (j, x) in xs.iter().enumerate() {
@@ -135,6 +139,9 @@ pub fn fit_sines(
         let c_next = c1 * cd - s1 * sd;
         s1 = s1 * cd + c1 * sd;
         c1 = c_next;
+    }
+    if uniform {
+        closed_form_ata(&mut ata, n, w * dt, n_harmonics);
     }
     let ata = DMatrix::<f64>::from_fn(m, m, |a, b| ata[a.min(b) * m + a.max(b)]);
     let chol = ata
@@ -173,6 +180,51 @@ pub fn fit_sines(
             }
         })
         .collect())
+}
+
+/// Upper triangle of AᵀA for the regressors `[1, cos(hθ_i), sin(hθ_i)]`,
+/// `h = 1..=k`, `θ_i = i φ`, `i = 0..n`, from the sums
+/// `C_q = Σ cos(qθ_i) = sin(nqφ/2) / sin(qφ/2) · cos((n-1)qφ/2)` and
+/// `S_q` likewise with sin (`C_q = n`, `S_q = 0` where `qφ` is a multiple of
+/// 2π), using `cos a cos b = (C_{a-b} + C_{a+b})/2`,
+/// `sin a sin b = (C_{a-b} - C_{a+b})/2`, `cos a sin b = (S_{a+b} + S_{b-a})/2`.
+fn closed_form_ata(ata: &mut [f64], n: usize, phi: f64, k: usize) {
+    let m = 2 * k + 1;
+    let nf = n as f64;
+    let sums: Vec<(f64, f64)> = (0..=2 * k)
+        .map(|q| {
+            let x = q as f64 * phi;
+            let half = (0.5 * x).sin();
+            if half.abs() < 1e-12 {
+                // x is a multiple of 2π: every cos(qθ_i) is 1, every sin 0.
+                (nf, 0.0)
+            } else {
+                let r = (0.5 * nf * x).sin() / half;
+                let c = 0.5 * (nf - 1.0) * x;
+                (r * c.cos(), r * c.sin())
+            }
+        })
+        .collect();
+    let cs = |q: i64| -> f64 { sums[q.unsigned_abs() as usize].0 };
+    let ss = |q: i64| -> f64 { q.signum() as f64 * sums[q.unsigned_abs() as usize].1 };
+    // Index of cos h / sin h in the row.
+    let ci = |h: usize| 2 * h - 1;
+    let si = |h: usize| 2 * h;
+    ata[0] = nf;
+    for a in 1..=k {
+        ata[ci(a)] = cs(a as i64);
+        ata[si(a)] = ss(a as i64);
+        for b in a..=k {
+            let (ai, bi) = (a as i64, b as i64);
+            ata[ci(a) * m + ci(b)] = 0.5 * (cs(ai - bi) + cs(ai + bi));
+            ata[si(a) * m + si(b)] = 0.5 * (cs(ai - bi) - cs(ai + bi));
+            // cos a · sin b, and for b > a also sin a · cos b.
+            ata[ci(a) * m + si(b)] = 0.5 * (ss(ai + bi) + ss(bi - ai));
+            if b > a {
+                ata[si(a) * m + ci(b)] = 0.5 * (ss(ai + bi) + ss(ai - bi));
+            }
+        }
+    }
 }
 
 /// Wraps an angle [deg] into (-180, 180].

@@ -145,3 +145,21 @@ fn inv_sine_fit_rejects_bad_input() {
         "constant has no frequency"
     );
 }
+
+#[test]
+fn inv_sine_fit_on_a_jittered_grid_recovers_the_sinusoid() {
+    // Non-uniform sampling takes the sample-by-sample normal equations; an
+    // exact sinusoid must still be recovered to rounding.
+    let mut nz = Noise::new(8);
+    let t: Vec<f64> = (0..3000)
+        .map(|i| i as f64 / 1000.0 + 2e-4 * nz.gauss().clamp(-2.0, 2.0))
+        .collect();
+    let x: Vec<f64> = t
+        .iter()
+        .map(|&ti| 0.5 + 1.7 * (TWO_PI * 4.0 * (ti - t[0]) + 0.3).sin())
+        .collect();
+    let s = fit_sine(&t, &x, 4.0, 3).unwrap();
+    assert!((s.amplitudes[0] - 1.7).abs() < 1e-9);
+    assert!((s.phases_deg[0] - 0.3f64.to_degrees()).abs() < 1e-7);
+    assert!((s.offset - 0.5).abs() < 1e-9 && s.thd_pct < 1e-7);
+}
