@@ -36,7 +36,8 @@ pub struct RunSignals<'a> {
     pub dp: Option<&'a [f64]>,
     /// Pressure demand of the inner loop [bar].
     pub dp_demand: Option<&'a [f64]>,
-    /// Servo amplifier input [V].
+    /// Servo amplifier input [V]. Accepted for completeness; no metric of
+    /// this crate uses it yet.
     pub drive: Option<&'a [f64]>,
 }
 
@@ -323,8 +324,14 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
         else {
             continue;
         };
-        let prev_start = if k > 0 { segments[k - 1].start } else { 0 };
-        let pre = &pos[prev_start.min(seg.start.saturating_sub(1))..seg.start.max(1)];
+        // The level before the step: the end of the hold before it, or of the
+        // previous step when the two are contiguous.
+        let lo = match k.checked_sub(1).map(|j| &segments[j]) {
+            None => 0,
+            Some(p) if p.end < seg.start => p.end,
+            Some(p) => p.start,
+        };
+        let pre = &pos[lo.min(seg.start - 1)..seg.start];
         let n_pre = ((pre.len() as f64 * opts.step.final_window_fraction).ceil() as usize)
             .clamp(1, pre.len());
         let initial = mean(&pre[pre.len() - n_pre..]);
@@ -493,7 +500,8 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
             }
         }
     }
-    // Inner-loop test proper: dwells of the pressure demand itself.
+    // Inner-loop test proper (seed Fig. 2: outer loop open, sine on the
+    // pressure demand): dwells of `dp_demand` where `demand_pos` holds.
     if let (Some(dd), Some(dpm)) = (dp_demand, dp)
         && let Ok(segs) = segment::detect_segments(t, dd, &opts.segment)
     {
@@ -505,6 +513,12 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
             else {
                 continue;
             };
+            if segments
+                .iter()
+                .any(|s| s.start < seg.end && seg.start < s.end)
+            {
+                continue;
+            }
             let f = sine::estimate_frequency_hz(&t[seg.start..seg.end], &dd[seg.start..seg.end])
                 .unwrap_or(freq_hz);
             inner_loop.push(InnerLoopDwell {

@@ -367,3 +367,52 @@ fn inv_missing_and_bad_channels_give_reasons_not_numbers() {
     );
     assert!(serde_json::to_string(&rep).is_ok());
 }
+
+#[test]
+fn inv_inner_loop_test_with_the_outer_loop_open() {
+    // Seed Figs. 2–4: demand_pos holds, a 2 Hz sine drives dp_demand; a
+    // healthy valve's Δp follows it (coherent), a stuck one's is noise.
+    let fs = 2000.0;
+    let t = crate::support::time_grid(24_000, fs);
+    let hold = vec![0.0; t.len()];
+    let dd: Vec<f64> = t
+        .iter()
+        .map(|&ti| {
+            if (1.0..11.0).contains(&ti) {
+                3.0 * (TWO_PI * 2.0 * (ti - 1.0)).sin()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut nz = crate::support::Noise::new(3);
+    let good: Vec<f64> = dd.iter().map(|v| 0.9 * v + 0.05 * nz.gauss()).collect();
+    let bad: Vec<f64> = nz.vec(t.len(), 1.0);
+    for (dp, coherent) in [(&good, true), (&bad, false)] {
+        let sig = RunSignals {
+            t: Some(&t),
+            demand_pos: Some(&hold),
+            pos: Some(&hold),
+            dp_demand: Some(&dd),
+            dp: Some(dp),
+            ..Default::default()
+        };
+        let rep = analyse_run(&sig, &ReportOptions::default());
+        let st = rep.stiction.value().unwrap();
+        assert_eq!(st.inner_loop.len(), 1, "{:?}", st.inner_loop);
+        let d = &st.inner_loop[0];
+        assert!(
+            (d.freq_hz - 2.0).abs() < 1e-6 && (d.amplitude_bar - 3.0).abs() < 1e-3,
+            "{d:?}"
+        );
+        let c = d.coherence.get().unwrap();
+        // 20 periods → 4-period segments, 9 averages: the coherence of
+        // independent noise has mean ~1/9 and exceeds 0.5 with probability
+        // about 0.5^8 = 0.4 % (fixed seed: deterministic).
+        if coherent {
+            assert!(c > 0.99, "{c}")
+        } else {
+            assert!(c < 0.5, "{c}")
+        }
+    }
+}
