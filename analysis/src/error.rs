@@ -19,8 +19,10 @@ pub enum AnalysisError {
         b: &'static str,
         len_b: usize,
     },
-    /// A NaN or infinite sample.
-    #[error("signal `{signal}` has a non-finite sample at index {index}")]
+    /// A NaN, infinite or implausibly large (> 1e12) sample.
+    #[error(
+        "signal `{signal}` has a non-finite or implausibly large (> 1e12) sample at index {index}"
+    )]
     NonFinite { signal: &'static str, index: usize },
     /// Time does not increase strictly.
     #[error("time `t` does not increase strictly at index {index}")]

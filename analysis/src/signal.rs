@@ -2,12 +2,18 @@
 
 use crate::error::{AnalysisError, Result};
 
-/// Fails unless `x` is non-empty and every sample is finite.
+/// Largest magnitude accepted for any sample (1e12, in the signal's unit):
+/// far beyond any physical angle, rate, pressure or time of a run, and small
+/// enough that sums of squares of millions of samples stay finite.
+pub const MAX_ABS_SAMPLE: f64 = 1e12;
+
+/// Fails unless `x` is non-empty and every sample is finite and within
+/// ±[`MAX_ABS_SAMPLE`].
 pub fn check_finite(signal: &'static str, x: &[f64]) -> Result<()> {
     if x.is_empty() {
         return Err(AnalysisError::Empty { signal });
     }
-    match x.iter().position(|v| !v.is_finite()) {
+    match x.iter().position(|v| !(v.abs() <= MAX_ABS_SAMPLE)) {
         Some(index) => Err(AnalysisError::NonFinite { signal, index }),
         None => Ok(()),
     }

@@ -416,3 +416,59 @@ fn inv_inner_loop_test_with_the_outer_loop_open() {
         }
     }
 }
+
+#[test]
+fn inv_garbage_runs_never_panic_nor_print_non_numbers() {
+    // Random demands and responses of every length from 0 to 3000 samples,
+    // random step trains, huge values, constant and single-sample runs:
+    // analyse_run returns a report whose JSON holds no null (NaN/inf).
+    let mut nz = crate::support::Noise::new(99);
+    let o = ReportOptions::default();
+    for (case, n) in [0usize, 1, 2, 3, 7, 20, 64, 500, 3000]
+        .into_iter()
+        .enumerate()
+    {
+        let t = crate::support::time_grid(n, 1000.0);
+        let noise = nz.vec(n, 10.0);
+        let steps: Vec<f64> = (0..n).map(|i| ((i / 37) % 5) as f64 * 7.0 - 10.0).collect();
+        let huge: Vec<f64> = (0..n)
+            .map(|i| if i % 2 == 0 { 1e11 } else { -1e11 })
+            .collect();
+        let flat = vec![1.0; n];
+        for (d, y) in [
+            (&noise, &steps),
+            (&steps, &noise),
+            (&steps, &huge),
+            (&huge, &flat),
+            (&flat, &flat),
+            (&steps, &steps),
+        ] {
+            let sig = RunSignals {
+                t: Some(&t),
+                demand_pos: Some(d),
+                pos: Some(y),
+                vel: Some(y),
+                dp: Some(d),
+                dp_demand: Some(y),
+                drive: None,
+            };
+            let rep = analyse_run(&sig, &o);
+            let js = serde_json::to_string(&rep).unwrap();
+            assert!(!js.contains("null"), "case {case} (n = {n}): {js}");
+            let _ = rep.to_string();
+        }
+    }
+    // Beyond the plausibility bound: a reason, not an overflow.
+    let t = crate::support::time_grid(100, 1000.0);
+    let big = vec![1e200; 100];
+    let rep = analyse_run(
+        &RunSignals {
+            t: Some(&t),
+            demand_pos: Some(&big),
+            pos: Some(&big),
+            ..Default::default()
+        },
+        &o,
+    );
+    assert!(rep.steps.reason().unwrap().contains("implausibly large"));
+}
