@@ -13,7 +13,10 @@ pub fn check_finite(signal: &'static str, x: &[f64]) -> Result<()> {
     if x.is_empty() {
         return Err(AnalysisError::Empty { signal });
     }
-    match x.iter().position(|v| !(v.abs() <= MAX_ABS_SAMPLE)) {
+    match x
+        .iter()
+        .position(|v| !v.is_finite() || v.abs() > MAX_ABS_SAMPLE)
+    {
         Some(index) => Err(AnalysisError::NonFinite { signal, index }),
         None => Ok(()),
     }
