@@ -44,7 +44,7 @@ pub struct FrfPoint {
 /// Summary of a closed-loop frequency response.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FrequencyResponse {
-    /// How the points were estimated (`sine_dwell` or `welch_h1`).
+    /// How the points were estimated (`sine_dwell`, `welch_h1`, `welch_h2`).
     pub estimator: &'static str,
     /// Demanded amplitude [deg] the points belong to (dwells: fundamental
     /// amplitude; sweeps: half the peak-to-peak demand).
@@ -212,25 +212,62 @@ pub fn resonance(f: &[f64], g: &[f64]) -> Result<(f64, f64)> {
     Ok((yv.max(g[i]), xv))
 }
 
-/// Raw H1 points from Welch cross-spectra at the bins in
+/// Which Welch estimate of the frequency response to report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Estimator {
+    /// `H1 = Pxy / Pxx`: unbiased by noise on the output (the measured
+    /// position), biased low by noise on the input. The default: the demand
+    /// is computed, not measured.
+    #[default]
+    H1,
+    /// `H2 = Pyy / Pyx`: unbiased by noise on the input, biased high by noise
+    /// on the output.
+    H2,
+}
+
+impl Estimator {
+    /// The name used in reports (`welch_h1`, `welch_h2`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Estimator::H1 => "welch_h1",
+            Estimator::H2 => "welch_h2",
+        }
+    }
+}
+
+/// Raw points of the chosen Welch estimate at the bins in
 /// `[f_min_hz, f_max_hz]` where the input carries excitation: its PSD at
 /// least `1e-3` (−30 dB) of its peak over that band.
-pub fn h1_points(s: &CrossSpectra, f_min_hz: f64, f_max_hz: f64) -> Vec<ResponsePoint> {
+pub fn welch_points(
+    s: &CrossSpectra,
+    f_min_hz: f64,
+    f_max_hz: f64,
+    estimator: Estimator,
+) -> Vec<ResponsePoint> {
     let band: Vec<usize> = (1..s.freq_hz.len())
         .filter(|&k| s.freq_hz[k] >= f_min_hz && s.freq_hz[k] <= f_max_hz)
         .collect();
     let peak = band.iter().map(|&k| s.pxx[k]).fold(0.0, f64::max);
-    let h1 = s.h1();
+    let h = match estimator {
+        Estimator::H1 => s.h1(),
+        Estimator::H2 => s.h2(),
+    };
     let coh = s.coherence();
     band.into_iter()
         .filter(|&k| peak > 0.0 && s.pxx[k] >= 1e-3 * peak)
         .map(|k| ResponsePoint {
             freq_hz: s.freq_hz[k],
-            gain: h1[k].norm(),
-            phase_deg: h1[k].arg().to_degrees(),
+            gain: h[k].norm(),
+            phase_deg: h[k].arg().to_degrees(),
             coherence: Metric::Value(coh[k]),
         })
         .collect()
+}
+
+/// [`welch_points`] with [`Estimator::H1`].
+pub fn h1_points(s: &CrossSpectra, f_min_hz: f64, f_max_hz: f64) -> Vec<ResponsePoint> {
+    welch_points(s, f_min_hz, f_max_hz, Estimator::H1)
 }
 
 /// Maximum closed-loop bandwidth [Hz] for excitation amplitude

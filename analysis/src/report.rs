@@ -72,6 +72,8 @@ pub struct ReportOptions {
     /// Welch segment length for sweeps [s] (default 4 s: 0.25 Hz bins); cut
     /// down so that at least 8 segments are averaged.
     pub welch_segment_s: f64,
+    /// Welch estimate for sweeps (default H1).
+    pub estimator: frf::Estimator,
     /// Seed 2.2.2 desirable limit on overshoot [%] (default 10).
     pub max_overshoot_pct: f64,
     /// Seed 2.2.2 desirable limit on steady-state error [% of step] (default 10).
@@ -93,6 +95,7 @@ impl Default for ReportOptions {
             min_coherence: 0.9,
             dwell_settle_s: 0.5,
             welch_segment_s: 4.0,
+            estimator: frf::Estimator::H1,
             max_overshoot_pct: 10.0,
             max_steady_state_error_pct: 10.0,
             uut: None,
@@ -601,9 +604,9 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
             &WelchOptions::half_overlap(nperseg),
         ) {
             Ok(s) => {
-                let pts = frf::h1_points(&s, fs / nperseg as f64, 0.5 * fs);
+                let pts = frf::welch_points(&s, fs / nperseg as f64, 0.5 * fs, opts.estimator);
                 responses.push(frf::summarise(
-                    "welch_h1",
+                    opts.estimator.name(),
                     amplitude_deg,
                     &pts,
                     opts.min_coherence,

@@ -1,6 +1,7 @@
 //! Welch spectra, coherence and H1/H2 against scipy.signal and closed forms.
 
 use fmscope_analysis::welch::{WelchOptions, cross_spectra, psd};
+use rustfft::num_complex::Complex64;
 use serde_json::json;
 
 use crate::support::{Noise, f64s, filter_second_order, run_python, second_order_frf, time_grid};
@@ -144,4 +145,36 @@ fn inv_welch_rejects_bad_input() {
     let s = cross_spectra(&x, &x, 100.0, &WelchOptions::half_overlap(16)).unwrap();
     assert!(s.coherence().iter().all(|c| *c == 0.0));
     assert!(s.h1().iter().all(|h| h.norm() == 0.0));
+}
+
+#[test]
+fn inv_h1_and_h2_bias_under_input_and_output_noise() {
+    // y = H x_true with H a gain of 2; noise of variance σ² = 0.25 on the
+    // measured input biases |H1| by 1/(1+σ²) = 0.8 and leaves H2 unbiased;
+    // the same noise on the output biases |H2| by (1 + σ²/4) = 1.0625 and
+    // leaves H1 unbiased. 389 averages: estimator scatter ~ 1/sqrt(390) of
+    // (1-γ²), below 1 %; tolerance 2 % on band means.
+    let n = 200_000;
+    let mut nz = Noise::new(31);
+    let x_true = nz.vec(n, 1.0);
+    let y_true: Vec<f64> = x_true.iter().map(|v| 2.0 * v).collect();
+    let x_noisy: Vec<f64> = x_true.iter().map(|v| v + 0.5 * nz.gauss()).collect();
+    let y_noisy: Vec<f64> = y_true.iter().map(|v| v + 0.5 * nz.gauss()).collect();
+    let o = WelchOptions::half_overlap(1024);
+    let mean = |v: Vec<Complex64>| v.iter().map(|c| c.norm()).sum::<f64>() / v.len() as f64;
+    let band = |h: Vec<Complex64>| -> Vec<Complex64> { h[1..h.len() - 1].to_vec() };
+    let s = cross_spectra(&x_noisy, &y_true, 1000.0, &o).unwrap();
+    let (h1, h2) = (mean(band(s.h1())), mean(band(s.h2())));
+    assert!(
+        (h1 - 2.0 * 0.8).abs() < 0.02 * 1.6,
+        "input noise: |H1| {h1}"
+    );
+    assert!((h2 - 2.0).abs() < 0.02 * 2.0, "input noise: |H2| {h2}");
+    let s = cross_spectra(&x_true, &y_noisy, 1000.0, &o).unwrap();
+    let (h1, h2) = (mean(band(s.h1())), mean(band(s.h2())));
+    assert!((h1 - 2.0).abs() < 0.02 * 2.0, "output noise: |H1| {h1}");
+    assert!(
+        (h2 - 2.0 * 1.0625).abs() < 0.02 * 2.125,
+        "output noise: |H2| {h2}"
+    );
 }
