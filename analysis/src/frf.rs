@@ -16,11 +16,11 @@ pub const BANDWIDTH_GAIN: f64 = 0.707;
 /// One raw estimate of the closed-loop response at a frequency.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ResponsePoint {
-    /// Frequency [Hz].
+    /// Frequency \[Hz\].
     pub freq_hz: f64,
     /// |measured| / |demanded|.
     pub gain: f64,
-    /// Phase of measured relative to demanded [deg] (any branch).
+    /// Phase of measured relative to demanded \[deg\] (any branch).
     pub phase_deg: f64,
     /// Magnitude-squared coherence at this frequency, or why there is none.
     pub coherence: Metric<f64>,
@@ -29,15 +29,15 @@ pub struct ResponsePoint {
 /// One reported point: gain, phase, delay, or the reason they are withheld.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FrfPoint {
-    /// Frequency [Hz].
+    /// Frequency \[Hz\].
     pub freq_hz: f64,
     /// Gain |measured| / |demanded| (seed 2.2.3).
     pub gain: Metric<f64>,
-    /// Phase [deg], unwrapped across frequency from the lowest trusted point.
+    /// Phase \[deg\], unwrapped across frequency from the lowest trusted point.
     pub phase_deg: Metric<f64>,
     /// Magnitude-squared coherence.
     pub coherence: Metric<f64>,
-    /// Time delay [s] by seed Eq. 1, `Td = -phase_deg / (360 f)`.
+    /// Time delay \[s\] by seed Eq. 1, `Td = -phase_deg / (360 f)`.
     pub delay_s: Metric<f64>,
 }
 
@@ -46,25 +46,25 @@ pub struct FrfPoint {
 pub struct FrequencyResponse {
     /// How the points were estimated (`sine_dwell`, `welch_h1`, `welch_h2`).
     pub estimator: &'static str,
-    /// Demanded amplitude [deg] the points belong to (dwells: fundamental
+    /// Demanded amplitude \[deg\] the points belong to (dwells: fundamental
     /// amplitude; sweeps: half the peak-to-peak demand).
     pub amplitude_deg: f64,
     /// The points, in increasing frequency.
     pub points: Vec<FrfPoint>,
-    /// Bandwidth [Hz]: first frequency where the gain falls to 0.707,
+    /// Bandwidth \[Hz\]: first frequency where the gain falls to 0.707,
     /// interpolated linearly between the bracketing points (seed 2.2.3).
     pub bandwidth_hz: Metric<f64>,
     /// Resonance peak: maximum gain (seed 2.2.3), refined by a parabola
-    /// through the largest point and its neighbours.
+    /// through the largest point and its neighbours (see [`resonance`]).
     pub resonance_peak: Metric<f64>,
-    /// Frequency of the resonance peak [Hz].
+    /// Frequency of the resonance peak \[Hz\].
     pub resonance_freq_hz: Metric<f64>,
     /// Low-frequency gain: the gain at the lowest trusted point (seed 4.2:
     /// it sets the steady-state error).
     pub low_frequency_gain: Metric<f64>,
 }
 
-/// Unwraps a sequence of phases [deg] so that consecutive values differ by
+/// Unwraps a sequence of phases \[deg\] so that consecutive values differ by
 /// at most 180°; the first is wrapped into (−180, 180].
 pub fn unwrap_phase_deg(phases: &[f64]) -> Vec<f64> {
     let mut out = Vec::with_capacity(phases.len());
@@ -159,7 +159,7 @@ pub fn summarise(
     }
 }
 
-/// Bandwidth [Hz] from gains `g` at increasing frequencies `f`: the first
+/// Bandwidth \[Hz\] from gains `g` at increasing frequencies `f`: the first
 /// downward crossing of [`BANDWIDTH_GAIN`], linearly interpolated (seed 2.2.3).
 pub fn bandwidth_hz(f: &[f64], g: &[f64]) -> Result<f64> {
     if f.is_empty() {
@@ -185,9 +185,9 @@ pub fn bandwidth_hz(f: &[f64], g: &[f64]) -> Result<f64> {
     )))
 }
 
-/// Resonance peak (maximum gain) and its frequency [Hz]; a parabola through
+/// Resonance peak (maximum gain) and its frequency \[Hz\]; a parabola through
 /// the largest point and its two neighbours refines both when the maximum
-/// is interior.
+/// is interior and the neighbours are spaced within a factor 2.
 pub fn resonance(f: &[f64], g: &[f64]) -> Result<(f64, f64)> {
     let Some(i) = (0..g.len()).max_by(|&a, &b| g[a].total_cmp(&g[b])) else {
         return Err(AnalysisError::Degenerate(
@@ -197,8 +197,15 @@ pub fn resonance(f: &[f64], g: &[f64]) -> Result<(f64, f64)> {
     if i == 0 || i + 1 == g.len() {
         return Ok((g[i], f[i]));
     }
-    // Parabola through (f[i-1], g[i-1]), (f[i], g[i]), (f[i+1], g[i+1]).
+    // Parabola through (f[i-1], g[i-1]), (f[i], g[i]), (f[i+1], g[i+1]),
+    // only where the neighbours are spaced within a factor 2 of each other:
+    // on a lopsided grid the vertex can land far from any data and invent a
+    // peak well above every point.
     let (x0, x1, x2) = (f[i - 1], f[i], f[i + 1]);
+    let ratio = (x2 - x1) / (x1 - x0);
+    if !(0.5..=2.0).contains(&ratio) {
+        return Ok((g[i], f[i]));
+    }
     let (y0, y1, y2) = (g[i - 1], g[i], g[i + 1]);
     let d01 = (y1 - y0) / (x1 - x0);
     let d12 = (y2 - y1) / (x2 - x1);
@@ -237,7 +244,7 @@ impl Estimator {
 }
 
 /// Raw points of the chosen Welch estimate at the bins in
-/// `[f_min_hz, f_max_hz]` where the input carries excitation: its PSD at
+/// `\[f_min_hz, f_max_hz\]` where the input carries excitation: its PSD at
 /// least `1e-3` (−30 dB) of its peak over that band.
 pub fn welch_points(
     s: &CrossSpectra,
@@ -270,7 +277,7 @@ pub fn h1_points(s: &CrossSpectra, f_min_hz: f64, f_max_hz: f64) -> Vec<Response
     welch_points(s, f_min_hz, f_max_hz, Estimator::H1)
 }
 
-/// Maximum closed-loop bandwidth [Hz] for excitation amplitude
+/// Maximum closed-loop bandwidth \[Hz\] for excitation amplitude
 /// `amplitude_deg` given the peak acceleration `peak_acc_deg_s2`, seed Eq. 2:
 /// `fb ≤ (1/2π) sqrt(Amax / a)`.
 pub fn eq2_max_bandwidth_hz(peak_acc_deg_s2: f64, amplitude_deg: f64) -> Result<f64> {
@@ -294,22 +301,22 @@ pub fn eq2_max_bandwidth_hz(peak_acc_deg_s2: f64, amplitude_deg: f64) -> Result<
 /// The UUT's peak body rate and acceleration (seed 4.1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct UutEnvelope {
-    /// Peak body rate φ [deg/s].
+    /// Peak body rate φ \[deg/s\].
     pub rate_deg_s: f64,
-    /// Peak body acceleration ω̇ [deg/s²].
+    /// Peak body acceleration ω̇ \[deg/s²\].
     pub acc_deg_s2: f64,
 }
 
 /// Sizing check of seed 4.1: `Vmax ≥ 1.1 φ` and `Amax ≥ 1.1 ω̇`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SizingCheck {
-    /// Required peak rate 1.1 φ [deg/s].
+    /// Required peak rate 1.1 φ \[deg/s\].
     pub required_rate_deg_s: f64,
-    /// Required peak acceleration 1.1 ω̇ [deg/s²].
+    /// Required peak acceleration 1.1 ω̇ \[deg/s²\].
     pub required_acc_deg_s2: f64,
-    /// Measured Vmax [deg/s].
+    /// Measured Vmax \[deg/s\].
     pub peak_rate_deg_s: f64,
-    /// Measured Amax [deg/s²].
+    /// Measured Amax \[deg/s²\].
     pub peak_acc_deg_s2: f64,
     /// `Vmax ≥ 1.1 φ`.
     pub rate_pass: bool,
@@ -352,7 +359,7 @@ pub struct SpecInputs {
 pub struct SpecCheck {
     /// Gain tolerance α = ε − Δε.
     pub alpha: f64,
-    /// Bandwidth fb used [Hz].
+    /// Bandwidth fb used \[Hz\].
     pub bandwidth_hz: f64,
     /// Points checked for gain (f < 0.5 fb) and phase (f < fb).
     pub gain_points: usize,
@@ -364,7 +371,7 @@ pub struct SpecCheck {
     pub phase_pass: bool,
     /// Both.
     pub pass: bool,
-    /// Frequency [Hz] of the worst point: largest of `| |H|−1 | / α` (gain
+    /// Frequency \[Hz\] of the worst point: largest of `| |H|−1 | / α` (gain
     /// band) and `lag / 90°` (phase band).
     pub worst_freq_hz: f64,
     /// Which criterion the worst point is judged by (`gain` or `phase`).

@@ -1,5 +1,5 @@
 //! fmscope-analysis: the performance measures of Vu & Thamm (SPIE 8015,
-//! 2011) on sampled signals (`&[f64]`), from step metrics to the closed-loop
+//! 2011) on sampled signals (`&\[f64\]`), from step metrics to the closed-loop
 //! specification. The principal entry point is
 //! [`report::analyse_run`], which turns one run's [`report::RunSignals`] into a
 //! serialisable [`report::RunReport`]; every item that cannot be measured is a

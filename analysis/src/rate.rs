@@ -13,22 +13,22 @@ pub const PEAK_RATE_RESAMPLE_HZ: f64 = 450.0;
 /// Peak rate and acceleration of one step response.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PeakRateAcc {
-    /// Largest |rate| on the resampled grid [deg/s] (Vmax).
+    /// Largest |rate| on the resampled grid \[deg/s\] (Vmax).
     pub peak_rate_deg_s: f64,
-    /// Largest |d rate / dt| on the resampled grid [deg/s²] (Amax).
+    /// Largest |d rate / dt| on the resampled grid \[deg/s²\] (Amax).
     pub peak_acc_deg_s2: f64,
-    /// Resampling rate [Hz].
+    /// Resampling rate \[Hz\].
     pub resample_hz: f64,
     /// Samples on the resampled grid.
     pub n_resampled: usize,
 }
 
-/// Resamples `rate` [deg/s] (at times `t` [s]) onto a uniform grid at
-/// `resample_hz` starting at `t[0]`. When the original rate is more than 1.5
+/// Resamples `rate` \[deg/s\] (at times `t` \[s\]) onto a uniform grid at
+/// `resample_hz` starting at `t\[0\]`. When the original rate is more than 1.5
 /// times faster, each new sample is the mean of the (linearly interpolated)
 /// rate over ±half a new interval — a continuous boxcar, exact for the
 /// piecewise-linear signal, which also averages a glitch away; otherwise
-/// plain linear interpolation. Before `t[0]` and after the last sample the
+/// plain linear interpolation. Before `t\[0\]` and after the last sample the
 /// rate is held.
 pub fn resample_rate(t: &[f64], rate: &[f64], resample_hz: f64) -> Result<(Vec<f64>, Vec<f64>)> {
     check_time(t)?;

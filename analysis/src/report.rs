@@ -24,19 +24,19 @@ use crate::welch::WelchOptions;
 /// length of `t`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct RunSignals<'a> {
-    /// Time [s], strictly increasing, uniformly sampled.
+    /// Time \[s\], strictly increasing, uniformly sampled.
     pub t: Option<&'a [f64]>,
-    /// Demanded displacement [deg].
+    /// Demanded displacement \[deg\].
     pub demand_pos: Option<&'a [f64]>,
-    /// Measured displacement [deg].
+    /// Measured displacement \[deg\].
     pub pos: Option<&'a [f64]>,
-    /// Estimated rate [deg/s].
+    /// Estimated rate \[deg/s\].
     pub vel: Option<&'a [f64]>,
-    /// Measured differential pressure [bar].
+    /// Measured differential pressure \[bar\].
     pub dp: Option<&'a [f64]>,
-    /// Pressure demand of the inner loop [bar].
+    /// Pressure demand of the inner loop \[bar\].
     pub dp_demand: Option<&'a [f64]>,
-    /// Servo amplifier input [V]. Accepted for completeness; no metric of
+    /// Servo amplifier input \[V\]. Accepted for completeness; no metric of
     /// this crate uses it yet.
     pub drive: Option<&'a [f64]>,
 }
@@ -64,19 +64,19 @@ pub struct ReportOptions {
     /// Frequency-response points with a lower coherence are not trusted
     /// (default 0.9).
     pub min_coherence: f64,
-    /// Time skipped at the start of each dwell for the transient [s]
+    /// Time skipped at the start of each dwell for the transient \[s\]
     /// (default 0.5 s, at least one period; less if fewer than 3 periods
     /// would remain). A transient decaying as `exp(-ζ wn t)` is down to
     /// 5e-5 after 0.5 s for `ζ fn ≥ 3.2 Hz`.
     pub dwell_settle_s: f64,
-    /// Welch segment length for sweeps [s] (default 4 s: 0.25 Hz bins); cut
+    /// Welch segment length for sweeps \[s\] (default 4 s: 0.25 Hz bins); cut
     /// down so that at least 8 segments are averaged.
     pub welch_segment_s: f64,
     /// Welch estimate for sweeps (default H1).
     pub estimator: frf::Estimator,
-    /// Seed 2.2.2 desirable limit on overshoot [%] (default 10).
+    /// Seed 2.2.2 desirable limit on overshoot \[%\] (default 10).
     pub max_overshoot_pct: f64,
-    /// Seed 2.2.2 desirable limit on steady-state error [% of step] (default 10).
+    /// Seed 2.2.2 desirable limit on steady-state error \[% of step\] (default 10).
     pub max_steady_state_error_pct: f64,
     /// UUT envelope for the seed 4.1 sizing check (none: not checked).
     pub uut: Option<UutEnvelope>,
@@ -120,7 +120,7 @@ pub struct StepReport {
 /// One fitted sine dwell.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DwellReport {
-    /// Start of the analysed part (after the settling periods) [s].
+    /// Start of the analysed part (after the settling periods) \[s\].
     pub t_start_s: f64,
     /// The fitted response.
     #[serde(flatten)]
@@ -136,18 +136,18 @@ pub struct AmplitudeResponse {
     /// The response.
     #[serde(flatten)]
     pub response: FrequencyResponse,
-    /// Seed Eq. 2 maximum bandwidth for this amplitude [Hz].
+    /// Seed Eq. 2 maximum bandwidth for this amplitude \[Hz\].
     pub eq2_max_bandwidth_hz: Metric<f64>,
 }
 
 /// The inner-loop stiction test at one dwell of `dp_demand` (seed Figs. 3–4).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InnerLoopDwell {
-    /// Start [s].
+    /// Start \[s\].
     pub t_start_s: f64,
-    /// Frequency [Hz].
+    /// Frequency \[Hz\].
     pub freq_hz: f64,
-    /// Amplitude of `dp_demand` [bar].
+    /// Amplitude of `dp_demand` \[bar\].
     pub amplitude_bar: f64,
     /// Coherence `dp_demand` → `dp` at the frequency.
     pub coherence: Metric<f64>,
@@ -161,7 +161,7 @@ pub struct StictionReport {
     /// Inner-loop coherence at the dwells of `dp_demand` and at the
     /// low-amplitude dwells of `demand_pos`.
     pub inner_loop: Vec<InnerLoopDwell>,
-    /// The per-run stiction index [%]; see `stiction_index_definition`.
+    /// The per-run stiction index \[%\]; see `stiction_index_definition`.
     pub stiction_index_pct: Metric<f64>,
     /// Definition and unit of the index.
     pub stiction_index_definition: &'static str,
@@ -170,13 +170,13 @@ pub struct StictionReport {
 /// The 90° step test that gave the peak rate and acceleration.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PeakRateTest {
-    /// Step instant [s].
+    /// Step instant \[s\].
     pub t_start_s: f64,
-    /// Demanded step [deg] (the seed uses 90°).
+    /// Demanded step \[deg\] (the seed uses 90°).
     pub amplitude_deg: f64,
     /// `vel` (the logged estimate) or `pos` (differentiated here).
     pub rate_source: &'static str,
-    /// Resampling rate [Hz] before differentiating.
+    /// Resampling rate \[Hz\] before differentiating.
     pub resample_hz: f64,
 }
 
@@ -195,9 +195,9 @@ pub struct RunReport {
     pub amplitude_dependence: Vec<AmplitudeResponse>,
     /// The fitted dwells.
     pub dwells: Vec<DwellReport>,
-    /// Vmax [deg/s] from the largest step (seed 2.2.1).
+    /// Vmax \[deg/s\] from the largest step (seed 2.2.1).
     pub peak_rate_deg_s: Metric<f64>,
-    /// Amax [deg/s²] from the largest step (seed 2.2.1).
+    /// Amax \[deg/s²\] from the largest step (seed 2.2.1).
     pub peak_acc_deg_s2: Metric<f64>,
     /// Where the peaks came from.
     pub peak_rate_test: Metric<PeakRateTest>,

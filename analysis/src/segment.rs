@@ -24,21 +24,21 @@ use crate::signal::{check_finite, check_same_len, check_time, index_at};
 pub enum SegmentKind {
     /// A step of the demand at the segment's first sample.
     Step {
-        /// Demand before the step [deg].
+        /// Demand before the step \[deg\].
         demand_before_deg: f64,
-        /// Demand after the step [deg].
+        /// Demand after the step \[deg\].
         demand_after_deg: f64,
     },
     /// A sinusoidal demand at one frequency and amplitude.
     SineDwell {
-        /// Frequency from the crossing rate [Hz] (refined by the fit later).
+        /// Frequency from the crossing rate \[Hz\] (refined by the fit later).
         freq_hz: f64,
-        /// Half the peak-to-peak demand [deg].
+        /// Half the peak-to-peak demand \[deg\].
         amplitude_deg: f64,
     },
     /// Any other moving demand: broadband analysis only.
     Sweep {
-        /// Half the peak-to-peak demand [deg].
+        /// Half the peak-to-peak demand \[deg\].
         amplitude_deg: f64,
     },
 }
@@ -53,20 +53,20 @@ pub struct Segment {
     pub start: usize,
     /// One past the last sample index.
     pub end: usize,
-    /// Time of the first sample [s].
+    /// Time of the first sample \[s\].
     pub t_start_s: f64,
-    /// Time of the last sample [s].
+    /// Time of the last sample \[s\].
     pub t_end_s: f64,
 }
 
 /// Thresholds of the automatic segmentation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SegmentOptions {
-    /// Largest per-sample change of a flat demand [deg] (default 1e-9).
+    /// Largest per-sample change of a flat demand \[deg\] (default 1e-9).
     pub flat_tol_deg: f64,
-    /// Smallest jump that counts as a step [deg] (default 1e-3).
+    /// Smallest jump that counts as a step \[deg\] (default 1e-3).
     pub min_step_deg: f64,
-    /// Shortest flat hold after a jump for it to be a step [s] (default 0.05).
+    /// Shortest flat hold after a jump for it to be a step \[s\] (default 0.05).
     pub min_hold_s: f64,
     /// Fewest whole periods of a sine dwell (default 3).
     pub min_dwell_periods: usize,
@@ -85,7 +85,7 @@ pub struct SegmentOptions {
     /// 0.02: sampled peaks of a sine at `f` miss the true peak by up to
     /// `(π f / fs)² / 2`, 1.2 % at `fs / 20`).
     pub dwell_amplitude_tolerance: f64,
-    /// Shortest moving stretch outside dwells that is kept as a sweep [s]
+    /// Shortest moving stretch outside dwells that is kept as a sweep \[s\]
     /// (default 1.0); shorter ones (ramps into a dwell) are dropped.
     pub min_sweep_s: f64,
 }
@@ -108,9 +108,9 @@ impl Default for SegmentOptions {
 /// A user-given time window and what to treat it as.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TimeWindow {
-    /// Start [s].
+    /// Start \[s\].
     pub t_start_s: f64,
-    /// End [s].
+    /// End \[s\].
     pub t_end_s: f64,
     /// What the window holds.
     pub kind: WindowKind,

@@ -48,7 +48,7 @@ pub fn check_time(t: &[f64]) -> Result<()> {
 /// that the FFT-based methods accept (10 %).
 pub const UNIFORM_TOLERANCE: f64 = 0.10;
 
-/// Sample rate [Hz] of a uniformly sampled time vector `t` [s]:
+/// Sample rate \[Hz\] of a uniformly sampled time vector `t` \[s\]:
 /// `(n - 1) / (t_last - t_first)`. Fails on fewer than two samples or when one
 /// interval deviates from the mean by more than [`UNIFORM_TOLERANCE`].
 pub fn sample_rate_hz(t: &[f64]) -> Result<f64> {
@@ -105,7 +105,7 @@ pub fn interp_linear(t: &[f64], x: &[f64], t_new: &[f64]) -> Vec<f64> {
 
 /// Zero-phase derivative of a uniformly sampled `x` (interval `dt_s`) by the
 /// symmetric difference over ±`half_width` samples,
-/// `(x[i+k] - x[i-k]) / (2 k dt)`, one-sided at the ends. A wider `half_width`
+/// `(x\[i+k\] - x\[i-k\]) / (2 k dt)`, one-sided at the ends. A wider `half_width`
 /// averages sensor noise (the offline analysis may be non-causal,
 /// `physics.md`, identification notes).
 pub fn derivative(x: &[f64], dt_s: f64, half_width: usize) -> Vec<f64> {
@@ -132,7 +132,7 @@ pub fn mean(x: &[f64]) -> f64 {
     }
 }
 
-/// Index of the first `t[i] >= t_s` (len if none).
+/// Index of the first `t\[i\] >= t_s` (len if none).
 pub fn index_at(t: &[f64], t_s: f64) -> usize {
     t.partition_point(|&v| v < t_s)
 }

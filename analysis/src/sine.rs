@@ -15,20 +15,20 @@ use crate::signal::{check_finite, check_same_len, check_time};
 /// Least-squares fit of a sinusoid and its harmonics at a known frequency.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SineFit {
-    /// Fitted frequency [Hz].
+    /// Fitted frequency \[Hz\].
     pub freq_hz: f64,
-    /// Mean level `c` [signal unit].
+    /// Mean level `c` \[signal unit\].
     pub offset: f64,
-    /// Amplitude of harmonic `k` at index `k - 1` [signal unit]:
+    /// Amplitude of harmonic `k` at index `k - 1` \[signal unit\]:
     /// `sqrt(a_k² + b_k²)`.
     pub amplitudes: Vec<f64>,
-    /// Phase of harmonic `k` at index `k - 1` [deg], of the model
+    /// Phase of harmonic `k` at index `k - 1` \[deg\], of the model
     /// `A_k sin(2πkf(t - t_0) + φ_k)` with `t_0` the first sample time.
     pub phases_deg: Vec<f64>,
-    /// Total harmonic distortion [%]: `sqrt(Σ_{k≥2} A_k²) / A_1 * 100`
+    /// Total harmonic distortion \[%\]: `sqrt(Σ_{k≥2} A_k²) / A_1 * 100`
     /// (0 when only the fundamental was fitted).
     pub thd_pct: f64,
-    /// RMS of the fit residual [signal unit].
+    /// RMS of the fit residual \[signal unit\].
     pub residual_rms: f64,
 }
 
@@ -182,7 +182,7 @@ pub fn fit_sines(
         .collect())
 }
 
-/// Upper triangle of AᵀA for the regressors `[1, cos(hθ_i), sin(hθ_i)]`,
+/// Upper triangle of AᵀA for the regressors `\[1, cos(hθ_i), sin(hθ_i)\]`,
 /// `h = 1..=k`, `θ_i = i φ`, `i = 0..n`, from the sums
 /// `C_q = Σ cos(qθ_i) = sin(nqφ/2) / sin(qφ/2) · cos((n-1)qφ/2)` and
 /// `S_q` likewise with sin (`C_q = n`, `S_q = 0` where `qφ` is a multiple of
@@ -227,13 +227,13 @@ fn closed_form_ata(ata: &mut [f64], n: usize, phi: f64, k: usize) {
     }
 }
 
-/// Wraps an angle [deg] into (-180, 180].
+/// Wraps an angle \[deg\] into (-180, 180].
 pub fn wrap_deg(a: f64) -> f64 {
     let r = a.rem_euclid(360.0);
     if r > 180.0 { r - 360.0 } else { r }
 }
 
-/// Time delay [s] from the phase shift at one frequency, seed Eq. 1:
+/// Time delay \[s\] from the phase shift at one frequency, seed Eq. 1:
 /// `Td = -phase_deg / (360 f_hz)`.
 pub fn delay_from_phase_s(phase_deg: f64, freq_hz: f64) -> f64 {
     -phase_deg / (360.0 * freq_hz)
@@ -242,21 +242,21 @@ pub fn delay_from_phase_s(phase_deg: f64, freq_hz: f64) -> f64 {
 /// Closed-loop response at one sine-dwell frequency.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DwellPoint {
-    /// Excitation frequency [Hz].
+    /// Excitation frequency \[Hz\].
     pub freq_hz: f64,
-    /// Demanded amplitude [deg] (fundamental of the demand).
+    /// Demanded amplitude \[deg\] (fundamental of the demand).
     pub demand_amplitude_deg: f64,
     /// Gain: measured over demanded fundamental amplitude (seed 2.1.2).
     pub gain: f64,
-    /// Phase of the measured relative to the demanded fundamental [deg],
+    /// Phase of the measured relative to the demanded fundamental \[deg\],
     /// wrapped into (-180, 180] (a set of dwells is unwrapped across
     /// frequency by [`crate::frf::unwrap_phase_deg`]).
     pub phase_deg: f64,
-    /// Seed Eq. 1 delay of this single dwell from the wrapped phase [s].
+    /// Seed Eq. 1 delay of this single dwell from the wrapped phase \[s\].
     pub delay_s: f64,
-    /// Harmonic distortion of the measured response [%] (harmonics 2..K).
+    /// Harmonic distortion of the measured response \[%\] (harmonics 2..K).
     pub output_thd_pct: f64,
-    /// Harmonic distortion of the demand [%] (a check that it was a sine).
+    /// Harmonic distortion of the demand \[%\] (a check that it was a sine).
     pub demand_thd_pct: f64,
 }
 
@@ -305,7 +305,7 @@ pub fn dwell_response(
     })
 }
 
-/// Frequency [Hz] of a sampled sinusoid: first the mean-crossing rate, then
+/// Frequency \[Hz\] of a sampled sinusoid: first the mean-crossing rate, then
 /// refined by a golden-section search for the least residual of a
 /// fundamental-only [`fit_sine`] (on at most ~4096 evenly strided samples)
 /// within a quarter of the spectral main lobe (`f / periods`) of that

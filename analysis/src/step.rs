@@ -38,32 +38,32 @@ impl Default for StepOptions {
 /// Metrics of one step response.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StepMetrics {
-    /// Instant of the demanded step [s].
+    /// Instant of the demanded step \[s\].
     pub t_start_s: f64,
-    /// Demanded step size, signed [deg] (`demand after - demand before`).
+    /// Demanded step size, signed \[deg\] (`demand after - demand before`).
     pub amplitude_deg: f64,
-    /// Measured level before the step [deg].
+    /// Measured level before the step \[deg\].
     pub initial_deg: f64,
-    /// Measured final value [deg]: mean over the last
+    /// Measured final value \[deg\]: mean over the last
     /// [`StepOptions::final_window_fraction`] of the segment.
     pub final_deg: f64,
-    /// Rise time [s]: from 10 % to 90 % of the final value, measured from the
+    /// Rise time \[s\]: from 10 % to 90 % of the final value, measured from the
     /// initial level (seed 2.2.2; equals the seed's "of its final value" for
     /// a step from zero).
     pub rise_time_s: Metric<f64>,
-    /// Overshoot [%]: `(peak - final) / (final - initial) * 100`, 0 when the
+    /// Overshoot \[%\]: `(peak - final) / (final - initial) * 100`, 0 when the
     /// response never passes its final value (seed 2.2.2, `physics.md`).
     pub overshoot_pct: Metric<f64>,
-    /// Settling time [s] after the step instant: last entry into the band
+    /// Settling time \[s\] after the step instant: last entry into the band
     /// `±settling_band * |final - initial|` around the final value (seed
     /// 2.2.2: ±1 %; equals python-control's `step_info` with
     /// `SettlingTimeThreshold = 0.01` for a step from zero).
     pub settling_time_s: Metric<f64>,
-    /// MATLAB `stepinfo` settling time [s]: last entry into
+    /// MATLAB `stepinfo` settling time \[s\]: last entry into
     /// `|y - final| <= 0.02 * max |y - final|` (2 % of the peak error). Not the
     /// seed's definition; reported for comparison only.
     pub settling_time_matlab_s: Metric<f64>,
-    /// Steady-state error [deg]: demanded final value minus measured final
+    /// Steady-state error \[deg\]: demanded final value minus measured final
     /// value (seed 2.2.2).
     pub steady_state_error_deg: Metric<f64>,
     /// Steady-state error as a percentage of the demanded step size.
@@ -71,7 +71,7 @@ pub struct StepMetrics {
 }
 
 /// Levels that define one step: the measured initial and final values and
-/// the demanded final value [deg].
+/// the demanded final value \[deg\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepLevels {
     /// Measured level before the step.
@@ -108,7 +108,7 @@ fn last_entry(t: &[f64], err: &[f64], limit: f64) -> Option<f64> {
     }
 }
 
-/// Step metrics of the response `y` [deg] sampled at `t` [s], from the step
+/// Step metrics of the response `y` \[deg\] sampled at `t` \[s\], from the step
 /// instant `t_step_s` to the end of the slice, given the step's levels.
 ///
 /// This is the core used by [`step_metrics`] and by the cross-check against
@@ -205,7 +205,7 @@ pub fn step_metrics_with_levels(
     })
 }
 
-/// Step metrics of one step segment: `t`, `pos` [deg] from the step instant
+/// Step metrics of one step segment: `t`, `pos` \[deg\] from the step instant
 /// (the first sample) to the end of the segment; `initial_deg` the measured
 /// level before the step; `demand_initial_deg`, `demand_final_deg` the
 /// demanded levels. The final value is the mean of the last

@@ -13,7 +13,7 @@ use crate::welch::{WelchOptions, cross_spectra};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct StictionOptions {
     /// Dwells with a demanded amplitude at or below this are "low amplitude"
-    /// [deg] (default 1.0; the seed's outer-loop test uses 0.25°).
+    /// \[deg\] (default 1.0; the seed's outer-loop test uses 0.25°).
     pub low_amplitude_deg: f64,
     /// The axis is stuck while |measured velocity| is below this fraction of
     /// the demanded velocity amplitude 2πfA (default 0.1).
@@ -25,7 +25,7 @@ pub struct StictionOptions {
     /// Shortest stuck episode that counts as a stick for the breakaway
     /// velocity, as a fraction of the period (default 0.05).
     pub min_stick_period_fraction: f64,
-    /// Highest dwell frequency analysed for stuck time and breakaway [Hz]
+    /// Highest dwell frequency analysed for stuck time and breakaway \[Hz\]
     /// (default 1.0, the seed's outer-loop stiction test). WARNING: the
     /// moving-demand mask assumes the axis lags the demand by less than
     /// about 5°; at higher frequencies a healthy axis's lag reads as stuck.
@@ -47,17 +47,17 @@ impl Default for StictionOptions {
 /// Stiction signatures of one low-amplitude sine dwell.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DwellStiction {
-    /// Start of the dwell [s].
+    /// Start of the dwell \[s\].
     pub t_start_s: f64,
-    /// Dwell frequency [Hz].
+    /// Dwell frequency \[Hz\].
     pub freq_hz: f64,
-    /// Demanded amplitude [deg].
+    /// Demanded amplitude \[deg\].
     pub amplitude_deg: f64,
-    /// Stuck-time fraction [0, 1]: of the samples where the demand moves
+    /// Stuck-time fraction \[0, 1\]: of the samples where the demand moves
     /// (|demanded velocity| > `moving_demand_fraction` 2πfA), the share where
     /// the axis does not (|velocity| < `stuck_rate_fraction` 2πfA).
     pub stuck_time_fraction: f64,
-    /// Median |demanded velocity| at the end of stick episodes [deg/s]: the
+    /// Median |demanded velocity| at the end of stick episodes \[deg/s\]: the
     /// velocity the demand had reached when the axis broke away (seed Fig. 6:
     /// ≈ 1 °/s).
     pub breakaway_demand_rate_deg_s: Metric<f64>,
@@ -65,14 +65,14 @@ pub struct DwellStiction {
     pub stick_episodes: usize,
 }
 
-/// Velocities [deg/s] of `x` by the symmetric difference over ±0.5 % of the
+/// Velocities \[deg/s\] of `x` by the symmetric difference over ±0.5 % of the
 /// dwell period (zero phase; averages sensor noise).
 fn dwell_velocity(x: &[f64], fs_hz: f64, freq_hz: f64) -> Vec<f64> {
     let k = ((0.005 * fs_hz / freq_hz).round() as usize).max(1);
     derivative(x, 1.0 / fs_hz, k)
 }
 
-/// Stiction signatures of the dwell `demand`, `pos` [deg] sampled at `t`,
+/// Stiction signatures of the dwell `demand`, `pos` \[deg\] sampled at `t`,
 /// at `freq_hz` with demanded amplitude `amplitude_deg`.
 pub fn dwell_stiction(
     t: &[f64],
@@ -196,7 +196,7 @@ pub fn coherence_at(input: &[f64], output: &[f64], fs_hz: f64, freq_hz: f64) -> 
 /// What the per-run stiction index means (reported beside it).
 pub const STICTION_INDEX_DEFINITION: &str = "stuck-time fraction of the low-amplitude sine dwells, time-weighted mean, in % of the time the demand moves (0 % = never stuck, 100 % = never moved)";
 
-/// The per-run stiction index [%]: the duration-weighted mean of
+/// The per-run stiction index \[%\]: the duration-weighted mean of
 /// [`DwellStiction::stuck_time_fraction`] over the given dwells, times 100.
 /// See [`STICTION_INDEX_DEFINITION`].
 pub fn stiction_index_pct(dwells: &[(DwellStiction, f64)]) -> Metric<f64> {

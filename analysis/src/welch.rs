@@ -44,23 +44,23 @@ impl WelchOptions {
 }
 
 /// Averaged auto- and cross-spectral densities of an input `x` and an
-/// output `y` [unit²/Hz] on the one-sided frequency grid.
+/// output `y` \[unit²/Hz\] on the one-sided frequency grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CrossSpectra {
-    /// Bin frequencies `k fs / nperseg` [Hz], `k = 0..=nperseg/2`.
+    /// Bin frequencies `k fs / nperseg` \[Hz\], `k = 0..=nperseg/2`.
     pub freq_hz: Vec<f64>,
     /// Input power spectral density.
     pub pxx: Vec<f64>,
     /// Output power spectral density.
     pub pyy: Vec<f64>,
-    /// Cross-spectral density `E[conj(X) Y]`.
+    /// Cross-spectral density `E\[conj(X) Y\]`.
     pub pxy: Vec<Complex64>,
     /// Number of averaged segments.
     pub n_segments: usize,
 }
 
 impl CrossSpectra {
-    /// Magnitude-squared coherence `|Pxy|² / (Pxx Pyy)`, in [0, 1]; 0 where a
+    /// Magnitude-squared coherence `|Pxy|² / (Pxx Pyy)`, in \[0, 1\]; 0 where a
     /// power spectrum is zero.
     pub fn coherence(&self) -> Vec<f64> {
         self.pxy
@@ -199,7 +199,7 @@ fn welch_core(x: &[f64], y: Option<&[f64]>, fs_hz: f64, opts: &WelchOptions) -> 
 }
 
 /// Welch power spectral density of `x` sampled at `fs_hz`:
-/// `(freq_hz, pxx)` [unit²/Hz].
+/// `(freq_hz, pxx)` \[unit²/Hz\].
 pub fn psd(x: &[f64], fs_hz: f64, opts: &WelchOptions) -> Result<(Vec<f64>, Vec<f64>)> {
     check_finite("x", x)?;
     validate(x.len(), fs_hz, opts)?;

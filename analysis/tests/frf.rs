@@ -251,3 +251,19 @@ fn inv_closed_loop_spec_finds_the_worst_frequency() {
         .is_err()
     );
 }
+
+#[test]
+fn inv_resonance_refinement_never_invents_a_peak_on_a_lopsided_grid() {
+    use fmscope_analysis::frf::resonance;
+    // A parabola through (1, 1.0), (2, 1.5), (10, 1.49) peaks at 2.39 near
+    // 6 Hz, far above every point: the refinement must decline.
+    assert_eq!(
+        resonance(&[1.0, 2.0, 10.0], &[1.0, 1.5, 1.49]).unwrap(),
+        (1.5, 2.0)
+    );
+    // On an even grid the parabola through samples of a parabola is exact.
+    let g = |f: f64| 2.0 - 0.1 * (f - 5.3) * (f - 5.3);
+    let (pk, fr) = resonance(&[4.0, 5.0, 6.0], &[g(4.0), g(5.0), g(6.0)]).unwrap();
+    assert!((pk - 2.0).abs() < 1e-12 && (fr - 5.3).abs() < 1e-12);
+    assert!(resonance(&[], &[]).is_err());
+}
