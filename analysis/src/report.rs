@@ -363,7 +363,26 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
                     steady_state_error_pass,
                 });
             }
-            Err(e) => warnings.push(format!("step at {:.3} s skipped: {e}", seg.t_start_s)),
+            Err(e) => {
+                let why = e.to_string();
+                let u = || Metric::unavailable(&why);
+                steps.push(StepReport {
+                    metrics: StepMetrics {
+                        t_start_s: seg.t_start_s,
+                        amplitude_deg: demand_after_deg - demand_before_deg,
+                        initial_deg: initial,
+                        final_deg: initial,
+                        rise_time_s: u(),
+                        overshoot_pct: u(),
+                        settling_time_s: u(),
+                        settling_time_matlab_s: u(),
+                        steady_state_error_deg: u(),
+                        steady_state_error_pct: u(),
+                    },
+                    overshoot_pass: Metric::unavailable(&why),
+                    steady_state_error_pass: Metric::unavailable(&why),
+                });
+            }
         }
         let amp = (demand_after_deg - demand_before_deg).abs();
         if largest_step.is_none_or(|s| match s.kind {
@@ -377,11 +396,7 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
         }
     }
     let steps = if steps.is_empty() {
-        Metric::unavailable(if largest_step.is_none() {
-            "no step found in demand_pos"
-        } else {
-            "every step segment was too short or degenerate (see warnings)"
-        })
+        Metric::unavailable("no step found in demand_pos")
     } else {
         Metric::Value(steps)
     };

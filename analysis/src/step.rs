@@ -45,7 +45,8 @@ pub struct StepMetrics {
     /// Measured level before the step \[deg\].
     pub initial_deg: f64,
     /// Measured final value \[deg\]: mean over the last
-    /// [`StepOptions::final_window_fraction`] of the segment.
+    /// [`StepOptions::final_window_fraction`] of the segment (the initial
+    /// level where the segment was too short for any metric).
     pub final_deg: f64,
     /// Rise time \[s\]: from 10 % to 90 % of the final value, measured from the
     /// initial level (seed 2.2.2; equals the seed's "of its final value" for

@@ -472,3 +472,55 @@ fn inv_garbage_runs_never_panic_nor_print_non_numbers() {
     );
     assert!(rep.steps.reason().unwrap().contains("implausibly large"));
 }
+
+#[test]
+fn inv_a_step_too_short_for_its_metrics_is_listed_with_the_reason() {
+    // Two steps, the second held for 8 samples only (above the 5 ms
+    // min_hold, below the 20 samples a step segment needs).
+    let fs = 1000.0;
+    let t = crate::support::time_grid(1200, fs);
+    let d: Vec<f64> = t
+        .iter()
+        .map(|&ti| {
+            if ti < 0.1 {
+                0.0
+            } else if ti < 1.0 {
+                5.0
+            } else if ti < 1.008 {
+                6.0
+            } else {
+                7.0 + 1.0 * (ti - 1.008)
+            }
+        })
+        .collect();
+    let o = ReportOptions {
+        segment: fmscope_analysis::segment::SegmentOptions {
+            min_hold_s: 0.005,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let rep = analyse_run(
+        &RunSignals {
+            t: Some(&t),
+            demand_pos: Some(&d),
+            pos: Some(&d),
+            ..Default::default()
+        },
+        &o,
+    );
+    let steps = rep.steps.value().unwrap();
+    assert_eq!(steps.len(), 2, "{steps:#?}");
+    assert!(steps[0].metrics.rise_time_s.value().is_some());
+    let short = &steps[1].metrics;
+    assert_eq!((short.t_start_s, short.amplitude_deg), (1.0, 1.0));
+    assert!(
+        short
+            .rise_time_s
+            .reason()
+            .unwrap()
+            .contains("needs at least 20 samples"),
+        "{short:?}"
+    );
+    assert!(short.steady_state_error_deg.value().is_none());
+}
