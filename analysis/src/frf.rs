@@ -82,7 +82,9 @@ pub fn unwrap_phase_deg(phases: &[f64]) -> Vec<f64> {
 
 /// Summarises `points` (any order) for one amplitude; points whose coherence
 /// is below `min_coherence` are reported with the reason instead of a gain
-/// and are not used for bandwidth, resonance or low-frequency gain.
+/// and are not used for bandwidth, resonance or low-frequency gain. A point
+/// without a coherence estimate (a dwell too short for the Welch averages)
+/// is kept; its `coherence` field says why there is none.
 pub fn summarise(
     estimator: &'static str,
     amplitude_deg: f64,

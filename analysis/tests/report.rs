@@ -524,3 +524,57 @@ fn inv_a_step_too_short_for_its_metrics_is_listed_with_the_reason() {
     );
     assert!(short.steady_state_error_deg.value().is_none());
 }
+
+#[test]
+fn val_scipy_report_sweep_frf_matches_scipy_h1() {
+    // End to end: the chirp segment the report found, the segment length it
+    // chose (4 s), and its H1 points must equal scipy's csd/welch H1 and
+    // coherence on the same samples (1e-9: FFT rounding only).
+    let (r, rep) = run();
+    let seg = rep
+        .segments
+        .iter()
+        .find(|s| matches!(s.kind, fmscope_analysis::segment::SegmentKind::Sweep { .. }))
+        .expect("chirp found as a sweep");
+    let resp = &rep
+        .amplitude_dependence
+        .iter()
+        .find(|a| a.response.estimator == "welch_h1")
+        .unwrap()
+        .response;
+    let (x, y) = (
+        &r.demand_pos[seg.start..seg.end],
+        &r.pos[seg.start..seg.end],
+    );
+    let nperseg = (4.0 * FS) as usize;
+    let peer = crate::support::run_python(
+        "spectra.py",
+        &serde_json::json!({"x": x, "y": y, "fs": FS, "nperseg": nperseg, "noverlap": nperseg / 2}),
+        &[],
+    );
+    let f = crate::support::f64s(&peer["f"]);
+    let g = crate::support::f64s(&peer["h1_gain"]);
+    let c = crate::support::f64s(&peer["coh"]);
+    assert!(resp.points.len() > 100, "{}", resp.points.len());
+    for p in &resp.points {
+        let k = (p.freq_hz * nperseg as f64 / FS).round() as usize;
+        assert!((f[k] - p.freq_hz).abs() < 1e-9);
+        let coh = p.coherence.get().unwrap();
+        assert!(
+            (coh - c[k]).abs() < 1e-9,
+            "{} Hz coherence {coh} vs {}",
+            p.freq_hz,
+            c[k]
+        );
+        if let Some(gain) = p.gain.get() {
+            assert!(
+                (gain - g[k]).abs() < 1e-9 * g[k].max(1e-3),
+                "{} Hz gain {gain} vs {}",
+                p.freq_hz,
+                g[k]
+            );
+        } else {
+            assert!(c[k] < 0.9, "withheld only below the coherence threshold");
+        }
+    }
+}
