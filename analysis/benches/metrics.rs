@@ -163,11 +163,6 @@ fn main() {
         .map(|&k| (coh[k] - sc[k]).abs())
         .fold(0.0, f64::max);
 
-    if std::env::var("FMSCOPE_BENCH_DEBUG").is_ok() {
-        for s in &rep.segments {
-            println!("{:?} {:.3}-{:.3}", s.kind, s.t_start_s, s.t_end_s);
-        }
-    }
     let fr = rep.frequency_response.value().expect("frequency response");
     println!(
         "fmscope-analysis benchmark: {n} samples ({:.0} s at {FS} Hz), generated in {gen_s:.2} s",
