@@ -147,8 +147,8 @@ pub struct InnerLoopDwell {
     pub t_start_s: f64,
     /// Frequency \[Hz\].
     pub freq_hz: f64,
-    /// Amplitude of `dp_demand` \[bar\].
-    pub amplitude_bar: f64,
+    /// Amplitude of `dp_demand` \[bar\] (fundamental at the frequency).
+    pub amplitude_bar: Metric<f64>,
     /// Coherence `dp_demand` → `dp` at the frequency.
     pub coherence: Metric<f64>,
 }
@@ -328,20 +328,21 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
             continue;
         };
         // The level before the step: the end of the hold before it, or of the
-        // previous step when the two are contiguous.
+        // previous step when the two are contiguous; straight out of a moving
+        // demand, the last sample before the step.
         let lo = match k.checked_sub(1).map(|j| &segments[j]) {
             None => 0,
             Some(p) if p.end < seg.start => p.end,
-            Some(p) => p.start,
+            Some(p) if matches!(p.kind, SegmentKind::Step { .. }) => p.start,
+            Some(_) => seg.start - 1,
         };
         let pre = &pos[lo.min(seg.start - 1)..seg.start];
         let n_pre = ((pre.len() as f64 * opts.step.final_window_fraction).ceil() as usize)
             .clamp(1, pre.len());
         let initial = mean(&pre[pre.len() - n_pre..]);
-        let r = &seg.start..&seg.end;
         let m = step::step_metrics(
-            &t[*r.start..*r.end],
-            &pos[*r.start..*r.end],
+            &t[seg.start..seg.end],
+            &pos[seg.start..seg.end],
             initial,
             demand_before_deg,
             demand_after_deg,
@@ -506,7 +507,7 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
                     freq_hz: f,
                     amplitude_bar: sine::fit_sine(r, &dd[seg.start..seg.end], f, 1)
                         .map(|s| s.amplitudes[0])
-                        .unwrap_or(0.0),
+                        .into(),
                     coherence: stiction::coherence_at(
                         &dd[seg.start..seg.end],
                         &dpm[seg.start..seg.end],
@@ -542,7 +543,7 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
             inner_loop.push(InnerLoopDwell {
                 t_start_s: seg.t_start_s,
                 freq_hz: f,
-                amplitude_bar: amplitude_deg,
+                amplitude_bar: Metric::Value(amplitude_deg),
                 coherence: stiction::coherence_at(
                     &dd[seg.start..seg.end],
                     &dpm[seg.start..seg.end],
@@ -858,10 +859,10 @@ impl fmt::Display for RunReport {
                 for d in &s.inner_loop {
                     writeln!(
                         f,
-                        "  inner loop {:.3} s, {:.3} Hz, {:.3} bar: coherence {}",
+                        "  inner loop {:.3} s, {:.3} Hz, {}: coherence {}",
                         d.t_start_s,
                         d.freq_hz,
-                        d.amplitude_bar,
+                        num(&d.amplitude_bar, " bar", 3),
                         num(&d.coherence, "", 3)
                     )?;
                 }

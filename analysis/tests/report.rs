@@ -402,7 +402,7 @@ fn inv_inner_loop_test_with_the_outer_loop_open() {
         assert_eq!(st.inner_loop.len(), 1, "{:?}", st.inner_loop);
         let d = &st.inner_loop[0];
         assert!(
-            (d.freq_hz - 2.0).abs() < 1e-6 && (d.amplitude_bar - 3.0).abs() < 1e-3,
+            (d.freq_hz - 2.0).abs() < 1e-6 && (d.amplitude_bar.get().unwrap() - 3.0).abs() < 1e-3,
             "{d:?}"
         );
         let c = d.coherence.get().unwrap();
