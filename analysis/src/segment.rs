@@ -355,8 +355,9 @@ fn classify_moving(
 
 /// Segments from user-given windows: each window becomes one segment of
 /// its kind (`Auto` windows are segmented automatically inside). Windows
-/// outside the run, or holding fewer than 3 samples, are skipped and named
-/// in the returned warnings.
+/// outside the run, holding fewer than 3 samples, or sine-dwell windows
+/// whose demand has no frequency, are skipped and named in the returned
+/// warnings.
 pub fn segments_from_windows(
     t: &[f64],
     demand: &[f64],
@@ -403,16 +404,22 @@ pub fn segments_from_windows(
                     t_end_s: t[e - 1],
                 });
             }
-            WindowKind::SineDwell => out.push(Segment {
-                kind: SegmentKind::SineDwell {
-                    freq_hz: crate::sine::estimate_frequency_hz(&t[s..e], seg).unwrap_or(0.0),
-                    amplitude_deg: amp,
-                },
-                start: s,
-                end: e,
-                t_start_s: t[s],
-                t_end_s: t[e - 1],
-            }),
+            WindowKind::SineDwell => match crate::sine::estimate_frequency_hz(&t[s..e], seg) {
+                Ok(freq_hz) => out.push(Segment {
+                    kind: SegmentKind::SineDwell {
+                        freq_hz,
+                        amplitude_deg: amp,
+                    },
+                    start: s,
+                    end: e,
+                    t_start_s: t[s],
+                    t_end_s: t[e - 1],
+                }),
+                Err(err) => warnings.push(format!(
+                    "sine-dwell window {:.3}–{:.3} s skipped: {err}",
+                    w.t_start_s, w.t_end_s
+                )),
+            },
             WindowKind::Sweep => out.push(Segment {
                 kind: SegmentKind::Sweep { amplitude_deg: amp },
                 start: s,

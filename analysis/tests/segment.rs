@@ -125,6 +125,17 @@ fn inv_given_windows_become_those_segments() {
     }
     assert!(matches!(segs[2].kind, SegmentKind::Sweep { .. }));
     assert_eq!(warnings.len(), 1, "the window past the run is named");
+    // A sine-dwell window over a hold has no frequency: skipped, with why.
+    let w = [TimeWindow {
+        t_start_s: 0.0,
+        t_end_s: 0.4,
+        kind: WindowKind::SineDwell,
+    }];
+    let (none, warnings) = segments_from_windows(&t, &d, &w, &SegmentOptions::default()).unwrap();
+    assert!(
+        none.is_empty() && warnings[0].contains("mean crossings"),
+        "{warnings:?}"
+    );
     // The Auto window over 0–3 s holds both steps; its one period of the
     // 2 Hz sine is neither a dwell (< 3 periods) nor a sweep (< 1 s).
     assert_eq!(segs.len(), 3 + 2, "{segs:#?}");
