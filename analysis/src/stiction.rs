@@ -194,7 +194,7 @@ pub fn coherence_at(input: &[f64], output: &[f64], fs_hz: f64, freq_hz: f64) -> 
 }
 
 /// What the per-run stiction index means (reported beside it).
-pub const STICTION_INDEX_DEFINITION: &str = "stuck-time fraction of the low-amplitude sine dwells, time-weighted mean, in % of the time the demand moves (0 % = never stuck, 100 % = never moved)";
+pub const STICTION_INDEX_DEFINITION: &str = "stuck-time fraction of the low-amplitude (<= 1 deg), low-frequency (<= 1 Hz) sine dwells, time-weighted mean, in % of the time the demand moves (0 % = never stuck, 100 % = never moved)";
 
 /// The per-run stiction index \[%\]: the duration-weighted mean of
 /// [`DwellStiction::stuck_time_fraction`] over the given dwells, times 100.
