@@ -15,20 +15,20 @@ use crate::signal::{check_finite, check_same_len, check_time};
 /// Least-squares fit of a sinusoid and its harmonics at a known frequency.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SineFit {
-    /// Fitted frequency [Hz].
+    /// Fitted frequency \[Hz\].
     pub freq_hz: f64,
-    /// Mean level `c` [signal unit].
+    /// Mean level `c` \[signal unit\].
     pub offset: f64,
-    /// Amplitude of harmonic `k` at index `k - 1` [signal unit]:
+    /// Amplitude of harmonic `k` at index `k - 1` \[signal unit\]:
     /// `sqrt(a_k² + b_k²)`.
     pub amplitudes: Vec<f64>,
-    /// Phase of harmonic `k` at index `k - 1` [deg], of the model
+    /// Phase of harmonic `k` at index `k - 1` \[deg\], of the model
     /// `A_k sin(2πkf(t - t_0) + φ_k)` with `t_0` the first sample time.
     pub phases_deg: Vec<f64>,
-    /// Total harmonic distortion [%]: `sqrt(Σ_{k≥2} A_k²) / A_1 * 100`
+    /// Total harmonic distortion \[%\]: `sqrt(Σ_{k≥2} A_k²) / A_1 * 100`
     /// (0 when only the fundamental was fitted).
     pub thd_pct: f64,
-    /// RMS of the fit residual [signal unit].
+    /// RMS of the fit residual \[signal unit\].
     pub residual_rms: f64,
 }
 
@@ -39,9 +39,23 @@ pub struct SineFit {
 /// more than unknowns; the highest harmonic must lie below the Nyquist
 /// frequency.
 pub fn fit_sine(t: &[f64], x: &[f64], freq_hz: f64, n_harmonics: usize) -> Result<SineFit> {
+    let mut fits = fit_sines(t, &[x], freq_hz, n_harmonics)?;
+    Ok(fits.remove(0))
+}
+
+/// [`fit_sine`] of several signals sampled at the same `t`: the regressors
+/// and the normal matrix are built once and shared.
+pub fn fit_sines(
+    t: &[f64],
+    xs: &[&[f64]],
+    freq_hz: f64,
+    n_harmonics: usize,
+) -> Result<Vec<SineFit>> {
     check_time(t)?;
-    check_finite("signal", x)?;
-    check_same_len("t", t, "signal", x)?;
+    for x in xs {
+        check_finite("signal", x)?;
+        check_same_len("t", t, "signal", x)?;
+    }
     if !(freq_hz.is_finite() && freq_hz > 0.0) {
         return Err(AnalysisError::InvalidOption {
             name: "freq_hz",
@@ -75,16 +89,29 @@ pub fn fit_sine(t: &[f64], x: &[f64], freq_hz: f64, n_harmonics: usize) -> Resul
             expected: "highest fitted harmonic below the Nyquist frequency",
         });
     }
-    // Normal equations, accumulated sample by sample (the regressors are
-    // bounded and near-orthogonal over >= 1 period, so the m x m system is
-    // well conditioned); harmonics by the angle-addition recurrence.
+    // Normal equations. On a uniform grid (the usual case) AᵀA is formed in
+    // closed form from the Dirichlet sums Σ cos(qθ_i), Σ sin(qθ_i),
+    // q = 0..2K (products of harmonics are sums of harmonics), and the
+    // fundamental advances by a fixed rotation, re-anchored to an exact
+    // sin_cos every 256 samples so rounding cannot accumulate; otherwise AᵀA
+    // is accumulated sample by sample. The regressors are bounded and
+    // near-orthogonal over >= 1 period: the m x m system is well conditioned.
     let w = 2.0 * std::f64::consts::PI * freq_hz;
     let t0 = t[0];
-    let mut ata = DMatrix::<f64>::zeros(m, m);
-    let mut aty = DVector::<f64>::zeros(m);
+    let dt = duration_s / (n - 1) as f64;
+    let uniform = t
+        .iter()
+        .enumerate()
+        .all(|(i, &ti)| (ti - t0 - i as f64 * dt).abs() <= 1e-9 * dt);
+    let (sd, cd) = (w * dt).sin_cos();
+    let mut ata = vec![0.0; m * m];
+    let mut aty = vec![0.0; m * xs.len()];
     let mut row = vec![0.0; m];
-    for (&ti, &xi) in t.iter().zip(x) {
-        let (s1, c1) = (w * (ti - t0)).sin_cos();
+    let (mut s1, mut c1) = (0.0f64, 1.0f64);
+    for (i, &ti) in t.iter().enumerate() {
+        if !uniform || i % 256 == 0 {
+            (s1, c1) = (w * (ti - t0)).sin_cos();
+        }
         row[0] = 1.0;
         let (mut ck, mut sk) = (c1, s1);
         for k in 0..n_harmonics {
@@ -94,56 +121,119 @@ pub fn fit_sine(t: &[f64], x: &[f64], freq_hz: f64, n_harmonics: usize) -> Resul
             sk = sk * c1 + ck * s1;
             ck = c_next;
         }
-        for i in 0..m {
-            aty[i] += row[i] * xi;
-            for j in i..m {
-                ata[(i, j)] += row[i] * row[j];
+        if !uniform {
+            for a in 0..m {
+                let ra = row[a];
+                for b in a..m {
+                    ata[a * m + b] += ra * row[b];
+                }
+            }
+        }
+        for (j, x) in xs.iter().enumerate() {
+            let xi = x[i];
+            for a in 0..m {
+                aty[j * m + a] += row[a] * xi;
+            }
+        }
+        // Next sample's fundamental by rotation.
+        let c_next = c1 * cd - s1 * sd;
+        s1 = s1 * cd + c1 * sd;
+        c1 = c_next;
+    }
+    if uniform {
+        closed_form_ata(&mut ata, n, w * dt, n_harmonics);
+    }
+    let ata = DMatrix::<f64>::from_fn(m, m, |a, b| ata[a.min(b) * m + a.max(b)]);
+    let chol = ata
+        .clone()
+        .cholesky()
+        .ok_or_else(|| AnalysisError::Degenerate("sine fit: singular normal equations".into()))?;
+    Ok(xs
+        .iter()
+        .enumerate()
+        .map(|(j, x)| {
+            let aty = DVector::<f64>::from_column_slice(&aty[j * m..(j + 1) * m]);
+            let coef = chol.solve(&aty);
+            // Residual from the normal equations: |x|² - 2 c·Aᵀx + cᵀAᵀAc.
+            let xx: f64 = x.iter().map(|v| v * v).sum();
+            let rss = (xx - 2.0 * coef.dot(&aty) + coef.dot(&(&ata * &coef))).max(0.0);
+            let amplitudes: Vec<f64> = (0..n_harmonics)
+                .map(|k| coef[1 + 2 * k].hypot(coef[2 + 2 * k]))
+                .collect();
+            // a cos + b sin = A sin(θ + φ) with φ = atan2(a, b).
+            let phases_deg: Vec<f64> = (0..n_harmonics)
+                .map(|k| coef[1 + 2 * k].atan2(coef[2 + 2 * k]).to_degrees())
+                .collect();
+            let harm: f64 = amplitudes.iter().skip(1).map(|a| a * a).sum::<f64>().sqrt();
+            let thd_pct = if amplitudes[0] > 0.0 {
+                harm / amplitudes[0] * 100.0
+            } else {
+                0.0
+            };
+            SineFit {
+                freq_hz,
+                offset: coef[0],
+                amplitudes,
+                phases_deg,
+                thd_pct,
+                residual_rms: (rss / n as f64).sqrt(),
+            }
+        })
+        .collect())
+}
+
+/// Upper triangle of AᵀA for the regressors `\[1, cos(hθ_i), sin(hθ_i)\]`,
+/// `h = 1..=k`, `θ_i = i φ`, `i = 0..n`, from the sums
+/// `C_q = Σ cos(qθ_i) = sin(nqφ/2) / sin(qφ/2) · cos((n-1)qφ/2)` and
+/// `S_q` likewise with sin (`C_q = n`, `S_q = 0` where `qφ` is a multiple of
+/// 2π), using `cos a cos b = (C_{a-b} + C_{a+b})/2`,
+/// `sin a sin b = (C_{a-b} - C_{a+b})/2`, `cos a sin b = (S_{a+b} + S_{b-a})/2`.
+fn closed_form_ata(ata: &mut [f64], n: usize, phi: f64, k: usize) {
+    let m = 2 * k + 1;
+    let nf = n as f64;
+    let sums: Vec<(f64, f64)> = (0..=2 * k)
+        .map(|q| {
+            let x = q as f64 * phi;
+            let half = (0.5 * x).sin();
+            if half.abs() < 1e-12 {
+                // x is a multiple of 2π: every cos(qθ_i) is 1, every sin 0.
+                (nf, 0.0)
+            } else {
+                let r = (0.5 * nf * x).sin() / half;
+                let c = 0.5 * (nf - 1.0) * x;
+                (r * c.cos(), r * c.sin())
+            }
+        })
+        .collect();
+    let cs = |q: i64| -> f64 { sums[q.unsigned_abs() as usize].0 };
+    let ss = |q: i64| -> f64 { q.signum() as f64 * sums[q.unsigned_abs() as usize].1 };
+    // Index of cos h / sin h in the row.
+    let ci = |h: usize| 2 * h - 1;
+    let si = |h: usize| 2 * h;
+    ata[0] = nf;
+    for a in 1..=k {
+        ata[ci(a)] = cs(a as i64);
+        ata[si(a)] = ss(a as i64);
+        for b in a..=k {
+            let (ai, bi) = (a as i64, b as i64);
+            ata[ci(a) * m + ci(b)] = 0.5 * (cs(ai - bi) + cs(ai + bi));
+            ata[si(a) * m + si(b)] = 0.5 * (cs(ai - bi) - cs(ai + bi));
+            // cos a · sin b, and for b > a also sin a · cos b.
+            ata[ci(a) * m + si(b)] = 0.5 * (ss(ai + bi) + ss(bi - ai));
+            if b > a {
+                ata[si(a) * m + ci(b)] = 0.5 * (ss(ai + bi) + ss(ai - bi));
             }
         }
     }
-    for i in 0..m {
-        for j in 0..i {
-            ata[(i, j)] = ata[(j, i)];
-        }
-    }
-    let coef = ata
-        .clone()
-        .cholesky()
-        .map(|c| c.solve(&aty))
-        .ok_or_else(|| AnalysisError::Degenerate("sine fit: singular normal equations".into()))?;
-    // Residual RMS from the normal equations: |x|² - 2 c·Aᵀx + cᵀAᵀAc.
-    let xx: f64 = x.iter().map(|v| v * v).sum();
-    let rss = (xx - 2.0 * coef.dot(&aty) + coef.dot(&(&ata * &coef))).max(0.0);
-    let amplitudes: Vec<f64> = (0..n_harmonics)
-        .map(|k| coef[1 + 2 * k].hypot(coef[2 + 2 * k]))
-        .collect();
-    // a cos + b sin = A sin(θ + φ) with φ = atan2(a, b).
-    let phases_deg: Vec<f64> = (0..n_harmonics)
-        .map(|k| coef[1 + 2 * k].atan2(coef[2 + 2 * k]).to_degrees())
-        .collect();
-    let harm: f64 = amplitudes.iter().skip(1).map(|a| a * a).sum::<f64>().sqrt();
-    let thd_pct = if amplitudes[0] > 0.0 {
-        harm / amplitudes[0] * 100.0
-    } else {
-        0.0
-    };
-    Ok(SineFit {
-        freq_hz,
-        offset: coef[0],
-        amplitudes,
-        phases_deg,
-        thd_pct,
-        residual_rms: (rss / n as f64).sqrt(),
-    })
 }
 
-/// Wraps an angle [deg] into (-180, 180].
+/// Wraps an angle \[deg\] into (-180, 180].
 pub fn wrap_deg(a: f64) -> f64 {
     let r = a.rem_euclid(360.0);
     if r > 180.0 { r - 360.0 } else { r }
 }
 
-/// Time delay [s] from the phase shift at one frequency, seed Eq. 1:
+/// Time delay \[s\] from the phase shift at one frequency, seed Eq. 1:
 /// `Td = -phase_deg / (360 f_hz)`.
 pub fn delay_from_phase_s(phase_deg: f64, freq_hz: f64) -> f64 {
     -phase_deg / (360.0 * freq_hz)
@@ -152,21 +242,21 @@ pub fn delay_from_phase_s(phase_deg: f64, freq_hz: f64) -> f64 {
 /// Closed-loop response at one sine-dwell frequency.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DwellPoint {
-    /// Excitation frequency [Hz].
+    /// Excitation frequency \[Hz\].
     pub freq_hz: f64,
-    /// Demanded amplitude [deg] (fundamental of the demand).
+    /// Demanded amplitude \[deg\] (fundamental of the demand).
     pub demand_amplitude_deg: f64,
     /// Gain: measured over demanded fundamental amplitude (seed 2.1.2).
     pub gain: f64,
-    /// Phase of the measured relative to the demanded fundamental [deg],
+    /// Phase of the measured relative to the demanded fundamental \[deg\],
     /// wrapped into (-180, 180] (a set of dwells is unwrapped across
     /// frequency by [`crate::frf::unwrap_phase_deg`]).
     pub phase_deg: f64,
-    /// Seed Eq. 1 delay of this single dwell from the wrapped phase [s].
+    /// Seed Eq. 1 delay of this single dwell from the wrapped phase \[s\].
     pub delay_s: f64,
-    /// Harmonic distortion of the measured response [%] (harmonics 2..K).
+    /// Harmonic distortion of the measured response \[%\] (harmonics 2..K).
     pub output_thd_pct: f64,
-    /// Harmonic distortion of the demand [%] (a check that it was a sine).
+    /// Harmonic distortion of the demand \[%\] (a check that it was a sine).
     pub demand_thd_pct: f64,
 }
 
@@ -195,8 +285,9 @@ pub fn dwell_response(
     let fs_hz = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
     let k_max = ((0.5 * fs_hz / freq_hz).ceil() as usize).saturating_sub(1);
     let k = DWELL_HARMONICS.min(k_max).max(1);
-    let u = fit_sine(t, demand, freq_hz, k)?;
-    let y = fit_sine(t, output, freq_hz, k)?;
+    let mut fits = fit_sines(t, &[demand, output], freq_hz, k)?;
+    let y = fits.pop().expect("two fits");
+    let u = fits.pop().expect("two fits");
     if u.amplitudes[0] <= 0.0 {
         return Err(AnalysisError::Degenerate(
             "sine dwell: the demand has no component at the excitation frequency".into(),
@@ -214,10 +305,11 @@ pub fn dwell_response(
     })
 }
 
-/// Frequency [Hz] of a sampled sinusoid: first the mean-crossing rate, then
+/// Frequency \[Hz\] of a sampled sinusoid: first the mean-crossing rate, then
 /// refined by a golden-section search for the least residual of a
-/// fundamental-only [`fit_sine`] within a quarter of the spectral main lobe
-/// (`f / periods`) of that estimate.
+/// fundamental-only [`fit_sine`] (on at most ~4096 evenly strided samples)
+/// within a quarter of the spectral main lobe (`f / periods`) of that
+/// estimate.
 pub fn estimate_frequency_hz(t: &[f64], x: &[f64]) -> Result<f64> {
     check_time(t)?;
     check_finite("demand_pos", x)?;
@@ -238,8 +330,17 @@ pub fn estimate_frequency_hz(t: &[f64], x: &[f64]) -> Result<f64> {
         });
     }
     let f0 = (ups.len() - 1) as f64 / (ups[ups.len() - 1] - ups[0]);
+    // The search fits a strided subset of at most ~4096 samples, keeping at
+    // least 8 samples per period: the least-squares optimum of a sinusoid
+    // does not need every sample, and a long dwell stays cheap.
+    let fs = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
+    let stride = (t.len() / 4096)
+        .min((fs / (8.0 * f0)).floor() as usize)
+        .max(1);
+    let ts: Vec<f64> = t.iter().step_by(stride).copied().collect();
+    let xs: Vec<f64> = x.iter().step_by(stride).copied().collect();
     let cost = |f: f64| {
-        fit_sine(t, x, f, 1)
+        fit_sine(&ts, &xs, f, 1)
             .map(|s| s.residual_rms)
             .unwrap_or(f64::INFINITY)
     };
@@ -265,7 +366,8 @@ pub fn estimate_frequency_hz(t: &[f64], x: &[f64]) -> Result<f64> {
             c2 = a + g * (b - a);
             f2 = cost(c2);
         }
-        if (b - a) < 1e-10 * f0 {
+        // 1e-7 of the main lobe: a phase error below 1e-7 cycle at the ends.
+        if (b - a) < 1e-7 * f0 / periods.max(1.0) {
             break;
         }
     }

@@ -5,6 +5,11 @@
 
 mod support;
 
+mod frf;
+mod rate;
+mod report;
+mod segment;
 mod sine;
 mod step;
+mod stiction;
 mod welch;
