@@ -18,6 +18,8 @@ enum Command {
     /// The whole story on the embedded defaults: the seed's standard test
     /// set on the simulated axis, with its metrics.
     Demo(commands::demo::Args),
+    /// The seed's performance measures of test-run logs.
+    Metrics(commands::metrics::Args),
     /// Print a model file (the documented default, or a checked copy of one).
     Model(commands::model::Args),
     /// Run a test procedure on the simulated axis and write the log.
@@ -28,6 +30,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(a) => commands::demo::run(a),
+        Command::Metrics(a) => commands::metrics::run(a),
         Command::Model(a) => commands::model::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
     };

@@ -203,3 +203,44 @@ fn demo_prints_the_standard_tests() {
         assert!(out.contains(needle), "{needle} missing from:\n{out}");
     }
 }
+
+#[test]
+fn metrics_reports_the_seed_measures_of_a_simulated_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let step = dir.path().join("step.mcap");
+    let (code, _, err) = fmscope(&[
+        "simulate",
+        "--test",
+        "step 10",
+        "--out",
+        step.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (code, out, err) = fmscope(&["metrics", "--json", step.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let s = &v[0]["report"]["steps"][0];
+    assert!(
+        (s["amplitude_deg"].as_f64().unwrap() - 10.0).abs() < 1e-9,
+        "{s}"
+    );
+    // The default axis: rise 20 ms on a 10° step (README), no overshoot.
+    let rise = s["rise_time_s"].as_f64().unwrap();
+    assert!((0.015..0.03).contains(&rise), "{rise}");
+    assert!(s["overshoot_pct"].as_f64().unwrap() < 1.0);
+    // No sweep in a step run: the frequency response says why, never a number.
+    assert_eq!(
+        v[0]["report"]["frequency_response"]["status"],
+        "unavailable"
+    );
+    // The readable report carries the pass/fail.
+    let (code, out, _) = fmscope(&["metrics", step.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(out.contains("[PASS]"), "{out}");
+    // A file that is not a log: an error that names it.
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "a,b\n1,2\n").unwrap();
+    let (code, _, err) = fmscope(&["metrics", bad.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("bad.csv"), "{err}");
+}

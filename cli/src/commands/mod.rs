@@ -1,6 +1,7 @@
 //! One module per subcommand, plus the model options they share.
 
 pub mod demo;
+pub mod metrics;
 pub mod model;
 pub mod simulate;
 

@@ -249,3 +249,65 @@ fn val_seed_fig11_orifice_makes_response_amplitude_dependent() {
     // The orifice law: a change at least ten times that.
     assert!((g2 - g1).abs() > 1e-2 * g1 || (p2 - p1).abs() > 1.0);
 }
+
+/// Seed 4.1, Eq. 2: where the axis is acceleration-limited its closed-loop
+/// bandwidth falls with the excitation amplitude as (1/2π)·sqrt(Amax/a).
+/// The command limiter sets the acceleration limit here (20 000 deg/s²,
+/// so that the axis' own ~29 Hz bandwidth and its 500 deg/s rate limit do
+/// not bind first); Amax is measured on a 90° step with the limiter on,
+/// rate resampled at 450 Hz as the seed does.
+#[test]
+fn val_seed_eq2_bandwidth_falls_with_amplitude_when_acceleration_limited() {
+    use fmscope_analysis::frf::{bandwidth_hz, eq2_max_bandwidth_hz};
+    use fmscope_analysis::rate::peak_rate_and_acc;
+    let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
+    m.limiter.acc_limit_deg_s2 = 20_000.0;
+    let step = run(&m, "step 90", 1.5);
+    let amax = peak_rate_and_acc(col(&step, "t"), col(&step, "vel"), 450.0)
+        .unwrap()
+        .peak_acc_deg_s2;
+    // The 450 Hz resampling averages the acceleration edges: within 5 % of the limit.
+    assert!((amax - 20_000.0).abs() < 0.05 * 20_000.0, "Amax {amax}");
+    let mut measured = Vec::new();
+    for amp in [1.0, 2.0, 4.0] {
+        let freqs: Vec<f64> = (4..=40).map(|f| f as f64).collect();
+        let gains: Vec<f64> = freqs
+            .iter()
+            .map(|&f| {
+                let settle = 0.3;
+                let tr = run(&m, &format!("sine {f} {amp}"), settle + 8.0 / f);
+                let t = col(&tr, "t");
+                let i = t.partition_point(|&x| x < settle);
+                fmscope_analysis::sine::dwell_response(
+                    &t[i..],
+                    &col(&tr, "demand_pos")[i..],
+                    &col(&tr, "pos")[i..],
+                    f,
+                )
+                .unwrap()
+                .gain
+            })
+            .collect();
+        let fb = bandwidth_hz(&freqs, &gains).unwrap();
+        let bound = eq2_max_bandwidth_hz(amax, amp).unwrap();
+        eprintln!(
+            "Eq. 2: amplitude {amp} deg: bandwidth {fb:.2} Hz, Eq. 2 {bound:.2} Hz, ratio {:.3}",
+            fb / bound
+        );
+        // Eq. 2 assumes the full amplitude a at the bandwidth; there the
+        // output is only 0.707·a, and a limited acceleration can be a square
+        // wave whose fundamental is 4/π larger. So an acceleration-limited
+        // axis sits between 1/sqrt(0.707) = 1.19 and sqrt(4/(0.707π)) = 1.34
+        // times Eq. 2 (less if its own dynamics also cost gain).
+        assert!(fb > 0.9 * bound && fb < 1.34 * bound, "{fb} vs {bound}");
+        measured.push(fb / bound);
+    }
+    // "As Eq. 2 predicts": fb ∝ a^(−1/2). Measured exponent over 1–4°:
+    // −0.43 (the axis' own dynamics cost a little gain at 1°, less at 4°).
+    let exponent = ((measured[2] * eq2_max_bandwidth_hz(amax, 4.0).unwrap())
+        / (measured[0] * eq2_max_bandwidth_hz(amax, 1.0).unwrap()))
+    .ln()
+        / 4f64.ln();
+    eprintln!("Eq. 2: bandwidth ∝ a^{exponent:.3} (Eq. 2: a^-0.5)");
+    assert!((-0.55..-0.40).contains(&exponent), "{exponent}");
+}
