@@ -2,7 +2,6 @@
 //! and measure what the seed's figures show.
 
 use fmscope_analysis::step::{StepOptions, step_metrics};
-use fmscope_analysis::welch::{WelchOptions, cross_spectra};
 use fmscope_plant::{Model, Procedure, RunOptions, Simulation, Trace};
 
 /// Run `test` for `duration_s` on `model`.
@@ -57,34 +56,6 @@ pub fn step_info(tr: &Trace, t_step_s: f64) -> (f64, f64, f64) {
             .copied()
             .unwrap_or(t[t.len() - 1] - t_step_s),
     )
-}
-
-/// Magnitude-squared coherence of `y` with `x` at the bin nearest `f_hz`,
-/// Welch with 1 s segments and 50 % overlap.
-pub fn coherence_at(x: &[f64], y: &[f64], fs_hz: f64, f_hz: f64) -> f64 {
-    let n = fs_hz.round() as usize;
-    let s = cross_spectra(x, y, fs_hz, &WelchOptions::half_overlap(n)).expect("welch");
-    let c = s.coherence();
-    let k = s
-        .freq_hz
-        .iter()
-        .enumerate()
-        .min_by(|a, b| (a.1 - f_hz).abs().total_cmp(&(b.1 - f_hz).abs()))
-        .map(|(k, _)| k)
-        .expect("bins");
-    c[k]
-}
-
-/// Velocity [deg/s] of the measured displacement by a central difference
-/// over `span` samples on each side (offline, non-causal).
-pub fn central_rate(t: &[f64], pos: &[f64], span: usize) -> Vec<f64> {
-    let n = pos.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (i.saturating_sub(span), (i + span).min(n - 1));
-            (pos[b] - pos[a]) / (t[b] - t[a])
-        })
-        .collect()
 }
 
 /// Pearson correlation of two equally long series.

@@ -6,36 +6,35 @@ use fmscope_tests::*;
 
 const FS: f64 = 4000.0;
 
-/// Stick-slip measured on the *measured* displacement of a 1 Hz 0.25° sine,
-/// after the first second: (stuck-time fraction, number of breakaways, mean
-/// |demand_vel| at breakaway [deg/s]). Stuck = |rate| < 0.1 deg/s, the rate
-/// a 10 ms central difference (its noise, from 1e-5 deg noise and 2e-5 deg
-/// steps, is < 0.003 deg/s, far below the band).
+/// Stick-slip of a 1 Hz 0.25° sine after its first second, by the analysis
+/// crate's stiction signatures (on the *measured* displacement):
+/// (stuck-time fraction, stick episodes, breakaway |demand_vel| [deg/s]).
 fn stick_slip(m: &Model) -> (f64, usize, f64) {
     let tr = run(m, "sine 1 0.25", 5.0);
     let t = col(&tr, "t");
     let from = t.partition_point(|&x| x < 1.0);
-    let v = central_rate(t, col(&tr, "pos"), 20);
-    let dv = col(&tr, "demand_vel");
-    let stuck: Vec<bool> = v.iter().map(|x| x.abs() < 0.1).collect();
-    let frac = stuck[from..].iter().filter(|&&s| s).count() as f64 / (t.len() - from) as f64;
-    let breakaways: Vec<f64> = (from + 1..t.len())
-        .filter(|&i| stuck[i - 1] && !stuck[i])
-        .map(|i| dv[i].abs())
-        .collect();
-    let mean = breakaways.iter().sum::<f64>() / breakaways.len().max(1) as f64;
-    (frac, breakaways.len(), mean)
+    let s = fmscope_analysis::stiction::dwell_stiction(
+        &t[from..],
+        &col(&tr, "demand_pos")[from..],
+        &col(&tr, "pos")[from..],
+        1.0,
+        0.25,
+        &fmscope_analysis::stiction::StictionOptions::default(),
+    )
+    .expect("stiction signatures");
+    let v = s
+        .breakaway_demand_rate_deg_s
+        .value()
+        .copied()
+        .unwrap_or(0.0);
+    (s.stuck_time_fraction, s.stick_episodes, v)
 }
 
 /// Fig. 5–8: valve stiction, dither off. The seed's table closed a pressure
 /// loop inside the displacement loop (Fig. 1), so `displacement_pressure`.
-///
-/// A sticky spool makes the axis stick-slip: it rests, breaks away near the
-/// seed's ±1 deg/s of demanded velocity, and rests again, many times per
-/// half cycle. How long each rest lasts depends on where the spool froze (a
-/// spool frozen a little off null lets the axis creep faster than the
-/// 0.1 deg/s band), which is sensitive to the exact event times; so the
-/// stuck-time fraction is stated and asserted only against the clean valve.
+/// Stuck = |rate| below 10 % of the demanded rate amplitude while the demand
+/// moves (above 20 % of it), episodes of at least 5 % of a period (the
+/// analysis crate's definition, `analysis/README.md`).
 #[test]
 fn val_seed_fig05_08_stiction_sticks_at_quarter_degree_not_at_30_deg() {
     let sticky = model(
@@ -43,8 +42,9 @@ fn val_seed_fig05_08_stiction_sticks_at_quarter_degree_not_at_30_deg() {
         &["orifice_nonlinearity", "valve_stiction"],
     );
     let clean = model("displacement_pressure", &["orifice_nonlinearity"]);
-    // The rests' lengths are sensitive to the exact event times (the noise
-    // seed changes them), so average over four seeds.
+    // How long each rest lasts depends on where the spool froze, which is
+    // sensitive to the exact event times (the noise seed changes them), so
+    // average over four seeds.
     let avg = |m: &Model| {
         let runs: Vec<(f64, usize, f64)> = (1..=4)
             .map(|seed| {
@@ -56,29 +56,25 @@ fn val_seed_fig05_08_stiction_sticks_at_quarter_degree_not_at_30_deg() {
         let k = runs.len() as f64;
         (
             runs.iter().map(|r| r.0).sum::<f64>() / k,
-            (runs.iter().map(|r| r.1).sum::<usize>() as f64 / k).round() as usize,
+            runs.iter().map(|r| r.1).sum::<usize>() as f64 / k,
             runs.iter().map(|r| r.2).sum::<f64>() / k,
         )
     };
     let (frac, n, v_break) = avg(&sticky);
     let (frac0, n0, _) = avg(&clean);
     eprintln!(
-        "fig5-6: sticky valve stuck {:.1} % of the time, {n} breakaways at mean |demand_vel| {v_break:.2} deg/s; clean valve stuck {:.1} %, {n0} breakaways",
+        "fig5-6: sticky valve stuck {:.1} % of the moving-demand time, {n:.2} stick episodes in 4 s, breakaway at |demand_vel| {v_break:.2} deg/s; clean valve stuck {:.1} %, {n0:.2} episodes",
         100.0 * frac,
         100.0 * frac0
     );
-    // 4 s of a 1 Hz sine: 8 half cycles; stick-slip means several breakaways
-    // per half cycle, a clean valve about one rest per reversal.
-    assert!(n >= 24 && n > 3 * n0, "{n} vs {n0} breakaways");
+    // Measured: 17.6 % and 4 episodes against 0 % and none. The seed: no
+    // motion below about ±1 deg/s of demanded velocity.
+    assert!(frac > 0.10 && frac0 < 0.02, "stuck {frac} vs {frac0}");
+    assert!(n >= 2.0 && n0 == 0.0, "{n} vs {n0} episodes");
     assert!(
         (0.7..1.4).contains(&v_break),
         "breakaway demanded velocity {v_break} deg/s"
     );
-    // Measured: 12.2 % against 3.9 % (the clean valve rests only at the
-    // reversals). A critically-centred spool frozen at ±(Coulomb share) off
-    // null lets the axis creep at up to 0.007·662 ≈ 5 deg/s, so many rests
-    // are creeps rather than full stops: see the closing notes of issue 2.
-    assert!(frac > 0.08 && frac > 2.5 * frac0, "stuck {frac} vs {frac0}");
 
     // Fig. 7–8: at 30 deg the same sticky axis is sinusoidal.
     let tr = run(&sticky, "sine 1 30", 3.0);
@@ -99,11 +95,13 @@ fn val_seed_fig03_04_inner_loop_coherence_low_at_0v1_high_at_0v3() {
     );
     let coh = |amp: &str| {
         let tr = run(&m, &format!("inner-stiction 2 {amp}"), 8.0);
-        coherence_at(col(&tr, "dp_demand"), col(&tr, "dp"), FS, 2.0)
+        fmscope_analysis::stiction::coherence_at(col(&tr, "dp_demand"), col(&tr, "dp"), FS, 2.0)
+            .expect("coherence")
     };
     let (low, high) = (coh("0.1"), coh("0.3"));
     eprintln!("fig3-4: coherence at 2 Hz: {low:.3} at 0.1 V, {high:.3} at 0.3 V");
-    // 15 one-second segments: noise alone gives a coherence of about 1/15.
+    // Welch over 2 s segments (4 periods) of 8 s, half overlap: about 7
+    // averages, so noise alone gives a coherence near 1/7.
     assert!(low < 0.3, "coherence at 0.1 V {low}");
     assert!(high > 0.9, "coherence at 0.3 V {high}");
 }
