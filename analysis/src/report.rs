@@ -621,6 +621,22 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
         ) {
             Ok(s) => {
                 let pts = frf::welch_points(&s, fs / nperseg as f64, 0.5 * fs, opts.estimator);
+                // A sweep excites a band; a demand whose power sits in a few
+                // neighbouring bins is a short dwell seen through window
+                // leakage, and its "response" there would be invented.
+                let (f_lo, f_hi) = pts.iter().fold((f64::MAX, 0.0_f64), |(lo, hi), p| {
+                    (lo.min(p.freq_hz), hi.max(p.freq_hz))
+                });
+                if pts.len() < 4 || f_hi < 2.0 * f_lo {
+                    warnings.push(format!(
+                        "segment at {:.3} s skipped as a sweep: its demand excites only {:.2}–{:.2} Hz ({} bins); a sine dwell needs more periods to be fitted",
+                        seg.t_start_s,
+                        f_lo.min(f_hi),
+                        f_hi,
+                        pts.len()
+                    ));
+                    continue;
+                }
                 responses.push(frf::summarise(
                     opts.estimator.name(),
                     amplitude_deg,

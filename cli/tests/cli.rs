@@ -191,17 +191,45 @@ fn bad_input_exits_non_zero_and_names_what_is_wrong() {
 }
 
 #[test]
-fn demo_prints_the_standard_tests() {
+fn demo_tells_the_story_with_numbers() {
     let (code, out, err) = fmscope(&["demo"]);
     assert_eq!(code, 0, "{err}");
     for needle in [
-        "Step response",
-        "frequency response",
+        "step 10",
+        "peak-rate",
+        "bandwidth",
         "pressure_rate",
+        "stiction index",
         "dither",
     ] {
         assert!(out.contains(needle), "{needle} missing from:\n{out}");
     }
+    // Every standard step passes the seed's limits on the default axis.
+    let steps: Vec<&str> = out
+        .lines()
+        .filter(|l| l.trim_start().starts_with("step "))
+        .collect();
+    assert_eq!(steps.len(), 4, "{out}");
+    assert!(steps.iter().all(|l| l.ends_with("[pass]")), "{steps:?}");
+    // Dither cures the sticky valve: the index falls from double digits to ~0.
+    let index = |label: &str| -> f64 {
+        let line = out
+            .lines()
+            .find(|l| l.contains(label) && l.contains("stiction index"))
+            .unwrap();
+        line.split("stiction index ")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert!(
+        index("no dither") > 10.0 && index("dither 350 Hz") < 1.0,
+        "{out}"
+    );
 }
 
 #[test]

@@ -421,7 +421,7 @@ impl Generator {
 /// strings with the length of each run [s]: steps of 1, 10, 20 and 30°, the
 /// peak-rate step, the outer-loop stiction pair (1 Hz at 0.25° and 30°), the
 /// inner-loop stiction pair (2 Hz at 0.1 V and 0.3 V; structures with a
-/// pressure loop only), a 0.5–60 Hz sweep and three sine dwells. 41 s in all.
+/// pressure loop only), a 0.5–60 Hz sweep and three sine dwells. 50 s in all.
 pub const STANDARD_TEST_SET: [(&str, f64); 13] = [
     ("step 1", 1.5),
     ("step 10", 1.5),
@@ -429,9 +429,9 @@ pub const STANDARD_TEST_SET: [(&str, f64); 13] = [
     ("step 30", 1.5),
     ("peak-rate", 1.0),
     ("sine 1 0.25", 4.0),
-    ("sine 1 30", 3.0),
-    ("inner-stiction 2 0.1", 4.0),
-    ("inner-stiction 2 0.3", 4.0),
+    ("sine 1 30", 4.0),
+    ("inner-stiction 2 0.1", 8.0),
+    ("inner-stiction 2 0.3", 8.0),
     ("chirp 0.5 60 1 15", 15.0),
     ("sine 5 1", 1.0),
     ("sine 20 1", 1.0),

@@ -1,145 +1,243 @@
-//! `fmscope demo`: the whole story on the embedded defaults. For now: the
-//! seed's standard test set on the default simulated axis with its metrics,
-//! the four controller structures side by side, and valve stiction with and
-//! without dither.
+//! `fmscope demo`: the whole story on the embedded defaults, as far as it
+//! has landed: the seed's standard test set on the default simulated axis,
+//! written as logs and read back, with the seed's measures; the four
+//! controller structures side by side; valve stiction with and without
+//! dither.
 
-use fmscope_analysis::sine::dwell_response;
-use fmscope_analysis::step::{StepOptions, step_metrics};
-use fmscope_plant::{Model, Procedure, RunOptions, Simulation, Trace};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use fmscope_analysis::frf::eq2_max_bandwidth_hz;
+use fmscope_analysis::metric::Metric;
+use fmscope_analysis::report::{ReportOptions, RunReport, RunSignals, analyse_run};
+use fmscope_plant::{Model, Procedure, RunOptions, STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation};
+
+use super::simulate::to_runlog;
 
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Keep the logs of the standard test set in this folder (MCAP);
+    /// default: a temporary folder, removed afterwards.
+    #[arg(long, value_name = "DIR")]
+    pub keep: Option<PathBuf>,
+}
 
-fn run_test(model: &Model, test: &str, duration_s: f64) -> anyhow::Result<Trace> {
+/// Simulate one test, write it as an MCAP log, read it back, analyse it:
+/// the same path a table's log takes.
+fn run_and_analyse(
+    model: &Model,
+    test: &str,
+    duration_s: f64,
+    dir: &Path,
+) -> anyhow::Result<RunReport> {
     let p = Procedure::parse(test)?;
     let opts = RunOptions {
         duration_s: Some(duration_s),
         ..Default::default()
     };
-    Ok(Simulation::new(model, &p, opts)?.run()?)
+    let trace = Simulation::new(model, &p, opts)?.run()?;
+    let name: String = test
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let path = dir.join(format!("{name}.mcap"));
+    ingest::write(&path, &[to_runlog(trace)?])?;
+    let log =
+        ingest::read(&path, None).with_context(|| format!("reading back {}", path.display()))?;
+    let signals = RunSignals {
+        t: Some(log.t_s()),
+        demand_pos: log.column("demand_pos"),
+        pos: log.column("pos"),
+        vel: log.column("vel"),
+        dp: log.column("dp"),
+        dp_demand: log.column("dp_demand"),
+        drive: log.column("drive"),
+    };
+    Ok(analyse_run(&signals, &ReportOptions::default()))
 }
 
-fn col<'a>(tr: &'a Trace, name: &str) -> &'a [f64] {
-    tr.column(name)
-        .expect("the simulated axis logs every signal")
+fn num<T: Copy>(m: &Metric<T>, f: impl Fn(T) -> String) -> String {
+    match m {
+        Metric::Value(v) => f(*v),
+        Metric::Unavailable(_) => "n/a".into(),
+    }
 }
 
-/// Step metrics of the step at 0.1 s of a `step` run, as printable cells.
-fn step_row(tr: &Trace) -> anyhow::Result<[String; 4]> {
-    let t = col(tr, "t");
-    let i0 = t.partition_point(|&x| x < fmscope_plant::procedure::STEP_TIME_S);
-    let (pos, d) = (col(tr, "pos"), col(tr, "demand_pos"));
-    let m = step_metrics(
-        &t[i0..],
-        &pos[i0..],
-        pos[i0 - 1],
-        d[i0 - 1],
-        d[d.len() - 1],
-        &StepOptions::default(),
-    )?;
-    let ms = |x: Option<&f64>| x.map_or("n/a".into(), |v| format!("{:.1}", v * 1e3));
-    let os = m.overshoot_pct.value().copied();
-    let sse = m.steady_state_error_deg.value().copied();
-    let pass =
-        os.is_some_and(|o| o < 10.0) && sse.is_some_and(|e| e.abs() < 0.1 * m.amplitude_deg.abs());
-    Ok([
-        ms(m.rise_time_s.value()),
-        os.map_or("n/a".into(), |o| format!("{o:.2}")),
-        ms(m.settling_time_s.value()),
-        format!(
-            "{}  {}",
-            sse.map_or("n/a".into(), |e| format!("{e:+.4}")),
-            if pass { "pass" } else { "FAIL" }
-        ),
-    ])
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let tmp;
+    let dir = match &a.keep {
+        Some(d) => {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+            d.clone()
+        }
+        None => {
+            tmp = std::env::temp_dir().join(format!("fmscope-demo-{}", std::process::id()));
+            std::fs::create_dir_all(&tmp)?;
+            tmp
+        }
+    };
+    let result = story(&dir);
+    if a.keep.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    } else {
+        println!("\nlogs kept in {}", dir.display());
+    }
+    result
 }
 
-pub fn run(_: Args) -> anyhow::Result<()> {
+fn story(dir: &Path) -> anyhow::Result<()> {
     let model = Model::default_axis();
-    println!("fmscope demo: the seed's standard tests on the default simulated axis");
+    let effects: Vec<&str> = model.effects.iter().map(|e| e.name()).collect();
+    println!("fmscope demo: the seed's standard test set on the default simulated axis");
     println!(
-        "  structure {}, effects: {}, controller {} Hz\n",
+        "  structure {}, effects: {}, controller {} Hz; each run written as MCAP, read back, analysed\n",
         model.controller.structure.name(),
-        model
-            .effects
-            .iter()
-            .map(|e| e.name())
-            .collect::<Vec<_>>()
-            .join(", "),
+        effects.join(", "),
         model.controller.rate_hz
     );
 
-    println!(
-        "Step response (seed 2.2.2: rise 10-90 %, settling into +-1 %; pass = overshoot < 10 %, |ss error| < 10 %)"
-    );
-    println!(
-        "  {:>6} {:>10} {:>14} {:>13} {:>16}",
-        "step", "rise [ms]", "overshoot [%]", "settle [ms]", "ss error [deg]"
-    );
-    for amp in [1, 10, 20, 30] {
-        let tr = run_test(&model, &format!("step {amp}"), 1.5)?;
-        let r = step_row(&tr)?;
-        println!(
-            "  {:>5}° {:>10} {:>14} {:>13} {:>16}",
-            amp, r[0], r[1], r[2], r[3]
-        );
-    }
-
-    println!("\nClosed-loop frequency response, 1° sine dwells (seed 2.2.3; delay by Eq. 1)");
-    println!(
-        "  {:>8} {:>7} {:>11} {:>10}",
-        "f [Hz]", "gain", "phase [°]", "delay [ms]"
-    );
-    for f in [1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0] {
-        let periods = 6.0_f64;
-        let settle = 0.3;
-        let tr = run_test(&model, &format!("sine {f} 1"), settle + periods / f)?;
-        let t = col(&tr, "t");
-        let i = t.partition_point(|&x| x < settle);
-        let p = dwell_response(
-            &t[i..],
-            &col(&tr, "demand_pos")[i..],
-            &col(&tr, "pos")[i..],
-            f,
-        )?;
-        println!(
-            "  {:>8.1} {:>7.3} {:>11.1} {:>10.2}",
-            f,
-            p.gain,
-            p.phase_deg,
-            p.delay_s * 1e3
-        );
+    let mut amax = None;
+    println!("  {:<24} result", "test");
+    for (test, duration_s) in STANDARD_TEST_SET {
+        if test.starts_with("inner-stiction") && !model.controller.structure.has_pressure_loop() {
+            continue;
+        }
+        let r = run_and_analyse(&model, test, duration_s, dir)?;
+        let line = if test == "peak-rate" {
+            amax = r.peak_acc_deg_s2.value().copied();
+            format!(
+                "peak rate {} deg/s, peak acceleration {} deg/s² (seed 2.2.1, rate at 450 Hz)",
+                num(&r.peak_rate_deg_s, |v| format!("{v:.0}")),
+                num(&r.peak_acc_deg_s2, |v| format!("{v:.0}"))
+            )
+        } else if test.starts_with("step") {
+            match &r.steps {
+                Metric::Value(steps) if !steps.is_empty() => {
+                    let s = &steps[0].metrics;
+                    let pass = matches!(steps[0].overshoot_pass, Metric::Value(true))
+                        && matches!(steps[0].steady_state_error_pass, Metric::Value(true));
+                    format!(
+                        "rise {} ms, overshoot {} %, settling {} ms, ss error {} deg  [{}]",
+                        num(&s.rise_time_s, |v| format!("{:.1}", v * 1e3)),
+                        num(&s.overshoot_pct, |v| format!("{v:.2}")),
+                        num(&s.settling_time_s, |v| format!("{:.1}", v * 1e3)),
+                        num(&s.steady_state_error_deg, |v| format!("{v:+.4}")),
+                        if pass { "pass" } else { "FAIL" }
+                    )
+                }
+                Metric::Unavailable(why) => format!("no step metrics: {why}"),
+                _ => "no step found".into(),
+            }
+        } else if test.starts_with("chirp") {
+            match &r.frequency_response {
+                Metric::Value(fr) => format!(
+                    "bandwidth {} Hz (0.707), resonance peak {} at {} Hz; Eq. 2 limit at 1°: {} Hz",
+                    num(&fr.bandwidth_hz, |v| format!("{v:.1}")),
+                    num(&fr.resonance_peak, |v| format!("{v:.3}")),
+                    num(&fr.resonance_freq_hz, |v| format!("{v:.1}")),
+                    amax.map_or("n/a".into(), |a| {
+                        eq2_max_bandwidth_hz(a, 1.0).map_or("n/a".into(), |f| format!("{f:.1}"))
+                    })
+                ),
+                Metric::Unavailable(why) => format!("no frequency response: {why}"),
+            }
+        } else if test.starts_with("inner-stiction") {
+            match &r.stiction {
+                Metric::Value(s) => {
+                    s.inner_loop
+                        .first()
+                        .map_or("no inner-loop dwell".into(), |d| {
+                            format!(
+                                "Δp coherence with the pressure demand at 2 Hz: {}",
+                                num(&d.coherence, |v| format!("{v:.3}"))
+                            )
+                        })
+                }
+                Metric::Unavailable(why) => why.clone(),
+            }
+        } else if test == "sine 1 0.25" {
+            match &r.stiction {
+                Metric::Value(s) => format!(
+                    "stiction index {} % (clean valve: no sticking)",
+                    num(&s.stiction_index_pct, |v| format!("{v:.1}"))
+                ),
+                Metric::Unavailable(why) => why.clone(),
+            }
+        } else {
+            r.dwells.first().map_or("no dwell".into(), |d| {
+                format!(
+                    "gain {:.3}, phase {:.1}°, delay (Eq. 1) {:.2} ms",
+                    d.point.gain,
+                    d.point.phase_deg,
+                    d.point.delay_s * 1e3
+                )
+            })
+        };
+        println!("  {test:<24} {line}");
     }
 
     println!("\nThe four controller structures on a 1° step (seed 4.3, Fig. 35 and 38)");
-    println!(
-        "  {:>22} {:>10} {:>14} {:>13}",
-        "structure", "rise [ms]", "overshoot [%]", "settle [ms]"
-    );
-    for s in fmscope_plant::STRUCTURE_NAMES {
+    for s in STRUCTURE_NAMES {
         let m = Model::default_with(s, &["orifice_nonlinearity"])?;
-        let r = step_row(&run_test(&m, "step 1", 1.5)?)?;
-        println!("  {:>22} {:>10} {:>14} {:>13}", s, r[0], r[1], r[2]);
+        let r = run_and_analyse(&m, "step 1", 1.5, dir)?;
+        if let Metric::Value(steps) = &r.steps
+            && let Some(st) = steps.first()
+        {
+            println!(
+                "  {:<22} rise {:>6} ms, overshoot {:>6} %, settling {:>6} ms",
+                s,
+                num(&st.metrics.rise_time_s, |v| format!("{:.1}", v * 1e3)),
+                num(&st.metrics.overshoot_pct, |v| format!("{v:.2}")),
+                num(&st.metrics.settling_time_s, |v| format!("{:.1}", v * 1e3)),
+            );
+        }
     }
 
-    println!("\nValve stiction (seed 2.1.1, Fig. 5 and 29): 1 Hz 0.1° sine, displacement_pressure");
+    println!(
+        "\nA sticky servo valve (seed 2.1.1, Fig. 5–6 and 29): displacement_pressure, 1 Hz 0.25° sine"
+    );
     let mut m = Model::default_with(
         "displacement_pressure",
         &["orifice_nonlinearity", "valve_stiction"],
     )?;
-    for (label, dither_v) in [("no dither", 0.0), ("dither 350 Hz 0.2 V", 0.2)] {
+    for (label, dither_v) in [("no dither", 0.0), ("dither 350 Hz, 0.2 V", 0.2)] {
         m.controller.dither_amp_v = dither_v;
-        let tr = run_test(&m, "sine 1 0.1", 4.0)?;
-        let (p, d) = (col(&tr, "pos"), col(&tr, "demand_pos"));
-        let from = 4000;
-        let rms = (p[from..]
-            .iter()
-            .zip(&d[from..])
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            / (p.len() - from) as f64)
-            .sqrt();
-        println!("  {label:>22}: rms tracking error {:.4}°", rms);
+        let r = run_and_analyse(&m, "sine 1 0.25", 5.0, dir)?;
+        let line = match &r.stiction {
+            Metric::Value(s) => {
+                let d = s.dwells.first();
+                format!(
+                    "stiction index {} %, breakaway at |demanded rate| {} deg/s",
+                    num(&s.stiction_index_pct, |v| format!("{v:.1}")),
+                    d.map_or("n/a".into(), |d| num(
+                        &d.breakaway_demand_rate_deg_s,
+                        |v| format!("{v:.2}")
+                    ))
+                )
+            }
+            Metric::Unavailable(why) => why.clone(),
+        };
+        println!("  {label:<22} {line}");
+    }
+    m.controller.dither_amp_v = 0.0;
+    for test in ["inner-stiction 2 0.1", "inner-stiction 2 0.3"] {
+        let r = run_and_analyse(&m, test, 8.0, dir)?;
+        let coherence = match &r.stiction {
+            Metric::Value(s) => s
+                .inner_loop
+                .first()
+                .map_or("n/a".into(), |d| num(&d.coherence, |v| format!("{v:.3}"))),
+            Metric::Unavailable(_) => "n/a".into(),
+        };
+        println!(
+            "  {test:<22} Δp coherence with the pressure demand at 2 Hz: {coherence} (seed Fig. 3–4)"
+        );
     }
     Ok(())
 }
