@@ -45,8 +45,10 @@ fn main() {
     quiet.sensors.pos_noise_deg = 0.0;
     quiet.sensors.pos_resolution_deg = 0.0;
     quiet.sensors.dp_noise_bar = 0.0;
-    let rust_s = 10.0;
-    let rust_wall = best_wall_s(&quiet, rust_s, 5);
+    let rust_s = 1.0;
+    let rust_wall = best_wall_s(&quiet, rust_s, 20);
+    let long_s = 10.0;
+    let long_wall = best_wall_s(&quiet, long_s, 5);
     let py_s = 2.0;
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/axis_numpy.py");
     let out = Command::new("python3")
@@ -92,7 +94,11 @@ fn main() {
     println!();
     println!("| implementation | simulated [s] | wall [s] | × real time |");
     println!("|---|---|---|---|");
-    println!("| fmscope-plant (Rust, 1 core) | {rust_s:.1} | {rust_wall:.4} | {rust_x:.0} |");
+    println!("| fmscope-plant (Rust, 1 core), best of 20 | {rust_s:.1} | {rust_wall:.4} | {rust_x:.0} |");
+    println!(
+        "| fmscope-plant (Rust, 1 core), one long run, best of 5 | {long_s:.1} | {long_wall:.4} | {:.0} |",
+        long_s / long_wall
+    );
     println!("| axis_numpy.py (Python/NumPy) | {py_sim:.1} | {py_wall:.3} | {py_x:.2} |");
     println!(
         "ratio Rust/Python: {:.0}×; traces agree to {agree:.2e} deg (max |Δpos|, every 10 ms); target ≥ 1000× real time: {}",
