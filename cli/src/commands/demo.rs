@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use fmscope_analysis::frf::eq2_max_bandwidth_hz;
 use fmscope_analysis::metric::Metric;
-use fmscope_analysis::report::{ReportOptions, RunReport, RunSignals, analyse_run};
+use fmscope_analysis::report::{ReportOptions, RunReport, analyse_run};
 use fmscope_plant::{Model, Procedure, RunOptions, STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation};
 
 use super::simulate::to_runlog;
@@ -50,15 +50,7 @@ fn run_and_analyse(
     ingest::write(&path, &[to_runlog(trace)?])?;
     let log =
         ingest::read(&path, None).with_context(|| format!("reading back {}", path.display()))?;
-    let signals = RunSignals {
-        t: Some(log.t_s()),
-        demand_pos: log.column("demand_pos"),
-        pos: log.column("pos"),
-        vel: log.column("vel"),
-        dp: log.column("dp"),
-        dp_demand: log.column("dp_demand"),
-        drive: log.column("drive"),
-    };
+    let signals = super::signals_of(&log);
     Ok(analyse_run(&signals, &ReportOptions::default()))
 }
 

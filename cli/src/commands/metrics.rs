@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
-use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run};
+use fmscope_analysis::report::{ReportOptions, analyse_run};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -54,15 +54,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     for path in &a.logs {
         let log = ingest::read(path, a.axis.as_deref())
             .with_context(|| format!("reading {}", path.display()))?;
-        let signals = RunSignals {
-            t: Some(log.t_s()),
-            demand_pos: log.column("demand_pos"),
-            pos: log.column("pos"),
-            vel: log.column("vel"),
-            dp: log.column("dp"),
-            dp_demand: log.column("dp_demand"),
-            drive: log.column("drive"),
-        };
+        let signals = super::signals_of(&log);
         let report = analyse_run(&signals, &opts);
         if a.json {
             reports.push(serde_json::json!({

@@ -8,7 +8,21 @@ pub mod simulate;
 use std::path::PathBuf;
 
 use anyhow::Context;
+use fmscope_analysis::report::RunSignals;
 use fmscope_plant::Model;
+
+/// The analysis inputs of a log: its columns by their log-format names.
+pub fn signals_of(log: &ingest::RunLog) -> RunSignals<'_> {
+    RunSignals {
+        t: Some(log.t_s()),
+        demand_pos: log.column("demand_pos"),
+        pos: log.column("pos"),
+        vel: log.column("vel"),
+        dp: log.column("dp"),
+        dp_demand: log.column("dp_demand"),
+        drive: log.column("drive"),
+    }
+}
 
 /// How a command gets its model: a file or the default, then overrides.
 #[derive(clap::Args, Debug, Clone, Default)]
