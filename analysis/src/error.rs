@@ -57,6 +57,15 @@ pub enum AnalysisError {
     /// The data hold no usable information for the metric.
     #[error("{0}")]
     Degenerate(String),
+    /// The model refused a parameter or its simulation failed.
+    #[error(transparent)]
+    Plant(#[from] fmscope_plant::PlantError),
+    /// A fit could not be done or did not converge.
+    #[error("fit of the {subsystem} subsystem: {reason}")]
+    Fit {
+        subsystem: &'static str,
+        reason: String,
+    },
 }
 
 /// Result alias of the crate.

@@ -18,6 +18,7 @@
 //! ```
 
 pub mod error;
+pub mod fit;
 pub mod frf;
 pub mod metric;
 pub mod rate;

@@ -94,7 +94,9 @@ fn main() {
     println!();
     println!("| implementation | simulated [s] | wall [s] | × real time |");
     println!("|---|---|---|---|");
-    println!("| fmscope-plant (Rust, 1 core), best of 20 | {rust_s:.1} | {rust_wall:.4} | {rust_x:.0} |");
+    println!(
+        "| fmscope-plant (Rust, 1 core), best of 20 | {rust_s:.1} | {rust_wall:.4} | {rust_x:.0} |"
+    );
     println!(
         "| fmscope-plant (Rust, 1 core), one long run, best of 5 | {long_s:.1} | {long_wall:.4} | {:.0} |",
         long_s / long_wall

@@ -2,7 +2,7 @@
 //! state at fault and what was expected.
 
 /// Everything that can go wrong building or running the simulated axis.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlantError {
     /// The model file is not valid TOML or does not match the schema.
     #[error("model file: {0}")]
@@ -34,6 +34,9 @@ pub enum PlantError {
         reason: String,
         grammar: &'static str,
     },
+    /// Measured inputs handed to a subsystem are unusable.
+    #[error("{what}: {reason}")]
+    Input { what: &'static str, reason: String },
     /// The simulation left the physical envelope or produced a non-finite value.
     #[error("simulation diverged at t = {t_s:.6} s: state `{state}` = {value:e} ({why})")]
     Diverged {

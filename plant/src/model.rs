@@ -32,6 +32,37 @@ pub struct Model {
     /// Physical effects switched on, each with its parameters.
     #[serde(default)]
     pub effects: Vec<Effect>,
+    /// Which parameters a fit may change, with their bounds.
+    #[serde(default, skip_serializing_if = "FitSpec::is_empty")]
+    pub fit: FitSpec,
+}
+
+/// The free parameters of a fit (`[[fit.free]]` tables in the model file).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitSpec {
+    /// Free parameters, by dotted path, with bounds in the parameter's unit.
+    #[serde(default)]
+    pub free: Vec<FreeParam>,
+}
+
+impl FitSpec {
+    /// No free parameter.
+    pub fn is_empty(&self) -> bool {
+        self.free.is_empty()
+    }
+}
+
+/// One free parameter: its dotted path (as `--set` takes it) and bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FreeParam {
+    /// Dotted path, e.g. `valve.rated_flow_lpm` or `effects.valve_stiction.static_frac`.
+    pub path: String,
+    /// Lower bound.
+    pub min: f64,
+    /// Upper bound.
+    pub max: f64,
 }
 
 /// Run metadata (log-format.md "Run metadata").
@@ -476,6 +507,7 @@ impl Model {
             },
             simulation: SimulationParams::default(),
             effects: Vec::new(),
+            fit: FitSpec::default(),
         };
         for name in effects {
             model.add_effect(name)?;
@@ -542,6 +574,38 @@ impl Model {
         Ok(())
     }
 
+    /// The value of a numeric parameter by its dotted path.
+    pub fn param(&self, path: &str) -> Result<f64, PlantError> {
+        let value = toml::Value::try_from(self).map_err(|e| PlantError::Parse(e.to_string()))?;
+        crate::overrides::get_path(&value, path)
+    }
+
+    /// A copy with the numeric parameter at `path` set to `value`, validated.
+    pub fn with_param(&self, path: &str, value: f64) -> Result<Self, PlantError> {
+        self.with_params(&[(path, value)])
+    }
+
+    /// A copy with several numeric parameters set, validated once.
+    pub fn with_params(&self, params: &[(&str, f64)]) -> Result<Self, PlantError> {
+        let mut v = toml::Value::try_from(self).map_err(|e| PlantError::Parse(e.to_string()))?;
+        for (path, value) in params {
+            crate::overrides::set_number(&mut v, path, *value)?;
+        }
+        let model: Self = v
+            .try_into()
+            .map_err(|e: toml::de::Error| PlantError::Parse(e.to_string()))?;
+        model.validate()?;
+        Ok(model)
+    }
+
+    /// The drive-path delay [s] (0 unless `transport_delay` is on).
+    pub fn transport_delay_s(&self) -> f64 {
+        match self.effect("transport_delay") {
+            Some(Effect::TransportDelay { delay_s }) => *delay_s,
+            _ => 0.0,
+        }
+    }
+
     /// The effect of that name, if it is on.
     pub fn effect(&self, name: &str) -> Option<&Effect> {
         self.effects.iter().find(|e| e.name() == name)
@@ -549,6 +613,29 @@ impl Model {
 
     /// Check every parameter against its physical range.
     pub fn validate(&self) -> Result<(), PlantError> {
+        for f in &self.fit.free {
+            let start = self.param(&f.path).map_err(|e| match e {
+                PlantError::Override { reason, .. } => PlantError::Override {
+                    path: format!("fit.free `{}`", f.path),
+                    reason,
+                },
+                other => other,
+            })?;
+            if !(f.min.is_finite() && f.max.is_finite() && f.min < f.max) {
+                return Err(range(
+                    &format!("fit.free `{}` bounds", f.path),
+                    f.min,
+                    format!("finite bounds with min < max (max = {})", f.max),
+                ));
+            }
+            if !(f.min..=f.max).contains(&start) {
+                return Err(range(
+                    &f.path,
+                    start,
+                    format!("a start value inside its fit bounds [{}, {}]", f.min, f.max),
+                ));
+            }
+        }
         let mut seen: Vec<&str> = Vec::new();
         for e in &self.effects {
             if seen.contains(&e.name()) {

@@ -4,6 +4,57 @@
 
 use crate::PlantError;
 
+/// The node at a dotted path (`effects.NAME.param` addresses the effect).
+fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<&'a toml::Value, PlantError> {
+    let err = |reason: String| PlantError::Override {
+        path: path.into(),
+        reason,
+    };
+    let parts: Vec<&str> = path.split('.').collect();
+    let mut node = root;
+    let mut i = 0;
+    while i < parts.len() {
+        let key = parts[i];
+        let child = node
+            .get(key)
+            .ok_or_else(|| err(format!("no `{key}` in the model")))?;
+        node = if key == "effects" && i + 1 < parts.len() {
+            let name = parts[i + 1];
+            i += 1;
+            child
+                .as_array()
+                .and_then(|items| {
+                    items
+                        .iter()
+                        .find(|e| e.get("kind").and_then(toml::Value::as_str) == Some(name))
+                })
+                .ok_or_else(|| err(format!("effect `{name}` is not on in this model")))?
+        } else {
+            child
+        };
+        i += 1;
+    }
+    Ok(node)
+}
+
+/// The number at a dotted path.
+pub fn get_path(root: &toml::Value, path: &str) -> Result<f64, PlantError> {
+    match node_at(root, path)? {
+        toml::Value::Float(v) => Ok(*v),
+        toml::Value::Integer(v) => Ok(*v as f64),
+        _ => Err(PlantError::Override {
+            path: path.into(),
+            reason: "not a number".into(),
+        }),
+    }
+}
+
+/// Set the number at a dotted path (which must already hold a number).
+pub fn set_number(root: &mut toml::Value, path: &str, value: f64) -> Result<(), PlantError> {
+    get_path(root, path)?;
+    set_path(root, path, &format!("{value:e}"))
+}
+
 /// Set the scalar at `path` (dotted; `effects.NAME.param` addresses the effect
 /// of that kind) to `raw`, parsed as the type the file already has there.
 pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), PlantError> {

@@ -70,18 +70,28 @@ pub struct RunOptions {
 
 /// The continuous plant: servo valve, actuator, load, pressure sensor.
 #[derive(Debug, Clone)]
-struct Plant {
-    valve: ServoValve,
-    actuator: Actuator,
-    load: Load,
+pub(crate) struct Plant {
+    pub(crate) valve: ServoValve,
+    pub(crate) actuator: Actuator,
+    pub(crate) load: Load,
     /// 1/τ of the pressure sensor lag [1/s], if on.
-    sensor_lag_inv_s: Option<f64>,
+    pub(crate) sensor_lag_inv_s: Option<f64>,
     /// 1/Jm [1/(kg·m²)].
     inv_jm: f64,
 }
 
+/// A zero-order-held signal delayed by `delay_periods = n + f` sample
+/// periods (`0 ≤ f < 1`) changes once inside each period, at fraction `f`:
+/// the parts of the period as (samples back, fraction of the period).
+#[inline]
+pub(crate) fn delay_segments(delay_periods: f64) -> [(f64, f64); 2] {
+    let n = delay_periods.floor();
+    let f = delay_periods - n;
+    [(n + 1.0, f), (n, 1.0 - f)]
+}
+
 impl Plant {
-    fn from_model(m: &Model) -> Self {
+    pub(crate) fn from_model(m: &Model) -> Self {
         let ps = m.actuator.supply_pressure_bar * BAR;
         let kv = m.valve.rated_flow_lpm / LPM / (m.valve.rated_drop_bar * BAR).sqrt();
         let j = m.load.inertia_kg_m2;
@@ -317,10 +327,7 @@ impl Simulation {
         let plant = Plant::from_model(model);
         let period = 1.0 / fs_hz;
         let substeps = (period / model.simulation.max_step_s).ceil().max(1.0) as usize;
-        let delay_s = match model.effect("transport_delay") {
-            Some(Effect::TransportDelay { delay_s }) => *delay_s,
-            _ => 0.0,
-        };
+        let delay_s = model.transport_delay_s();
         let hist_len = (delay_s * fs_hz).ceil() as usize + 2;
         let limiter = (model.limiter.enabled && !test.bypasses_limiter())
             .then(|| CommandLimiter::new(&model.limiter, period));
@@ -545,24 +552,19 @@ impl Simulation {
             }
             return;
         }
-        let d = self.delay_s * self.fs_hz;
-        let n = d.floor();
-        let f = d - n;
         let period = 1.0 / self.fs_hz;
-        let drive_at = |sim: &Self, back: f64| -> f64 {
-            let m = sim.k as f64 - back;
-            if m < 0.0 {
-                0.0
-            } else {
-                sim.drive_hist[m as usize % sim.drive_hist.len()]
-            }
-        };
-        // [0, f): the sample n + 1 back; [f, 1): the sample n back.
-        for (back, len_s) in [(n + 1.0, f * period), (n, (1.0 - f) * period)] {
+        for (back, frac) in delay_segments(self.delay_s * self.fs_hz) {
+            let len_s = frac * period;
             if len_s <= 1e-12 * period {
                 continue;
             }
-            let u = self.valve_command(drive_at(self, back));
+            let m = self.k as f64 - back;
+            let drive = if m < 0.0 {
+                0.0
+            } else {
+                self.drive_hist[m as usize % self.drive_hist.len()]
+            };
+            let u = self.valve_command(drive);
             let steps = (len_s / self.max_step_s).ceil().max(1.0) as usize;
             let h = len_s / steps as f64;
             for _ in 0..steps {

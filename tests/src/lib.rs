@@ -79,3 +79,34 @@ pub fn rms_diff(a: &[f64], b: &[f64], from: usize) -> f64 {
         / n)
         .sqrt()
 }
+
+/// A simulated run as the fit sees a log: every signal by name.
+pub fn run_data(name: &str, tr: &Trace) -> fmscope_analysis::fit::RunData {
+    let mut signals = std::collections::BTreeMap::new();
+    for (s, c) in tr.signals().iter().zip(tr.columns()) {
+        if s.name != "t" {
+            signals.insert(s.name.to_string(), c.clone());
+        }
+    }
+    let test = tr
+        .metadata()
+        .iter()
+        .find(|(k, _)| k == "test")
+        .map(|(_, v)| v.clone())
+        .unwrap_or_default();
+    fmscope_analysis::fit::RunData {
+        name: name.into(),
+        test,
+        t: col(tr, "t").to_vec(),
+        signals,
+    }
+}
+
+/// The seed's standard test set on `model`, as fit runs.
+pub fn standard_runs(model: &Model) -> Vec<fmscope_analysis::fit::RunData> {
+    fmscope_plant::STANDARD_TEST_SET
+        .iter()
+        .filter(|(t, _)| model.controller.structure.has_pressure_loop() || !t.starts_with("inner"))
+        .map(|(t, d)| run_data(t, &run(model, t, *d)))
+        .collect()
+}

@@ -4,6 +4,7 @@
 
 mod bad_input;
 mod effects;
+mod fit;
 mod invariants;
 mod layering;
 mod seed_figures;

@@ -1,0 +1,918 @@
+//! Fit the axis model subsystem by subsystem (seed §3, Fig. 16–23), each
+//! from its own *measured* inputs, by simulation error (free run), not
+//! one-step prediction.
+//!
+//! | subsystem | inputs (log signals) | output compared |
+//! |---|---|---|
+//! | `compensator` | `command_pos`, `command_vel`, `pos`, `vel`, `dp` | `dp_demand` and `drive` (linear in the gains: exact least squares) |
+//! | `valve` | `drive`, rate = zero-phase derivative of `pos` | `dp` |
+//! | `load` | `dp` | rate = zero-phase derivative of `pos` |
+//! | `loop` | `demand_pos` (+ `demand_vel`, `demand_acc`) | `pos` and `dp` |
+//!
+//! The nonlinear subsystems are fitted by a bounded Levenberg–Marquardt on
+//! the free parameters of the model file (`[[fit.free]]`), written on
+//! nalgebra: no maintained Rust crate combines bounds with the
+//! simulation-error residuals used here. Parameters move in the unit box of
+//! their bounds; the Jacobian is by forward differences; runs are weighted
+//! equally (each run's residual is divided by its output's standard
+//! deviation). Standard errors come from `σ²(JᵀJ)⁻¹`.
+//!
+//! WARNING: the residuals of a free-run fit are correlated in time, so the
+//! standard errors are optimistic (a lower bound); compare them between
+//! parameters, and read the identifiability warnings.
+
+use std::collections::BTreeMap;
+
+use fmscope_plant::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve};
+use fmscope_plant::{Biquad, Model, Procedure, RunOptions, SampledDemand, Simulation, Structure};
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+
+use crate::error::{AnalysisError, Result};
+use crate::signal::derivative;
+
+/// The four subsystems, in the order a fit visits them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Subsystem {
+    Compensator,
+    Valve,
+    Load,
+    Loop,
+}
+
+/// Every subsystem, in fitting order.
+pub const SUBSYSTEMS: [Subsystem; 4] = [
+    Subsystem::Compensator,
+    Subsystem::Valve,
+    Subsystem::Load,
+    Subsystem::Loop,
+];
+
+impl Subsystem {
+    /// The name used in reports and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Compensator => "compensator",
+            Self::Valve => "valve",
+            Self::Load => "load",
+            Self::Loop => "loop",
+        }
+    }
+
+    /// The log signals this subsystem needs.
+    pub fn required(self) -> &'static [&'static str] {
+        match self {
+            Self::Compensator => &[
+                "command_pos",
+                "command_vel",
+                "pos",
+                "vel",
+                "dp",
+                "dp_demand",
+                "drive",
+            ],
+            Self::Valve => &["drive", "pos", "dp"],
+            Self::Load => &["dp", "pos"],
+            Self::Loop => &["demand_pos", "pos", "dp"],
+        }
+    }
+
+    /// Whether the parameter at `path` belongs to this subsystem's physics.
+    pub fn owns(self, path: &str) -> bool {
+        const VALVE: [&str; 11] = [
+            "valve.",
+            "amplifier.",
+            "actuator.volume_m3",
+            "actuator.bulk_modulus_pa",
+            "actuator.dm_m3_per_rad",
+            "effects.orifice_nonlinearity.",
+            "effects.valve_stiction.",
+            "effects.valve_null_bias.",
+            "effects.transport_delay.",
+            "effects.internal_leakage.",
+            "effects.pressure_sensor_lag.",
+        ];
+        const LOAD: [&str; 4] = [
+            "load.",
+            "actuator.dm_m3_per_rad",
+            "effects.load_friction.",
+            "effects.structural_resonance.",
+        ];
+        match self {
+            Self::Compensator => path.starts_with("controller.structure."),
+            Self::Valve => VALVE.iter().any(|p| path.starts_with(p)),
+            Self::Load => LOAD.iter().any(|p| path.starts_with(p)),
+            Self::Loop => true,
+        }
+    }
+}
+
+/// One test run's signals, by their log-format names.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunData {
+    /// What the run is called in reports (its file name).
+    pub name: String,
+    /// The `test` metadata of the run (free text), if any.
+    pub test: String,
+    /// Sample times [s].
+    pub t: Vec<f64>,
+    /// Every other signal.
+    pub signals: BTreeMap<String, Vec<f64>>,
+}
+
+impl RunData {
+    /// A signal by name.
+    pub fn get(&self, name: &str) -> Option<&[f64]> {
+        if name == "t" {
+            return Some(&self.t);
+        }
+        self.signals.get(name).map(Vec::as_slice)
+    }
+
+    /// The first signal of `names` that the run lacks.
+    pub fn missing(&self, names: &[&'static str]) -> Option<&'static str> {
+        names.iter().copied().find(|n| self.get(n).is_none())
+    }
+
+    fn need(&self, name: &'static str) -> Result<&[f64]> {
+        self.get(name).ok_or(AnalysisError::MissingChannel { name })
+    }
+
+    fn fs_hz(&self) -> Result<f64> {
+        let n = self.t.len();
+        if n < 16 {
+            return Err(AnalysisError::TooShort {
+                what: "fit run",
+                needed: "16 samples".into(),
+                got: n.to_string(),
+            });
+        }
+        Ok((n - 1) as f64 / (self.t[n - 1] - self.t[0]))
+    }
+}
+
+/// Cut-off of the zero-phase filter before differentiating the displacement
+/// into a rate [Hz]: well above the loop bandwidth, well below the 4 kHz
+/// sample rate's noise.
+pub const RATE_FILTER_HZ: f64 = 200.0;
+
+/// Rate [deg/s] of `pos` [deg] sampled at `fs_hz`: a 2nd-order Butterworth
+/// run forward and backward (zero phase), then a central difference
+/// (physics.md, "Identification notes": offline analysis may and should be
+/// non-causal).
+pub fn zero_phase_rate(pos: &[f64], fs_hz: f64) -> Vec<f64> {
+    let fc = RATE_FILTER_HZ.min(0.4 * fs_hz);
+    let pass = |x: &mut Vec<f64>| {
+        let mut f = Biquad::lowpass(fc, fs_hz);
+        // Start at the first value so the filter does not ring up from 0.
+        let x0 = x[0];
+        for _ in 0..64 {
+            f.step(x0);
+        }
+        for v in x.iter_mut() {
+            *v = f.step(*v);
+        }
+    };
+    let mut y = pos.to_vec();
+    if y.is_empty() {
+        return y;
+    }
+    pass(&mut y);
+    y.reverse();
+    pass(&mut y);
+    y.reverse();
+    derivative(&y, 1.0 / fs_hz, 1)
+}
+
+/// A subsystem's output on one run: what was measured, what the model says,
+/// and the subsystem's input (for residual–input correlation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// The output signal's name (`dp`, `rate`, `drive`, `pos`).
+    pub signal: &'static str,
+    pub measured: Vec<f64>,
+    pub predicted: Vec<f64>,
+    /// The subsystem's main input, same samples.
+    pub input: Vec<f64>,
+}
+
+/// Whether the run can drive the whole loop from its demand: an
+/// inner-loop test excites the pressure loop with the outer loops open,
+/// which a demand replay cannot reproduce.
+fn replayable(run: &RunData) -> bool {
+    !run.test.starts_with("inner-stiction")
+}
+
+/// The subsystem's predictions on one run (the loop gives `pos`, then `dp`).
+pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Prediction>> {
+    if let Some(name) = run.missing(sub.required()) {
+        return Err(AnalysisError::MissingChannel { name });
+    }
+    let fs = run.fs_hz()?;
+    match sub {
+        Subsystem::Compensator => {
+            let (pd, drive) = compensator_output(model, run, !replayable(run))?;
+            let mut out = Vec::new();
+            if let Some(pd) = pd {
+                out.push(Prediction {
+                    signal: "dp_demand",
+                    measured: run.need("dp_demand")?.to_vec(),
+                    predicted: pd,
+                    input: position_error(run)?,
+                });
+            }
+            out.push(Prediction {
+                signal: "drive",
+                measured: run.need("drive")?.to_vec(),
+                predicted: drive,
+                input: position_error(run)?,
+            });
+            Ok(out)
+        }
+        Subsystem::Valve => {
+            let dp = run.need("dp")?;
+            let rate = zero_phase_rate(run.need("pos")?, fs);
+            let drive = run.need("drive")?;
+            let r = simulate_valve(
+                model,
+                &ValveRun {
+                    t_s: &run.t,
+                    drive_v: drive,
+                    rate_deg_s: &rate,
+                    initial_dp_bar: dp[0],
+                },
+            )?;
+            Ok(vec![Prediction {
+                signal: "dp",
+                measured: dp.to_vec(),
+                predicted: r.dp_bar,
+                input: drive.to_vec(),
+            }])
+        }
+        Subsystem::Load => {
+            let dp = run.need("dp")?;
+            let pos = run.need("pos")?;
+            let rate = zero_phase_rate(pos, fs);
+            let r = simulate_load(
+                model,
+                &LoadRun {
+                    t_s: &run.t,
+                    dp_bar: dp,
+                    initial_pos_deg: pos[0],
+                    initial_rate_deg_s: rate[0],
+                },
+            )?;
+            Ok(vec![Prediction {
+                signal: "rate",
+                measured: rate,
+                predicted: r.rate_deg_s,
+                input: dp.to_vec(),
+            }])
+        }
+        Subsystem::Loop => {
+            if !replayable(run) {
+                return Err(AnalysisError::Degenerate(format!(
+                    "run {}: an inner-loop test (outer loops open) cannot be replayed from its demand",
+                    run.name
+                )));
+            }
+            let demand = run.need("demand_pos")?;
+            let replay = SampledDemand {
+                t_s: run.t.clone(),
+                pos_deg: demand.to_vec(),
+                vel_deg_s: run.get("demand_vel").map(<[f64]>::to_vec),
+                acc_deg_s2: run.get("demand_acc").map(<[f64]>::to_vec),
+            };
+            let span = run.t[run.t.len() - 1] - run.t[0];
+            let mut m = model.clone();
+            m.controller.rate_hz = fs.round();
+            let trace = Simulation::new(
+                &m,
+                &Procedure::Replay {
+                    path: run.name.clone(),
+                },
+                RunOptions {
+                    duration_s: Some(span),
+                    replay: Some(replay),
+                    ..Default::default()
+                },
+            )?
+            .run()?;
+            let n = run.t.len();
+            let take = |name: &str| -> Vec<f64> {
+                let c = trace.column(name).unwrap_or(&[]);
+                let mut v: Vec<f64> = c.iter().take(n).copied().collect();
+                let last = v.last().copied().unwrap_or(0.0);
+                v.resize(n, last);
+                v
+            };
+            Ok(vec![
+                Prediction {
+                    signal: "pos",
+                    measured: run.need("pos")?.to_vec(),
+                    predicted: take("pos"),
+                    input: demand.to_vec(),
+                },
+                Prediction {
+                    signal: "dp",
+                    measured: run.need("dp")?.to_vec(),
+                    predicted: take("dp"),
+                    input: demand.to_vec(),
+                },
+            ])
+        }
+    }
+}
+
+fn position_error(run: &RunData) -> Result<Vec<f64>> {
+    let c = run.need("command_pos")?;
+    let p = run.need("pos")?;
+    Ok(c.iter().zip(p).map(|(c, p)| c - p).collect())
+}
+
+/// The compensator's output from measured inputs and the model's gains:
+/// (pressure demand [bar] if the structure has one, drive [V], saturated).
+/// With the outer loops open (inner-loop test) the pressure demand is the
+/// injected one, as logged, and only the pressure law is predicted.
+fn compensator_output(
+    model: &Model,
+    run: &RunData,
+    outer_open: bool,
+) -> Result<(Option<Vec<f64>>, Vec<f64>)> {
+    let e = position_error(run)?;
+    let cv = run.need("command_vel")?;
+    let vel = run.need("vel")?;
+    let dp = run.need("dp")?;
+    let dt = 1.0 / run.fs_hz()?;
+    let lim = model.controller.drive_limit_v;
+    let sat = |d: f64| d.clamp(-lim, lim);
+    let n = e.len();
+    Ok(match model.controller.structure {
+        Structure::Displacement {
+            kp_v_per_deg,
+            kd_v_per_deg_s,
+            ..
+        } => (
+            None,
+            (0..n)
+                .map(|i| sat(kp_v_per_deg * e[i] + kd_v_per_deg_s * (cv[i] - vel[i])))
+                .collect(),
+        ),
+        Structure::DisplacementPressure {
+            kp_bar_per_deg,
+            kd_bar_per_deg_s,
+            kpp_v_per_bar,
+            ki_v_per_bar_s,
+        } => {
+            let pd: Vec<f64> = if outer_open {
+                run.need("dp_demand")?.to_vec()
+            } else {
+                (0..n)
+                    .map(|i| kp_bar_per_deg * e[i] + kd_bar_per_deg_s * (cv[i] - vel[i]))
+                    .collect()
+            };
+            let mut integ = 0.0;
+            let drive = (0..n)
+                .map(|i| {
+                    let err = pd[i] - dp[i];
+                    integ = (integ + ki_v_per_bar_s * err * dt).clamp(-lim, lim);
+                    sat(kpp_v_per_bar * err + integ)
+                })
+                .collect();
+            (Some(pd), drive)
+        }
+        Structure::PressureRate {
+            kp_per_s,
+            kr_bar_per_deg_s,
+            kpp_v_per_bar,
+        } => {
+            let pd: Vec<f64> = if outer_open {
+                run.need("dp_demand")?.to_vec()
+            } else {
+                (0..n)
+                    .map(|i| kr_bar_per_deg_s * (kp_per_s * e[i] - vel[i]))
+                    .collect()
+            };
+            let drive = (0..n)
+                .map(|i| sat(kpp_v_per_bar * (pd[i] - dp[i])))
+                .collect();
+            (Some(pd), drive)
+        }
+        Structure::PressureRateFf {
+            kp_per_s,
+            kr_bar_per_deg_s,
+            kpp_v_per_bar,
+            kff,
+        } => {
+            let pd: Vec<f64> = if outer_open {
+                run.need("dp_demand")?.to_vec()
+            } else {
+                (0..n)
+                    .map(|i| kr_bar_per_deg_s * (kp_per_s * e[i] + kff * cv[i] - vel[i]))
+                    .collect()
+            };
+            let drive = (0..n)
+                .map(|i| sat(kpp_v_per_bar * (pd[i] - dp[i])))
+                .collect();
+            (Some(pd), drive)
+        }
+    })
+}
+
+/// One fitted parameter.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParamEstimate {
+    pub path: String,
+    pub start: f64,
+    pub value: f64,
+    /// 1σ standard error, in the parameter's unit (optimistic: see the
+    /// module's WARNING).
+    pub std_error: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+/// The outcome of fitting one subsystem.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FitResult {
+    pub subsystem: Subsystem,
+    /// Runs fitted on.
+    pub runs: Vec<String>,
+    /// Runs skipped, with the reason (a missing signal, a test that cannot drive this subsystem).
+    pub skipped: Vec<(String, String)>,
+    pub params: Vec<ParamEstimate>,
+    /// Cost ½‖r‖² of the normalised residuals, before and after.
+    pub cost_start: f64,
+    pub cost_end: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    /// Identifiability and convergence warnings.
+    pub warnings: Vec<String>,
+    /// Wall time of the fit [s].
+    pub seconds: f64,
+}
+
+/// Settings of a fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitOptions {
+    /// Most Levenberg–Marquardt iterations (default 30).
+    pub max_iterations: usize,
+    /// Stop when the cost falls by less than this fraction (default 1e-6).
+    pub rel_tolerance: f64,
+    /// |correlation| between two parameters above which they are reported
+    /// as not separately identifiable (default 0.95).
+    pub max_correlation: f64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            rel_tolerance: 1e-6,
+            max_correlation: 0.95,
+        }
+    }
+}
+
+/// What a long fit reports as it goes.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    pub subsystem: Subsystem,
+    pub iteration: usize,
+    pub max_iterations: usize,
+    pub cost: f64,
+}
+
+/// Normalised residual of a subsystem over several runs.
+fn residual(model: &Model, sub: Subsystem, runs: &[&RunData]) -> Result<Vec<f64>> {
+    let mut r = Vec::new();
+    for run in runs {
+        for p in predict(model, sub, run)? {
+            let n = p.measured.len() as f64;
+            let mean = p.measured.iter().sum::<f64>() / n;
+            let sd = (p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n).sqrt();
+            let scale = if sd > 0.0 { 1.0 / sd } else { 1.0 };
+            r.extend(
+                p.predicted
+                    .iter()
+                    .zip(&p.measured)
+                    .map(|(yh, y)| (yh - y) * scale / n.sqrt()),
+            );
+        }
+    }
+    if let Some(i) = r.iter().position(|v| !v.is_finite()) {
+        return Err(AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: format!("the simulation produced a non-finite output (residual index {i})"),
+        });
+    }
+    Ok(r)
+}
+
+/// Fit the free parameters of `model` that belong to `sub` on `runs`.
+/// Runs without the subsystem's signals are skipped and named.
+pub fn fit_subsystem(
+    model: &Model,
+    sub: Subsystem,
+    runs: &[RunData],
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Model, FitResult)> {
+    let started = std::time::Instant::now();
+    let mut usable = Vec::new();
+    let mut skipped = Vec::new();
+    for run in runs {
+        if let Some(name) = run.missing(sub.required()) {
+            skipped.push((run.name.clone(), format!("no `{name}` signal")));
+        } else if sub == Subsystem::Loop && !replayable(run) {
+            skipped.push((
+                run.name.clone(),
+                "inner-loop test: not replayable from its demand".into(),
+            ));
+        } else {
+            usable.push(run);
+        }
+    }
+    if usable.is_empty() {
+        return Err(AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: format!(
+                "no run has the signals it needs ({}); skipped: {}",
+                sub.required().join(", "),
+                skipped
+                    .iter()
+                    .map(|(r, why)| format!("{r}: {why}"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+        });
+    }
+    let names = usable.iter().map(|r| r.name.clone()).collect();
+    let (model, params, cost_start, cost_end, iterations, converged, warnings) = match sub {
+        Subsystem::Compensator => fit_compensator(model, &usable)?,
+        _ => fit_nonlinear(model, sub, &usable, opts, progress)?,
+    };
+    Ok((
+        model,
+        FitResult {
+            subsystem: sub,
+            runs: names,
+            skipped,
+            params,
+            cost_start,
+            cost_end,
+            iterations,
+            converged,
+            warnings,
+            seconds: started.elapsed().as_secs_f64(),
+        },
+    ))
+}
+
+type Fitted = (
+    Model,
+    Vec<ParamEstimate>,
+    f64,
+    f64,
+    usize,
+    bool,
+    Vec<String>,
+);
+
+fn cost(r: &[f64]) -> f64 {
+    0.5 * r.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// Bounded Levenberg–Marquardt on the unit box of the free parameters.
+fn fit_nonlinear(
+    model: &Model,
+    sub: Subsystem,
+    runs: &[&RunData],
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Fitted> {
+    let free: Vec<_> = model
+        .fit
+        .free
+        .iter()
+        .filter(|f| sub.owns(&f.path))
+        .cloned()
+        .collect();
+    let r0 = residual(model, sub, runs)?;
+    let c0 = cost(&r0);
+    if free.is_empty() {
+        return Ok((model.clone(), Vec::new(), c0, c0, 0, true, Vec::new()));
+    }
+    let p = free.len();
+    let span: Vec<f64> = free.iter().map(|f| f.max - f.min).collect();
+    let start: Vec<f64> = free
+        .iter()
+        .map(|f| model.param(&f.path))
+        .collect::<std::result::Result<_, _>>()?;
+    let to_model = |z: &DVector<f64>| -> Result<Model> {
+        let vals: Vec<(&str, f64)> = free
+            .iter()
+            .enumerate()
+            .map(|(i, f)| (f.path.as_str(), f.min + z[i].clamp(0.0, 1.0) * span[i]))
+            .collect();
+        Ok(model.with_params(&vals)?)
+    };
+    let mut z = DVector::from_iterator(p, (0..p).map(|i| (start[i] - free[i].min) / span[i]));
+    let mut r = DVector::from_vec(r0);
+    let mut c = c0;
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut converged = false;
+    let jacobian = |z: &DVector<f64>, r: &DVector<f64>| -> Result<DMatrix<f64>> {
+        let mut j = DMatrix::zeros(r.len(), p);
+        for k in 0..p {
+            let h = if z[k] + 1e-4 <= 1.0 { 1e-4 } else { -1e-4 };
+            let mut zk = z.clone();
+            zk[k] += h;
+            let rk = residual(&to_model(&zk)?, sub, runs)?;
+            for i in 0..r.len() {
+                j[(i, k)] = (rk[i] - r[i]) / h;
+            }
+        }
+        Ok(j)
+    };
+    let mut j = jacobian(&z, &r)?;
+    while iterations < opts.max_iterations {
+        iterations += 1;
+        progress(Progress {
+            subsystem: sub,
+            iteration: iterations,
+            max_iterations: opts.max_iterations,
+            cost: c,
+        });
+        let jtj = j.transpose() * &j;
+        let g = j.transpose() * &r;
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut a = jtj.clone();
+            for k in 0..p {
+                a[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+            }
+            let Some(step) = a.lu().solve(&(-&g)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let zn = (&z + &step).map(|v| v.clamp(0.0, 1.0));
+            let rn = match residual(&to_model(&zn)?, sub, runs) {
+                Ok(rn) => DVector::from_vec(rn),
+                Err(_) => {
+                    lambda *= 10.0;
+                    continue;
+                }
+            };
+            let cn = cost(rn.as_slice());
+            if cn < c {
+                let rel = (c - cn) / c.max(1e-300);
+                z = zn;
+                r = rn;
+                c = cn;
+                lambda = (lambda / 3.0).max(1e-9);
+                improved = true;
+                if rel < opts.rel_tolerance {
+                    converged = true;
+                }
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            converged = true; // no downhill step left: a (local) minimum
+            break;
+        }
+        if converged {
+            break;
+        }
+        j = jacobian(&z, &r)?;
+    }
+    let fitted = to_model(&z)?;
+    // Standard errors and identifiability from the final Jacobian.
+    let mut warnings = Vec::new();
+    let dof = (r.len() as f64 - p as f64).max(1.0);
+    let sigma2 = 2.0 * c / dof;
+    let jtj = j.transpose() * &j;
+    let svd = jtj.clone().svd(false, false);
+    let (smax, smin) = (svd.singular_values.max(), svd.singular_values.min());
+    if smin <= 1e-10 * smax.max(1e-300) {
+        warnings.push(format!(
+            "the cost is flat along some combination of {}: the data cannot identify them all",
+            free.iter()
+                .map(|f| f.path.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    let cov = jtj.try_inverse().map(|m| m * sigma2);
+    let mut params = Vec::new();
+    for (i, f) in free.iter().enumerate() {
+        let value = f.min + z[i] * span[i];
+        let se = cov
+            .as_ref()
+            .map_or(f64::INFINITY, |cv| cv[(i, i)].max(0.0).sqrt() * span[i]);
+        if z[i] <= 1e-6 || z[i] >= 1.0 - 1e-6 {
+            warnings.push(format!("{} ended at its bound {}", f.path, value));
+        }
+        params.push(ParamEstimate {
+            path: f.path.clone(),
+            start: start[i],
+            value,
+            std_error: if se.is_finite() { se } else { f64::MAX },
+            min: f.min,
+            max: f.max,
+        });
+    }
+    if let Some(cv) = &cov {
+        for a in 0..p {
+            for b in a + 1..p {
+                let rho = cv[(a, b)] / (cv[(a, a)] * cv[(b, b)]).sqrt();
+                if rho.abs() > opts.max_correlation {
+                    warnings.push(format!(
+                        "{} and {} are correlated (ρ = {rho:.3}): the data hardly tell them apart",
+                        free[a].path, free[b].path
+                    ));
+                }
+            }
+        }
+    }
+    if !converged {
+        warnings.push(format!(
+            "did not converge in {} iterations (cost {c:.3e} from {c0:.3e})",
+            opts.max_iterations
+        ));
+    }
+    Ok((fitted, params, c0, c, iterations, converged, warnings))
+}
+
+/// The compensator is linear in its gains: exact least squares per
+/// structure on the samples where the drive is not saturated.
+fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
+    let free: Vec<_> = model
+        .fit
+        .free
+        .iter()
+        .filter(|f| Subsystem::Compensator.owns(&f.path))
+        .cloned()
+        .collect();
+    let r0 = residual(model, Subsystem::Compensator, runs)?;
+    let c0 = cost(&r0);
+    if free.is_empty() {
+        return Ok((model.clone(), Vec::new(), c0, c0, 0, true, Vec::new()));
+    }
+    let lim = model.controller.drive_limit_v;
+    // Regressors of the pressure demand (or of the drive for `displacement`)
+    // and of the drive given the pressure error.
+    let mut xa: Vec<Vec<f64>> = Vec::new();
+    let mut ya = Vec::new();
+    let mut xb: Vec<Vec<f64>> = Vec::new();
+    let mut yb = Vec::new();
+    let structure = model.controller.structure;
+    for run in runs {
+        let e = position_error(run)?;
+        let (cv, vel, dp) = (run.need("command_vel")?, run.need("vel")?, run.need("dp")?);
+        let (pd, drive) = (run.need("dp_demand")?, run.need("drive")?);
+        let dt = 1.0 / run.fs_hz()?;
+        let outer_closed = replayable(run);
+        let mut integ = 0.0;
+        for i in 0..e.len() {
+            let free_drive = drive[i].abs() < 0.98 * lim;
+            let mut push_a = |x: Vec<f64>, y: f64| {
+                if outer_closed {
+                    xa.push(x);
+                    ya.push(y);
+                }
+            };
+            match structure {
+                Structure::Displacement { .. } => {
+                    if free_drive {
+                        push_a(vec![e[i], cv[i] - vel[i]], drive[i]);
+                    }
+                }
+                Structure::DisplacementPressure { .. } => {
+                    push_a(vec![e[i], cv[i] - vel[i]], pd[i]);
+                    integ += (pd[i] - dp[i]) * dt;
+                    if free_drive {
+                        xb.push(vec![pd[i] - dp[i], integ]);
+                        yb.push(drive[i]);
+                    }
+                }
+                Structure::PressureRate { .. } => {
+                    push_a(vec![e[i], vel[i]], pd[i]);
+                    if free_drive {
+                        xb.push(vec![pd[i] - dp[i]]);
+                        yb.push(drive[i]);
+                    }
+                }
+                Structure::PressureRateFf { .. } => {
+                    push_a(vec![e[i], cv[i], vel[i]], pd[i]);
+                    if free_drive {
+                        xb.push(vec![pd[i] - dp[i]]);
+                        yb.push(drive[i]);
+                    }
+                }
+            }
+        }
+    }
+    let solve = |x: &[Vec<f64>], y: &[f64]| -> Result<Vec<f64>> {
+        if x.is_empty() {
+            return Err(AnalysisError::Fit {
+                subsystem: "compensator",
+                reason: "no unsaturated samples to fit the gains on".into(),
+            });
+        }
+        let m = DMatrix::from_fn(x.len(), x[0].len(), |i, j| x[i][j]);
+        let b = DVector::from_column_slice(y);
+        let sol = m
+            .svd(true, true)
+            .solve(&b, 1e-12)
+            .map_err(|e| AnalysisError::Fit {
+                subsystem: "compensator",
+                reason: format!("least squares failed: {e}"),
+            })?;
+        Ok(sol.iter().copied().collect())
+    };
+    let a = solve(&xa, &ya)?;
+    let gains: Vec<(&str, f64)> = match structure {
+        Structure::Displacement { .. } => vec![
+            ("controller.structure.kp_v_per_deg", a[0]),
+            ("controller.structure.kd_v_per_deg_s", a[1]),
+        ],
+        Structure::DisplacementPressure { .. } => {
+            let b = solve(&xb, &yb)?;
+            vec![
+                ("controller.structure.kp_bar_per_deg", a[0]),
+                ("controller.structure.kd_bar_per_deg_s", a[1]),
+                ("controller.structure.kpp_v_per_bar", b[0]),
+                ("controller.structure.ki_v_per_bar_s", b[1]),
+            ]
+        }
+        Structure::PressureRate { .. } => {
+            let b = solve(&xb, &yb)?;
+            let kr = -a[1];
+            vec![
+                ("controller.structure.kp_per_s", a[0] / kr),
+                ("controller.structure.kr_bar_per_deg_s", kr),
+                ("controller.structure.kpp_v_per_bar", b[0]),
+            ]
+        }
+        Structure::PressureRateFf { .. } => {
+            let b = solve(&xb, &yb)?;
+            let kr = -a[2];
+            vec![
+                ("controller.structure.kp_per_s", a[0] / kr),
+                ("controller.structure.kr_bar_per_deg_s", kr),
+                ("controller.structure.kpp_v_per_bar", b[0]),
+                ("controller.structure.kff", a[1] / kr),
+            ]
+        }
+    };
+    // Only the gains marked free change; the others keep the model's value.
+    let chosen: Vec<(&str, f64)> = gains
+        .into_iter()
+        .filter(|(p, _)| free.iter().any(|f| f.path == *p))
+        .collect();
+    let mut warnings = Vec::new();
+    let mut clamped = Vec::new();
+    for (path, v) in &chosen {
+        let f = free
+            .iter()
+            .find(|f| f.path == *path)
+            .expect("chosen from free");
+        if !v.is_finite() {
+            return Err(AnalysisError::Fit {
+                subsystem: "compensator",
+                reason: format!(
+                    "{path}: the least-squares gain is not finite (the inputs do not excite it)"
+                ),
+            });
+        }
+        if *v < f.min || *v > f.max {
+            warnings.push(format!(
+                "{path}: least squares gives {v}, outside its bounds [{}, {}]; clamped",
+                f.min, f.max
+            ));
+        }
+        clamped.push((*path, v.clamp(f.min, f.max)));
+    }
+    let fitted = model.with_params(&clamped)?;
+    let r1 = residual(&fitted, Subsystem::Compensator, runs)?;
+    let params = clamped
+        .iter()
+        .map(|(path, v)| {
+            let f = free.iter().find(|f| f.path == *path).expect("free");
+            Ok(ParamEstimate {
+                path: path.to_string(),
+                start: model.param(path)?,
+                value: *v,
+                std_error: 0.0,
+                min: f.min,
+                max: f.max,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((fitted, params, c0, cost(&r1), 1, true, warnings))
+}

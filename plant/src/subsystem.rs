@@ -1,0 +1,317 @@
+//! Subsystems of the axis driven by *measured* inputs, in free run (seed §3,
+//! Fig. 16–23): the servo valve and actuator pressure (drive and measured
+//! rate → Δp) and the actuator and load (Δp → displacement and rate). Each
+//! composes the same physical elements as [`crate::Simulation`]
+//! ([`crate::ServoValve`], [`crate::Actuator`], [`crate::Load`],
+//! [`crate::StickSlip`]), so a parameter fitted here is the parameter of the
+//! whole-axis model.
+//!
+//! Inputs are sampled at the controller rate; between samples the drive is
+//! held (zero-order, delayed by `transport_delay` exactly) and the measured
+//! rate or Δp is interpolated linearly.
+
+use std::f64::consts::PI;
+
+use crate::PlantError;
+use crate::friction::StickSlip;
+use crate::model::Model;
+use crate::sim::{Plant, delay_segments};
+
+const BAR: f64 = 1e5;
+const DEG: f64 = PI / 180.0;
+
+/// Measured inputs of the valve subsystem.
+#[derive(Debug, Clone, Copy)]
+pub struct ValveRun<'a> {
+    /// Sample times [s], uniformly spaced.
+    pub t_s: &'a [f64],
+    /// Drive to the servo amplifier [V] (log signal `drive`).
+    pub drive_v: &'a [f64],
+    /// Actuator rate [deg/s]: a zero-phase derivative of the measured
+    /// displacement is best (physics.md, "Identification notes").
+    pub rate_deg_s: &'a [f64],
+    /// Δp at the first sample [bar] (the measured value is a good start).
+    pub initial_dp_bar: f64,
+}
+
+/// Free-run output of the valve subsystem at the input samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValveResponse {
+    /// Δp as the transducer reads it (lag included, noise not) [bar].
+    pub dp_bar: Vec<f64>,
+    /// Spool position, normalised [-].
+    pub spool: Vec<f64>,
+}
+
+/// Measured inputs of the load subsystem.
+#[derive(Debug, Clone, Copy)]
+pub struct LoadRun<'a> {
+    /// Sample times [s], uniformly spaced.
+    pub t_s: &'a [f64],
+    /// Load pressure Δp [bar] (log signal `dp`).
+    pub dp_bar: &'a [f64],
+    /// Displacement at the first sample [deg].
+    pub initial_pos_deg: f64,
+    /// Rate at the first sample [deg/s].
+    pub initial_rate_deg_s: f64,
+}
+
+/// Free-run output of the load subsystem at the input samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadResponse {
+    /// Table displacement [deg].
+    pub pos_deg: Vec<f64>,
+    /// Table rate [deg/s].
+    pub rate_deg_s: Vec<f64>,
+}
+
+/// Check the inputs: equal lengths, ≥ 2 samples, uniform finite time.
+fn check_inputs(what: &'static str, t: &[f64], cols: &[(&str, &[f64])]) -> Result<f64, PlantError> {
+    let bad = |reason: String| PlantError::Input { what, reason };
+    if t.len() < 2 {
+        return Err(bad(format!("needs at least 2 samples, got {}", t.len())));
+    }
+    for (name, c) in cols {
+        if c.len() != t.len() {
+            return Err(bad(format!(
+                "`{name}` has {} samples, `t` has {}",
+                c.len(),
+                t.len()
+            )));
+        }
+        if let Some(i) = c.iter().position(|v| !v.is_finite()) {
+            return Err(bad(format!("`{name}` is not finite at row {i}")));
+        }
+    }
+    let period = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+    if !(period.is_finite() && period > 0.0) {
+        return Err(bad("`t` must increase".into()));
+    }
+    for i in 1..t.len() {
+        let dt = t[i] - t[i - 1];
+        if (dt - period).abs() > 1e-3 * period {
+            return Err(bad(format!(
+                "`t` is not uniformly sampled at row {i} (step {dt} s, mean {period} s)"
+            )));
+        }
+    }
+    Ok(period)
+}
+
+/// Classical RK4 on a small state with a time-dependent right-hand side.
+#[inline]
+fn rk4<const M: usize>(
+    s: &[f64; M],
+    t: f64,
+    h: f64,
+    f: impl Fn(f64, &[f64; M]) -> [f64; M],
+) -> [f64; M] {
+    let add = |a: &[f64; M], k: &[f64; M], c: f64| {
+        let mut o = *a;
+        for i in 0..M {
+            o[i] += c * k[i];
+        }
+        o
+    };
+    let k1 = f(t, s);
+    let k2 = f(t + 0.5 * h, &add(s, &k1, 0.5 * h));
+    let k3 = f(t + 0.5 * h, &add(s, &k2, 0.5 * h));
+    let k4 = f(t + h, &add(s, &k3, h));
+    let mut n = *s;
+    for i in 0..M {
+        n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+    n
+}
+
+/// Servo valve and actuator pressure in free run: the measured drive moves
+/// the spool, the measured rate takes its flow, Δp integrates the rest.
+/// State: spool x, ẋ, load pressure PL [Pa], transducer reading [Pa].
+pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, PlantError> {
+    model.validate()?;
+    let t = run.t_s;
+    let period = check_inputs(
+        "valve subsystem",
+        t,
+        &[("drive", run.drive_v), ("rate", run.rate_deg_s)],
+    )?;
+    let plant = Plant::from_model(model);
+    let (valve, act) = (&plant.valve, &plant.actuator);
+    let lag_inv = plant.sensor_lag_inv_s;
+    let drive_limit = model.controller.drive_limit_v;
+    let delay_periods = model.transport_delay_s() / period;
+    let max_step = model.simulation.max_step_s;
+    let n = t.len();
+    let mut s = [0.0, 0.0, run.initial_dp_bar * BAR, run.initial_dp_bar * BAR];
+    let mut slip = StickSlip::at_rest();
+    let mut out = ValveResponse {
+        dp_bar: Vec::with_capacity(n),
+        spool: Vec::with_capacity(n),
+    };
+    let rate = |k: usize, a: f64| -> f64 {
+        let k1 = (k + 1).min(n - 1);
+        (run.rate_deg_s[k] + a * (run.rate_deg_s[k1] - run.rate_deg_s[k])) * DEG
+    };
+    for k in 0..n {
+        out.dp_bar.push(s[3] / BAR);
+        out.spool.push(s[0]);
+        if !s.iter().all(|v| v.is_finite()) || s[2].abs() > 4.0 * valve.ps {
+            return Err(PlantError::Diverged {
+                t_s: t[k],
+                state: "load_pressure",
+                value: s[2],
+                why: "the valve subsystem left the physical envelope",
+            });
+        }
+        if k + 1 == n {
+            break;
+        }
+        let mut theta = 0.0; // fraction of the period done
+        for (back, frac) in delay_segments(delay_periods) {
+            if frac <= 1e-12 {
+                continue;
+            }
+            let m = k as f64 - back;
+            let drive = if m < 0.0 {
+                0.0
+            } else {
+                run.drive_v[m as usize]
+            };
+            let u = drive / drive_limit + valve.bias;
+            let steps = (frac * period / max_step).ceil().max(1.0) as usize;
+            let h = frac * period / steps as f64;
+            for _ in 0..steps {
+                if valve.stiction.is_some() {
+                    slip.begin_step(s[1], valve.spool_applied(s[0], u), valve.spool_breakaway());
+                }
+                let th0 = theta;
+                let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
+                    let w = rate(k, th0 + tau / period);
+                    let stuck = valve.stiction.is_some() && slip.stuck;
+                    let (dx, dxd) = if stuck {
+                        (0.0, 0.0)
+                    } else {
+                        (y[1], valve.spool_accel(y[0], y[1], u, &slip))
+                    };
+                    let dpl = act.dpl_dt(valve.flow(y[0], y[2]), w, y[2]);
+                    let dmeas = match lag_inv {
+                        Some(inv) => (y[2] - y[3]) * inv,
+                        None => dpl,
+                    };
+                    [dx, dxd, dpl, dmeas]
+                };
+                let mut next = rk4(&s, 0.0, h, f);
+                if next[0].abs() > 1.0 {
+                    next[0] = next[0].clamp(-1.0, 1.0);
+                    next[1] = 0.0;
+                }
+                if valve.stiction.is_some() {
+                    let applied = valve.spool_applied(next[0], u);
+                    slip.end_step(&mut next[1], applied, valve.spool_breakaway());
+                }
+                s = next;
+                theta += h / period;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Actuator and load in free run: the measured Δp drives the inertia(s)
+/// against viscous friction and the `load_friction` effect.
+/// State: actuator side θm, ωm; table side θt, ωt (rigid: equal).
+pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, PlantError> {
+    model.validate()?;
+    let t = run.t_s;
+    let period = check_inputs("load subsystem", t, &[("dp", run.dp_bar)])?;
+    if !(run.initial_pos_deg.is_finite() && run.initial_rate_deg_s.is_finite()) {
+        return Err(PlantError::Input {
+            what: "load subsystem",
+            reason: "the initial displacement and rate must be finite".into(),
+        });
+    }
+    let plant = Plant::from_model(model);
+    let (load, act) = (&plant.load, &plant.actuator);
+    let inv_jm = 1.0 / load.jm;
+    let n = t.len();
+    let steps = (period / model.simulation.max_step_s).ceil().max(1.0) as usize;
+    let h = period / steps as f64;
+    let (p0, w0) = (run.initial_pos_deg * DEG, run.initial_rate_deg_s * DEG);
+    let mut s = [p0, w0, p0, w0];
+    let mut slip = if w0 == 0.0 {
+        StickSlip::at_rest()
+    } else {
+        StickSlip {
+            stuck: false,
+            dir: w0.signum(),
+        }
+    };
+    let mut out = LoadResponse {
+        pos_deg: Vec::with_capacity(n),
+        rate_deg_s: Vec::with_capacity(n),
+    };
+    let pl = |k: usize, a: f64| -> f64 {
+        let k1 = (k + 1).min(n - 1);
+        (run.dp_bar[k] + a * (run.dp_bar[k1] - run.dp_bar[k])) * BAR
+    };
+    let spring = |y: &[f64; 4]| {
+        load.resonance
+            .map_or(0.0, |r| r.torque(y[0], y[1], y[2], y[3]))
+    };
+    for k in 0..n {
+        out.pos_deg.push(s[2] / DEG);
+        out.rate_deg_s.push(s[3] / DEG);
+        if !s.iter().all(|v| v.is_finite()) || s[1].abs() > 2000.0 {
+            return Err(PlantError::Diverged {
+                t_s: t[k],
+                state: "actuator_rate",
+                value: s[1],
+                why: "the load subsystem left the physical envelope",
+            });
+        }
+        if k + 1 == n {
+            break;
+        }
+        for j in 0..steps {
+            let a0 = j as f64 / steps as f64;
+            if load.friction.is_some() {
+                let applied = act.torque(pl(k, a0)) - spring(&s);
+                slip.begin_step(s[1], applied, load.breakaway());
+            }
+            let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
+                let torque_h = act.torque(pl(k, a0 + tau / period));
+                let ts = spring(y);
+                let (dth_t, dw_t) = match &load.resonance {
+                    Some(r) => (y[3], ts / r.jt),
+                    None => (0.0, 0.0),
+                };
+                let moving = !(load.friction.is_some() && slip.stuck);
+                let (dth_m, dw_m) = if moving {
+                    let mut tq = torque_h - load.b * y[1] - ts;
+                    if let Some(fr) = &load.friction {
+                        tq -= fr.sliding(slip.dir, y[1]);
+                    }
+                    (y[1], tq * inv_jm)
+                } else {
+                    (0.0, 0.0)
+                };
+                if load.resonance.is_some() {
+                    [dth_m, dw_m, dth_t, dw_t]
+                } else {
+                    [dth_m, dw_m, dth_m, dw_m]
+                }
+            };
+            let mut next = rk4(&s, 0.0, h, f);
+            if load.friction.is_some() {
+                let a1 = (j + 1) as f64 / steps as f64;
+                let applied = act.torque(pl(k, a1)) - spring(&next);
+                slip.end_step(&mut next[1], applied, load.breakaway());
+                if load.resonance.is_none() {
+                    next[3] = next[1];
+                }
+            }
+            s = next;
+        }
+    }
+    Ok(out)
+}
