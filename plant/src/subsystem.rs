@@ -152,12 +152,12 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
         let k1 = (k + 1).min(n - 1);
         (run.rate_deg_s[k] + a * (run.rate_deg_s[k1] - run.rate_deg_s[k])) * DEG
     };
-    for k in 0..n {
+    for (k, &t_k) in t.iter().enumerate() {
         out.dp_bar.push(s[3] / BAR);
         out.spool.push(s[0]);
         if !s.iter().all(|v| v.is_finite()) || s[2].abs() > 4.0 * valve.ps {
             return Err(PlantError::Diverged {
-                t_s: t[k],
+                t_s: t_k,
                 state: "load_pressure",
                 value: s[2],
                 why: "the valve subsystem left the physical envelope",
@@ -258,12 +258,12 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
         load.resonance
             .map_or(0.0, |r| r.torque(y[0], y[1], y[2], y[3]))
     };
-    for k in 0..n {
+    for (k, &t_k) in t.iter().enumerate() {
         out.pos_deg.push(s[2] / DEG);
         out.rate_deg_s.push(s[3] / DEG);
         if !s.iter().all(|v| v.is_finite()) || s[1].abs() > 2000.0 {
             return Err(PlantError::Diverged {
-                t_s: t[k],
+                t_s: t_k,
                 state: "actuator_rate",
                 value: s[1],
                 why: "the load subsystem left the physical envelope",
