@@ -81,3 +81,52 @@ fn val_fit_recovers_the_parameters_of_the_simulated_axis() {
     }
     let _ = (SUBSYSTEMS, predict as fn(_, _, _) -> _);
 }
+
+/// The whole loop (demand → pos and dp) replays the demand through the
+/// fitted model: the inertia comes back from closed-loop logs alone.
+#[test]
+fn val_fit_loop_recovers_inertia_from_closed_loop_logs() {
+    let truth = model("pressure_rate", &["orifice_nonlinearity"]);
+    let runs: Vec<_> = [("step 10", 1.0), ("chirp 1 40 1 4", 4.0)]
+        .iter()
+        .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+        .collect();
+    let mut start = truth.with_param("load.inertia_kg_m2", 1.5).unwrap();
+    start.fit.free = vec![free("load.inertia_kg_m2", 0.2, 5.0)];
+    start.sensors.seed = 7; // the model's noise is not the log's
+    let (fitted, res) = fit_subsystem(&start, Subsystem::Loop, &runs, &FitOptions::default(), &mut |_| {}).unwrap();
+    let j = fitted.param("load.inertia_kg_m2").unwrap();
+    eprintln!("loop: J {j:.4} (truth 1), cost {:.3e} -> {:.3e}, {} iterations, {:.2} s", res.cost_start, res.cost_end, res.iterations, res.seconds);
+    // Same model form as the data; only the noise realisation differs: 0.5 %.
+    assert!((j - 1.0).abs() < 5e-3, "{j}");
+    // The prediction of the fitted loop follows the logs.
+    let p = predict(&fitted, Subsystem::Loop, &runs[1]).unwrap();
+    assert_eq!(p[0].signal, "pos");
+    let err = rms_diff(&p[0].predicted, &p[0].measured, 0);
+    assert!(err < 1e-3, "pos rms {err} deg");
+}
+
+/// A run without the signals a subsystem needs is skipped with the signal
+/// named; a subsystem with no usable run is an error naming what is missing.
+#[test]
+fn fit_skips_runs_without_the_signals_and_names_them() {
+    let truth = model("pressure_rate", &["orifice_nonlinearity"]);
+    let mut a = run_data("with dp", &run(&truth, "step 5", 0.5));
+    let mut b = a.clone();
+    b.name = "without dp".into();
+    b.signals.remove("dp");
+    let mut start = truth.clone();
+    start.fit.free = vec![free("load.inertia_kg_m2", 0.2, 5.0)];
+    let (_, res) = fit_subsystem(&start, Subsystem::Load, &[a.clone(), b.clone()], &FitOptions::default(), &mut |_| {}).unwrap();
+    assert_eq!(res.runs, ["with dp"]);
+    assert_eq!(res.skipped[0].0, "without dp");
+    assert!(res.skipped[0].1.contains("`dp`"));
+    a.signals.remove("dp");
+    let e = fit_subsystem(&start, Subsystem::Load, &[a, b], &FitOptions::default(), &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("load") && e.contains("dp"), "{e}");
+    // Bounds that exclude the start value are refused by the model itself.
+    let mut bad = truth.clone();
+    bad.fit.free = vec![free("load.inertia_kg_m2", 2.0, 5.0)];
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("load.inertia_kg_m2") && e.contains("bounds"), "{e}");
+}
