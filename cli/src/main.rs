@@ -18,6 +18,8 @@ enum Command {
     /// The whole story on the embedded defaults: the seed's standard test
     /// set on the simulated axis, with its metrics.
     Demo(commands::demo::Args),
+    /// Fit the model's free parameters to logs, subsystem by subsystem.
+    Fit(commands::fit::Args),
     /// The seed's performance measures of test-run logs.
     Metrics(commands::metrics::Args),
     /// Print a model file (the documented default, or a checked copy of one).
@@ -30,6 +32,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(a) => commands::demo::run(a),
+        Command::Fit(a) => commands::fit::run(a),
         Command::Metrics(a) => commands::metrics::run(a),
         Command::Model(a) => commands::model::run(a),
         Command::Simulate(a) => commands::simulate::run(a),

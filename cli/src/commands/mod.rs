@@ -1,6 +1,7 @@
 //! One module per subcommand, plus the model options they share.
 
 pub mod demo;
+pub mod fit;
 pub mod metrics;
 pub mod model;
 pub mod simulate;
@@ -22,6 +23,41 @@ pub fn signals_of(log: &ingest::RunLog) -> RunSignals<'_> {
         dp_demand: log.column("dp_demand"),
         drive: log.column("drive"),
     }
+}
+
+/// A log as the fit sees it: every signal by name, and its `test` metadata.
+pub fn run_data_of(log: &ingest::RunLog, name: &str) -> fmscope_analysis::fit::RunData {
+    let mut signals = std::collections::BTreeMap::new();
+    for s in log.signals() {
+        if s != "t"
+            && let Some(c) = log.column(&s)
+        {
+            signals.insert(s.clone(), c.to_vec());
+        }
+    }
+    fmscope_analysis::fit::RunData {
+        name: name.to_string(),
+        test: log.meta.get("test").cloned().unwrap_or_default(),
+        t: log.t_s().to_vec(),
+        signals,
+    }
+}
+
+/// Read logs for a fit or a validation, each named by its file.
+pub fn read_runs(
+    paths: &[PathBuf],
+    axis: Option<&str>,
+) -> anyhow::Result<Vec<fmscope_analysis::fit::RunData>> {
+    paths
+        .iter()
+        .map(|p| {
+            let log = ingest::read(p, axis).with_context(|| format!("reading {}", p.display()))?;
+            for w in &log.warnings {
+                eprintln!("warning: {}: {w}", p.display());
+            }
+            Ok(run_data_of(&log, &p.display().to_string()))
+        })
+        .collect()
 }
 
 /// How a command gets its model: a file or the default, then overrides.

@@ -1,0 +1,133 @@
+//! `fmscope fit --model M.toml LOG... --out FITTED.toml`: fit the model's
+//! free parameters (`[[fit.free]]`) subsystem by subsystem, each from its
+//! own measured inputs, and write the fitted model.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use fmscope_analysis::fit::{FitOptions, FitResult, SUBSYSTEMS, Subsystem, fit_subsystem};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{ModelArgs, read_runs};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Logs to fit on (.csv, .parquet, .mcap).
+    #[arg(required = true, value_name = "LOG")]
+    pub logs: Vec<PathBuf>,
+    /// Where to write the fitted model (TOML).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Subsystems to fit, in order (default: compensator, valve, load; add
+    /// `loop` to refine everything on the whole loop last).
+    #[arg(long = "subsystem", value_name = "S", value_parser = parse_subsystem)]
+    pub subsystems: Vec<Subsystem>,
+    /// The axis to read in files holding several.
+    #[arg(long)]
+    pub axis: Option<String>,
+    /// Most Levenberg–Marquardt iterations per subsystem.
+    #[arg(long, default_value_t = 30)]
+    pub max_iterations: usize,
+    /// Print the fit results as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_subsystem(s: &str) -> Result<Subsystem, String> {
+    SUBSYSTEMS
+        .into_iter()
+        .find(|x| x.name() == s)
+        .ok_or_else(|| {
+            format!("unknown subsystem `{s}`: expected compensator, valve, load or loop")
+        })
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let mut model = a.model.load()?;
+    if model.fit.free.is_empty() {
+        anyhow::bail!(
+            "the model marks no parameter as free: add [[fit.free]] tables with path, min and max (see README)"
+        );
+    }
+    let runs = read_runs(&a.logs, a.axis.as_deref())?;
+    let subsystems = if a.subsystems.is_empty() {
+        vec![Subsystem::Compensator, Subsystem::Valve, Subsystem::Load]
+    } else {
+        a.subsystems.clone()
+    };
+    let opts = FitOptions {
+        max_iterations: a.max_iterations,
+        ..FitOptions::default()
+    };
+    let mut results: Vec<FitResult> = Vec::new();
+    for sub in subsystems {
+        if !model.fit.free.iter().any(|f| sub.owns(&f.path)) {
+            eprintln!("{}: no free parameter, not fitted", sub.name());
+            continue;
+        }
+        let bar = ProgressBar::new(opts.max_iterations as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {msg}")
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        bar.set_prefix(sub.name());
+        let fitted = fit_subsystem(&model, sub, &runs, &opts, &mut |p| {
+            bar.set_position(p.iteration as u64);
+            bar.set_message(format!("cost {:.4e}", p.cost));
+        });
+        bar.finish_and_clear();
+        match fitted {
+            Ok((m, res)) => {
+                model = m;
+                results.push(res);
+            }
+            Err(e) => eprintln!("{}: skipped: {e}", sub.name()),
+        }
+    }
+    std::fs::write(
+        &a.out,
+        format!(
+            "# fitted by fmscope fit from {}\n{}",
+            a.logs
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            model.to_toml()
+        ),
+    )
+    .with_context(|| format!("writing {}", a.out.display()))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&results)?);
+        return Ok(());
+    }
+    for r in &results {
+        println!(
+            "{}: cost {:.4e} -> {:.4e} in {} iterations, {:.2} s, on {} run(s){}",
+            r.subsystem.name(),
+            r.cost_start,
+            r.cost_end,
+            r.iterations,
+            r.seconds,
+            r.runs.len(),
+            if r.converged { "" } else { " (NOT converged)" }
+        );
+        for p in &r.params {
+            println!(
+                "  {:<44} {:>12.5e} -> {:>12.5e} ± {:.1e}   [{:.3e}, {:.3e}]",
+                p.path, p.start, p.value, p.std_error, p.min, p.max
+            );
+        }
+        for (run, why) in &r.skipped {
+            println!("  skipped {run}: {why}");
+        }
+        for w in &r.warnings {
+            println!("  warning: {w}");
+        }
+    }
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
