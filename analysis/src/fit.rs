@@ -584,7 +584,7 @@ fn cost(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
 }
 
-/// Bounded Levenberg–Marquardt on the unit box of the free parameters.
+/// Bounded Levenberg–Marquardt of a subsystem's free parameters.
 fn fit_nonlinear(
     model: &Model,
     sub: Subsystem,
@@ -599,7 +599,29 @@ fn fit_nonlinear(
         .filter(|f| sub.owns(&f.path))
         .cloned()
         .collect();
-    let r0 = residual(model, sub, runs)?;
+    least_squares(
+        model,
+        &free,
+        sub,
+        &|m: &Model| residual(m, sub, runs),
+        opts,
+        progress,
+    )
+}
+
+/// Bounded Levenberg–Marquardt on the unit box of the `free` parameters of
+/// `model`, minimising ½‖r(model)‖² for any residual function (a subsystem's
+/// normalised free-run error, or a caller's own). `sub` only labels
+/// progress and errors.
+pub fn least_squares(
+    model: &Model,
+    free: &[fmscope_plant::FreeParam],
+    sub: Subsystem,
+    residual: &dyn Fn(&Model) -> Result<Vec<f64>>,
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Fitted> {
+    let r0 = residual(model)?;
     let c0 = cost(&r0);
     if free.is_empty() {
         return Ok((model.clone(), Vec::new(), c0, c0, 0, true, Vec::new()));
@@ -630,7 +652,7 @@ fn fit_nonlinear(
             let h = if z[k] + 1e-4 <= 1.0 { 1e-4 } else { -1e-4 };
             let mut zk = z.clone();
             zk[k] += h;
-            let rk = residual(&to_model(&zk)?, sub, runs)?;
+            let rk = residual(&to_model(&zk)?)?;
             for i in 0..r.len() {
                 j[(i, k)] = (rk[i] - r[i]) / h;
             }
@@ -659,7 +681,7 @@ fn fit_nonlinear(
                 continue;
             };
             let zn = (&z + &step).map(|v| v.clamp(0.0, 1.0));
-            let rn = match residual(&to_model(&zn)?, sub, runs) {
+            let rn = match residual(&to_model(&zn)?) {
                 Ok(rn) => DVector::from_vec(rn),
                 Err(_) => {
                     lambda *= 10.0;

@@ -62,6 +62,9 @@ pub struct RunOptions {
     /// Open loop: hold the drive at this value [V] instead of running the
     /// controller (physical-invariant tests, valve characterisation).
     pub open_loop_drive_v: Option<f64>,
+    /// Open loop with a drive profile [V], one value per controller sample
+    /// (held after its end); takes precedence over `open_loop_drive_v`.
+    pub open_loop_drive_profile_v: Option<Vec<f64>>,
     /// Initial rate of the load [deg/s] (default 0: at rest).
     pub initial_rate_deg_s: f64,
     /// Initial load pressure [bar] (default 0).
@@ -265,6 +268,7 @@ pub struct Simulation {
     generator: Generator,
     mode_inner: Option<(f64, f64)>,
     open_loop_drive_v: Option<f64>,
+    open_loop_profile_v: Option<Vec<f64>>,
     state: State,
     spool_slip: StickSlip,
     load_slip: StickSlip,
@@ -346,6 +350,17 @@ impl Simulation {
                 });
             }
         }
+        if let Some(i) = opts
+            .open_loop_drive_profile_v
+            .as_ref()
+            .and_then(|p| p.iter().position(|v| !v.is_finite()))
+        {
+            return Err(PlantError::Range {
+                key: format!("open_loop_drive_profile_v[{i}]"),
+                value: f64::NAN,
+                expected: "a finite drive [V]".into(),
+            });
+        }
         let mut state = [0.0; N];
         state[W_M] = opts.initial_rate_deg_s * DEG;
         state[W_T] = state[W_M];
@@ -391,6 +406,7 @@ impl Simulation {
             generator,
             mode_inner,
             open_loop_drive_v: opts.open_loop_drive_v,
+            open_loop_profile_v: opts.open_loop_drive_profile_v,
             state,
             spool_slip: StickSlip::at_rest(),
             load_slip,
@@ -504,7 +520,11 @@ impl Simulation {
         let mut out = self
             .controller
             .update(t, cmd.pos_deg, cmd.vel_deg_s, pos, dp, mode);
-        if let Some(v) = self.open_loop_drive_v {
+        let open = match &self.open_loop_profile_v {
+            Some(p) if !p.is_empty() => Some(p[self.k.min(p.len() - 1)]),
+            _ => self.open_loop_drive_v,
+        };
+        if let Some(v) = open {
             out.drive_v = v.clamp(-self.drive_limit_v, self.drive_limit_v);
             out.dp_demand_bar = 0.0;
         }

@@ -94,9 +94,19 @@ fn val_fit_loop_recovers_inertia_from_closed_loop_logs() {
     let mut start = truth.with_param("load.inertia_kg_m2", 1.5).unwrap();
     start.fit.free = vec![free("load.inertia_kg_m2", 0.2, 5.0)];
     start.sensors.seed = 7; // the model's noise is not the log's
-    let (fitted, res) = fit_subsystem(&start, Subsystem::Loop, &runs, &FitOptions::default(), &mut |_| {}).unwrap();
+    let (fitted, res) = fit_subsystem(
+        &start,
+        Subsystem::Loop,
+        &runs,
+        &FitOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     let j = fitted.param("load.inertia_kg_m2").unwrap();
-    eprintln!("loop: J {j:.4} (truth 1), cost {:.3e} -> {:.3e}, {} iterations, {:.2} s", res.cost_start, res.cost_end, res.iterations, res.seconds);
+    eprintln!(
+        "loop: J {j:.4} (truth 1), cost {:.3e} -> {:.3e}, {} iterations, {:.2} s",
+        res.cost_start, res.cost_end, res.iterations, res.seconds
+    );
     // Same model form as the data; only the noise realisation differs: 0.5 %.
     assert!((j - 1.0).abs() < 5e-3, "{j}");
     // The prediction of the fitted loop follows the logs.
@@ -117,16 +127,34 @@ fn fit_skips_runs_without_the_signals_and_names_them() {
     b.signals.remove("dp");
     let mut start = truth.clone();
     start.fit.free = vec![free("load.inertia_kg_m2", 0.2, 5.0)];
-    let (_, res) = fit_subsystem(&start, Subsystem::Load, &[a.clone(), b.clone()], &FitOptions::default(), &mut |_| {}).unwrap();
+    let (_, res) = fit_subsystem(
+        &start,
+        Subsystem::Load,
+        &[a.clone(), b.clone()],
+        &FitOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(res.runs, ["with dp"]);
     assert_eq!(res.skipped[0].0, "without dp");
     assert!(res.skipped[0].1.contains("`dp`"));
     a.signals.remove("dp");
-    let e = fit_subsystem(&start, Subsystem::Load, &[a, b], &FitOptions::default(), &mut |_| {}).unwrap_err().to_string();
+    let e = fit_subsystem(
+        &start,
+        Subsystem::Load,
+        &[a, b],
+        &FitOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("load") && e.contains("dp"), "{e}");
     // Bounds that exclude the start value are refused by the model itself.
     let mut bad = truth.clone();
     bad.fit.free = vec![free("load.inertia_kg_m2", 2.0, 5.0)];
     let e = bad.validate().unwrap_err().to_string();
-    assert!(e.contains("load.inertia_kg_m2") && e.contains("bounds"), "{e}");
+    assert!(
+        e.contains("load.inertia_kg_m2") && e.contains("bounds"),
+        "{e}"
+    );
 }

@@ -7,4 +7,5 @@ mod effects;
 mod fit;
 mod invariants;
 mod layering;
+mod real_data;
 mod seed_figures;
