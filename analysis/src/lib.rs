@@ -27,6 +27,7 @@ pub mod signal;
 pub mod sine;
 pub mod step;
 pub mod stiction;
+pub mod validate;
 pub mod welch;
 
 pub use error::{AnalysisError, Result};

@@ -12,4 +12,5 @@ mod segment;
 mod sine;
 mod step;
 mod stiction;
+mod validate;
 mod welch;

@@ -1,0 +1,689 @@
+//! Subsystem validation report: fit %, residual whiteness and cross-correlation
+//! against closed forms and numpy, regime attribution on synthetic runs with
+//! a known injected error, and bad input.
+
+use fmscope_analysis::AnalysisError;
+use fmscope_analysis::validate::{
+    CrossCorrelation, DRIVE_SATURATION, OTHER, PRESSURE_NEAR_SUPPLY, REGIMES, RegimeSignals,
+    SubsystemValidation, VELOCITY_REVERSAL, ValidateOptions, ValidationInput, Whiteness, family_z,
+    validate,
+};
+use serde_json::json;
+
+use crate::support::{Noise, TWO_PI, f64s, run_python, time_grid};
+
+fn input<'a>(
+    t: &'a [f64],
+    measured: &'a [f64],
+    predicted: &'a [f64],
+    u: &'a [f64],
+    regimes: RegimeSignals<'a>,
+) -> ValidationInput<'a> {
+    ValidationInput {
+        name: "valve",
+        t,
+        measured,
+        predicted,
+        input: u,
+        regimes,
+    }
+}
+
+fn whiteness(r: &SubsystemValidation) -> &Whiteness {
+    r.whiteness.value().expect("whiteness available")
+}
+
+fn xcorr(r: &SubsystemValidation) -> &CrossCorrelation {
+    r.cross_correlation
+        .value()
+        .expect("cross-correlation available")
+}
+
+/// The JSON of a report never holds NaN or null (serde_json writes NaN as null).
+fn assert_clean_json(r: &SubsystemValidation) -> String {
+    let s = serde_json::to_string(r).expect("serialise");
+    assert!(!s.contains("null") && !s.contains("NaN"), "{s}");
+    s
+}
+
+#[test]
+fn val_analytic_perfect_prediction_fit_100_rms_0_no_intervals() {
+    let fs = 1000.0;
+    let t = time_grid(3000, fs);
+    let y: Vec<f64> = t.iter().map(|t| 5.0 * (TWO_PI * 2.0 * t).sin()).collect();
+    let vel: Vec<f64> = t.iter().map(|t| (TWO_PI * 2.0 * t).cos()).collect();
+    let regimes = RegimeSignals {
+        vel_deg_s: Some(&vel),
+        ..RegimeSignals::none()
+    };
+    let r = validate(&input(&t, &y, &y, &y, regimes), &ValidateOptions::default()).unwrap();
+    assert_eq!(r.fit_pct.get(), Some(100.0));
+    assert_eq!(r.rms, 0.0);
+    assert_eq!(r.max_abs, 0.0);
+    assert!(r.worst_regimes.iter().all(|s| s.intervals.is_empty()));
+    assert!(r.worst_regimes.iter().all(|s| s.energy_share == 0.0));
+    // A zero residual has no correlation to test: a reason, not NaN.
+    assert!(r.whiteness.reason().unwrap().contains("constant"));
+    assert!(r.cross_correlation.reason().is_some());
+    assert!(r.residual_band.reason().is_some());
+    assert_clean_json(&r);
+}
+
+#[test]
+fn val_analytic_fit_of_nine_tenths_sine_is_90_pct() {
+    // Whole periods: mean(y) = 0 up to round-off, ‖y − 0.9y‖ = 0.1‖y‖.
+    let fs = 1000.0;
+    let t = time_grid(5000, fs);
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 3.0 * t).sin()).collect();
+    let p: Vec<f64> = y.iter().map(|v| 0.9 * v).collect();
+    let r = validate(
+        &input(&t, &y, &p, &y, RegimeSignals::none()),
+        &ValidateOptions::default(),
+    )
+    .unwrap();
+    // Round-off of sums of 5000 terms: 1e-9 %.
+    assert!((r.fit_pct.get().unwrap() - 90.0).abs() < 1e-9, "{}", r);
+    // rms of 0.1 sin = 0.1/√2, max 0.1 (the grid hits the peaks at 3 Hz/1 kHz
+    // only to within cos(2π·3/1000 / 2) − 1 ≈ 4e-5 relative).
+    assert!((r.rms - 0.1 / 2f64.sqrt()).abs() < 1e-12);
+    assert!((r.max_abs - 0.1).abs() < 1e-5);
+}
+
+#[test]
+fn val_analytic_white_residual_passes_with_one_pct_of_lags_outside() {
+    let fs = 1000.0;
+    let n = 200_000;
+    let t = time_grid(n, fs);
+    let mut nz = Noise::new(7);
+    let e = nz.vec(n, 0.3);
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 1.0 * t).sin()).collect();
+    let p: Vec<f64> = y.iter().zip(&e).map(|(y, e)| y - e).collect();
+    let u = nz.vec(n, 1.0);
+    // 2000 lags: about 20 expected outside the 99 % band (binomial sd ≈ 4.5);
+    // 8..=36 is ±2.7 sd, so a correct band fails this with < 1 % probability
+    // (and the seed is fixed).
+    let opts = ValidateOptions {
+        max_lag: 2000,
+        ..Default::default()
+    };
+    let r = validate(&input(&t, &y, &p, &u, RegimeSignals::none()), &opts).unwrap();
+    let w = whiteness(&r);
+    assert!((w.band_99 - 2.576 / (n as f64).sqrt()).abs() < 1e-15);
+    assert!((8..=36).contains(&w.n_outside), "{} outside", w.n_outside);
+    assert!(w.pass);
+    let c = xcorr(&r);
+    assert_eq!(c.lags.len(), 4001);
+    // 4001 lags: ≈ 40 expected, sd ≈ 6.3; 20..=60 is ±3.2 sd.
+    assert!((20..=60).contains(&c.n_outside), "{} outside", c.n_outside);
+    assert!(c.pass);
+    // The test generator sums 4 uniforms (Irwin–Hall, lighter tails than a
+    // Gaussian), for which 1.4826·MAD is ≈ 3.3 % above σ; sampling sd of
+    // the MAD here ≈ 0.3 %: 0.29..0.32 holds both.
+    assert!(
+        r.sigma_robust > 0.29 && r.sigma_robust < 0.32,
+        "{}",
+        r.sigma_robust
+    );
+}
+
+#[test]
+fn val_analytic_low_pass_residual_fails_whiteness_with_r1_equal_a() {
+    // e[i] = a e[i−1] + w[i]: R(k) = a^k for a stationary AR(1).
+    let fs = 1000.0;
+    let n = 50_000;
+    let a = 0.9;
+    let t = time_grid(n, fs);
+    let mut nz = Noise::new(3);
+    let mut e = vec![0.0; n];
+    for i in 1..n {
+        e[i] = a * e[i - 1] + (1.0 - a) * nz.gauss();
+    }
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 1.0 * t).sin()).collect();
+    let p: Vec<f64> = y.iter().zip(&e).map(|(y, e)| y - e).collect();
+    let u = nz.vec(n, 1.0);
+    let r = validate(
+        &input(&t, &y, &p, &u, RegimeSignals::none()),
+        &ValidateOptions::default(),
+    )
+    .unwrap();
+    let w = whiteness(&r);
+    assert!(!w.pass);
+    assert_eq!(w.worst_lag, 1);
+    // The sd of the estimate of R(1) for AR(1) is ≈ √((1 − a²)/N) ≈ 0.002;
+    // 0.01 is 5 sd.
+    assert!((w.autocorr[0] - a).abs() < 0.01, "{}", w.autocorr[0]);
+    assert!(
+        (w.autocorr[9] - a.powi(10)).abs() < 0.03,
+        "{}",
+        w.autocorr[9]
+    );
+    // The filtered residual is independent of the input: that test passes.
+    assert!(xcorr(&r).pass);
+    assert!(r.to_string().contains("whiteness        FAIL"));
+}
+
+#[test]
+fn val_analytic_residual_following_input_by_7_samples_peaks_at_lag_7() {
+    let fs = 1000.0;
+    let n = 20_000;
+    let lag = 7;
+    let t = time_grid(n, fs);
+    let mut nz = Noise::new(5);
+    let u = nz.vec(n, 1.0);
+    let w = nz.vec(n, 1.0);
+    // e = 0.5 u[i − 7] + w: C(7) = 0.5 / √(0.25 + 1) ≈ 0.447 for unit white u, w.
+    let e: Vec<f64> = (0..n)
+        .map(|i| if i >= lag { 0.5 * u[i - lag] } else { 0.0 } + w[i])
+        .collect();
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 1.0 * t).sin()).collect();
+    let p: Vec<f64> = y.iter().zip(&e).map(|(y, e)| y - e).collect();
+    let r = validate(
+        &input(&t, &y, &p, &u, RegimeSignals::none()),
+        &ValidateOptions::default(),
+    )
+    .unwrap();
+    let c = xcorr(&r);
+    assert!(!c.pass);
+    assert_eq!(c.worst_lag, lag as i64);
+    let expect = 0.5 / 1.25f64.sqrt();
+    // Estimation sd ≈ 1/√N ≈ 0.007; 0.03 is > 4 sd.
+    assert!((c.worst_value - expect).abs() < 0.03, "{}", c.worst_value);
+    // The residual itself stays white (u and w white): whiteness passes.
+    assert!(whiteness(&r).pass);
+    assert!(r.to_string().contains("cross-corr input FAIL"));
+}
+
+#[test]
+fn val_analytic_family_band_is_bonferroni_normal_quantile() {
+    // One lag: the 99 % two-sided quantile 2.5758; 100 lags: per-lag 1e-4,
+    // quantile 3.8906 (normal tables). Tolerance 0.005 in z (the erfc
+    // approximation's 1.5e-7 absolute error moves z by < 0.001 here).
+    assert!((family_z(0.01, 1) - 2.5758).abs() < 0.005);
+    assert!((family_z(0.01, 100) - 3.8906).abs() < 0.005);
+}
+
+#[test]
+fn val_numpy_correlate_autocorrelation_and_crosscorrelation() {
+    let fs = 500.0;
+    let n = 3000;
+    let t = time_grid(n, fs);
+    let mut nz = Noise::new(21);
+    let u: Vec<f64> = (0..n)
+        .map(|i| (TWO_PI * 4.0 * t[i]).sin() + 0.3 * nz.gauss())
+        .collect();
+    let mut e = vec![0.0; n];
+    for i in 1..n {
+        e[i] = 0.6 * e[i - 1] + 0.2 * nz.gauss() + if i >= 3 { 0.1 * u[i - 3] } else { 0.0 };
+    }
+    // A non-zero mean: both sides remove it.
+    let y: Vec<f64> = (0..n).map(|i| 2.0 + (TWO_PI * 1.5 * t[i]).cos()).collect();
+    let p: Vec<f64> = y.iter().zip(&e).map(|(y, e)| y - e - 0.05).collect();
+    let opts = ValidateOptions {
+        max_lag: 40,
+        ..Default::default()
+    };
+    let r = validate(&input(&t, &y, &p, &u, RegimeSignals::none()), &opts).unwrap();
+    let resid: Vec<f64> = y.iter().zip(&p).map(|(y, p)| y - p).collect();
+    let peer = run_python(
+        "correlation.py",
+        &json!({"e": resid, "u": u, "max_lag": opts.max_lag}),
+        &[],
+    );
+    let ac = f64s(&peer["autocorr"]);
+    let cc = f64s(&peer["crosscorr"]);
+    let lags: Vec<i64> = f64s(&peer["lags"]).iter().map(|v| *v as i64).collect();
+    let w = whiteness(&r);
+    let c = xcorr(&r);
+    assert_eq!(ac.len(), w.autocorr.len());
+    assert_eq!(lags, c.lags);
+    // Same sums in another order: 1e-12 absolute on correlations in [−1, 1].
+    for (a, b) in w.autocorr.iter().zip(&ac) {
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+    }
+    for (a, b) in c.crosscorr.iter().zip(&cc) {
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+    }
+}
+
+/// A 10 s run at 1 kHz with a 0.5 Hz sine velocity (reversals every second),
+/// its Δp and drive, and a measured signal carrying white sensor noise of
+/// `noise_sigma`; the prediction is the noise-free signal minus an `error`
+/// that the caller injects, so the residual is noise + error.
+struct Run {
+    t: Vec<f64>,
+    vel: Vec<f64>,
+    dp: Vec<f64>,
+    drive: Vec<f64>,
+    y: Vec<f64>,
+    noise: Vec<f64>,
+}
+
+fn run(dp_amp_bar: f64, drive_amp_v: f64, noise_sigma: f64) -> Run {
+    let fs = 1000.0;
+    let n = 10_000;
+    let t = time_grid(n, fs);
+    // vel ∝ sin(πt): zero (and reversing) at t = 1, 2, …, 9 s.
+    let vel: Vec<f64> = t.iter().map(|t| 100.0 * (TWO_PI * 0.5 * t).sin()).collect();
+    // Δp and drive in quadrature with vel: their peaks fall between the
+    // reversals, at t = 0.5, 1.5, … s.
+    let dp: Vec<f64> = t
+        .iter()
+        .map(|t| dp_amp_bar * (TWO_PI * 0.5 * t).cos())
+        .collect();
+    let drive: Vec<f64> = t
+        .iter()
+        .map(|t| (drive_amp_v * (TWO_PI * 0.5 * t).cos()).clamp(-10.0, 10.0))
+        .collect();
+    let y: Vec<f64> = t.iter().map(|t| 3.0 * (TWO_PI * 0.5 * t).cos()).collect();
+    let noise = Noise::new(99).vec(n, noise_sigma);
+    Run {
+        t,
+        vel,
+        dp,
+        drive,
+        y,
+        noise,
+    }
+}
+
+fn validate_run(r: &Run, error: &[f64]) -> SubsystemValidation {
+    let measured: Vec<f64> = r.y.iter().zip(&r.noise).map(|(y, w)| y + w).collect();
+    let p: Vec<f64> = r.y.iter().zip(error).map(|(y, e)| y - e).collect();
+    let regimes = RegimeSignals {
+        vel_deg_s: Some(&r.vel),
+        dp_bar: Some(&r.dp),
+        drive_v: Some(&r.drive),
+        demand_pos_deg: None,
+        supply_pressure_bar: 210.0,
+        drive_limit_v: 10.0,
+    };
+    let out = validate(
+        &input(&r.t, &measured, &p, &r.drive, regimes),
+        &ValidateOptions::default(),
+    )
+    .unwrap();
+    assert_clean_json(&out);
+    out
+}
+
+#[test]
+fn val_analytic_error_at_reversals_ranks_velocity_reversal_first() {
+    let r = run(100.0, 5.0, 0.01);
+    // A 200 Hz burst of amplitude 0.5 within ±15 ms of each reversal
+    // (inside the default ±20 ms window).
+    let error: Vec<f64> =
+        r.t.iter()
+            .map(|&t| {
+                let k = t.round();
+                if (1.0..=9.0).contains(&k) && (t - k).abs() <= 0.015 {
+                    0.5 * (TWO_PI * 200.0 * t).sin()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+    let out = validate_run(&r, &error);
+    let first = &out.worst_regimes[0];
+    assert_eq!(first.regime, VELOCITY_REVERSAL, "{out}");
+    // Noise energy outside the windows: 0.01² · 10 000 = 1 against the
+    // bursts' 9 · 31 · 0.125 ≈ 35: ≥ 0.95 is safe.
+    assert!(first.energy_share > 0.95, "{out}");
+    // One interval per reversal, each within ±20 ms of it (the window), its
+    // centre within 3 ms (the burst is symmetric; the first/last flagged
+    // sample of a 200 Hz burst sit within a quarter period = 1.25 ms of its
+    // ends).
+    assert_eq!(first.intervals.len(), 9, "{out}");
+    for (k, iv) in first.intervals.iter().enumerate() {
+        let tk = (k + 1) as f64;
+        assert!(iv[0] >= tk - 0.020 && iv[1] <= tk + 0.020, "{iv:?}");
+        assert!((0.5 * (iv[0] + iv[1]) - tk).abs() < 0.003, "{iv:?}");
+    }
+    // Nothing of it lies in pressure or drive saturation (never reached).
+    for s in &out.worst_regimes {
+        if s.regime == PRESSURE_NEAR_SUPPLY || s.regime == DRIVE_SATURATION {
+            assert_eq!(s.time_share, 0.0);
+            assert!(s.intervals.is_empty());
+        }
+    }
+}
+
+#[test]
+fn val_analytic_error_while_drive_saturated_ranks_drive_saturation_first() {
+    // 12 V demanded, clipped at 10 V: |drive| ≥ 9.8 V where |cos(πt)| ≥
+    // 0.8167, i.e. within ±acos(0.8167)/π = ±0.196 s of t = 0, 1, …, 10 s:
+    // 39.1 % of the time.
+    let r = run(100.0, 12.0, 0.01);
+    let error: Vec<f64> = r
+        .drive
+        .iter()
+        .zip(&r.t)
+        .map(|(d, t)| {
+            if d.abs() >= 9.8 {
+                0.3 * (TWO_PI * 90.0 * t).sin()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let out = validate_run(&r, &error);
+    let first = &out.worst_regimes[0];
+    assert_eq!(first.regime, DRIVE_SATURATION, "{out}");
+    assert!(first.energy_share > 0.95, "{out}");
+    // 1 ms sampling: ±0.002 of the closed form.
+    assert!(
+        (first.time_share - 0.391).abs() < 0.002,
+        "{}",
+        first.time_share
+    );
+    // One interval per saturated stretch (t ≈ 0, 1, …, 10 s, the first and
+    // last cut by the run's ends), each inside it (±0.196 s about its
+    // whole second, + 1 ms sampling).
+    assert_eq!(first.intervals.len(), 11, "{out}");
+    for (k, iv) in first.intervals.iter().enumerate() {
+        let c = k as f64;
+        assert!(iv[0] >= c - 0.197 && iv[1] <= c + 0.197, "{iv:?}");
+    }
+}
+
+#[test]
+fn val_analytic_error_near_supply_pressure_ranks_pressure_first() {
+    // |Δp| = 200 |cos(πt)| > 168 bar where |cos| > 0.84: within
+    // ±acos(0.84)/π = ±0.183 s of t = 0, 1, …, 10 s, 36.5 % of the time.
+    let r = run(200.0, 5.0, 0.01);
+    let error: Vec<f64> =
+        r.dp.iter()
+            .zip(&r.t)
+            .map(|(dp, t)| {
+                if dp.abs() > 0.8 * 210.0 {
+                    0.3 * (TWO_PI * 90.0 * t).sin()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+    let out = validate_run(&r, &error);
+    let first = &out.worst_regimes[0];
+    assert_eq!(first.regime, PRESSURE_NEAR_SUPPLY, "{out}");
+    assert!(first.energy_share > 0.95, "{out}");
+    assert!(
+        (first.time_share - 0.365).abs() < 0.002,
+        "{}",
+        first.time_share
+    );
+    assert_eq!(first.intervals.len(), 11, "{out}");
+    for (k, iv) in first.intervals.iter().enumerate() {
+        let c = k as f64;
+        assert!(iv[0] >= c - 0.184 && iv[1] <= c + 0.184, "{iv:?}");
+    }
+}
+
+#[test]
+fn val_analytic_error_in_40_60_hz_band_gives_residual_band_inside_it() {
+    // Sensor noise σ = 0.2 over 0–500 Hz (variance 0.04) against the error's
+    // 41 · 0.05² / 2 = 0.051: without the noise floor the band would spread
+    // over the whole spectrum.
+    let r = run(100.0, 5.0, 0.2);
+    // 41 sines 40, 40.5, …, 60 Hz with fixed pseudo-random phases.
+    let mut nz = Noise::new(4);
+    let phases: Vec<f64> = (0..41).map(|_| nz.gauss()).collect();
+    let error: Vec<f64> =
+        r.t.iter()
+            .map(|&t| {
+                phases
+                    .iter()
+                    .enumerate()
+                    .map(|(j, ph)| 0.05 * (TWO_PI * (40.0 + 0.5 * j as f64) * t + ph).sin())
+                    .sum()
+            })
+            .collect();
+    let out = validate_run(&r, &error);
+    let b = out.residual_band.value().expect("band");
+    // Welch resolution 2 Hz (0.5 s segments); the Hann main lobe spreads a
+    // line over ±2 bins = ±4 Hz, so the band may reach 4 Hz past each edge.
+    assert_eq!(b.resolution_hz, 2.0);
+    assert!(b.f_lo_hz >= 36.0 && b.f_hi_hz <= 64.0, "{b:?}");
+    // 80 % of a flat 40–60 Hz spectrum spans ≥ 16 Hz; minus the lobes, ≥ 12.
+    assert!(b.f_hi_hz - b.f_lo_hz >= 12.0, "{b:?}");
+    assert!(b.peak_hz >= 38.0 && b.peak_hz <= 62.0);
+    assert!(b.energy_frac >= 0.8);
+    // The floor is the noise's density 2σ²/fs = 8e-5 /Hz (one-sided), within
+    // the ±15 % of a median over ≈ 125 Welch bins of 39 averaged segments.
+    assert!((b.noise_floor_psd / 8e-5 - 1.0).abs() < 0.15, "{b:?}");
+    // The excess is the error's share 0.051 / 0.091 = 0.56 of the residual;
+    // ±0.1 for the floor's estimate and the lobes.
+    assert!((b.excess_frac - 0.56).abs() < 0.1, "{b:?}");
+}
+
+#[test]
+fn inv_shares_are_per_regime_fractions_of_total_energy() {
+    // With an error everywhere, each regime's energy share equals the share
+    // of the squared residual on its samples computed here by hand, and the
+    // `other` share is that of the samples in no regime.
+    let r = run(200.0, 12.0, 0.01);
+    let error: Vec<f64> =
+        r.t.iter()
+            .map(|t| 0.2 * (TWO_PI * 33.0 * t).sin())
+            .collect();
+    let out = validate_run(&r, &error);
+    let e: Vec<f64> = (0..r.t.len()).map(|i| r.noise[i] + error[i]).collect();
+    let total: f64 = e.iter().map(|x| x * x).sum();
+    let by_hand = |pick: &dyn Fn(usize) -> bool| -> f64 {
+        (0..e.len())
+            .filter(|&i| pick(i))
+            .map(|i| e[i] * e[i])
+            .sum::<f64>()
+            / total
+    };
+    let share = |name: &str| {
+        out.worst_regimes
+            .iter()
+            .find(|s| s.regime == name)
+            .unwrap()
+            .energy_share
+    };
+    let dp_in = |i: usize| r.dp[i].abs() > 168.0;
+    let drive_in = |i: usize| r.drive[i].abs() >= 9.8;
+    assert!((share(PRESSURE_NEAR_SUPPLY) - by_hand(&dp_in)).abs() < 1e-12);
+    assert!((share(DRIVE_SATURATION) - by_hand(&drive_in)).abs() < 1e-12);
+    // Shares overlap (drive saturation and Δp peaks coincide here), so they
+    // sum to more than 1.
+    let sum: f64 = out.worst_regimes.iter().map(|s| s.energy_share).sum();
+    assert!(sum > 1.0);
+    // Sorted, largest first.
+    assert!(
+        out.worst_regimes
+            .windows(2)
+            .all(|w| w[0].energy_share >= w[1].energy_share)
+    );
+    assert!(out.worst_regimes.iter().any(|s| s.regime == OTHER));
+    assert!(out.unlabelled_regimes.len() == 1); // step_transient: no demand
+}
+
+#[test]
+fn inv_step_transient_labels_the_half_second_after_a_demand_jump() {
+    let fs = 1000.0;
+    let n = 4000;
+    let t = time_grid(n, fs);
+    let demand: Vec<f64> = t
+        .iter()
+        .map(|&t| if t >= 1.0 { 10.0 } else { 0.0 })
+        .collect();
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 1.0 * t).sin()).collect();
+    let noise = Noise::new(8).vec(n, 0.01);
+    // Error from 1.0 to 1.3 s after the jump at 1.0 s.
+    let p: Vec<f64> = (0..n)
+        .map(|i| {
+            let err = if (1.0..1.3).contains(&t[i]) { 0.5 } else { 0.0 };
+            y[i] - noise[i] - err
+        })
+        .collect();
+    let regimes = RegimeSignals {
+        demand_pos_deg: Some(&demand),
+        ..RegimeSignals::none()
+    };
+    let out = validate(&input(&t, &y, &p, &y, regimes), &ValidateOptions::default()).unwrap();
+    let first = &out.worst_regimes[0];
+    assert_eq!(first.regime, "step_transient", "{out}");
+    // 501 samples of 4000 in [1.0, 1.5] s.
+    assert!((first.time_share - 501.0 / 4000.0).abs() < 1e-12);
+    assert_eq!(first.intervals.len(), 1);
+    assert!((first.intervals[0][0] - 1.0).abs() < 1e-9);
+    assert!((first.intervals[0][1] - 1.299).abs() < 1e-9);
+}
+
+#[test]
+fn inv_no_regime_signal_counts_everything_as_other_and_says_why() {
+    let fs = 1000.0;
+    let t = time_grid(2000, fs);
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 2.0 * t).sin()).collect();
+    let p: Vec<f64> = y.iter().map(|v| 0.8 * v).collect();
+    let out = validate(
+        &input(&t, &y, &p, &y, RegimeSignals::none()),
+        &ValidateOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(out.worst_regimes.len(), 1);
+    assert_eq!(out.worst_regimes[0].regime, OTHER);
+    assert_eq!(out.worst_regimes[0].energy_share, 1.0);
+    let missing: Vec<&str> = out.unlabelled_regimes.iter().map(|u| u.regime).collect();
+    assert_eq!(missing, REGIMES.to_vec());
+    assert!(out.unlabelled_regimes[0].reason.contains("vel_deg_s"));
+    let text = out.to_string();
+    assert!(text.contains("not labelled: regime signal `drive_v` not given"));
+    assert_clean_json(&out);
+}
+
+#[test]
+fn inv_constant_measurement_gives_fit_reason_not_nan() {
+    let fs = 1000.0;
+    let t = time_grid(2000, fs);
+    let y = vec![3.0; 2000];
+    let mut nz = Noise::new(1);
+    let p: Vec<f64> = y.iter().map(|v| v + 0.1 * nz.gauss()).collect();
+    let u = nz.vec(2000, 1.0);
+    let out = validate(
+        &input(&t, &y, &p, &u, RegimeSignals::none()),
+        &ValidateOptions::default(),
+    )
+    .unwrap();
+    assert!(out.fit_pct.reason().unwrap().contains("constant"));
+    // The rest of the report still stands.
+    assert!(out.rms > 0.09 && out.rms < 0.11);
+    let s = assert_clean_json(&out);
+    assert!(s.contains("\"fit_pct\":{\"status\":\"unavailable\""));
+    assert!(out.to_string().contains("fit              unavailable"));
+}
+
+#[test]
+fn inv_bad_input_is_an_error_never_a_panic() {
+    let fs = 1000.0;
+    let t = time_grid(200, fs);
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 5.0 * t).sin()).collect();
+    let short = &y[..150];
+    let opts = ValidateOptions::default();
+    let none = RegimeSignals::none();
+    // Length mismatch: predicted, input, a regime signal.
+    assert!(matches!(
+        validate(&input(&t, &y, short, &y, none), &opts),
+        Err(AnalysisError::LengthMismatch { b: "predicted", .. })
+    ));
+    assert!(matches!(
+        validate(&input(&t, &y, &y, short, none), &opts),
+        Err(AnalysisError::LengthMismatch { b: "input", .. })
+    ));
+    let bad_vel = RegimeSignals {
+        vel_deg_s: Some(short),
+        ..none
+    };
+    assert!(matches!(
+        validate(&input(&t, &y, &y, &y, bad_vel), &opts),
+        Err(AnalysisError::LengthMismatch { b: "vel_deg_s", .. })
+    ));
+    // Non-finite samples.
+    let mut nan = y.clone();
+    nan[17] = f64::NAN;
+    assert!(matches!(
+        validate(&input(&t, &y, &nan, &y, none), &opts),
+        Err(AnalysisError::NonFinite {
+            signal: "predicted",
+            index: 17
+        })
+    ));
+    let mut inf = y.clone();
+    inf[3] = f64::INFINITY;
+    let bad_dp = RegimeSignals {
+        dp_bar: Some(&inf),
+        ..none
+    };
+    assert!(matches!(
+        validate(&input(&t, &y, &y, &y, bad_dp), &opts),
+        Err(AnalysisError::NonFinite {
+            signal: "dp_bar",
+            index: 3
+        })
+    ));
+    // Too few samples for the lags: 200 samples, max_lag 100 needs > 200.
+    let many_lags = ValidateOptions {
+        max_lag: 100,
+        ..Default::default()
+    };
+    assert!(matches!(
+        validate(&input(&t, &y, &y, &y, none), &many_lags),
+        Err(AnalysisError::TooShort { .. })
+    ));
+    // Empty signals.
+    assert!(matches!(
+        validate(&input(&[], &[], &[], &[], none), &opts),
+        Err(AnalysisError::Empty { .. })
+    ));
+    // Invalid options and regime constants.
+    let zero_k = ValidateOptions {
+        band_k: 0.0,
+        ..Default::default()
+    };
+    assert!(matches!(
+        validate(&input(&t, &y, &y, &y, none), &zero_k),
+        Err(AnalysisError::InvalidOption { name: "band_k", .. })
+    ));
+    let no_lag = ValidateOptions {
+        max_lag: 0,
+        ..Default::default()
+    };
+    assert!(validate(&input(&t, &y, &y, &y, none), &no_lag).is_err());
+    let bad_ps = RegimeSignals {
+        dp_bar: Some(&y),
+        supply_pressure_bar: f64::NAN,
+        ..none
+    };
+    assert!(matches!(
+        validate(&input(&t, &y, &y, &y, bad_ps), &opts),
+        Err(AnalysisError::InvalidOption {
+            name: "supply_pressure_bar",
+            ..
+        })
+    ));
+    // Time not increasing.
+    let mut tb = t.clone();
+    tb[50] = tb[49];
+    assert!(matches!(
+        validate(&input(&tb, &y, &y, &y, none), &opts),
+        Err(AnalysisError::TimeNotIncreasing { index: 50 })
+    ));
+}
+
+#[test]
+fn inv_short_run_leaves_band_unavailable_with_reason() {
+    // 101 samples pass the lag check (> 2·50) but a quarter of them (25) is
+    // the Welch segment, enough; 60 samples with max_lag 20: segment 15 < 16.
+    let fs = 1000.0;
+    let t = time_grid(60, fs);
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 20.0 * t).sin()).collect();
+    let p: Vec<f64> = y.iter().map(|v| 0.5 * v).collect();
+    let opts = ValidateOptions {
+        max_lag: 20,
+        ..Default::default()
+    };
+    let out = validate(&input(&t, &y, &p, &y, RegimeSignals::none()), &opts).unwrap();
+    assert!(out.residual_band.reason().unwrap().contains("needs 16"));
+    assert_clean_json(&out);
+}
