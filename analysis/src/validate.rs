@@ -78,7 +78,7 @@ pub fn family_z(alpha: f64, m: usize) -> f64 {
 pub const MAD_TO_SIGMA: f64 = 1.4826;
 
 /// Regime name: |velocity| below [`ValidateOptions::near_zero_velocity_frac`]
-/// of the run's largest |velocity|.
+/// of the run's largest |velocity| (every sample of a run at rest).
 pub const NEAR_ZERO_VELOCITY: &str = "near_zero_velocity";
 /// Regime name: within ±[`ValidateOptions::reversal_window_s`] of a velocity
 /// reversal (sign change with hysteresis).
@@ -189,7 +189,8 @@ pub struct ValidateOptions {
     /// Merged intervals shorter than this \[s\] (`t_end − t_start`) are
     /// dropped (default 0.002 s; a single out-of-band sample has length 0).
     pub min_interval_s: f64,
-    /// Near-zero velocity: |vel| < this fraction of max |vel| (default 0.02).
+    /// Near-zero velocity: |vel| < this fraction of max |vel| (default 0.02;
+    /// every sample when the velocity is zero throughout).
     pub near_zero_velocity_frac: f64,
     /// Velocity reversal: the velocity counts as positive once above
     /// `+h` and as negative once below `−h`, `h` = this fraction of
@@ -666,7 +667,8 @@ fn regime_masks(
         Some(vel) => {
             let vmax = vel.iter().fold(0.0f64, |m, x| m.max(x.abs()));
             let thr = o.near_zero_velocity_frac * vmax;
-            masks[0] = Some(vel.iter().map(|x| x.abs() < thr).collect());
+            // An axis at rest throughout (max |vel| = 0) is near zero everywhere.
+            masks[0] = Some(vel.iter().map(|x| x.abs() < thr || vmax == 0.0).collect());
             let rev = reversal_times_s(t, vel, o.reversal_hysteresis_frac * vmax);
             masks[1] = Some(windows_mask(
                 t,

@@ -532,6 +532,83 @@ fn inv_step_transient_labels_the_half_second_after_a_demand_jump() {
 }
 
 #[test]
+fn inv_axis_at_rest_is_near_zero_velocity_everywhere_without_reversals() {
+    let fs = 1000.0;
+    let t = time_grid(1000, fs);
+    let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 3.0 * t).sin()).collect();
+    let p: Vec<f64> = y.iter().map(|v| 0.7 * v).collect();
+    let vel = vec![0.0; 1000];
+    let regimes = RegimeSignals {
+        vel_deg_s: Some(&vel),
+        ..RegimeSignals::none()
+    };
+    let out = validate(&input(&t, &y, &p, &y, regimes), &ValidateOptions::default()).unwrap();
+    let share = |name: &str| {
+        out.worst_regimes
+            .iter()
+            .find(|s| s.regime == name)
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(share("near_zero_velocity").time_share, 1.0);
+    assert_eq!(share("near_zero_velocity").energy_share, 1.0);
+    assert_eq!(share(VELOCITY_REVERSAL).time_share, 0.0);
+    assert_eq!(share(OTHER).energy_share, 0.0);
+}
+
+#[test]
+fn inv_report_json_names_regimes_and_orders_them_by_share() {
+    // The serialised report keeps the struct's names, the exact regime
+    // strings, and the sorted order (no map order reaches the output).
+    let r = run(100.0, 5.0, 0.01);
+    let error: Vec<f64> = r
+        .vel
+        .iter()
+        .map(|v| if v.abs() < 2.0 { 2.0 } else { 0.0 })
+        .collect();
+    let out = validate_run(&r, &error);
+    let j: serde_json::Value = serde_json::from_str(&assert_clean_json(&out)).unwrap();
+    let names: Vec<&str> = j["worst_regimes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["regime"].as_str().unwrap())
+        .collect();
+    // The error sits where |vel| < 2 deg/s = 2 % of 100: near-zero velocity
+    // holds all of it; the reversal windows (±20 ms ⊃ ±6.4 ms) hold the 9 at
+    // t = 1..9 s but not those at the run's ends (t = 0 and 10 s, no sign
+    // change), so they rank second.
+    assert_eq!(&names[..2], &["near_zero_velocity", "velocity_reversal"]);
+    // Error energy 2² · 128 samples = 512 against the noise's 0.01² · 10⁴ = 1.
+    assert!(j["worst_regimes"][0]["energy_share"].as_f64().unwrap() > 0.99);
+    assert_eq!(j["name"], "valve");
+    assert!(j["whiteness"]["band_99"].is_f64());
+    assert!(j["residual_band"]["f_lo_hz"].is_f64());
+    // Intervals: near-zero velocity holds every sample of each, reversal at
+    // most as many; ties go to the fixed order: all 11 are labelled
+    // near_zero_velocity.
+    let intervals = |k: usize| j["worst_regimes"][k]["intervals"].as_array().unwrap().len();
+    assert_eq!(intervals(0), 11);
+    assert_eq!(intervals(1), 0);
+}
+
+#[test]
+fn inv_non_uniform_sampling_is_an_error() {
+    let mut t = time_grid(500, 1000.0);
+    for (i, v) in t.iter_mut().enumerate().skip(250) {
+        *v += 0.0005 * (i - 249) as f64;
+    }
+    let y: Vec<f64> = (0..500).map(|i| (i as f64 * 0.05).sin()).collect();
+    assert!(matches!(
+        validate(
+            &input(&t, &y, &y, &y, RegimeSignals::none()),
+            &ValidateOptions::default()
+        ),
+        Err(AnalysisError::NonUniformSampling { .. })
+    ));
+}
+
+#[test]
 fn inv_no_regime_signal_counts_everything_as_other_and_says_why() {
     let fs = 1000.0;
     let t = time_grid(2000, fs);
@@ -673,8 +750,8 @@ fn inv_bad_input_is_an_error_never_a_panic() {
 
 #[test]
 fn inv_short_run_leaves_band_unavailable_with_reason() {
-    // 101 samples pass the lag check (> 2·50) but a quarter of them (25) is
-    // the Welch segment, enough; 60 samples with max_lag 20: segment 15 < 16.
+    // 60 samples pass the lag check of max_lag 20 (> 40), but the Welch
+    // segment is capped at a quarter of the run, 15 samples < 16.
     let fs = 1000.0;
     let t = time_grid(60, fs);
     let y: Vec<f64> = t.iter().map(|t| (TWO_PI * 20.0 * t).sin()).collect();
