@@ -182,6 +182,10 @@ pub struct ValidateOptions {
     /// Half-width of the residual's band in robust standard deviations,
     /// `k` in `|e| > k · 1.4826 · MAD(e)` (default 3: a Gaussian residual
     /// leaves it on 0.27 % of its samples).
+    ///
+    /// WARNING: when more than half of the residual's samples are exactly
+    /// equal (a quantised or mostly perfect prediction) the MAD is 0 and every
+    /// non-zero residual sample counts as out of band.
     pub band_k: f64,
     /// Out-of-band runs closer than this \[s\] are merged into one interval
     /// (default 0.005 s).

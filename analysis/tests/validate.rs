@@ -348,6 +348,54 @@ fn val_analytic_error_at_reversals_ranks_velocity_reversal_first() {
 }
 
 #[test]
+fn inv_noisy_velocity_reverses_once_per_sign_change_thanks_to_hysteresis() {
+    // Rate noise σ = 0.5 deg/s makes the raw sign chatter near each zero
+    // crossing; with the ±2 deg/s hysteresis each of the 9 reversals is
+    // counted once, so 9 windows of ±20 ms are labelled, and the
+    // error injected at the reversals still ranks them first.
+    let mut r = run(100.0, 5.0, 0.01);
+    let mut nz = Noise::new(12);
+    for v in &mut r.vel {
+        *v += 0.5 * nz.gauss();
+    }
+    let raw_sign_changes = r
+        .vel
+        .windows(2)
+        .filter(|w| (w[0] > 0.0) != (w[1] > 0.0))
+        .count();
+    // More raw sign changes than the 9 reversals (21 with this seed).
+    assert!(raw_sign_changes > 9, "{raw_sign_changes}");
+    let error: Vec<f64> =
+        r.t.iter()
+            .map(|&t| {
+                let k = t.round();
+                if (1.0..=9.0).contains(&k) && (t - k).abs() <= 0.01 {
+                    0.5
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+    let out = validate_run(&r, &error);
+    let rev = out
+        .worst_regimes
+        .iter()
+        .find(|s| s.regime == VELOCITY_REVERSAL)
+        .unwrap();
+    // Windows 1 s apart never overlap; a ±20 ms window about an
+    // interpolated crossing holds 40 or 41 of the 1 ms samples: 9 · 40 to
+    // 9 · 41 of 10 000 (chatter counted as reversals would add windows).
+    let count = (rev.time_share * 10_000.0).round() as usize;
+    assert!((360..=369).contains(&count), "{count}");
+    assert_eq!(out.worst_regimes[0].regime, VELOCITY_REVERSAL, "{out}");
+    // Each reversal sits at a raw zero crossing where |vel| < 2 deg/s, i.e.
+    // within ±6.4 ms of the true one: the ±10 ms error lies inside its
+    // ±20 ms window when the offset is < 10 ms, so all the error is inside.
+    assert!(rev.energy_share > 0.95, "{out}");
+    assert_eq!(rev.intervals.len(), 9);
+}
+
+#[test]
 fn val_analytic_error_while_drive_saturated_ranks_drive_saturation_first() {
     // 12 V demanded, clipped at 10 V: |drive| ≥ 9.8 V where |cos(πt)| ≥
     // 0.8167, i.e. within ±acos(0.8167)/π = ±0.196 s of t = 0, 1, …, 10 s:
