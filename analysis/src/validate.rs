@@ -228,6 +228,16 @@ pub struct ValidateOptions {
     /// this fraction of the residual's energy above the noise floor
     /// (default 0.8).
     pub band_energy_frac: f64,
+    /// A bin counts as above the noise floor only where the residual PSD
+    /// exceeds `floor · (1 + band_significance_sd / √segments)` (default 3:
+    /// three times the relative standard deviation `1/√segments` of a Welch
+    /// estimate of white noise), so that the floor's own scatter is not
+    /// reported as a band.
+    pub band_significance_sd: f64,
+    /// The band is unavailable when the excess energy is below this
+    /// fraction of the residual's spectral energy (default 0.01): the
+    /// residual is then the measurement noise.
+    pub band_min_excess_frac: f64,
 }
 
 impl Default for ValidateOptions {
@@ -249,6 +259,8 @@ impl Default for ValidateOptions {
             welch_segment_s: 0.5,
             noise_floor_from_nyquist_frac: 0.5,
             band_energy_frac: 0.8,
+            band_significance_sd: 3.0,
+            band_min_excess_frac: 0.01,
         }
     }
 }
@@ -443,6 +455,8 @@ fn check_options(o: &ValidateOptions) -> Result<()> {
         0.99,
     )?;
     check_frac("band_energy_frac", o.band_energy_frac, 0.0, 1.0)?;
+    check_frac("band_significance_sd", o.band_significance_sd, -1e-300, 1e6)?;
+    check_frac("band_min_excess_frac", o.band_min_excess_frac, -1e-300, 1.0)?;
     Ok(())
 }
 
@@ -872,24 +886,33 @@ fn residual_band(
         median(floor_bins)
     };
     // DC is excluded: Welch removes each segment's mean.
+    let n_segments = wopts.segments(n).max(1);
+    let significant = noise_floor_psd * (1.0 + o.band_significance_sd / (n_segments as f64).sqrt());
     let excess: Vec<f64> = pee
         .iter()
         .enumerate()
-        .map(|(k, p)| {
-            if k == 0 {
+        .map(|(k, &p)| {
+            if k == 0 || p <= significant {
                 0.0
             } else {
-                (p - noise_floor_psd).max(0.0)
+                p - noise_floor_psd
             }
         })
         .collect();
     let total_excess: f64 = excess.iter().sum();
     let total: f64 = pee.iter().skip(1).sum();
     // Finite inputs give finite sums.
-    if total_excess <= 0.0 || total <= 0.0 {
-        return Metric::unavailable(
-            "residual spectrum: no energy above the measurement's noise floor",
-        );
+    if total <= 0.0 {
+        return Metric::unavailable("residual spectrum: no energy away from DC");
+    }
+    if total_excess <= o.band_min_excess_frac * total {
+        return Metric::unavailable(format!(
+            "residual spectrum: {:.2} % of it lies significantly above the measurement's noise \
+             floor ({noise_floor_psd:.3e} /Hz), below the {:.2} % needed for a band: the \
+             residual is measurement noise",
+            100.0 * total_excess / total,
+            100.0 * o.band_min_excess_frac
+        ));
     }
     // Narrowest contiguous run of bins holding band_energy_frac of the excess
     // (two pointers over the bins; the first narrowest wins).

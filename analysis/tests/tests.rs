@@ -1,7 +1,8 @@
 //! Integration tests of fmscope-analysis, one binary, a module per topic.
-//! Names say the truth checked: `val_python_control_*`, `val_scipy_*`
-//! (independent implementations on the same data), `val_analytic_*` (closed
-//! forms), `inv_*` (invariants and bad-input behaviour).
+//! Names say the truth checked: `val_python_control_*`, `val_scipy_*`,
+//! `val_numpy_*` (independent implementations on the same data),
+//! `val_analytic_*` (closed forms), `inv_*` (invariants and bad-input
+//! behaviour).
 
 mod support;
 

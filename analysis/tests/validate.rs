@@ -503,6 +503,27 @@ fn val_analytic_error_in_40_60_hz_band_gives_residual_band_inside_it() {
 }
 
 #[test]
+fn inv_residual_of_pure_measurement_noise_has_no_band() {
+    // The model is exact; the residual is the measured signal's white noise,
+    // whose spectrum is the noise floor itself: no band, with the reason.
+    let r = run(100.0, 5.0, 0.2);
+    let out = validate_run(&r, &vec![0.0; r.t.len()]);
+    let why = out.residual_band.reason().expect("no band");
+    assert!(why.contains("measurement noise"), "{why}");
+    // ... while the same noise plus a 90 Hz line of an eighth of its power
+    // (0.005 against 0.04) is found: the Hann window spreads the line over
+    // ≈ 3 Hz (1.5 bins of 2 Hz), ≈ 1.7e-3 /Hz, 20 times the 8e-5 /Hz floor;
+    // the band lies within the main lobe, ±2 bins = ±4 Hz.
+    let line: Vec<f64> =
+        r.t.iter()
+            .map(|t| 0.1 * (TWO_PI * 90.0 * t).sin())
+            .collect();
+    let out = validate_run(&r, &line);
+    let b = out.residual_band.value().expect("band");
+    assert!(b.f_lo_hz >= 86.0 && b.f_hi_hz <= 94.0, "{b:?}");
+}
+
+#[test]
 fn inv_shares_are_per_regime_fractions_of_total_energy() {
     // With an error everywhere, each regime's energy share equals the share
     // of the squared residual on its samples computed here by hand, and the
