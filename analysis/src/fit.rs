@@ -162,27 +162,33 @@ pub const RATE_FILTER_HZ: f64 = 200.0;
 /// (physics.md, "Identification notes": offline analysis may and should be
 /// non-causal).
 pub fn zero_phase_rate(pos: &[f64], fs_hz: f64) -> Vec<f64> {
+    let n = pos.len();
+    if n < 2 {
+        return vec![0.0; n];
+    }
     let fc = RATE_FILTER_HZ.min(0.4 * fs_hz);
+    // Odd extension at both ends (as scipy's filtfilt), so the filter's
+    // start-up transient falls outside the record.
+    let pad = ((3.0 * fs_hz / fc).ceil() as usize).min(n - 1);
+    let mut x = Vec::with_capacity(n + 2 * pad);
+    x.extend((1..=pad).rev().map(|i| 2.0 * pos[0] - pos[i]));
+    x.extend_from_slice(pos);
+    x.extend((1..=pad).map(|i| 2.0 * pos[n - 1] - pos[n - 1 - i]));
     let pass = |x: &mut Vec<f64>| {
         let mut f = Biquad::lowpass(fc, fs_hz);
-        // Start at the first value so the filter does not ring up from 0.
         let x0 = x[0];
-        for _ in 0..64 {
+        for _ in 0..(4 * pad).max(16) {
             f.step(x0);
         }
         for v in x.iter_mut() {
             *v = f.step(*v);
         }
     };
-    let mut y = pos.to_vec();
-    if y.is_empty() {
-        return y;
-    }
-    pass(&mut y);
-    y.reverse();
-    pass(&mut y);
-    y.reverse();
-    derivative(&y, 1.0 / fs_hz, 1)
+    pass(&mut x);
+    x.reverse();
+    pass(&mut x);
+    x.reverse();
+    derivative(&x, 1.0 / fs_hz, 1)[pad..pad + n].to_vec()
 }
 
 /// A subsystem's output on one run: what was measured, what the model says,

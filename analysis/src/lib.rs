@@ -21,6 +21,7 @@ pub mod error;
 pub mod fit;
 pub mod frf;
 pub mod metric;
+pub mod model_check;
 pub mod rate;
 pub mod report;
 pub mod segment;

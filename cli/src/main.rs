@@ -26,6 +26,8 @@ enum Command {
     Model(commands::model::Args),
     /// Run a test procedure on the simulated axis and write the log.
     Simulate(commands::simulate::Args),
+    /// Compare the model with logs subsystem by subsystem: fit and where it fails.
+    Validate(commands::validate::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -36,6 +38,7 @@ fn main() -> std::process::ExitCode {
         Command::Metrics(a) => commands::metrics::run(a),
         Command::Model(a) => commands::model::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
+        Command::Validate(a) => commands::validate::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

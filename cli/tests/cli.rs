@@ -272,3 +272,66 @@ fn metrics_reports_the_seed_measures_of_a_simulated_log() {
     assert_ne!(code, 0);
     assert!(err.contains("bad.csv"), "{err}");
 }
+
+#[test]
+fn fit_then_validate_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    for (test, file) in [
+        ("step 10", "a.mcap"),
+        ("chirp 1 40 2 4", "b.parquet"),
+        ("multisine 1 30 2 3", "held.csv"),
+    ] {
+        let (code, _, err) = fmscope(&["simulate", "--test", test, "--out", &p(file)]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let (code, model, _) = fmscope(&["model", "--default", "--effects", "orifice_nonlinearity"]);
+    assert_eq!(code, 0);
+    let model = model.replace("inertia_kg_m2 = 1.0", "inertia_kg_m2 = 1.6")
+        + "\n[[fit.free]]\npath = \"load.inertia_kg_m2\"\nmin = 0.2\nmax = 5.0\n";
+    std::fs::write(p("m.toml"), model).unwrap();
+    let (code, out, err) = fmscope(&[
+        "fit",
+        "--model",
+        &p("m.toml"),
+        &p("a.mcap"),
+        &p("b.parquet"),
+        "--out",
+        &p("fitted.toml"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("load.inertia_kg_m2"), "{out}");
+    let fitted =
+        fmscope_plant::Model::from_toml(&std::fs::read_to_string(p("fitted.toml")).unwrap())
+            .unwrap();
+    // The default axis has J = 1 kg·m²; the load fit from two runs lands within 3 %.
+    let j = fitted.param("load.inertia_kg_m2").unwrap();
+    assert!((j - 1.0).abs() < 0.03, "{j}");
+    assert_eq!(fitted.fit.fitted_on.len(), 2);
+    let (code, out, err) = fmscope(&[
+        "validate",
+        "--json",
+        "--model",
+        &p("fitted.toml"),
+        &p("held.csv"),
+        &p("a.mcap"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let subs = v["subsystems"].as_array().unwrap();
+    let names: Vec<&str> = subs.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["compensator", "valve", "load", "loop"]);
+    for s in subs {
+        assert!(s["fit_pct"].as_f64().unwrap() > 90.0, "{s}");
+        assert!(s["rms"].is_number() && s["max_abs"].is_number());
+        let w = &s["worst_regimes"][0];
+        assert!(
+            w["regime"].is_string() && w["energy_share"].is_number() && w["intervals"].is_array()
+        );
+        assert_eq!(s["held_out"], true);
+    }
+    // A model with nothing free cannot be fitted: the error says what to add.
+    let (code, _, err) = fmscope(&["fit", &p("a.mcap"), "--out", &p("x.toml")]);
+    assert_ne!(code, 0);
+    assert!(err.contains("fit.free"), "{err}");
+}

@@ -44,12 +44,15 @@ pub struct FitSpec {
     /// Free parameters, by dotted path, with bounds in the parameter's unit.
     #[serde(default)]
     pub free: Vec<FreeParam>,
+    /// The runs the parameters were last fitted on (written by `fmscope fit`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fitted_on: Vec<String>,
 }
 
 impl FitSpec {
     /// No free parameter.
     pub fn is_empty(&self) -> bool {
-        self.free.is_empty()
+        self.free.is_empty() && self.fitted_on.is_empty()
     }
 }
 

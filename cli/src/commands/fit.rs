@@ -35,7 +35,7 @@ pub struct Args {
     pub json: bool,
 }
 
-fn parse_subsystem(s: &str) -> Result<Subsystem, String> {
+pub fn parse_subsystem(s: &str) -> Result<Subsystem, String> {
     SUBSYSTEMS
         .into_iter()
         .find(|x| x.name() == s)
@@ -87,6 +87,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             Err(e) => eprintln!("{}: skipped: {e}", sub.name()),
         }
     }
+    model.fit.fitted_on = runs.iter().map(|r| r.name.clone()).collect();
     std::fs::write(
         &a.out,
         format!(

@@ -5,6 +5,7 @@ pub mod fit;
 pub mod metrics;
 pub mod model;
 pub mod simulate;
+pub mod validate;
 
 use std::path::PathBuf;
 

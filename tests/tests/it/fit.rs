@@ -158,3 +158,114 @@ fn fit_skips_runs_without_the_signals_and_names_them() {
         "{e}"
     );
 }
+
+/// Validation on held-out runs: after fitting on part of the standard test
+/// set, every subsystem reproduces runs it has not seen to ≥ 95 %.
+/// Fit % is capped by the sensors: 100·(1 − σ_noise/σ_signal), so the
+/// held-out runs are the well-excited ones (Δp noise 0.2 bar against
+/// several bar of signal); a 1° 5 Hz dwell with ~1.5 bar of Δp could reach
+/// only ~88 % for the valve.
+#[test]
+fn val_fit_validates_at_95_percent_on_held_out_runs() {
+    use fmscope_analysis::model_check::check_model;
+    use fmscope_analysis::validate::ValidateOptions;
+    let truth = model("pressure_rate", &["orifice_nonlinearity"]);
+    let fit_runs: Vec<_> = [
+        ("step 1", 1.5),
+        ("step 10", 1.5),
+        ("chirp 0.5 60 1 15", 15.0),
+        ("inner-stiction 2 0.3", 8.0),
+    ]
+    .iter()
+    .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+    .collect();
+    let mut start = truth
+        .with_params(&[
+            ("valve.rated_flow_lpm", 30.0),
+            ("load.inertia_kg_m2", 1.4),
+            ("controller.structure.kp_per_s", 300.0),
+        ])
+        .unwrap();
+    start.fit.free = vec![
+        free("valve.rated_flow_lpm", 10.0, 100.0),
+        free("load.inertia_kg_m2", 0.2, 5.0),
+        free("controller.structure.kp_per_s", 10.0, 2000.0),
+    ];
+    let mut m = start;
+    for sub in [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load] {
+        m = fit_subsystem(&m, sub, &fit_runs, &FitOptions::default(), &mut |_| {})
+            .unwrap()
+            .0;
+    }
+    m.fit.fitted_on = fit_runs.iter().map(|r| r.name.clone()).collect();
+    let mut held = vec![run_data(
+        "multisine 1 40 2 4",
+        &run(&truth, "multisine 1 40 2 4", 4.0),
+    )];
+    held.push(run_data("step 20", &run(&truth, "step 20", 1.5)));
+    held.push(run_data("step 30", &run(&truth, "step 30", 1.5)));
+    held.push(fit_runs[0].clone()); // one fitted-on run: must be marked, not pooled
+    let report = check_model(&m, &held, &[], &ValidateOptions::default()).unwrap();
+    for s in &report.subsystems {
+        let fit = *s.fit_pct.value().unwrap();
+        eprintln!("held out: {} fit {fit:.2} % (rms {:.4})", s.name, s.rms);
+        assert!(s.held_out);
+        assert!(fit >= 95.0, "{}: {fit}", s.name);
+        assert!(s.runs.iter().any(|r| r.fitted_on && r.run == "step 1"));
+    }
+}
+
+/// Logs with one effect more than the model (valve stiction in the data,
+/// not in the model): the valve subsystem is the one that fails, the
+/// compensator stays exact and the load, driven by the measured Δp, does
+/// not see it.
+///
+/// Not yet shown: the regime. A sticky spool in these closed loops hunts
+/// all along the stroke, not only at reversals, so the valve's residual
+/// sits mostly outside the velocity regimes (`other` ranks first).
+#[test]
+fn val_validation_puts_a_missing_valve_stiction_in_the_valve() {
+    use fmscope_analysis::model_check::check_model;
+    use fmscope_analysis::validate::ValidateOptions;
+    let truth = model(
+        "displacement_pressure",
+        &["orifice_nonlinearity", "valve_stiction"],
+    );
+    let runs: Vec<_> = [
+        ("sine 1 5", 3.0),
+        ("sine 2 3", 3.0),
+        ("multisine 1 20 3 4", 4.0),
+    ]
+    .iter()
+    .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+    .collect();
+    let mut lacking = model("displacement_pressure", &["orifice_nonlinearity"]);
+    lacking.fit.free = vec![
+        free("valve.rated_flow_lpm", 10.0, 100.0),
+        free("load.inertia_kg_m2", 0.2, 5.0),
+    ];
+    let mut m = lacking;
+    for sub in [Subsystem::Valve, Subsystem::Load] {
+        m = fit_subsystem(&m, sub, &runs, &FitOptions::default(), &mut |_| {})
+            .unwrap()
+            .0;
+    }
+    let report = check_model(
+        &m,
+        &runs,
+        &[Subsystem::Compensator, Subsystem::Valve, Subsystem::Load],
+        &ValidateOptions::default(),
+    )
+    .unwrap();
+    let fit = |i: usize| *report.subsystems[i].fit_pct.value().unwrap();
+    eprintln!(
+        "one effect more: compensator {:.2} %, valve {:.2} %, load {:.2} %",
+        fit(0),
+        fit(1),
+        fit(2)
+    );
+    // Measured: 100 %, −777 %, 99.0 %.
+    assert!(fit(0) > 99.9, "compensator {}", fit(0));
+    assert!(fit(1) < 50.0, "valve {}", fit(1));
+    assert!(fit(2) > 90.0, "load {}", fit(2));
+}

@@ -1,0 +1,327 @@
+//! Validate a model on logs, subsystem by subsystem: each subsystem is
+//! driven by its own measured inputs ([`crate::fit::predict`]) and its
+//! free-run output compared with the measurement ([`crate::validate`]).
+//! Runs the model was fitted on are marked, so a report says which runs are
+//! held out.
+
+use serde::Serialize;
+
+use fmscope_plant::Model;
+
+use crate::error::Result;
+use crate::fit::{RunData, SUBSYSTEMS, Subsystem, predict, zero_phase_rate};
+use crate::metric::Metric;
+use crate::validate::{RegimeSignals, SubsystemValidation, ValidateOptions, validate};
+
+/// One subsystem on one run, or why it was skipped.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunCheck {
+    /// The run (its file name).
+    pub run: String,
+    /// Whether the model was fitted on this run (then it is not held out).
+    pub fitted_on: bool,
+    /// The output compared (`dp`, `rate`, `drive`, `dp_demand`, `pos`).
+    pub signal: &'static str,
+    pub validation: SubsystemValidation,
+}
+
+/// A regime's residual energy pooled over runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PooledRegime {
+    pub regime: &'static str,
+    /// Residual energy in the regime / total residual energy, each run's
+    /// residual normalised by its output's spread so runs weigh alike.
+    pub energy_share: f64,
+    /// Share of the samples in the regime.
+    pub time_share: f64,
+    /// `energy_share − time_share`: how much more of the residual sits in
+    /// the regime than its duration explains (the ranking key: a white
+    /// residual spread evenly scores 0 everywhere).
+    pub excess_share: f64,
+    /// Where the residual left its band in this regime: run and interval.
+    pub intervals: Vec<PooledInterval>,
+}
+
+/// An interval of one run [s].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PooledInterval {
+    pub run: String,
+    pub t_start_s: f64,
+    pub t_end_s: f64,
+}
+
+/// One subsystem over every run that could drive it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SubsystemCheck {
+    /// `compensator`, `valve`, `load` or `loop`.
+    pub name: &'static str,
+    /// Pooled NRMSE fit over the held-out runs (all runs if none is held out) [%].
+    pub fit_pct: Metric<f64>,
+    /// Pooled RMS of the residual, in the output's unit.
+    pub rms: f64,
+    /// Largest |residual|.
+    pub max_abs: f64,
+    /// Regimes by how much more residual energy they hold than their share of
+    /// the time (`excess_share`), largest first.
+    pub worst_regimes: Vec<PooledRegime>,
+    /// Per run and output.
+    pub runs: Vec<RunCheck>,
+    /// Runs skipped, with the reason (a missing signal names it).
+    pub skipped: Vec<(String, String)>,
+    /// Whether `fit_pct` pools held-out runs only.
+    pub held_out: bool,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModelCheck {
+    /// Runs the model says it was fitted on (`fit.fitted_on` of the model file).
+    pub fitted_on: Vec<String>,
+    /// Runs checked here.
+    pub checked: Vec<String>,
+    pub subsystems: Vec<SubsystemCheck>,
+}
+
+/// Check `model` on `runs` for the given subsystems (all four when empty).
+pub fn check_model(
+    model: &Model,
+    runs: &[RunData],
+    subsystems: &[Subsystem],
+    opts: &ValidateOptions,
+) -> Result<ModelCheck> {
+    let subs: Vec<Subsystem> = if subsystems.is_empty() {
+        SUBSYSTEMS.to_vec()
+    } else {
+        subsystems.to_vec()
+    };
+    let fitted = &model.fit.fitted_on;
+    let mut out = Vec::new();
+    for sub in subs {
+        let mut checks = Vec::new();
+        let mut skipped = Vec::new();
+        for run in runs {
+            let preds = match predict(model, sub, run) {
+                Ok(p) => p,
+                Err(e) => {
+                    skipped.push((run.name.clone(), e.to_string()));
+                    continue;
+                }
+            };
+            let fs = (run.t.len() - 1) as f64 / (run.t[run.t.len() - 1] - run.t[0]);
+            let rate = run.get("pos").map(|p| zero_phase_rate(p, fs));
+            let regimes = RegimeSignals {
+                vel_deg_s: rate.as_deref(),
+                dp_bar: run.get("dp"),
+                drive_v: run.get("drive"),
+                demand_pos_deg: run.get("demand_pos"),
+                supply_pressure_bar: model.actuator.supply_pressure_bar,
+                drive_limit_v: model.controller.drive_limit_v,
+            };
+            for p in preds {
+                let v = validate(
+                    &crate::validate::ValidationInput {
+                        name: sub.name(),
+                        t: &run.t,
+                        measured: &p.measured,
+                        predicted: &p.predicted,
+                        input: &p.input,
+                        regimes,
+                    },
+                    opts,
+                );
+                match v {
+                    Ok(validation) => checks.push((
+                        RunCheck {
+                            run: run.name.clone(),
+                            fitted_on: fitted.contains(&run.name),
+                            signal: p.signal,
+                            validation,
+                        },
+                        p,
+                    )),
+                    Err(e) => skipped.push((run.name.clone(), format!("{}: {e}", p.signal))),
+                }
+            }
+        }
+        let held: Vec<_> = checks.iter().filter(|(c, _)| !c.fitted_on).collect();
+        let held_out = !held.is_empty();
+        let pool: Vec<_> = if held_out {
+            held
+        } else {
+            checks.iter().collect()
+        };
+        // Pooled NRMSE: each output normalised by its own spread, so dp and
+        // pos of the loop weigh alike.
+        let (mut num, mut den, mut sq, mut n, mut max_abs) = (0.0, 0.0, 0.0, 0usize, 0.0_f64);
+        let mut energy: Vec<(&'static str, f64, f64, Vec<PooledInterval>)> = Vec::new();
+        let mut total_energy = 0.0;
+        for (c, p) in &pool {
+            let m = p.measured.iter().sum::<f64>() / p.measured.len() as f64;
+            let spread: f64 = p.measured.iter().map(|y| (y - m).powi(2)).sum();
+            let err: f64 = p
+                .measured
+                .iter()
+                .zip(&p.predicted)
+                .map(|(y, yh)| (y - yh).powi(2))
+                .sum();
+            if spread > 0.0 {
+                num += err / spread;
+                den += 1.0;
+            }
+            sq += err;
+            n += p.measured.len();
+            max_abs = max_abs.max(c.validation.max_abs);
+            // Energy pooled in each run's own normalised units, so that a
+            // run with a large signal does not speak for all.
+            let err_norm = if spread > 0.0 { err / spread } else { 0.0 };
+            total_energy += err_norm;
+            for r in &c.validation.worst_regimes {
+                let e = r.energy_share * err_norm;
+                let samples = r.time_share * p.measured.len() as f64;
+                let ivs = r.intervals.iter().map(|iv| PooledInterval {
+                    run: c.run.clone(),
+                    t_start_s: iv[0],
+                    t_end_s: iv[1],
+                });
+                match energy.iter_mut().find(|(name, _, _, _)| *name == r.regime) {
+                    Some(slot) => {
+                        slot.1 += e;
+                        slot.2 += samples;
+                        slot.3.extend(ivs);
+                    }
+                    None => energy.push((r.regime, e, samples, ivs.collect())),
+                }
+            }
+        }
+        let fit_pct = if den > 0.0 {
+            Metric::Value(100.0 * (1.0 - (num / den).sqrt()))
+        } else {
+            Metric::unavailable(format!(
+                "no run could be checked for the {} subsystem ({})",
+                sub.name(),
+                skipped
+                    .iter()
+                    .map(|(r, w)| format!("{r}: {w}"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ))
+        };
+        let mut worst: Vec<PooledRegime> = energy
+            .into_iter()
+            .map(|(regime, e, samples, intervals)| {
+                let energy_share = if total_energy > 0.0 {
+                    e / total_energy
+                } else {
+                    0.0
+                };
+                let time_share = if n > 0 { samples / n as f64 } else { 0.0 };
+                PooledRegime {
+                    regime,
+                    energy_share,
+                    time_share,
+                    excess_share: energy_share - time_share,
+                    intervals,
+                }
+            })
+            .collect();
+        worst.sort_by(|a, b| b.excess_share.total_cmp(&a.excess_share));
+        out.push(SubsystemCheck {
+            name: sub.name(),
+            fit_pct,
+            rms: if n > 0 { (sq / n as f64).sqrt() } else { 0.0 },
+            max_abs,
+            worst_regimes: worst,
+            runs: checks.into_iter().map(|(c, _)| c).collect(),
+            skipped,
+            held_out,
+        });
+    }
+    Ok(ModelCheck {
+        fitted_on: fitted.clone(),
+        checked: runs.iter().map(|r| r.name.clone()).collect(),
+        subsystems: out,
+    })
+}
+
+impl std::fmt::Display for ModelCheck {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "Model fitted on: {}",
+            if self.fitted_on.is_empty() {
+                "(not recorded)".to_string()
+            } else {
+                self.fitted_on.join(", ")
+            }
+        )?;
+        for s in &self.subsystems {
+            let fit = match &s.fit_pct {
+                Metric::Value(v) => format!("{v:.2} %"),
+                Metric::Unavailable(why) => format!("unavailable ({why})"),
+            };
+            writeln!(
+                f,
+                "\n{} subsystem: fit {fit} on {} runs ({}), rms {:.4}, max |e| {:.4}",
+                s.name,
+                if s.held_out {
+                    "held-out"
+                } else {
+                    "all, none held out"
+                },
+                s.runs
+                    .iter()
+                    .filter(|r| !r.fitted_on || !s.held_out)
+                    .count(),
+                s.rms,
+                s.max_abs
+            )?;
+            for r in s.worst_regimes.iter().take(3) {
+                let first: Vec<String> = r
+                    .intervals
+                    .iter()
+                    .take(3)
+                    .map(|iv| format!("{} {:.3}–{:.3} s", iv.run, iv.t_start_s, iv.t_end_s))
+                    .collect();
+                writeln!(
+                    f,
+                    "  {:<22} {:5.1} % of the residual energy in {:5.1} % of the time{}",
+                    r.regime,
+                    100.0 * r.energy_share,
+                    100.0 * r.time_share,
+                    if first.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; out of band: {}", first.join(", "))
+                    }
+                )?;
+            }
+            for r in &s.runs {
+                let fit = match &r.validation.fit_pct {
+                    Metric::Value(v) => format!("{v:6.2} %"),
+                    Metric::Unavailable(_) => "   n/a".into(),
+                };
+                let white = match &r.validation.whiteness {
+                    Metric::Value(w) => {
+                        if w.pass {
+                            "white"
+                        } else {
+                            "NOT white"
+                        }
+                    }
+                    Metric::Unavailable(_) => "-",
+                };
+                writeln!(
+                    f,
+                    "    {:<40} {:>9} {fit} {white}{}",
+                    r.run,
+                    r.signal,
+                    if r.fitted_on { " (fitted on)" } else { "" }
+                )?;
+            }
+            for (run, why) in &s.skipped {
+                writeln!(f, "    skipped {run}: {why}")?;
+            }
+        }
+        Ok(())
+    }
+}
