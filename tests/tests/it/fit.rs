@@ -216,56 +216,74 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 }
 
 /// Logs with one effect more than the model (valve stiction in the data,
-/// not in the model): the valve subsystem is the one that fails, the
+/// not in the model): the valve subsystem is the one that fails, and it
+/// fails at the velocity reversals, where a sticky spool holds; the
 /// compensator stays exact and the load, driven by the measured Δp, does
-/// not see it.
-///
-/// Not yet shown: the regime. A sticky spool in these closed loops hunts
-/// all along the stroke, not only at reversals, so the valve's residual
-/// sits mostly outside the velocity regimes (`other` ranks first).
+/// not see it. The control: the same fit on clean data leaves a residual
+/// spread evenly over the regimes.
 #[test]
-fn val_validation_puts_a_missing_valve_stiction_in_the_valve() {
-    use fmscope_analysis::model_check::check_model;
+fn val_validation_locates_a_missing_valve_stiction() {
+    use fmscope_analysis::model_check::{ModelCheck, check_model};
     use fmscope_analysis::validate::ValidateOptions;
-    let truth = model(
-        "displacement_pressure",
-        &["orifice_nonlinearity", "valve_stiction"],
-    );
-    let runs: Vec<_> = [
-        ("sine 1 5", 3.0),
-        ("sine 2 3", 3.0),
-        ("multisine 1 20 3 4", 4.0),
-    ]
-    .iter()
-    .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
-    .collect();
-    let mut lacking = model("displacement_pressure", &["orifice_nonlinearity"]);
-    lacking.fit.free = vec![
-        free("valve.rated_flow_lpm", 10.0, 100.0),
-        free("load.inertia_kg_m2", 0.2, 5.0),
-    ];
-    let mut m = lacking;
-    for sub in [Subsystem::Valve, Subsystem::Load] {
-        m = fit_subsystem(&m, sub, &runs, &FitOptions::default(), &mut |_| {})
-            .unwrap()
-            .0;
+    let check = |effects: &[&str]| -> ModelCheck {
+        let truth = model("pressure_rate", effects);
+        let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0)]
+            .iter()
+            .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+            .collect();
+        let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
+        m.fit.free = vec![
+            free("valve.rated_flow_lpm", 10.0, 100.0),
+            free("load.inertia_kg_m2", 0.2, 5.0),
+        ];
+        for sub in [Subsystem::Valve, Subsystem::Load] {
+            m = fit_subsystem(&m, sub, &runs, &FitOptions::default(), &mut |_| {})
+                .unwrap()
+                .0;
+        }
+        check_model(
+            &m,
+            &runs,
+            &[Subsystem::Compensator, Subsystem::Valve, Subsystem::Load],
+            &ValidateOptions::default(),
+        )
+        .unwrap()
+    };
+    let sticky = check(&["orifice_nonlinearity", "valve_stiction"]);
+    let clean = check(&["orifice_nonlinearity"]);
+    let fit = |r: &ModelCheck, i: usize| *r.subsystems[i].fit_pct.value().unwrap();
+    for (label, r) in [("sticky", &sticky), ("clean", &clean)] {
+        eprintln!(
+            "{label}: compensator {:.2} %, valve {:.2} %, load {:.2} %",
+            fit(r, 0),
+            fit(r, 1),
+            fit(r, 2)
+        );
+        for w in r.subsystems[1].worst_regimes.iter().take(2) {
+            eprintln!(
+                "   valve {:22} energy {:.3} time {:.3} excess {:+.3}",
+                w.regime, w.energy_share, w.time_share, w.excess_share
+            );
+        }
     }
-    let report = check_model(
-        &m,
-        &runs,
-        &[Subsystem::Compensator, Subsystem::Valve, Subsystem::Load],
-        &ValidateOptions::default(),
-    )
-    .unwrap();
-    let fit = |i: usize| *report.subsystems[i].fit_pct.value().unwrap();
-    eprintln!(
-        "one effect more: compensator {:.2} %, valve {:.2} %, load {:.2} %",
-        fit(0),
-        fit(1),
-        fit(2)
+    // Measured: sticky 100 / −933 / 99 %, clean 100 / 86 / 99 % (the valve's
+    // clean fit is capped by 0.2 bar of Δp noise on these small dwells).
+    assert!(fit(&sticky, 0) > 99.9 && fit(&clean, 0) > 99.9);
+    assert!(
+        fit(&sticky, 1) < 0.0 && fit(&clean, 1) > 80.0,
+        "{} {}",
+        fit(&sticky, 1),
+        fit(&clean, 1)
     );
-    // Measured: 100 %, −777 %, 99.0 %.
-    assert!(fit(0) > 99.9, "compensator {}", fit(0));
-    assert!(fit(1) < 50.0, "valve {}", fit(1));
-    assert!(fit(2) > 90.0, "load {}", fit(2));
+    assert!(fit(&sticky, 2) > 90.0, "load {}", fit(&sticky, 2));
+    // Where: the reversals hold 7 %-points more residual energy than their
+    // share of the time (measured 0.070); clean, no regime holds more than 2.
+    let worst = &sticky.subsystems[1].worst_regimes[0];
+    assert_eq!(worst.regime, "velocity_reversal", "{worst:?}");
+    assert!(worst.excess_share > 0.04, "{worst:?}");
+    assert!(
+        clean.subsystems[1].worst_regimes[0].excess_share < 0.02,
+        "{:?}",
+        clean.subsystems[1].worst_regimes[0]
+    );
 }
