@@ -1177,6 +1177,16 @@ impl<W: Write + Seek> McapSink<W> {
             .map_err(|e| self.err(e))
     }
 
+    /// Writes a `capture` metadata record (the live logger's loss report).
+    pub fn capture_metadata(&mut self, m: BTreeMap<String, String>) -> Result<(), IngestError> {
+        self.w
+            .write_metadata(&Metadata {
+                name: "capture".into(),
+                metadata: m,
+            })
+            .map_err(|e| self.err(e))
+    }
+
     /// Opens channel `/fms/<axis>/<source>` carrying `names` (no `t`).
     pub fn channel(
         &mut self,
