@@ -120,6 +120,13 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
                 detail: format!("expected {ncol} fields, found {nfields}"),
             });
         }
+        if !terminated {
+            warnings.push(Warning {
+                file: file.clone(),
+                location: format!("line {line_no}"),
+                message: "last line has no newline: kept it, but if the file was cut here its last value may be cut short".into(),
+            });
+        }
         for (c, field) in line.split(|&b| b == b',').enumerate() {
             let f = trim(field);
             if f.is_empty() {
@@ -165,6 +172,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
             },
         },
         warnings,
+        None,
     )
 }
 

@@ -24,6 +24,8 @@
 
 pub mod csv;
 mod error;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod live;
 pub mod mcap;
 pub mod parquet;
@@ -32,7 +34,7 @@ mod runlog;
 use std::path::Path;
 
 pub use error::{IngestError, Warning};
-pub use runlog::{REQUIRED, RunLog, SIGNALS, unit_of};
+pub use runlog::{REQUIRED, RunLog, SIGNALS, Source, unit_of};
 
 /// The three containers, chosen by file extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

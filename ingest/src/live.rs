@@ -485,7 +485,9 @@ impl Sender {
             }
             Pace::SamplesPerSec(_) => {}
         }
-        if self.opts.announce_every > 0 && self.seq % self.opts.announce_every == 0 && self.seq > 0
+        if self.opts.announce_every > 0
+            && self.seq.is_multiple_of(self.opts.announce_every)
+            && self.seq > 0
         {
             self.announce()?;
         }
@@ -647,6 +649,7 @@ impl Logger {
         let mut last_progress = Instant::now();
         let mut total_announced = None;
         let mut first_bad = None;
+        let mut announced_axis = String::new();
         let mut buf = vec![0u8; 65_536];
         let flush_every = Duration::from_millis(self.opts.flush_ms);
         let ended_by = loop {
@@ -697,7 +700,16 @@ impl Logger {
             };
             match packet {
                 Packet::Announce { axis, signals, .. } => {
+                    if let Some((_, ch, _)) = &sink
+                        && (ch.names != signals || announced_axis != axis)
+                    {
+                        st.bad_packets += 1;
+                        first_bad.get_or_insert_with(|| {
+                            format!("from {peer}: an Announce of axis `{axis}` with other signals than the first; ignored")
+                        });
+                    }
                     if sink.is_none() {
+                        announced_axis = axis.clone();
                         let f = std::fs::File::create(out)
                             .map_err(|e| IngestError::io(out, "create", e))?;
                         let mut s = McapSink::new(

@@ -27,7 +27,7 @@ use std::path::Path;
 use mcap::records::{MessageHeader, Metadata, op};
 
 use crate::error::{IngestError, Warning, origin};
-use crate::runlog::{RawColumn, RowLabel, RunLog, contract_rank, unit_of};
+use crate::runlog::{RawColumn, RowLabel, RunLog, Source, contract_rank, median_interval, unit_of};
 
 /// The MCAP file magic, at both ends of a file.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -618,6 +618,12 @@ fn read_axes(
                 }
             }
             op::METADATA => match mcap::parse_record(r.opcode, r.body) {
+                Ok(mcap::records::Record::Metadata(m)) if m.name == "capture" => {
+                    // The live logger's loss report, as `capture_<key>` metadata.
+                    for (k, v) in m.metadata {
+                        st.meta_all.insert(format!("capture_{k}"), v);
+                    }
+                }
                 Ok(mcap::records::Record::Metadata(m)) if m.name == "run" => {
                     match m.metadata.get("axis") {
                         Some(a) => st
@@ -834,7 +840,33 @@ fn assemble(
     if let Some(m) = st.meta_axis.get(axis) {
         meta.extend(m.clone());
     }
-    let result = RunLog::from_raw(file, axis.into(), meta, columns, RowLabel::Time, warnings);
+    let sources = used
+        .iter()
+        .map(|id| {
+            let ch = &st.chans[id];
+            let t: Vec<f64> = ch.times.iter().map(|&ns| ns as f64 / 1e9).collect();
+            Source {
+                name: ch.topic.clone(),
+                signals: ch
+                    .keys
+                    .iter()
+                    .filter(|k| owner.get(*k) == Some(id))
+                    .cloned()
+                    .collect(),
+                samples: ch.times.len(),
+                median_interval_s: median_interval(&t),
+            }
+        })
+        .collect();
+    let result = RunLog::from_raw(
+        file,
+        axis.into(),
+        meta,
+        columns,
+        RowLabel::Time,
+        warnings,
+        Some(sources),
+    );
     match (result, unknown_encoding) {
         (Err(IngestError::MissingSignal { .. }), Some(e)) => Err(e),
         (r, _) => r,

@@ -113,7 +113,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
         });
     }
     let axis = pick_axis(&file, &meta, axis)?;
-    RunLog::from_raw(&file, axis, meta, columns, RowLabel::Row, warnings)
+    RunLog::from_raw(&file, axis, meta, columns, RowLabel::Row, warnings, None)
 }
 
 /// Writes one axis as Parquet (zstd), metadata (with `axis`) as key-value metadata.

@@ -53,6 +53,63 @@ pub struct RunLog {
     pub frame: DataFrame,
     pub meta: BTreeMap<String, String>,
     pub warnings: Vec<Warning>,
+    /// Where the signals came from before alignment: one entry per MCAP
+    /// channel, or one `table` entry for CSV, Parquet and in-memory logs.
+    pub sources: Vec<Source>,
+}
+
+/// One source of signals as it was in the file, before alignment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Source {
+    /// MCAP topic, or `table`.
+    pub name: String,
+    pub signals: Vec<String>,
+    /// Messages (MCAP) or rows kept.
+    pub samples: usize,
+    /// Median time between samples; `None` with fewer than two samples.
+    pub median_interval_s: Option<f64>,
+}
+
+impl Source {
+    /// The nominal rate, 1 / median interval.
+    pub fn rate_hz(&self) -> Option<f64> {
+        self.median_interval_s.filter(|&d| d > 0.0).map(|d| 1.0 / d)
+    }
+}
+
+/// Median of successive differences (`None` below two samples).
+pub(crate) fn median_interval(t: &[f64]) -> Option<f64> {
+    if t.len() < 2 {
+        return None;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let m = d.len() / 2;
+    Some(*d.select_nth_unstable_by(m, f64::total_cmp).1)
+}
+
+fn table_source(frame: &DataFrame) -> Vec<Source> {
+    let names: Vec<String> = frame
+        .get_column_names()
+        .iter()
+        .skip(1)
+        .map(|s| s.to_string())
+        .collect();
+    let t = frame
+        .column("t")
+        .ok()
+        .and_then(|c| {
+            c.as_materialized_series()
+                .f64()
+                .ok()
+                .and_then(|c| c.cont_slice().ok().map(|s| s.to_vec()))
+        })
+        .unwrap_or_default();
+    vec![Source {
+        name: "table".into(),
+        signals: names,
+        samples: frame.height(),
+        median_interval_s: median_interval(&t),
+    }]
 }
 
 /// How rows are named in messages: CSV lines, Parquet rows, MCAP times.
@@ -200,6 +257,7 @@ impl RunLog {
         })?;
         Ok(RunLog {
             axis,
+            sources: table_source(&frame),
             frame,
             meta,
             warnings: Vec::new(),
@@ -258,6 +316,7 @@ impl RunLog {
         columns: Vec<RawColumn>,
         label: RowLabel,
         mut warnings: Vec<Warning>,
+        sources: Option<Vec<Source>>,
     ) -> Result<RunLog, IngestError> {
         let found = columns
             .iter()
@@ -443,6 +502,7 @@ impl RunLog {
         meta.insert("axis".into(), axis.clone());
         Ok(RunLog {
             axis,
+            sources: sources.unwrap_or_else(|| table_source(&frame)),
             frame,
             meta,
             warnings,

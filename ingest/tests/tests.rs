@@ -3,5 +3,6 @@
 mod bad_input;
 mod common;
 mod conformance;
+mod fuzz_corpus;
 mod live;
 mod roundtrip;
