@@ -104,8 +104,14 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
         let cast = col.cast(&DataType::Float64).map_err(pq_err)?;
         let ca = cast.as_materialized_series().f64().map_err(pq_err)?.clone();
         let nulls = ca.null_count();
-        let values: Vec<f64> = ca.iter().map(|v| v.unwrap_or(0.0)).collect();
-        let valid = (nulls > 0).then(|| ca.iter().map(|v| v.is_some()).collect());
+        let ca = ca.rechunk();
+        let (values, valid) = match ca.cont_slice() {
+            Ok(s) if nulls == 0 => (s.to_vec(), None),
+            _ => (
+                ca.iter().map(|v| v.unwrap_or(0.0)).collect(),
+                Some(ca.iter().map(|v| v.is_some()).collect()),
+            ),
+        };
         columns.push(RawColumn {
             name,
             values,

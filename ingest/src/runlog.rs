@@ -344,12 +344,18 @@ impl RunLog {
         let ti = columns.iter().position(|c| c.name == "t").expect("checked");
         let n = columns[ti].values.len();
         let t = &columns[ti];
+        // Row labels by time need the times after the columns are consumed.
+        let t_labels: Vec<f64> = if matches!(label, RowLabel::Time) {
+            t.values.clone()
+        } else {
+            Vec::new()
+        };
         let name_row = |i: usize| -> String {
             match &label {
                 RowLabel::Lines(l) => format!("line {}", l[i]),
                 RowLabel::Line { first_line } => format!("line {}", i + first_line),
                 RowLabel::Row => format!("row {i}"),
-                RowLabel::Time => format!("t={} s", t.values[i]),
+                RowLabel::Time => format!("t={} s", t_labels[i]),
             }
         };
         let req_idx: Vec<usize> = columns
@@ -450,8 +456,15 @@ impl RunLog {
         let mut order: Vec<usize> = (0..columns.len()).filter(|&i| i != ti).collect();
         order.insert(0, ti);
         let mut cols = Vec::with_capacity(columns.len());
+        let mut columns: Vec<Option<RawColumn>> = columns.into_iter().map(Some).collect();
         for ci in order {
-            let c = &columns[ci];
+            let c = columns[ci].take().expect("each column once");
+            // Fast path: every row kept, nothing missing, all finite: move the buffer.
+            if kept == n && c.valid.is_none() && c.values.iter().all(|v| v.is_finite()) {
+                cols.push(Float64Chunked::from_vec(c.name.as_str().into(), c.values).into_column());
+                continue;
+            }
+            let c = &c;
             let mut blanked = Tally::default();
             let mut values = Vec::with_capacity(kept);
             let mut valid = Vec::with_capacity(kept);
