@@ -87,6 +87,42 @@ pub(crate) fn median_interval(t: &[f64]) -> Option<f64> {
     Some(*d.select_nth_unstable_by(m, f64::total_cmp).1)
 }
 
+/// Seconds to 1 ns, trailing zeros trimmed (`0.00025`, not `0.0002500000000000002`).
+pub(crate) fn fmt_s(x: f64) -> String {
+    let s = format!("{x:.9}");
+    let s = s.trim_end_matches('0');
+    s.strip_suffix('.').unwrap_or(s).to_string()
+}
+
+/// Says where the kept time base jumps by more than 1.5× its median
+/// interval: samples are missing there, and nothing fills them.
+fn warn_time_gaps(file: &str, t: &[f64], warnings: &mut Vec<Warning>) {
+    let Some(m) = median_interval(t) else { return };
+    let lim = 1.5 * m;
+    let mut count = 0usize;
+    let mut shown = Vec::new();
+    for w in t.windows(2) {
+        if w[1] - w[0] > lim {
+            count += 1;
+            if shown.len() < 5 {
+                shown.push(format!("{} s..{} s", fmt_s(w[0]), fmt_s(w[1])));
+            }
+        }
+    }
+    if count > 0 {
+        warnings.push(Warning {
+            file: file.into(),
+            location: "column t".into(),
+            message: format!(
+                "{count} gaps longer than 1.5× the median interval of {} s ({}{}): no samples there, none filled in",
+                fmt_s(m),
+                shown.join(", "),
+                if count > shown.len() { ", ..." } else { "" }
+            ),
+        });
+    }
+}
+
 fn table_source(frame: &DataFrame) -> Vec<Source> {
     let names: Vec<String> = frame
         .get_column_names()
@@ -512,6 +548,14 @@ impl RunLog {
             location: "frame".into(),
             detail: e.to_string(),
         })?;
+        if let Some(tk) = frame
+            .column("t")
+            .ok()
+            .and_then(|c| c.as_materialized_series().f64().ok())
+            .and_then(|c| c.cont_slice().ok())
+        {
+            warn_time_gaps(file, tk, &mut warnings);
+        }
         meta.insert("axis".into(), axis.clone());
         Ok(RunLog {
             axis,

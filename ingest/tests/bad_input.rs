@@ -363,3 +363,17 @@ fn inv_csv_bad_number_names_line_and_column() {
         "{e}"
     );
 }
+
+#[test]
+fn regress_polars_parquet_decoder_panic_becomes_an_error() {
+    // Found by the parquet fuzz target: a mutated footer on which
+    // polars-parquet 0.55.2 panics inside its thrift decoder.
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/regress_polars_thrift_panic.parquet");
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("regress_polars_thrift_panic.parquet")
+            && e.contains("the Parquet decoder failed on malformed data"),
+        "{e}"
+    );
+}

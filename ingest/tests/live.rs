@@ -181,6 +181,15 @@ fn inv_logger_counts_drops_reorders_and_duplicates_exactly() {
     assert_eq!(rep.stats.bad_packets, 1);
     let log = check_rows_exact(&out);
     assert_eq!(log.len(), 80);
+    // The reader says where the time base jumps (the two inner gaps).
+    let w = log
+        .warnings
+        .iter()
+        .map(|w| w.to_string())
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(w.contains("column t: 2 gaps longer than 1.5× the median interval of 0.00025 s (0.00725 s..0.01 s, 0.01725 s..0.02 s)"), "{w}");
+    assert_eq!(log.meta["capture_samples_missing"], "30");
 }
 
 /// Run as a child process by `inv_logger_killed_mid_run_reads_back_to_last_chunk`.
