@@ -56,6 +56,9 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
     let result =
         std::panic::catch_unwind(|| -> PolarsResult<(DataFrame, Vec<(String, String)>)> {
             let mut reader = ParquetReader::new(Cursor::new(bytes));
+            if let Some(why) = implausible(reader.get_metadata()?, bytes.len()) {
+                return Err(PolarsError::ComputeError(why.into()));
+            }
             let kv = reader
                 .get_metadata()?
                 .key_value_metadata()
@@ -120,6 +123,55 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
     }
     let axis = pick_axis(&file, &meta, axis)?;
     RunLog::from_raw(&file, axis, meta, columns, RowLabel::Row, warnings, None)
+}
+
+/// Most rows accepted from one file (18.6 h at 4 kHz): a guard against a
+/// corrupt footer making the decoder allocate without bound.
+pub const MAX_ROWS: usize = 1 << 28;
+
+/// Checks the footer's sizes before any column is decoded (polars sizes
+/// its buffers from them): a reason to refuse the file, or `None`.
+fn implausible(md: &polars::io::parquet::read::FileMetadata, file_len: usize) -> Option<String> {
+    if md.num_rows > MAX_ROWS {
+        return Some(format!(
+            "footer claims {} rows, more than the {MAX_ROWS} accepted",
+            md.num_rows
+        ));
+    }
+    let mut sum = 0usize;
+    for (g, rg) in md.row_groups.iter().enumerate() {
+        let rows = rg.num_rows();
+        sum = sum.saturating_add(rows);
+        for (c, col) in rg.parquet_columns().iter().enumerate() {
+            let bad = |what: &str, v: i64| {
+                Some(format!(
+                    "row group {g} column chunk {c}: {what} {v} is impossible"
+                ))
+            };
+            if col.num_values() < 0 || col.num_values() as u64 > rows as u64 {
+                return bad(&format!("value count (for {rows} rows)"), col.num_values());
+            }
+            if col.compressed_size() < 0 || col.compressed_size() as u64 > file_len as u64 {
+                return bad(
+                    &format!("compressed size (file of {file_len} bytes)"),
+                    col.compressed_size(),
+                );
+            }
+            if col.uncompressed_size() < 0 || col.uncompressed_size() as u64 > 1 << 34 {
+                return bad("uncompressed size", col.uncompressed_size());
+            }
+            if col.data_page_offset() < 0 || col.data_page_offset() as u64 >= file_len as u64 {
+                return bad("data page offset", col.data_page_offset());
+            }
+        }
+    }
+    if sum != md.num_rows {
+        return Some(format!(
+            "footer claims {} rows but its row groups hold {sum}",
+            md.num_rows
+        ));
+    }
+    None
 }
 
 /// Writes one axis as Parquet (zstd), metadata (with `axis`) as key-value metadata.

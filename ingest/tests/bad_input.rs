@@ -377,3 +377,122 @@ fn regress_polars_parquet_decoder_panic_becomes_an_error() {
         "{e}"
     );
 }
+
+/// Writes `/fms/inner/measured` JSON messages `(log_time_ns, body)` with the
+/// given compression (None = uncompressed) and chunking.
+fn raw_mcap(
+    path: &std::path::Path,
+    compression: Option<mcap::Compression>,
+    chunked: bool,
+    msgs: &[(u64, String)],
+) {
+    let f = std::fs::File::create(path).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .compression(compression)
+        .use_chunks(chunked)
+        .chunk_size(Some(2048))
+        .create(std::io::BufWriter::new(f))
+        .unwrap();
+    let sid = w
+        .add_schema("m", "jsonschema", br#"{"type":"object"}"#)
+        .unwrap();
+    let cid = w
+        .add_channel(sid, "/fms/inner/measured", "json", &BTreeMap::new())
+        .unwrap();
+    for (t, body) in msgs {
+        let h = mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: 0,
+            log_time: *t,
+            publish_time: *t,
+        };
+        w.write_to_known_channel(&h, body.as_bytes()).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn regress_mcap_lz4_zstd_uncompressed_chunked_or_not_read_alike() {
+    let dir = tmp();
+    let msgs: Vec<(u64, String)> = (0..500u64)
+        .map(|i| {
+            (
+                i * 1_000_000,
+                format!(
+                    r#"{{"demand_pos": {}, "pos": {}, "x_unknown": -{i}}}"#,
+                    i as f64 * 0.1,
+                    i
+                ),
+            )
+        })
+        .collect();
+    let mut reference: Option<ingest::RunLog> = None;
+    for (k, (comp, chunked)) in [
+        (Some(mcap::Compression::Lz4), true),
+        (Some(mcap::Compression::Zstd), true),
+        (None, true),
+        (None, false),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let p = dir.path().join(format!("c{k}.mcap"));
+        raw_mcap(&p, comp, chunked, &msgs);
+        let log = ingest::read(&p, None).unwrap();
+        assert_eq!(log.len(), 500, "{comp:?} chunked={chunked}");
+        assert_eq!(log.column("demand_pos").unwrap()[7], 0.7000000000000001); // 7 × 0.1 as written
+        assert_eq!(log.column("x_unknown").unwrap()[499], -499.0);
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+        if let Some(r) = &reference {
+            assert!(
+                r.frame.equals_missing(&log.frame),
+                "{comp:?} chunked={chunked}"
+            );
+        } else {
+            reference = Some(log);
+        }
+    }
+}
+
+#[test]
+fn inv_mcap_out_of_order_and_duplicate_log_times() {
+    let dir = tmp();
+    let p = dir.path().join("order.mcap");
+    let m = |t: u64, v: f64| (t, format!(r#"{{"demand_pos":{v},"pos":{v},"vel":1e999}}"#));
+    // File order 0, 2, 1, 2(dup), 3 ms: sorted by log_time, the repeat dropped.
+    raw_mcap(
+        &p,
+        None,
+        true,
+        &[
+            m(0, 0.0),
+            m(2_000_000, 2.0),
+            m(1_000_000, 1.0),
+            m(2_000_000, 9.0),
+            m(3_000_000, 3.0),
+        ],
+    );
+    let log = ingest::read(&p, None).unwrap();
+    assert_eq!(log.t_s(), &[0.0, 0.001, 0.002, 0.003]);
+    assert_eq!(log.column("pos").unwrap(), &[0.0, 1.0, 2.0, 3.0]);
+    // 1e999 overflows f64: missing, never inf.
+    assert_eq!(log.column_with_gaps("vel").unwrap(), vec![None; 4]);
+    let w = warnings(&log);
+    assert!(w.contains("dropped 1 messages whose log_time repeats an earlier message's (kept the first): 2000000 ns"), "{w}");
+    assert!(w.contains("values overflow f64"), "{w}");
+}
+
+#[test]
+fn regress_parquet_footer_claiming_more_values_than_rows_is_refused() {
+    // Found by the parquet fuzz target: a footer whose column chunk claims
+    // 20 values for 19 rows made polars-parquet 0.55.2 try to allocate 2^61
+    // bytes (an abort, not a panic). The footer is now checked first.
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/regress_polars_oom_value_count.parquet");
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("regress_polars_oom_value_count.parquet")
+            && e.contains("row group 0 column chunk 0: value count (for 19 rows) 20 is impossible"),
+        "{e}"
+    );
+}
