@@ -30,6 +30,7 @@ pub mod live;
 pub mod mcap;
 pub mod parquet;
 mod runlog;
+mod thrift_pages;
 
 use std::path::Path;
 

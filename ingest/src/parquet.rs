@@ -56,7 +56,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
     let result =
         std::panic::catch_unwind(|| -> PolarsResult<(DataFrame, Vec<(String, String)>)> {
             let mut reader = ParquetReader::new(Cursor::new(bytes));
-            if let Some(why) = implausible(reader.get_metadata()?, bytes.len()) {
+            if let Some(why) = implausible(reader.get_metadata()?, bytes) {
                 return Err(PolarsError::ComputeError(why.into()));
             }
             let kv = reader
@@ -131,7 +131,8 @@ pub const MAX_ROWS: usize = 1 << 28;
 
 /// Checks the footer's sizes before any column is decoded (polars sizes
 /// its buffers from them): a reason to refuse the file, or `None`.
-fn implausible(md: &polars::io::parquet::read::FileMetadata, file_len: usize) -> Option<String> {
+fn implausible(md: &polars::io::parquet::read::FileMetadata, bytes: &[u8]) -> Option<String> {
+    let file_len = bytes.len();
     if md.num_rows > MAX_ROWS {
         return Some(format!(
             "footer claims {} rows, more than the {MAX_ROWS} accepted",
@@ -162,6 +163,19 @@ fn implausible(md: &polars::io::parquet::read::FileMetadata, file_len: usize) ->
             }
             if col.data_page_offset() < 0 || col.data_page_offset() as u64 >= file_len as u64 {
                 return bad("data page offset", col.data_page_offset());
+            }
+            let start = col
+                .dictionary_page_offset()
+                .unwrap_or(col.data_page_offset());
+            let end = start.saturating_add(col.compressed_size());
+            if start < 0 || end as u64 > file_len as u64 {
+                return bad("column chunk end", end);
+            }
+            if let Err(why) = crate::thrift_pages::check_chunk(
+                &bytes[start as usize..end as usize],
+                col.num_values(),
+            ) {
+                return Some(format!("row group {g} column chunk {c}: {why}"));
             }
         }
     }

@@ -496,3 +496,16 @@ fn regress_parquet_footer_claiming_more_values_than_rows_is_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn regress_parquet_page_header_with_negative_count_is_refused() {
+    // Found by the parquet fuzz target: a data page header claiming -20
+    // values made polars-parquet 0.55.2 abort on a 2^61-byte allocation.
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/regress_polars_oom_page_values.parquet");
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("row group 0 column chunk 6: page header at chunk offset 0: -20 values"),
+        "{e}"
+    );
+}
