@@ -1,6 +1,8 @@
-#![allow(clippy::needless_range_loop)] // row loops index several parallel columns
 //! [`RunLog`]: one axis of one test run as a polars table, and the single
 //! place where every reader's raw columns are validated and cleaned.
+
+// Row loops index several parallel columns at once.
+#![allow(clippy::needless_range_loop)]
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
