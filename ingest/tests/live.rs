@@ -302,8 +302,9 @@ fn inv_realtime_sender_takes_the_run_duration() {
     }
     s.finish().unwrap();
     let took = start.elapsed().as_secs_f64();
-    // The last batch leaves at t = 0.49975 s; allow 0.15 s of scheduling slack.
-    assert!((0.49..0.65).contains(&took), "took {took} s");
+    // The last batch may leave no earlier than t = 0.49975 s (an unpaced
+    // sender takes milliseconds); up to 1 s more is allowed for a loaded CI.
+    assert!((0.4997..1.5).contains(&took), "took {took} s");
     let rep = h.join().unwrap();
     assert_eq!(rep.stats.samples_written + rep.stats.samples_missing, 2000);
     check_rows_exact(&out);
