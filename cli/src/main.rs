@@ -20,6 +20,10 @@ enum Command {
     Demo(commands::demo::Args),
     /// Fit the model's free parameters to logs, subsystem by subsystem.
     Fit(commands::fit::Args),
+    /// Show the signals, rates, time span, metadata and warnings of a log.
+    Inspect(commands::inspect::Args),
+    /// Capture the table's UDP telemetry into a chunked MCAP file.
+    Log(commands::log::Args),
     /// The seed's performance measures of test-run logs.
     Metrics(commands::metrics::Args),
     /// Print a model file (the documented default, or a checked copy of one).
@@ -35,6 +39,8 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Demo(a) => commands::demo::run(a),
         Command::Fit(a) => commands::fit::run(a),
+        Command::Inspect(a) => commands::inspect::run(a),
+        Command::Log(a) => commands::log::run(a),
         Command::Metrics(a) => commands::metrics::run(a),
         Command::Model(a) => commands::model::run(a),
         Command::Simulate(a) => commands::simulate::run(a),

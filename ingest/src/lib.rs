@@ -24,15 +24,18 @@
 
 pub mod csv;
 mod error;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod live;
 pub mod mcap;
 pub mod parquet;
 mod runlog;
+mod thrift_pages;
 
 use std::path::Path;
 
 pub use error::{IngestError, Warning};
-pub use runlog::{REQUIRED, RunLog, SIGNALS, unit_of};
+pub use runlog::{REQUIRED, RunLog, SIGNALS, Source, unit_of};
 
 /// The three containers, chosen by file extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,6 +1,8 @@
-#![allow(clippy::needless_range_loop)] // row loops index several parallel columns
 //! [`RunLog`]: one axis of one test run as a polars table, and the single
 //! place where every reader's raw columns are validated and cleaned.
+
+// Row loops index several parallel columns at once.
+#![allow(clippy::needless_range_loop)]
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -53,6 +55,99 @@ pub struct RunLog {
     pub frame: DataFrame,
     pub meta: BTreeMap<String, String>,
     pub warnings: Vec<Warning>,
+    /// Where the signals came from before alignment: one entry per MCAP
+    /// channel, or one `table` entry for CSV, Parquet and in-memory logs.
+    pub sources: Vec<Source>,
+}
+
+/// One source of signals as it was in the file, before alignment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Source {
+    /// MCAP topic, or `table`.
+    pub name: String,
+    pub signals: Vec<String>,
+    /// Messages (MCAP) or rows kept.
+    pub samples: usize,
+    /// Median time between samples; `None` with fewer than two samples.
+    pub median_interval_s: Option<f64>,
+}
+
+impl Source {
+    /// The nominal rate, 1 / median interval.
+    pub fn rate_hz(&self) -> Option<f64> {
+        self.median_interval_s.filter(|&d| d > 0.0).map(|d| 1.0 / d)
+    }
+}
+
+/// Median of successive differences (`None` below two samples).
+pub(crate) fn median_interval(t: &[f64]) -> Option<f64> {
+    if t.len() < 2 {
+        return None;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let m = d.len() / 2;
+    Some(*d.select_nth_unstable_by(m, f64::total_cmp).1)
+}
+
+/// Seconds to 1 ns, trailing zeros trimmed (`0.00025`, not `0.0002500000000000002`).
+pub(crate) fn fmt_s(x: f64) -> String {
+    let s = format!("{x:.9}");
+    let s = s.trim_end_matches('0');
+    s.strip_suffix('.').unwrap_or(s).to_string()
+}
+
+/// Says where the kept time base jumps by more than 1.5× its median
+/// interval: samples are missing there, and nothing fills them.
+fn warn_time_gaps(file: &str, t: &[f64], warnings: &mut Vec<Warning>) {
+    let Some(m) = median_interval(t) else { return };
+    let lim = 1.5 * m;
+    let mut count = 0usize;
+    let mut shown = Vec::new();
+    for w in t.windows(2) {
+        if w[1] - w[0] > lim {
+            count += 1;
+            if shown.len() < 5 {
+                shown.push(format!("{} s..{} s", fmt_s(w[0]), fmt_s(w[1])));
+            }
+        }
+    }
+    if count > 0 {
+        warnings.push(Warning {
+            file: file.into(),
+            location: "column t".into(),
+            message: format!(
+                "{count} gaps longer than 1.5× the median interval of {} s ({}{}): no samples there, none filled in",
+                fmt_s(m),
+                shown.join(", "),
+                if count > shown.len() { ", ..." } else { "" }
+            ),
+        });
+    }
+}
+
+fn table_source(frame: &DataFrame) -> Vec<Source> {
+    let names: Vec<String> = frame
+        .get_column_names()
+        .iter()
+        .skip(1)
+        .map(|s| s.to_string())
+        .collect();
+    let t = frame
+        .column("t")
+        .ok()
+        .and_then(|c| {
+            c.as_materialized_series()
+                .f64()
+                .ok()
+                .and_then(|c| c.cont_slice().ok().map(|s| s.to_vec()))
+        })
+        .unwrap_or_default();
+    vec![Source {
+        name: "table".into(),
+        signals: names,
+        samples: frame.height(),
+        median_interval_s: median_interval(&t),
+    }]
 }
 
 /// How rows are named in messages: CSV lines, Parquet rows, MCAP times.
@@ -200,6 +295,7 @@ impl RunLog {
         })?;
         Ok(RunLog {
             axis,
+            sources: table_source(&frame),
             frame,
             meta,
             warnings: Vec::new(),
@@ -258,6 +354,7 @@ impl RunLog {
         columns: Vec<RawColumn>,
         label: RowLabel,
         mut warnings: Vec<Warning>,
+        sources: Option<Vec<Source>>,
     ) -> Result<RunLog, IngestError> {
         let found = columns
             .iter()
@@ -285,12 +382,18 @@ impl RunLog {
         let ti = columns.iter().position(|c| c.name == "t").expect("checked");
         let n = columns[ti].values.len();
         let t = &columns[ti];
+        // Row labels by time need the times after the columns are consumed.
+        let t_labels: Vec<f64> = if matches!(label, RowLabel::Time) {
+            t.values.clone()
+        } else {
+            Vec::new()
+        };
         let name_row = |i: usize| -> String {
             match &label {
                 RowLabel::Lines(l) => format!("line {}", l[i]),
                 RowLabel::Line { first_line } => format!("line {}", i + first_line),
                 RowLabel::Row => format!("row {i}"),
-                RowLabel::Time => format!("t={} s", t.values[i]),
+                RowLabel::Time => format!("t={} s", t_labels[i]),
             }
         };
         let req_idx: Vec<usize> = columns
@@ -391,8 +494,15 @@ impl RunLog {
         let mut order: Vec<usize> = (0..columns.len()).filter(|&i| i != ti).collect();
         order.insert(0, ti);
         let mut cols = Vec::with_capacity(columns.len());
+        let mut columns: Vec<Option<RawColumn>> = columns.into_iter().map(Some).collect();
         for ci in order {
-            let c = &columns[ci];
+            let c = columns[ci].take().expect("each column once");
+            // Fast path: every row kept, nothing missing, all finite: move the buffer.
+            if kept == n && c.valid.is_none() && c.values.iter().all(|v| v.is_finite()) {
+                cols.push(Float64Chunked::from_vec(c.name.as_str().into(), c.values).into_column());
+                continue;
+            }
+            let c = &c;
             let mut blanked = Tally::default();
             let mut values = Vec::with_capacity(kept);
             let mut valid = Vec::with_capacity(kept);
@@ -440,9 +550,18 @@ impl RunLog {
             location: "frame".into(),
             detail: e.to_string(),
         })?;
+        if let Some(tk) = frame
+            .column("t")
+            .ok()
+            .and_then(|c| c.as_materialized_series().f64().ok())
+            .and_then(|c| c.cont_slice().ok())
+        {
+            warn_time_gaps(file, tk, &mut warnings);
+        }
         meta.insert("axis".into(), axis.clone());
         Ok(RunLog {
             axis,
+            sources: sources.unwrap_or_else(|| table_source(&frame)),
             frame,
             meta,
             warnings,

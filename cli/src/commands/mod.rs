@@ -2,6 +2,8 @@
 
 pub mod demo;
 pub mod fit;
+pub mod inspect;
+pub mod log;
 pub mod metrics;
 pub mod model;
 pub mod simulate;
