@@ -335,3 +335,75 @@ fn fit_then_validate_end_to_end() {
     assert_ne!(code, 0);
     assert!(err.contains("fit.free"), "{err}");
 }
+
+/// The simulated axis stands in for the table end to end: `fmscope simulate
+/// --stream` sends what `fmscope log` captures; every sample that arrived is
+/// the simulated one bit for bit, and the logger accounts for every sample
+/// sent (written + missing = sent).
+#[test]
+fn simulate_streams_to_the_logger_like_a_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let live = dir.path().join("live.mcap");
+    let local = dir.path().join("local.parquet");
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let addr = format!("127.0.0.1:{port}");
+    let logger = std::process::Command::new(env!("CARGO_BIN_EXE_fmscope"))
+        .args([
+            "log",
+            "--listen",
+            &addr,
+            "--out",
+            live.to_str().unwrap(),
+            "--max-duration-s",
+            "60",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let (code, _, err) = fmscope(&[
+        "simulate",
+        "--test",
+        "sine 2 5",
+        "--duration",
+        "1",
+        "--stream",
+        &addr,
+        "--out",
+        local.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("sent 4001 samples"), "{err}");
+    let out = logger.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let report = String::from_utf8_lossy(&out.stdout);
+    let (got, want) = (
+        ingest::read(&live, None).unwrap(),
+        ingest::read(&local, None).unwrap(),
+    );
+    assert!(
+        report.contains(&format!(
+            "{} written, {} missing (sender sent 4001)",
+            got.len(),
+            4001 - got.len()
+        )),
+        "{report}"
+    );
+    assert!(
+        got.len() > 3900,
+        "loopback lost {} of 4001",
+        4001 - got.len()
+    );
+    for name in ["demand_pos", "pos", "dp", "drive", "spool_pos"] {
+        let (g, w) = (got.column(name).unwrap(), want.column(name).unwrap());
+        for (r, &t) in got.t_s().iter().enumerate() {
+            let i = (t * 4000.0).round() as usize;
+            assert_eq!(g[r].to_bits(), w[i].to_bits(), "{name} at t = {t}");
+        }
+    }
+}

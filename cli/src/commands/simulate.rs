@@ -21,8 +21,16 @@ pub struct Args {
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
     /// The log to write: .csv, .parquet or .mcap.
-    #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "stream")]
+    pub out: Option<PathBuf>,
+    /// Send the run as the table's UDP telemetry to a logger at ADDR
+    /// (`fmscope log --listen ADDR`), sample by sample as it is simulated.
+    #[arg(long, value_name = "ADDR")]
+    pub stream: Option<std::net::SocketAddr>,
+    /// With --stream: pace the packets in real time (default: as fast as
+    /// 100 000 samples/s, 25 times a 4 kHz table).
+    #[arg(long, requires = "stream")]
+    pub realtime: bool,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -42,16 +50,65 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
     )?;
     let n = sim.len();
+    if let Some(addr) = a.stream {
+        return stream(sim, addr, a.realtime, &model.run.axis, a.out.as_deref());
+    }
+    let out = a
+        .out
+        .as_ref()
+        .expect("clap requires --out without --stream");
     let trace = sim.run()?;
     let log = to_runlog(trace)?;
-    ingest::write(&a.out, &[log]).with_context(|| format!("writing {}", a.out.display()))?;
+    ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
     eprintln!(
         "wrote {} samples ({:.3} s at {} Hz) to {}",
         n,
         (n - 1) as f64 / model.controller.rate_hz,
         model.controller.rate_hz,
-        a.out.display()
+        out.display()
     );
+    Ok(())
+}
+
+/// The simulated axis standing in for the table: each controller sample is
+/// sent as it is computed; `out`, if given, also gets the whole run.
+fn stream(
+    mut sim: Simulation,
+    addr: std::net::SocketAddr,
+    realtime: bool,
+    axis: &str,
+    out: Option<&Path>,
+) -> anyhow::Result<()> {
+    use ingest::live::{Pace, Sender, SenderOptions};
+    let names: Vec<String> = sim.signals().iter().map(|s| s.name.to_string()).collect();
+    let opts = SenderOptions {
+        pace: if realtime {
+            Pace::Realtime
+        } else {
+            Pace::SamplesPerSec(100_000.0)
+        },
+        ..SenderOptions::default()
+    };
+    let mut sender = Sender::connect(addr, axis, &names, opts)?;
+    let meta = sim.metadata().to_vec();
+    let mut columns: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+    while let Some(row) = sim.step()? {
+        sender.send_row(&row)?;
+        if out.is_some() {
+            for (c, v) in columns.iter_mut().zip(&row) {
+                c.push(*v);
+            }
+        }
+    }
+    let sent = sender.finish()?;
+    eprintln!("sent {sent} samples to {addr}");
+    if let Some(out) = out {
+        let meta: BTreeMap<String, String> = meta.into_iter().collect();
+        let log =
+            ingest::RunLog::from_columns(axis, meta, names.into_iter().zip(columns).collect())?;
+        ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote the same {sent} samples to {}", out.display());
+    }
     Ok(())
 }
 
