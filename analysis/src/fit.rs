@@ -652,15 +652,38 @@ pub fn least_squares(
     let mut lambda = 1e-3;
     let mut iterations = 0;
     let mut converged = false;
+    // A probe that leaves the model's valid region (e.g. a Coulomb level
+    // above the breakaway level) is tried on the other side.
     let jacobian = |z: &DVector<f64>, r: &DVector<f64>| -> Result<DMatrix<f64>> {
         let mut j = DMatrix::zeros(r.len(), p);
         for k in 0..p {
-            let h = if z[k] + 1e-4 <= 1.0 { 1e-4 } else { -1e-4 };
-            let mut zk = z.clone();
-            zk[k] += h;
-            let rk = residual(&to_model(&zk)?)?;
-            for i in 0..r.len() {
-                j[(i, k)] = (rk[i] - r[i]) / h;
+            let first = if z[k] + 1e-4 <= 1.0 { 1e-4 } else { -1e-4 };
+            let mut last_err = None;
+            let mut done = false;
+            for h in [first, -first] {
+                let mut zk = z.clone();
+                zk[k] += h;
+                match to_model(&zk).and_then(|m| residual(&m)) {
+                    Ok(rk) => {
+                        for i in 0..r.len() {
+                            j[(i, k)] = (rk[i] - r[i]) / h;
+                        }
+                        done = true;
+                        break;
+                    }
+                    Err(e) => last_err = Some(e),
+                }
+            }
+            if !done {
+                return Err(AnalysisError::Fit {
+                    subsystem: sub.name(),
+                    reason: format!(
+                        "{}: the model is invalid on both sides of {} ({})",
+                        free[k].path,
+                        free[k].min + z[k] * span[k],
+                        last_err.map_or(String::new(), |e| e.to_string())
+                    ),
+                });
             }
         }
         Ok(j)
@@ -687,7 +710,9 @@ pub fn least_squares(
                 continue;
             };
             let zn = (&z + &step).map(|v| v.clamp(0.0, 1.0));
-            let rn = match residual(&to_model(&zn)?) {
+            // A step into the model's invalid region, or one whose
+            // simulation fails, is refused like an uphill step.
+            let rn = match to_model(&zn).and_then(|m| residual(&m)) {
                 Ok(rn) => DVector::from_vec(rn),
                 Err(_) => {
                     lambda *= 10.0;

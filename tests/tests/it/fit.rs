@@ -287,3 +287,44 @@ fn val_validation_locates_a_missing_valve_stiction() {
         clean.subsystems[1].worst_regimes[0]
     );
 }
+
+/// Coupled bounds: the Coulomb level may never exceed the breakaway level.
+/// A step or a Jacobian probe that would break that is refused, not fatal,
+/// and the friction levels come back from the load subsystem.
+#[test]
+fn val_fit_load_friction_levels_across_an_invalid_region() {
+    let truth = model("pressure_rate", &["orifice_nonlinearity", "load_friction"]);
+    let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0), ("step 10", 1.5)]
+        .iter()
+        .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+        .collect();
+    let mut start = truth
+        .with_params(&[
+            ("effects.load_friction.coulomb_n_m", 10.0),
+            ("effects.load_friction.static_n_m", 10.5),
+        ])
+        .unwrap();
+    start.fit.free = vec![
+        free("effects.load_friction.coulomb_n_m", 0.0, 100.0),
+        free("effects.load_friction.static_n_m", 0.0, 150.0),
+    ];
+    let (m, res) = fit_subsystem(
+        &start,
+        Subsystem::Load,
+        &runs,
+        &FitOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let (tc, ts) = (
+        m.param("effects.load_friction.coulomb_n_m").unwrap(),
+        m.param("effects.load_friction.static_n_m").unwrap(),
+    );
+    eprintln!(
+        "friction: Tc {tc:.3} (20), Ts {ts:.3} (30), {} iterations, warnings {:?}",
+        res.iterations, res.warnings
+    );
+    // Tc shapes every sliding sample: 2 %. Ts acts only at the breakaways: 10 %.
+    assert!((tc - 20.0).abs() < 0.4, "{tc}");
+    assert!((ts - 30.0).abs() < 3.0, "{ts}");
+}
