@@ -7,10 +7,15 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use fmscope_analysis::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
 use fmscope_analysis::frf::eq2_max_bandwidth_hz;
 use fmscope_analysis::metric::Metric;
+use fmscope_analysis::model_check::{ModelCheck, check_model};
 use fmscope_analysis::report::{ReportOptions, RunReport, analyse_run};
-use fmscope_plant::{Model, Procedure, RunOptions, STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation};
+use fmscope_analysis::validate::ValidateOptions;
+use fmscope_plant::{
+    FreeParam, Model, Procedure, RunOptions, STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation,
+};
 
 use super::simulate::to_runlog;
 
@@ -231,5 +236,160 @@ fn story(dir: &Path) -> anyhow::Result<()> {
             "  {test:<22} Δp coherence with the pressure demand at 2 Hz: {coherence} (seed Fig. 3–4)"
         );
     }
+    fit_story(dir)
+}
+
+/// Logs of `table` running `tests`, written as MCAP and read back as fit runs.
+fn table_logs(
+    table: &Model,
+    tests: &[(&str, f64)],
+    dir: &Path,
+    tag: &str,
+) -> anyhow::Result<Vec<RunData>> {
+    tests
+        .iter()
+        .map(|(test, duration_s)| {
+            let p = Procedure::parse(test)?;
+            let opts = RunOptions {
+                duration_s: Some(*duration_s),
+                ..Default::default()
+            };
+            let trace = Simulation::new(table, &p, opts)?.run()?;
+            let path = dir.join(format!("{tag}-{}.mcap", test.replace(' ', "_")));
+            ingest::write(&path, &[to_runlog(trace)?])?;
+            let log = ingest::read(&path, None)?;
+            Ok(super::run_data_of(&log, test))
+        })
+        .collect()
+}
+
+fn fit_line(c: &ModelCheck) -> String {
+    c.subsystems
+        .iter()
+        .map(|s| format!("{} {}", s.name, num(&s.fit_pct, |v| format!("{v:.1} %"))))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Seed §3: fit the model subsystem by subsystem to the table's logs,
+/// validate it on runs it has not seen, then watch it fail where a valve
+/// that has grown sticky acts.
+fn fit_story(dir: &Path) -> anyhow::Result<()> {
+    println!("\nFit and validate the model subsystem by subsystem (seed §3, Fig. 16–23)");
+    let table = Model::default_axis();
+    let fit_runs = table_logs(
+        &table,
+        &[
+            ("step 1", 1.5),
+            ("step 10", 1.5),
+            ("chirp 0.5 60 1 15", 15.0),
+            ("inner-stiction 2 0.3", 8.0),
+        ],
+        dir,
+        "fit",
+    )?;
+    let held = table_logs(
+        &table,
+        &[
+            ("multisine 1 40 2 4", 4.0),
+            ("step 20", 1.5),
+            ("step 30", 1.5),
+        ],
+        dir,
+        "held",
+    )?;
+    let free = |path: &str, min: f64, max: f64| FreeParam {
+        path: path.into(),
+        min,
+        max,
+    };
+    // The engineer's model: datasheet values, 10-25 % off the table's.
+    let mut model = table.with_params(&[
+        ("valve.rated_flow_lpm", 30.0),
+        ("actuator.bulk_modulus_pa", 0.9e9),
+        ("load.inertia_kg_m2", 1.25),
+        ("controller.structure.kp_per_s", 320.0),
+    ])?;
+    model.fit.free = vec![
+        free("valve.rated_flow_lpm", 10.0, 100.0),
+        free("actuator.bulk_modulus_pa", 0.3e9, 3e9),
+        free("load.inertia_kg_m2", 0.2, 5.0),
+        free("controller.structure.kp_per_s", 10.0, 2000.0),
+    ];
+    let before = check_model(&model, &held, &[], &ValidateOptions::default())?;
+    println!(
+        "  the datasheet model on held-out runs: {}",
+        fit_line(&before)
+    );
+    for sub in [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load] {
+        let (m, r) = fit_subsystem(&model, sub, &fit_runs, &FitOptions::default(), &mut |_| {})?;
+        for p in &r.params {
+            println!(
+                "  {:<12} {:<34} {:>11.4e} -> {:>11.4e} (table: {:.4e}) in {:.2} s",
+                sub.name(),
+                p.path,
+                p.start,
+                p.value,
+                table.param(&p.path)?,
+                r.seconds
+            );
+        }
+        model = m;
+    }
+    model.fit.fitted_on = fit_runs.iter().map(|r| r.name.clone()).collect();
+    let after = check_model(&model, &held, &[], &ValidateOptions::default())?;
+    println!(
+        "  the fitted model on held-out runs:    {}",
+        fit_line(&after)
+    );
+
+    println!(
+        "\nMonths later the valve has grown sticky; the same model against the table's new logs:"
+    );
+    let mut sticky_table = table.clone();
+    sticky_table.add_effect("valve_stiction")?;
+    let sticky = table_logs(
+        &sticky_table,
+        &[("sine 1 5", 3.0), ("sine 2 3", 3.0)],
+        dir,
+        "sticky",
+    )?;
+    let clean = table_logs(
+        &table,
+        &[("sine 1 5", 3.0), ("sine 2 3", 3.0)],
+        dir,
+        "clean",
+    )?;
+    let mut worst_now = ("-", 0.0, 0.0);
+    for (label, runs) in [("before", &clean), ("now", &sticky)] {
+        let c = check_model(
+            &model,
+            runs,
+            &[Subsystem::Compensator, Subsystem::Valve, Subsystem::Load],
+            &ValidateOptions::default(),
+        )?;
+        // The subsystem that lost most fit, and where its residual sits.
+        if label == "now" {
+            for s in &c.subsystems {
+                let f = s.fit_pct.value().copied().unwrap_or(100.0);
+                if worst_now.0 == "-" || f < worst_now.1 {
+                    let excess = s.worst_regimes.first().map_or(0.0, |w| w.excess_share);
+                    worst_now = (s.name, f, excess);
+                }
+            }
+        }
+        let valve = &c.subsystems[1];
+        let w = valve.worst_regimes.first();
+        println!(
+            "  {label:<7} {}; the valve's residual is worst at {} ({:+.1} %-points of its energy beyond its share of the time)",
+            fit_line(&c),
+            w.map_or("-", |w| w.regime),
+            w.map_or(0.0, |w| 100.0 * w.excess_share)
+        );
+    }
+    println!(
+        "  -> the {} subsystem fails now (fit {:.0} %); the others still match",
+        worst_now.0, worst_now.1
+    );
     Ok(())
 }
