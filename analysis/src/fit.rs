@@ -63,18 +63,12 @@ impl Subsystem {
     /// The log signals this subsystem needs.
     pub fn required(self) -> &'static [&'static str] {
         match self {
-            Self::Compensator => &[
-                "command_pos",
-                "command_vel",
-                "pos",
-                "vel",
-                "dp",
-                "dp_demand",
-                "drive",
-            ],
+            // `dp_demand` too, for the structures with a pressure loop.
+            Self::Compensator => &["command_pos", "command_vel", "pos", "vel", "dp", "drive"],
             Self::Valve => &["drive", "pos", "dp"],
             Self::Load => &["dp", "pos"],
-            Self::Loop => &["demand_pos", "pos", "dp"],
+            // `dp` is compared too where it was logged.
+            Self::Loop => &["demand_pos", "pos"],
         }
     }
 
@@ -313,22 +307,49 @@ pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Predi
                 v.resize(n, last);
                 v
             };
-            Ok(vec![
-                Prediction {
-                    signal: "pos",
-                    measured: run.need("pos")?.to_vec(),
-                    predicted: take("pos"),
-                    input: demand.to_vec(),
-                },
-                Prediction {
+            let mut out = vec![Prediction {
+                signal: "pos",
+                measured: run.need("pos")?.to_vec(),
+                predicted: take("pos"),
+                input: demand.to_vec(),
+            }];
+            if let Some(dp) = run.get("dp") {
+                out.push(Prediction {
                     signal: "dp",
-                    measured: run.need("dp")?.to_vec(),
+                    measured: dp.to_vec(),
                     predicted: take("dp"),
                     input: demand.to_vec(),
-                },
-            ])
+                });
+            }
+            Ok(out)
         }
     }
+}
+
+/// Least squares `x·θ ≈ y` by SVD.
+fn solve_ls(x: &[Vec<f64>], y: &[f64]) -> Result<Vec<f64>> {
+    if x.is_empty() {
+        return Err(AnalysisError::Fit {
+            subsystem: "compensator",
+            reason: "no unsaturated samples to fit the gains on".into(),
+        });
+    }
+    let m = DMatrix::from_fn(x.len(), x[0].len(), |i, j| x[i][j]);
+    let b = DVector::from_column_slice(y);
+    let sol = m
+        .svd(true, true)
+        .solve(&b, 1e-12)
+        .map_err(|e| AnalysisError::Fit {
+            subsystem: "compensator",
+            reason: format!("least squares failed: {e}"),
+        })?;
+    Ok(sol.iter().copied().collect())
+}
+
+/// The factor `1 − sgn(d)·dp/Ps` (floored at 0.1) whose square root the
+/// displacement structure's gain scheduling divides by (plant::Controller).
+fn schedule(d: f64, dp_bar: f64, ps_bar: f64) -> f64 {
+    (1.0 - d.signum() * dp_bar / ps_bar).max(0.1)
 }
 
 fn position_error(run: &RunData) -> Result<Vec<f64>> {
@@ -352,17 +373,44 @@ fn compensator_output(
     let dp = run.need("dp")?;
     let dt = 1.0 / run.fs_hz()?;
     let lim = model.controller.drive_limit_v;
-    let sat = |d: f64| d.clamp(-lim, lim);
+    let c = &model.controller;
+    let fs = 1.0 / dt;
+    // After the law: the notch (if any), the deterministic dither, the
+    // saturation, as in plant::Controller.
+    let mut notch = c
+        .notch
+        .as_ref()
+        .map(|nt| Biquad::notch(nt.freq_hz, nt.width_hz, fs));
+    let t = &run.t;
+    let mut finish = |i: usize, d: f64| -> f64 {
+        let d = match &mut notch {
+            Some(f) => f.step(d),
+            None => d,
+        };
+        let dither = if c.dither_amp_v == 0.0 {
+            0.0
+        } else {
+            c.dither_amp_v * (2.0 * std::f64::consts::PI * c.dither_freq_hz * t[i]).sin()
+        };
+        (d + dither).clamp(-lim, lim)
+    };
+    let ps = model.actuator.supply_pressure_bar;
     let n = e.len();
     Ok(match model.controller.structure {
         Structure::Displacement {
             kp_v_per_deg,
             kd_v_per_deg_s,
-            ..
+            gain_scheduling,
         } => (
             None,
             (0..n)
-                .map(|i| sat(kp_v_per_deg * e[i] + kd_v_per_deg_s * (cv[i] - vel[i])))
+                .map(|i| {
+                    let mut d = kp_v_per_deg * e[i] + kd_v_per_deg_s * (cv[i] - vel[i]);
+                    if gain_scheduling {
+                        d /= schedule(d, dp[i], ps).sqrt();
+                    }
+                    finish(i, d)
+                })
                 .collect(),
         ),
         Structure::DisplacementPressure {
@@ -383,7 +431,7 @@ fn compensator_output(
                 .map(|i| {
                     let err = pd[i] - dp[i];
                     integ = (integ + ki_v_per_bar_s * err * dt).clamp(-lim, lim);
-                    sat(kpp_v_per_bar * err + integ)
+                    finish(i, kpp_v_per_bar * err + integ)
                 })
                 .collect();
             (Some(pd), drive)
@@ -401,7 +449,7 @@ fn compensator_output(
                     .collect()
             };
             let drive = (0..n)
-                .map(|i| sat(kpp_v_per_bar * (pd[i] - dp[i])))
+                .map(|i| finish(i, kpp_v_per_bar * (pd[i] - dp[i])))
                 .collect();
             (Some(pd), drive)
         }
@@ -419,7 +467,7 @@ fn compensator_output(
                     .collect()
             };
             let drive = (0..n)
-                .map(|i| sat(kpp_v_per_bar * (pd[i] - dp[i])))
+                .map(|i| finish(i, kpp_v_per_bar * (pd[i] - dp[i])))
                 .collect();
             (Some(pd), drive)
         }
@@ -652,6 +700,7 @@ pub fn least_squares(
     let mut lambda = 1e-3;
     let mut iterations = 0;
     let mut converged = false;
+    let mut stalled = false;
     // A probe that leaves the model's valid region (e.g. a Coulomb level
     // above the breakaway level) is tried on the other side.
     let jacobian = |z: &DVector<f64>, r: &DVector<f64>| -> Result<DMatrix<f64>> {
@@ -735,13 +784,17 @@ pub fn least_squares(
             lambda *= 4.0;
         }
         if !improved {
-            converged = true; // no downhill step left: a (local) minimum
-            break;
-        }
-        if converged {
+            // No downhill step at any damping: a (local) minimum if the
+            // gradient is negligible, else a stall (e.g. every trial failed).
+            let gnorm = g.norm();
+            converged = gnorm <= 1e-6 * (2.0 * c).sqrt().max(1e-300) * (r.len() as f64).sqrt();
+            stalled = !converged;
             break;
         }
         j = jacobian(&z, &r)?;
+        if converged {
+            break;
+        }
     }
     let fitted = to_model(&z)?;
     // Standard errors and identifiability from the final Jacobian.
@@ -792,7 +845,11 @@ pub fn least_squares(
             }
         }
     }
-    if !converged {
+    if stalled {
+        warnings.push(format!(
+            "stopped after {iterations} iterations: no downhill step at any damping, though the gradient is not negligible (cost {c:.3e} from {c0:.3e}); a trial simulation may have failed"
+        ));
+    } else if !converged {
         warnings.push(format!(
             "did not converge in {} iterations (cost {c:.3e} from {c0:.3e})",
             opts.max_iterations
@@ -817,85 +874,128 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
         return Ok((model.clone(), Vec::new(), c0, c0, 0, true, Vec::new()));
     }
     let lim = model.controller.drive_limit_v;
-    // Regressors of the pressure demand (or of the drive for `displacement`)
-    // and of the drive given the pressure error.
-    let mut xa: Vec<Vec<f64>> = Vec::new();
-    let mut ya = Vec::new();
-    let mut xb: Vec<Vec<f64>> = Vec::new();
-    let mut yb = Vec::new();
+    let c = &model.controller;
+    if c.notch.is_some() {
+        return Err(AnalysisError::Fit {
+            subsystem: "compensator",
+            reason: "exact least squares cannot invert the notch filter on the drive: fix the gains, or fit with the notch off".into(),
+        });
+    }
+    let ps = model.actuator.supply_pressure_bar;
     let structure = model.controller.structure;
-    for run in runs {
-        let e = position_error(run)?;
-        let (cv, vel, dp) = (run.need("command_vel")?, run.need("vel")?, run.need("dp")?);
-        let (pd, drive) = (run.need("dp_demand")?, run.need("drive")?);
-        let dt = 1.0 / run.fs_hz()?;
-        let outer_closed = replayable(run);
-        let mut integ = 0.0;
-        for i in 0..e.len() {
-            let free_drive = drive[i].abs() < 0.98 * lim;
-            let mut push_a = |x: Vec<f64>, y: f64| {
-                if outer_closed {
-                    xa.push(x);
-                    ya.push(y);
-                }
+    // The displacement_pressure integrator is clamped at ±drive_limit: its
+    // law is fitted differenced (independent of the integrator's state),
+    // twice, the second time without the samples where it is clamped.
+    let mut kpp_pass1: Option<f64> = None;
+    let mut pass = 0;
+    let (a, b) = loop {
+        pass += 1;
+        // Regressors of the pressure demand (or of the drive for
+        // `displacement`) and of the drive given the pressure error; the
+        // drive without its (deterministic) dither.
+        let mut xa: Vec<Vec<f64>> = Vec::new();
+        let mut ya = Vec::new();
+        let mut xb: Vec<Vec<f64>> = Vec::new();
+        let mut yb = Vec::new();
+        for run in runs.iter() {
+            let e = position_error(run)?;
+            let (cv, vel, dp) = (run.need("command_vel")?, run.need("vel")?, run.need("dp")?);
+            let drive = run.need("drive")?;
+            let pd = if structure.has_pressure_loop() {
+                run.need("dp_demand")?
+            } else {
+                drive
             };
-            match structure {
-                Structure::Displacement { .. } => {
-                    if free_drive {
-                        push_a(vec![e[i], cv[i] - vel[i]], drive[i]);
+            let dt = 1.0 / run.fs_hz()?;
+            let outer_closed = replayable(run);
+            let (mut prev_law, mut prev_err, mut prev_free) = (0.0, 0.0, false);
+            for i in 0..drive.len() {
+                let free_drive = drive[i].abs() < 0.98 * lim;
+                let dither = if c.dither_amp_v == 0.0 {
+                    0.0
+                } else {
+                    c.dither_amp_v
+                        * (2.0 * std::f64::consts::PI * c.dither_freq_hz * run.t[i]).sin()
+                };
+                let law = drive[i] - dither;
+                let mut push_a = |x: Vec<f64>, y: f64| {
+                    if outer_closed {
+                        xa.push(x);
+                        ya.push(y);
+                    }
+                };
+                match structure {
+                    Structure::Displacement {
+                        gain_scheduling, ..
+                    } => {
+                        if free_drive {
+                            let y = if gain_scheduling {
+                                law * schedule(law, dp[i], ps).sqrt()
+                            } else {
+                                law
+                            };
+                            push_a(vec![e[i], cv[i] - vel[i]], y);
+                        }
+                    }
+                    Structure::DisplacementPressure { .. } => {
+                        push_a(vec![e[i], cv[i] - vel[i]], pd[i]);
+                        // Differenced: Δdrive = kpp·Δerr + ki·err·dt holds
+                        // whatever the integrator's state, except while it
+                        // is clamped (pass 2 leaves those samples out).
+                        let err = pd[i] - dp[i];
+                        let integ_free = |d: f64, er: f64| match kpp_pass1 {
+                            Some(kpp) => (d - kpp * er).abs() < 0.999 * lim,
+                            None => true,
+                        };
+                        if i > 0
+                            && free_drive
+                            && prev_free
+                            && integ_free(law, err)
+                            && integ_free(prev_law, prev_err)
+                        {
+                            xb.push(vec![err - prev_err, err * dt]);
+                            yb.push(law - prev_law);
+                        }
+                        prev_law = law;
+                        prev_err = err;
+                    }
+                    Structure::PressureRate { .. } => {
+                        push_a(vec![e[i], vel[i]], pd[i]);
+                        if free_drive {
+                            xb.push(vec![pd[i] - dp[i]]);
+                            yb.push(law);
+                        }
+                    }
+                    Structure::PressureRateFf { .. } => {
+                        push_a(vec![e[i], cv[i], vel[i]], pd[i]);
+                        if free_drive {
+                            xb.push(vec![pd[i] - dp[i]]);
+                            yb.push(law);
+                        }
                     }
                 }
-                Structure::DisplacementPressure { .. } => {
-                    push_a(vec![e[i], cv[i] - vel[i]], pd[i]);
-                    integ += (pd[i] - dp[i]) * dt;
-                    if free_drive {
-                        xb.push(vec![pd[i] - dp[i], integ]);
-                        yb.push(drive[i]);
-                    }
-                }
-                Structure::PressureRate { .. } => {
-                    push_a(vec![e[i], vel[i]], pd[i]);
-                    if free_drive {
-                        xb.push(vec![pd[i] - dp[i]]);
-                        yb.push(drive[i]);
-                    }
-                }
-                Structure::PressureRateFf { .. } => {
-                    push_a(vec![e[i], cv[i], vel[i]], pd[i]);
-                    if free_drive {
-                        xb.push(vec![pd[i] - dp[i]]);
-                        yb.push(drive[i]);
-                    }
-                }
+                prev_free = free_drive;
             }
         }
-    }
-    let solve = |x: &[Vec<f64>], y: &[f64]| -> Result<Vec<f64>> {
-        if x.is_empty() {
-            return Err(AnalysisError::Fit {
-                subsystem: "compensator",
-                reason: "no unsaturated samples to fit the gains on".into(),
-            });
+        let a = solve_ls(&xa, &ya)?;
+        let b = if structure.has_pressure_loop() {
+            solve_ls(&xb, &yb)?
+        } else {
+            Vec::new()
+        };
+        // displacement_pressure: a second pass without the samples where
+        // the integrator sits at its clamp (seen with the first pass's kpp).
+        match structure {
+            Structure::DisplacementPressure { .. } if pass == 1 => kpp_pass1 = Some(b[0]),
+            _ => break (a, b),
         }
-        let m = DMatrix::from_fn(x.len(), x[0].len(), |i, j| x[i][j]);
-        let b = DVector::from_column_slice(y);
-        let sol = m
-            .svd(true, true)
-            .solve(&b, 1e-12)
-            .map_err(|e| AnalysisError::Fit {
-                subsystem: "compensator",
-                reason: format!("least squares failed: {e}"),
-            })?;
-        Ok(sol.iter().copied().collect())
     };
-    let a = solve(&xa, &ya)?;
     let gains: Vec<(&str, f64)> = match structure {
         Structure::Displacement { .. } => vec![
             ("controller.structure.kp_v_per_deg", a[0]),
             ("controller.structure.kd_v_per_deg_s", a[1]),
         ],
         Structure::DisplacementPressure { .. } => {
-            let b = solve(&xb, &yb)?;
             vec![
                 ("controller.structure.kp_bar_per_deg", a[0]),
                 ("controller.structure.kd_bar_per_deg_s", a[1]),
@@ -904,7 +1004,6 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
             ]
         }
         Structure::PressureRate { .. } => {
-            let b = solve(&xb, &yb)?;
             let kr = -a[1];
             vec![
                 ("controller.structure.kp_per_s", a[0] / kr),
@@ -913,7 +1012,6 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
             ]
         }
         Structure::PressureRateFf { .. } => {
-            let b = solve(&xb, &yb)?;
             let kr = -a[2];
             vec![
                 ("controller.structure.kp_per_s", a[0] / kr),

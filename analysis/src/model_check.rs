@@ -57,9 +57,13 @@ pub struct SubsystemCheck {
     pub name: &'static str,
     /// Pooled NRMSE fit over the held-out runs (all runs if none is held out) [%].
     pub fit_pct: Metric<f64>,
-    /// Pooled RMS of the residual, in the output's unit.
+    /// The output `rms` and `max_abs` are of (`drive` [V], `dp` [bar],
+    /// `rate` [deg/s], `pos` [deg] for the four subsystems); `runs[]` has
+    /// every output's own.
+    pub signal: &'static str,
+    /// Pooled RMS of the residual of `signal`, in its unit.
     pub rms: f64,
-    /// Largest |residual|.
+    /// Largest |residual| of `signal`.
     pub max_abs: f64,
     /// Regimes by how much more residual energy they hold than their share of
     /// the time (`excess_share`), largest first.
@@ -153,8 +157,15 @@ pub fn check_model(
         // Pooled NRMSE: each output normalised by its own spread, so dp and
         // pos of the loop weigh alike.
         let (mut num, mut den, mut sq, mut n, mut max_abs) = (0.0, 0.0, 0.0, 0usize, 0.0_f64);
+        let mut n_all = 0usize;
         let mut energy: Vec<(&'static str, f64, f64, Vec<PooledInterval>)> = Vec::new();
         let mut total_energy = 0.0;
+        let primary = match sub {
+            Subsystem::Compensator => "drive",
+            Subsystem::Valve => "dp",
+            Subsystem::Load => "rate",
+            Subsystem::Loop => "pos",
+        };
         for (c, p) in &pool {
             let m = p.measured.iter().sum::<f64>() / p.measured.len() as f64;
             let spread: f64 = p.measured.iter().map(|y| (y - m).powi(2)).sum();
@@ -168,9 +179,12 @@ pub fn check_model(
                 num += err / spread;
                 den += 1.0;
             }
-            sq += err;
-            n += p.measured.len();
-            max_abs = max_abs.max(c.validation.max_abs);
+            n_all += p.measured.len();
+            if p.signal == primary {
+                sq += err;
+                n += p.measured.len();
+                max_abs = max_abs.max(c.validation.max_abs);
+            }
             // Energy pooled in each run's own normalised units, so that a
             // run with a large signal does not speak for all.
             let err_norm = if spread > 0.0 { err / spread } else { 0.0 };
@@ -195,6 +209,10 @@ pub fn check_model(
         }
         let fit_pct = if den > 0.0 {
             Metric::Value(100.0 * (1.0 - (num / den).sqrt()))
+        } else if !pool.is_empty() {
+            Metric::unavailable(
+                "the measured output is constant on every checked run: fit % is undefined",
+            )
         } else {
             Metric::unavailable(format!(
                 "no run could be checked for the {} subsystem ({})",
@@ -214,7 +232,11 @@ pub fn check_model(
                 } else {
                     0.0
                 };
-                let time_share = if n > 0 { samples / n as f64 } else { 0.0 };
+                let time_share = if n_all > 0 {
+                    samples / n_all as f64
+                } else {
+                    0.0
+                };
                 PooledRegime {
                     regime,
                     energy_share,
@@ -227,6 +249,7 @@ pub fn check_model(
         worst.sort_by(|a, b| b.excess_share.total_cmp(&a.excess_share));
         out.push(SubsystemCheck {
             name: sub.name(),
+            signal: primary,
             fit_pct,
             rms: if n > 0 { (sq / n as f64).sqrt() } else { 0.0 },
             max_abs,
@@ -259,19 +282,31 @@ impl std::fmt::Display for ModelCheck {
                 Metric::Value(v) => format!("{v:.2} %"),
                 Metric::Unavailable(why) => format!("unavailable ({why})"),
             };
+            if s.runs.is_empty() {
+                writeln!(f, "\n{} subsystem: {fit}", s.name)?;
+                for (run, why) in &s.skipped {
+                    writeln!(f, "    skipped {run}: {why}")?;
+                }
+                continue;
+            }
+            let mut pooled: Vec<&str> = s
+                .runs
+                .iter()
+                .filter(|r| !r.fitted_on || !s.held_out)
+                .map(|r| r.run.as_str())
+                .collect();
+            pooled.dedup();
             writeln!(
                 f,
-                "\n{} subsystem: fit {fit} on {} runs ({}), rms {:.4}, max |e| {:.4}",
+                "\n{} subsystem: fit {fit} on {} {} run(s), {} rms {:.4}, max |e| {:.4}",
                 s.name,
+                pooled.len(),
                 if s.held_out {
                     "held-out"
                 } else {
-                    "all, none held out"
+                    "(none held out)"
                 },
-                s.runs
-                    .iter()
-                    .filter(|r| !r.fitted_on || !s.held_out)
-                    .count(),
+                s.signal,
                 s.rms,
                 s.max_abs
             )?;

@@ -87,7 +87,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             Err(e) => eprintln!("{}: skipped: {e}", sub.name()),
         }
     }
-    model.fit.fitted_on = runs.iter().map(|r| r.name.clone()).collect();
+    if results.is_empty() {
+        anyhow::bail!(
+            "nothing was fitted (see the subsystems skipped above); {} not written",
+            a.out.display()
+        );
+    }
+    // The runs some subsystem actually used, in the order given.
+    model.fit.fitted_on = runs
+        .iter()
+        .map(|r| r.name.clone())
+        .filter(|name| results.iter().any(|res| res.runs.contains(name)))
+        .collect();
     std::fs::write(
         &a.out,
         format!(

@@ -328,3 +328,82 @@ fn val_fit_load_friction_levels_across_an_invalid_region() {
     assert!((tc - 20.0).abs() < 0.4, "{tc}");
     assert!((ts - 30.0).abs() < 3.0, "{ts}");
 }
+
+/// The compensator's exact least squares inverts every structure's law, with
+/// dither on the drive, saturation (the 90° step), the displacement_pressure
+/// integrator clamping, and gain scheduling.
+#[test]
+fn val_compensator_gains_exact_for_every_structure() {
+    let cases: [(&str, bool); 5] = [
+        ("displacement", false),
+        ("displacement", true),
+        ("displacement_pressure", false),
+        ("pressure_rate", false),
+        ("pressure_rate_ff", false),
+    ];
+    for (structure, scheduled) in cases {
+        let mut truth = model(structure, &["orifice_nonlinearity"]);
+        truth.controller.dither_amp_v = 0.1;
+        if let fmscope_plant::Structure::Displacement {
+            gain_scheduling, ..
+        } = &mut truth.controller.structure
+        {
+            *gain_scheduling = scheduled;
+        }
+        let runs: Vec<_> = [
+            ("peak-rate", 1.0),
+            ("step 10", 1.0),
+            ("chirp 1 30 1 3", 3.0),
+        ]
+        .iter()
+        .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+        .collect();
+        let paths: Vec<String> = {
+            let v: toml::Value = toml::Value::try_from(&truth.controller.structure).unwrap();
+            v.as_table()
+                .unwrap()
+                .iter()
+                .filter(|(_, x)| x.is_float())
+                .map(|(k, _)| format!("controller.structure.{k}"))
+                .collect()
+        };
+        let mut start = truth.clone();
+        for p in &paths {
+            let v = truth.param(p).unwrap();
+            start = start.with_param(p, v * 0.7).unwrap();
+        }
+        start.fit.free = paths
+            .iter()
+            .map(|p| {
+                let v = truth.param(p).unwrap().abs();
+                free(p, 0.0, (v * 3.0).max(1e-3))
+            })
+            .collect();
+        let (m, res) = fit_subsystem(
+            &start,
+            Subsystem::Compensator,
+            &runs,
+            &FitOptions::default(),
+            &mut |_| {},
+        )
+        .unwrap();
+        for p in &paths {
+            let (got, want) = (m.param(p).unwrap(), truth.param(p).unwrap());
+            let tol = 1e-6 * want.abs().max(1e-9);
+            assert!(
+                (got - want).abs() <= tol,
+                "{structure} (scheduled {scheduled}): {p} {got} vs {want}; {:?}",
+                res.warnings
+            );
+        }
+        let p = predict(&m, Subsystem::Compensator, &runs[0]).unwrap();
+        let drive = p.iter().find(|x| x.signal == "drive").unwrap();
+        let worst = drive
+            .predicted
+            .iter()
+            .zip(&drive.measured)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{structure}: drive off by {worst} V");
+    }
+}
