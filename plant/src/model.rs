@@ -339,7 +339,7 @@ pub enum Effect {
     /// Square-root pressure-flow law of the orifice (seed 2.1.2); off = linear valve.
     OrificeNonlinearity {
         /// Pressure drop below which the law turns laminar (regularises the
-        /// infinite slope of the square root at zero drop) [bar]. Default 1.
+        /// infinite slope of the square root at zero drop) [bar]. Default 2.
         laminar_drop_bar: f64,
     },
     /// Stick-slip of the spool (seed 2.1.1): Karnopp static + Coulomb
@@ -424,7 +424,7 @@ impl Effect {
     pub fn default_for(name: &str) -> Result<Self, PlantError> {
         Ok(match name {
             "orifice_nonlinearity" => Self::OrificeNonlinearity {
-                laminar_drop_bar: 1.0,
+                laminar_drop_bar: 2.0,
             },
             "valve_stiction" => Self::ValveStiction {
                 static_frac: 0.014,
@@ -599,6 +599,64 @@ impl Model {
             .map_err(|e: toml::de::Error| PlantError::Parse(e.to_string()))?;
         model.validate()?;
         Ok(model)
+    }
+
+    /// The largest physics step [s] that integrates this model stably and
+    /// accurately with RK4: `simulation.max_step_s`, shortened where a fast
+    /// mode needs it (2/ω for the spool, the hydraulic and the structural
+    /// modes; 2.5/λ for the stiffest pressure decay, including the orifice
+    /// law's laminar region at full opening). RK4's stability limit is 2.78/λ.
+    pub fn stable_step_s(&self) -> f64 {
+        let pi2 = 2.0 * std::f64::consts::PI;
+        let wv = pi2 * self.valve.natural_freq_hz;
+        let c4 = 4.0 * self.actuator.bulk_modulus_pa / self.actuator.volume_m3;
+        let dm = self.actuator.dm_m3_per_rad;
+        let j = self.load.inertia_kg_m2;
+        let mut jm = j;
+        let mut w_struct: f64 = 0.0;
+        if let Some(Effect::StructuralResonance {
+            freq_hz,
+            table_inertia_frac,
+            ..
+        }) = self.effect("structural_resonance")
+        {
+            let jt = table_inertia_frac * j;
+            jm = j - jt;
+            let k = jt * (pi2 * freq_hz).powi(2);
+            w_struct = (k * (1.0 / jm + 1.0 / jt)).sqrt();
+        }
+        let wh = (c4 * dm * dm / jm).sqrt();
+        let kv = self.valve.rated_flow_lpm / 60_000.0 / (self.valve.rated_drop_bar * 1e5).sqrt();
+        let orifice_stiffness = match self.effect("orifice_nonlinearity") {
+            Some(Effect::OrificeNonlinearity { laminar_drop_bar }) => {
+                kv / (laminar_drop_bar * 1e5).sqrt()
+            }
+            _ => 0.0,
+        };
+        let ctp = match self.effect("internal_leakage") {
+            Some(Effect::InternalLeakage { ctp_m3_per_s_pa }) => *ctp_m3_per_s_pa,
+            _ => 0.0,
+        };
+        let lam = c4 * (self.valve.kc_m3_per_s_pa + ctp + orifice_stiffness);
+        let lag = match self.effect("pressure_sensor_lag") {
+            Some(Effect::PressureSensorLag { time_constant_s }) if *time_constant_s > 0.0 => {
+                1.0 / time_constant_s
+            }
+            _ => 0.0,
+        };
+        let mut h = self.simulation.max_step_s;
+        for (limit, rate) in [
+            (2.0, wv),
+            (2.0, wh),
+            (2.0, w_struct),
+            (2.5, lam),
+            (2.5, lag),
+        ] {
+            if rate > 0.0 {
+                h = h.min(limit / rate);
+            }
+        }
+        h
     }
 
     /// The drive-path delay [s] (0 unless `transport_delay` is on).

@@ -206,6 +206,8 @@ pub(crate) enum Generator {
         f0_hz: f64,
         k: f64,
         amp_deg: f64,
+        /// End of the sweep [s]; after it the demand goes on at f1.
+        end_s: f64,
     },
     Multisine {
         w0: f64,
@@ -246,6 +248,7 @@ impl Generator {
                 f0_hz: *f0_hz,
                 k: (f1_hz / f0_hz).ln() / d,
                 amp_deg: *amp_deg,
+                end_s: *d,
             },
             Procedure::Multisine {
                 f0_hz,
@@ -363,12 +366,19 @@ impl Generator {
                     acc_deg_s2: -amp_deg * w * w * s,
                 }
             }
-            Self::Chirp { f0_hz, k, amp_deg } => {
-                // phase φ(t) = 2π f0 (e^{kt} − 1)/k, instantaneous f = f0 e^{kt}
-                let e = (k * t).exp();
-                let phi = 2.0 * PI * f0_hz * (e - 1.0) / k;
+            Self::Chirp {
+                f0_hz,
+                k,
+                amp_deg,
+                end_s,
+            } => {
+                // phase φ(t) = 2π f0 (e^{kt} − 1)/k, instantaneous f = f0 e^{kt};
+                // after the sweep, a sine at f1 continuing its phase.
+                let tc = t.min(*end_s);
+                let e = (k * tc).exp();
                 let dphi = 2.0 * PI * f0_hz * e;
-                let ddphi = dphi * k;
+                let phi = 2.0 * PI * f0_hz * (e - 1.0) / k + dphi * (t - tc);
+                let ddphi = if t > *end_s { 0.0 } else { dphi * k };
                 let (s, c) = phi.sin_cos();
                 Demand {
                     pos_deg: amp_deg * s,

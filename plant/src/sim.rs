@@ -297,6 +297,22 @@ impl Simulation {
     pub fn new(model: &Model, test: &Procedure, opts: RunOptions) -> Result<Self, PlantError> {
         model.validate()?;
         let fs_hz = model.controller.rate_hz;
+        // A demand above half the controller rate cannot be sampled.
+        let top_hz = match test {
+            Procedure::Sine { freq_hz, .. } | Procedure::InnerStiction { freq_hz, .. } => *freq_hz,
+            Procedure::Chirp { f1_hz, .. } | Procedure::Multisine { f1_hz, .. } => *f1_hz,
+            _ => 0.0,
+        };
+        if top_hz >= 0.5 * fs_hz {
+            return Err(PlantError::Test {
+                arg: test_label(test),
+                reason: format!(
+                    "its highest frequency {top_hz} Hz is not below half the controller rate ({} Hz)",
+                    0.5 * fs_hz
+                ),
+                grammar: crate::procedure::GRAMMAR,
+            });
+        }
         let generator = Generator::new(test, opts.replay.as_ref())?;
         let duration_s = opts
             .duration_s
@@ -304,7 +320,11 @@ impl Simulation {
             .unwrap_or_else(|| test.default_duration_s());
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
             return Err(PlantError::Range {
-                key: "--duration".into(),
+                key: if opts.duration_s.is_some() {
+                    "--duration".into()
+                } else {
+                    format!("the duration of `{}`", test_label(test))
+                },
                 value: duration_s,
                 expected: "a duration in (0, 86400] s".into(),
             });
@@ -330,7 +350,8 @@ impl Simulation {
         };
         let plant = Plant::from_model(model);
         let period = 1.0 / fs_hz;
-        let substeps = (period / model.simulation.max_step_s).ceil().max(1.0) as usize;
+        let max_step_s = model.stable_step_s();
+        let substeps = (period / max_step_s).ceil().max(1.0) as usize;
         let delay_s = model.transport_delay_s();
         let hist_len = (delay_s * fs_hz).ceil() as usize + 2;
         let limiter = (model.limiter.enabled && !test.bypasses_limiter())
@@ -416,7 +437,7 @@ impl Simulation {
             k: 0,
             substeps,
             h_s: period / substeps as f64,
-            max_step_s: model.simulation.max_step_s,
+            max_step_s,
             drive_limit_v: model.controller.drive_limit_v,
             current_ma_per_v: model.amplifier.rated_current_ma / model.controller.drive_limit_v,
             pos_resolution_deg: model.sensors.pos_resolution_deg,
@@ -471,8 +492,22 @@ impl Simulation {
         ))
     }
 
-    /// Run to the end and collect every signal.
+    /// Run to the end and collect every signal. A run whose columns would
+    /// take more than 4 GiB is refused: step through it with
+    /// [`Simulation::step`] (or `fmscope simulate --stream`) instead.
     pub fn run(mut self) -> Result<Trace, PlantError> {
+        let bytes = self.n_samples as f64 * SIGNALS.len() as f64 * 8.0;
+        if bytes > 4.0 * 1024.0 * 1024.0 * 1024.0 {
+            return Err(PlantError::Range {
+                key: "--duration".into(),
+                value: self.n_samples as f64 / self.fs_hz,
+                expected: format!(
+                    "a run whose {} columns fit in 4 GiB (this one needs {:.1} GiB); stream a longer one",
+                    SIGNALS.len(),
+                    bytes / 1024f64.powi(3)
+                ),
+            });
+        }
         let mut columns: Vec<Vec<f64>> = (0..SIGNALS.len())
             .map(|_| Vec::with_capacity(self.n_samples))
             .collect();
@@ -504,6 +539,17 @@ impl Simulation {
             Some(l) => l.update(demand),
             None => demand,
         };
+        if !(demand.pos_deg.is_finite()
+            && demand.vel_deg_s.is_finite()
+            && demand.acc_deg_s2.is_finite())
+        {
+            return Err(PlantError::Diverged {
+                t_s: t,
+                state: "demand",
+                value: demand.pos_deg,
+                why: "the test's demand is not finite (check its amplitude and frequency)",
+            });
+        }
         let s = self.state;
         let true_pos_deg = s[TH_T] / DEG;
         let mut pos = true_pos_deg + self.pos_noise_deg * self.gauss();
@@ -527,6 +573,15 @@ impl Simulation {
         if let Some(v) = open {
             out.drive_v = v.clamp(-self.drive_limit_v, self.drive_limit_v);
             out.dp_demand_bar = 0.0;
+        }
+        if !(out.drive_v.is_finite() && out.dp_demand_bar.is_finite() && out.vel_deg_s.is_finite())
+        {
+            return Err(PlantError::Diverged {
+                t_s: t,
+                state: "controller output",
+                value: out.dp_demand_bar,
+                why: "the compensator's pressure demand, drive or rate estimate is not finite (check the controller gains)",
+            });
         }
         let n_hist = self.drive_hist.len();
         self.drive_hist[self.k % n_hist] = out.drive_v;

@@ -140,7 +140,7 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
     let lag_inv = plant.sensor_lag_inv_s;
     let drive_limit = model.controller.drive_limit_v;
     let delay_periods = model.transport_delay_s() / period;
-    let max_step = model.simulation.max_step_s;
+    let max_step = model.stable_step_s();
     let n = t.len();
     let mut s = [0.0, 0.0, run.initial_dp_bar * BAR, run.initial_dp_bar * BAR];
     let mut slip = StickSlip::at_rest();
@@ -234,7 +234,7 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
     let (load, act) = (&plant.load, &plant.actuator);
     let inv_jm = 1.0 / load.jm;
     let n = t.len();
-    let steps = (period / model.simulation.max_step_s).ceil().max(1.0) as usize;
+    let steps = (period / model.stable_step_s()).ceil().max(1.0) as usize;
     let h = period / steps as f64;
     let (p0, w0) = (run.initial_pos_deg * DEG, run.initial_rate_deg_s * DEG);
     let mut s = [p0, w0, p0, w0];

@@ -138,23 +138,68 @@ fn default_file_round_trips_and_effects_switch_on_exactly() {
     assert_eq!(names, ["valve_stiction", "transport_delay"]);
 }
 
-/// A model that goes non-finite stops with the time and the state named,
-/// and no sample after it is produced.
+/// A run that leaves the physical envelope stops with the time and the state
+/// named, and no sample after it is produced. (A stiff model no longer
+/// diverges: the physics step shortens itself to the fastest mode, see
+/// `Model::stable_step_s`.)
 #[test]
-fn diverging_model_names_time_and_state() {
-    let mut m = Model::default_axis();
-    m.actuator.bulk_modulus_pa = 1e13; // RK4 at 62.5 µs is unstable for this stiffness
+fn diverging_run_names_time_and_state() {
+    let m = Model::default_axis();
     let e = Simulation::new(
         &m,
         &Procedure::parse("step 1").unwrap(),
-        RunOptions::default(),
+        RunOptions {
+            initial_rate_deg_s: 1e6,
+            ..Default::default()
+        },
     )
     .unwrap()
     .run()
     .unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, PlantError::Diverged { .. }), "{msg}");
-    assert!(msg.contains("t = ") && msg.contains("state `"), "{msg}");
+    assert!(
+        msg.contains("t = 0.000000 s") && msg.contains("state `actuator_rate`"),
+        "{msg}"
+    );
+}
+
+/// A stiff model (oil 10 000 times stiffer) is integrated stably: the
+/// physics step shortens to the fastest mode instead of blowing up.
+#[test]
+fn stiff_model_is_integrated_stably() {
+    let mut m = Model::default_axis();
+    m.actuator.bulk_modulus_pa = 1e13;
+    m.valve.natural_freq_hz = 5000.0;
+    assert!(m.stable_step_s() < 125e-6);
+    let tr = Simulation::new(
+        &m,
+        &Procedure::parse("step 1").unwrap(),
+        RunOptions::default(),
+    )
+    .unwrap()
+    .run()
+    .unwrap();
+    let pos = tr.column("pos").unwrap();
+    assert!(
+        (pos[pos.len() - 1] - 1.0).abs() < 0.01,
+        "{}",
+        pos[pos.len() - 1]
+    );
+}
+
+/// Demands the controller cannot sample, or that are not finite, are refused
+/// by name before anything runs.
+#[test]
+fn demand_above_nyquist_is_refused() {
+    let m = Model::default_axis();
+    for t in ["sine 2000 1", "chirp 1 3000 1 1", "multisine 1 2500 1 1"] {
+        let e = Simulation::new(&m, &Procedure::parse(t).unwrap(), RunOptions::default())
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains("half the controller rate"), "{t}: {e}");
+    }
 }
 
 #[test]

@@ -359,7 +359,7 @@ fn val_compensator_gains_exact_for_every_structure() {
         .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
         .collect();
         let paths: Vec<String> = {
-            let v: toml::Value = toml::Value::try_from(&truth.controller.structure).unwrap();
+            let v: toml::Value = toml::Value::try_from(truth.controller.structure).unwrap();
             v.as_table()
                 .unwrap()
                 .iter()
