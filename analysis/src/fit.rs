@@ -76,7 +76,7 @@ impl Subsystem {
     pub fn owns(self, path: &str) -> bool {
         const VALVE: [&str; 11] = [
             "valve.",
-            "amplifier.",
+            "actuator.supply_pressure_bar",
             "actuator.volume_m3",
             "actuator.bulk_modulus_pa",
             "actuator.dm_m3_per_rad",
@@ -97,7 +97,15 @@ impl Subsystem {
             Self::Compensator => path.starts_with("controller.structure."),
             Self::Valve => VALVE.iter().any(|p| path.starts_with(p)),
             Self::Load => LOAD.iter().any(|p| path.starts_with(p)),
-            Self::Loop => true,
+            // Everything physical and in the controller, but not the
+            // controller's rate (taken from the log) nor the sensors' noise,
+            // the integration settings or the run's labels.
+            Self::Loop => {
+                path != "controller.rate_hz"
+                    && !["sensors.", "simulation.", "run.", "fit."]
+                        .iter()
+                        .any(|p| path.starts_with(p))
+            }
         }
     }
 }

@@ -35,6 +35,14 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // `fmscope ... | head` ends quietly, as command-line tools do, instead
+    // of panicking on a closed pipe.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any
+    // thread starts has no other effect on the process.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(a) => commands::demo::run(a),

@@ -106,9 +106,24 @@ pub fn write(path: &Path, logs: &[RunLog]) -> Result<(), IngestError> {
             }),
         }
     };
-    match format {
-        Format::Mcap => mcap::write(path, logs),
-        Format::Parquet => parquet::write(path, one("Parquet")?),
-        Format::Csv => csv::write(path, one("CSV")?),
+    // Write beside the target and rename at the end: an error part-way
+    // leaves no partial file under the name asked for (and an existing file
+    // of that name untouched).
+    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
+    tmp_name.push(format!(".partial-{}", std::process::id()));
+    let tmp = path.with_file_name(tmp_name);
+    let written = match format {
+        Format::Mcap => mcap::write(&tmp, logs),
+        Format::Parquet => one("Parquet").and_then(|l| parquet::write(&tmp, l)),
+        Format::Csv => one("CSV").and_then(|l| csv::write(&tmp, l)),
+    };
+    match written {
+        Ok(()) => {
+            std::fs::rename(&tmp, path).map_err(|e| IngestError::io(path, "rename into place", e))
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
     }
 }

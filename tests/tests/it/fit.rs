@@ -1,7 +1,7 @@
 //! Issue 5: the model fitted subsystem by subsystem to logs of the
 //! simulated axis comes back to the parameters that made the logs.
 
-use fmscope_analysis::fit::{FitOptions, SUBSYSTEMS, Subsystem, fit_subsystem, predict};
+use fmscope_analysis::fit::{FitOptions, Subsystem, fit_subsystem, predict};
 use fmscope_plant::FreeParam;
 use fmscope_tests::*;
 
@@ -79,7 +79,6 @@ fn val_fit_recovers_the_parameters_of_the_simulated_axis() {
         let (got, want) = (m.param(path).unwrap(), truth.param(path).unwrap());
         assert!(((got - want) / want).abs() < tol, "{path}: {got} vs {want}");
     }
-    let _ = (SUBSYSTEMS, predict as fn(_, _, _) -> _);
 }
 
 /// The whole loop (demand → pos and dp) replays the demand through the
