@@ -157,7 +157,7 @@ impl RunData {
 /// Cut-off of the zero-phase filter before differentiating the displacement
 /// into a rate [Hz]: well above the loop bandwidth, well below the 4 kHz
 /// sample rate's noise.
-pub const RATE_FILTER_HZ: f64 = 200.0;
+pub const RATE_FILTER_HZ: f64 = 400.0;
 
 /// Rate [deg/s] of `pos` [deg] sampled at `fs_hz`: a 2nd-order Butterworth
 /// run forward and backward (zero phase), then a central difference
@@ -207,9 +207,23 @@ pub struct Prediction {
 
 /// Whether the run can drive the whole loop from its demand: an
 /// inner-loop test excites the pressure loop with the outer loops open,
-/// which a demand replay cannot reproduce.
+/// which a demand replay cannot reproduce. Known by its `test` metadata
+/// (`inner-stiction ...`), or by a displacement demand that never moves
+/// while the pressure demand does.
 fn replayable(run: &RunData) -> bool {
-    !run.test.starts_with("inner-stiction")
+    if run.test.starts_with("inner-stiction") {
+        return false;
+    }
+    let span = |x: &[f64]| {
+        let (lo, hi) = x
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+        hi - lo
+    };
+    match (run.get("demand_pos"), run.get("dp_demand")) {
+        (Some(d), Some(pd)) => !(span(d) == 0.0 && span(pd) > 0.0),
+        _ => true,
+    }
 }
 
 /// The subsystem's predictions on one run (the loop gives `pos`, then `dp`).
@@ -334,8 +348,9 @@ pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Predi
     }
 }
 
-/// Least squares `x·θ ≈ y` by SVD.
-fn solve_ls(x: &[Vec<f64>], y: &[f64]) -> Result<Vec<f64>> {
+/// Least squares `x·θ ≈ y` by SVD, with the 1σ standard error of each
+/// coefficient from `σ²·diag((XᵀX)⁻¹)`, `σ² = SSR/(N − p)`.
+fn solve_ls(x: &[Vec<f64>], y: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
     if x.is_empty() {
         return Err(AnalysisError::Fit {
             subsystem: "compensator",
@@ -345,13 +360,25 @@ fn solve_ls(x: &[Vec<f64>], y: &[f64]) -> Result<Vec<f64>> {
     let m = DMatrix::from_fn(x.len(), x[0].len(), |i, j| x[i][j]);
     let b = DVector::from_column_slice(y);
     let sol = m
+        .clone()
         .svd(true, true)
         .solve(&b, 1e-12)
         .map_err(|e| AnalysisError::Fit {
             subsystem: "compensator",
             reason: format!("least squares failed: {e}"),
         })?;
-    Ok(sol.iter().copied().collect())
+    let resid = &m * &sol - &b;
+    let dof = (x.len() as f64 - x[0].len() as f64).max(1.0);
+    let sigma2 = resid.norm_squared() / dof;
+    let se = (m.transpose() * &m)
+        .try_inverse()
+        .map(|inv| {
+            (0..x[0].len())
+                .map(|k| (sigma2 * inv[(k, k)]).max(0.0).sqrt())
+                .collect()
+        })
+        .unwrap_or_else(|| vec![f64::MAX; x[0].len()]);
+    Ok((sol.iter().copied().collect(), se))
 }
 
 /// The factor `1 − sgn(d)·dp/Ps` (floored at 0.1) whose square root the
@@ -896,7 +923,7 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
     // twice, the second time without the samples where it is clamped.
     let mut kpp_pass1: Option<f64> = None;
     let mut pass = 0;
-    let (a, b) = loop {
+    let (a, sa, b, sb) = loop {
         pass += 1;
         // Regressors of the pressure demand (or of the drive for
         // `displacement`) and of the drive given the pressure error; the
@@ -985,58 +1012,73 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
                 prev_free = free_drive;
             }
         }
-        let a = solve_ls(&xa, &ya)?;
-        let b = if structure.has_pressure_loop() {
+        let (a, sa) = solve_ls(&xa, &ya)?;
+        let (b, sb) = if structure.has_pressure_loop() {
             solve_ls(&xb, &yb)?
         } else {
-            Vec::new()
+            (Vec::new(), Vec::new())
         };
         // displacement_pressure: a second pass without the samples where
         // the integrator sits at its clamp (seen with the first pass's kpp).
         match structure {
             Structure::DisplacementPressure { .. } if pass == 1 => kpp_pass1 = Some(b[0]),
-            _ => break (a, b),
+            _ => break (a, sa, b, sb),
         }
     };
-    let gains: Vec<(&str, f64)> = match structure {
+    // Gains and their standard errors (a ratio's by the delta method,
+    // neglecting the covariance of its two coefficients).
+    let ratio_se = |num: f64, s_num: f64, den: f64, s_den: f64| {
+        ((s_num / den).powi(2) + (num * s_den / (den * den)).powi(2)).sqrt()
+    };
+    let gains: Vec<(&str, f64, f64)> = match structure {
         Structure::Displacement { .. } => vec![
-            ("controller.structure.kp_v_per_deg", a[0]),
-            ("controller.structure.kd_v_per_deg_s", a[1]),
+            ("controller.structure.kp_v_per_deg", a[0], sa[0]),
+            ("controller.structure.kd_v_per_deg_s", a[1], sa[1]),
         ],
-        Structure::DisplacementPressure { .. } => {
-            vec![
-                ("controller.structure.kp_bar_per_deg", a[0]),
-                ("controller.structure.kd_bar_per_deg_s", a[1]),
-                ("controller.structure.kpp_v_per_bar", b[0]),
-                ("controller.structure.ki_v_per_bar_s", b[1]),
-            ]
-        }
+        Structure::DisplacementPressure { .. } => vec![
+            ("controller.structure.kp_bar_per_deg", a[0], sa[0]),
+            ("controller.structure.kd_bar_per_deg_s", a[1], sa[1]),
+            ("controller.structure.kpp_v_per_bar", b[0], sb[0]),
+            ("controller.structure.ki_v_per_bar_s", b[1], sb[1]),
+        ],
         Structure::PressureRate { .. } => {
             let kr = -a[1];
             vec![
-                ("controller.structure.kp_per_s", a[0] / kr),
-                ("controller.structure.kr_bar_per_deg_s", kr),
-                ("controller.structure.kpp_v_per_bar", b[0]),
+                (
+                    "controller.structure.kp_per_s",
+                    a[0] / kr,
+                    ratio_se(a[0], sa[0], kr, sa[1]),
+                ),
+                ("controller.structure.kr_bar_per_deg_s", kr, sa[1]),
+                ("controller.structure.kpp_v_per_bar", b[0], sb[0]),
             ]
         }
         Structure::PressureRateFf { .. } => {
             let kr = -a[2];
             vec![
-                ("controller.structure.kp_per_s", a[0] / kr),
-                ("controller.structure.kr_bar_per_deg_s", kr),
-                ("controller.structure.kpp_v_per_bar", b[0]),
-                ("controller.structure.kff", a[1] / kr),
+                (
+                    "controller.structure.kp_per_s",
+                    a[0] / kr,
+                    ratio_se(a[0], sa[0], kr, sa[2]),
+                ),
+                ("controller.structure.kr_bar_per_deg_s", kr, sa[2]),
+                ("controller.structure.kpp_v_per_bar", b[0], sb[0]),
+                (
+                    "controller.structure.kff",
+                    a[1] / kr,
+                    ratio_se(a[1], sa[1], kr, sa[2]),
+                ),
             ]
         }
     };
     // Only the gains marked free change; the others keep the model's value.
-    let chosen: Vec<(&str, f64)> = gains
+    let chosen: Vec<(&str, f64, f64)> = gains
         .into_iter()
-        .filter(|(p, _)| free.iter().any(|f| f.path == *p))
+        .filter(|(p, _, _)| free.iter().any(|f| f.path == *p))
         .collect();
     let mut warnings = Vec::new();
     let mut clamped = Vec::new();
-    for (path, v) in &chosen {
+    for (path, v, _) in &chosen {
         let f = free
             .iter()
             .find(|f| f.path == *path)
@@ -1061,13 +1103,14 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
     let r1 = residual(&fitted, Subsystem::Compensator, runs)?;
     let params = clamped
         .iter()
-        .map(|(path, v)| {
+        .zip(&chosen)
+        .map(|((path, v), (_, _, se))| {
             let f = free.iter().find(|f| f.path == *path).expect("free");
             Ok(ParamEstimate {
                 path: path.to_string(),
                 start: model.param(path)?,
                 value: *v,
-                std_error: 0.0,
+                std_error: *se,
                 min: f.min,
                 max: f.max,
             })
