@@ -1,5 +1,27 @@
 //! Integration tests of the `fmscope` binary, one module per topic.
 
+/// Start `fmscope log` on `addr` writing `out`, with extra arguments; give
+/// it time to bind.
+fn spawn_logger(addr: &str, out: &std::path::Path, extra: &[&str]) -> std::process::Child {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_fmscope"))
+        .args([
+            "log",
+            "--listen",
+            addr,
+            "--out",
+            out.to_str().unwrap(),
+            "--max-duration-s",
+            "60",
+        ])
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    child
+}
+
 /// `fmscope inspect` and `fmscope log` (the ingest commands).
 mod ingest_commands {
     use std::collections::BTreeMap;
@@ -93,23 +115,7 @@ mod ingest_commands {
             .unwrap()
             .port();
         let addr = format!("127.0.0.1:{port}");
-        let child = bin()
-            .args([
-                "log",
-                "--listen",
-                &addr,
-                "--out",
-                out_path.to_str().unwrap(),
-                "--meta",
-                "test=cli",
-                "--max-duration-s",
-                "60",
-            ])
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap();
-        std::thread::sleep(std::time::Duration::from_millis(300));
+        let child = super::spawn_logger(&addr, &out_path, &["--meta", "test=cli"]);
         let log = small_log(4000);
         let opts = ingest::live::SenderOptions {
             pace: ingest::live::Pace::SamplesPerSec(100_000.0),
@@ -138,6 +144,408 @@ mod ingest_commands {
         for (r, &t) in back.t_s().iter().enumerate() {
             let i = (t * 4000.0).round() as usize;
             assert_eq!(pos[r], log.column("pos").unwrap()[i]);
+        }
+    }
+}
+
+/// `fmscope simulate`, `model`, `metrics`, `fit`, `validate`, `demo`: what a
+/// test engineer types.
+mod commands {
+
+    use std::process::Command;
+
+    fn fmscope(args: &[&str]) -> (i32, String, String) {
+        let out = Command::new(env!("CARGO_BIN_EXE_fmscope"))
+            .args(args)
+            .output()
+            .expect("run fmscope");
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    }
+
+    #[test]
+    fn simulate_writes_every_format_with_the_same_values() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut logs = Vec::new();
+        for ext in ["csv", "parquet", "mcap"] {
+            let path = dir.path().join(format!("run.{ext}"));
+            let p = path.to_str().unwrap();
+            let (code, _, err) = fmscope(&[
+                "simulate",
+                "--test",
+                "sine 5 2",
+                "--duration",
+                "0.5",
+                "--out",
+                p,
+            ]);
+            assert_eq!(code, 0, "{err}");
+            logs.push(ingest::read(&path, None).unwrap());
+        }
+        let n = logs[0].len();
+        assert_eq!(n, 2001); // 0.5 s at 4 kHz, both ends
+        for l in &logs[1..] {
+            assert_eq!(l.len(), n);
+            for s in ["t", "demand_pos", "pos", "dp", "drive", "spool_pos"] {
+                assert_eq!(l.column(s).unwrap(), logs[0].column(s).unwrap(), "{s}");
+            }
+            assert_eq!(l.meta["structure"], "pressure_rate");
+            assert_eq!(l.meta["test"], "sine 5 Hz 2 deg");
+        }
+    }
+
+    #[test]
+    fn replay_feeds_the_demand_of_a_log_back_in() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("profile.csv");
+        let b = dir.path().join("replayed.parquet");
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--test",
+            "chirp 1 20 3 1",
+            "--out",
+            a.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let test = format!("replay {}", a.display());
+        let (code, _, err) = fmscope(&["simulate", "--test", &test, "--out", b.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+        let (x, y) = (
+            ingest::read(&a, None).unwrap(),
+            ingest::read(&b, None).unwrap(),
+        );
+        assert_eq!(x.len(), y.len());
+        // Same demand at the same sample instants: the interpolation of a
+        // profile at its own samples is exact up to the time arithmetic.
+        let worst = x
+            .column("demand_pos")
+            .unwrap()
+            .iter()
+            .zip(y.column("demand_pos").unwrap())
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{worst}");
+        // The same model and seed then give the same response.
+        let worst = x
+            .column("pos")
+            .unwrap()
+            .iter()
+            .zip(y.column("pos").unwrap())
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    fn model_default_switches_on_exactly_the_named_effects() {
+        let (code, out, err) = fmscope(&[
+            "model",
+            "--default",
+            "--structure",
+            "displacement",
+            "--effects",
+            "valve_stiction,load_friction",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let m = fmscope_plant::Model::from_toml(&out).unwrap();
+        let names: Vec<&str> = m.effects.iter().map(|e| e.name()).collect();
+        assert_eq!(names, ["valve_stiction", "load_friction"]);
+        assert_eq!(m.controller.structure.name(), "displacement");
+    }
+
+    #[test]
+    fn bad_input_exits_non_zero_and_names_what_is_wrong() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("x.csv");
+        let o = out.to_str().unwrap();
+        let bad_model = dir.path().join("bad.toml");
+        std::fs::write(
+            &bad_model,
+            fmscope_plant::Model::default_axis()
+                .to_toml()
+                .replace("[load]", "[load]\nmass_kg = 1.0"),
+        )
+        .unwrap();
+        for (args, needle) in [
+            (
+                vec!["simulate", "--test", "stepp 1", "--out", o],
+                "unknown test `stepp`",
+            ),
+            (
+                vec![
+                    "simulate",
+                    "--test",
+                    "step 1",
+                    "--set",
+                    "load.inertia_kg_m2=0",
+                    "--out",
+                    o,
+                ],
+                "load.inertia_kg_m2",
+            ),
+            (
+                vec![
+                    "simulate",
+                    "--test",
+                    "step 1",
+                    "--effect",
+                    "cavitation",
+                    "--out",
+                    o,
+                ],
+                "cavitation",
+            ),
+            (
+                vec![
+                    "simulate",
+                    "--test",
+                    "step 1",
+                    "--structure",
+                    "pid",
+                    "--out",
+                    o,
+                ],
+                "pid",
+            ),
+            (
+                vec![
+                    "simulate",
+                    "--model",
+                    bad_model.to_str().unwrap(),
+                    "--test",
+                    "step 1",
+                    "--out",
+                    o,
+                ],
+                "mass_kg",
+            ),
+            (
+                vec!["simulate", "--test", "step 1", "--out", "x.txt"],
+                "x.txt",
+            ),
+            (
+                vec!["simulate", "--test", "replay /nonexistent.csv", "--out", o],
+                "/nonexistent.csv",
+            ),
+            (
+                vec!["model", "--check", bad_model.to_str().unwrap()],
+                "mass_kg",
+            ),
+        ] {
+            let (code, _, err) = fmscope(&args);
+            assert_ne!(code, 0, "{args:?}");
+            assert!(err.contains(needle), "{args:?}: {err}");
+        }
+        assert!(!out.exists(), "nothing is written on error");
+    }
+
+    #[test]
+    fn demo_tells_the_story_with_numbers() {
+        let (code, out, err) = fmscope(&["demo"]);
+        assert_eq!(code, 0, "{err}");
+        for needle in [
+            "step 10",
+            "peak-rate",
+            "bandwidth",
+            "pressure_rate",
+            "stiction index",
+            "dither",
+        ] {
+            assert!(out.contains(needle), "{needle} missing from:\n{out}");
+        }
+        // Every standard step passes the seed's limits on the default axis.
+        let steps: Vec<&str> = out
+            .lines()
+            .filter(|l| l.trim_start().starts_with("step "))
+            .collect();
+        assert_eq!(steps.len(), 4, "{out}");
+        assert!(steps.iter().all(|l| l.ends_with("[pass]")), "{steps:?}");
+        // Dither cures the sticky valve: the index falls from double digits to ~0.
+        let index = |label: &str| -> f64 {
+            let line = out
+                .lines()
+                .find(|l| l.contains(label) && l.contains("stiction index"))
+                .unwrap();
+            line.split("stiction index ")
+                .nth(1)
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        };
+        assert!(
+            index("no dither") > 10.0 && index("dither 350 Hz") < 1.0,
+            "{out}"
+        );
+    }
+
+    #[test]
+    fn metrics_reports_the_seed_measures_of_a_simulated_log() {
+        let dir = tempfile::tempdir().unwrap();
+        let step = dir.path().join("step.mcap");
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--test",
+            "step 10",
+            "--out",
+            step.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let (code, out, err) = fmscope(&["metrics", "--json", step.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let s = &v[0]["report"]["steps"][0];
+        assert!(
+            (s["amplitude_deg"].as_f64().unwrap() - 10.0).abs() < 1e-9,
+            "{s}"
+        );
+        // The default axis: rise 20 ms on a 10° step (README), no overshoot.
+        let rise = s["rise_time_s"].as_f64().unwrap();
+        assert!((0.015..0.03).contains(&rise), "{rise}");
+        assert!(s["overshoot_pct"].as_f64().unwrap() < 1.0);
+        // No sweep in a step run: the frequency response says why, never a number.
+        assert_eq!(
+            v[0]["report"]["frequency_response"]["status"],
+            "unavailable"
+        );
+        // The readable report carries the pass/fail.
+        let (code, out, _) = fmscope(&["metrics", step.to_str().unwrap()]);
+        assert_eq!(code, 0);
+        assert!(out.contains("[PASS]"), "{out}");
+        // A file that is not a log: an error that names it.
+        let bad = dir.path().join("bad.csv");
+        std::fs::write(&bad, "a,b\n1,2\n").unwrap();
+        let (code, _, err) = fmscope(&["metrics", bad.to_str().unwrap()]);
+        assert_ne!(code, 0);
+        assert!(err.contains("bad.csv"), "{err}");
+    }
+
+    #[test]
+    fn fit_then_validate_end_to_end() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+        for (test, file) in [
+            ("step 10", "a.mcap"),
+            ("chirp 1 40 2 4", "b.parquet"),
+            ("multisine 1 30 2 3", "held.csv"),
+        ] {
+            let (code, _, err) = fmscope(&["simulate", "--test", test, "--out", &p(file)]);
+            assert_eq!(code, 0, "{err}");
+        }
+        let (code, model, _) =
+            fmscope(&["model", "--default", "--effects", "orifice_nonlinearity"]);
+        assert_eq!(code, 0);
+        let model = model.replace("inertia_kg_m2 = 1.0", "inertia_kg_m2 = 1.6")
+            + "\n[[fit.free]]\npath = \"load.inertia_kg_m2\"\nmin = 0.2\nmax = 5.0\n";
+        std::fs::write(p("m.toml"), model).unwrap();
+        let (code, out, err) = fmscope(&[
+            "fit",
+            "--model",
+            &p("m.toml"),
+            &p("a.mcap"),
+            &p("b.parquet"),
+            "--out",
+            &p("fitted.toml"),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(out.contains("load.inertia_kg_m2"), "{out}");
+        let fitted =
+            fmscope_plant::Model::from_toml(&std::fs::read_to_string(p("fitted.toml")).unwrap())
+                .unwrap();
+        // The default axis has J = 1 kg·m²; the load fit from two runs lands within 3 %.
+        let j = fitted.param("load.inertia_kg_m2").unwrap();
+        assert!((j - 1.0).abs() < 0.03, "{j}");
+        assert_eq!(fitted.fit.fitted_on.len(), 2);
+        let (code, out, err) = fmscope(&[
+            "validate",
+            "--json",
+            "--model",
+            &p("fitted.toml"),
+            &p("held.csv"),
+            &p("a.mcap"),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let subs = v["subsystems"].as_array().unwrap();
+        let names: Vec<&str> = subs.iter().map(|s| s["name"].as_str().unwrap()).collect();
+        assert_eq!(names, ["compensator", "valve", "load", "loop"]);
+        for s in subs {
+            assert!(s["fit_pct"].as_f64().unwrap() > 90.0, "{s}");
+            assert!(s["rms"].is_number() && s["max_abs"].is_number());
+            let w = &s["worst_regimes"][0];
+            assert!(
+                w["regime"].is_string()
+                    && w["energy_share"].is_number()
+                    && w["intervals"].is_array()
+            );
+            assert_eq!(s["held_out"], true);
+        }
+        // A model with nothing free cannot be fitted: the error says what to add.
+        let (code, _, err) = fmscope(&["fit", &p("a.mcap"), "--out", &p("x.toml")]);
+        assert_ne!(code, 0);
+        assert!(err.contains("fit.free"), "{err}");
+    }
+
+    /// The simulated axis stands in for the table end to end: `fmscope simulate
+    /// --stream` sends what `fmscope log` captures; every sample that arrived is
+    /// the simulated one bit for bit, and the logger accounts for every sample
+    /// sent (written + missing = sent).
+    #[test]
+    fn simulate_streams_to_the_logger_like_a_table() {
+        let dir = tempfile::tempdir().unwrap();
+        let live = dir.path().join("live.mcap");
+        let local = dir.path().join("local.parquet");
+        let port = std::net::UdpSocket::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let addr = format!("127.0.0.1:{port}");
+        let logger = super::spawn_logger(&addr, &live, &[]);
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--test",
+            "sine 2 5",
+            "--duration",
+            "1",
+            "--stream",
+            &addr,
+            "--out",
+            local.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(err.contains("sent 4001 samples"), "{err}");
+        let out = logger.wait_with_output().unwrap();
+        assert!(out.status.success());
+        let report = String::from_utf8_lossy(&out.stdout);
+        let (got, want) = (
+            ingest::read(&live, None).unwrap(),
+            ingest::read(&local, None).unwrap(),
+        );
+        assert!(
+            report.contains(&format!(
+                "{} written, {} missing (sender sent 4001)",
+                got.len(),
+                4001 - got.len()
+            )),
+            "{report}"
+        );
+        assert!(
+            got.len() > 3900,
+            "loopback lost {} of 4001",
+            4001 - got.len()
+        );
+        for name in ["demand_pos", "pos", "dp", "drive", "spool_pos"] {
+            let (g, w) = (got.column(name).unwrap(), want.column(name).unwrap());
+            for (r, &t) in got.t_s().iter().enumerate() {
+                let i = (t * 4000.0).round() as usize;
+                assert_eq!(g[r].to_bits(), w[i].to_bits(), "{name} at t = {t}");
+            }
         }
     }
 }
