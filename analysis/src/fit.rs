@@ -164,33 +164,39 @@ pub const RATE_FILTER_HZ: f64 = 400.0;
 /// (physics.md, "Identification notes": offline analysis may and should be
 /// non-causal).
 pub fn zero_phase_rate(pos: &[f64], fs_hz: f64) -> Vec<f64> {
-    let n = pos.len();
+    let y = zero_phase_lowpass(pos, fs_hz, RATE_FILTER_HZ);
+    derivative(&y, 1.0 / fs_hz, 1)
+}
+
+/// `x` through a 2nd-order Butterworth at `fc_hz`, forward and backward
+/// (zero phase), with odd extension at both ends (as scipy's filtfilt) so
+/// the filter's start-up transient falls outside the record.
+pub fn zero_phase_lowpass(x: &[f64], fs_hz: f64, fc_hz: f64) -> Vec<f64> {
+    let n = x.len();
     if n < 2 {
-        return vec![0.0; n];
+        return x.to_vec();
     }
-    let fc = RATE_FILTER_HZ.min(0.4 * fs_hz);
-    // Odd extension at both ends (as scipy's filtfilt), so the filter's
-    // start-up transient falls outside the record.
+    let fc = fc_hz.min(0.4 * fs_hz);
     let pad = ((3.0 * fs_hz / fc).ceil() as usize).min(n - 1);
-    let mut x = Vec::with_capacity(n + 2 * pad);
-    x.extend((1..=pad).rev().map(|i| 2.0 * pos[0] - pos[i]));
-    x.extend_from_slice(pos);
-    x.extend((1..=pad).map(|i| 2.0 * pos[n - 1] - pos[n - 1 - i]));
-    let pass = |x: &mut Vec<f64>| {
+    let mut y = Vec::with_capacity(n + 2 * pad);
+    y.extend((1..=pad).rev().map(|i| 2.0 * x[0] - x[i]));
+    y.extend_from_slice(x);
+    y.extend((1..=pad).map(|i| 2.0 * x[n - 1] - x[n - 1 - i]));
+    let pass = |y: &mut Vec<f64>| {
         let mut f = Biquad::lowpass(fc, fs_hz);
-        let x0 = x[0];
+        let y0 = y[0];
         for _ in 0..(4 * pad).max(16) {
-            f.step(x0);
+            f.step(y0);
         }
-        for v in x.iter_mut() {
+        for v in y.iter_mut() {
             *v = f.step(*v);
         }
     };
-    pass(&mut x);
-    x.reverse();
-    pass(&mut x);
-    x.reverse();
-    derivative(&x, 1.0 / fs_hz, 1)[pad..pad + n].to_vec()
+    pass(&mut y);
+    y.reverse();
+    pass(&mut y);
+    y.reverse();
+    y[pad..pad + n].to_vec()
 }
 
 /// A subsystem's output on one run: what was measured, what the model says,
