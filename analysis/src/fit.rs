@@ -515,6 +515,89 @@ fn compensator_output(
     })
 }
 
+/// Switch `effect` on in `model` with its catalogue defaults and mark its
+/// identifiable parameters free with physical bounds (plus those it couples
+/// to: the flow gain for the orifice law, the viscous friction for the load
+/// friction), so that a fit finds them. Refuses an effect that is not in the
+/// catalogue, or already on, naming the valid ones.
+pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
+    use fmscope_plant::{EFFECT_NAMES, FreeParam};
+    if model.effect(effect).is_some() {
+        let missing: Vec<&str> = EFFECT_NAMES
+            .iter()
+            .copied()
+            .filter(|e| model.effect(e).is_none())
+            .collect();
+        return Err(AnalysisError::Fit {
+            subsystem: "model",
+            reason: format!(
+                "`{effect}` is already in the model; effects it lacks: {}",
+                if missing.is_empty() {
+                    "none".to_string()
+                } else {
+                    missing.join(", ")
+                }
+            ),
+        });
+    }
+    let mut m = model.clone();
+    m.add_effect(effect)?;
+    let fp = |path: &str, min: f64, max: f64| FreeParam {
+        path: path.into(),
+        min,
+        max,
+    };
+    let around = |m: &Model, path: &str, lo: f64, hi: f64| -> Result<FreeParam> {
+        let v = m.param(path)?;
+        Ok(fp(path, v * lo, v * hi))
+    };
+    let new: Vec<FreeParam> = match effect {
+        "orifice_nonlinearity" => vec![around(&m, "valve.rated_flow_lpm", 0.3, 3.0)?],
+        "valve_stiction" => vec![
+            fp("effects.valve_stiction.static_frac", 0.0, 0.06),
+            fp("effects.valve_stiction.coulomb_frac", 0.0, 0.06),
+        ],
+        "internal_leakage" => vec![fp("effects.internal_leakage.ctp_m3_per_s_pa", 0.0, 1e-10)],
+        "valve_null_bias" => vec![fp("effects.valve_null_bias.bias_frac", -0.05, 0.05)],
+        "transport_delay" => vec![fp("effects.transport_delay.delay_s", 1e-5, 5e-3)],
+        "pressure_sensor_lag" => vec![fp(
+            "effects.pressure_sensor_lag.time_constant_s",
+            1e-5,
+            5e-3,
+        )],
+        "load_friction" => vec![
+            fp("effects.load_friction.coulomb_n_m", 0.0, 300.0),
+            fp("effects.load_friction.static_n_m", 0.0, 400.0),
+            around(&m, "load.viscous_n_m_s_per_rad", 0.0, 3.0)?,
+        ],
+        "structural_resonance" => vec![
+            fp("effects.structural_resonance.freq_hz", 20.0, 600.0),
+            fp("effects.structural_resonance.damping_ratio", 0.005, 0.5),
+            fp(
+                "effects.structural_resonance.table_inertia_frac",
+                0.05,
+                0.95,
+            ),
+        ],
+        other => {
+            return Err(AnalysisError::Fit {
+                subsystem: "model",
+                reason: format!(
+                    "unknown effect `{other}`: the catalogue has {}",
+                    EFFECT_NAMES.join(", ")
+                ),
+            });
+        }
+    };
+    for f in new {
+        if !m.fit.free.iter().any(|g| g.path == f.path) {
+            m.fit.free.push(f);
+        }
+    }
+    m.validate()?;
+    Ok(m)
+}
+
 /// One fitted parameter.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ParamEstimate {

@@ -548,4 +548,110 @@ mod commands {
             }
         }
     }
+
+    /// `fit --add EFFECT`: a table with load friction, a model without it;
+    /// adding the effect by name and refitting makes the load subsystem's
+    /// held-out error fall.
+    #[test]
+    fn fit_add_effect_and_watch_the_error_fall() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+        for (test, d, file) in [
+            ("sine 1 5", "3", "a.mcap"),
+            ("step 10", "1.5", "b.mcap"),
+            ("sine 2 4", "3", "held.mcap"),
+        ] {
+            let (code, _, err) = fmscope(&[
+                "simulate",
+                "--effect",
+                "load_friction",
+                "--test",
+                test,
+                "--duration",
+                d,
+                "--out",
+                &p(file),
+            ]);
+            assert_eq!(code, 0, "{err}");
+        }
+        let (_, model, _) = fmscope(&["model", "--default", "--effects", "orifice_nonlinearity"]);
+        let model = model + "\n[[fit.free]]\npath = \"load.inertia_kg_m2\"\nmin = 0.2\nmax = 5.0\n";
+        std::fs::write(p("m.toml"), model).unwrap();
+        let load_fit = |m: &str| -> f64 {
+            let (code, out, err) = fmscope(&[
+                "validate",
+                "--json",
+                "--subsystem",
+                "load",
+                "--model",
+                m,
+                &p("held.mcap"),
+            ]);
+            assert_eq!(code, 0, "{err}");
+            let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+            v["subsystems"][0]["fit_pct"].as_f64().unwrap()
+        };
+        let (code, _, err) = fmscope(&[
+            "fit",
+            "--model",
+            &p("m.toml"),
+            &p("a.mcap"),
+            &p("b.mcap"),
+            "--out",
+            &p("without.toml"),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let (code, out, err) = fmscope(&[
+            "fit",
+            "--model",
+            &p("m.toml"),
+            "--add",
+            "load_friction",
+            &p("a.mcap"),
+            &p("b.mcap"),
+            "--out",
+            &p("with.toml"),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(out.contains("effects.load_friction.coulomb_n_m"), "{out}");
+        let (before, after) = (load_fit(&p("without.toml")), load_fit(&p("with.toml")));
+        eprintln!(
+            "load subsystem on the held-out run: {before:.2} % without load_friction, {after:.2} % with it"
+        );
+        assert!(
+            after >= 95.0 && (100.0 - after) < 0.5 * (100.0 - before),
+            "{before} -> {after}"
+        );
+        // Adding an effect that is already on, or not in the catalogue, is refused by name.
+        let (code, _, err) = fmscope(&[
+            "fit",
+            "--model",
+            &p("with.toml"),
+            "--add",
+            "load_friction",
+            &p("a.mcap"),
+            "--out",
+            &p("x.toml"),
+        ]);
+        assert_ne!(code, 0);
+        assert!(
+            err.contains("already") && err.contains("valve_stiction"),
+            "{err}"
+        );
+        let (code, _, err) = fmscope(&[
+            "fit",
+            "--model",
+            &p("m.toml"),
+            "--add",
+            "cavitation",
+            &p("a.mcap"),
+            "--out",
+            &p("x.toml"),
+        ]);
+        assert_ne!(code, 0);
+        assert!(
+            err.contains("cavitation") && err.contains("load_friction"),
+            "{err}"
+        );
+    }
 }

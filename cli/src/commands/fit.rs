@@ -33,6 +33,12 @@ pub struct Args {
     /// Print the fit results as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Switch on an effect of the catalogue and fit its parameters too
+    /// (repeatable): `orifice_nonlinearity`, `valve_stiction`,
+    /// `load_friction`, `internal_leakage`, `valve_null_bias`,
+    /// `transport_delay`, `structural_resonance`, `pressure_sensor_lag`.
+    #[arg(long = "add", value_name = "EFFECT")]
+    pub add: Vec<String>,
 }
 
 pub fn parse_subsystem(s: &str) -> Result<Subsystem, String> {
@@ -46,6 +52,9 @@ pub fn parse_subsystem(s: &str) -> Result<Subsystem, String> {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let mut model = a.model.load()?;
+    for effect in &a.add {
+        model = fmscope_analysis::fit::add_effect_for_fit(&model, effect)?;
+    }
     if model.fit.free.is_empty() {
         anyhow::bail!(
             "the model marks no parameter as free: add [[fit.free]] tables with path, min and max (see README)"
