@@ -833,9 +833,13 @@ pub fn least_squares(
             let first = if z[k] + 1e-4 <= 1.0 { 1e-4 } else { -1e-4 };
             let mut last_err = None;
             let mut done = false;
-            for h in [first, -first] {
+            for h0 in [first, -first] {
                 let mut zk = z.clone();
-                zk[k] += h;
+                zk[k] = (zk[k] + h0).clamp(0.0, 1.0);
+                let h = zk[k] - z[k];
+                if h == 0.0 {
+                    continue;
+                }
                 match to_model(&zk).and_then(|m| residual(&m)) {
                     Ok(rk) => {
                         for i in 0..r.len() {
@@ -895,14 +899,16 @@ pub fn least_squares(
             let cn = cost(rn.as_slice());
             if cn < c {
                 let rel = (c - cn) / c.max(1e-300);
+                // A small fall counts as convergence only with a modest
+                // damping (not right after a run of refused steps).
+                if rel < opts.rel_tolerance && lambda < 1e3 {
+                    converged = true;
+                }
                 z = zn;
                 r = rn;
                 c = cn;
                 lambda = (lambda / 3.0).max(1e-9);
                 improved = true;
-                if rel < opts.rel_tolerance {
-                    converged = true;
-                }
                 break;
             }
             lambda *= 4.0;
@@ -910,7 +916,15 @@ pub fn least_squares(
         if !improved {
             // No downhill step at any damping: a (local) minimum if the
             // gradient is negligible, else a stall (e.g. every trial failed).
-            let gnorm = g.norm();
+            // Projected gradient: a component pushing out of a bound the
+            // parameter sits on does not count.
+            let gnorm = (0..p)
+                .map(|k| {
+                    let out = (z[k] <= 0.0 && g[k] > 0.0) || (z[k] >= 1.0 && g[k] < 0.0);
+                    if out { 0.0 } else { g[k] * g[k] }
+                })
+                .sum::<f64>()
+                .sqrt();
             converged = gnorm <= 1e-6 * (2.0 * c).sqrt().max(1e-300) * (r.len() as f64).sqrt();
             stalled = !converged;
             break;
@@ -1068,7 +1082,7 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
                         // is clamped (pass 2 leaves those samples out).
                         let err = pd[i] - dp[i];
                         let integ_free = |d: f64, er: f64| match kpp_pass1 {
-                            Some(kpp) => (d - kpp * er).abs() < 0.999 * lim,
+                            Some(kpp) => (d - kpp * er).abs() < 0.99 * lim,
                             None => true,
                         };
                         if i > 0
@@ -1101,7 +1115,67 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
                 prev_free = free_drive;
             }
         }
-        let (a, sa) = solve_ls(&xa, &ya)?;
+        // Inner-loop runs alone leave the outer law without samples: then only
+        // the pressure law is fitted (and an outer gain marked free is an error).
+        let outer_free = free.iter().any(|f| {
+            matches!(
+                f.path.as_str(),
+                "controller.structure.kp_v_per_deg"
+                    | "controller.structure.kd_v_per_deg_s"
+                    | "controller.structure.kp_bar_per_deg"
+                    | "controller.structure.kd_bar_per_deg_s"
+                    | "controller.structure.kp_per_s"
+                    | "controller.structure.kr_bar_per_deg_s"
+                    | "controller.structure.kff"
+            )
+        });
+        let (a, sa) = if xa.is_empty() && !outer_free {
+            let keep = |p: &str| model.param(p).unwrap_or(0.0);
+            match structure {
+                Structure::Displacement { .. } => (
+                    vec![
+                        keep("controller.structure.kp_v_per_deg"),
+                        keep("controller.structure.kd_v_per_deg_s"),
+                    ],
+                    vec![0.0; 2],
+                ),
+                Structure::DisplacementPressure { .. } => (
+                    vec![
+                        keep("controller.structure.kp_bar_per_deg"),
+                        keep("controller.structure.kd_bar_per_deg_s"),
+                    ],
+                    vec![0.0; 2],
+                ),
+                Structure::PressureRate {
+                    kp_per_s,
+                    kr_bar_per_deg_s,
+                    ..
+                } => (
+                    vec![kp_per_s * kr_bar_per_deg_s, -kr_bar_per_deg_s],
+                    vec![0.0; 2],
+                ),
+                Structure::PressureRateFf {
+                    kp_per_s,
+                    kr_bar_per_deg_s,
+                    kff,
+                    ..
+                } => (
+                    vec![
+                        kp_per_s * kr_bar_per_deg_s,
+                        kff * kr_bar_per_deg_s,
+                        -kr_bar_per_deg_s,
+                    ],
+                    vec![0.0; 3],
+                ),
+            }
+        } else if xa.is_empty() {
+            return Err(AnalysisError::Fit {
+                subsystem: "compensator",
+                reason: "the outer-loop gains cannot be fitted on inner-loop tests alone (outer loops open): add a closed-loop run".into(),
+            });
+        } else {
+            solve_ls(&xa, &ya)?
+        };
         let (b, sb) = if structure.has_pressure_loop() {
             solve_ls(&xb, &yb)?
         } else {

@@ -535,10 +535,6 @@ impl Simulation {
         let t = self.k as f64 / self.fs_hz;
         self.check_state(t)?;
         let demand = self.generator.at(t);
-        let cmd = match &mut self.limiter {
-            Some(l) => l.update(demand),
-            None => demand,
-        };
         if !(demand.pos_deg.is_finite()
             && demand.vel_deg_s.is_finite()
             && demand.acc_deg_s2.is_finite())
@@ -550,6 +546,10 @@ impl Simulation {
                 why: "the test's demand is not finite (check its amplitude and frequency)",
             });
         }
+        let cmd = match &mut self.limiter {
+            Some(l) => l.update(demand),
+            None => demand,
+        };
         let s = self.state;
         let true_pos_deg = s[TH_T] / DEG;
         let mut pos = true_pos_deg + self.pos_noise_deg * self.gauss();
@@ -574,12 +574,18 @@ impl Simulation {
             out.drive_v = v.clamp(-self.drive_limit_v, self.drive_limit_v);
             out.dp_demand_bar = 0.0;
         }
-        if !(out.drive_v.is_finite() && out.dp_demand_bar.is_finite() && out.vel_deg_s.is_finite())
+        if let Some((state, value)) = [
+            ("controller drive", out.drive_v),
+            ("controller pressure demand", out.dp_demand_bar),
+            ("controller rate estimate", out.vel_deg_s),
+        ]
+        .into_iter()
+        .find(|(_, v)| !v.is_finite())
         {
             return Err(PlantError::Diverged {
                 t_s: t,
-                state: "controller output",
-                value: out.dp_demand_bar,
+                state,
+                value,
                 why: "the compensator's pressure demand, drive or rate estimate is not finite (check the controller gains)",
             });
         }

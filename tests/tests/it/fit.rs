@@ -406,3 +406,53 @@ fn val_compensator_gains_exact_for_every_structure() {
         assert!(worst < 1e-9, "{structure}: drive off by {worst} V");
     }
 }
+
+/// Inner-loop tests alone (outer loops open) fit the pressure law; an outer
+/// gain marked free then is refused with the reason.
+#[test]
+fn val_compensator_pressure_law_from_inner_loop_tests_alone() {
+    let truth = model("displacement_pressure", &["orifice_nonlinearity"]);
+    let runs = vec![run_data(
+        "inner-stiction 2 0.3",
+        &run(&truth, "inner-stiction 2 0.3", 4.0),
+    )];
+    let mut start = truth
+        .with_params(&[
+            ("controller.structure.kpp_v_per_bar", 0.01),
+            ("controller.structure.ki_v_per_bar_s", 0.1),
+        ])
+        .unwrap();
+    start.fit.free = vec![
+        free("controller.structure.kpp_v_per_bar", 0.0, 0.1),
+        free("controller.structure.ki_v_per_bar_s", 0.0, 2.0),
+    ];
+    let (m, _) = fit_subsystem(
+        &start,
+        Subsystem::Compensator,
+        &runs,
+        &FitOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    for p in [
+        "controller.structure.kpp_v_per_bar",
+        "controller.structure.ki_v_per_bar_s",
+    ] {
+        let (got, want) = (m.param(p).unwrap(), truth.param(p).unwrap());
+        assert!((got - want).abs() < 1e-6 * want, "{p}: {got} vs {want}");
+    }
+    start
+        .fit
+        .free
+        .push(free("controller.structure.kp_bar_per_deg", 0.0, 500.0));
+    let e = fit_subsystem(
+        &start,
+        Subsystem::Compensator,
+        &runs,
+        &FitOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("inner-loop tests alone"), "{e}");
+}
