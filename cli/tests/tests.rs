@@ -654,4 +654,52 @@ mod commands {
             "{err}"
         );
     }
+
+    /// Ctrl-C ends a live capture cleanly: the logger finishes the file
+    /// (last chunk, index, footer), says so, and exits 0; every sample that
+    /// arrived reads back.
+    #[cfg(unix)]
+    #[test]
+    fn log_stops_cleanly_on_ctrl_c() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("live.mcap");
+        let port = std::net::UdpSocket::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let addr = format!("127.0.0.1:{port}");
+        let child = super::spawn_logger(&addr, &out, &[]);
+        let names: Vec<String> = ["t", "demand_pos", "pos"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let opts = ingest::live::SenderOptions {
+            pace: ingest::live::Pace::SamplesPerSec(100_000.0),
+            ..Default::default()
+        };
+        let mut s =
+            ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &names, opts).unwrap();
+        for k in 0..2000 {
+            let t = k as f64 / 4000.0;
+            s.send_row(&[t, t.sin(), t.sin()]).unwrap();
+        }
+        // No End packet: the table is still "running" when the engineer hits Ctrl-C.
+        std::thread::sleep(std::time::Duration::from_millis(400));
+        // SAFETY: sending SIGINT to our own child process.
+        unsafe {
+            libc::kill(child.id() as i32, libc::SIGINT);
+        }
+        let o = child.wait_with_output().unwrap();
+        assert!(o.status.success(), "{:?}", o.status);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains("Ctrl-C"), "{text}");
+        let back = ingest::read(&out, None).unwrap();
+        assert!(back.len() > 1900, "{} of 2000 samples", back.len());
+        assert!(
+            back.warnings.is_empty(),
+            "a cleanly finished file has no warnings: {:?}",
+            back.warnings
+        );
+    }
 }

@@ -542,6 +542,9 @@ pub struct LoggerOptions {
     pub meta: BTreeMap<String, String>,
     /// Receive buffer to ask the OS for (default 8 MiB; the OS may cap it).
     pub recv_buffer_bytes: usize,
+    /// Stop, finishing the file, once this flag is set (e.g. by Ctrl-C);
+    /// checked every 20 ms.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for LoggerOptions {
@@ -553,6 +556,7 @@ impl Default for LoggerOptions {
             max_duration: None,
             meta: BTreeMap::new(),
             recv_buffer_bytes: 8 << 20,
+            stop: None,
         }
     }
 }
@@ -581,6 +585,8 @@ pub enum EndReason {
     EndPacket,
     IdleTimeout,
     MaxDuration,
+    /// The `stop` flag of the options was set.
+    Stopped,
 }
 
 /// What a capture ended with.
@@ -653,6 +659,14 @@ impl Logger {
         let mut buf = vec![0u8; 65_536];
         let flush_every = Duration::from_millis(self.opts.flush_ms);
         let ended_by = loop {
+            if self
+                .opts
+                .stop
+                .as_ref()
+                .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
+            {
+                break EndReason::Stopped;
+            }
             if let Some(m) = self.opts.max_duration
                 && start.elapsed() >= m
             {
@@ -681,7 +695,9 @@ impl Logger {
                 Err(e)
                     if matches!(
                         e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                        std::io::ErrorKind::WouldBlock
+                            | std::io::ErrorKind::TimedOut
+                            | std::io::ErrorKind::Interrupted
                     ) =>
                 {
                     continue;

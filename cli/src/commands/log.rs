@@ -42,7 +42,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         meta.insert(k.to_string(), v.to_string());
     }
     let secs = |s: Option<f64>| s.filter(|s| *s > 0.0).map(Duration::from_secs_f64);
+    // Ctrl-C ends the capture the way an End packet does: the last chunk,
+    // the index and the footer are written.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
+            .context("installing the Ctrl-C handler")?;
+    }
     let opts = LoggerOptions {
+        stop: Some(stop),
         flush_samples: args.flush_samples.max(1),
         flush_ms: args.flush_ms,
         idle_timeout: secs(args.idle_timeout_s),
@@ -69,6 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let why = match report.ended_by {
         EndReason::EndPacket => "the sender's End packet",
         EndReason::IdleTimeout => "idle timeout",
+        EndReason::Stopped => "Ctrl-C (the file was finished cleanly)",
         EndReason::MaxDuration => "maximum duration",
     };
     println!("stopped by {why}; wrote {}", args.out.display());
