@@ -1,5 +1,15 @@
 //! Integration tests of the `fmscope` binary, one module per topic.
 
+/// A loopback UDP address that nothing listens on yet.
+fn free_udp_addr() -> String {
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    format!("127.0.0.1:{port}")
+}
+
 /// Start `fmscope log` on `addr` writing `out`, with extra arguments; give
 /// it time to bind.
 fn spawn_logger(addr: &str, out: &std::path::Path, extra: &[&str]) -> std::process::Child {
@@ -109,12 +119,7 @@ mod ingest_commands {
     fn inv_log_command_captures_what_the_sender_sends() {
         let dir = tempfile::tempdir().unwrap();
         let out_path = dir.path().join("live.mcap");
-        let port = std::net::UdpSocket::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        let addr = format!("127.0.0.1:{port}");
+        let addr = super::free_udp_addr();
         let child = super::spawn_logger(&addr, &out_path, &["--meta", "test=cli"]);
         let log = small_log(4000);
         let opts = ingest::live::SenderOptions {
@@ -500,12 +505,7 @@ mod commands {
         let dir = tempfile::tempdir().unwrap();
         let live = dir.path().join("live.mcap");
         let local = dir.path().join("local.parquet");
-        let port = std::net::UdpSocket::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        let addr = format!("127.0.0.1:{port}");
+        let addr = super::free_udp_addr();
         let logger = super::spawn_logger(&addr, &live, &[]);
         let (code, _, err) = fmscope(&[
             "simulate",
@@ -663,12 +663,7 @@ mod commands {
     fn log_stops_cleanly_on_ctrl_c() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("live.mcap");
-        let port = std::net::UdpSocket::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        let addr = format!("127.0.0.1:{port}");
+        let addr = super::free_udp_addr();
         let child = super::spawn_logger(&addr, &out, &[]);
         let names: Vec<String> = ["t", "demand_pos", "pos"]
             .iter()

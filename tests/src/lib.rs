@@ -110,3 +110,12 @@ pub fn standard_runs(model: &Model) -> Vec<fmscope_analysis::fit::RunData> {
         .map(|(t, d)| run_data(t, &run(model, t, *d)))
         .collect()
 }
+
+/// Fit `sub` of `model` on `runs` with the default options, quietly.
+pub fn fit(
+    model: &Model,
+    sub: fmscope_analysis::fit::Subsystem,
+    runs: &[fmscope_analysis::fit::RunData],
+) -> fmscope_analysis::Result<(Model, fmscope_analysis::fit::FitResult)> {
+    fmscope_analysis::fit::fit_subsystem(model, sub, runs, &Default::default(), &mut |_| {})
+}

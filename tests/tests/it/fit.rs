@@ -1,7 +1,7 @@
 //! Issue 5: the model fitted subsystem by subsystem to logs of the
 //! simulated axis comes back to the parameters that made the logs.
 
-use fmscope_analysis::fit::{FitOptions, Subsystem, fit_subsystem, predict};
+use fmscope_analysis::fit::{Subsystem, predict};
 use fmscope_plant::FreeParam;
 use fmscope_tests::*;
 
@@ -42,8 +42,7 @@ fn val_fit_recovers_the_parameters_of_the_simulated_axis() {
     ];
     let mut m = start.clone();
     for sub in [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load] {
-        let (fitted, res) =
-            fit_subsystem(&m, sub, &runs, &FitOptions::default(), &mut |_| {}).unwrap();
+        let (fitted, res) = fit(&m, sub, &runs).unwrap();
         eprintln!(
             "{}: cost {:.3e} -> {:.3e} in {} iterations, {:.2} s; {:?}",
             sub.name(),
@@ -93,14 +92,7 @@ fn val_fit_loop_recovers_inertia_from_closed_loop_logs() {
     let mut start = truth.with_param("load.inertia_kg_m2", 1.5).unwrap();
     start.fit.free = vec![free("load.inertia_kg_m2", 0.2, 5.0)];
     start.sensors.seed = 7; // the model's noise is not the log's
-    let (fitted, res) = fit_subsystem(
-        &start,
-        Subsystem::Loop,
-        &runs,
-        &FitOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let (fitted, res) = fit(&start, Subsystem::Loop, &runs).unwrap();
     let j = fitted.param("load.inertia_kg_m2").unwrap();
     eprintln!(
         "loop: J {j:.4} (truth 1), cost {:.3e} -> {:.3e}, {} iterations, {:.2} s",
@@ -126,27 +118,14 @@ fn fit_skips_runs_without_the_signals_and_names_them() {
     b.signals.remove("dp");
     let mut start = truth.clone();
     start.fit.free = vec![free("load.inertia_kg_m2", 0.2, 5.0)];
-    let (_, res) = fit_subsystem(
-        &start,
-        Subsystem::Load,
-        &[a.clone(), b.clone()],
-        &FitOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let (_, res) = fit(&start, Subsystem::Load, &[a.clone(), b.clone()]).unwrap();
     assert_eq!(res.runs, ["with dp"]);
     assert_eq!(res.skipped[0].0, "without dp");
     assert!(res.skipped[0].1.contains("`dp`"));
     a.signals.remove("dp");
-    let e = fit_subsystem(
-        &start,
-        Subsystem::Load,
-        &[a, b],
-        &FitOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let e = fit(&start, Subsystem::Load, &[a, b])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("load") && e.contains("dp"), "{e}");
     // Bounds that exclude the start value are refused by the model itself.
     let mut bad = truth.clone();
@@ -192,9 +171,7 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
     ];
     let mut m = start;
     for sub in [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load] {
-        m = fit_subsystem(&m, sub, &fit_runs, &FitOptions::default(), &mut |_| {})
-            .unwrap()
-            .0;
+        m = fit(&m, sub, &fit_runs).unwrap().0;
     }
     m.fit.fitted_on = fit_runs.iter().map(|r| r.name.clone()).collect();
     let mut held = vec![run_data(
@@ -236,9 +213,7 @@ fn val_validation_locates_a_missing_valve_stiction() {
             free("load.inertia_kg_m2", 0.2, 5.0),
         ];
         for sub in [Subsystem::Valve, Subsystem::Load] {
-            m = fit_subsystem(&m, sub, &runs, &FitOptions::default(), &mut |_| {})
-                .unwrap()
-                .0;
+            m = fit(&m, sub, &runs).unwrap().0;
         }
         check_model(
             &m,
@@ -307,14 +282,7 @@ fn val_fit_load_friction_levels_across_an_invalid_region() {
         free("effects.load_friction.coulomb_n_m", 0.0, 100.0),
         free("effects.load_friction.static_n_m", 0.0, 150.0),
     ];
-    let (m, res) = fit_subsystem(
-        &start,
-        Subsystem::Load,
-        &runs,
-        &FitOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let (m, res) = fit(&start, Subsystem::Load, &runs).unwrap();
     let (tc, ts) = (
         m.param("effects.load_friction.coulomb_n_m").unwrap(),
         m.param("effects.load_friction.static_n_m").unwrap(),
@@ -378,14 +346,7 @@ fn val_compensator_gains_exact_for_every_structure() {
                 free(p, 0.0, (v * 3.0).max(1e-3))
             })
             .collect();
-        let (m, res) = fit_subsystem(
-            &start,
-            Subsystem::Compensator,
-            &runs,
-            &FitOptions::default(),
-            &mut |_| {},
-        )
-        .unwrap();
+        let (m, res) = fit(&start, Subsystem::Compensator, &runs).unwrap();
         for p in &paths {
             let (got, want) = (m.param(p).unwrap(), truth.param(p).unwrap());
             let tol = 1e-6 * want.abs().max(1e-9);
@@ -426,14 +387,7 @@ fn val_compensator_pressure_law_from_inner_loop_tests_alone() {
         free("controller.structure.kpp_v_per_bar", 0.0, 0.1),
         free("controller.structure.ki_v_per_bar_s", 0.0, 2.0),
     ];
-    let (m, _) = fit_subsystem(
-        &start,
-        Subsystem::Compensator,
-        &runs,
-        &FitOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let (m, _) = fit(&start, Subsystem::Compensator, &runs).unwrap();
     for p in [
         "controller.structure.kpp_v_per_bar",
         "controller.structure.ki_v_per_bar_s",
@@ -445,14 +399,8 @@ fn val_compensator_pressure_law_from_inner_loop_tests_alone() {
         .fit
         .free
         .push(free("controller.structure.kp_bar_per_deg", 0.0, 500.0));
-    let e = fit_subsystem(
-        &start,
-        Subsystem::Compensator,
-        &runs,
-        &FitOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let e = fit(&start, Subsystem::Compensator, &runs)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("inner-loop tests alone"), "{e}");
 }
