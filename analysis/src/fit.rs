@@ -5,7 +5,7 @@
 //! | subsystem | inputs (log signals) | output compared |
 //! |---|---|---|
 //! | `compensator` | `command_pos`, `command_vel`, `pos`, `vel`, `dp` | `dp_demand` and `drive` (linear in the gains: exact least squares) |
-//! | `valve` | `drive`, rate = zero-phase derivative of `pos` | `dp` |
+//! | `valve` | `drive`, rate = zero-phase derivative of `pos` | `dp` (restarted from the measured `dp` every [`VALVE_RESTART_S`]) |
 //! | `load` | `dp` | rate = zero-phase derivative of `pos` |
 //! | `loop` | `demand_pos` (+ `demand_vel`, `demand_acc`) | `pos` and `dp` |
 //!
@@ -154,6 +154,17 @@ impl RunData {
     }
 }
 
+/// Restart horizon of the valve subsystem's pressure [s]: its Δp is
+/// restarted from the measured Δp every 50 ms (multiple shooting). With the
+/// rate from the log, Δp integrates any flow error with only the leakage to
+/// pull it back, so a free run over seconds drifts on the smallest spool
+/// error (a stuck spool's) and rewards whatever damps the drift (leakage)
+/// over the right physics. 50 ms is ten spool settling times, long enough
+/// that the flow gain and the bulk modulus come out as from a free run
+/// (`val_fit_recovers_the_parameters_of_the_simulated_axis`); at 10 and
+/// 25 ms the bulk modulus drifted 8–10 % on the same logs.
+pub const VALVE_RESTART_S: f64 = 0.05;
+
 /// Cut-off of the zero-phase filter before differentiating the displacement
 /// into a rate [Hz]: well above the loop bandwidth, well below the 4 kHz
 /// sample rate's noise.
@@ -269,6 +280,7 @@ pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Predi
                     drive_v: drive,
                     rate_deg_s: &rate,
                     initial_dp_bar: dp[0],
+                    dp_restart: Some((dp, ((VALVE_RESTART_S * fs).round() as usize).max(1))),
                 },
             )?;
             Ok(vec![Prediction {
@@ -315,6 +327,11 @@ pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Predi
             let span = run.t[run.t.len() - 1] - run.t[0];
             let mut m = model.clone();
             m.controller.rate_hz = fs.round();
+            // The prediction is the expected output: no sensor noise (the
+            // log's own noise is independent of any model's), the
+            // quantisation kept.
+            m.sensors.pos_noise_deg = 0.0;
+            m.sensors.dp_noise_bar = 0.0;
             let trace = Simulation::new(
                 &m,
                 &Procedure::Replay {
@@ -554,7 +571,9 @@ pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
     let new: Vec<FreeParam> = match effect {
         "orifice_nonlinearity" => vec![around(&m, "valve.rated_flow_lpm", 0.3, 3.0)?],
         "valve_stiction" => vec![
-            fp("effects.valve_stiction.static_frac", 0.0, 0.06),
+            // Static above 0 so that the Coulomb level (≤ static) always has
+            // room on both sides for the finite differences.
+            fp("effects.valve_stiction.static_frac", 1e-5, 0.06),
             fp("effects.valve_stiction.coulomb_frac", 0.0, 0.06),
         ],
         "internal_leakage" => vec![fp("effects.internal_leakage.ctp_m3_per_s_pa", 0.0, 1e-10)],
@@ -567,7 +586,7 @@ pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
         )],
         "load_friction" => vec![
             fp("effects.load_friction.coulomb_n_m", 0.0, 300.0),
-            fp("effects.load_friction.static_n_m", 0.0, 400.0),
+            fp("effects.load_friction.static_n_m", 0.01, 400.0),
             around(&m, "load.viscous_n_m_s_per_rad", 0.0, 3.0)?,
         ],
         "structural_resonance" => vec![
@@ -596,6 +615,87 @@ pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
     }
     m.validate()?;
     Ok(m)
+}
+
+/// Parameter values at which an effect of the catalogue is all but absent
+/// (the model without it, nearly): a second start for its fit. Stick-slip
+/// friction started at its catalogue level can lock a body that the data
+/// show moving, where the cost is flat and a local fit cannot leave; from
+/// the faint start it grows only as far as the data ask. Empty for the
+/// orifice law (a switch of law with no vanishing value). See
+/// [`effect_starts`].
+pub fn effect_faint_values(effect: &str) -> &'static [(&'static str, f64)] {
+    match effect {
+        "valve_stiction" => &[
+            ("effects.valve_stiction.static_frac", 1e-4),
+            ("effects.valve_stiction.coulomb_frac", 5e-5),
+        ],
+        "load_friction" => &[
+            ("effects.load_friction.coulomb_n_m", 0.2),
+            ("effects.load_friction.static_n_m", 0.3),
+        ],
+        "internal_leakage" => &[("effects.internal_leakage.ctp_m3_per_s_pa", 1e-14)],
+        "valve_null_bias" => &[("effects.valve_null_bias.bias_frac", 0.0)],
+        "transport_delay" => &[("effects.transport_delay.delay_s", 2e-5)],
+        "pressure_sensor_lag" => &[("effects.pressure_sensor_lag.time_constant_s", 2e-5)],
+        "structural_resonance" => &[("effects.structural_resonance.freq_hz", 550.0)],
+        _ => &[],
+    }
+}
+
+/// The starts for fitting `effect` just added to `model` (by
+/// [`add_effect_for_fit`]): its catalogue values, and its faint values
+/// ([`effect_faint_values`]) where it has them.
+pub fn effect_starts(model: &Model, effect: &str) -> Result<Vec<Model>> {
+    let mut starts = vec![model.clone()];
+    let faint = effect_faint_values(effect);
+    if !faint.is_empty() {
+        starts.push(model.with_params(faint)?);
+    }
+    Ok(starts)
+}
+
+/// [`fit_subsystem`] from each of `starts` (the same model at different
+/// parameter values); the fit of lowest final cost, with a note of which
+/// start it came from when there were several. The first start's error is
+/// returned if every start fails.
+pub fn fit_subsystem_from(
+    starts: &[Model],
+    sub: Subsystem,
+    runs: &[RunData],
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Model, FitResult)> {
+    let mut best: Option<(Model, FitResult)> = None;
+    let mut first_err = None;
+    for (i, start) in starts.iter().enumerate() {
+        match fit_subsystem(start, sub, runs, opts, progress) {
+            Ok((m, mut r)) => {
+                if starts.len() > 1 {
+                    r.warnings.push(format!(
+                        "best of {} starts: start {} (cost {:.4e})",
+                        starts.len(),
+                        i + 1,
+                        r.cost_end
+                    ));
+                }
+                if best.as_ref().is_none_or(|(_, b)| r.cost_end < b.cost_end) {
+                    best = Some((m, r));
+                }
+            }
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    match (best, first_err) {
+        (Some(b), _) => Ok(b),
+        (None, Some(e)) => Err(e),
+        (None, None) => Err(AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: "no start to fit from".into(),
+        }),
+    }
 }
 
 /// One fitted parameter.
@@ -826,14 +926,17 @@ pub fn least_squares(
     let mut converged = false;
     let mut stalled = false;
     // A probe that leaves the model's valid region (e.g. a Coulomb level
-    // above the breakaway level) is tried on the other side.
+    // above the breakaway level) is tried on the other side, then shorter.
     let jacobian = |z: &DVector<f64>, r: &DVector<f64>| -> Result<DMatrix<f64>> {
         let mut j = DMatrix::zeros(r.len(), p);
         for k in 0..p {
             let first = if z[k] + 1e-4 <= 1.0 { 1e-4 } else { -1e-4 };
             let mut last_err = None;
             let mut done = false;
-            for h0 in [first, -first] {
+            // Then shorter probes: at a corner of the valid region (Coulomb
+            // at 0 under a breakaway at its lower bound) only a short step
+            // stays inside.
+            for h0 in [first, -first, 1e-2 * first, -1e-2 * first, 1e-4 * first] {
                 let mut zk = z.clone();
                 zk[k] = (zk[k] + h0).clamp(0.0, 1.0);
                 let h = zk[k] - z[k];

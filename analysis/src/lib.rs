@@ -17,6 +17,7 @@
 //! assert!((p.delay_s - 0.002).abs() < 1e-9);
 //! ```
 
+pub mod diagnose;
 pub mod error;
 pub mod fit;
 pub mod frf;

@@ -18,6 +18,9 @@ enum Command {
     /// The whole story on the embedded defaults: the seed's standard test
     /// set on the simulated axis, with its metrics.
     Demo(commands::demo::Args),
+    /// Which physical effect is the model missing? Add each, refit, score
+    /// on held-out logs, rank.
+    Diagnose(commands::diagnose::Args),
     /// Fit the model's free parameters to logs, subsystem by subsystem.
     Fit(commands::fit::Args),
     /// Show the signals, rates, time span, metadata and warnings of a log.
@@ -46,6 +49,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(a) => commands::demo::run(a),
+        Command::Diagnose(a) => commands::diagnose::run(a),
         Command::Fit(a) => commands::fit::run(a),
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Log(a) => commands::log::run(a),

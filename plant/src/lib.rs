@@ -41,7 +41,9 @@ pub use friction::{StickSlip, Stribeck};
 pub use limiter::CommandLimiter;
 pub use load::{Load, Resonance};
 pub use model::{EFFECT_NAMES, Effect, FitSpec, FreeParam, Model, STRUCTURE_NAMES, Structure};
-pub use procedure::{Demand, Procedure, STANDARD_TEST_SET, SampledDemand};
+pub use procedure::{
+    DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, Demand, Procedure, STANDARD_TEST_SET, SampledDemand,
+};
 pub use sim::{RunOptions, Simulation};
 pub use trace::{SIGNALS, Signal, Trace};
 pub use valve::ServoValve;

@@ -427,6 +427,28 @@ impl Generator {
     }
 }
 
+/// Runs to fit a model on for a diagnosis (`fmscope diagnose`, the
+/// hidden-effect suite, the demo), as `--test` strings with their length
+/// [s]: a small and a large step, a chirp through the loop's bandwidth and
+/// slow sines (reversals at low speed, where friction and stiction show).
+/// 11.5 s. No inner-loop run: with the outer loops open the light table
+/// barely loads the actuator, so Δp stays within the transducer noise and
+/// neither the valve nor the load is excited.
+pub const DIAGNOSIS_FIT_SET: [(&str, f64); 4] = [
+    ("step 10", 1.5),
+    ("chirp 1 80 1 5", 5.0),
+    ("sine 1 5", 3.0),
+    ("sine 2 3", 2.0),
+];
+
+/// Runs a diagnosis scores on, held out from [`DIAGNOSIS_FIT_SET`]: other
+/// amplitudes, frequencies and a multisine. 8.5 s.
+pub const DIAGNOSIS_HELD_SET: [(&str, f64); 3] = [
+    ("multisine 1 60 1.5 4", 4.0),
+    ("sine 1 3", 3.0),
+    ("step 20", 1.5),
+];
+
 /// The seed's standard test set (2.1.1, 2.2.1–2.2.3, 4.3) as `--test`
 /// strings with the length of each run [s]: steps of 1, 10, 20 and 30°, the
 /// peak-rate step, the outer-loop stiction pair (1 Hz at 0.25° and 30°), the

@@ -32,6 +32,13 @@ pub struct ValveRun<'a> {
     pub rate_deg_s: &'a [f64],
     /// Δp at the first sample [bar] (the measured value is a good start).
     pub initial_dp_bar: f64,
+    /// Multiple shooting: `(measured Δp [bar], n)` restarts the
+    /// transducer's reading at the measured Δp every `n` samples, the
+    /// pressure shifted with it and the spool running on; `None` is a free run. With the rate
+    /// taken from the log, Δp integrates any flow error with nothing but the
+    /// leakage to pull it back, so a free run drifts on the smallest spool
+    /// error; a restart horizon keeps the comparison on the valve's flow.
+    pub dp_restart: Option<(&'a [f64], usize)>,
 }
 
 /// Free-run output of the valve subsystem at the input samples.
@@ -152,7 +159,28 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
         let k1 = (k + 1).min(n - 1);
         (run.rate_deg_s[k] + a * (run.rate_deg_s[k1] - run.rate_deg_s[k])) * DEG
     };
+    if let Some((dp, every)) = run.dp_restart {
+        if dp.len() != n || every == 0 {
+            return Err(PlantError::Input {
+                what: "valve subsystem",
+                reason: format!(
+                    "the restart Δp has {} samples (`t` has {n}) and a horizon of {every} samples (> 0 expected)",
+                    dp.len()
+                ),
+            });
+        }
+    }
     for (k, &t_k) in t.iter().enumerate() {
+        if let Some((dp, every)) = run.dp_restart {
+            if k > 0 && k % every == 0 && dp[k].is_finite() {
+                // The reading restarts at the measured Δp; the pressure
+                // keeps its lead over the reading (the transducer lag's
+                // state), so a lagged transducer is not reset to lag-free.
+                let shift = dp[k] * BAR - s[3];
+                s[2] += shift;
+                s[3] += shift;
+            }
+        }
         out.dp_bar.push(s[3] / BAR);
         out.spool.push(s[0]);
         if !s.iter().all(|v| v.is_finite()) || s[2].abs() > 4.0 * valve.ps {
@@ -181,36 +209,65 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
             let steps = (frac * period / max_step).ceil().max(1.0) as usize;
             let h = frac * period / steps as f64;
             for _ in 0..steps {
-                if valve.stiction.is_some() {
-                    slip.begin_step(s[1], valve.spool_applied(s[0], u), valve.spool_breakaway());
-                }
-                let th0 = theta;
-                let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
-                    let w = rate(k, th0 + tau / period);
-                    let stuck = valve.stiction.is_some() && slip.stuck;
-                    let (dx, dxd) = if stuck {
-                        (0.0, 0.0)
+                // One step, its spool stick/slip event located inside it
+                // as in the whole-axis simulation (`Simulation::rk4_located`,
+                // up to two events per step), so the spool follows the
+                // same trajectory for the same drive.
+                let (mut left, mut depth) = (h, 2u8);
+                loop {
+                    if valve.stiction.is_some() {
+                        slip.begin_step(s[1], valve.spool_applied(s[0], u), valve.spool_breakaway());
+                    }
+                    let sp = slip;
+                    let th0 = theta;
+                    let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
+                        let w = rate(k, th0 + tau / period);
+                        let stuck = valve.stiction.is_some() && sp.stuck;
+                        let (dx, dxd) = if stuck {
+                            (0.0, 0.0)
+                        } else {
+                            (y[1], valve.spool_accel(y[0], y[1], u, &sp))
+                        };
+                        let dpl = act.dpl_dt(valve.flow(y[0], y[2]), w, y[2]);
+                        let dmeas = match lag_inv {
+                            Some(inv) => (y[2] - y[3]) * inv,
+                            None => dpl,
+                        };
+                        [dx, dxd, dpl, dmeas]
+                    };
+                    let mut next = rk4(&s, 0.0, left, f);
+                    let mut step = left;
+                    let crossing = valve.stiction.is_some()
+                        && !sp.stuck
+                        && s[1] * sp.dir > 0.0
+                        && next[1] * sp.dir <= 0.0;
+                    let frac = if crossing {
+                        s[1] / (s[1] - next[1])
                     } else {
-                        (y[1], valve.spool_accel(y[0], y[1], u, &slip))
+                        1.0
                     };
-                    let dpl = act.dpl_dt(valve.flow(y[0], y[2]), w, y[2]);
-                    let dmeas = match lag_inv {
-                        Some(inv) => (y[2] - y[3]) * inv,
-                        None => dpl,
-                    };
-                    [dx, dxd, dpl, dmeas]
-                };
-                let mut next = rk4(&s, 0.0, h, f);
-                if next[0].abs() > 1.0 {
-                    next[0] = next[0].clamp(-1.0, 1.0);
-                    next[1] = 0.0;
+                    let located = depth > 0 && frac > 1e-3 && frac < 1.0 - 1e-3;
+                    if located {
+                        step = frac * left;
+                        next = rk4(&s, 0.0, step, f);
+                        next[1] = 0.0;
+                    }
+                    if next[0].abs() > 1.0 {
+                        next[0] = next[0].clamp(-1.0, 1.0);
+                        next[1] = 0.0;
+                    }
+                    if valve.stiction.is_some() {
+                        let applied = valve.spool_applied(next[0], u);
+                        slip.end_step(&mut next[1], applied, valve.spool_breakaway());
+                    }
+                    s = next;
+                    theta += step / period;
+                    if !located {
+                        break;
+                    }
+                    left -= step;
+                    depth -= 1;
                 }
-                if valve.stiction.is_some() {
-                    let applied = valve.spool_applied(next[0], u);
-                    slip.end_step(&mut next[1], applied, valve.spool_breakaway());
-                }
-                s = next;
-                theta += h / period;
             }
         }
     }

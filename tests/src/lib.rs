@@ -119,3 +119,62 @@ pub fn fit(
 ) -> fmscope_analysis::Result<(Model, fmscope_analysis::fit::FitResult)> {
     fmscope_analysis::fit::fit_subsystem(model, sub, runs, &Default::default(), &mut |_| {})
 }
+
+/// A diagnosis case: logs from `truth` (fit runs, held-out runs) and the
+/// engineer's model: `truth` without `hidden` (an effect name, or none), its
+/// flow gain, bulk modulus, inertia and viscous friction 15-25 % off and
+/// fitted back on the fit runs (valve, then load), so that the baseline has
+/// compensated for the missing effect as far as its parameters can.
+pub fn hidden_effect_case(
+    truth: &Model,
+    hidden: Option<&str>,
+) -> (
+    Model,
+    Vec<fmscope_analysis::fit::RunData>,
+    Vec<fmscope_analysis::fit::RunData>,
+) {
+    use fmscope_analysis::fit::Subsystem;
+    use fmscope_plant::FreeParam;
+    let logs = |tests: &[(&str, f64)]| -> Vec<fmscope_analysis::fit::RunData> {
+        tests
+            .iter()
+            .map(|(t, d)| run_data(t, &run(truth, t, *d)))
+            .collect()
+    };
+    let (fit_runs, held) = (
+        logs(&fmscope_plant::DIAGNOSIS_FIT_SET),
+        logs(&fmscope_plant::DIAGNOSIS_HELD_SET),
+    );
+    let mut m = truth.clone();
+    if let Some(h) = hidden {
+        m.effects.retain(|e| e.name() != h);
+    }
+    let p = |path: &str| truth.param(path).expect("path");
+    let mut m = m
+        .with_params(&[
+            ("valve.rated_flow_lpm", 0.8 * p("valve.rated_flow_lpm")),
+            ("actuator.bulk_modulus_pa", 1.2 * p("actuator.bulk_modulus_pa")),
+            ("load.inertia_kg_m2", 1.15 * p("load.inertia_kg_m2")),
+            (
+                "load.viscous_n_m_s_per_rad",
+                0.75 * p("load.viscous_n_m_s_per_rad"),
+            ),
+        ])
+        .expect("valid");
+    let free = |path: &str, min: f64, max: f64| FreeParam {
+        path: path.into(),
+        min,
+        max,
+    };
+    m.fit.free = vec![
+        free("valve.rated_flow_lpm", 10.0, 100.0),
+        free("actuator.bulk_modulus_pa", 0.3e9, 3e9),
+        free("load.inertia_kg_m2", 0.2, 5.0),
+        free("load.viscous_n_m_s_per_rad", 0.0, 300.0),
+    ];
+    for sub in [Subsystem::Valve, Subsystem::Load] {
+        m = fit(&m, sub, &fit_runs).expect("baseline fit").0;
+    }
+    m.fit.fitted_on = fit_runs.iter().map(|r| r.name.clone()).collect();
+    (m, fit_runs, held)
+}

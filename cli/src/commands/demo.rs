@@ -1,12 +1,15 @@
-//! `fmscope demo`: the whole story on the embedded defaults, as far as it
-//! has landed: the seed's standard test set on the default simulated axis,
-//! written as logs and read back, with the seed's measures; the four
-//! controller structures side by side; valve stiction with and without
-//! dither.
+//! `fmscope demo`: the whole story on the embedded defaults: the seed's
+//! standard test set on the default simulated axis, written as logs and read
+//! back, with the seed's measures; the four controller structures side by
+//! side; valve stiction with and without dither; the model fitted subsystem
+//! by subsystem and validated on held-out runs; then a table whose valve has
+//! grown sticky: where the model fails, the diagnosis, the effect added and
+//! the error falling.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use fmscope_analysis::diagnose::{DiagnoseOptions, Verdict, add_and_fit, diagnose};
 use fmscope_analysis::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
 use fmscope_analysis::frf::eq2_max_bandwidth_hz;
 use fmscope_analysis::metric::Metric;
@@ -14,7 +17,8 @@ use fmscope_analysis::model_check::{ModelCheck, check_model};
 use fmscope_analysis::report::{ReportOptions, RunReport, analyse_run};
 use fmscope_analysis::validate::ValidateOptions;
 use fmscope_plant::{
-    FreeParam, Model, Procedure, RunOptions, STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation,
+    DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, FreeParam, Model, Procedure, RunOptions,
+    STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation,
 };
 
 use super::simulate::to_runlog;
@@ -348,33 +352,19 @@ fn fit_story(dir: &Path) -> anyhow::Result<()> {
     );
     let mut sticky_table = table.clone();
     sticky_table.add_effect("valve_stiction")?;
-    let sticky = table_logs(
-        &sticky_table,
-        &[("sine 1 5", 3.0), ("sine 2 3", 3.0)],
-        dir,
-        "sticky",
-    )?;
-    let clean = table_logs(
-        &table,
-        &[("sine 1 5", 3.0), ("sine 2 3", 3.0)],
-        dir,
-        "clean",
-    )?;
-    let mut worst_now = ("-", 0.0, 0.0);
-    for (label, runs) in [("before", &clean), ("now", &sticky)] {
-        let c = check_model(
-            &model,
-            runs,
-            &[Subsystem::Compensator, Subsystem::Valve, Subsystem::Load],
-            &ValidateOptions::default(),
-        )?;
+    let sticky_fit = table_logs(&sticky_table, &DIAGNOSIS_FIT_SET, dir, "sticky-fit")?;
+    let sticky_held = table_logs(&sticky_table, &DIAGNOSIS_HELD_SET, dir, "sticky-held")?;
+    let clean = table_logs(&table, &DIAGNOSIS_HELD_SET, dir, "clean")?;
+    let three = [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load];
+    let mut worst_now = ("-", 0.0);
+    for (label, runs) in [("before", &clean), ("now", &sticky_held)] {
+        let c = check_model(&model, runs, &three, &ValidateOptions::default())?;
         // The subsystem that lost most fit, and where its residual sits.
         if label == "now" {
             for s in &c.subsystems {
                 let f = s.fit_pct.value().copied().unwrap_or(100.0);
                 if worst_now.0 == "-" || f < worst_now.1 {
-                    let excess = s.worst_regimes.first().map_or(0.0, |w| w.excess_share);
-                    worst_now = (s.name, f, excess);
+                    worst_now = (s.name, f);
                 }
             }
         }
@@ -390,6 +380,50 @@ fn fit_story(dir: &Path) -> anyhow::Result<()> {
     println!(
         "  -> the {} subsystem fails now (fit {:.0} %); the others still match",
         worst_now.0, worst_now.1
+    );
+
+    println!(
+        "\nWhich physical effect is missing? Each effect of the catalogue the model lacks is added,\nrefitted with its subsystem on {:.1} s of the table's new logs and scored on {:.1} s held out:",
+        DIAGNOSIS_FIT_SET.iter().map(|(_, d)| d).sum::<f64>(),
+        DIAGNOSIS_HELD_SET.iter().map(|(_, d)| d).sum::<f64>()
+    );
+    let started = std::time::Instant::now();
+    let d = diagnose(
+        &model,
+        &sticky_fit,
+        &sticky_held,
+        &[],
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )?;
+    super::diagnose::print_diagnosis(&d);
+    println!("  ({:.1} s)", started.elapsed().as_secs_f64());
+    let Some(best) = d.ranking.first().filter(|_| d.verdict == Verdict::MissingEffect) else {
+        println!("  -> no effect to add");
+        return Ok(());
+    };
+    let (fixed, _) = add_and_fit(&model, best.effect, &sticky_fit, &FitOptions::default())?;
+    let before = check_model(&model, &sticky_held, &three, &ValidateOptions::default())?;
+    let after = check_model(&fixed, &sticky_held, &three, &ValidateOptions::default())?;
+    println!(
+        "\nAdd {} and refit (fmscope fit --add {}); on the held-out logs:\n  without: {}\n  with:    {}",
+        best.effect,
+        best.effect,
+        fit_line(&before),
+        fit_line(&after)
+    );
+    let path = |p: &str| sticky_table.param(p).ok();
+    for p in &best.params {
+        println!(
+            "  {:<46} {:>11.4e} (the table: {})",
+            p.path,
+            p.value,
+            path(&p.path).map_or("-".into(), |v| format!("{v:.4e}"))
+        );
+    }
+    println!(
+        "  -> the {} error falls from {:.4} to {:.4} ({:.0} % less)",
+        best.subsystem, best.error_before, best.error_after, best.reduction_pct
     );
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! One module per subcommand, plus the model options they share.
 
 pub mod demo;
+pub mod diagnose;
 pub mod fit;
 pub mod inspect;
 pub mod log;

@@ -1,0 +1,668 @@
+//! Which physical effect is the model missing? For every effect of the
+//! catalogue that the model lacks: switch it on ([`add_effect_for_fit`]),
+//! refit its parameters together with the subsystem's own free parameters
+//! (those it couples to) on the fitting runs, score the subsystem on
+//! held-out runs, and rank the candidates by the held-out error reduction.
+//! A candidate only counts when it also passes a parsimony test (BIC on the
+//! fitting runs, with the residual's autocorrelation taken into account).
+//!
+//! Error of a subsystem: its normalised RMS error on the held-out runs
+//! beyond the measurement noise (each run's residual over its output's
+//! spread, the noise variance estimated from the measurement itself), so
+//! that a model right but for the noise scores 0.
+//!
+//! WARNING: each candidate is tried alone on the baseline model. Two
+//! missing effects show as the larger one first; add it and diagnose again.
+
+use serde::Serialize;
+
+use fmscope_plant::{EFFECT_NAMES, Model};
+
+use crate::error::{AnalysisError, Result};
+use crate::fit::{
+    FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, effect_starts,
+    fit_subsystem_from, predict,
+};
+use crate::metric::Metric;
+use crate::model_check::check_model;
+use crate::validate::ValidateOptions;
+
+/// The subsystem whose physics an effect of the catalogue belongs to (where
+/// a diagnosis fits and scores it).
+pub fn effect_subsystem(effect: &str) -> Result<Subsystem> {
+    match effect {
+        "orifice_nonlinearity"
+        | "valve_stiction"
+        | "internal_leakage"
+        | "valve_null_bias"
+        | "transport_delay"
+        | "pressure_sensor_lag" => Ok(Subsystem::Valve),
+        "load_friction" | "structural_resonance" => Ok(Subsystem::Load),
+        other => Err(unknown_effect(other)),
+    }
+}
+
+fn unknown_effect(name: &str) -> AnalysisError {
+    AnalysisError::Fit {
+        subsystem: "diagnosis",
+        reason: format!(
+            "unknown effect `{name}`: the catalogue has {}",
+            EFFECT_NAMES.join(", ")
+        ),
+    }
+}
+
+/// Error of one subsystem before and after a candidate, on the held-out runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SubsystemError {
+    pub subsystem: &'static str,
+    /// Held-out error beyond the noise of the baseline model (see the module doc).
+    pub error_before: f64,
+    /// The same with the candidate added and refitted.
+    pub error_after: f64,
+}
+
+/// Why a candidate is believed: where its improvement sits and whether it
+/// pays for its parameters.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evidence {
+    /// The regime of the subsystem's held-out residual from which the
+    /// candidate removes the most energy (`near_zero_velocity`,
+    /// `velocity_reversal`, `pressure_near_supply`, `drive_saturation`,
+    /// `step_transient`, or `other` when no labelled regime gains).
+    pub regime: &'static str,
+    /// Share of that regime's residual energy the candidate removes [%].
+    pub regime_removed_pct: f64,
+    /// Share of the baseline's held-out residual energy that sat in that
+    /// regime beyond its share of the time (`excess_share`, −1 … 1).
+    pub regime_excess_before: f64,
+    /// BIC on the fitting runs before and after (lower is better), with the
+    /// effective sample count below.
+    pub bic_before: f64,
+    pub bic_after: f64,
+    /// Effective number of independent residual samples on the fitting runs
+    /// (samples / the baseline residual's correlation length).
+    pub effective_samples: f64,
+    /// Parameters the candidate adds.
+    pub added_params: usize,
+    /// Held-out error per subsystem (the effect's own first, then the
+    /// whole loop where the runs allow it).
+    pub per_subsystem: Vec<SubsystemError>,
+    /// Fit warnings (bounds reached, parameters hard to tell apart).
+    pub warnings: Vec<String>,
+}
+
+/// One candidate effect, scored.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Ranked {
+    /// A catalogue name.
+    pub effect: &'static str,
+    /// The subsystem it acts in, fitted and scored.
+    pub subsystem: &'static str,
+    /// Held-out error of that subsystem beyond the noise (module doc), before and after.
+    pub error_before: f64,
+    pub error_after: f64,
+    /// `100·(before − after)/before`; negative when the candidate makes
+    /// the held-out error worse.
+    pub reduction_pct: f64,
+    /// Whether it passed the significance and parsimony tests.
+    pub significant: bool,
+    pub evidence: Evidence,
+    /// Fitted parameters with their (optimistic) 1σ errors: the effect's
+    /// own and the subsystem's free parameters it was refitted with.
+    pub params: Vec<ParamEstimate>,
+}
+
+/// The verdict of a diagnosis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// The first-ranked effect cuts the held-out error significantly.
+    MissingEffect,
+    /// No candidate improves the held-out error meaningfully.
+    Adequate,
+    /// The data cannot tell (too little of it, or two candidates alike).
+    Undecided,
+}
+
+/// The outcome of a diagnosis.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Diagnosis {
+    pub verdict: Verdict,
+    /// Why, in words.
+    pub reason: String,
+    /// Every scored candidate, best first.
+    pub ranking: Vec<Ranked>,
+    /// Candidates that could not be scored, with the reason.
+    pub skipped: Vec<Skipped>,
+    /// Runs fitted on and runs scored on.
+    pub fit_runs: Vec<String>,
+    pub held_out_runs: Vec<String>,
+}
+
+/// A candidate that could not be scored.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Skipped {
+    pub effect: &'static str,
+    pub reason: String,
+}
+
+/// Settings of a diagnosis. Every field's default is in its doc.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiagnoseOptions {
+    /// A candidate counts only when it cuts the held-out error of its
+    /// subsystem by at least this share (default 0.2: a fifth; the
+    /// hidden-effect suite's true effects cut it by half or more, and the
+    /// best spurious candidate on clean data by under 5 %).
+    pub min_reduction: f64,
+    /// The first candidate must beat the second counting one by this many
+    /// %-points of reduction, else the verdict is `undecided` (default 5).
+    pub min_margin_pct: f64,
+    /// Least held-out data [s] for a verdict (default 1 s).
+    pub min_held_out_s: f64,
+    /// Candidates fitted at once (default: the machine's cores, at most 8).
+    pub threads: usize,
+    /// Settings of each candidate's refit (default 20 iterations).
+    pub fit: FitOptions,
+}
+
+impl Default for DiagnoseOptions {
+    fn default() -> Self {
+        Self {
+            min_reduction: 0.2,
+            min_margin_pct: 5.0,
+            min_held_out_s: 1.0,
+            threads: std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .min(8),
+            fit: FitOptions {
+                max_iterations: 20,
+                ..FitOptions::default()
+            },
+        }
+    }
+}
+
+/// Add `effect` to `model` and refit it with its subsystem's free
+/// parameters on `runs`, from each of [`effect_starts`]: the model with the
+/// effect, and the best fit. Refuses an effect that is
+/// not in the catalogue or already on, listing the valid names.
+pub fn add_and_fit(
+    model: &Model,
+    effect: &str,
+    runs: &[RunData],
+    opts: &FitOptions,
+) -> Result<(Model, crate::fit::FitResult)> {
+    let sub = effect_subsystem(effect)?;
+    let with = add_effect_for_fit(model, effect)?;
+    fit_subsystem_from(&effect_starts(&with, effect)?, sub, runs, opts, &mut |_| {})
+}
+
+/// Held-out score of a subsystem: its error beyond the measurement noise,
+/// and the residual energy per regime (normalised units) with the regimes'
+/// excess shares.
+struct Score {
+    error: f64,
+    regimes: Vec<(&'static str, f64, f64)>,
+}
+
+/// Variance of the white measurement noise on `y`, from its second
+/// difference: `y[k+1] − 2y[k] + y[k−1]` of white noise has variance 6σ²,
+/// while a signal smooth at the sample rate contributes little; the median
+/// absolute value (robust: transients are few) over `0.6745·√6`.
+pub fn noise_variance(y: &[f64]) -> f64 {
+    if y.len() < 3 {
+        return 0.0;
+    }
+    let mut d: Vec<f64> = y
+        .windows(3)
+        .map(|w| (w[2] - 2.0 * w[1] + w[0]).abs())
+        .collect();
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+    let sigma = *m / (0.674_489_75 * 6f64.sqrt());
+    sigma * sigma
+}
+
+/// `sub`'s held-out error beyond the noise: `√(mean over outputs of
+/// max(0, MSE − σ²)/var)`, each output (run and signal) normalised by its
+/// own spread so that runs weigh alike, σ² the output's own noise variance
+/// ([`noise_variance`]). A model that explains everything but the noise
+/// scores 0, so an effect's reduction is not capped by the noise floor.
+fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
+    let mut m = model.clone();
+    m.fit.fitted_on.clear();
+    let c = check_model(&m, held, &[sub], &ValidateOptions::default())?;
+    let s = &c.subsystems[0];
+    if let Metric::Unavailable(why) = &s.fit_pct {
+        return Err(AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: format!("the held-out runs cannot score it: {why}"),
+        });
+    }
+    let (mut sum, mut count) = (0.0, 0usize);
+    for run in held {
+        let Ok(preds) = predict(&m, sub, run) else {
+            continue;
+        };
+        for p in preds {
+            let n = p.measured.len() as f64;
+            let mean = p.measured.iter().sum::<f64>() / n;
+            let var = p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n;
+            if var <= 0.0 {
+                continue;
+            }
+            let mse = p
+                .measured
+                .iter()
+                .zip(&p.predicted)
+                .map(|(y, yh)| (y - yh).powi(2))
+                .sum::<f64>()
+                / n;
+            sum += (mse - noise_variance(&p.measured)).max(0.0) / var;
+            count += 1;
+        }
+    }
+    let error = if count > 0 {
+        (sum / count as f64).sqrt()
+    } else {
+        0.0
+    };
+    if !error.is_finite() {
+        return Err(AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: "the held-out error is not finite".into(),
+        });
+    }
+    // Residual energy per regime in the pooled normalised units of
+    // model_check (fit % → total energy ∝ (1 − fit)²).
+    let total = match &s.fit_pct {
+        Metric::Value(f) => (1.0 - f / 100.0).powi(2),
+        Metric::Unavailable(_) => 0.0,
+    };
+    Ok(Score {
+        error,
+        regimes: s
+            .worst_regimes
+            .iter()
+            .map(|r| (r.regime, r.energy_share * total, r.excess_share))
+            .collect(),
+    })
+}
+
+/// Normalised residual of `sub` on `runs` (each run's output over its
+/// spread), concatenated run after run.
+fn residuals(model: &Model, sub: Subsystem, runs: &[RunData]) -> Vec<Vec<f64>> {
+    runs.iter()
+        .filter_map(|run| predict(model, sub, run).ok())
+        .flatten()
+        .map(|p| {
+            let n = p.measured.len() as f64;
+            let mean = p.measured.iter().sum::<f64>() / n;
+            let sd = (p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n).sqrt();
+            let k = if sd > 0.0 { 1.0 / sd } else { 1.0 };
+            p.predicted
+                .iter()
+                .zip(&p.measured)
+                .map(|(a, b)| (a - b) * k)
+                .collect()
+        })
+        .collect()
+}
+
+/// Correlation length of a residual [samples]: `1 + 2·Σρ(k)` over the lags
+/// before the first non-positive autocorrelation (the initial positive
+/// sequence), at least 1. The autocorrelation is taken by FFT.
+fn correlation_length(e: &[f64]) -> f64 {
+    use rustfft::{FftPlanner, num_complex::Complex64};
+    let n = e.len();
+    if n < 4 {
+        return 1.0;
+    }
+    let mean = e.iter().sum::<f64>() / n as f64;
+    let m = (2 * n).next_power_of_two();
+    let mut x: Vec<Complex64> = e.iter().map(|v| Complex64::new(v - mean, 0.0)).collect();
+    x.resize(m, Complex64::new(0.0, 0.0));
+    let mut planner = FftPlanner::<f64>::new();
+    planner.plan_fft_forward(m).process(&mut x);
+    for v in x.iter_mut() {
+        *v = Complex64::new(v.norm_sqr(), 0.0);
+    }
+    planner.plan_fft_inverse(m).process(&mut x);
+    let c0 = x[0].re;
+    if c0 <= 0.0 {
+        return 1.0;
+    }
+    let mut tau = 1.0;
+    for v in &x[1..n / 2] {
+        let rho = v.re / c0;
+        if rho <= 0.0 {
+            break;
+        }
+        tau += 2.0 * rho;
+    }
+    tau.max(1.0)
+}
+
+/// BIC of a Gaussian residual with `n_eff` independent samples: `n·ln(RSS/N)
+/// + k·ln n`, RSS/N the mean squared normalised residual.
+fn bic(mean_sq: f64, n_eff: f64, k: usize) -> f64 {
+    n_eff * mean_sq.max(1e-300).ln() + k as f64 * n_eff.max(1.0).ln()
+}
+
+fn mean_sq(r: &[Vec<f64>]) -> f64 {
+    let (s, n) = r.iter().flatten().fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    if n == 0 { 0.0 } else { s / n as f64 }
+}
+
+fn duration_s(runs: &[RunData]) -> f64 {
+    runs.iter()
+        .map(|r| match (r.t.first(), r.t.last()) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        })
+        .sum()
+}
+
+/// Diagnose `model` (already fitted) on `fit_runs`, scoring every
+/// candidate on `held_runs`: the effects of the catalogue it lacks, or only
+/// those named in `only` (an unknown name, or one already in the model, is
+/// refused with the valid names). `progress` hears each effect's name as
+/// its candidate finishes.
+pub fn diagnose(
+    model: &Model,
+    fit_runs: &[RunData],
+    held_runs: &[RunData],
+    only: &[&str],
+    opts: &DiagnoseOptions,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<Diagnosis> {
+    if !(opts.min_reduction > 0.0 && opts.min_reduction < 1.0) {
+        return Err(AnalysisError::InvalidOption {
+            name: "min_reduction",
+            value: opts.min_reduction,
+            expected: "a share in (0, 1)",
+        });
+    }
+    let names = |r: &[RunData]| r.iter().map(|r| r.name.clone()).collect::<Vec<_>>();
+    let undecided = |reason: String| Diagnosis {
+        verdict: Verdict::Undecided,
+        reason,
+        ranking: Vec::new(),
+        skipped: Vec::new(),
+        fit_runs: names(fit_runs),
+        held_out_runs: names(held_runs),
+    };
+    if fit_runs.is_empty() || held_runs.is_empty() {
+        return Ok(undecided(format!(
+            "a diagnosis needs runs to fit on and other runs to score on; got {} to fit on and {} held out",
+            fit_runs.len(),
+            held_runs.len()
+        )));
+    }
+    let held_s = duration_s(held_runs);
+    if held_s < opts.min_held_out_s {
+        return Ok(undecided(format!(
+            "only {held_s:.2} s of held-out data; a verdict needs at least {} s",
+            opts.min_held_out_s
+        )));
+    }
+    let lacking: Vec<&'static str> = EFFECT_NAMES
+        .iter()
+        .copied()
+        .filter(|e| model.effect(e).is_none())
+        .collect();
+    let mut candidates = Vec::new();
+    for c in only {
+        let Some(name) = EFFECT_NAMES.iter().copied().find(|e| e == c) else {
+            return Err(unknown_effect(c));
+        };
+        if model.effect(name).is_some() {
+            return Err(AnalysisError::Fit {
+                subsystem: "diagnosis",
+                reason: format!(
+                    "`{name}` is already in the model; effects it lacks: {}",
+                    if lacking.is_empty() {
+                        "none".to_string()
+                    } else {
+                        lacking.join(", ")
+                    }
+                ),
+            });
+        }
+        if !candidates.contains(&name) {
+            candidates.push(name);
+        }
+    }
+    if only.is_empty() {
+        candidates = lacking;
+    }
+    if candidates.is_empty() {
+        return Ok(undecided(
+            "the model already has every effect of the catalogue: nothing to add".into(),
+        ));
+    }
+    // Baseline scores and BIC terms per subsystem, computed once.
+    let mut baseline: Vec<(Subsystem, std::result::Result<(Score, f64, f64), String>)> =
+        Vec::new();
+    for sub in [Subsystem::Valve, Subsystem::Load] {
+        let b = (|| -> Result<(Score, f64, f64)> {
+            let s = score(model, sub, held_runs)?;
+            let r = residuals(model, sub, fit_runs);
+            if r.is_empty() {
+                return Err(AnalysisError::Fit {
+                    subsystem: sub.name(),
+                    reason: format!(
+                        "no fitting run has the signals it needs ({})",
+                        sub.required().join(", ")
+                    ),
+                });
+            }
+            let n_eff: f64 = r
+                .iter()
+                .map(|e| e.len() as f64 / correlation_length(e))
+                .sum();
+            Ok((s, mean_sq(&r), n_eff))
+        })();
+        baseline.push((sub, b.map_err(|e| e.to_string())));
+    }
+    let loop_before = score(model, Subsystem::Loop, held_runs).ok().map(|s| s.error);
+
+    let try_one = |effect: &'static str| -> std::result::Result<Ranked, String> {
+        let sub = effect_subsystem(effect).map_err(|e| e.to_string())?;
+        let (base, ms0, n_eff) = match &baseline.iter().find(|(s, _)| *s == sub).expect("both").1 {
+            Ok(b) => (&b.0, b.1, b.2),
+            Err(why) => return Err(why.clone()),
+        };
+        let (with, fit) = add_and_fit(model, effect, fit_runs, &opts.fit).map_err(|e| e.to_string())?;
+        let after = score(&with, sub, held_runs).map_err(|e| e.to_string())?;
+        let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
+        let added = with.fit.free.len() - model.fit.free.len();
+        // The regime losing the most residual energy.
+        let (regime, removed, excess) = base
+            .regimes
+            .iter()
+            .map(|(name, e0, x0)| {
+                let e1 = after
+                    .regimes
+                    .iter()
+                    .find(|(n, _, _)| n == name)
+                    .map_or(0.0, |r| r.1);
+                (*name, e0 - e1, *e0, *x0)
+            })
+            .filter(|r| r.1 > 0.0)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or(("other", 0.0, 0.0), |(n, d, e0, x0)| {
+                (n, if e0 > 0.0 { 100.0 * d / e0 } else { 0.0 }, x0)
+            });
+        let mut per_subsystem = vec![SubsystemError {
+            subsystem: sub.name(),
+            error_before: base.error,
+            error_after: after.error,
+        }];
+        if let (Some(b), Ok(a)) = (loop_before, score(&with, Subsystem::Loop, held_runs)) {
+            per_subsystem.push(SubsystemError {
+                subsystem: Subsystem::Loop.name(),
+                error_before: b,
+                error_after: a.error,
+            });
+        }
+        let reduction_pct = if base.error > 0.0 {
+            100.0 * (base.error - after.error) / base.error
+        } else {
+            0.0
+        };
+        let (bic_before, bic_after) = (bic(ms0, n_eff, 0), bic(ms1, n_eff, added));
+
+        progress(effect);
+        Ok(Ranked {
+            effect,
+            subsystem: sub.name(),
+            error_before: base.error,
+            error_after: after.error,
+            reduction_pct,
+            significant: reduction_pct >= 100.0 * opts.min_reduction
+                && bic_after < bic_before,
+            evidence: Evidence {
+                regime,
+                regime_removed_pct: removed,
+                regime_excess_before: excess,
+                bic_before,
+                bic_after,
+                effective_samples: n_eff,
+                added_params: added,
+                per_subsystem,
+                warnings: fit.warnings,
+            },
+            params: fit.params,
+        })
+    };
+
+    // Candidates are independent: fit them on `threads` workers.
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..opts.threads.clamp(1, candidates.len()) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&effect) = candidates.get(i) else {
+                        break;
+                    };
+                    let r = try_one(effect);
+                    results.lock().expect("no worker panics").push((i, effect, r));
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().expect("no worker panics");
+    results.sort_by_key(|(i, _, _)| *i);
+    let mut ranking = Vec::new();
+    let mut skipped = Vec::new();
+    for (_, effect, r) in results {
+        match r {
+            Ok(r) => ranking.push(r),
+            Err(reason) => skipped.push(Skipped { effect, reason }),
+        }
+    }
+    ranking.sort_by(|a, b| b.reduction_pct.total_cmp(&a.reduction_pct));
+    let (verdict, reason) = verdict(&ranking, opts);
+    Ok(Diagnosis {
+        verdict,
+        reason,
+        ranking,
+        skipped,
+        fit_runs: names(fit_runs),
+        held_out_runs: names(held_runs),
+    })
+}
+
+fn verdict(ranking: &[Ranked], opts: &DiagnoseOptions) -> (Verdict, String) {
+    let counting: Vec<&Ranked> = ranking.iter().filter(|r| r.significant).collect();
+    match (counting.first(), counting.get(1)) {
+        (None, _) => match ranking.first() {
+            None => (
+                Verdict::Undecided,
+                "no candidate could be scored (see skipped)".into(),
+            ),
+            Some(best) => (
+                Verdict::Adequate,
+                format!(
+                    "no effect cuts the held-out error by {:.0} % or more with a lower BIC (best: {} on the {} subsystem, {:.1} %)",
+                    100.0 * opts.min_reduction,
+                    best.effect,
+                    best.subsystem,
+                    best.reduction_pct
+                ),
+            ),
+        },
+        (Some(best), Some(second))
+            if best.reduction_pct - second.reduction_pct < opts.min_margin_pct =>
+        {
+            (
+                Verdict::Undecided,
+                format!(
+                    "{} and {} cut the held-out error alike ({:.1} % and {:.1} %, less than {} %-points apart): these runs cannot tell them apart; add runs that excite them differently",
+                    best.effect,
+                    second.effect,
+                    best.reduction_pct,
+                    second.reduction_pct,
+                    opts.min_margin_pct
+                ),
+            )
+        }
+        (Some(best), _) => (
+            Verdict::MissingEffect,
+            format!(
+                "adding {} cuts the held-out {} error from {:.4} to {:.4} ({:.1} %), mostly at {} ({:.0} % of its residual removed); BIC {:.0} -> {:.0}",
+                best.effect,
+                best.subsystem,
+                best.error_before,
+                best.error_after,
+                best.reduction_pct,
+                best.evidence.regime,
+                best.evidence.regime_removed_pct,
+                best.evidence.bic_before,
+                best.evidence.bic_after
+            ),
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn correlation_length_of_white_noise_is_one_and_of_a_slow_ar1_is_long() {
+        // A deterministic pseudo-random sequence (LCG) for white noise.
+        let mut s = 12345u64;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let white: Vec<f64> = (0..20000).map(|_| rnd()).collect();
+        let tw = correlation_length(&white);
+        assert!(tw < 1.2, "white: {tw}");
+        // AR(1) with a = 0.9: τ = (1 + a)/(1 − a) = 19.
+        let mut x = 0.0;
+        let ar: Vec<f64> = (0..200000)
+            .map(|_| {
+                x = 0.9 * x + rnd();
+                x
+            })
+            .collect();
+        let ta = correlation_length(&ar);
+        // Truncation at the first negative lag and sampling noise: ±15 %.
+        assert!((ta - 19.0).abs() < 0.15 * 19.0, "AR(1): {ta}");
+    }
+
+    #[test]
+    fn every_catalogue_effect_has_a_subsystem_and_a_bad_name_lists_them() {
+        for e in EFFECT_NAMES {
+            assert!(effect_subsystem(e).is_ok(), "{e}");
+        }
+        let err = effect_subsystem("backlash").unwrap_err().to_string();
+        assert!(err.contains("backlash") && err.contains("valve_stiction, load_friction"));
+    }
+}

@@ -1,0 +1,153 @@
+//! `fmscope diagnose --model M.toml LOG... [--json]`: which effect of the
+//! catalogue is the model missing? Each candidate is added, refitted on the
+//! runs the model was fitted on and scored on the others (see
+//! `fmscope_analysis::diagnose`).
+
+use std::path::PathBuf;
+
+use fmscope_analysis::diagnose::{DiagnoseOptions, Diagnosis, Verdict, diagnose};
+use fmscope_analysis::fit::{FitOptions, RunData};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{ModelArgs, read_runs};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Logs (.csv, .parquet, .mcap). Those the model names in
+    /// `fit.fitted_on` are fitted on and the others held out; when that
+    /// does not split them, every second log is held out.
+    #[arg(required = true, value_name = "LOG")]
+    pub logs: Vec<PathBuf>,
+    /// Logs to hold out (score on), overriding the split above.
+    #[arg(long = "held-out", value_name = "LOG")]
+    pub held_out: Vec<PathBuf>,
+    /// Try only these effects (repeatable; default: every effect of the
+    /// catalogue the model lacks).
+    #[arg(long = "candidate", value_name = "EFFECT")]
+    pub candidates: Vec<String>,
+    /// The axis to read in files holding several.
+    #[arg(long)]
+    pub axis: Option<String>,
+    /// Most Levenberg–Marquardt iterations per candidate.
+    #[arg(long, default_value_t = 20)]
+    pub max_iterations: usize,
+    /// Least held-out error reduction for an effect to count [%].
+    #[arg(long, default_value_t = 20.0)]
+    pub min_reduction_pct: f64,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Split `runs` into (fit, held-out): the model's `fitted_on` names first,
+/// else every second run held out. Returns how it split, in words.
+pub fn split_runs(runs: Vec<RunData>, fitted_on: &[String]) -> (Vec<RunData>, Vec<RunData>, String) {
+    let named = runs.iter().filter(|r| fitted_on.contains(&r.name)).count();
+    if named > 0 && named < runs.len() {
+        let (fit, held) = runs.into_iter().partition(|r| fitted_on.contains(&r.name));
+        return (fit, held, "fit on the runs the model names in fit.fitted_on".into());
+    }
+    let (mut fit, mut held) = (Vec::new(), Vec::new());
+    for (i, r) in runs.into_iter().enumerate() {
+        if i % 2 == 1 { held.push(r) } else { fit.push(r) }
+    }
+    (fit, held, "the model's fit.fitted_on does not split these logs: every second log held out".into())
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let model = a.model.load()?;
+    if !(a.min_reduction_pct > 0.0 && a.min_reduction_pct < 100.0) {
+        anyhow::bail!("--min-reduction-pct {}: expected a value in (0, 100)", a.min_reduction_pct);
+    }
+    let runs = read_runs(&a.logs, a.axis.as_deref())?;
+    let (fit_runs, held, how) = if a.held_out.is_empty() {
+        split_runs(runs, &model.fit.fitted_on)
+    } else {
+        let held = read_runs(&a.held_out, a.axis.as_deref())?;
+        (runs, held, "held-out logs given with --held-out".into())
+    };
+    let opts = DiagnoseOptions {
+        min_reduction: a.min_reduction_pct / 100.0,
+        fit: FitOptions {
+            max_iterations: a.max_iterations,
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    let only: Vec<&str> = a.candidates.iter().map(String::as_str).collect();
+    let bar = ProgressBar::new(if only.is_empty() {
+        fmscope_plant::EFFECT_NAMES
+            .iter()
+            .filter(|e| model.effect(e).is_none())
+            .count() as u64
+    } else {
+        only.len() as u64
+    });
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {msg}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("candidates");
+    let d = diagnose(&model, &fit_runs, &held, &only, &opts, &|e| {
+        bar.inc(1);
+        bar.set_message(e.to_string());
+    });
+    bar.finish_and_clear();
+    let d = d?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&d)?);
+    } else {
+        eprintln!("{how}");
+        print_diagnosis(&d);
+    }
+    Ok(())
+}
+
+/// The diagnosis as a table, best first.
+pub fn print_diagnosis(d: &Diagnosis) {
+    println!(
+        "fitted on {} run(s), scored on {} held-out run(s)",
+        d.fit_runs.len(),
+        d.held_out_runs.len()
+    );
+    println!(
+        "  {:<22} {:<7} {:>10} {:>10} {:>9}  {:<20} evidence",
+        "effect", "subsys", "err before", "err after", "reduction", "regime"
+    );
+    for r in &d.ranking {
+        println!(
+            "  {:<22} {:<7} {:>10.4} {:>10.4} {:>8.1}%  {:<20} {:.0} % of its residual removed; BIC {:.0} -> {:.0}{}",
+            r.effect,
+            r.subsystem,
+            r.error_before,
+            r.error_after,
+            r.reduction_pct,
+            r.evidence.regime,
+            r.evidence.regime_removed_pct,
+            r.evidence.bic_before,
+            r.evidence.bic_after,
+            if r.significant { "" } else { " (does not count)" }
+        );
+    }
+    for s in &d.skipped {
+        println!("  {:<22} skipped: {}", s.effect, s.reason);
+    }
+    if let Some(best) = d.ranking.first().filter(|_| d.verdict == Verdict::MissingEffect) {
+        println!("  {} fitted:", best.effect);
+        for p in &best.params {
+            println!(
+                "    {:<46} {:>12.5e} ± {:.1e} (was {:.5e})",
+                p.path, p.value, p.std_error, p.start
+            );
+        }
+    }
+    let v = match d.verdict {
+        Verdict::MissingEffect => "missing_effect",
+        Verdict::Adequate => "adequate",
+        Verdict::Undecided => "undecided",
+    };
+    println!("verdict: {v}: {}", d.reason);
+}
