@@ -60,8 +60,15 @@ impl StickSlip {
 }
 
 /// Coulomb + Stribeck + viscous friction force of a sliding body:
-/// `F = dir·(Fc + (Fs − Fc)·exp(−(v/vs)²)) + Bv·v`
-/// (Armstrong-Hélouvry, Dupont & Canudas de Wit, Automatica 30(7), 1994).
+/// `F = dir·(Fc + (Fs − Fc)·exp(−|v/vs|^δ)) + Bv·v`
+/// (Armstrong-Hélouvry, Dupont & Canudas de Wit, Automatica 30(7), 1994,
+/// §2.1, who give δ between 0.5 and 2 for measured Stribeck curves). At
+/// `v = vs` the drop has gone `1 − e⁻¹` of the way to Fc for any δ; a small
+/// δ drops faster below vs and slower above it.
+///
+/// WARNING: the Stribeck curve is static (no frictional memory or
+/// pre-sliding displacement, as in the LuGre model); δ = 2 is computed as
+/// `exp(−r·r)`, any other δ as `exp(−|r|.powf(δ))`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stribeck {
     /// Coulomb (sliding) level, in the body's force unit.
@@ -72,6 +79,8 @@ pub struct Stribeck {
     pub vel_s: f64,
     /// Viscous coefficient.
     pub viscous: f64,
+    /// Shape δ of the Stribeck drop [-], 0.5–4; 2 = Gaussian.
+    pub exponent: f64,
 }
 
 impl Stribeck {
@@ -79,7 +88,14 @@ impl Stribeck {
     #[inline]
     pub fn sliding(&self, dir: f64, v: f64) -> f64 {
         let r = v / self.vel_s;
-        dir * (self.coulomb + (self.stat - self.coulomb) * (-r * r).exp()) + self.viscous * v
+        // δ = 2 keeps the original arithmetic, so its output is bit for bit
+        // what it was before δ existed.
+        let drop = if self.exponent == 2.0 {
+            (-r * r).exp()
+        } else {
+            (-r.abs().powf(self.exponent)).exp()
+        };
+        dir * (self.coulomb + (self.stat - self.coulomb) * drop) + self.viscous * v
     }
 }
 
@@ -122,12 +138,64 @@ mod tests {
             stat: 30.0,
             vel_s: 0.1,
             viscous: 0.0,
+            exponent: 2.0,
         };
         assert!((f.sliding(1.0, 0.0) - 30.0).abs() < 1e-12);
         assert!((f.sliding(1.0, 1.0) - 20.0).abs() < 1e-9);
         // Friction power F·v ≥ 0: it only dissipates.
         for v in [-2.0, -0.05, 0.05, 2.0] {
             assert!(f.sliding(f64::signum(v), v) * v > 0.0);
+        }
+    }
+
+    fn stribeck(exponent: f64) -> Stribeck {
+        Stribeck {
+            coulomb: 20.0,
+            stat: 30.0,
+            vel_s: 0.1,
+            viscous: 0.0,
+            exponent,
+        }
+    }
+
+    /// At v = vs the drop is e⁻¹ of the way back for every shape δ:
+    /// F = Fc + (Fs − Fc)·e⁻¹ = 23.678794411714423 N·m here.
+    #[test]
+    fn stribeck_drop_at_the_stribeck_velocity_is_one_over_e_for_any_exponent() {
+        let want = 20.0 + 10.0 * (-1.0f64).exp();
+        for delta in [0.5, 1.0, 1.5, 2.0, 3.0, 4.0] {
+            let f = stribeck(delta);
+            for dir in [1.0, -1.0] {
+                let got = f.sliding(dir, dir * 0.1);
+                assert!((got - dir * want).abs() < 1e-12, "δ = {delta}: {got}");
+            }
+        }
+    }
+
+    /// At v = vs/2 the drop is exp(−0.5^δ): exp(−0.5) = 0.6065 for δ = 1
+    /// (26.065 N·m), exp(−0.25) = 0.7788 for δ = 2 (27.788 N·m).
+    #[test]
+    fn stribeck_shape_at_half_the_stribeck_velocity() {
+        for (delta, drop) in [(1.0, (-0.5f64).exp()), (2.0, (-0.25f64).exp())] {
+            let got = stribeck(delta).sliding(1.0, 0.05);
+            assert!((got - (20.0 + 10.0 * drop)).abs() < 1e-12, "δ = {delta}: {got}");
+        }
+        assert!((stribeck(1.0).sliding(1.0, 0.05) - 26.065306597126334).abs() < 1e-12);
+        assert!((stribeck(2.0).sliding(1.0, 0.05) - 27.78800783071405).abs() < 1e-12);
+    }
+
+    /// δ = 2 is the pre-δ formula bit for bit, including the viscous term.
+    #[test]
+    fn regress_stribeck_exponent_two_is_the_gaussian_formula_bit_for_bit() {
+        let f = Stribeck {
+            viscous: 3.0,
+            ..stribeck(2.0)
+        };
+        for v in [-3.0, -0.1, -0.0371, 0.0, 1e-9, 0.05, 0.1234567, 7.0] {
+            let r: f64 = v / f.vel_s;
+            let old = f64::signum(v) * (f.coulomb + (f.stat - f.coulomb) * (-r * r).exp())
+                + f.viscous * v;
+            assert_eq!(f.sliding(f64::signum(v), v).to_bits(), old.to_bits(), "v = {v}");
         }
     }
 }

@@ -30,6 +30,7 @@ pub mod model;
 mod overrides;
 pub mod procedure;
 mod sim;
+mod stiction;
 pub mod subsystem;
 mod trace;
 mod valve;
@@ -40,8 +41,11 @@ pub use error::PlantError;
 pub use friction::{StickSlip, Stribeck};
 pub use limiter::CommandLimiter;
 pub use load::{Load, Resonance};
-pub use model::{EFFECT_NAMES, Effect, FitSpec, FreeParam, Model, STRUCTURE_NAMES, Structure};
+pub use model::{
+    EFFECT_NAMES, Effect, FitSpec, FreeParam, Model, STRUCTURE_NAMES, StictionForm, Structure,
+};
 pub use procedure::{Demand, Procedure, STANDARD_TEST_SET, SampledDemand};
 pub use sim::{RunOptions, Simulation};
+pub use stiction::TwoParameterStiction;
 pub use trace::{SIGNALS, Signal, Trace};
 pub use valve::ServoValve;

@@ -6,7 +6,7 @@
 //! effect is switched on by listing it under `[[effects]]` with its own
 //! parameters, and `--set path=value` edits any scalar by its dotted path
 //! (`load.inertia_kg_m2=2`, `effects.valve_stiction.static_frac=0.004`,
-//! `controller.structure.kp_per_s=80`).
+//! `controller.structure.kp_per_s=80`, `effects.valve_stiction.form=two_parameter`).
 
 use serde::{Deserialize, Serialize};
 
@@ -342,24 +342,47 @@ pub enum Effect {
         /// infinite slope of the square root at zero drop) [bar]. Default 2.
         laminar_drop_bar: f64,
     },
-    /// Stick-slip of the spool (seed 2.1.1): Karnopp static + Coulomb
-    /// friction between spool and sleeve, in fractions of the full-drive force.
+    /// Stick-slip of the spool (seed 2.1.1), in one of two forms
+    /// ([`StictionForm`]): by default Karnopp static + Coulomb friction
+    /// between spool and sleeve, in fractions of the full-drive force; or the
+    /// data-driven two-parameter model of He et al. (2007) on the spool
+    /// command. The two parameters mean, per form:
+    /// - `karnopp`: `static_frac` = breakaway force / full-drive force,
+    ///   `coulomb_frac` = sliding force / full-drive force;
+    /// - `two_parameter`: `static_frac` = fs, the stick band of the
+    ///   normalised spool command, `coulomb_frac` = fd, the lag the command
+    ///   keeps behind its input after a slip (the jump is fs − fd).
     ValveStiction {
-        /// Breakaway force / full-drive force [-]. Default 0.014.
+        /// Breakaway level (`karnopp`) or stick band fs (`two_parameter`) [-].
+        /// Default 0.014.
         static_frac: f64,
-        /// Sliding (Coulomb) force / full-drive force [-]. Default 0.007.
+        /// Sliding level (`karnopp`) or slip lag fd (`two_parameter`) [-],
+        /// ≤ `static_frac`. Default 0.007.
         coulomb_frac: f64,
+        /// Which law. Default `karnopp` (and then left out of the file).
+        #[serde(default, skip_serializing_if = "StictionForm::is_default")]
+        form: StictionForm,
     },
-    /// Coulomb + Stribeck + viscous friction on the load (Karnopp stick-slip).
+    /// Coulomb + Stribeck + viscous friction on the load (Karnopp stick-slip):
+    /// sliding torque `Tc + (Ts − Tc)·exp(−|v/vs|^δ) + Bv·v`.
     LoadFriction {
         /// Sliding friction torque Tc [N·m]. Default 20.
         coulomb_n_m: f64,
         /// Breakaway torque Ts ≥ Tc [N·m]. Default 30.
         static_n_m: f64,
-        /// Stribeck velocity [deg/s]. Default 2.
+        /// Stribeck velocity vs [deg/s]. Default 2.
         stribeck_vel_deg_s: f64,
-        /// Extra viscous friction [N·m·s/rad]. Default 10.
+        /// Extra viscous friction Bv [N·m·s/rad]. Default 10.
         viscous_n_m_s_per_rad: f64,
+        /// Shape δ of the Stribeck drop [-], in [0.5, 4]: 2 is the Gaussian
+        /// drop, 1 the exponential one (Armstrong-Hélouvry et al. 1994
+        /// report 0.5–2 for measured curves). Default 2 (and then left out
+        /// of the file).
+        #[serde(
+            default = "default_stribeck_exponent",
+            skip_serializing_if = "is_default_stribeck_exponent"
+        )]
+        stribeck_exponent: f64,
     },
     /// Cross-port leakage across the actuator, Ctp [m³/(s·Pa)].
     InternalLeakage {
@@ -391,6 +414,50 @@ pub enum Effect {
         /// [s]. Default 0.5e-3.
         time_constant_s: f64,
     },
+}
+
+/// The law of the `valve_stiction` effect (`form = "..."` in the model file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StictionForm {
+    /// Karnopp static + Coulomb friction on the spool, integrated with the
+    /// spool dynamics (see [`crate::ServoValve`], [`crate::StickSlip`]).
+    #[default]
+    Karnopp,
+    /// He, Wang, Pottmann & Qin (2007): a stick band fs and a slip lag fd on
+    /// the normalised spool command, once per controller sample, before the
+    /// plain second-order spool (see [`crate::TwoParameterStiction`]).
+    TwoParameter,
+}
+
+impl StictionForm {
+    /// Whether this is the default form (`karnopp`).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// Default Stribeck shape δ of `load_friction`: the Gaussian drop.
+pub const DEFAULT_STRIBECK_EXPONENT: f64 = 2.0;
+
+fn default_stribeck_exponent() -> f64 {
+    DEFAULT_STRIBECK_EXPONENT
+}
+
+fn is_default_stribeck_exponent(v: &f64) -> bool {
+    *v == DEFAULT_STRIBECK_EXPONENT
+}
+
+/// The value an optional effect parameter takes when the file leaves it out
+/// (so that `--set` and [`Model::param`] can address it all the same).
+pub(crate) fn optional_default(effect: &str, key: &str) -> Option<toml::Value> {
+    match (effect, key) {
+        ("valve_stiction", "form") => Some(toml::Value::String("karnopp".into())),
+        ("load_friction", "stribeck_exponent") => {
+            Some(toml::Value::Float(DEFAULT_STRIBECK_EXPONENT))
+        }
+        _ => None,
+    }
 }
 
 /// Names of the effects of the catalogue, in a fixed order.
@@ -429,12 +496,14 @@ impl Effect {
             "valve_stiction" => Self::ValveStiction {
                 static_frac: 0.014,
                 coulomb_frac: 0.007,
+                form: StictionForm::Karnopp,
             },
             "load_friction" => Self::LoadFriction {
                 coulomb_n_m: 20.0,
                 static_n_m: 30.0,
                 stribeck_vel_deg_s: 2.0,
                 viscous_n_m_s_per_rad: 10.0,
+                stribeck_exponent: DEFAULT_STRIBECK_EXPONENT,
             },
             "internal_leakage" => Self::InternalLeakage {
                 ctp_m3_per_s_pa: 5e-12,
@@ -577,7 +646,10 @@ impl Model {
         Ok(())
     }
 
-    /// The value of a numeric parameter by its dotted path.
+    /// The value of a numeric parameter by its dotted path (an optional
+    /// effect parameter left out of the file, such as
+    /// `effects.load_friction.stribeck_exponent`, reads as its default).
+    /// Numbers only: `effects.valve_stiction.form` is refused as not a number.
     pub fn param(&self, path: &str) -> Result<f64, PlantError> {
         let value = toml::Value::try_from(self).map_err(|e| PlantError::Parse(e.to_string()))?;
         crate::overrides::get_path(&value, path)
@@ -851,6 +923,7 @@ impl Model {
                 Effect::ValveStiction {
                     static_frac,
                     coulomb_frac,
+                    ..
                 } => {
                     check("effects.valve_stiction.static_frac", *static_frac, 0.0, 0.5)?;
                     check(
@@ -865,6 +938,7 @@ impl Model {
                     static_n_m,
                     stribeck_vel_deg_s,
                     viscous_n_m_s_per_rad,
+                    stribeck_exponent,
                 } => {
                     non_negative("effects.load_friction.coulomb_n_m", *coulomb_n_m)?;
                     check(
@@ -880,6 +954,12 @@ impl Model {
                     non_negative(
                         "effects.load_friction.viscous_n_m_s_per_rad",
                         *viscous_n_m_s_per_rad,
+                    )?;
+                    check(
+                        "effects.load_friction.stribeck_exponent",
+                        *stribeck_exponent,
+                        0.5,
+                        4.0,
                     )?;
                 }
                 Effect::InternalLeakage { ctp_m3_per_s_pa } => {

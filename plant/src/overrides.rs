@@ -1,25 +1,37 @@
 //! `--set path=value`: edit one scalar of a model file by its dotted path
 //! before the file is typed and validated, so an override obeys exactly the
-//! same schema and ranges as the file itself.
+//! same schema and ranges as the file itself. An optional effect parameter
+//! that the file leaves out (`effects.valve_stiction.form`,
+//! `effects.load_friction.stribeck_exponent`) is addressed at its default.
+
+use std::borrow::Cow;
 
 use crate::PlantError;
+use crate::model::optional_default;
 
-/// The node at a dotted path (`effects.NAME.param` addresses the effect).
-fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<&'a toml::Value, PlantError> {
+/// The node at a dotted path (`effects.NAME.param` addresses the effect; an
+/// optional effect parameter left out of the file reads as its default).
+fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<Cow<'a, toml::Value>, PlantError> {
     let err = |reason: String| PlantError::Override {
         path: path.into(),
         reason,
     };
     let parts: Vec<&str> = path.split('.').collect();
     let mut node = root;
+    let mut effect: Option<&str> = None;
     let mut i = 0;
     while i < parts.len() {
         let key = parts[i];
-        let child = node
-            .get(key)
-            .ok_or_else(|| err(format!("no `{key}` in the model")))?;
+        let Some(child) = node.get(key) else {
+            return match effect.and_then(|e| optional_default(e, key)) {
+                Some(v) if i + 1 == parts.len() => Ok(Cow::Owned(v)),
+                _ => Err(err(format!("no `{key}` in the model"))),
+            };
+        };
+        effect = None;
         node = if key == "effects" && i + 1 < parts.len() {
             let name = parts[i + 1];
+            effect = Some(name);
             i += 1;
             child
                 .as_array()
@@ -34,12 +46,12 @@ fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<&'a toml::Value, Pla
         };
         i += 1;
     }
-    Ok(node)
+    Ok(Cow::Borrowed(node))
 }
 
 /// The number at a dotted path.
 pub fn get_path(root: &toml::Value, path: &str) -> Result<f64, PlantError> {
-    match node_at(root, path)? {
+    match node_at(root, path)?.as_ref() {
         toml::Value::Float(v) => Ok(*v),
         toml::Value::Integer(v) => Ok(*v as f64),
         _ => Err(PlantError::Override {
@@ -67,6 +79,7 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
         return Err(err("empty path segment".into()));
     }
     let mut node = root;
+    let mut effect: Option<&str> = None;
     let mut i = 0;
     while i + 1 < parts.len() {
         let key = parts[i];
@@ -76,12 +89,14 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
         let child = t
             .get_mut(key)
             .ok_or_else(|| err(format!("no table `{key}` in the model")))?;
+        effect = None;
         node = if key == "effects" {
             let toml::Value::Array(items) = child else {
                 return Err(err("`effects` is not a list".into()));
             };
             {
                 let name = parts[i + 1];
+                effect = Some(name);
                 i += 1;
                 items
                     .iter_mut()
@@ -101,8 +116,10 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
     let table = node
         .as_table_mut()
         .ok_or_else(|| err("the parent of the last segment is not a table".into()))?;
+    let default = effect.and_then(|e| optional_default(e, leaf));
     let old = table
         .get(leaf)
+        .or(default.as_ref())
         .ok_or_else(|| err(format!("no parameter `{leaf}` here")))?;
     let new = match old {
         toml::Value::Float(_) | toml::Value::Integer(_) if leaf != "seed" => raw

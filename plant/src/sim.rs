@@ -4,7 +4,9 @@
 //! Continuous state (SI): spool `x`, `ẋ`; load pressure `PL` [Pa]; actuator
 //! side `θm` [rad], `ωm` [rad/s]; table side `θt`, `ωt` (two-inertia load
 //! only); lagged pressure reading `Ps_meas` [Pa] (sensor lag only). The
-//! discrete stick/slip states of spool and load are committed once per step.
+//! discrete stick/slip states of spool and load are committed once per step;
+//! the stuck spool command of the `two_parameter` stiction form once per
+//! controller sample.
 //! Same model, test and seed give bit-identical output.
 
 use std::f64::consts::PI;
@@ -19,8 +21,9 @@ use crate::controller::{Controller, Mode};
 use crate::friction::{StickSlip, Stribeck};
 use crate::limiter::CommandLimiter;
 use crate::load::{Load, Resonance};
-use crate::model::{Effect, Model};
+use crate::model::{Effect, Model, StictionForm};
 use crate::procedure::{Generator, Procedure, SampledDemand};
+use crate::stiction::TwoParameterStiction;
 use crate::trace::{SIGNALS, Signal, Trace};
 use crate::valve::ServoValve;
 
@@ -107,6 +110,7 @@ impl Plant {
             ps,
             orifice: None,
             stiction: None,
+            command_stiction: None,
             bias: 0.0,
         };
         let mut actuator = Actuator {
@@ -129,6 +133,7 @@ impl Plant {
                 Effect::ValveStiction {
                     static_frac,
                     coulomb_frac,
+                    form: StictionForm::Karnopp,
                 } => {
                     let w2 = valve.wv * valve.wv;
                     valve.stiction = Some(Stribeck {
@@ -138,19 +143,32 @@ impl Plant {
                         // models jump straight from static to sliding.
                         vel_s: 1e-3,
                         viscous: 0.0,
+                        exponent: 2.0,
                     });
+                }
+                Effect::ValveStiction {
+                    static_frac,
+                    coulomb_frac,
+                    form: StictionForm::TwoParameter,
+                } => {
+                    valve.command_stiction = Some(TwoParameterStiction {
+                        fs: static_frac,
+                        fd: coulomb_frac,
+                    })
                 }
                 Effect::LoadFriction {
                     coulomb_n_m,
                     static_n_m,
                     stribeck_vel_deg_s,
                     viscous_n_m_s_per_rad,
+                    stribeck_exponent,
                 } => {
                     load.friction = Some(Stribeck {
                         coulomb: coulomb_n_m,
                         stat: static_n_m,
                         vel_s: stribeck_vel_deg_s * DEG,
                         viscous: viscous_n_m_s_per_rad,
+                        exponent: stribeck_exponent,
                     })
                 }
                 Effect::InternalLeakage { ctp_m3_per_s_pa } => actuator.ctp = ctp_m3_per_s_pa,
@@ -288,6 +306,11 @@ pub struct Simulation {
     /// Delay of the drive path [s] and the history of drives (ring buffer).
     delay_s: f64,
     drive_hist: Vec<f64>,
+    /// `two_parameter` stiction: the stuck spool command of the last
+    /// controller sample, and its history (ring buffer beside `drive_hist`;
+    /// empty when the form is off).
+    stuck_cmd: f64,
+    stuck_cmd_hist: Vec<f64>,
     has_dp_demand: bool,
     meta: Vec<(String, String)>,
 }
@@ -349,6 +372,10 @@ impl Simulation {
             _ => None,
         };
         let plant = Plant::from_model(model);
+        let stuck_cmd = plant
+            .valve
+            .command_stiction
+            .map_or(0.0, |st| st.at_rest(plant.valve.bias));
         let period = 1.0 / fs_hz;
         let max_step_s = model.stable_step_s();
         let substeps = (period / max_step_s).ceil().max(1.0) as usize;
@@ -420,6 +447,7 @@ impl Simulation {
             ("seed".into(), model.sensors.seed.to_string()),
             ("controller_rate_hz".into(), fs_hz.to_string()),
         ];
+        let plant_has_command_stiction = plant.valve.command_stiction.is_some();
         Ok(Self {
             plant,
             controller: Controller::new(&model.controller, model.actuator.supply_pressure_bar),
@@ -446,6 +474,12 @@ impl Simulation {
             ps_bar: model.actuator.supply_pressure_bar,
             delay_s,
             drive_hist: vec![0.0; hist_len],
+            stuck_cmd,
+            stuck_cmd_hist: if plant_has_command_stiction {
+                vec![0.0; hist_len]
+            } else {
+                Vec::new()
+            },
             has_dp_demand,
             meta,
         })
@@ -591,6 +625,10 @@ impl Simulation {
         }
         let n_hist = self.drive_hist.len();
         self.drive_hist[self.k % n_hist] = out.drive_v;
+        if let Some(st) = self.plant.valve.command_stiction {
+            self.stuck_cmd = st.update(self.stuck_cmd, self.valve_command(out.drive_v));
+            self.stuck_cmd_hist[self.k % n_hist] = self.stuck_cmd;
+        }
         let q = self.plant.valve.flow(s[X], s[PL]);
         *row = [
             t,
@@ -627,7 +665,7 @@ impl Simulation {
     #[inline]
     fn integrate_period(&mut self) {
         if self.delay_s == 0.0 {
-            let u = self.valve_command(self.drive_hist[self.k % self.drive_hist.len()]);
+            let u = self.spool_command(self.k as f64);
             for _ in 0..self.substeps {
                 self.rk4(u, self.h_s);
             }
@@ -639,13 +677,7 @@ impl Simulation {
             if len_s <= 1e-12 * period {
                 continue;
             }
-            let m = self.k as f64 - back;
-            let drive = if m < 0.0 {
-                0.0
-            } else {
-                self.drive_hist[m as usize % self.drive_hist.len()]
-            };
-            let u = self.valve_command(drive);
+            let u = self.spool_command(self.k as f64 - back);
             let steps = (len_s / self.max_step_s).ceil().max(1.0) as usize;
             let h = len_s / steps as f64;
             for _ in 0..steps {
@@ -658,6 +690,20 @@ impl Simulation {
     #[inline]
     fn valve_command(&self, drive_v: f64) -> f64 {
         drive_v / self.drive_limit_v + self.plant.valve.bias
+    }
+
+    /// The spool command the valve sees from controller sample `m` (a whole
+    /// number; negative: before the run, drive 0): the valve command of that
+    /// sample's drive, or its stuck command in the `two_parameter` form.
+    #[inline]
+    fn spool_command(&self, m: f64) -> f64 {
+        let n = self.drive_hist.len();
+        match self.plant.valve.command_stiction {
+            None if m < 0.0 => self.valve_command(0.0),
+            None => self.valve_command(self.drive_hist[m as usize % n]),
+            Some(st) if m < 0.0 => st.at_rest(self.plant.valve.bias),
+            Some(_) => self.stuck_cmd_hist[m as usize % n],
+        }
     }
 
     /// One RK4 step of the continuous plant, with the stick/slip states
@@ -829,5 +875,158 @@ fn test_label(p: &Procedure) -> String {
             format!("inner-stiction {freq_hz} Hz {amp_v} V (outer loops open)")
         }
         Procedure::Replay { path } => format!("replay {path}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve};
+
+    /// FNV-1a over the bits of every value of every column, in order: equal
+    /// hashes mean bit-identical output.
+    fn fnv(columns: &[Vec<f64>]) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for c in columns {
+            for v in c {
+                for b in v.to_bits().to_le_bytes() {
+                    h ^= b as u64;
+                    h = h.wrapping_mul(0x0000_0100_0000_01b3);
+                }
+            }
+        }
+        h
+    }
+
+    fn run(model: &Model, test: &str, duration_s: f64) -> Trace {
+        let opts = RunOptions {
+            duration_s: Some(duration_s),
+            ..Default::default()
+        };
+        Simulation::new(model, &Procedure::parse(test).unwrap(), opts)
+            .unwrap()
+            .run()
+            .unwrap()
+    }
+
+    fn col<'a>(t: &'a Trace, name: &str) -> &'a [f64] {
+        t.column(name).unwrap()
+    }
+
+    fn with_stiction(fs: f64, fd: f64, form: StictionForm) -> Model {
+        let mut m =
+            Model::default_with("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
+                .unwrap();
+        m.effects[1] = Effect::ValveStiction {
+            static_frac: fs,
+            coulomb_frac: fd,
+            form,
+        };
+        m.validate().unwrap();
+        m
+    }
+
+    /// RMS of `pos − command_pos` [deg] over the second half of a run.
+    fn rms_tracking_error_deg(t: &Trace) -> f64 {
+        let (pos, cmd) = (col(t, "true_pos"), col(t, "command_pos"));
+        let half = pos.len() / 2;
+        let ss: f64 = pos[half..]
+            .iter()
+            .zip(&cmd[half..])
+            .map(|(p, c)| (p - c).powi(2))
+            .sum();
+        (ss / (pos.len() - half) as f64).sqrt()
+    }
+
+    /// The default axis with both stick-slip effects in their default forms
+    /// (no `form`, no `stribeck_exponent` in the file) gives, bit for bit,
+    /// the output of main at 262c796, before the forms existed: FNV-1a of
+    /// every column of `step 10` and `sine 1 30` (1 s each) and of the two
+    /// subsystem simulations. Hashes taken on x86_64 Linux (glibc `exp`,
+    /// `sin`); another libm may round those differently, hence the cfg.
+    #[test]
+    #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+    fn regress_default_forms_are_bit_identical_to_before_the_forms() {
+        let m = Model::default_with(
+            "pressure_rate",
+            &["orifice_nonlinearity", "valve_stiction", "load_friction"],
+        )
+        .unwrap();
+        assert_eq!(
+            fnv(run(&m, "step 10", 1.0).columns()),
+            0x7a37_924d_1b2f_5e47
+        );
+        assert_eq!(
+            fnv(run(&m, "sine 1 30", 1.0).columns()),
+            0xcaef_3842_3544_d051
+        );
+        let n = 2000;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 4000.0).collect();
+        let drive: Vec<f64> = t.iter().map(|t| 2.0 * (2.0 * PI * 5.0 * t).sin()).collect();
+        let rate: Vec<f64> = t.iter().map(|t| 20.0 * (2.0 * PI * 5.0 * t).cos()).collect();
+        let r = simulate_valve(
+            &m,
+            &ValveRun {
+                t_s: &t,
+                drive_v: &drive,
+                rate_deg_s: &rate,
+                initial_dp_bar: 0.0,
+            },
+        )
+        .unwrap();
+        assert_eq!(fnv(&[r.dp_bar, r.spool]), 0xc4f5_c336_9c79_2a8d);
+        let dp: Vec<f64> = t.iter().map(|t| 30.0 * (2.0 * PI * 2.0 * t).sin()).collect();
+        let l = simulate_load(
+            &m,
+            &LoadRun {
+                t_s: &t,
+                dp_bar: &dp,
+                initial_pos_deg: 0.0,
+                initial_rate_deg_s: 0.0,
+            },
+        )
+        .unwrap();
+        assert_eq!(fnv(&[l.pos_deg, l.rate_deg_s]), 0xa381_f6cb_ecf6_bc16);
+    }
+
+    /// `two_parameter` stiction (fs = 0.02, fd = 0.01) on a slow sine
+    /// (0.5 Hz, 0.5 deg, 4 s): the stuck spool command makes the position
+    /// error several times that of the clean valve; the run is finite and
+    /// the same bit for bit when repeated.
+    #[test]
+    fn two_parameter_stiction_degrades_tracking_deterministically() {
+        let clean = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
+        let sticky = with_stiction(0.02, 0.01, StictionForm::TwoParameter);
+        let test = "sine 0.5 0.5";
+        let a = run(&sticky, test, 4.0);
+        let b = run(&sticky, test, 4.0);
+        for (ca, cb) in a.columns().iter().zip(b.columns()) {
+            assert!(ca.iter().zip(cb).all(|(x, y)| x.to_bits() == y.to_bits()));
+            assert!(ca.iter().all(|v| v.is_finite()));
+        }
+        let e_clean = rms_tracking_error_deg(&run(&clean, test, 4.0));
+        let e_sticky = rms_tracking_error_deg(&a);
+        eprintln!("two_parameter: RMS error {e_sticky:.3e} deg, clean {e_clean:.3e} deg");
+        assert!(e_sticky > 3.0 * e_clean, "{e_sticky} vs {e_clean}");
+        // The spool rests between slips: it holds still (|Δx| < 1e-9 per
+        // sample) far more often than the clean valve's.
+        let still = |t: &Trace| {
+            let x = col(t, "spool_pos");
+            x.windows(2).filter(|w| (w[1] - w[0]).abs() < 1e-9).count() as f64
+                / (x.len() - 1) as f64
+        };
+        let (s_sticky, s_clean) = (still(&a), still(&run(&clean, test, 4.0)));
+        eprintln!("two_parameter: spool still {s_sticky:.3}, clean {s_clean:.3}");
+        assert!(s_sticky > 0.3 && s_clean < 0.05, "{s_sticky} vs {s_clean}");
+    }
+
+    /// With fs = fd = 0 the `two_parameter` map is the identity and the
+    /// spool is frictionless: the run equals the clean valve's bit for bit.
+    #[test]
+    fn two_parameter_stiction_without_band_is_the_clean_valve() {
+        let clean = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
+        let zero = with_stiction(0.0, 0.0, StictionForm::TwoParameter);
+        let (a, b) = (run(&clean, "sine 2 1", 0.5), run(&zero, "sine 2 1", 0.5));
+        assert_eq!(fnv(a.columns()), fnv(b.columns()));
     }
 }

@@ -8,7 +8,9 @@
 //!
 //! Inputs are sampled at the controller rate; between samples the drive is
 //! held (zero-order, delayed by `transport_delay` exactly) and the measured
-//! rate or Δp is interpolated linearly.
+//! rate or Δp is interpolated linearly. The `two_parameter` form of
+//! `valve_stiction` acts on the drive samples exactly as in the whole-axis
+//! run (once per sample, before the delay and the spool).
 
 use std::f64::consts::PI;
 
@@ -126,7 +128,8 @@ fn rk4<const M: usize>(
 
 /// Servo valve and actuator pressure in free run: the measured drive moves
 /// the spool, the measured rate takes its flow, Δp integrates the rest.
-/// State: spool x, ẋ, load pressure PL [Pa], transducer reading [Pa].
+/// State: spool x, ẋ, load pressure PL [Pa], transducer reading [Pa]; with
+/// the `two_parameter` stiction form, the stuck spool command of each sample.
 pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, PlantError> {
     model.validate()?;
     let t = run.t_s;
@@ -147,6 +150,21 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
     let mut out = ValveResponse {
         dp_bar: Vec::with_capacity(n),
         spool: Vec::with_capacity(n),
+    };
+    // The spool command of each drive sample, through the `two_parameter`
+    // stiction map when that form is on (the same map, start and order as
+    // `Simulation`).
+    let command = |drive: f64| drive / drive_limit + valve.bias;
+    let stuck: Vec<f64> = match valve.command_stiction {
+        Some(st) => run
+            .drive_v
+            .iter()
+            .scan(st.at_rest(valve.bias), |x_s, &d| {
+                *x_s = st.update(*x_s, command(d));
+                Some(*x_s)
+            })
+            .collect(),
+        None => Vec::new(),
     };
     let rate = |k: usize, a: f64| -> f64 {
         let k1 = (k + 1).min(n - 1);
@@ -172,12 +190,12 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
                 continue;
             }
             let m = k as f64 - back;
-            let drive = if m < 0.0 {
-                0.0
-            } else {
-                run.drive_v[m as usize]
+            let u = match valve.command_stiction {
+                None if m < 0.0 => command(0.0),
+                None => command(run.drive_v[m as usize]),
+                Some(st) if m < 0.0 => st.at_rest(valve.bias),
+                Some(_) => stuck[m as usize],
             };
-            let u = drive / drive_limit + valve.bias;
             let steps = (frac * period / max_step).ceil().max(1.0) as usize;
             let h = frac * period / steps as f64;
             for _ in 0..steps {

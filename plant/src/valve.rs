@@ -4,8 +4,12 @@
 //! normalised current `u = drive/drive_limit + bias`:
 //! `ẍ = ωv²(u − x) − 2ζv·ωv·ẋ − f_spool` (Merritt, *Hydraulic Control
 //! Systems*, 1967, §5; Jelali & Kroll, *Hydraulic Servo-systems*, 2003, §3.3),
-//! where `f_spool` is the spool friction of the `valve_stiction` effect
-//! (Karnopp static + Coulomb, in units of the full-drive force ωv²).
+//! where `f_spool` is the spool friction of the `valve_stiction` effect in
+//! its default `karnopp` form (Karnopp static + Coulomb, in units of the
+//! full-drive force ωv²). In its `two_parameter` form the spool is
+//! frictionless (`f_spool = 0`) and `u` is replaced by the stuck command
+//! `x_s` of [`crate::TwoParameterStiction`], updated once per controller
+//! sample.
 //!
 //! Load flow of a critically-centred 4-way valve [m³/s]:
 //! - `orifice_nonlinearity` on (turbulent orifices):
@@ -20,6 +24,7 @@
 //! stops; flow forces on the spool and overlap/underlap are not modelled.
 
 use crate::friction::{StickSlip, Stribeck};
+use crate::stiction::TwoParameterStiction;
 
 /// Servo valve with its parameters in SI.
 #[derive(Debug, Clone)]
@@ -38,8 +43,12 @@ pub struct ServoValve {
     pub ps: f64,
     /// Laminar transition drop [Pa] when the orifice law is on.
     pub orifice: Option<f64>,
-    /// Spool friction (valve_stiction), in units of ωv² (force per full drive).
+    /// Spool friction (valve_stiction, `karnopp` form), in units of ωv²
+    /// (force per full drive).
     pub stiction: Option<Stribeck>,
+    /// Stiction of the spool command (valve_stiction, `two_parameter`
+    /// form), applied once per controller sample before the spool.
+    pub command_stiction: Option<TwoParameterStiction>,
     /// Null bias added to the normalised command [-].
     pub bias: f64,
 }
