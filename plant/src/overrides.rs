@@ -143,3 +143,97 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
     table.insert(leaf.into(), new);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::model::{DEFAULT_STRIBECK_EXPONENT, Effect, Model, StictionForm};
+
+    fn file_with(effects: &[&str]) -> String {
+        Model::default_with("pressure_rate", effects)
+            .unwrap()
+            .to_toml()
+    }
+
+    /// The new optional fields are left out of a default file, so existing
+    /// files print exactly as before, and `--set` still reaches them.
+    #[test]
+    fn set_reaches_the_optional_form_and_stribeck_exponent() {
+        let text = file_with(&["valve_stiction", "load_friction"]);
+        assert!(!text.contains("form") && !text.contains("stribeck_exponent"));
+        let sets = [
+            ("effects.valve_stiction.form".into(), "two_parameter".into()),
+            ("effects.load_friction.stribeck_exponent".into(), "1".into()),
+        ];
+        let m = Model::from_toml_with(&text, &sets, &[]).unwrap();
+        assert!(matches!(
+            m.effect("valve_stiction"),
+            Some(Effect::ValveStiction {
+                form: StictionForm::TwoParameter,
+                static_frac: 0.014,
+                coulomb_frac: 0.007,
+            })
+        ));
+        assert!(matches!(
+            m.effect("load_friction"),
+            Some(Effect::LoadFriction { stribeck_exponent, .. }) if *stribeck_exponent == 1.0
+        ));
+        // It prints the non-default values and reads them back unchanged.
+        let printed = m.to_toml();
+        assert!(printed.contains("form = \"two_parameter\""), "{printed}");
+        assert!(printed.contains("stribeck_exponent = 1.0"), "{printed}");
+        assert_eq!(Model::from_toml(&printed).unwrap(), m);
+        // `--effect` then `--set` on the effect just added.
+        let m2 = Model::from_toml_with(
+            &file_with(&[]),
+            &sets,
+            &["valve_stiction".into(), "load_friction".into()],
+        )
+        .unwrap();
+        assert_eq!(m2.effects, m.effects);
+    }
+
+    #[test]
+    fn param_reads_the_default_exponent_and_refuses_the_form() {
+        let m = Model::default_with("pressure_rate", &["valve_stiction", "load_friction"]).unwrap();
+        assert_eq!(
+            m.param("effects.load_friction.stribeck_exponent").unwrap(),
+            DEFAULT_STRIBECK_EXPONENT
+        );
+        let e = m.param("effects.valve_stiction.form").unwrap_err();
+        assert!(e.to_string().contains("not a number"), "{e}");
+        let m3 = m
+            .with_param("effects.load_friction.stribeck_exponent", 3.0)
+            .unwrap();
+        assert_eq!(m3.param("effects.load_friction.stribeck_exponent").unwrap(), 3.0);
+        // An optional key of one effect is not one of another.
+        assert!(m.param("effects.valve_stiction.stribeck_exponent").is_err());
+    }
+
+    /// Out of range: δ outside [0.5, 4], fd > fs in either form, an unknown form.
+    #[test]
+    fn bad_forms_and_exponents_are_refused_with_the_range() {
+        let text = file_with(&["valve_stiction", "load_friction"]);
+        let set = |path: &str, raw: &str| {
+            Model::from_toml_with(&text, &[(path.into(), raw.into())], &[])
+                .unwrap_err()
+                .to_string()
+        };
+        let e = set("effects.load_friction.stribeck_exponent", "0.4");
+        assert!(e.contains("stribeck_exponent") && e.contains("[0.5, 4]"), "{e}");
+        let e = set("effects.load_friction.stribeck_exponent", "4.5");
+        assert!(e.contains("[0.5, 4]"), "{e}");
+        let e = set("effects.valve_stiction.form", "lugre");
+        assert!(e.contains("two_parameter"), "{e}");
+        let e = Model::from_toml_with(
+            &text,
+            &[
+                ("effects.valve_stiction.form".into(), "two_parameter".into()),
+                ("effects.valve_stiction.coulomb_frac".into(), "0.02".into()),
+            ],
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("coulomb_frac"), "{e}");
+    }
+}

@@ -333,3 +333,134 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Effect, StictionForm};
+    use crate::{Procedure, RunOptions, Simulation};
+
+    /// The default axis with `two_parameter` stiction (fs = 0.02, fd =
+    /// 0.01), a null bias, a delay of 1.2 controller periods and the
+    /// transducer lag; the load held by a breakaway torque it never reaches,
+    /// so the valve subsystem's measured rate (0) is exact.
+    fn held_load_model() -> Model {
+        let mut m = Model::default_with(
+            "pressure_rate",
+            &[
+                "orifice_nonlinearity",
+                "valve_stiction",
+                "valve_null_bias",
+                "transport_delay",
+                "pressure_sensor_lag",
+                "load_friction",
+            ],
+        )
+        .unwrap();
+        for e in &mut m.effects {
+            match e {
+                Effect::ValveStiction {
+                    static_frac,
+                    coulomb_frac,
+                    form,
+                } => (*static_frac, *coulomb_frac, *form) = (0.02, 0.01, StictionForm::TwoParameter),
+                Effect::TransportDelay { delay_s } => *delay_s = 0.3e-3,
+                Effect::LoadFriction { static_n_m, .. } => *static_n_m = 1e6,
+                _ => {}
+            }
+        }
+        m.sensors.dp_noise_bar = 0.0;
+        m.validate().unwrap();
+        m
+    }
+
+    /// Open-loop drive: a 2 Hz, 3 V sine plus a 37 Hz, 0.4 V one [V].
+    fn drive_profile(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|k| {
+                let t = k as f64 / 4000.0;
+                3.0 * (2.0 * PI * 2.0 * t).sin() + 0.4 * (2.0 * PI * 37.0 * t).sin()
+            })
+            .collect()
+    }
+
+    fn valve_alone(m: &Model, drive: &[f64]) -> ValveResponse {
+        let t: Vec<f64> = (0..drive.len()).map(|k| k as f64 / 4000.0).collect();
+        let rate = vec![0.0; drive.len()];
+        simulate_valve(
+            m,
+            &ValveRun {
+                t_s: &t,
+                drive_v: drive,
+                rate_deg_s: &rate,
+                initial_dp_bar: 0.0,
+            },
+        )
+        .unwrap()
+    }
+
+    /// `simulate_valve` with the `two_parameter` form reproduces the whole
+    /// axis' valve (same drive, open loop, load held): spool to 1e-12 and
+    /// Δp reading to 1e-9 bar over 0.5 s (measured: 0, bit for bit).
+    #[test]
+    fn val_simulation_two_parameter_valve_subsystem_matches_the_whole_axis() {
+        let m = held_load_model();
+        let n = 2000;
+        let drive = drive_profile(n);
+        let opts = RunOptions {
+            duration_s: Some((n - 1) as f64 / 4000.0),
+            open_loop_drive_profile_v: Some(drive.clone()),
+            ..Default::default()
+        };
+        let axis = Simulation::new(&m, &Procedure::parse("step 1").unwrap(), opts)
+            .unwrap()
+            .run()
+            .unwrap();
+        assert_eq!(axis.len(), n);
+        assert!(axis.column("true_vel").unwrap().iter().all(|&v| v == 0.0));
+        let alone = valve_alone(&m, &drive);
+        let max_diff = |a: &[f64], b: &[f64]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max)
+        };
+        let d_spool = max_diff(&alone.spool, axis.column("spool_pos").unwrap());
+        let d_dp = max_diff(&alone.dp_bar, axis.column("dp").unwrap());
+        eprintln!("two_parameter valve: subsystem vs axis: spool {d_spool:.1e}, dp {d_dp:.1e} bar");
+        assert!(d_spool < 1e-12 && d_dp < 1e-9, "{d_spool} {d_dp}");
+        // And the stiction does act: the spool lags the clean valve's by
+        // more than the slip lag fd = 0.01 somewhere, and never by more than
+        // fs + one sample of command motion (2.3e-3), times the spool's 4.6 %
+        // step overshoot (ζ = 0.7): 0.0234.
+        let mut clean = m.clone();
+        clean.effects.retain(|e| e.name() != "valve_stiction");
+        let lag = max_diff(&alone.spool, &valve_alone(&clean, &drive).spool);
+        eprintln!("two_parameter valve: largest spool lag behind the clean valve {lag:.4}");
+        assert!(lag > 0.01 && lag < 0.0234, "{lag}");
+    }
+
+    /// fs = fd = 0: the `two_parameter` valve subsystem is the clean one,
+    /// bit for bit.
+    #[test]
+    fn two_parameter_valve_subsystem_without_band_is_the_clean_valve() {
+        let mut m = held_load_model();
+        let clean = {
+            let mut c = m.clone();
+            c.effects.retain(|e| e.name() != "valve_stiction");
+            c
+        };
+        for e in &mut m.effects {
+            if let Effect::ValveStiction {
+                static_frac,
+                coulomb_frac,
+                ..
+            } = e
+            {
+                (*static_frac, *coulomb_frac) = (0.0, 0.0);
+            }
+        }
+        let drive = drive_profile(1000);
+        assert_eq!(valve_alone(&m, &drive), valve_alone(&clean, &drive));
+    }
+}
