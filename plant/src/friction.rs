@@ -61,8 +61,8 @@ impl StickSlip {
 
 /// Coulomb + Stribeck + viscous friction force of a sliding body:
 /// `F = dir·(Fc + (Fs − Fc)·exp(−|v/vs|^δ)) + Bv·v`
-/// (Armstrong-Hélouvry, Dupont & Canudas de Wit, Automatica 30(7), 1994,
-/// §2.1, who give δ between 0.5 and 2 for measured Stribeck curves). At
+/// (Armstrong-Hélouvry, Dupont & Canudas de Wit, Automatica 30(7), 1994;
+/// shapes δ from 0.5 to 2 are used for measured Stribeck curves). At
 /// `v = vs` the drop has gone `1 − e⁻¹` of the way to Fc for any δ; a small
 /// δ drops faster below vs and slower above it.
 ///
@@ -178,7 +178,10 @@ mod tests {
     fn stribeck_shape_at_half_the_stribeck_velocity() {
         for (delta, drop) in [(1.0, (-0.5f64).exp()), (2.0, (-0.25f64).exp())] {
             let got = stribeck(delta).sliding(1.0, 0.05);
-            assert!((got - (20.0 + 10.0 * drop)).abs() < 1e-12, "δ = {delta}: {got}");
+            assert!(
+                (got - (20.0 + 10.0 * drop)).abs() < 1e-12,
+                "δ = {delta}: {got}"
+            );
         }
         assert!((stribeck(1.0).sliding(1.0, 0.05) - 26.065306597126334).abs() < 1e-12);
         assert!((stribeck(2.0).sliding(1.0, 0.05) - 27.78800783071405).abs() < 1e-12);
@@ -195,7 +198,11 @@ mod tests {
             let r: f64 = v / f.vel_s;
             let old = f64::signum(v) * (f.coulomb + (f.stat - f.coulomb) * (-r * r).exp())
                 + f.viscous * v;
-            assert_eq!(f.sliding(f64::signum(v), v).to_bits(), old.to_bits(), "v = {v}");
+            assert_eq!(
+                f.sliding(f64::signum(v), v).to_bits(),
+                old.to_bits(),
+                "v = {v}"
+            );
         }
     }
 }

@@ -375,9 +375,9 @@ pub enum Effect {
         /// Extra viscous friction Bv [N·m·s/rad]. Default 10.
         viscous_n_m_s_per_rad: f64,
         /// Shape δ of the Stribeck drop [-], in [0.5, 4]: 2 is the Gaussian
-        /// drop, 1 the exponential one (Armstrong-Hélouvry et al. 1994
-        /// report 0.5–2 for measured curves). Default 2 (and then left out
-        /// of the file).
+        /// drop, 1 the exponential one (0.5–2 are used for measured curves;
+        /// Armstrong-Hélouvry et al., Automatica 30(7), 1994). Default 2
+        /// (and then left out of the file).
         #[serde(
             default = "default_stribeck_exponent",
             skip_serializing_if = "is_default_stribeck_exponent"

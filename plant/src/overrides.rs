@@ -204,7 +204,10 @@ mod tests {
         let m3 = m
             .with_param("effects.load_friction.stribeck_exponent", 3.0)
             .unwrap();
-        assert_eq!(m3.param("effects.load_friction.stribeck_exponent").unwrap(), 3.0);
+        assert_eq!(
+            m3.param("effects.load_friction.stribeck_exponent").unwrap(),
+            3.0
+        );
         // An optional key of one effect is not one of another.
         assert!(m.param("effects.valve_stiction.stribeck_exponent").is_err());
     }
@@ -219,7 +222,10 @@ mod tests {
                 .to_string()
         };
         let e = set("effects.load_friction.stribeck_exponent", "0.4");
-        assert!(e.contains("stribeck_exponent") && e.contains("[0.5, 4]"), "{e}");
+        assert!(
+            e.contains("stribeck_exponent") && e.contains("[0.5, 4]"),
+            "{e}"
+        );
         let e = set("effects.load_friction.stribeck_exponent", "4.5");
         assert!(e.contains("[0.5, 4]"), "{e}");
         let e = set("effects.valve_stiction.form", "lugre");

@@ -963,7 +963,10 @@ mod tests {
         let n = 2000;
         let t: Vec<f64> = (0..n).map(|k| k as f64 / 4000.0).collect();
         let drive: Vec<f64> = t.iter().map(|t| 2.0 * (2.0 * PI * 5.0 * t).sin()).collect();
-        let rate: Vec<f64> = t.iter().map(|t| 20.0 * (2.0 * PI * 5.0 * t).cos()).collect();
+        let rate: Vec<f64> = t
+            .iter()
+            .map(|t| 20.0 * (2.0 * PI * 5.0 * t).cos())
+            .collect();
         let r = simulate_valve(
             &m,
             &ValveRun {
@@ -975,7 +978,10 @@ mod tests {
         )
         .unwrap();
         assert_eq!(fnv(&[r.dp_bar, r.spool]), 0xc4f5_c336_9c79_2a8d);
-        let dp: Vec<f64> = t.iter().map(|t| 30.0 * (2.0 * PI * 2.0 * t).sin()).collect();
+        let dp: Vec<f64> = t
+            .iter()
+            .map(|t| 30.0 * (2.0 * PI * 2.0 * t).sin())
+            .collect();
         let l = simulate_load(
             &m,
             &LoadRun {

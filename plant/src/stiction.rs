@@ -2,7 +2,7 @@
 //!
 //! He, Wang, Pottmann & Qin, "A curve fitting method for detecting valve
 //! stiction in oscillating control loops", Ind. Eng. Chem. Res. 46 (2007)
-//! 4549–4560, §2: the valve output `x_s` keeps its last value while the
+//! 4549–4560: the valve output `x_s` keeps its last value while the
 //! command `u` stays within a stick band `fs` of it; once `|u − x_s| > fs`
 //! it slips and lands `fd` behind the command:
 //!
@@ -76,7 +76,10 @@ mod tests {
             let x_new = st.update(x, u);
             if x_new == x {
                 held += 1;
-                assert!((u - x).abs() <= st.fs, "held at k = {k} with |u − x_s| > fs");
+                assert!(
+                    (u - x).abs() <= st.fs,
+                    "held at k = {k} with |u − x_s| > fs"
+                );
             } else {
                 jumps += 1;
                 assert!((u - x).abs() > st.fs);

@@ -363,7 +363,9 @@ mod tests {
                     static_frac,
                     coulomb_frac,
                     form,
-                } => (*static_frac, *coulomb_frac, *form) = (0.02, 0.01, StictionForm::TwoParameter),
+                } => {
+                    (*static_frac, *coulomb_frac, *form) = (0.02, 0.01, StictionForm::TwoParameter)
+                }
                 Effect::TransportDelay { delay_s } => *delay_s = 0.3e-3,
                 Effect::LoadFriction { static_n_m, .. } => *static_n_m = 1e6,
                 _ => {}
