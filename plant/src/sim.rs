@@ -372,15 +372,15 @@ impl Simulation {
             _ => None,
         };
         let plant = Plant::from_model(model);
-        let stuck_cmd = plant
-            .valve
-            .command_stiction
-            .map_or(0.0, |st| st.at_rest(plant.valve.bias));
         let period = 1.0 / fs_hz;
         let max_step_s = model.stable_step_s();
         let substeps = (period / max_step_s).ceil().max(1.0) as usize;
         let delay_s = model.transport_delay_s();
         let hist_len = (delay_s * fs_hz).ceil() as usize + 2;
+        let (stuck_cmd, stuck_cmd_hist) = match plant.valve.command_stiction {
+            Some(st) => (st.at_rest(plant.valve.bias), vec![0.0; hist_len]),
+            None => (0.0, Vec::new()),
+        };
         let limiter = (model.limiter.enabled && !test.bypasses_limiter())
             .then(|| CommandLimiter::new(&model.limiter, period));
         let has_dp_demand = model.controller.structure.has_pressure_loop();
@@ -447,7 +447,6 @@ impl Simulation {
             ("seed".into(), model.sensors.seed.to_string()),
             ("controller_rate_hz".into(), fs_hz.to_string()),
         ];
-        let plant_has_command_stiction = plant.valve.command_stiction.is_some();
         Ok(Self {
             plant,
             controller: Controller::new(&model.controller, model.actuator.supply_pressure_bar),
@@ -475,11 +474,7 @@ impl Simulation {
             delay_s,
             drive_hist: vec![0.0; hist_len],
             stuck_cmd,
-            stuck_cmd_hist: if plant_has_command_stiction {
-                vec![0.0; hist_len]
-            } else {
-                Vec::new()
-            },
+            stuck_cmd_hist,
             has_dp_demand,
             meta,
         })
