@@ -351,7 +351,10 @@ fn bic(mean_sq: f64, n_eff: f64, k: usize) -> f64 {
 }
 
 fn mean_sq(r: &[Vec<f64>]) -> f64 {
-    let (s, n) = r.iter().flatten().fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    let (s, n) = r
+        .iter()
+        .flatten()
+        .fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
     if n == 0 { 0.0 } else { s / n as f64 }
 }
 
@@ -443,8 +446,7 @@ pub fn diagnose(
         ));
     }
     // Baseline scores and BIC terms per subsystem, computed once.
-    let mut baseline: Vec<(Subsystem, std::result::Result<(Score, f64, f64), String>)> =
-        Vec::new();
+    let mut baseline: Vec<(Subsystem, std::result::Result<(Score, f64, f64), String>)> = Vec::new();
     for sub in [Subsystem::Valve, Subsystem::Load] {
         let b = (|| -> Result<(Score, f64, f64)> {
             let s = score(model, sub, held_runs)?;
@@ -466,7 +468,9 @@ pub fn diagnose(
         })();
         baseline.push((sub, b.map_err(|e| e.to_string())));
     }
-    let loop_before = score(model, Subsystem::Loop, held_runs).ok().map(|s| s.error);
+    let loop_before = score(model, Subsystem::Loop, held_runs)
+        .ok()
+        .map(|s| s.error);
 
     let try_one = |effect: &'static str| -> std::result::Result<Ranked, String> {
         let sub = effect_subsystem(effect).map_err(|e| e.to_string())?;
@@ -474,7 +478,8 @@ pub fn diagnose(
             Ok(b) => (&b.0, b.1, b.2),
             Err(why) => return Err(why.clone()),
         };
-        let (with, fit) = add_and_fit(model, effect, fit_runs, &opts.fit).map_err(|e| e.to_string())?;
+        let (with, fit) =
+            add_and_fit(model, effect, fit_runs, &opts.fit).map_err(|e| e.to_string())?;
         let after = score(&with, sub, held_runs).map_err(|e| e.to_string())?;
         let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
         let added = with.fit.free.len() - model.fit.free.len();
@@ -521,8 +526,7 @@ pub fn diagnose(
             error_before: base.error,
             error_after: after.error,
             reduction_pct,
-            significant: reduction_pct >= 100.0 * opts.min_reduction
-                && bic_after < bic_before,
+            significant: reduction_pct >= 100.0 * opts.min_reduction && bic_after < bic_before,
             evidence: Evidence {
                 regime,
                 regime_removed_pct: removed,
@@ -550,7 +554,10 @@ pub fn diagnose(
                         break;
                     };
                     let r = try_one(effect);
-                    results.lock().expect("no worker panics").push((i, effect, r));
+                    results
+                        .lock()
+                        .expect("no worker panics")
+                        .push((i, effect, r));
                 }
             });
         }
@@ -638,7 +645,9 @@ mod tests {
         // A deterministic pseudo-random sequence (LCG) for white noise.
         let mut s = 12345u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         let white: Vec<f64> = (0..20000).map(|_| rnd()).collect();

@@ -1,25 +1,37 @@
 //! `--set path=value`: edit one scalar of a model file by its dotted path
 //! before the file is typed and validated, so an override obeys exactly the
-//! same schema and ranges as the file itself.
+//! same schema and ranges as the file itself. An optional effect parameter
+//! that the file leaves out (`effects.valve_stiction.form`,
+//! `effects.load_friction.stribeck_exponent`) is addressed at its default.
+
+use std::borrow::Cow;
 
 use crate::PlantError;
+use crate::model::optional_default;
 
-/// The node at a dotted path (`effects.NAME.param` addresses the effect).
-fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<&'a toml::Value, PlantError> {
+/// The node at a dotted path (`effects.NAME.param` addresses the effect; an
+/// optional effect parameter left out of the file reads as its default).
+fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<Cow<'a, toml::Value>, PlantError> {
     let err = |reason: String| PlantError::Override {
         path: path.into(),
         reason,
     };
     let parts: Vec<&str> = path.split('.').collect();
     let mut node = root;
+    let mut effect: Option<&str> = None;
     let mut i = 0;
     while i < parts.len() {
         let key = parts[i];
-        let child = node
-            .get(key)
-            .ok_or_else(|| err(format!("no `{key}` in the model")))?;
+        let Some(child) = node.get(key) else {
+            return match effect.and_then(|e| optional_default(e, key)) {
+                Some(v) if i + 1 == parts.len() => Ok(Cow::Owned(v)),
+                _ => Err(err(format!("no `{key}` in the model"))),
+            };
+        };
+        effect = None;
         node = if key == "effects" && i + 1 < parts.len() {
             let name = parts[i + 1];
+            effect = Some(name);
             i += 1;
             child
                 .as_array()
@@ -34,12 +46,12 @@ fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<&'a toml::Value, Pla
         };
         i += 1;
     }
-    Ok(node)
+    Ok(Cow::Borrowed(node))
 }
 
 /// The number at a dotted path.
 pub fn get_path(root: &toml::Value, path: &str) -> Result<f64, PlantError> {
-    match node_at(root, path)? {
+    match node_at(root, path)?.as_ref() {
         toml::Value::Float(v) => Ok(*v),
         toml::Value::Integer(v) => Ok(*v as f64),
         _ => Err(PlantError::Override {
@@ -67,6 +79,7 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
         return Err(err("empty path segment".into()));
     }
     let mut node = root;
+    let mut effect: Option<&str> = None;
     let mut i = 0;
     while i + 1 < parts.len() {
         let key = parts[i];
@@ -76,12 +89,14 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
         let child = t
             .get_mut(key)
             .ok_or_else(|| err(format!("no table `{key}` in the model")))?;
+        effect = None;
         node = if key == "effects" {
             let toml::Value::Array(items) = child else {
                 return Err(err("`effects` is not a list".into()));
             };
             {
                 let name = parts[i + 1];
+                effect = Some(name);
                 i += 1;
                 items
                     .iter_mut()
@@ -101,8 +116,10 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
     let table = node
         .as_table_mut()
         .ok_or_else(|| err("the parent of the last segment is not a table".into()))?;
+    let default = effect.and_then(|e| optional_default(e, leaf));
     let old = table
         .get(leaf)
+        .or(default.as_ref())
         .ok_or_else(|| err(format!("no parameter `{leaf}` here")))?;
     let new = match old {
         toml::Value::Float(_) | toml::Value::Integer(_) if leaf != "seed" => raw
@@ -125,4 +142,104 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
     };
     table.insert(leaf.into(), new);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::model::{DEFAULT_STRIBECK_EXPONENT, Effect, Model, StictionForm};
+
+    fn file_with(effects: &[&str]) -> String {
+        Model::default_with("pressure_rate", effects)
+            .unwrap()
+            .to_toml()
+    }
+
+    /// The new optional fields are left out of a default file, so existing
+    /// files print exactly as before, and `--set` still reaches them.
+    #[test]
+    fn set_reaches_the_optional_form_and_stribeck_exponent() {
+        let text = file_with(&["valve_stiction", "load_friction"]);
+        assert!(!text.contains("form") && !text.contains("stribeck_exponent"));
+        let sets = [
+            ("effects.valve_stiction.form".into(), "two_parameter".into()),
+            ("effects.load_friction.stribeck_exponent".into(), "1".into()),
+        ];
+        let m = Model::from_toml_with(&text, &sets, &[]).unwrap();
+        assert!(matches!(
+            m.effect("valve_stiction"),
+            Some(Effect::ValveStiction {
+                form: StictionForm::TwoParameter,
+                static_frac: 0.014,
+                coulomb_frac: 0.007,
+            })
+        ));
+        assert!(matches!(
+            m.effect("load_friction"),
+            Some(Effect::LoadFriction { stribeck_exponent, .. }) if *stribeck_exponent == 1.0
+        ));
+        // It prints the non-default values and reads them back unchanged.
+        let printed = m.to_toml();
+        assert!(printed.contains("form = \"two_parameter\""), "{printed}");
+        assert!(printed.contains("stribeck_exponent = 1.0"), "{printed}");
+        assert_eq!(Model::from_toml(&printed).unwrap(), m);
+        // `--effect` then `--set` on the effect just added.
+        let m2 = Model::from_toml_with(
+            &file_with(&[]),
+            &sets,
+            &["valve_stiction".into(), "load_friction".into()],
+        )
+        .unwrap();
+        assert_eq!(m2.effects, m.effects);
+    }
+
+    #[test]
+    fn param_reads_the_default_exponent_and_refuses_the_form() {
+        let m = Model::default_with("pressure_rate", &["valve_stiction", "load_friction"]).unwrap();
+        assert_eq!(
+            m.param("effects.load_friction.stribeck_exponent").unwrap(),
+            DEFAULT_STRIBECK_EXPONENT
+        );
+        let e = m.param("effects.valve_stiction.form").unwrap_err();
+        assert!(e.to_string().contains("not a number"), "{e}");
+        let m3 = m
+            .with_param("effects.load_friction.stribeck_exponent", 3.0)
+            .unwrap();
+        assert_eq!(
+            m3.param("effects.load_friction.stribeck_exponent").unwrap(),
+            3.0
+        );
+        // An optional key of one effect is not one of another.
+        assert!(m.param("effects.valve_stiction.stribeck_exponent").is_err());
+    }
+
+    /// Out of range: δ outside [0.5, 4], fd > fs in either form, an unknown form.
+    #[test]
+    fn bad_forms_and_exponents_are_refused_with_the_range() {
+        let text = file_with(&["valve_stiction", "load_friction"]);
+        let set = |path: &str, raw: &str| {
+            Model::from_toml_with(&text, &[(path.into(), raw.into())], &[])
+                .unwrap_err()
+                .to_string()
+        };
+        let e = set("effects.load_friction.stribeck_exponent", "0.4");
+        assert!(
+            e.contains("stribeck_exponent") && e.contains("[0.5, 4]"),
+            "{e}"
+        );
+        let e = set("effects.load_friction.stribeck_exponent", "4.5");
+        assert!(e.contains("[0.5, 4]"), "{e}");
+        let e = set("effects.valve_stiction.form", "lugre");
+        assert!(e.contains("two_parameter"), "{e}");
+        let e = Model::from_toml_with(
+            &text,
+            &[
+                ("effects.valve_stiction.form".into(), "two_parameter".into()),
+                ("effects.valve_stiction.coulomb_frac".into(), "0.02".into()),
+            ],
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("coulomb_frac"), "{e}");
+    }
 }

@@ -23,14 +23,32 @@ fn main() {
         for r in d.ranking.iter() {
             println!(
                 "   {:22} {:6} err {:.4} -> {:.4} ({:+6.1} %) sig {} bic {:.0}->{:.0} neff {:.0} regime {} {:.0}% loop {:?}",
-                r.effect, r.subsystem, r.error_before, r.error_after, r.reduction_pct, r.significant,
-                r.evidence.bic_before, r.evidence.bic_after, r.evidence.effective_samples,
-                r.evidence.regime, r.evidence.regime_removed_pct,
-                r.evidence.per_subsystem.get(1).map(|s| (s.error_before, s.error_after))
+                r.effect,
+                r.subsystem,
+                r.error_before,
+                r.error_after,
+                r.reduction_pct,
+                r.significant,
+                r.evidence.bic_before,
+                r.evidence.bic_after,
+                r.evidence.effective_samples,
+                r.evidence.regime,
+                r.evidence.regime_removed_pct,
+                r.evidence
+                    .per_subsystem
+                    .get(1)
+                    .map(|s| (s.error_before, s.error_after))
             );
         }
         for p in &d.ranking[0].params {
-            println!("      {} = {:.4e} ± {:.1e} (start {:.4e}, truth {:?})", p.path, p.value, p.std_error, p.start, truth.param(&p.path).ok());
+            println!(
+                "      {} = {:.4e} ± {:.1e} (start {:.4e}, truth {:?})",
+                p.path,
+                p.value,
+                p.std_error,
+                p.start,
+                truth.param(&p.path).ok()
+            );
         }
         for s in &d.skipped {
             println!("   skipped {}: {}", s.effect, s.reason);

@@ -8,10 +8,20 @@ fn main() {
     let (m, fit, held) = hidden_effect_case(&truth, Some(&e));
     let (with, _) = add_and_fit(&m, &e, &fit, &Default::default()).unwrap();
     for (name, mm) in [("truth", &truth), ("baseline", &m), ("refit", &with)] {
-        let mut mm = mm.clone(); mm.fit.fitted_on.clear();
+        let mut mm = mm.clone();
+        mm.fit.fitted_on.clear();
         let c = check_model(&mm, &held, &[Subsystem::Loop], &Default::default()).unwrap();
-        for r in &c.subsystems[0].runs { println!("{name} {} {}: {:?}", r.run, r.signal, r.validation.fit_pct); }
-        for f in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa", "load.inertia_kg_m2", "load.viscous_n_m_s_per_rad"] { print!("{f}={:.4e} ", mm.param(f).unwrap()); }
+        for r in &c.subsystems[0].runs {
+            println!("{name} {} {}: {:?}", r.run, r.signal, r.validation.fit_pct);
+        }
+        for f in [
+            "valve.rated_flow_lpm",
+            "actuator.bulk_modulus_pa",
+            "load.inertia_kg_m2",
+            "load.viscous_n_m_s_per_rad",
+        ] {
+            print!("{f}={:.4e} ", mm.param(f).unwrap());
+        }
         println!();
     }
 }

@@ -8,8 +8,21 @@ fn main() {
         let p = &predict(&truth, Subsystem::Loop, &rd).unwrap()[0];
         let n = p.measured.len();
         let mut worst = (0, 0.0);
-        for i in 0..n { let d = (p.measured[i]-p.predicted[i]).abs(); if d > worst.1 { worst = (i, d); } }
+        for i in 0..n {
+            let d = (p.measured[i] - p.predicted[i]).abs();
+            if d > worst.1 {
+                worst = (i, d);
+            }
+        }
         println!("{t}: worst |e| {:.4} at t {:.4}", worst.1, rd.t[worst.0]);
-        for i in (0..n).step_by(n/10) { println!("  t {:.3} meas {:.4} pred {:.4} demand {:.4}", rd.t[i], p.measured[i], p.predicted[i], rd.get("demand_pos").unwrap()[i]); }
+        for i in (0..n).step_by(n / 10) {
+            println!(
+                "  t {:.3} meas {:.4} pred {:.4} demand {:.4}",
+                rd.t[i],
+                p.measured[i],
+                p.predicted[i],
+                rd.get("demand_pos").unwrap()[i]
+            );
+        }
     }
 }

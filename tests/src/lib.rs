@@ -153,7 +153,10 @@ pub fn hidden_effect_case(
     let mut m = m
         .with_params(&[
             ("valve.rated_flow_lpm", 0.8 * p("valve.rated_flow_lpm")),
-            ("actuator.bulk_modulus_pa", 1.2 * p("actuator.bulk_modulus_pa")),
+            (
+                "actuator.bulk_modulus_pa",
+                1.2 * p("actuator.bulk_modulus_pa"),
+            ),
             ("load.inertia_kg_m2", 1.15 * p("load.inertia_kg_m2")),
             (
                 "load.viscous_n_m_s_per_rad",

@@ -398,7 +398,11 @@ fn fit_story(dir: &Path) -> anyhow::Result<()> {
     )?;
     super::diagnose::print_diagnosis(&d);
     println!("  ({:.1} s)", started.elapsed().as_secs_f64());
-    let Some(best) = d.ranking.first().filter(|_| d.verdict == Verdict::MissingEffect) else {
+    let Some(best) = d
+        .ranking
+        .first()
+        .filter(|_| d.verdict == Verdict::MissingEffect)
+    else {
         println!("  -> no effect to add");
         return Ok(());
     };

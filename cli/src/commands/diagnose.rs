@@ -43,23 +43,41 @@ pub struct Args {
 
 /// Split `runs` into (fit, held-out): the model's `fitted_on` names first,
 /// else every second run held out. Returns how it split, in words.
-pub fn split_runs(runs: Vec<RunData>, fitted_on: &[String]) -> (Vec<RunData>, Vec<RunData>, String) {
+pub fn split_runs(
+    runs: Vec<RunData>,
+    fitted_on: &[String],
+) -> (Vec<RunData>, Vec<RunData>, String) {
     let named = runs.iter().filter(|r| fitted_on.contains(&r.name)).count();
     if named > 0 && named < runs.len() {
         let (fit, held) = runs.into_iter().partition(|r| fitted_on.contains(&r.name));
-        return (fit, held, "fit on the runs the model names in fit.fitted_on".into());
+        return (
+            fit,
+            held,
+            "fit on the runs the model names in fit.fitted_on".into(),
+        );
     }
     let (mut fit, mut held) = (Vec::new(), Vec::new());
     for (i, r) in runs.into_iter().enumerate() {
-        if i % 2 == 1 { held.push(r) } else { fit.push(r) }
+        if i % 2 == 1 {
+            held.push(r)
+        } else {
+            fit.push(r)
+        }
     }
-    (fit, held, "the model's fit.fitted_on does not split these logs: every second log held out".into())
+    (
+        fit,
+        held,
+        "the model's fit.fitted_on does not split these logs: every second log held out".into(),
+    )
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let model = a.model.load()?;
     if !(a.min_reduction_pct > 0.0 && a.min_reduction_pct < 100.0) {
-        anyhow::bail!("--min-reduction-pct {}: expected a value in (0, 100)", a.min_reduction_pct);
+        anyhow::bail!(
+            "--min-reduction-pct {}: expected a value in (0, 100)",
+            a.min_reduction_pct
+        );
     }
     let runs = read_runs(&a.logs, a.axis.as_deref())?;
     let (fit_runs, held, how) = if a.held_out.is_empty() {
@@ -129,13 +147,21 @@ pub fn print_diagnosis(d: &Diagnosis) {
             r.evidence.regime_removed_pct,
             r.evidence.bic_before,
             r.evidence.bic_after,
-            if r.significant { "" } else { " (does not count)" }
+            if r.significant {
+                ""
+            } else {
+                " (does not count)"
+            }
         );
     }
     for s in &d.skipped {
         println!("  {:<22} skipped: {}", s.effect, s.reason);
     }
-    if let Some(best) = d.ranking.first().filter(|_| d.verdict == Verdict::MissingEffect) {
+    if let Some(best) = d
+        .ranking
+        .first()
+        .filter(|_| d.verdict == Verdict::MissingEffect)
+    {
         println!("  {} fitted:", best.effect);
         for p in &best.params {
             println!(
