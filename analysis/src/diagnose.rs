@@ -6,10 +6,10 @@
 //! A candidate only counts when it also passes a parsimony test (BIC on the
 //! fitting runs, with the residual's autocorrelation taken into account).
 //!
-//! Error of a subsystem: its normalised RMS error on the held-out runs
-//! beyond the measurement noise (each run's residual over its output's
-//! spread, the noise variance estimated from the measurement itself), so
-//! that a model right but for the noise scores 0.
+//! Error of a subsystem: its RMS error on the held-out runs beyond the
+//! measurement noise over the outputs' spread, energies pooled over runs,
+//! the noise variance estimated from each measurement itself; a model right
+//! but for the noise scores 0.
 //!
 //! WARNING: each candidate is tried alone on the baseline model. Two
 //! missing effects show as the larger one first; add it and diagnose again.
@@ -224,11 +224,14 @@ pub fn noise_variance(y: &[f64]) -> f64 {
     sigma * sigma
 }
 
-/// `sub`'s held-out error beyond the noise: `√(mean over outputs of
-/// max(0, MSE − σ²)/var)`, each output (run and signal) normalised by its
-/// own spread so that runs weigh alike, σ² the output's own noise variance
-/// ([`noise_variance`]). A model that explains everything but the noise
-/// scores 0, so an effect's reduction is not capped by the noise floor.
+/// `sub`'s held-out error beyond the noise:
+/// `√(Σ max(0, SSE − N·σ²) / Σ N·var)` over the outputs (run and signal),
+/// σ² each output's own noise variance ([`noise_variance`]), var its
+/// spread. A model that explains everything but the noise scores 0, so an
+/// effect's reduction is not capped by the noise floor; pooling the
+/// energies (rather than averaging per-run ratios) lets each run weigh by
+/// its excitation, so a barely excited dwell whose Δp is mostly noise does
+/// not set the floor of every candidate.
 fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
     let mut m = model.clone();
     m.fit.fitted_on.clear();
@@ -240,7 +243,7 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
             reason: format!("the held-out runs cannot score it: {why}"),
         });
     }
-    let (mut sum, mut count) = (0.0, 0usize);
+    let (mut excess, mut spread) = (0.0, 0.0);
     for run in held {
         let Ok(preds) = predict(&m, sub, run) else {
             continue;
@@ -259,12 +262,12 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
                 .map(|(y, yh)| (y - yh).powi(2))
                 .sum::<f64>()
                 / n;
-            sum += (mse - noise_variance(&p.measured)).max(0.0) / var;
-            count += 1;
+            excess += (mse - noise_variance(&p.measured)).max(0.0) * n;
+            spread += var * n;
         }
     }
-    let error = if count > 0 {
-        (sum / count as f64).sqrt()
+    let error = if spread > 0.0 {
+        (excess / spread).sqrt()
     } else {
         0.0
     };
@@ -664,6 +667,58 @@ mod tests {
         let ta = correlation_length(&ar);
         // Truncation at the first negative lag and sampling noise: ±15 %.
         assert!((ta - 19.0).abs() < 0.15 * 19.0, "AR(1): {ta}");
+    }
+
+    fn ranked(effect: &'static str, reduction_pct: f64, significant: bool) -> Ranked {
+        Ranked {
+            effect,
+            subsystem: "valve",
+            error_before: 1.0,
+            error_after: 1.0 - reduction_pct / 100.0,
+            reduction_pct,
+            significant,
+            evidence: Evidence {
+                regime: "other",
+                regime_removed_pct: 0.0,
+                regime_excess_before: 0.0,
+                bic_before: 0.0,
+                bic_after: -1.0,
+                effective_samples: 100.0,
+                added_params: 1,
+                per_subsystem: Vec::new(),
+                warnings: Vec::new(),
+            },
+            params: Vec::new(),
+        }
+    }
+
+    /// Two counting candidates within the margin: `undecided`, naming both;
+    /// apart by more: the first is the missing effect; none counting:
+    /// `adequate`, even when a candidate beneath the bar leads.
+    #[test]
+    fn verdict_follows_the_margin_and_the_threshold() {
+        let o = DiagnoseOptions::default();
+        let (v, why) = verdict(
+            &[ranked("transport_delay", 62.0, true), ranked("pressure_sensor_lag", 58.5, true)],
+            &o,
+        );
+        assert_eq!(v, Verdict::Undecided);
+        assert!(why.contains("transport_delay and pressure_sensor_lag"), "{why}");
+        let (v, _) = verdict(
+            &[ranked("transport_delay", 62.0, true), ranked("pressure_sensor_lag", 56.0, true)],
+            &o,
+        );
+        assert_eq!(v, Verdict::MissingEffect);
+        // A second candidate that does not count leaves no doubt.
+        let (v, _) = verdict(
+            &[ranked("transport_delay", 62.0, true), ranked("pressure_sensor_lag", 61.0, false)],
+            &o,
+        );
+        assert_eq!(v, Verdict::MissingEffect);
+        let (v, why) = verdict(&[ranked("internal_leakage", 12.0, false)], &o);
+        assert_eq!(v, Verdict::Adequate);
+        assert!(why.contains("internal_leakage"), "{why}");
+        assert_eq!(verdict(&[], &o).0, Verdict::Undecided);
     }
 
     #[test]

@@ -387,6 +387,22 @@ mod commands {
             index("no dither") > 10.0 && index("dither 350 Hz") < 1.0,
             "{out}"
         );
+        // The hidden sticky valve: found, added, and the valve error falls.
+        assert!(
+            out.contains("verdict: missing_effect: adding valve_stiction"),
+            "{out}"
+        );
+        let falls = out
+            .lines()
+            .find(|l| l.contains("-> the valve error falls from"))
+            .unwrap_or_else(|| panic!("{out}"));
+        let pct: f64 = falls
+            .split('(')
+            .nth(1)
+            .and_then(|x| x.split(' ').next())
+            .and_then(|x| x.parse().ok())
+            .unwrap_or_else(|| panic!("{falls}"));
+        assert!(pct > 50.0, "{falls}");
     }
 
     #[test]
@@ -653,6 +669,85 @@ mod commands {
             err.contains("cavitation") && err.contains("load_friction"),
             "{err}"
         );
+    }
+
+    /// The table's valve has grown sticky: `fmscope fit` gives the baseline
+    /// (which records the runs it was fitted on), `fmscope diagnose --json`
+    /// ranks valve_stiction first with the schema of the issue, scoring on
+    /// the logs the fit did not use; bad candidates are refused by name and
+    /// a single log is `undecided`.
+    #[test]
+    fn diagnose_finds_the_sticky_valve_end_to_end() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+        let mut fit_logs = Vec::new();
+        let mut all_logs = Vec::new();
+        let sets = [
+            (fmscope_plant::DIAGNOSIS_FIT_SET.as_slice(), "fit"),
+            (fmscope_plant::DIAGNOSIS_HELD_SET.as_slice(), "held"),
+        ];
+        for (set, tag) in sets {
+            for (i, (test, d)) in set.iter().enumerate() {
+                let file = p(&format!("{tag}{i}.mcap"));
+                let (code, _, err) = fmscope(&[
+                    "simulate",
+                    "--effect",
+                    "valve_stiction",
+                    "--test",
+                    test,
+                    "--duration",
+                    &d.to_string(),
+                    "--out",
+                    &file,
+                ]);
+                assert_eq!(code, 0, "{err}");
+                if tag == "fit" {
+                    fit_logs.push(file.clone());
+                }
+                all_logs.push(file);
+            }
+        }
+        let (_, model, _) = fmscope(&["model", "--default", "--effects", "orifice_nonlinearity"]);
+        let model = model
+            + "\n[[fit.free]]\npath = \"valve.rated_flow_lpm\"\nmin = 10.0\nmax = 100.0\n"
+            + "\n[[fit.free]]\npath = \"load.inertia_kg_m2\"\nmin = 0.2\nmax = 5.0\n";
+        std::fs::write(p("m.toml"), model).unwrap();
+        let mut args = vec!["fit", "--model", &p("m.toml")];
+        let out_model = p("fitted.toml");
+        args.extend(fit_logs.iter().map(String::as_str));
+        args.extend(["--out", &out_model]);
+        let (code, _, err) = fmscope(&args);
+        assert_eq!(code, 0, "{err}");
+        let mut args = vec!["diagnose", "--json", "--model", &out_model];
+        args.extend(all_logs.iter().map(String::as_str));
+        let (code, out, err) = fmscope(&args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["verdict"], "missing_effect", "{out}");
+        let top = &v["ranking"][0];
+        assert_eq!(top["effect"], "valve_stiction", "{out}");
+        assert_eq!(top["subsystem"], "valve");
+        for key in ["error_before", "error_after", "reduction_pct"] {
+            assert!(top[key].as_f64().is_some_and(f64::is_finite), "{key}: {top}");
+        }
+        assert!(top["reduction_pct"].as_f64().unwrap() > 50.0, "{top}");
+        assert!(top["evidence"]["regime"].is_string() && top["params"].is_array());
+        assert_eq!(v["held_out_runs"].as_array().unwrap().len(), 3, "{out}");
+        // Every candidate the model lacks was scored or said why not.
+        let scored = v["ranking"].as_array().unwrap().len() + v["skipped"].as_array().unwrap().len();
+        assert_eq!(scored, 7, "{out}");
+        // Bad candidates are refused with the valid names; one log is undecided.
+        let (code, _, err) = fmscope(&["diagnose", "--model", &out_model, "--candidate", "cavitation", &all_logs[0], &all_logs[4]]);
+        assert_ne!(code, 0);
+        assert!(err.contains("cavitation") && err.contains("load_friction"), "{err}");
+        let (code, _, err) = fmscope(&["diagnose", "--model", &out_model, "--candidate", "orifice_nonlinearity", &all_logs[0], &all_logs[4]]);
+        assert_ne!(code, 0);
+        assert!(err.contains("already in the model") && err.contains("valve_stiction"), "{err}");
+        let (code, out, err) = fmscope(&["diagnose", "--json", "--model", &out_model, &all_logs[0]]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["verdict"], "undecided", "{out}");
+        assert!(v["reason"].as_str().unwrap().contains("0 held out"), "{out}");
     }
 
     /// Ctrl-C ends a live capture cleanly: the logger finishes the file

@@ -181,3 +181,144 @@ pub fn hidden_effect_case(
     m.fit.fitted_on = fit_runs.iter().map(|r| r.name.clone()).collect();
     (m, fit_runs, held)
 }
+
+/// One case of the hidden-effect suite: the simulated table (`truth`) with
+/// `hidden` on at some magnitude and noise seed, or with nothing hidden.
+#[derive(Debug, Clone)]
+pub struct HiddenCase {
+    /// The hidden effect, `None` for the control.
+    pub hidden: Option<&'static str>,
+    /// What was changed, in words (`static_frac ×0.5, seed 2`).
+    pub label: String,
+    pub truth: Model,
+}
+
+/// The magnitudes the suite hides each effect at: (parameter, value) sets.
+/// None of them is the catalogue default, so no fit starts at the truth.
+fn magnitudes(effect: &str) -> Vec<Vec<(&'static str, f64)>> {
+    match effect {
+        // A law, not a level: its laminar transition differs instead.
+        "orifice_nonlinearity" => vec![
+            vec![("effects.orifice_nonlinearity.laminar_drop_bar", 1.0)],
+            vec![("effects.orifice_nonlinearity.laminar_drop_bar", 5.0)],
+        ],
+        "valve_stiction" => vec![
+            vec![
+                ("effects.valve_stiction.static_frac", 0.007),
+                ("effects.valve_stiction.coulomb_frac", 0.0035),
+            ],
+            vec![
+                ("effects.valve_stiction.static_frac", 0.025),
+                ("effects.valve_stiction.coulomb_frac", 0.015),
+            ],
+        ],
+        "load_friction" => vec![
+            vec![
+                ("effects.load_friction.coulomb_n_m", 10.0),
+                ("effects.load_friction.static_n_m", 15.0),
+            ],
+            vec![
+                ("effects.load_friction.coulomb_n_m", 40.0),
+                ("effects.load_friction.static_n_m", 50.0),
+            ],
+        ],
+        "internal_leakage" => vec![
+            vec![("effects.internal_leakage.ctp_m3_per_s_pa", 2.5e-12)],
+            vec![("effects.internal_leakage.ctp_m3_per_s_pa", 1e-11)],
+        ],
+        "valve_null_bias" => vec![
+            vec![("effects.valve_null_bias.bias_frac", 0.005)],
+            vec![("effects.valve_null_bias.bias_frac", -0.02)],
+        ],
+        "transport_delay" => vec![
+            vec![("effects.transport_delay.delay_s", 0.25e-3)],
+            vec![("effects.transport_delay.delay_s", 1e-3)],
+        ],
+        "structural_resonance" => vec![
+            vec![
+                ("effects.structural_resonance.freq_hz", 80.0),
+                ("effects.structural_resonance.damping_ratio", 0.1),
+            ],
+            vec![
+                ("effects.structural_resonance.freq_hz", 200.0),
+                ("effects.structural_resonance.damping_ratio", 0.03),
+            ],
+        ],
+        "pressure_sensor_lag" => vec![
+            vec![("effects.pressure_sensor_lag.time_constant_s", 0.25e-3)],
+            vec![("effects.pressure_sensor_lag.time_constant_s", 1e-3)],
+        ],
+        _ => Vec::new(),
+    }
+}
+
+/// The suite's cases for `hidden` (or the control for `None`): the default
+/// `pressure_rate` table with the orifice law (which is then the hidden
+/// effect itself, or part of the model), the effect at two magnitudes, each
+/// with its own noise seed; the control at two seeds.
+pub fn hidden_cases(hidden: Option<&'static str>) -> Vec<HiddenCase> {
+    let base = |seed: u64| {
+        let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
+        m.sensors.seed = seed;
+        m
+    };
+    match hidden {
+        None => [11, 12]
+            .into_iter()
+            .map(|seed| HiddenCase {
+                hidden: None,
+                label: format!("nothing hidden, seed {seed}"),
+                truth: base(seed),
+            })
+            .collect(),
+        Some(effect) => magnitudes(effect)
+            .into_iter()
+            .enumerate()
+            .map(|(i, set)| {
+                let seed = 21 + i as u64;
+                let mut truth = base(seed);
+                if effect != "orifice_nonlinearity" {
+                    truth.add_effect(effect).expect("catalogue effect");
+                }
+                let truth = truth.with_params(&set).expect("valid magnitude");
+                let label = set
+                    .iter()
+                    .map(|(p, v)| format!("{} = {v}", p.rsplit('.').next().unwrap_or(p)))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                HiddenCase {
+                    hidden: Some(effect),
+                    label: format!("{label}, seed {seed}"),
+                    truth,
+                }
+            })
+            .collect(),
+    }
+}
+
+/// Diagnose one case: the table's logs, the engineer's baseline fitted
+/// on them ([`hidden_effect_case`]), then every candidate.
+pub fn diagnose_case(c: &HiddenCase) -> fmscope_analysis::diagnose::Diagnosis {
+    let (m, fit_runs, held) = hidden_effect_case(&c.truth, c.hidden);
+    fmscope_analysis::diagnose::diagnose(
+        &m,
+        &fit_runs,
+        &held,
+        &[],
+        &Default::default(),
+        &|_| {},
+    )
+    .expect("diagnosis runs")
+}
+
+/// What a diagnosis concluded, as one word for a confusion matrix: the
+/// first-ranked effect when the verdict is `missing_effect`, else the
+/// verdict.
+pub fn outcome(d: &fmscope_analysis::diagnose::Diagnosis) -> &'static str {
+    use fmscope_analysis::diagnose::Verdict;
+    match d.verdict {
+        Verdict::MissingEffect => d.ranking[0].effect,
+        Verdict::Adequate => "adequate",
+        Verdict::Undecided => "undecided",
+    }
+}

@@ -5,7 +5,10 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::fit::{FitOptions, FitResult, SUBSYSTEMS, Subsystem, fit_subsystem};
+use fmscope_analysis::diagnose::effect_subsystem;
+use fmscope_analysis::fit::{
+    FitOptions, FitResult, SUBSYSTEMS, Subsystem, effect_faint_values, fit_subsystem_from,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{ModelArgs, read_runs};
@@ -83,7 +86,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .progress_chars("=> "),
         );
         bar.set_prefix(sub.name());
-        let fitted = fit_subsystem(&model, sub, &runs, &opts, &mut |p| {
+        // An effect just added is fitted from its catalogue values and from
+        // its faint values too (`effect_starts`): the better fit is kept.
+        let faint: Vec<(&str, f64)> = a
+            .add
+            .iter()
+            .filter(|e| effect_subsystem(e).is_ok_and(|s| s == sub))
+            .flat_map(|e| effect_faint_values(e).iter().copied())
+            .collect();
+        let mut starts = vec![model.clone()];
+        if !faint.is_empty() {
+            starts.push(model.with_params(&faint)?);
+        }
+        let fitted = fit_subsystem_from(&starts, sub, &runs, &opts, &mut |p| {
             bar.set_position(p.iteration as u64);
             bar.set_message(format!("cost {:.4e}", p.cost));
         });

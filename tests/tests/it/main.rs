@@ -3,6 +3,7 @@
 //! `inv_*` physical invariants, `regress_*` our own earlier output.
 
 mod bad_input;
+mod diagnose;
 mod effects;
 mod fit;
 mod invariants;

@@ -1,0 +1,207 @@
+//! The diagnosis on data with a hidden effect (`val_hidden_*`): the
+//! simulated table runs with one effect of the catalogue on, at two
+//! magnitudes away from the catalogue's defaults and with their own noise
+//! seeds; the engineer's model lacks it and has its flow gain, bulk modulus,
+//! inertia and viscous friction fitted on the table's logs. The hidden
+//! effect must rank first and cut the held-out error of its subsystem by at
+//! least half; with nothing hidden the verdict is `adequate`. Then the same
+//! with data made by *other forms* of the effects than the catalogue's
+//! (`val_mismatch_*`), and the refusals (`bad_*`).
+//!
+//! The confusion matrix over the whole suite:
+//! `cargo run --release -p fmscope-tests --example confusion`.
+
+use fmscope_analysis::diagnose::{DiagnoseOptions, Verdict, diagnose};
+use fmscope_tests::*;
+
+/// Every case of `hidden`: it ranks first, counts, and halves the error.
+fn hidden_ranks_first(hidden: &'static str) {
+    for c in hidden_cases(Some(hidden)) {
+        let d = diagnose_case(&c);
+        for r in &d.ranking {
+            eprintln!(
+                "{hidden} [{}]: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
+                c.label,
+                r.effect,
+                r.error_before,
+                r.error_after,
+                r.reduction_pct,
+                if r.significant { "" } else { " n.s." }
+            );
+        }
+        assert_eq!(d.verdict, Verdict::MissingEffect, "{}: {}", c.label, d.reason);
+        let top = &d.ranking[0];
+        assert_eq!(top.effect, hidden, "{}: {}", c.label, d.reason);
+        // The bar: the held-out error of the subsystem where it acts
+        // falls by at least half.
+        assert!(top.reduction_pct >= 50.0, "{}: {top:?}", c.label);
+        assert!(top.error_after < 0.5 * top.error_before);
+        // Its fitted parameters are finite and inside their bounds.
+        for p in &top.params {
+            assert!(
+                p.value.is_finite() && p.value >= p.min && p.value <= p.max,
+                "{p:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn val_hidden_orifice_nonlinearity_ranks_first() {
+    hidden_ranks_first("orifice_nonlinearity");
+}
+
+#[test]
+fn val_hidden_valve_stiction_ranks_first() {
+    hidden_ranks_first("valve_stiction");
+}
+
+#[test]
+fn val_hidden_load_friction_ranks_first() {
+    hidden_ranks_first("load_friction");
+}
+
+#[test]
+fn val_hidden_internal_leakage_ranks_first() {
+    hidden_ranks_first("internal_leakage");
+}
+
+#[test]
+fn val_hidden_valve_null_bias_ranks_first() {
+    hidden_ranks_first("valve_null_bias");
+}
+
+#[test]
+fn val_hidden_transport_delay_ranks_first() {
+    hidden_ranks_first("transport_delay");
+}
+
+#[test]
+fn val_hidden_structural_resonance_ranks_first() {
+    hidden_ranks_first("structural_resonance");
+}
+
+#[test]
+fn val_hidden_pressure_sensor_lag_ranks_first() {
+    hidden_ranks_first("pressure_sensor_lag");
+}
+
+/// Nothing hidden: no candidate cuts the held-out error by the 20 %
+/// threshold; the best spurious one stays under 5 % (measured ≤ 1 %).
+#[test]
+fn val_hidden_nothing_is_adequate() {
+    for c in hidden_cases(None) {
+        let d = diagnose_case(&c);
+        eprintln!(
+            "[{}] {:?}: {} (best {} {:+.2} %)",
+            c.label, d.verdict, d.reason, d.ranking[0].effect, d.ranking[0].reduction_pct
+        );
+        assert_eq!(d.verdict, Verdict::Adequate, "{}", d.reason);
+        assert!(d.ranking.iter().all(|r| r.reduction_pct < 5.0), "{:?}", d.ranking);
+    }
+}
+
+/// A diagnosis of a table whose effect has another form than the
+/// catalogue's: the catalogue's form must still rank first.
+fn mismatch_ranks(truth: &fmscope_plant::Model, hidden: &'static str, expect: &str) {
+    let (m, fit_runs, held) = hidden_effect_case(truth, Some(hidden));
+    let d = diagnose(&m, &fit_runs, &held, &[], &DiagnoseOptions::default(), &|_| {}).unwrap();
+    for r in d.ranking.iter().take(3) {
+        eprintln!(
+            "{expect}: {:<22} {:.4} -> {:.4} ({:+.1} %)",
+            r.effect, r.error_before, r.error_after, r.reduction_pct
+        );
+    }
+    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
+    assert_eq!(d.ranking[0].effect, hidden, "{expect}: {}", d.reason);
+    assert!(d.ranking[0].reduction_pct >= 50.0, "{expect}: {:?}", d.ranking[0]);
+}
+
+/// The data-driven two-parameter stiction of He et al. (2007) acting on the
+/// spool command, not the catalogue's Karnopp friction on the spool.
+#[test]
+fn val_mismatch_two_parameter_stiction_is_diagnosed_as_valve_stiction() {
+    let mut truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"]);
+    truth = fmscope_plant::Model::from_toml_with(
+        &truth.to_toml(),
+        &[
+            ("effects.valve_stiction.form".into(), "two_parameter".into()),
+            ("effects.valve_stiction.static_frac".into(), "0.01".into()),
+            ("effects.valve_stiction.coulomb_frac".into(), "0.005".into()),
+        ],
+        &[],
+    )
+    .unwrap();
+    truth.sensors.seed = 31;
+    mismatch_ranks(&truth, "valve_stiction", "two-parameter stiction");
+}
+
+/// A Stribeck curve of another shape: `exp(−|v/vs|)` (exponent 1) instead
+/// of the catalogue's Gaussian, with a wider Stribeck velocity.
+#[test]
+fn val_mismatch_exponential_stribeck_is_diagnosed_as_load_friction() {
+    let mut truth = model("pressure_rate", &["orifice_nonlinearity", "load_friction"]);
+    truth = truth
+        .with_params(&[
+            ("effects.load_friction.stribeck_exponent", 1.0),
+            ("effects.load_friction.stribeck_vel_deg_s", 5.0),
+            ("effects.load_friction.coulomb_n_m", 15.0),
+            ("effects.load_friction.static_n_m", 35.0),
+        ])
+        .unwrap();
+    truth.sensors.seed = 32;
+    mismatch_ranks(&truth, "load_friction", "exponential Stribeck");
+}
+
+/// A delay of 1.48 controller periods (0.37 ms at 4 kHz): not a whole
+/// number of samples.
+#[test]
+fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
+    let mut truth = model("pressure_rate", &["orifice_nonlinearity", "transport_delay"]);
+    truth = truth
+        .with_param("effects.transport_delay.delay_s", 0.37e-3)
+        .unwrap();
+    truth.sensors.seed = 33;
+    mismatch_ranks(&truth, "transport_delay", "1.48-sample delay");
+}
+
+/// Too little held-out data: `undecided`, with the reason, no ranking.
+#[test]
+fn bad_too_little_held_out_data_is_undecided() {
+    let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"]);
+    let (m, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+    let held = vec![run_data("step 20", &run(&truth, "step 20", 0.5))];
+    let d = diagnose(&m, &fit_runs, &held, &[], &DiagnoseOptions::default(), &|_| {}).unwrap();
+    assert_eq!(d.verdict, Verdict::Undecided);
+    assert!(d.reason.contains("0.50 s of held-out data"), "{}", d.reason);
+    assert!(d.ranking.is_empty());
+    let d = diagnose(&m, &fit_runs, &[], &[], &DiagnoseOptions::default(), &|_| {}).unwrap();
+    assert_eq!(d.verdict, Verdict::Undecided);
+    assert!(d.reason.contains("0 held out"), "{}", d.reason);
+}
+
+/// A candidate that is not in the catalogue, or already in the model, is
+/// refused with the valid names.
+#[test]
+fn bad_unknown_or_present_candidate_is_refused_with_the_names() {
+    let truth = model("pressure_rate", &["orifice_nonlinearity"]);
+    let runs = vec![run_data("step 10", &run(&truth, "step 10", 1.5))];
+    let err = diagnose(&truth, &runs, &runs, &["cavitation"], &DiagnoseOptions::default(), &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("cavitation") && err.contains("valve_stiction, load_friction"), "{err}");
+    let err = diagnose(
+        &truth,
+        &runs,
+        &runs,
+        &["orifice_nonlinearity"],
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("already in the model") && err.contains("valve_stiction") && !err.contains("lacks: orifice"),
+        "{err}"
+    );
+}
