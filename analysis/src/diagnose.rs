@@ -162,7 +162,7 @@ pub struct DiagnoseOptions {
     pub min_held_out_s: f64,
     /// Candidates fitted at once (default: the machine's cores, at most 8).
     pub threads: usize,
-    /// Settings of each candidate's refit (default 20 iterations).
+    /// Settings of each candidate's refit (default 30 iterations, as a fit).
     pub fit: FitOptions,
 }
 
@@ -176,7 +176,7 @@ impl Default for DiagnoseOptions {
                 .map_or(1, |n| n.get())
                 .min(8),
             fit: FitOptions {
-                max_iterations: 20,
+                max_iterations: 30,
                 ..FitOptions::default()
             },
         }
@@ -699,19 +699,31 @@ mod tests {
     fn verdict_follows_the_margin_and_the_threshold() {
         let o = DiagnoseOptions::default();
         let (v, why) = verdict(
-            &[ranked("transport_delay", 62.0, true), ranked("pressure_sensor_lag", 58.5, true)],
+            &[
+                ranked("transport_delay", 62.0, true),
+                ranked("pressure_sensor_lag", 58.5, true),
+            ],
             &o,
         );
         assert_eq!(v, Verdict::Undecided);
-        assert!(why.contains("transport_delay and pressure_sensor_lag"), "{why}");
+        assert!(
+            why.contains("transport_delay and pressure_sensor_lag"),
+            "{why}"
+        );
         let (v, _) = verdict(
-            &[ranked("transport_delay", 62.0, true), ranked("pressure_sensor_lag", 56.0, true)],
+            &[
+                ranked("transport_delay", 62.0, true),
+                ranked("pressure_sensor_lag", 56.0, true),
+            ],
             &o,
         );
         assert_eq!(v, Verdict::MissingEffect);
         // A second candidate that does not count leaves no doubt.
         let (v, _) = verdict(
-            &[ranked("transport_delay", 62.0, true), ranked("pressure_sensor_lag", 61.0, false)],
+            &[
+                ranked("transport_delay", 62.0, true),
+                ranked("pressure_sensor_lag", 61.0, false),
+            ],
             &o,
         );
         assert_eq!(v, Verdict::MissingEffect);

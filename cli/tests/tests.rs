@@ -712,8 +712,8 @@ mod commands {
             + "\n[[fit.free]]\npath = \"valve.rated_flow_lpm\"\nmin = 10.0\nmax = 100.0\n"
             + "\n[[fit.free]]\npath = \"load.inertia_kg_m2\"\nmin = 0.2\nmax = 5.0\n";
         std::fs::write(p("m.toml"), model).unwrap();
-        let mut args = vec!["fit", "--model", &p("m.toml")];
-        let out_model = p("fitted.toml");
+        let (model_path, out_model) = (p("m.toml"), p("fitted.toml"));
+        let mut args = vec!["fit", "--model", &model_path];
         args.extend(fit_logs.iter().map(String::as_str));
         args.extend(["--out", &out_model]);
         let (code, _, err) = fmscope(&args);
@@ -728,26 +728,56 @@ mod commands {
         assert_eq!(top["effect"], "valve_stiction", "{out}");
         assert_eq!(top["subsystem"], "valve");
         for key in ["error_before", "error_after", "reduction_pct"] {
-            assert!(top[key].as_f64().is_some_and(f64::is_finite), "{key}: {top}");
+            assert!(
+                top[key].as_f64().is_some_and(f64::is_finite),
+                "{key}: {top}"
+            );
         }
         assert!(top["reduction_pct"].as_f64().unwrap() > 50.0, "{top}");
         assert!(top["evidence"]["regime"].is_string() && top["params"].is_array());
         assert_eq!(v["held_out_runs"].as_array().unwrap().len(), 3, "{out}");
         // Every candidate the model lacks was scored or said why not.
-        let scored = v["ranking"].as_array().unwrap().len() + v["skipped"].as_array().unwrap().len();
+        let scored =
+            v["ranking"].as_array().unwrap().len() + v["skipped"].as_array().unwrap().len();
         assert_eq!(scored, 7, "{out}");
         // Bad candidates are refused with the valid names; one log is undecided.
-        let (code, _, err) = fmscope(&["diagnose", "--model", &out_model, "--candidate", "cavitation", &all_logs[0], &all_logs[4]]);
+        let (code, _, err) = fmscope(&[
+            "diagnose",
+            "--model",
+            &out_model,
+            "--candidate",
+            "cavitation",
+            &all_logs[0],
+            &all_logs[4],
+        ]);
         assert_ne!(code, 0);
-        assert!(err.contains("cavitation") && err.contains("load_friction"), "{err}");
-        let (code, _, err) = fmscope(&["diagnose", "--model", &out_model, "--candidate", "orifice_nonlinearity", &all_logs[0], &all_logs[4]]);
+        assert!(
+            err.contains("cavitation") && err.contains("load_friction"),
+            "{err}"
+        );
+        let (code, _, err) = fmscope(&[
+            "diagnose",
+            "--model",
+            &out_model,
+            "--candidate",
+            "orifice_nonlinearity",
+            &all_logs[0],
+            &all_logs[4],
+        ]);
         assert_ne!(code, 0);
-        assert!(err.contains("already in the model") && err.contains("valve_stiction"), "{err}");
-        let (code, out, err) = fmscope(&["diagnose", "--json", "--model", &out_model, &all_logs[0]]);
+        assert!(
+            err.contains("already in the model") && err.contains("valve_stiction"),
+            "{err}"
+        );
+        let (code, out, err) =
+            fmscope(&["diagnose", "--json", "--model", &out_model, &all_logs[0]]);
         assert_eq!(code, 0, "{err}");
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
         assert_eq!(v["verdict"], "undecided", "{out}");
-        assert!(v["reason"].as_str().unwrap().contains("0 held out"), "{out}");
+        assert!(
+            v["reason"].as_str().unwrap().contains("0 held out"),
+            "{out}"
+        );
     }
 
     /// Ctrl-C ends a live capture cleanly: the logger finishes the file

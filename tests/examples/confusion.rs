@@ -55,7 +55,13 @@ fn main() {
             .collect::<Vec<_>>()
             .join("_")
     };
-    println!("\n| hidden \\ diagnosed | {} |", cols.iter().map(|c| short(c)).collect::<Vec<_>>().join(" | "));
+    println!(
+        "\n| hidden \\ diagnosed | {} |",
+        cols.iter()
+            .map(|c| short(c))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
     println!("|---|{}", "---|".repeat(cols.len()));
     for (i, hidden) in rows.iter().enumerate() {
         println!(
@@ -63,7 +69,11 @@ fn main() {
             hidden.unwrap_or("nothing"),
             matrix[i]
                 .iter()
-                .map(|n| if *n == 0 { ".".to_string() } else { n.to_string() })
+                .map(|n| if *n == 0 {
+                    ".".to_string()
+                } else {
+                    n.to_string()
+                })
                 .collect::<Vec<_>>()
                 .join(" | ")
         );

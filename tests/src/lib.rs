@@ -300,15 +300,8 @@ pub fn hidden_cases(hidden: Option<&'static str>) -> Vec<HiddenCase> {
 /// on them ([`hidden_effect_case`]), then every candidate.
 pub fn diagnose_case(c: &HiddenCase) -> fmscope_analysis::diagnose::Diagnosis {
     let (m, fit_runs, held) = hidden_effect_case(&c.truth, c.hidden);
-    fmscope_analysis::diagnose::diagnose(
-        &m,
-        &fit_runs,
-        &held,
-        &[],
-        &Default::default(),
-        &|_| {},
-    )
-    .expect("diagnosis runs")
+    fmscope_analysis::diagnose::diagnose(&m, &fit_runs, &held, &[], &Default::default(), &|_| {})
+        .expect("diagnosis runs")
 }
 
 /// What a diagnosis concluded, as one word for a confusion matrix: the

@@ -31,7 +31,7 @@ pub struct Args {
     #[arg(long)]
     pub axis: Option<String>,
     /// Most Levenberg–Marquardt iterations per candidate.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 30)]
     pub max_iterations: usize,
     /// Least held-out error reduction for an effect to count [%].
     #[arg(long, default_value_t = 20.0)]

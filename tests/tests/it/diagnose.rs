@@ -29,7 +29,13 @@ fn hidden_ranks_first(hidden: &'static str) {
                 if r.significant { "" } else { " n.s." }
             );
         }
-        assert_eq!(d.verdict, Verdict::MissingEffect, "{}: {}", c.label, d.reason);
+        assert_eq!(
+            d.verdict,
+            Verdict::MissingEffect,
+            "{}: {}",
+            c.label,
+            d.reason
+        );
         let top = &d.ranking[0];
         assert_eq!(top.effect, hidden, "{}: {}", c.label, d.reason);
         // The bar: the held-out error of the subsystem where it acts
@@ -97,7 +103,11 @@ fn val_hidden_nothing_is_adequate() {
             c.label, d.verdict, d.reason, d.ranking[0].effect, d.ranking[0].reduction_pct
         );
         assert_eq!(d.verdict, Verdict::Adequate, "{}", d.reason);
-        assert!(d.ranking.iter().all(|r| r.reduction_pct < 5.0), "{:?}", d.ranking);
+        assert!(
+            d.ranking.iter().all(|r| r.reduction_pct < 5.0),
+            "{:?}",
+            d.ranking
+        );
     }
 }
 
@@ -105,7 +115,15 @@ fn val_hidden_nothing_is_adequate() {
 /// catalogue's: the catalogue's form must still rank first.
 fn mismatch_ranks(truth: &fmscope_plant::Model, hidden: &'static str, expect: &str) {
     let (m, fit_runs, held) = hidden_effect_case(truth, Some(hidden));
-    let d = diagnose(&m, &fit_runs, &held, &[], &DiagnoseOptions::default(), &|_| {}).unwrap();
+    let d = diagnose(
+        &m,
+        &fit_runs,
+        &held,
+        &[],
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )
+    .unwrap();
     for r in d.ranking.iter().take(3) {
         eprintln!(
             "{expect}: {:<22} {:.4} -> {:.4} ({:+.1} %)",
@@ -114,7 +132,11 @@ fn mismatch_ranks(truth: &fmscope_plant::Model, hidden: &'static str, expect: &s
     }
     assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
     assert_eq!(d.ranking[0].effect, hidden, "{expect}: {}", d.reason);
-    assert!(d.ranking[0].reduction_pct >= 50.0, "{expect}: {:?}", d.ranking[0]);
+    assert!(
+        d.ranking[0].reduction_pct >= 50.0,
+        "{expect}: {:?}",
+        d.ranking[0]
+    );
 }
 
 /// The data-driven two-parameter stiction of He et al. (2007) acting on the
@@ -157,7 +179,10 @@ fn val_mismatch_exponential_stribeck_is_diagnosed_as_load_friction() {
 /// number of samples.
 #[test]
 fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
-    let mut truth = model("pressure_rate", &["orifice_nonlinearity", "transport_delay"]);
+    let mut truth = model(
+        "pressure_rate",
+        &["orifice_nonlinearity", "transport_delay"],
+    );
     truth = truth
         .with_param("effects.transport_delay.delay_s", 0.37e-3)
         .unwrap();
@@ -171,11 +196,27 @@ fn bad_too_little_held_out_data_is_undecided() {
     let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"]);
     let (m, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
     let held = vec![run_data("step 20", &run(&truth, "step 20", 0.5))];
-    let d = diagnose(&m, &fit_runs, &held, &[], &DiagnoseOptions::default(), &|_| {}).unwrap();
+    let d = diagnose(
+        &m,
+        &fit_runs,
+        &held,
+        &[],
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )
+    .unwrap();
     assert_eq!(d.verdict, Verdict::Undecided);
     assert!(d.reason.contains("0.50 s of held-out data"), "{}", d.reason);
     assert!(d.ranking.is_empty());
-    let d = diagnose(&m, &fit_runs, &[], &[], &DiagnoseOptions::default(), &|_| {}).unwrap();
+    let d = diagnose(
+        &m,
+        &fit_runs,
+        &[],
+        &[],
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )
+    .unwrap();
     assert_eq!(d.verdict, Verdict::Undecided);
     assert!(d.reason.contains("0 held out"), "{}", d.reason);
 }
@@ -186,10 +227,20 @@ fn bad_too_little_held_out_data_is_undecided() {
 fn bad_unknown_or_present_candidate_is_refused_with_the_names() {
     let truth = model("pressure_rate", &["orifice_nonlinearity"]);
     let runs = vec![run_data("step 10", &run(&truth, "step 10", 1.5))];
-    let err = diagnose(&truth, &runs, &runs, &["cavitation"], &DiagnoseOptions::default(), &|_| {})
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("cavitation") && err.contains("valve_stiction, load_friction"), "{err}");
+    let err = diagnose(
+        &truth,
+        &runs,
+        &runs,
+        &["cavitation"],
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("cavitation") && err.contains("valve_stiction, load_friction"),
+        "{err}"
+    );
     let err = diagnose(
         &truth,
         &runs,
@@ -201,7 +252,9 @@ fn bad_unknown_or_present_candidate_is_refused_with_the_names() {
     .unwrap_err()
     .to_string();
     assert!(
-        err.contains("already in the model") && err.contains("valve_stiction") && !err.contains("lacks: orifice"),
+        err.contains("already in the model")
+            && err.contains("valve_stiction")
+            && !err.contains("lacks: orifice"),
         "{err}"
     );
 }
