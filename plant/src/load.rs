@@ -1,16 +1,20 @@
 //! The load: table and unit under test on the actuator shaft.
 //!
-//! Rigid (default): `J·ω̇ = Dm·PL − B·ω − T_f(ω)`.
+//! Rigid (default): `J·ω̇ = Dm·PL − B·ω − T_f(ω) − T0`, with `T0` the
+//! constant load torque `load.offset_n_m` (signed, against positive motion).
 //! With `structural_resonance`, two inertias joined by a torsional spring:
-//! `Jm·ω̇m = Dm·PL − B·ωm − T_f(ωm) − Ts`, `Jt·ω̇t = Ts`,
+//! `Jm·ω̇m = Dm·PL − B·ωm − T_f(ωm) − T0 − Ts`, `Jt·ω̇t = Ts`,
 //! `Ts = k·(θm − θt) + c·(ωm − ωt)`, with `Jt = r·J`, `Jm = (1 − r)·J`,
 //! `k = Jt·(2π·f)²` (the table-side frequency with the actuator held) and
 //! `c = 2ζ·√(k·Jt)`. The displacement sensor measures the table side θt.
 //! `T_f` is the `load_friction` effect: Karnopp stick-slip with a
-//! Coulomb + Stribeck + viscous sliding law, acting at the actuator.
+//! Coulomb + Stribeck + viscous sliding law, acting at the actuator. A stuck
+//! load breaks away when `|Dm·PL − T0 − Ts|` exceeds the static level, so a
+//! constant torque `|T0|` below it holds a body at rest.
 //!
 //! WARNING: one torsional mode only; bearing friction is viscous unless
-//! `load_friction` is on.
+//! `load_friction` is on; `T0` acts at the actuator side and does not
+//! depend on position (no gravity torque varying with the angle).
 
 use crate::friction::Stribeck;
 
@@ -21,6 +25,8 @@ pub struct Load {
     pub jm: f64,
     /// Bearing viscous friction B [N·m·s/rad].
     pub b: f64,
+    /// Constant load torque T0 [N·m], against positive motion.
+    pub offset: f64,
     /// Friction of the `load_friction` effect [N·m, rad/s].
     pub friction: Option<Stribeck>,
     /// Two-inertia resonance: (table inertia Jt [kg·m²], k [N·m/rad], c [N·m·s/rad]).

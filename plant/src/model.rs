@@ -297,6 +297,16 @@ pub struct LoadParams {
     pub inertia_kg_m2: f64,
     /// Bearing viscous friction B [N·m·s/rad]. Default 30.
     pub viscous_n_m_s_per_rad: f64,
+    /// Constant load torque T0 [N·m], signed, acting against positive
+    /// motion: `J·ω̇ = Dm·PL − B·ω − T_f(ω) − T0` (an unbalanced table, a
+    /// cable drag, the `offset` of the EMPS benchmark). Default 0 (and then
+    /// left out of the file, so files without it read and print as before).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub offset_n_m: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Sensors: displacement (Inductosyn/resolver) and differential pressure.
@@ -448,6 +458,16 @@ fn is_default_stribeck_exponent(v: &f64) -> bool {
     *v == DEFAULT_STRIBECK_EXPONENT
 }
 
+/// The value an optional parameter of a plain table (`load.offset_n_m`)
+/// takes when the file leaves it out (so that `--set`, [`Model::param`] and
+/// `fit.free` can address it all the same).
+pub(crate) fn optional_table_default(table: &str, key: &str) -> Option<toml::Value> {
+    match (table, key) {
+        ("load", "offset_n_m") => Some(toml::Value::Float(0.0)),
+        _ => None,
+    }
+}
+
 /// The value an optional effect parameter takes when the file leaves it out
 /// (so that `--set` and [`Model::param`] can address it all the same).
 pub(crate) fn optional_default(effect: &str, key: &str) -> Option<toml::Value> {
@@ -570,6 +590,7 @@ impl Model {
             load: LoadParams {
                 inertia_kg_m2: 1.0,
                 viscous_n_m_s_per_rad: 30.0,
+                offset_n_m: 0.0,
             },
             sensors: SensorParams {
                 pos_resolution_deg: 2e-5,
@@ -902,6 +923,7 @@ impl Model {
             "load.viscous_n_m_s_per_rad",
             self.load.viscous_n_m_s_per_rad,
         )?;
+        finite("load.offset_n_m", self.load.offset_n_m)?;
         let s = &self.sensors;
         non_negative("sensors.pos_resolution_deg", s.pos_resolution_deg)?;
         non_negative("sensors.pos_noise_deg", s.pos_noise_deg)?;
@@ -1014,6 +1036,14 @@ fn check(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), PlantError> {
         Err(range(key, value, format!("a finite value ≥ {lo}")))
     } else {
         Err(range(key, value, format!("a finite value in [{lo}, {hi}]")))
+    }
+}
+
+fn finite(key: &str, value: f64) -> Result<(), PlantError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(range(key, value, "a finite value".into()))
     }
 }
 

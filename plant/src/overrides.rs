@@ -2,12 +2,13 @@
 //! before the file is typed and validated, so an override obeys exactly the
 //! same schema and ranges as the file itself. An optional effect parameter
 //! that the file leaves out (`effects.valve_stiction.form`,
-//! `effects.load_friction.stribeck_exponent`) is addressed at its default.
+//! `effects.load_friction.stribeck_exponent`), or an optional parameter of a
+//! plain table (`load.offset_n_m`), is addressed at its default.
 
 use std::borrow::Cow;
 
 use crate::PlantError;
-use crate::model::optional_default;
+use crate::model::{optional_default, optional_table_default};
 
 /// The node at a dotted path (`effects.NAME.param` addresses the effect; an
 /// optional effect parameter left out of the file reads as its default).
@@ -19,16 +20,22 @@ fn node_at<'a>(root: &'a toml::Value, path: &str) -> Result<Cow<'a, toml::Value>
     let parts: Vec<&str> = path.split('.').collect();
     let mut node = root;
     let mut effect: Option<&str> = None;
+    let mut table: Option<&str> = None;
     let mut i = 0;
     while i < parts.len() {
         let key = parts[i];
         let Some(child) = node.get(key) else {
-            return match effect.and_then(|e| optional_default(e, key)) {
+            let default = match effect {
+                Some(e) => optional_default(e, key),
+                None => table.and_then(|t| optional_table_default(t, key)),
+            };
+            return match default {
                 Some(v) if i + 1 == parts.len() => Ok(Cow::Owned(v)),
                 _ => Err(err(format!("no `{key}` in the model"))),
             };
         };
         effect = None;
+        table = (i == 0).then_some(key);
         node = if key == "effects" && i + 1 < parts.len() {
             let name = parts[i + 1];
             effect = Some(name);
@@ -116,7 +123,11 @@ pub fn set_path(root: &mut toml::Value, path: &str, raw: &str) -> Result<(), Pla
     let table = node
         .as_table_mut()
         .ok_or_else(|| err("the parent of the last segment is not a table".into()))?;
-    let default = effect.and_then(|e| optional_default(e, leaf));
+    let default = match effect {
+        Some(e) => optional_default(e, leaf),
+        None if parts.len() == 2 => optional_table_default(parts[0], leaf),
+        None => None,
+    };
     let old = table
         .get(leaf)
         .or(default.as_ref())
@@ -210,6 +221,33 @@ mod tests {
         );
         // An optional key of one effect is not one of another.
         assert!(m.param("effects.valve_stiction.stribeck_exponent").is_err());
+    }
+
+    /// `load.offset_n_m` is left out of a default file, reads as 0, and
+    /// `--set` and `with_param` reach it; a non-finite value is refused.
+    #[test]
+    fn set_reaches_the_optional_load_offset() {
+        let text = file_with(&[]);
+        assert!(!text.contains("offset_n_m"), "{text}");
+        let m = Model::from_toml(&text).unwrap();
+        assert_eq!(m.param("load.offset_n_m").unwrap(), 0.0);
+        let m2 = Model::from_toml_with(&text, &[("load.offset_n_m".into(), "-3.5".into())], &[])
+            .unwrap();
+        assert_eq!(m2.load.offset_n_m, -3.5);
+        assert!(m2.to_toml().contains("offset_n_m = -3.5"));
+        assert_eq!(
+            m.with_param("load.offset_n_m", 2.0)
+                .unwrap()
+                .load
+                .offset_n_m,
+            2.0
+        );
+        let e = Model::from_toml_with(&text, &[("load.offset_n_m".into(), "inf".into())], &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("load.offset_n_m") && e.contains("finite"), "{e}");
+        // An unknown key of the same table is still refused.
+        assert!(m.param("load.offset").is_err());
     }
 
     /// Out of range: δ outside [0.5, 4], fd > fs in either form, an unknown form.

@@ -121,6 +121,7 @@ impl Plant {
         let mut load = Load {
             jm: j,
             b: m.load.viscous_n_m_s_per_rad,
+            offset: m.load.offset_n_m,
             friction: None,
             resonance: None,
         };
@@ -204,10 +205,11 @@ impl Plant {
         }
     }
 
-    /// Torque applied to the actuator side other than friction and viscosity.
+    /// Torque applied to the actuator side other than friction and
+    /// viscosity: `Dm·PL − T0` (− the spring torque of a two-inertia load).
     #[inline]
     fn load_applied(&self, s: &State) -> f64 {
-        let t = self.actuator.torque(s[PL]);
+        let t = self.actuator.torque(s[PL]) - self.load.offset;
         match &self.load.resonance {
             Some(r) => t - r.torque(s[TH_M], s[W_M], s[TH_T], s[W_T]),
             None => t,
@@ -254,6 +256,7 @@ impl Plant {
             if let Some(f) = &self.load.friction {
                 torque -= f.sliding(load.dir, s[W_M]);
             }
+            torque -= self.load.offset;
             d[TH_M] = s[W_M];
             d[W_M] = torque * self.inv_jm;
         }

@@ -297,7 +297,9 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
 }
 
 /// Actuator and load in free run: the measured Δp drives the inertia(s)
-/// against viscous friction and the `load_friction` effect.
+/// against viscous friction, the constant load torque `load.offset_n_m` and
+/// the `load_friction` effect (`J·ω̇ = Dm·PL − B·ω − T_f(ω) − T0`, see
+/// [`crate::Load`]).
 /// State: actuator side θm, ωm; table side θt, ωt (rigid: equal).
 pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, PlantError> {
     model.validate()?;
@@ -354,7 +356,7 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
         for j in 0..steps {
             let a0 = j as f64 / steps as f64;
             if load.friction.is_some() {
-                let applied = act.torque(pl(k, a0)) - spring(&s);
+                let applied = act.torque(pl(k, a0)) - load.offset - spring(&s);
                 slip.begin_step(s[1], applied, load.breakaway());
             }
             let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
@@ -370,6 +372,7 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
                     if let Some(fr) = &load.friction {
                         tq -= fr.sliding(slip.dir, y[1]);
                     }
+                    tq -= load.offset;
                     (y[1], tq * inv_jm)
                 } else {
                     (0.0, 0.0)
@@ -383,7 +386,7 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
             let mut next = rk4(&s, 0.0, h, f);
             if load.friction.is_some() {
                 let a1 = (j + 1) as f64 / steps as f64;
-                let applied = act.torque(pl(k, a1)) - spring(&next);
+                let applied = act.torque(pl(k, a1)) - load.offset - spring(&next);
                 slip.end_step(&mut next[1], applied, load.breakaway());
                 if load.resonance.is_none() {
                     next[3] = next[1];
@@ -526,5 +529,115 @@ mod tests {
         }
         let drive = drive_profile(1000);
         assert_eq!(valve_alone(&m, &drive), valve_alone(&clean, &drive));
+    }
+
+    /// A load with the constant torque `load.offset_n_m` = T0 and nothing
+    /// else (no Δp, no viscous friction, no load friction).
+    fn offset_load(t0: f64) -> Model {
+        let mut m = Model::default_with("pressure_rate", &[]).unwrap();
+        m.load.inertia_kg_m2 = 2.0;
+        m.load.viscous_n_m_s_per_rad = 0.0;
+        m.load.offset_n_m = t0;
+        m.validate().unwrap();
+        m
+    }
+
+    /// The load alone under Δp = 0 for 0.5 s at 4 kHz, from `rate0` [deg/s].
+    fn free_load(m: &Model, rate0: f64) -> LoadResponse {
+        let n = 2001;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 4000.0).collect();
+        let dp = vec![0.0; n];
+        simulate_load(
+            m,
+            &LoadRun {
+                t_s: &t,
+                dp_bar: &dp,
+                initial_pos_deg: 0.0,
+                initial_rate_deg_s: rate0,
+            },
+        )
+        .unwrap()
+    }
+
+    /// `J·ω̇ = −T0` with no drive: the rate falls (T0 > 0) or rises (T0 <
+    /// 0) linearly at T0/J, to 1e-6 relative, and the displacement is its
+    /// integral.
+    #[test]
+    fn inv_offset_torque_accelerates_a_free_load_at_minus_t0_over_j() {
+        for t0 in [3.0, -3.0] {
+            let m = offset_load(t0);
+            let r = free_load(&m, 100.0);
+            let acc_deg_s2 = -t0 / m.load.inertia_kg_m2 / DEG;
+            let t_end = 0.5;
+            let want_rate = 100.0 + acc_deg_s2 * t_end;
+            let want_pos = 100.0 * t_end + 0.5 * acc_deg_s2 * t_end * t_end;
+            let (rate, pos) = (r.rate_deg_s[2000], r.pos_deg[2000]);
+            assert!(
+                ((rate - want_rate) / want_rate).abs() < 1e-6,
+                "T0 = {t0}: rate {rate}, want {want_rate}"
+            );
+            assert!(
+                ((pos - want_pos) / want_pos).abs() < 1e-6,
+                "T0 = {t0}: pos {pos}, want {want_pos}"
+            );
+        }
+    }
+
+    /// A body at rest stays stuck under a constant torque T0 when the
+    /// breakaway level is at least |T0|, in the load subsystem and in the
+    /// whole axis (drive 0, so Δp stays 0 while the load does not move);
+    /// and breaks away when it is below.
+    #[test]
+    fn inv_offset_torque_below_breakaway_leaves_a_body_at_rest() {
+        let with_friction = |t0: f64, stat: f64| {
+            let mut m = offset_load(t0);
+            m.add_effect("load_friction").unwrap();
+            for e in &mut m.effects {
+                if let Effect::LoadFriction {
+                    coulomb_n_m,
+                    static_n_m,
+                    ..
+                } = e
+                {
+                    (*coulomb_n_m, *static_n_m) = (0.5 * stat, stat);
+                }
+            }
+            m.validate().unwrap();
+            m
+        };
+        for t0 in [5.0, -5.0] {
+            let stuck = with_friction(t0, t0.abs());
+            let r = free_load(&stuck, 0.0);
+            assert!(r.rate_deg_s.iter().all(|&v| v == 0.0), "T0 = {t0}");
+            assert!(r.pos_deg.iter().all(|&v| v == 0.0), "T0 = {t0}");
+            let n = 2000;
+            let opts = RunOptions {
+                duration_s: Some((n - 1) as f64 / 4000.0),
+                open_loop_drive_profile_v: Some(vec![0.0; n]),
+                ..Default::default()
+            };
+            let axis = Simulation::new(&stuck, &Procedure::parse("step 1").unwrap(), opts.clone())
+                .unwrap()
+                .run()
+                .unwrap();
+            assert!(
+                axis.column("true_vel").unwrap().iter().all(|&v| v == 0.0),
+                "T0 = {t0}: the whole axis moved"
+            );
+            // Below |T0| it breaks away, in the direction of −T0.
+            let slips = with_friction(t0, 0.8 * t0.abs());
+            let r = free_load(&slips, 0.0);
+            assert!(
+                r.rate_deg_s[2000] * t0 < 0.0,
+                "T0 = {t0}: {}",
+                r.rate_deg_s[2000]
+            );
+            let axis = Simulation::new(&slips, &Procedure::parse("step 1").unwrap(), opts)
+                .unwrap()
+                .run()
+                .unwrap();
+            let v = axis.column("true_vel").unwrap();
+            assert!(v[n - 1] * t0 < 0.0, "T0 = {t0}: whole axis {}", v[n - 1]);
+        }
     }
 }
