@@ -290,6 +290,10 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
     })
 }
 
+/// A subsystem's baseline: its held-out score, the mean squared normalised
+/// residual on the fitting runs and their effective sample count.
+type Baseline = (Score, f64, f64);
+
 /// Normalised residual of `sub` on `runs` (each run's output over its
 /// spread), concatenated run after run.
 fn residuals(model: &Model, sub: Subsystem, runs: &[RunData]) -> Vec<Vec<f64>> {
@@ -446,7 +450,7 @@ pub fn diagnose(
         ));
     }
     // Baseline scores and BIC terms per subsystem, computed once.
-    let mut baseline: Vec<(Subsystem, std::result::Result<(Score, f64, f64), String>)> = Vec::new();
+    let mut baseline: Vec<(Subsystem, std::result::Result<Baseline, String>)> = Vec::new();
     for sub in [Subsystem::Valve, Subsystem::Load] {
         let b = (|| -> Result<(Score, f64, f64)> {
             let s = score(model, sub, held_runs)?;

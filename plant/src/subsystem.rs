@@ -177,27 +177,29 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
         let k1 = (k + 1).min(n - 1);
         (run.rate_deg_s[k] + a * (run.rate_deg_s[k1] - run.rate_deg_s[k])) * DEG
     };
-    if let Some((dp, every)) = run.dp_restart {
-        if dp.len() != n || every == 0 {
-            return Err(PlantError::Input {
-                what: "valve subsystem",
-                reason: format!(
-                    "the restart Δp has {} samples (`t` has {n}) and a horizon of {every} samples (> 0 expected)",
-                    dp.len()
-                ),
-            });
-        }
+    if let Some((dp, every)) = run.dp_restart
+        && (dp.len() != n || every == 0)
+    {
+        return Err(PlantError::Input {
+            what: "valve subsystem",
+            reason: format!(
+                "the restart Δp has {} samples (`t` has {n}) and a horizon of {every} samples (> 0 expected)",
+                dp.len()
+            ),
+        });
     }
     for (k, &t_k) in t.iter().enumerate() {
-        if let Some((dp, every)) = run.dp_restart {
-            if k > 0 && k % every == 0 && dp[k].is_finite() {
-                // The reading restarts at the measured Δp; the pressure
-                // keeps its lead over the reading (the transducer lag's
-                // state), so a lagged transducer is not reset to lag-free.
-                let shift = dp[k] * BAR - s[3];
-                s[2] += shift;
-                s[3] += shift;
-            }
+        if let Some((dp, every)) = run.dp_restart
+            && k > 0
+            && k % every == 0
+            && dp[k].is_finite()
+        {
+            // The reading restarts at the measured Δp; the pressure keeps
+            // its lead over the reading (the transducer lag's state), so a
+            // lagged transducer is not reset to lag-free.
+            let shift = dp[k] * BAR - s[3];
+            s[2] += shift;
+            s[3] += shift;
         }
         out.dp_bar.push(s[3] / BAR);
         out.spool.push(s[0]);
