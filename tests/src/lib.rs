@@ -1,6 +1,8 @@
 //! Helpers shared by the cross-crate tests: run a test procedure on a model
 //! and measure what the seed's figures show.
 
+pub mod emps;
+
 use fmscope_analysis::step::{StepOptions, step_metrics};
 use fmscope_plant::{Model, Procedure, RunOptions, Simulation, Trace};
 

@@ -3,6 +3,10 @@
 //! and load chain of the plant, driven open loop by the valve opening, is
 //! fitted on the first half and scored in free run on the second, against
 //! a linear ARX model fitted the same way.
+//!
+//! And the EMPS benchmark (module `emps`): a real positioning axis with dry
+//! friction, against the published parameters and forward-simulation
+//! errors.
 
 use fmscope_analysis::fit::{FitOptions, Subsystem, least_squares};
 use fmscope_plant::{FreeParam, Model, Procedure, RunOptions, Simulation};
@@ -174,4 +178,423 @@ fn val_hydraulic_actuator_valve_to_pressure_against_arx() {
         warnings.iter().any(|w| w.contains("correlated")),
         "{warnings:?}"
     );
+}
+
+/// The EMPS benchmark (`../shared/data/emps`): a real electric positioning
+/// axis with dry friction, read as the load subsystem of the plant through
+/// the exact rotary analogy of [`fmscope_tests::emps`].
+mod emps {
+    use std::sync::OnceLock;
+
+    use fmscope_analysis::diagnose::{DiagnoseOptions, Diagnosis, Verdict, add_and_fit, diagnose};
+    use fmscope_analysis::fit::{FitOptions, FitResult, RunData, Subsystem, fit_subsystem};
+    use fmscope_plant::{Effect, FreeParam, Model};
+    use fmscope_tests::emps::{
+        Constants, DM_M3_PER_RAD, EmpsRun, Rigid, central_diff, idim_ls, rel_err_pct, simulate_loop,
+    };
+
+    fn free(path: &str, min: f64, max: f64) -> FreeParam {
+        FreeParam {
+            path: path.into(),
+            min,
+            max,
+        }
+    }
+
+    /// Inertia + viscous friction + offset, started far from the published
+    /// values (M 50, Fv 100, offset 0) with bounds a decade or more wide.
+    fn start_model() -> Model {
+        let mut m = Model::default_with("displacement", &[]).unwrap();
+        m.actuator.dm_m3_per_rad = DM_M3_PER_RAD;
+        m.load.inertia_kg_m2 = 50.0;
+        m.load.viscous_n_m_s_per_rad = 100.0;
+        m.fit.free = vec![
+            free("load.inertia_kg_m2", 1.0, 1000.0),
+            free("load.viscous_n_m_s_per_rad", 0.0, 2000.0),
+            free("load.offset_n_m", -100.0, 100.0),
+        ];
+        m.validate().unwrap();
+        m
+    }
+
+    /// The rigid EMPS parameters of a load model: Fv = B + the friction
+    /// effect's own viscous term (both act on the same velocity), Fc = its
+    /// Coulomb level.
+    fn rigid_of(m: &Model) -> Rigid {
+        let (fc, bv) = match m.effect("load_friction") {
+            Some(Effect::LoadFriction {
+                coulomb_n_m,
+                viscous_n_m_s_per_rad,
+                ..
+            }) => (*coulomb_n_m, *viscous_n_m_s_per_rad),
+            _ => (0.0, 0.0),
+        };
+        Rigid {
+            m_kg: m.load.inertia_kg_m2,
+            fv_n_s_per_m: m.load.viscous_n_m_s_per_rad + bv,
+            fc_n: fc,
+            offset_n: m.load.offset_n_m,
+        }
+    }
+
+    struct Runs {
+        c: Constants,
+        est: EmpsRun,
+        pulses: EmpsRun,
+        est_log: Vec<RunData>,
+        pulses_log: Vec<RunData>,
+    }
+
+    fn runs() -> &'static Runs {
+        static R: OnceLock<Runs> = OnceLock::new();
+        R.get_or_init(|| {
+            let c = Constants::read();
+            let est = EmpsRun::read("DATA_EMPS.csv");
+            let pulses = EmpsRun::read("DATA_EMPS_PULSES.csv");
+            Runs {
+                est_log: vec![est.to_run_data(&c)],
+                pulses_log: vec![pulses.to_run_data(&c)],
+                c,
+                est,
+                pulses,
+            }
+        })
+    }
+
+    struct Fits {
+        base: (Model, FitResult),
+        diagnosis: Diagnosis,
+        diagnosis_s: f64,
+        catalogue: (Model, FitResult),
+    }
+
+    /// Every fit, once for all the tests: the baseline on DATA_EMPS, its
+    /// diagnosis scored on PULSES (the published cross-test: estimated on
+    /// DATA_EMPS, cross-tested on PULSES), and load_friction added and
+    /// refitted by `add_and_fit` in the catalogue's form: Coulomb and
+    /// static levels free with the Stribeck drop at its default 2 deg/s
+    /// (≡ 0.035 m/s) and the effect's own viscous term at its default 10
+    /// (not freed; Fv is B + that term, both act on the same speed). The
+    /// static level comes out within 1 % of the Coulomb one, so the fitted
+    /// law is the published Coulomb + viscous one with a negligible
+    /// Stribeck hump. (Also tried: the published form exactly, the
+    /// effect's viscous moved into B and the drop made negligible, vs =
+    /// 1e-3 deg/s, refitted from there: M −1.1 %, Fv −4.3 %, Fc +5.0 %,
+    /// offset −14.7 %, no closer, and the free breakaway level ran to 65 N.)
+    fn fits() -> &'static Fits {
+        static F: OnceLock<Fits> = OnceLock::new();
+        F.get_or_init(|| {
+            let r = runs();
+            let base = fit_subsystem(
+                &start_model(),
+                Subsystem::Load,
+                &r.est_log,
+                &FitOptions::default(),
+                &mut |_| {},
+            )
+            .unwrap();
+            let t0 = std::time::Instant::now();
+            let diagnosis = diagnose(
+                &base.0,
+                &r.est_log,
+                &r.pulses_log,
+                &[],
+                &DiagnoseOptions::default(),
+                &|_| {},
+            )
+            .unwrap();
+            let diagnosis_s = t0.elapsed().as_secs_f64();
+            let catalogue =
+                add_and_fit(&base.0, "load_friction", &r.est_log, &FitOptions::default()).unwrap();
+            Fits {
+                base,
+                diagnosis,
+                diagnosis_s,
+                catalogue,
+            }
+        })
+    }
+
+    fn print_params(label: &str, r: &FitResult) {
+        eprintln!(
+            "{label}: cost {:.4e} -> {:.4e}, {} iterations, {:.1} s",
+            r.cost_start, r.cost_end, r.iterations, r.seconds
+        );
+        for p in &r.params {
+            eprintln!("  {:44} {:>10.4} ± {:.4}", p.path, p.value, p.std_error);
+        }
+        for w in &r.warnings {
+            eprintln!("  warning: {w}");
+        }
+    }
+
+    fn pct(ours: f64, published: f64) -> f64 {
+        100.0 * (ours - published) / published.abs()
+    }
+
+    fn print_rigid(label: &str, p: &Rigid) {
+        let q = Rigid::PUBLISHED;
+        eprintln!(
+            "{label}: M {:.4} ({:+.2} %), Fv {:.4} ({:+.2} %), Fc {:.4} ({:+.2} %), offset {:.4} ({:+.2} %)",
+            p.m_kg,
+            pct(p.m_kg, q.m_kg),
+            p.fv_n_s_per_m,
+            pct(p.fv_n_s_per_m, q.fv_n_s_per_m),
+            p.fc_n,
+            pct(p.fc_n, q.fc_n),
+            p.offset_n,
+            pct(p.offset_n, q.offset_n)
+        );
+    }
+
+    fn print_diagnosis(label: &str, d: &Diagnosis) {
+        eprintln!("{label}: {:?}: {}", d.verdict, d.reason);
+        for r in &d.ranking {
+            eprintln!(
+                "  {:22} {:6} {:.4} -> {:.4} ({:+.1} %), significant {}, BIC {:.0} -> {:.0}, regime {}",
+                r.effect,
+                r.subsystem,
+                r.error_before,
+                r.error_after,
+                r.reduction_pct,
+                r.significant,
+                r.evidence.bic_before,
+                r.evidence.bic_after,
+                r.evidence.regime
+            );
+            for p in &r.params {
+                eprintln!("      {:44} {:.4}", p.path, p.value);
+            }
+        }
+        for s in &d.skipped {
+            eprintln!("  skipped {}: {}", s.effect, s.reason);
+        }
+    }
+
+    /// Measured (dev profile, 8 threads): base fit 0.4 s (M 105.6, Fv
+    /// 426.5, offset −3.06: the viscous term absorbs the missing Coulomb
+    /// friction); diagnosis 11.5 s: load_friction cuts the held-out load
+    /// error 0.1654 → 0.0665 (59.8 %, BIC −178 → −294), structural_resonance
+    /// 0.1 % (BIC worse), the six valve effects skipped for want of `drive`.
+    #[test]
+    fn val_emps_diagnosis_ranks_coulomb_friction_first() {
+        let f = fits();
+        print_params("EMPS baseline (inertia + viscous + offset)", &f.base.1);
+        print_diagnosis(
+            "EMPS diagnosis, fitted on DATA_EMPS, scored on PULSES",
+            &f.diagnosis,
+        );
+        eprintln!("  diagnosis took {:.1} s", f.diagnosis_s);
+        assert_eq!(
+            f.diagnosis.verdict,
+            Verdict::MissingEffect,
+            "{}",
+            f.diagnosis.reason
+        );
+        assert_eq!(f.diagnosis.ranking[0].effect, "load_friction");
+        assert!(f.diagnosis.ranking[0].reduction_pct > 40.0);
+        // Every valve candidate is skipped with the reason, none scored.
+        assert_eq!(f.diagnosis.skipped.len(), 6, "{:?}", f.diagnosis.skipped);
+        assert!(
+            f.diagnosis
+                .skipped
+                .iter()
+                .all(|s| s.reason.contains("drive"))
+        );
+    }
+
+    /// The same data through the published estimator (IDIM-LS, zero-phase
+    /// low-pass at 50 Hz) gives the published values to 1 % (measured:
+    /// M −0.01 %, Fv +0.74 %, Fc −0.73 %, offset −0.25 %): the reading of the
+    /// files, the force input (gtau·vir, pulses already in vir) and the
+    /// sign of the offset are right.
+    ///
+    /// Our output-error fit of the load subsystem (rate in free run from
+    /// the measured force) with load_friction added: M within 3 %
+    /// (measured −0.88 %), but Fv −4.3 %, Fc +4.9 %, offset −12.2 %. Not a
+    /// reading error (the IDIM above) nor the velocity estimate (an output
+    /// error fit is not biased by noise on the measured rate, and the
+    /// sample-alignment shifts of half a sample moved Fv by < 2 % and the
+    /// offset by < 0.5 %): the symmetric model is not the axis. Its
+    /// friction is asymmetric (README: Fv+ 166.7, Fv− 240.4), and the
+    /// symmetric parameters depend on which speeds weigh — IDIM-LS on the
+    /// samples above 0.05 m/s gives Fv −5.8 %, Fc +6.0 %, offset −28.7 %,
+    /// below it Fv +40 %, Fc −14 %, offset +50 %. A rate output error
+    /// weighs the fast samples, and lands on the fast side. So 3 % is
+    /// asserted where the estimator is the published one, and for our fit
+    /// the bounds are the measured errors rounded up, with the direction
+    /// that the speed split predicts.
+    #[test]
+    fn val_emps_friction_parameters_against_published_idim_ls() {
+        let r = runs();
+        let f = fits();
+        print_params("EMPS with load_friction (add_and_fit)", &f.catalogue.1);
+        let ours = rigid_of(&f.catalogue.0);
+        let q = Rigid::PUBLISHED;
+        print_rigid("EMPS output-error fit", &ours);
+        let idim = idim_ls(&r.est, &r.c, 50.0, |_| true);
+        print_rigid("EMPS IDIM-LS, ours", &idim);
+        let fast = idim_ls(&r.est, &r.c, 50.0, |v| v.abs() > 0.05);
+        let slow = idim_ls(&r.est, &r.c, 50.0, |v| v.abs() < 0.05);
+        print_rigid("EMPS IDIM-LS, |q̇| > 0.05 m/s", &fast);
+        print_rigid("EMPS IDIM-LS, |q̇| < 0.05 m/s", &slow);
+        for (name, a, b) in [
+            ("M", idim.m_kg, q.m_kg),
+            ("Fv", idim.fv_n_s_per_m, q.fv_n_s_per_m),
+            ("Fc", idim.fc_n, q.fc_n),
+            ("offset", idim.offset_n, q.offset_n),
+        ] {
+            assert!(pct(a, b).abs() < 3.0, "IDIM-LS {name}: {a} vs {b}");
+        }
+        assert!(pct(ours.m_kg, q.m_kg).abs() < 3.0, "M {}", ours.m_kg);
+        assert!(
+            pct(ours.fv_n_s_per_m, q.fv_n_s_per_m).abs() < 5.0,
+            "Fv {}",
+            ours.fv_n_s_per_m
+        );
+        assert!(pct(ours.fc_n, q.fc_n).abs() < 5.5, "Fc {}", ours.fc_n);
+        assert!(
+            pct(ours.offset_n, q.offset_n).abs() < 13.0,
+            "offset {}",
+            ours.offset_n
+        );
+        // The direction of the fast-speed fit: Fv lower, Fc higher, the
+        // offset more negative than the all-speed one.
+        assert!(fast.fv_n_s_per_m < idim.fv_n_s_per_m && ours.fv_n_s_per_m < idim.fv_n_s_per_m);
+        assert!(fast.fc_n > idim.fc_n && ours.fc_n > idim.fc_n);
+        assert!(fast.offset_n < idim.offset_n && ours.offset_n < idim.offset_n);
+        assert!(slow.offset_n > idim.offset_n);
+    }
+
+    /// Published forward-simulation errors (README), position, velocity,
+    /// acceleration, force [%].
+    const PUBLISHED_EMPS: [f64; 4] = [0.013752, 0.22911, 8.6036, 5.848];
+    const PUBLISHED_PULSES: [f64; 4] = [0.0080248, 0.47888, 19.8152, 8.9409];
+
+    /// Position, velocity, acceleration, force errors of the known loop [%].
+    fn loop_errors(run: &EmpsRun, c: &Constants, p: &Rigid) -> [f64; 4] {
+        let s = simulate_loop(run, c, p, 1);
+        let ts = (run.t_s[run.t_s.len() - 1] - run.t_s[0]) / (run.t_s.len() - 1) as f64;
+        let (vm, vs) = (central_diff(&run.q_m, ts), central_diff(&s.q_m, ts));
+        let (am, a_s) = (central_diff(&vm, ts), central_diff(&vs, ts));
+        [
+            rel_err_pct(&run.q_m, &s.q_m),
+            rel_err_pct(&vm, &vs),
+            rel_err_pct(&am, &a_s),
+            rel_err_pct(&run.force_n(c), &s.force_n),
+        ]
+    }
+
+    /// The fitted rigid model in the benchmark's loop, driven by the
+    /// measured reference (the force applied one sample late, as the
+    /// README's loop has it). Measured, ours / published:
+    /// DATA_EMPS 0.0017 / 0.0138, 0.236 / 0.229, 8.0 / 8.6, 7.3 / 5.8 %;
+    /// PULSES 0.0023 / 0.0080, 0.394 / 0.479, 14.3 / 19.8, 9.3 / 8.9 %.
+    /// Bound: 3× the published error for position and velocity, 2× for
+    /// acceleration and force — the same rigid model in the same loop, our
+    /// parameters a few % off theirs; the acceleration is a second central
+    /// difference of the raw positions on both sides. Our position error
+    /// is several times below the published one; why (their sensor model,
+    /// their treatment of sign(q̇) or of the first sample) we cannot tell
+    /// from the README, so only an upper bound is asserted.
+    #[test]
+    fn val_emps_forward_simulation_in_the_known_loop() {
+        let r = runs();
+        let ours = rigid_of(&fits().catalogue.0);
+        let mut rows = Vec::new();
+        for (run, published) in [(&r.est, PUBLISHED_EMPS), (&r.pulses, PUBLISHED_PULSES)] {
+            let e = loop_errors(run, &r.c, &ours);
+            let e_pub_params = loop_errors(run, &r.c, &Rigid::PUBLISHED);
+            rows.push((run.name.clone(), e, e_pub_params, published));
+        }
+        eprintln!(
+            "forward simulation, relative error [%]: ours (our parameters) | our loop with the published parameters | published"
+        );
+        for (name, e, ep, p) in &rows {
+            for (k, what) in ["position", "velocity", "acceleration", "force"]
+                .iter()
+                .enumerate()
+            {
+                eprintln!(
+                    "  {name:22} {what:12} {:>10.5} | {:>10.5} | {:>10.5}",
+                    e[k], ep[k], p[k]
+                );
+            }
+        }
+        for (name, e, _, p) in &rows {
+            for (k, factor) in [3.0, 3.0, 2.0, 2.0].iter().enumerate() {
+                assert!(
+                    e[k] <= factor * p[k],
+                    "{name} [{k}]: {} vs published {}",
+                    e[k],
+                    p[k]
+                );
+            }
+        }
+    }
+
+    /// What the diagnosis says about the error left on PULSES once
+    /// Coulomb friction is in: the only catalogue candidate left that the
+    /// logs can score is structural_resonance (the flexibility the authors
+    /// blame). Scored two ways: fitted on DATA_EMPS and held out on
+    /// PULSES, and within PULSES (first half fitted, second held out).
+    /// Measured: cross-run `adequate` (structural_resonance 0.7 %, BIC
+    /// worse: the mode fitted runs to its 600 Hz bound, i.e. away); within
+    /// PULSES `missing_effect`, structural_resonance at 33 Hz, ζ 0.048,
+    /// 94 % of the inertia on the table side, 28.2 % (BIC −55 → −58, just
+    /// over the 20 % threshold). So the rigid model plus Coulomb friction
+    /// is adequate across runs, and only the run with pulses shows a
+    /// flexibility — the authors' reading — and that weakly: only the
+    /// cross-run verdict and the order of the two are asserted.
+    #[test]
+    fn val_emps_pulses_remaining_error() {
+        let r = runs();
+        let f = fits();
+        let with = &f.catalogue.0;
+        let t0 = std::time::Instant::now();
+        let cross = diagnose(
+            with,
+            &r.est_log,
+            &r.pulses_log,
+            &[],
+            &DiagnoseOptions::default(),
+            &|_| {},
+        )
+        .unwrap();
+        print_diagnosis(
+            "PULSES, friction in, fitted on DATA_EMPS, scored on PULSES",
+            &cross,
+        );
+        let n = r.pulses.t_s.len();
+        let first = vec![
+            r.pulses
+                .slice(0..n / 2, "PULSES first half")
+                .to_run_data(&r.c),
+        ];
+        let second = vec![
+            r.pulses
+                .slice(n / 2..n, "PULSES second half")
+                .to_run_data(&r.c),
+        ];
+        let within = diagnose(
+            with,
+            &first,
+            &second,
+            &[],
+            &DiagnoseOptions::default(),
+            &|_| {},
+        )
+        .unwrap();
+        print_diagnosis(
+            "PULSES, friction in, first half fitted, second scored",
+            &within,
+        );
+        eprintln!("  both diagnoses took {:.1} s", t0.elapsed().as_secs_f64());
+        for d in [&cross, &within] {
+            assert_eq!(d.ranking.len(), 1, "{:?}", d.ranking);
+            assert_eq!(d.ranking[0].effect, "structural_resonance");
+        }
+        assert_eq!(cross.verdict, Verdict::Adequate, "{}", cross.reason);
+        assert!(within.ranking[0].reduction_pct > cross.ranking[0].reduction_pct + 10.0);
+    }
 }
