@@ -413,9 +413,11 @@ mod emps {
     /// the measured force) with load_friction added: M within 3 %
     /// (measured −0.88 %), but Fv −4.3 %, Fc +4.9 %, offset −12.2 %. Not a
     /// reading error (the IDIM above) nor the velocity estimate (an output
-    /// error fit is not biased by noise on the measured rate, and the
-    /// sample-alignment shifts of half a sample moved Fv by < 2 % and the
-    /// offset by < 0.5 %): the symmetric model is not the axis. Its
+    /// error fit is not biased by noise on the measured rate), nor the
+    /// force's alignment (the force moved half a sample later shifted Fv
+    /// by 0.5–4 % along the Fv–Fc valley, ρ = −0.98, where the fit stalls
+    /// on the Karnopp events, and the offset by < 0.1 %; the offset's
+    /// sign is the IDIM's). The symmetric model is not the axis. Its
     /// friction is asymmetric (README: Fv+ 166.7, Fv− 240.4), and the
     /// symmetric parameters depend on which speeds weigh — IDIM-LS on the
     /// samples above 0.05 m/s gives Fv −5.8 %, Fc +6.0 %, offset −28.7 %,
