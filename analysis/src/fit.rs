@@ -5,8 +5,8 @@
 //! | subsystem | inputs (log signals) | output compared |
 //! |---|---|---|
 //! | `compensator` | `command_pos`, `command_vel`, `pos`, `vel`, `dp` | `dp_demand` and `drive` (linear in the gains: exact least squares) |
-//! | `valve` | `drive`, rate = zero-phase derivative of `pos` | `dp` (restarted from the measured `dp` every [`VALVE_RESTART_S`]) |
-//! | `load` | `dp` | rate = zero-phase derivative of `pos` |
+//! | `valve` | `drive`, rate = zero-phase derivative of `pos` | `dp` (restarted from the measured `dp` every [`SUBSYSTEM_RESTART_S`]) |
+//! | `load` | `dp` | rate = zero-phase derivative of `pos` (restarted from it every [`SUBSYSTEM_RESTART_S`]) |
 //! | `loop` | `demand_pos` (+ `demand_vel`, `demand_acc`) | `pos` and `dp` |
 //!
 //! The nonlinear subsystems are fitted by a bounded Levenberg–Marquardt on
@@ -154,16 +154,31 @@ impl RunData {
     }
 }
 
-/// Restart horizon of the valve subsystem's pressure [s]: its Δp is
-/// restarted from the measured Δp every 50 ms (multiple shooting). With the
-/// rate from the log, Δp integrates any flow error with only the leakage to
-/// pull it back, so a free run over seconds drifts on the smallest spool
-/// error (a stuck spool's) and rewards whatever damps the drift (leakage)
-/// over the right physics. 50 ms is ten spool settling times, long enough
-/// that the flow gain and the bulk modulus come out as from a free run
-/// (`val_fit_recovers_the_parameters_of_the_simulated_axis`); at 10 and
-/// 25 ms the bulk modulus drifted 8–10 % on the same logs.
-pub const VALVE_RESTART_S: f64 = 0.05;
+/// Restart horizon of the valve and load subsystems [s]: each restarts its
+/// output state from the measurement every 50 ms (multiple shooting): the
+/// valve its Δp, the load its rate.
+///
+/// - Valve: with the rate from the log, Δp integrates any flow error with
+///   only the leakage to pull it back, so a free run over seconds drifts on
+///   the smallest spool error (a stuck spool's) and rewards whatever damps
+///   the drift (leakage) over the right physics.
+/// - Load: a free run weighs the fast samples most (a velocity error there
+///   persists for the viscous time constant, 0.47 s on EMPS); restarted, each
+///   sample's force balance counts alike, and on the EMPS data M, Fv, Fc and
+///   the offset land within 1.4 % of the published inverse-model values
+///   (free run: Fv −4.3 %, Fc +4.9 %, offset −12 %, the asymmetric friction
+///   averaged over the wrong speeds).
+///
+/// 50 ms is ten spool settling times and a tenth of the EMPS viscous time
+/// constant; the flow gain and bulk modulus come out as from a free run
+/// (`val_fit_recovers_the_parameters_of_the_simulated_axis`), where 10 and
+/// 25 ms let the bulk modulus drift 8–10 %.
+pub const SUBSYSTEM_RESTART_S: f64 = 0.05;
+
+/// [`SUBSYSTEM_RESTART_S`] in samples at `fs_hz` (at least 1).
+fn restart_samples(fs_hz: f64) -> usize {
+    ((SUBSYSTEM_RESTART_S * fs_hz).round() as usize).max(1)
+}
 
 /// Cut-off of the zero-phase filter before differentiating the displacement
 /// into a rate [Hz]: well above the loop bandwidth, well below the 4 kHz
@@ -280,7 +295,7 @@ pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Predi
                     drive_v: drive,
                     rate_deg_s: &rate,
                     initial_dp_bar: dp[0],
-                    dp_restart: Some((dp, ((VALVE_RESTART_S * fs).round() as usize).max(1))),
+                    dp_restart: Some((dp, restart_samples(fs))),
                 },
             )?;
             Ok(vec![Prediction {
@@ -301,6 +316,7 @@ pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Predi
                     dp_bar: dp,
                     initial_pos_deg: pos[0],
                     initial_rate_deg_s: rate[0],
+                    rate_restart: Some((&rate, restart_samples(fs))),
                 },
             )?;
             Ok(vec![Prediction {

@@ -990,6 +990,7 @@ mod tests {
                 dp_bar: &dp,
                 initial_pos_deg: 0.0,
                 initial_rate_deg_s: 0.0,
+                rate_restart: None,
             },
         )
         .unwrap();

@@ -63,6 +63,11 @@ pub struct LoadRun<'a> {
     pub initial_pos_deg: f64,
     /// Rate at the first sample [deg/s].
     pub initial_rate_deg_s: f64,
+    /// Multiple shooting: `(measured rate [deg/s], n)` restarts the table's
+    /// rate at the measured one every `n` samples (the actuator side shifted
+    /// with it, a stuck body released when the shift moves it); `None` is a
+    /// free run.
+    pub rate_restart: Option<(&'a [f64], usize)>,
 }
 
 /// Free-run output of the load subsystem at the input samples.
@@ -341,7 +346,33 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
         load.resonance
             .map_or(0.0, |r| r.torque(y[0], y[1], y[2], y[3]))
     };
+    if let Some((w, every)) = run.rate_restart
+        && (w.len() != n || every == 0)
+    {
+        return Err(PlantError::Input {
+            what: "load subsystem",
+            reason: format!(
+                "the restart rate has {} samples (`t` has {n}) and a horizon of {every} samples (> 0 expected)",
+                w.len()
+            ),
+        });
+    }
     for (k, &t_k) in t.iter().enumerate() {
+        if let Some((w, every)) = run.rate_restart
+            && k > 0
+            && k % every == 0
+            && w[k].is_finite()
+        {
+            let shift = w[k] * DEG - s[3];
+            s[1] += shift;
+            s[3] += shift;
+            if slip.stuck && s[1] != 0.0 {
+                slip = StickSlip {
+                    stuck: false,
+                    dir: s[1].signum(),
+                };
+            }
+        }
         out.pos_deg.push(s[2] / DEG);
         out.rate_deg_s.push(s[3] / DEG);
         if !s.iter().all(|v| v.is_finite()) || s[1].abs() > 2000.0 {
@@ -556,6 +587,7 @@ mod tests {
                 dp_bar: &dp,
                 initial_pos_deg: 0.0,
                 initial_rate_deg_s: rate0,
+                rate_restart: None,
             },
         )
         .unwrap()
