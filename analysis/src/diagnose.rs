@@ -195,7 +195,14 @@ pub fn add_and_fit(
 ) -> Result<(Model, crate::fit::FitResult)> {
     let sub = effect_subsystem(effect)?;
     let with = add_effect_for_fit(model, effect)?;
-    fit_subsystem_from(&effect_starts(&with, effect)?, sub, runs, opts, &mut |_| {})
+    fit_subsystem_from(
+        &effect_starts(&with, effect)?,
+        2,
+        sub,
+        runs,
+        opts,
+        &mut |_| {},
+    )
 }
 
 /// Held-out score of a subsystem: its error beyond the measurement noise,

@@ -659,37 +659,85 @@ pub fn effect_faint_values(effect: &str) -> &'static [(&'static str, f64)] {
     }
 }
 
+/// Cost ½‖r‖² of `sub`'s normalised residual on the runs that can drive it
+/// (what [`fit_subsystem`] minimises).
+pub fn subsystem_cost(model: &Model, sub: Subsystem, runs: &[RunData]) -> Result<f64> {
+    let usable: Vec<&RunData> = runs
+        .iter()
+        .filter(|r| {
+            r.missing(sub.required()).is_none() && (sub != Subsystem::Loop || replayable(r))
+        })
+        .collect();
+    Ok(cost(&residual(model, sub, &usable)?))
+}
+
 /// The starts for fitting `effect` just added to `model` (by
-/// [`add_effect_for_fit`]): its catalogue values, and its faint values
-/// ([`effect_faint_values`]) where it has them.
+/// [`add_effect_for_fit`]): its catalogue values, its faint values
+/// ([`effect_faint_values`]) where it has them, and for the two stick-slip
+/// frictions a ladder of levels from 0.15× to 3× the catalogue's (their
+/// cost is rough: a breakaway level far from the data's locks or frees the
+/// body at the wrong moments, where a local fit cannot climb out).
 pub fn effect_starts(model: &Model, effect: &str) -> Result<Vec<Model>> {
     let mut starts = vec![model.clone()];
     let faint = effect_faint_values(effect);
     if !faint.is_empty() {
         starts.push(model.with_params(faint)?);
     }
+    let ladder: &[&str] = match effect {
+        "valve_stiction" => &[
+            "effects.valve_stiction.static_frac",
+            "effects.valve_stiction.coulomb_frac",
+        ],
+        "load_friction" => &[
+            "effects.load_friction.static_n_m",
+            "effects.load_friction.coulomb_n_m",
+        ],
+        _ => &[],
+    };
+    if !ladder.is_empty() {
+        let base: Vec<f64> = ladder
+            .iter()
+            .map(|p| model.param(p))
+            .collect::<std::result::Result<_, _>>()?;
+        for k in [0.15, 0.35, 0.7, 1.5, 3.0] {
+            let set: Vec<(&str, f64)> =
+                ladder.iter().zip(&base).map(|(p, v)| (*p, v * k)).collect();
+            starts.push(model.with_params(&set)?);
+        }
+    }
     Ok(starts)
 }
 
-/// [`fit_subsystem`] from each of `starts` (the same model at different
-/// parameter values); the fit of lowest final cost, with a note of which
-/// start it came from when there were several. The first start's error is
-/// returned if every start fails.
+/// [`fit_subsystem`] from the `max_fits` of `starts` (the same model at
+/// different parameter values) whose cost is lowest before fitting; the fit
+/// of lowest final cost, with a note of which start it came from when there
+/// were several. The first error is returned if every start fails.
 pub fn fit_subsystem_from(
     starts: &[Model],
+    max_fits: usize,
     sub: Subsystem,
     runs: &[RunData],
     opts: &FitOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Model, FitResult)> {
+    let mut order: Vec<(usize, f64)> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, m)| (i, subsystem_cost(m, sub, runs).unwrap_or(f64::INFINITY)))
+        .collect();
+    if starts.len() > max_fits.max(1) {
+        order.sort_by(|a, b| a.1.total_cmp(&b.1));
+        order.truncate(max_fits.max(1));
+    }
     let mut best: Option<(Model, FitResult)> = None;
     let mut first_err = None;
-    for (i, start) in starts.iter().enumerate() {
-        match fit_subsystem(start, sub, runs, opts, progress) {
+    for &(i, _) in &order {
+        match fit_subsystem(&starts[i], sub, runs, opts, progress) {
             Ok((m, mut r)) => {
                 if starts.len() > 1 {
                     r.warnings.push(format!(
-                        "best of {} starts: start {} (cost {:.4e})",
+                        "fitted from {} of {} starts; this is start {} (cost {:.4e})",
+                        order.len(),
                         starts.len(),
                         i + 1,
                         r.cost_end

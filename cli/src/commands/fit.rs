@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use fmscope_analysis::diagnose::effect_subsystem;
 use fmscope_analysis::fit::{
-    FitOptions, FitResult, SUBSYSTEMS, Subsystem, effect_faint_values, fit_subsystem_from,
+    FitOptions, FitResult, SUBSYSTEMS, Subsystem, effect_starts, fit_subsystem_from,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -86,19 +86,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .progress_chars("=> "),
         );
         bar.set_prefix(sub.name());
-        // An effect just added is fitted from its catalogue values and from
-        // its faint values too (`effect_starts`): the better fit is kept.
-        let faint: Vec<(&str, f64)> = a
+        // An effect just added is fitted from several starts (its catalogue
+        // values, its faint values, a ladder of friction levels: see
+        // `effect_starts`); the two cheapest are refined, the better kept.
+        let mut starts = vec![model.clone()];
+        if let Some(e) = a
             .add
             .iter()
-            .filter(|e| effect_subsystem(e).is_ok_and(|s| s == sub))
-            .flat_map(|e| effect_faint_values(e).iter().copied())
-            .collect();
-        let mut starts = vec![model.clone()];
-        if !faint.is_empty() {
-            starts.push(model.with_params(&faint)?);
+            .find(|e| effect_subsystem(e).is_ok_and(|s| s == sub))
+        {
+            starts = effect_starts(&model, e)?;
         }
-        let fitted = fit_subsystem_from(&starts, sub, &runs, &opts, &mut |p| {
+        let fitted = fit_subsystem_from(&starts, 2, sub, &runs, &opts, &mut |p| {
             bar.set_position(p.iteration as u64);
             bar.set_message(format!("cost {:.4e}", p.cost));
         });

@@ -409,23 +409,18 @@ mod emps {
     /// files, the force input (gtau·vir, pulses already in vir) and the
     /// sign of the offset are right.
     ///
-    /// Our output-error fit of the load subsystem (rate in free run from
-    /// the measured force) with load_friction added: M within 3 %
-    /// (measured −0.88 %), but Fv −4.3 %, Fc +4.9 %, offset −12.2 %. Not a
-    /// reading error (the IDIM above) nor the velocity estimate (an output
-    /// error fit is not biased by noise on the measured rate), nor the
-    /// force's alignment (the force moved half a sample later shifted Fv
-    /// by 0.5–4 % along the Fv–Fc valley, ρ = −0.98, where the fit stalls
-    /// on the Karnopp events, and the offset by < 0.1 %; the offset's
-    /// sign is the IDIM's). The symmetric model is not the axis. Its
-    /// friction is asymmetric (README: Fv+ 166.7, Fv− 240.4), and the
-    /// symmetric parameters depend on which speeds weigh — IDIM-LS on the
-    /// samples above 0.05 m/s gives Fv −5.8 %, Fc +6.0 %, offset −28.7 %,
-    /// below it Fv +40 %, Fc −14 %, offset +50 %. A rate output error
-    /// weighs the fast samples, and lands on the fast side. So 3 % is
-    /// asserted where the estimator is the published one, and for our fit
-    /// the bounds are the measured errors rounded up, with the direction
-    /// that the speed split predicts.
+    /// Our fit of the load subsystem (rate simulated from the measured
+    /// force, restarted from the measured rate every 50 ms:
+    /// `fit::SUBSYSTEM_RESTART_S`) with load_friction added brings M, Fv,
+    /// Fc and the offset within 3 % of the published values (measured in
+    /// the doc of `SUBSYSTEM_RESTART_S`). In a free run it did not (Fv
+    /// −4.3 %, Fc +4.9 %, offset −12.2 %): the axis's friction is
+    /// asymmetric (README: Fv+ 166.7, Fv− 240.4), so the symmetric
+    /// parameters depend on which speeds weigh, and a free-run rate error
+    /// weighs the fast samples (IDIM-LS on the samples above 0.05 m/s gives
+    /// Fv −5.8 %, Fc +6.0 %, offset −28.7 %; below it Fv +40 %, Fc −14 %,
+    /// offset +50 %). Fv + the effect's own viscous term is compared with
+    /// Fv, the Coulomb level with Fc.
     #[test]
     fn val_emps_friction_parameters_against_published_idim_ls() {
         let r = runs();
@@ -448,24 +443,18 @@ mod emps {
         ] {
             assert!(pct(a, b).abs() < 3.0, "IDIM-LS {name}: {a} vs {b}");
         }
-        assert!(pct(ours.m_kg, q.m_kg).abs() < 3.0, "M {}", ours.m_kg);
-        assert!(
-            pct(ours.fv_n_s_per_m, q.fv_n_s_per_m).abs() < 5.0,
-            "Fv {}",
-            ours.fv_n_s_per_m
-        );
-        assert!(pct(ours.fc_n, q.fc_n).abs() < 5.5, "Fc {}", ours.fc_n);
-        assert!(
-            pct(ours.offset_n, q.offset_n).abs() < 13.0,
-            "offset {}",
-            ours.offset_n
-        );
-        // The direction of the fast-speed fit: Fv lower, Fc higher, the
-        // offset more negative than the all-speed one.
-        assert!(fast.fv_n_s_per_m < idim.fv_n_s_per_m && ours.fv_n_s_per_m < idim.fv_n_s_per_m);
-        assert!(fast.fc_n > idim.fc_n && ours.fc_n > idim.fc_n);
-        assert!(fast.offset_n < idim.offset_n && ours.offset_n < idim.offset_n);
-        assert!(slow.offset_n > idim.offset_n);
+        for (name, a, b) in [
+            ("M", ours.m_kg, q.m_kg),
+            ("Fv", ours.fv_n_s_per_m, q.fv_n_s_per_m),
+            ("Fc", ours.fc_n, q.fc_n),
+            ("offset", ours.offset_n, q.offset_n),
+        ] {
+            assert!(pct(a, b).abs() < 3.0, "ours {name}: {a} vs {b}");
+        }
+        // The speed split that explains a free run's bias: faster samples
+        // pull Fv down, Fc up and the offset more negative.
+        assert!(fast.fv_n_s_per_m < idim.fv_n_s_per_m && fast.fc_n > idim.fc_n);
+        assert!(fast.offset_n < idim.offset_n && slow.offset_n > idim.offset_n);
     }
 
     /// Published forward-simulation errors (README), position, velocity,
