@@ -20,8 +20,7 @@ use fmscope_plant::{EFFECT_NAMES, Model};
 
 use crate::error::{AnalysisError, Result};
 use crate::fit::{
-    FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, effect_starts,
-    fit_subsystem_from, predict,
+    FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, fit_added_effect, predict,
 };
 use crate::metric::Metric;
 use crate::model_check::check_model;
@@ -184,8 +183,8 @@ impl Default for DiagnoseOptions {
 }
 
 /// Add `effect` to `model` and refit it with its subsystem's free
-/// parameters on `runs`, from each of [`effect_starts`]: the model with the
-/// effect, and the best fit. Refuses an effect that is
+/// parameters on `runs` ([`fit_added_effect`]): the model with the effect,
+/// and the fit. Refuses an effect that is
 /// not in the catalogue or already on, listing the valid names.
 pub fn add_and_fit(
     model: &Model,
@@ -195,14 +194,7 @@ pub fn add_and_fit(
 ) -> Result<(Model, crate::fit::FitResult)> {
     let sub = effect_subsystem(effect)?;
     let with = add_effect_for_fit(model, effect)?;
-    fit_subsystem_from(
-        &effect_starts(&with, effect)?,
-        2,
-        sub,
-        runs,
-        opts,
-        &mut |_| {},
-    )
+    fit_added_effect(&with, effect, sub, runs, opts, &mut |_| {})
 }
 
 /// Held-out score of a subsystem: its error beyond the measurement noise,

@@ -762,6 +762,33 @@ pub fn fit_subsystem_from(
     }
 }
 
+/// Fit `effect`, just switched on in `with` by [`add_effect_for_fit`], with
+/// everything its subsystem `sub` has free, from the two cheapest of
+/// [`effect_starts`]. The parameters' `start` is their value in `with`.
+///
+/// WARNING: the cost of a stick-slip level is sharp (on the hidden-effect
+/// suite's logs, a breakaway level 10 % off the table's costs 300 times the
+/// table's own), so the fit may end in a neighbouring minimum with the
+/// coupled parameters (bulk modulus) moved; the fitted levels are good to
+/// 10–20 %, not to their standard errors. Fitting the effect alone first,
+/// then jointly, was tried and did worse (the suite's 2× stiction case fell
+/// from 65.9 % to 46.3 % error reduction).
+pub fn fit_added_effect(
+    with: &Model,
+    effect: &str,
+    sub: Subsystem,
+    runs: &[RunData],
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Model, FitResult)> {
+    let (m, mut r) =
+        fit_subsystem_from(&effect_starts(with, effect)?, 2, sub, runs, opts, progress)?;
+    for p in r.params.iter_mut() {
+        p.start = with.param(&p.path)?;
+    }
+    Ok((m, r))
+}
+
 /// One fitted parameter.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ParamEstimate {

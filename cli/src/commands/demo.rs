@@ -352,6 +352,11 @@ fn fit_story(dir: &Path) -> anyhow::Result<()> {
     );
     let mut sticky_table = table.clone();
     sticky_table.add_effect("valve_stiction")?;
+    // Not the catalogue's levels, so the diagnosis does not start at the truth.
+    let sticky_table = sticky_table.with_params(&[
+        ("effects.valve_stiction.static_frac", 0.02),
+        ("effects.valve_stiction.coulomb_frac", 0.012),
+    ])?;
     let sticky_fit = table_logs(&sticky_table, &DIAGNOSIS_FIT_SET, dir, "sticky-fit")?;
     let sticky_held = table_logs(&sticky_table, &DIAGNOSIS_HELD_SET, dir, "sticky-held")?;
     let clean = table_logs(&table, &DIAGNOSIS_HELD_SET, dir, "clean")?;

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use fmscope_analysis::diagnose::effect_subsystem;
 use fmscope_analysis::fit::{
-    FitOptions, FitResult, SUBSYSTEMS, Subsystem, effect_starts, fit_subsystem_from,
+    FitOptions, FitResult, SUBSYSTEMS, Subsystem, fit_added_effect, fit_subsystem,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -86,21 +86,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .progress_chars("=> "),
         );
         bar.set_prefix(sub.name());
-        // An effect just added is fitted from several starts (its catalogue
-        // values, its faint values, a ladder of friction levels: see
-        // `effect_starts`); the two cheapest are refined, the better kept.
-        let mut starts = vec![model.clone()];
-        if let Some(e) = a
+        // An effect just added is fitted from several starts
+        // (`fit_added_effect`).
+        let added = a
             .add
             .iter()
-            .find(|e| effect_subsystem(e).is_ok_and(|s| s == sub))
-        {
-            starts = effect_starts(&model, e)?;
-        }
-        let fitted = fit_subsystem_from(&starts, 2, sub, &runs, &opts, &mut |p| {
+            .find(|e| effect_subsystem(e).is_ok_and(|s| s == sub));
+        let mut on_progress = |p: fmscope_analysis::fit::Progress| {
             bar.set_position(p.iteration as u64);
             bar.set_message(format!("cost {:.4e}", p.cost));
-        });
+        };
+        let fitted = match added {
+            Some(e) => fit_added_effect(&model, e, sub, &runs, &opts, &mut on_progress),
+            None => fit_subsystem(&model, sub, &runs, &opts, &mut on_progress),
+        };
         bar.finish_and_clear();
         match fitted {
             Ok((m, res)) => {

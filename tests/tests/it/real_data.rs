@@ -371,11 +371,10 @@ mod emps {
         }
     }
 
-    /// Measured (dev profile, 8 threads): base fit 0.4 s (M 105.6, Fv
-    /// 426.5, offset −3.06: the viscous term absorbs the missing Coulomb
-    /// friction); diagnosis 11.5 s: load_friction cuts the held-out load
-    /// error 0.1654 → 0.0665 (59.8 %, BIC −178 → −294), structural_resonance
-    /// 0.1 % (BIC worse), the six valve effects skipped for want of `drive`.
+    /// Measured (dev profile, 2 cores): base fit 0.3 s; diagnosis 10.2 s:
+    /// load_friction cuts the held-out load error 0.0285 → 0.0076 (73.2 %,
+    /// BIC −659 → −938), structural_resonance 0.7 % (BIC worse), the six
+    /// valve effects skipped for want of `drive`.
     #[test]
     fn val_emps_diagnosis_ranks_coulomb_friction_first() {
         let f = fits();
@@ -479,8 +478,8 @@ mod emps {
     /// The fitted rigid model in the benchmark's loop, driven by the
     /// measured reference (the force applied one sample late, as the
     /// README's loop has it). Measured, ours / published:
-    /// DATA_EMPS 0.0017 / 0.0138, 0.236 / 0.229, 8.0 / 8.6, 7.3 / 5.8 %;
-    /// PULSES 0.0023 / 0.0080, 0.394 / 0.479, 14.3 / 19.8, 9.3 / 8.9 %.
+    /// DATA_EMPS 0.0016 / 0.0138, 0.230 / 0.229, 7.9 / 8.6, 7.1 / 5.8 %;
+    /// PULSES 0.0023 / 0.0080, 0.392 / 0.479, 14.2 / 19.8, 9.3 / 8.9 %.
     /// Bound: 3× the published error for position and velocity, 2× for
     /// acceleration and force — the same rigid model in the same loop, our
     /// parameters a few % off theirs; the acceleration is a second central
@@ -527,16 +526,16 @@ mod emps {
     /// What the diagnosis says about the error left on PULSES once
     /// Coulomb friction is in: the only catalogue candidate left that the
     /// logs can score is structural_resonance (the flexibility the authors
-    /// blame). Scored two ways: fitted on DATA_EMPS and held out on
-    /// PULSES, and within PULSES (first half fitted, second held out).
-    /// Measured: cross-run `adequate` (structural_resonance 0.7 %, BIC
-    /// worse: the mode fitted runs to its 600 Hz bound, i.e. away); within
-    /// PULSES `missing_effect`, structural_resonance at 33 Hz, ζ 0.048,
-    /// 94 % of the inertia on the table side, 28.2 % (BIC −55 → −58, just
-    /// over the 20 % threshold). So the rigid model plus Coulomb friction
-    /// is adequate across runs, and only the run with pulses shows a
-    /// flexibility — the authors' reading — and that weakly: only the
-    /// cross-run verdict and the order of the two are asserted.
+    /// blame for their larger acceleration error there). Scored two ways:
+    /// fitted on DATA_EMPS and held out on PULSES, and within PULSES (first
+    /// half fitted, second held out). Measured: `adequate` both ways
+    /// (structural_resonance cuts the held-out error by 0.1 % and 2.1 %, BIC
+    /// worse both times). The rigid model with Coulomb friction leaves
+    /// 0.0076 of the PULSES rate's spread beyond the noise, and no effect of
+    /// the catalogue explains it. With the load compared in free run instead,
+    /// the within-PULSES split had found a 33 Hz mode cutting 28 %. Under
+    /// 50 ms restarts it does not, so that mode was fitting slow drift, not
+    /// a flexibility.
     #[test]
     fn val_emps_pulses_remaining_error() {
         let r = runs();
@@ -585,7 +584,9 @@ mod emps {
             assert_eq!(d.ranking.len(), 1, "{:?}", d.ranking);
             assert_eq!(d.ranking[0].effect, "structural_resonance");
         }
-        assert_eq!(cross.verdict, Verdict::Adequate, "{}", cross.reason);
-        assert!(within.ranking[0].reduction_pct > cross.ranking[0].reduction_pct + 10.0);
+        for d in [&cross, &within] {
+            assert_eq!(d.verdict, Verdict::Adequate, "{}", d.reason);
+            assert!(d.ranking[0].reduction_pct < 10.0, "{:?}", d.ranking[0]);
+        }
     }
 }
