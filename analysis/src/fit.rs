@@ -672,40 +672,100 @@ pub fn subsystem_cost(model: &Model, sub: Subsystem, runs: &[RunData]) -> Result
 }
 
 /// The starts for fitting `effect` just added to `model` (by
-/// [`add_effect_for_fit`]): its catalogue values, its faint values
-/// ([`effect_faint_values`]) where it has them, and for the two stick-slip
-/// frictions a ladder of levels from 0.15× to 3× the catalogue's (their
-/// cost is rough: a breakaway level far from the data's locks or frees the
-/// body at the wrong moments, where a local fit cannot climb out).
+/// [`add_effect_for_fit`]): its catalogue values, and its faint values
+/// ([`effect_faint_values`]) where it has them. The stick-slip frictions
+/// also get a searched start ([`stick_slip_start`]).
 pub fn effect_starts(model: &Model, effect: &str) -> Result<Vec<Model>> {
     let mut starts = vec![model.clone()];
     let faint = effect_faint_values(effect);
     if !faint.is_empty() {
         starts.push(model.with_params(faint)?);
     }
-    let ladder: &[&str] = match effect {
-        "valve_stiction" => &[
+    Ok(starts)
+}
+
+/// For the two stick-slip frictions, the breakaway and sliding levels of
+/// least cost of `sub` on `runs`, the other parameters held: a grid of
+/// breakaway levels from 0.1× to 4× the catalogue's in 10 % steps with
+/// sliding/breakaway ratios 0.25–1 (0.5–1 for the load), then scans around
+/// the best point, the level in 2 % steps (±10 %) and the ratio in steps of
+/// 0.025 (±0.125). `None` for the other effects. The cost of a stick-slip
+/// level is sharp: on the hidden-effect suite's logs, a breakaway level
+/// 10 % off the table's costs 300 times the table's own, so the local fit
+/// must start within a few per cent of it; about 200 simulations of the
+/// subsystem.
+///
+/// WARNING: on simulated logs the valley is a needle (the subsystem replays
+/// the table's spool exactly only at the table's levels): the search finds
+/// a start that makes the diagnosis (a hidden 0.01/0.006 stiction went from
+/// −0.2 % to 74 % error reduction in the benchmark), not the table's
+/// levels; a grid 5 times finer in the ratio did not find them either.
+pub fn stick_slip_start(
+    model: &Model,
+    effect: &str,
+    sub: Subsystem,
+    runs: &[RunData],
+) -> Result<Option<Model>> {
+    let (breakaway, sliding, lo_ratio): (&str, &str, f64) = match effect {
+        "valve_stiction" => (
             "effects.valve_stiction.static_frac",
             "effects.valve_stiction.coulomb_frac",
-        ],
-        "load_friction" => &[
+            0.25,
+        ),
+        "load_friction" => (
             "effects.load_friction.static_n_m",
             "effects.load_friction.coulomb_n_m",
-        ],
-        _ => &[],
+            0.5,
+        ),
+        _ => return Ok(None),
     };
-    if !ladder.is_empty() {
-        let base: Vec<f64> = ladder
-            .iter()
-            .map(|p| model.param(p))
-            .collect::<std::result::Result<_, _>>()?;
-        for k in [0.15, 0.35, 0.7, 1.5, 3.0] {
-            let set: Vec<(&str, f64)> =
-                ladder.iter().zip(&base).map(|(p, v)| (*p, v * k)).collect();
-            starts.push(model.with_params(&set)?);
+    let base = model.param(breakaway)?;
+    let eval = |level: f64, ratio: f64| -> f64 {
+        model
+            .with_params(&[(breakaway, level), (sliding, ratio.clamp(0.0, 1.0) * level)])
+            .and_then(|m| Ok(subsystem_cost(&m, sub, runs)))
+            .ok()
+            .and_then(|c| c.ok())
+            .filter(|c| c.is_finite())
+            .unwrap_or(f64::INFINITY)
+    };
+    let mut best = (f64::INFINITY, base, 0.5);
+    let mut level = 0.1 * base;
+    while level <= 4.0 * base {
+        for k in 0..4 {
+            let ratio = lo_ratio + (1.0 - lo_ratio) * k as f64 / 3.0;
+            let c = eval(level, ratio);
+            if c < best.0 {
+                best = (c, level, ratio);
+            }
+        }
+        level *= 1.1;
+    }
+    for _ in 0..2 {
+        let (_, l0, r0) = best;
+        for k in -5..=5 {
+            let l = l0 * (1.0 + 0.02 * k as f64);
+            let c = eval(l, r0);
+            if c < best.0 {
+                best = (c, l, r0);
+            }
+        }
+        let (_, l0, r0) = best;
+        for k in -5..=5 {
+            let r = r0 + 0.025 * k as f64;
+            let c = eval(l0, r);
+            if c < best.0 {
+                best = (c, l0, r);
+            }
         }
     }
-    Ok(starts)
+    if !best.0.is_finite() {
+        return Ok(None);
+    }
+    Ok(Some(model.with_params(&[
+        (breakaway, best.1),
+        (sliding, best.2.clamp(0.0, 1.0) * best.1),
+    ])?))
 }
 
 /// [`fit_subsystem`] from the `max_fits` of `starts` (the same model at
@@ -764,7 +824,8 @@ pub fn fit_subsystem_from(
 
 /// Fit `effect`, just switched on in `with` by [`add_effect_for_fit`], with
 /// everything its subsystem `sub` has free, from the two cheapest of
-/// [`effect_starts`]. The parameters' `start` is their value in `with`.
+/// [`effect_starts`] and [`stick_slip_start`]. The parameters' `start` is
+/// their value in `with`.
 ///
 /// WARNING: the cost of a stick-slip level is sharp (on the hidden-effect
 /// suite's logs, a breakaway level 10 % off the table's costs 300 times the
@@ -781,8 +842,9 @@ pub fn fit_added_effect(
     opts: &FitOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Model, FitResult)> {
-    let (m, mut r) =
-        fit_subsystem_from(&effect_starts(with, effect)?, 2, sub, runs, opts, progress)?;
+    let mut starts = effect_starts(with, effect)?;
+    starts.extend(stick_slip_start(with, effect, sub, runs)?);
+    let (m, mut r) = fit_subsystem_from(&starts, 2, sub, runs, opts, progress)?;
     for p in r.params.iter_mut() {
         p.start = with.param(&p.path)?;
     }

@@ -72,7 +72,12 @@ fn main() {
     );
     println!("| workers | wall time [s] | verdict | first | reduction [%] | target |");
     println!("|---|---|---|---|---|---|");
-    for threads in [1, 2] {
+    let workers: Vec<usize> = if std::env::var("ONLY2").is_ok() {
+        vec![2]
+    } else {
+        vec![1, 2]
+    };
+    for threads in workers {
         let opts = DiagnoseOptions {
             threads,
             ..DiagnoseOptions::default()
@@ -87,5 +92,16 @@ fn main() {
             d.ranking[0].reduction_pct,
             if s < 120.0 { "< 120 s: met" } else { "MISSED" }
         );
+        if threads == 2 {
+            for r in &d.ranking {
+                eprintln!(
+                    "  {:<22} {:+.1} % (err {:.4} -> {:.4})",
+                    r.effect, r.reduction_pct, r.error_before, r.error_after
+                );
+            }
+            for sk in &d.skipped {
+                eprintln!("  skipped {}: {}", sk.effect, sk.reason);
+            }
+        }
     }
 }
