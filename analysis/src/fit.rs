@@ -723,9 +723,8 @@ pub fn stick_slip_start(
     let eval = |level: f64, ratio: f64| -> f64 {
         model
             .with_params(&[(breakaway, level), (sliding, ratio.clamp(0.0, 1.0) * level)])
-            .and_then(|m| Ok(subsystem_cost(&m, sub, runs)))
             .ok()
-            .and_then(|c| c.ok())
+            .and_then(|m| subsystem_cost(&m, sub, runs).ok())
             .filter(|c| c.is_finite())
             .unwrap_or(f64::INFINITY)
     };
