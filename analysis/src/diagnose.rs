@@ -20,7 +20,8 @@ use fmscope_plant::{EFFECT_NAMES, Model};
 
 use crate::error::{AnalysisError, Result};
 use crate::fit::{
-    FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, fit_added_effect, predict,
+    FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, effect_already_present,
+    fit_added_effect, predict, unknown_effect,
 };
 use crate::metric::Metric;
 use crate::model_check::check_model;
@@ -38,16 +39,6 @@ pub fn effect_subsystem(effect: &str) -> Result<Subsystem> {
         | "pressure_sensor_lag" => Ok(Subsystem::Valve),
         "load_friction" | "structural_resonance" => Ok(Subsystem::Load),
         other => Err(unknown_effect(other)),
-    }
-}
-
-fn unknown_effect(name: &str) -> AnalysisError {
-    AnalysisError::Fit {
-        subsystem: "diagnosis",
-        reason: format!(
-            "unknown effect `{name}`: the catalogue has {}",
-            EFFECT_NAMES.join(", ")
-        ),
     }
 }
 
@@ -427,17 +418,7 @@ pub fn diagnose(
             return Err(unknown_effect(c));
         };
         if model.effect(name).is_some() {
-            return Err(AnalysisError::Fit {
-                subsystem: "diagnosis",
-                reason: format!(
-                    "`{name}` is already in the model; effects it lacks: {}",
-                    if lacking.is_empty() {
-                        "none".to_string()
-                    } else {
-                        lacking.join(", ")
-                    }
-                ),
-            });
+            return Err(effect_already_present(model, name));
         }
         if !candidates.contains(&name) {
             candidates.push(name);

@@ -548,30 +548,46 @@ fn compensator_output(
     })
 }
 
+/// The refusal of an effect name that is not in the catalogue, listing it.
+pub fn unknown_effect(name: &str) -> AnalysisError {
+    AnalysisError::Fit {
+        subsystem: "model",
+        reason: format!(
+            "unknown effect `{name}`: the catalogue has {}",
+            fmscope_plant::EFFECT_NAMES.join(", ")
+        ),
+    }
+}
+
+/// The refusal of an effect already in `model`, listing those it lacks.
+pub fn effect_already_present(model: &Model, effect: &str) -> AnalysisError {
+    let lacking: Vec<&str> = fmscope_plant::EFFECT_NAMES
+        .iter()
+        .copied()
+        .filter(|e| model.effect(e).is_none())
+        .collect();
+    AnalysisError::Fit {
+        subsystem: "model",
+        reason: format!(
+            "`{effect}` is already in the model; effects it lacks: {}",
+            if lacking.is_empty() {
+                "none".to_string()
+            } else {
+                lacking.join(", ")
+            }
+        ),
+    }
+}
+
 /// Switch `effect` on in `model` with its catalogue defaults and mark its
 /// identifiable parameters free with physical bounds (plus those it couples
 /// to: the flow gain for the orifice law, the viscous friction for the load
 /// friction), so that a fit finds them. Refuses an effect that is not in the
 /// catalogue, or already on, naming the valid ones.
 pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
-    use fmscope_plant::{EFFECT_NAMES, FreeParam};
+    use fmscope_plant::FreeParam;
     if model.effect(effect).is_some() {
-        let missing: Vec<&str> = EFFECT_NAMES
-            .iter()
-            .copied()
-            .filter(|e| model.effect(e).is_none())
-            .collect();
-        return Err(AnalysisError::Fit {
-            subsystem: "model",
-            reason: format!(
-                "`{effect}` is already in the model; effects it lacks: {}",
-                if missing.is_empty() {
-                    "none".to_string()
-                } else {
-                    missing.join(", ")
-                }
-            ),
-        });
+        return Err(effect_already_present(model, effect));
     }
     let mut m = model.clone();
     m.add_effect(effect)?;
@@ -614,15 +630,7 @@ pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
                 0.95,
             ),
         ],
-        other => {
-            return Err(AnalysisError::Fit {
-                subsystem: "model",
-                reason: format!(
-                    "unknown effect `{other}`: the catalogue has {}",
-                    EFFECT_NAMES.join(", ")
-                ),
-            });
-        }
+        other => return Err(unknown_effect(other)),
     };
     for f in new {
         if !m.fit.free.iter().any(|g| g.path == f.path) {

@@ -227,30 +227,24 @@ fn bad_too_little_held_out_data_is_undecided() {
 fn bad_unknown_or_present_candidate_is_refused_with_the_names() {
     let truth = model("pressure_rate", &["orifice_nonlinearity"]);
     let runs = vec![run_data("step 10", &run(&truth, "step 10", 1.5))];
-    let err = diagnose(
-        &truth,
-        &runs,
-        &runs,
-        &["cavitation"],
-        &DiagnoseOptions::default(),
-        &|_| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let refusal = |only: &[&str]| -> String {
+        diagnose(
+            &truth,
+            &runs,
+            &runs,
+            only,
+            &DiagnoseOptions::default(),
+            &|_| {},
+        )
+        .unwrap_err()
+        .to_string()
+    };
+    let err = refusal(&["cavitation"]);
     assert!(
         err.contains("cavitation") && err.contains("valve_stiction, load_friction"),
         "{err}"
     );
-    let err = diagnose(
-        &truth,
-        &runs,
-        &runs,
-        &["orifice_nonlinearity"],
-        &DiagnoseOptions::default(),
-        &|_| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let err = refusal(&["orifice_nonlinearity"]);
     assert!(
         err.contains("already in the model")
             && err.contains("valve_stiction")
