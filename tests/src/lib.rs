@@ -302,7 +302,17 @@ pub fn hidden_cases(hidden: Option<&'static str>) -> Vec<HiddenCase> {
 /// on them ([`hidden_effect_case`]), then every candidate.
 pub fn diagnose_case(c: &HiddenCase) -> fmscope_analysis::diagnose::Diagnosis {
     let (m, fit_runs, held) = hidden_effect_case(&c.truth, c.hidden);
-    fmscope_analysis::diagnose::diagnose(&m, &fit_runs, &held, &[], &Default::default(), &|_| {})
+    diagnose_all(&m, &fit_runs, &held)
+}
+
+/// Every candidate of the catalogue that `model` lacks, with the default
+/// options, quietly.
+pub fn diagnose_all(
+    model: &Model,
+    fit_runs: &[fmscope_analysis::fit::RunData],
+    held: &[fmscope_analysis::fit::RunData],
+) -> fmscope_analysis::diagnose::Diagnosis {
+    fmscope_analysis::diagnose::diagnose(model, fit_runs, held, &[], &Default::default(), &|_| {})
         .expect("diagnosis runs")
 }
 

@@ -115,15 +115,7 @@ fn val_hidden_nothing_is_adequate() {
 /// catalogue's: the catalogue's form must still rank first.
 fn mismatch_ranks(truth: &fmscope_plant::Model, hidden: &'static str, expect: &str) {
     let (m, fit_runs, held) = hidden_effect_case(truth, Some(hidden));
-    let d = diagnose(
-        &m,
-        &fit_runs,
-        &held,
-        &[],
-        &DiagnoseOptions::default(),
-        &|_| {},
-    )
-    .unwrap();
+    let d = diagnose_all(&m, &fit_runs, &held);
     for r in d.ranking.iter().take(3) {
         eprintln!(
             "{expect}: {:<22} {:.4} -> {:.4} ({:+.1} %)",
@@ -196,27 +188,11 @@ fn bad_too_little_held_out_data_is_undecided() {
     let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"]);
     let (m, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
     let held = vec![run_data("step 20", &run(&truth, "step 20", 0.5))];
-    let d = diagnose(
-        &m,
-        &fit_runs,
-        &held,
-        &[],
-        &DiagnoseOptions::default(),
-        &|_| {},
-    )
-    .unwrap();
+    let d = diagnose_all(&m, &fit_runs, &held);
     assert_eq!(d.verdict, Verdict::Undecided);
     assert!(d.reason.contains("0.50 s of held-out data"), "{}", d.reason);
     assert!(d.ranking.is_empty());
-    let d = diagnose(
-        &m,
-        &fit_runs,
-        &[],
-        &[],
-        &DiagnoseOptions::default(),
-        &|_| {},
-    )
-    .unwrap();
+    let d = diagnose_all(&m, &fit_runs, &[]);
     assert_eq!(d.verdict, Verdict::Undecided);
     assert!(d.reason.contains("0 held out"), "{}", d.reason);
 }

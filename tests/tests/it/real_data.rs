@@ -186,9 +186,10 @@ fn val_hydraulic_actuator_valve_to_pressure_against_arx() {
 mod emps {
     use std::sync::OnceLock;
 
-    use fmscope_analysis::diagnose::{DiagnoseOptions, Diagnosis, Verdict, add_and_fit, diagnose};
+    use fmscope_analysis::diagnose::{Diagnosis, Verdict, add_and_fit};
     use fmscope_analysis::fit::{FitOptions, FitResult, RunData, Subsystem, fit_subsystem};
     use fmscope_plant::{Effect, FreeParam, Model};
+    use fmscope_tests::diagnose_all;
     use fmscope_tests::emps::{
         Constants, DM_M3_PER_RAD, EmpsRun, Rigid, central_diff, idim_ls, rel_err_pct, simulate_loop,
     };
@@ -294,15 +295,7 @@ mod emps {
             )
             .unwrap();
             let t0 = std::time::Instant::now();
-            let diagnosis = diagnose(
-                &base.0,
-                &r.est_log,
-                &r.pulses_log,
-                &[],
-                &DiagnoseOptions::default(),
-                &|_| {},
-            )
-            .unwrap();
+            let diagnosis = diagnose_all(&base.0, &r.est_log, &r.pulses_log);
             let diagnosis_s = t0.elapsed().as_secs_f64();
             let catalogue =
                 add_and_fit(&base.0, "load_friction", &r.est_log, &FitOptions::default()).unwrap();
@@ -542,15 +535,7 @@ mod emps {
         let f = fits();
         let with = &f.catalogue.0;
         let t0 = std::time::Instant::now();
-        let cross = diagnose(
-            with,
-            &r.est_log,
-            &r.pulses_log,
-            &[],
-            &DiagnoseOptions::default(),
-            &|_| {},
-        )
-        .unwrap();
+        let cross = diagnose_all(with, &r.est_log, &r.pulses_log);
         print_diagnosis(
             "PULSES, friction in, fitted on DATA_EMPS, scored on PULSES",
             &cross,
@@ -566,15 +551,7 @@ mod emps {
                 .slice(n / 2..n, "PULSES second half")
                 .to_run_data(&r.c),
         ];
-        let within = diagnose(
-            with,
-            &first,
-            &second,
-            &[],
-            &DiagnoseOptions::default(),
-            &|_| {},
-        )
-        .unwrap();
+        let within = diagnose_all(with, &first, &second);
         print_diagnosis(
             "PULSES, friction in, first half fitted, second scored",
             &within,
