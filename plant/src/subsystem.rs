@@ -112,6 +112,26 @@ fn check_inputs(what: &'static str, t: &[f64], cols: &[(&str, &[f64])]) -> Resul
     Ok(period)
 }
 
+/// Check a multiple-shooting restart: as many samples as `t` (`n`) and a
+/// horizon of at least one sample.
+fn check_restart(
+    what: &'static str,
+    signal: &str,
+    restart: Option<(&[f64], usize)>,
+    n: usize,
+) -> Result<(), PlantError> {
+    match restart {
+        Some((x, every)) if x.len() != n || every == 0 => Err(PlantError::Input {
+            what,
+            reason: format!(
+                "the restart {signal} has {} samples (`t` has {n}) and a horizon of {every} samples (> 0 expected)",
+                x.len()
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Classical RK4 on a small state with a time-dependent right-hand side.
 #[inline]
 fn rk4<const M: usize>(
@@ -182,17 +202,7 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
         let k1 = (k + 1).min(n - 1);
         (run.rate_deg_s[k] + a * (run.rate_deg_s[k1] - run.rate_deg_s[k])) * DEG
     };
-    if let Some((dp, every)) = run.dp_restart
-        && (dp.len() != n || every == 0)
-    {
-        return Err(PlantError::Input {
-            what: "valve subsystem",
-            reason: format!(
-                "the restart Δp has {} samples (`t` has {n}) and a horizon of {every} samples (> 0 expected)",
-                dp.len()
-            ),
-        });
-    }
+    check_restart("valve subsystem", "Δp", run.dp_restart, n)?;
     for (k, &t_k) in t.iter().enumerate() {
         if let Some((dp, every)) = run.dp_restart
             && k > 0
@@ -346,17 +356,7 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
         load.resonance
             .map_or(0.0, |r| r.torque(y[0], y[1], y[2], y[3]))
     };
-    if let Some((w, every)) = run.rate_restart
-        && (w.len() != n || every == 0)
-    {
-        return Err(PlantError::Input {
-            what: "load subsystem",
-            reason: format!(
-                "the restart rate has {} samples (`t` has {n}) and a horizon of {every} samples (> 0 expected)",
-                w.len()
-            ),
-        });
-    }
+    check_restart("load subsystem", "rate", run.rate_restart, n)?;
     for (k, &t_k) in t.iter().enumerate() {
         if let Some((w, every)) = run.rate_restart
             && k > 0
@@ -673,5 +673,76 @@ mod tests {
             let v = axis.column("true_vel").unwrap();
             assert!(v[n - 1] * t0 < 0.0, "T0 = {t0}: whole axis {}", v[n - 1]);
         }
+    }
+
+    /// Multiple shooting: at every restart sample the output equals the
+    /// measurement it restarts from (the valve's Δp without a transducer
+    /// lag, the load's rate), whatever the free run had drifted to; a
+    /// restart series of the wrong length is refused, naming it.
+    #[test]
+    fn restarts_put_the_output_back_on_the_measurement() {
+        let m = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
+        let n = 400;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 4000.0).collect();
+        let drive: Vec<f64> = t
+            .iter()
+            .map(|t| 0.5 * (2.0 * PI * 20.0 * t).sin())
+            .collect();
+        let zero = vec![0.0; n];
+        // A "measured" Δp and rate unrelated to the drive, so a free run
+        // would not follow them.
+        let meas: Vec<f64> = t
+            .iter()
+            .map(|t| 50.0 * (2.0 * PI * 7.0 * t).cos())
+            .collect();
+        let v = simulate_valve(
+            &m,
+            &ValveRun {
+                t_s: &t,
+                drive_v: &drive,
+                rate_deg_s: &zero,
+                initial_dp_bar: 0.0,
+                dp_restart: Some((&meas, 40)),
+            },
+        )
+        .unwrap();
+        let l = simulate_load(
+            &m,
+            &LoadRun {
+                t_s: &t,
+                dp_bar: &zero,
+                initial_pos_deg: 0.0,
+                initial_rate_deg_s: 0.0,
+                rate_restart: Some((&meas, 40)),
+            },
+        )
+        .unwrap();
+        for k in (40..n).step_by(40) {
+            assert!(
+                (v.dp_bar[k] - meas[k]).abs() < 1e-9,
+                "valve {k}: {}",
+                v.dp_bar[k]
+            );
+            assert!(
+                (l.rate_deg_s[k] - meas[k]).abs() < 1e-9,
+                "load {k}: {}",
+                l.rate_deg_s[k]
+            );
+        }
+        // Between restarts the free run departs from the measurement.
+        assert!((v.dp_bar[39] - meas[39]).abs() > 1.0, "{}", v.dp_bar[39]);
+        let err = simulate_valve(
+            &m,
+            &ValveRun {
+                t_s: &t,
+                drive_v: &drive,
+                rate_deg_s: &zero,
+                initial_dp_bar: 0.0,
+                dp_restart: Some((&meas[..10], 40)),
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("restart Δp has 10 samples"), "{err}");
     }
 }
