@@ -469,6 +469,12 @@ pub fn diagnose(
             add_and_fit(model, effect, fit_runs, &opts.fit).map_err(|e| e.to_string())?;
         let after = score(&with, sub, held_runs).map_err(|e| e.to_string())?;
         let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
+        if !(ms0.is_finite() && ms1.is_finite()) {
+            return Err(format!(
+                "fit of the {} subsystem: the residual on the fitting runs is not finite",
+                sub.name()
+            ));
+        }
         let added = with.fit.free.len() - model.fit.free.len();
         // The regime losing the most residual energy.
         let (regime, removed, excess) = base
