@@ -740,6 +740,25 @@ mod commands {
         let scored =
             v["ranking"].as_array().unwrap().len() + v["skipped"].as_array().unwrap().len();
         assert_eq!(scored, 7, "{out}");
+        // --held-out overrides the split; --candidate narrows the search.
+        let (code, out, err) = fmscope(&[
+            "diagnose",
+            "--json",
+            "--model",
+            &out_model,
+            "--candidate",
+            "valve_stiction",
+            &fit_logs[0],
+            &fit_logs[1],
+            "--held-out",
+            &all_logs[4],
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["held_out_runs"].as_array().unwrap().len(), 1, "{out}");
+        assert_eq!(v["fit_runs"].as_array().unwrap().len(), 2, "{out}");
+        assert_eq!(v["ranking"].as_array().unwrap().len(), 1, "{out}");
+        assert_eq!(v["ranking"][0]["effect"], "valve_stiction", "{out}");
         // Bad candidates are refused with the valid names; one log is undecided.
         let (code, _, err) = fmscope(&[
             "diagnose",
