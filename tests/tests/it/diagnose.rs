@@ -197,6 +197,26 @@ fn bad_too_little_held_out_data_is_undecided() {
     assert!(d.reason.contains("0 held out"), "{}", d.reason);
 }
 
+/// Held-out logs that lack the signals both subsystems need (no `dp`):
+/// nothing can be scored, every candidate is skipped with the reason, and
+/// the verdict is `undecided` rather than a guess.
+#[test]
+fn bad_held_out_logs_without_the_signals_are_undecided() {
+    let truth = model("pressure_rate", &["orifice_nonlinearity"]);
+    let fit_runs = vec![run_data("step 10", &run(&truth, "step 10", 1.5))];
+    let mut held = run_data("step 20", &run(&truth, "step 20", 1.5));
+    held.signals.remove("dp");
+    let d = diagnose_all(&truth, &fit_runs, &[held]);
+    assert_eq!(d.verdict, Verdict::Undecided, "{}", d.reason);
+    assert!(d.ranking.is_empty());
+    assert_eq!(d.skipped.len(), 7, "{:?}", d.skipped);
+    assert!(
+        d.skipped.iter().all(|s| s.reason.contains("`dp`")),
+        "{:?}",
+        d.skipped
+    );
+}
+
 /// A candidate that is not in the catalogue, or already in the model, is
 /// refused with the valid names.
 #[test]
