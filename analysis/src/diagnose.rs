@@ -56,16 +56,22 @@ pub struct SubsystemError {
 /// pays for its parameters.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Evidence {
-    /// The regime of the subsystem's held-out residual from which the
-    /// candidate removes the most energy (`near_zero_velocity`,
+    /// The labelled regime of the subsystem's held-out residual where the
+    /// candidate's improvement concentrates most (`near_zero_velocity`,
     /// `velocity_reversal`, `pressure_near_supply`, `drive_saturation`,
-    /// `step_transient`, or `other` when no labelled regime gains).
+    /// `step_transient`): the largest share of the energy it removes over
+    /// the regime's share of the time, when above 1; else `other` (the
+    /// improvement is spread over the run).
     pub regime: &'static str,
     /// Share of that regime's residual energy the candidate removes [%].
     pub regime_removed_pct: f64,
     /// Share of the baseline's held-out residual energy that sat in that
     /// regime beyond its share of the time (`excess_share`, −1 … 1).
     pub regime_excess_before: f64,
+    /// Share of the removed energy that was in that regime over the
+    /// regime's share of the time (1: spread evenly; 0 for `other` when
+    /// nothing was removed).
+    pub regime_concentration: f64,
     /// BIC on the fitting runs before and after (lower is better), with the
     /// effective sample count below.
     pub bic_before: f64,
@@ -193,7 +199,10 @@ pub fn add_and_fit(
 /// excess shares.
 struct Score {
     error: f64,
-    regimes: Vec<(&'static str, f64, f64)>,
+    /// (regime, residual energy, excess share, time share).
+    regimes: Vec<(&'static str, f64, f64, f64)>,
+    /// Total residual energy in the same units.
+    total_energy: f64,
 }
 
 /// Variance of the white measurement noise on `y`, from its second
@@ -278,14 +287,70 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
         regimes: s
             .worst_regimes
             .iter()
-            .map(|r| (r.regime, r.energy_share * total, r.excess_share))
+            .map(|r| {
+                (
+                    r.regime,
+                    r.energy_share * total,
+                    r.excess_share,
+                    r.time_share,
+                )
+            })
             .collect(),
+        total_energy: total,
     })
 }
 
 /// A subsystem's baseline: its held-out score, the mean squared normalised
 /// residual on the fitting runs and their effective sample count.
 type Baseline = (Score, f64, f64);
+
+/// Where a candidate's improvement sits: (regime, share of that regime's
+/// residual energy removed [%], the baseline's excess share there, the
+/// concentration), see [`Evidence::regime`].
+fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64) {
+    let removed_total = before.total_energy - after.total_energy;
+    let energy_after = |name: &str| {
+        after
+            .regimes
+            .iter()
+            .find(|r| r.0 == name)
+            .map_or(0.0, |r| r.1)
+    };
+    let removed_pct = |e0: f64, name: &str| {
+        if e0 > 0.0 {
+            100.0 * (e0 - energy_after(name)) / e0
+        } else {
+            0.0
+        }
+    };
+    if removed_total > 0.0 {
+        let best = before
+            .regimes
+            .iter()
+            .filter(|r| r.0 != crate::validate::OTHER && r.3 > 0.0)
+            .map(|r| (r, (r.1 - energy_after(r.0)) / removed_total / r.3))
+            .filter(|(_, c)| *c > 1.0)
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((r, c)) = best {
+            return (r.0, removed_pct(r.1, r.0), r.2, c);
+        }
+    }
+    match before
+        .regimes
+        .iter()
+        .find(|r| r.0 == crate::validate::OTHER)
+    {
+        Some(r) if removed_total > 0.0 => {
+            let c = if r.3 > 0.0 {
+                (r.1 - energy_after(r.0)) / removed_total / r.3
+            } else {
+                0.0
+            };
+            (r.0, removed_pct(r.1, r.0), r.2, c)
+        }
+        _ => (crate::validate::OTHER, 0.0, 0.0, 0.0),
+    }
+}
 
 /// Normalised residual of `sub` on `runs` (each run's output over its
 /// spread), concatenated run after run.
@@ -477,22 +542,7 @@ pub fn diagnose(
         }
         let added = with.fit.free.len() - model.fit.free.len();
         // The regime losing the most residual energy.
-        let (regime, removed, excess) = base
-            .regimes
-            .iter()
-            .map(|(name, e0, x0)| {
-                let e1 = after
-                    .regimes
-                    .iter()
-                    .find(|(n, _, _)| n == name)
-                    .map_or(0.0, |r| r.1);
-                (*name, e0 - e1, *e0, *x0)
-            })
-            .filter(|r| r.1 > 0.0)
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-            .map_or(("other", 0.0, 0.0), |(n, d, e0, x0)| {
-                (n, if e0 > 0.0 { 100.0 * d / e0 } else { 0.0 }, x0)
-            });
+        let (regime, removed, excess, concentration) = where_it_helps(base, &after);
         let mut per_subsystem = vec![SubsystemError {
             subsystem: sub.name(),
             error_before: base.error,
@@ -524,6 +574,7 @@ pub fn diagnose(
                 regime,
                 regime_removed_pct: removed,
                 regime_excess_before: excess,
+                regime_concentration: concentration,
                 bic_before,
                 bic_after,
                 effective_samples: n_eff,
@@ -671,6 +722,7 @@ mod tests {
                 regime: "other",
                 regime_removed_pct: 0.0,
                 regime_excess_before: 0.0,
+                regime_concentration: 0.0,
                 bic_before: 0.0,
                 bic_after: -1.0,
                 effective_samples: 100.0,
@@ -721,6 +773,36 @@ mod tests {
         assert_eq!(v, Verdict::Adequate);
         assert!(why.contains("internal_leakage"), "{why}");
         assert_eq!(verdict(&[], &o).0, Verdict::Undecided);
+    }
+
+    /// The improvement sits where it removes more energy than the regime's
+    /// share of the time explains; spread evenly, it is `other`.
+    #[test]
+    fn evidence_names_the_regime_the_improvement_concentrates_in() {
+        let score = |rev: f64, other: f64| Score {
+            error: (rev + other).sqrt(),
+            regimes: vec![
+                ("velocity_reversal", rev, 0.0, 0.1),
+                ("other", other, 0.0, 0.9),
+            ],
+            total_energy: rev + other,
+        };
+        // 0.45 of the 0.5 removed (90 %) in 10 % of the time.
+        let (r, pct, _, c) = where_it_helps(&score(0.5, 0.5), &score(0.05, 0.45));
+        assert_eq!(r, "velocity_reversal");
+        assert!(
+            (pct - 90.0).abs() < 1e-9 && (c - 9.0).abs() < 1e-9,
+            "{pct} {c}"
+        );
+        // Removed in proportion to time: 10 % of it at the reversals.
+        let (r, _, _, c) = where_it_helps(&score(0.1, 0.9), &score(0.05, 0.45));
+        assert_eq!(r, "other");
+        assert!((c - 1.0).abs() < 1e-9, "{c}");
+        // Nothing removed.
+        assert_eq!(
+            where_it_helps(&score(0.1, 0.9), &score(0.2, 0.9)).0,
+            "other"
+        );
     }
 
     #[test]

@@ -137,13 +137,14 @@ pub fn print_diagnosis(d: &Diagnosis) {
     );
     for r in &d.ranking {
         println!(
-            "  {:<22} {:<7} {:>10.4} {:>10.4} {:>8.1}%  {:<20} {:.0} % of its residual removed; BIC {:.0} -> {:.0}{}",
+            "  {:<22} {:<7} {:>10.4} {:>10.4} {:>8.1}%  {:<20} {:.1}x its time share, {:.0} % of its residual removed; BIC {:.0} -> {:.0}{}",
             r.effect,
             r.subsystem,
             r.error_before,
             r.error_after,
             r.reduction_pct,
             r.evidence.regime,
+            r.evidence.regime_concentration,
             r.evidence.regime_removed_pct,
             r.evidence.bic_before,
             r.evidence.bic_after,
