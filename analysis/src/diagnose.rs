@@ -205,6 +205,30 @@ struct Score {
     total_energy: f64,
 }
 
+/// Per held-out run and output signal: (samples, variance, noise variance
+/// from [`noise_variance`]) of the measurement, which no model changes.
+type MeasuredStats = std::collections::HashMap<(String, &'static str), (f64, f64, f64)>;
+
+/// [`MeasuredStats`] of every output of `subs` on `held`, computed once per
+/// diagnosis (the measured side of any model's prediction: the baseline's).
+fn measured_stats(model: &Model, subs: &[Subsystem], held: &[RunData]) -> MeasuredStats {
+    let mut out = MeasuredStats::new();
+    for &sub in subs {
+        for run in held {
+            for p in predict(model, sub, run).into_iter().flatten() {
+                let n = p.measured.len() as f64;
+                let mean = p.measured.iter().sum::<f64>() / n;
+                let var = p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n;
+                out.insert(
+                    (run.name.clone(), p.signal),
+                    (n, var, noise_variance(&p.measured)),
+                );
+            }
+        }
+    }
+    out
+}
+
 /// Variance of the white measurement noise on `y`, from its second
 /// difference: `y[k+1] − 2y[k] + y[k−1]` of white noise has variance 6σ²,
 /// while a signal smooth at the sample rate contributes little; the median
@@ -231,7 +255,7 @@ pub fn noise_variance(y: &[f64]) -> f64 {
 /// energies (rather than averaging per-run ratios) lets each run weigh by
 /// its excitation, so a barely excited dwell whose Δp is mostly noise does
 /// not set the floor of every candidate.
-fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
+fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats) -> Result<Score> {
     let mut m = model.clone();
     m.fit.fitted_on.clear();
     let c = check_model(&m, held, &[sub], &ValidateOptions::default())?;
@@ -243,27 +267,16 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<Score> {
         });
     }
     let (mut excess, mut spread) = (0.0, 0.0);
-    for run in held {
-        let Ok(preds) = predict(&m, sub, run) else {
+    for rc in &s.runs {
+        let Some(&(n, var, noise)) = stats.get(&(rc.run.clone(), rc.signal)) else {
             continue;
         };
-        for p in preds {
-            let n = p.measured.len() as f64;
-            let mean = p.measured.iter().sum::<f64>() / n;
-            let var = p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n;
-            if var <= 0.0 {
-                continue;
-            }
-            let mse = p
-                .measured
-                .iter()
-                .zip(&p.predicted)
-                .map(|(y, yh)| (y - yh).powi(2))
-                .sum::<f64>()
-                / n;
-            excess += (mse - noise_variance(&p.measured)).max(0.0) * n;
-            spread += var * n;
+        if var <= 0.0 {
+            continue;
         }
+        let mse = rc.validation.rms * rc.validation.rms;
+        excess += (mse - noise).max(0.0) * n;
+        spread += var * n;
     }
     let error = if spread > 0.0 {
         (excess / spread).sqrt()
@@ -497,11 +510,16 @@ pub fn diagnose(
             "the model already has every effect of the catalogue: nothing to add".into(),
         ));
     }
+    let stats = measured_stats(
+        model,
+        &[Subsystem::Valve, Subsystem::Load, Subsystem::Loop],
+        held_runs,
+    );
     // Baseline scores and BIC terms per subsystem, computed once.
     let mut baseline: Vec<(Subsystem, std::result::Result<Baseline, String>)> = Vec::new();
     for sub in [Subsystem::Valve, Subsystem::Load] {
         let b = (|| -> Result<(Score, f64, f64)> {
-            let s = score(model, sub, held_runs)?;
+            let s = score(model, sub, held_runs, &stats)?;
             let r = residuals(model, sub, fit_runs);
             if r.is_empty() {
                 return Err(AnalysisError::Fit {
@@ -520,7 +538,7 @@ pub fn diagnose(
         })();
         baseline.push((sub, b.map_err(|e| e.to_string())));
     }
-    let loop_before = score(model, Subsystem::Loop, held_runs)
+    let loop_before = score(model, Subsystem::Loop, held_runs, &stats)
         .ok()
         .map(|s| s.error);
 
@@ -532,7 +550,7 @@ pub fn diagnose(
         };
         let (with, fit) =
             add_and_fit(model, effect, fit_runs, &opts.fit).map_err(|e| e.to_string())?;
-        let after = score(&with, sub, held_runs).map_err(|e| e.to_string())?;
+        let after = score(&with, sub, held_runs, &stats).map_err(|e| e.to_string())?;
         let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
         if !(ms0.is_finite() && ms1.is_finite()) {
             return Err(format!(
@@ -548,7 +566,10 @@ pub fn diagnose(
             error_before: base.error,
             error_after: after.error,
         }];
-        if let (Some(b), Ok(a)) = (loop_before, score(&with, Subsystem::Loop, held_runs)) {
+        if let (Some(b), Ok(a)) = (
+            loop_before,
+            score(&with, Subsystem::Loop, held_runs, &stats),
+        ) {
             per_subsystem.push(SubsystemError {
                 subsystem: Subsystem::Loop.name(),
                 error_before: b,

@@ -36,10 +36,10 @@ pub struct ValveRun<'a> {
     pub initial_dp_bar: f64,
     /// Multiple shooting: `(measured Δp [bar], n)` restarts the
     /// transducer's reading at the measured Δp every `n` samples, the
-    /// pressure shifted with it and the spool running on; `None` is a free run. With the rate
-    /// taken from the log, Δp integrates any flow error with nothing but the
-    /// leakage to pull it back, so a free run drifts on the smallest spool
-    /// error; a restart horizon keeps the comparison on the valve's flow.
+    /// pressure shifted with it and the spool running on; `None` is a free
+    /// run. With the rate taken from the log, Δp integrates any flow error
+    /// with nothing but the leakage to pull it back, so a free run drifts on
+    /// the smallest spool error; a restart keeps the comparison on the flow.
     pub dp_restart: Option<(&'a [f64], usize)>,
 }
 
