@@ -30,16 +30,12 @@ use crate::validate::ValidateOptions;
 /// The subsystem whose physics an effect of the catalogue belongs to (where
 /// a diagnosis fits and scores it).
 pub fn effect_subsystem(effect: &str) -> Result<Subsystem> {
-    match effect {
-        "orifice_nonlinearity"
-        | "valve_stiction"
-        | "internal_leakage"
-        | "valve_null_bias"
-        | "transport_delay"
-        | "pressure_sensor_lag" => Ok(Subsystem::Valve),
-        "load_friction" | "structural_resonance" => Ok(Subsystem::Load),
-        other => Err(unknown_effect(other)),
-    }
+    // The subsystem that owns the effect's parameters (`Subsystem::owns`).
+    let path = format!("effects.{effect}.");
+    [Subsystem::Valve, Subsystem::Load]
+        .into_iter()
+        .find(|s| EFFECT_NAMES.contains(&effect) && s.owns(&path))
+        .ok_or_else(|| unknown_effect(effect))
 }
 
 /// Error of one subsystem before and after a candidate, on the held-out runs.
@@ -829,7 +825,12 @@ mod tests {
     #[test]
     fn every_catalogue_effect_has_a_subsystem_and_a_bad_name_lists_them() {
         for e in EFFECT_NAMES {
-            assert!(effect_subsystem(e).is_ok(), "{e}");
+            let want = if matches!(e, "load_friction" | "structural_resonance") {
+                Subsystem::Load
+            } else {
+                Subsystem::Valve
+            };
+            assert_eq!(effect_subsystem(e).unwrap(), want, "{e}");
         }
         let err = effect_subsystem("backlash").unwrap_err().to_string();
         assert!(err.contains("backlash") && err.contains("valve_stiction, load_friction"));
