@@ -787,12 +787,12 @@ pub fn fit_subsystem_from(
     opts: &FitOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Model, FitResult)> {
-    let mut order: Vec<(usize, f64)> = starts
-        .iter()
-        .enumerate()
-        .map(|(i, m)| (i, subsystem_cost(m, sub, runs).unwrap_or(f64::INFINITY)))
-        .collect();
+    // Costed (one simulation each) only when some starts must be dropped.
+    let mut order: Vec<(usize, f64)> = (0..starts.len()).map(|i| (i, 0.0)).collect();
     if starts.len() > max_fits.max(1) {
+        for (i, c) in order.iter_mut() {
+            *c = subsystem_cost(&starts[*i], sub, runs).unwrap_or(f64::INFINITY);
+        }
         order.sort_by(|a, b| a.1.total_cmp(&b.1));
         order.truncate(max_fits.max(1));
     }
