@@ -753,10 +753,12 @@ mod commands {
         // with the first-ranked effect added and refitted, side by side.
         let r = super::read_rrd(std::path::Path::new(&diag));
         let e = &r["entities"];
-        for label in ["baseline", "with_valve_stiction"] {
-            let p = format!("/runs/held0/valve/dp/model/{label}");
-            assert!(e[&p]["scalars"]["n"].as_u64().unwrap() > 10_000, "{p}");
-        }
+        // One instance per model, in the legend's order.
+        let m = &e["/runs/held0/valve/dp/model"]["scalars"];
+        assert!(
+            m["rows"].as_u64().unwrap() > 10_000 && m["width"] == 2,
+            "{m}"
+        );
         let d = e["/documents/diagnosis"]["texts"][0].as_str().unwrap();
         assert!(
             d.contains("missing effect") && d.contains("`valve_stiction`"),
@@ -974,16 +976,16 @@ mod viewer_commands {
         assert_eq!(v["blueprints"], 1);
         let e = &v["entities"];
         // 2 s at 4 kHz, both models side by side in every subsystem.
-        for p in [
-            "/runs/sine/signals/dp",
-            "/runs/sine/valve/dp/model/clean",
-            "/runs/sine/valve/dp/model/sticky",
-            "/runs/sine/valve/dp/residual/sticky",
-            "/runs/sine/load/rate/model/clean",
-            "/runs/sine/loop/pos/model/sticky",
-            "/runs/sine/compensator/drive/model/clean",
+        for (p, w) in [
+            ("/runs/sine/signals/dp", 1),
+            ("/runs/sine/valve/dp/model", 2),
+            ("/runs/sine/valve/dp/residual", 2),
+            ("/runs/sine/load/rate/model", 2),
+            ("/runs/sine/loop/pos/model", 2),
+            ("/runs/sine/compensator/drive/model", 2),
         ] {
-            assert_eq!(e[p]["scalars"]["n"], 8001, "{p}");
+            assert_eq!(e[p]["scalars"]["rows"], 8001, "{p}");
+            assert_eq!(e[p]["scalars"]["width"], w, "{p}");
         }
         let models = e["/documents/models"]["texts"][0].as_str().unwrap();
         assert!(
@@ -1130,8 +1132,8 @@ mod viewer_commands {
         stop(server);
         let v = super::read_rrd(&dir.path().join("replayed.rrd"));
         assert_eq!(v["blueprints"], 1);
-        for p in ["/runs/sine/signals/pos", "/runs/sine/valve/dp/model/sticky"] {
-            assert_eq!(v["entities"][p]["scalars"]["n"], 8001, "{p}");
+        for p in ["/runs/sine/signals/pos", "/runs/sine/valve/dp/model"] {
+            assert_eq!(v["entities"][p]["scalars"]["rows"], 8001, "{p}");
         }
 
         // Live: the logger draws what it writes.

@@ -50,26 +50,31 @@ fn table_run() -> RunData {
     }
 }
 
-/// Every series of the scene with its values, as the Python peer gets them.
-fn series<'a>(scene: &'a Scene) -> Vec<(String, &'a [f64])> {
+/// Every time-series entity of the scene with its series (one instance
+/// each), as the Python peer gets them.
+fn series<'a>(scene: &'a Scene) -> Vec<(String, Vec<&'a [f64]>)> {
     let mut out = Vec::new();
     for r in &scene.runs {
         for (name, col) in &r.data.signals {
-            out.push((format!("runs/{}/signals/{name}", r.key), col.as_slice()));
+            out.push((
+                format!("runs/{}/signals/{name}", r.key),
+                vec![col.as_slice()],
+            ));
         }
         for ss in &r.subsystems {
             for o in &ss.outputs {
                 let base = format!("runs/{}/{}/{}", r.key, ss.sub.name(), o.signal);
                 if let Measured::Derived(m) = &o.measured {
-                    out.push((format!("{base}/measured"), m.as_slice()));
+                    out.push((format!("{base}/measured"), vec![m.as_slice()]));
                 }
-                for m in &o.models {
-                    out.push((format!("{base}/model/{}", m.label), m.predicted.as_slice()));
-                    out.push((
-                        format!("{base}/residual/{}", m.label),
-                        m.residual.as_slice(),
-                    ));
-                }
+                out.push((
+                    format!("{base}/model"),
+                    o.models.iter().map(|m| m.predicted.as_slice()).collect(),
+                ));
+                out.push((
+                    format!("{base}/residual"),
+                    o.models.iter().map(|m| m.residual.as_slice()).collect(),
+                ));
             }
         }
     }
@@ -101,7 +106,8 @@ fn main() {
     let compute_s = t0.elapsed().as_secs_f64();
     let series = series(&scene);
     let n = runs[0].t.len();
-    let samples = series.len() * n;
+    let samples: usize = series.iter().map(|(_, s)| s.len() * n).sum();
+    let n_series: usize = series.iter().map(|(_, s)| s.len()).sum();
     let dir = tempfile::tempdir().unwrap();
 
     // The whole recording, as `fmscope view` writes it.
@@ -121,7 +127,7 @@ fn main() {
     let t0 = Instant::now();
     let rec = fmscope_viewer::open("fmscope-bench", &sink, None).unwrap();
     for (p, v) in &series {
-        fmscope_viewer::columns::send(&rec, p, &runs[0].t, v).unwrap();
+        fmscope_viewer::columns::send_many(&rec, p, &runs[0].t, v).unwrap();
     }
     fmscope_viewer::finish(&rec, &sink).unwrap();
     drop(rec);
@@ -134,8 +140,11 @@ fn main() {
     write_f64(&cols.join("t.f64"), &runs[0].t);
     let mut manifest = Vec::new();
     for (k, (p, v)) in series.iter().enumerate() {
-        write_f64(&cols.join(format!("{k}.f64")), v);
-        manifest.push(serde_json::json!({"entity": p, "file": format!("{k}.f64")}));
+        // Row-major: the instances of each row together.
+        let rows: Vec<f64> = (0..n).flat_map(|i| v.iter().map(move |s| s[i])).collect();
+        write_f64(&cols.join(format!("{k}.f64")), &rows);
+        manifest
+            .push(serde_json::json!({"entity": p, "file": format!("{k}.f64"), "width": v.len()}));
     }
     std::fs::write(
         cols.join("manifest.json"),
@@ -163,9 +172,10 @@ fn main() {
     let py_mb = py["bytes"].as_f64().unwrap() / 1e6;
 
     println!(
-        "\nRecording a {:.0}-minute {:.0} Hz run with two models and their residuals: {} series, {} samples ({:.1} M)",
+        "\nRecording a {:.0}-minute {:.0} Hz run with two models and their residuals: {} series in {} entities, {} samples ({:.1} M)",
         DURATION_S / 60.0,
         (n - 1) as f64 / DURATION_S,
+        n_series,
         series.len(),
         samples,
         samples as f64 / 1e6

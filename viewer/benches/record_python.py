@@ -2,8 +2,8 @@
 .rrd with the official rerun SDK, in the same slices.
 
 usage: record_python.py COLS_DIR OUT.rrd SLICE_ROWS
-COLS_DIR holds t.f64 (times [s]) and manifest.json [{entity, file}] with
-one float64 file per entity. Loading the files is not timed; creating the
+COLS_DIR holds t.f64 (times [s]) and manifest.json [{entity, file, width}]
+with one float64 file per entity, row-major (width instances per row). Loading the files is not timed; creating the
 recording, sending every column and flushing it to disk is. Prints
 {"seconds", "bytes"}.
 """
@@ -21,7 +21,10 @@ def main() -> None:
     cols, out, slice_rows = sys.argv[1], sys.argv[2], int(sys.argv[3])
     t = np.fromfile(os.path.join(cols, "t.f64"), dtype="<f8")
     manifest = json.load(open(os.path.join(cols, "manifest.json")))
-    series = [(m["entity"], np.fromfile(os.path.join(cols, m["file"]), dtype="<f8")) for m in manifest]
+    series = [
+        (m["entity"], np.fromfile(os.path.join(cols, m["file"]), dtype="<f8").reshape(len(t), m["width"]))
+        for m in manifest
+    ]
     t0 = time.perf_counter()
     rec = rr.RecordingStream("fmscope-bench-python")
     rec.save(out)
@@ -31,7 +34,7 @@ def main() -> None:
             rec.send_columns(
                 entity,
                 indexes=[rr.TimeColumn("t", duration=t[a:b])],
-                columns=rr.Scalars.columns(scalars=v[a:b]),
+                columns=rr.Scalars.columns(scalars=v[a:b] if v.shape[1] > 1 else v[a:b, 0]),
             )
     rec.flush()
     rec.disconnect()

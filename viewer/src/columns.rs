@@ -78,6 +78,63 @@ pub fn send(rec: &RecordingStream, entity: &str, t_s: &[f64], values: &[f64]) ->
     Ok(())
 }
 
+/// The style of an entity holding several series sampled together (one
+/// instance each, in the order given): names, colours, widths.
+pub fn style_many(rec: &RecordingStream, entity: &str, styles: &[Style]) -> Result<()> {
+    rec.log_static(
+        entity,
+        &SeriesLines::new()
+            .with_names(styles.iter().map(|s| s.name))
+            .with_colors(styles.iter().map(|s| s.color))
+            .with_widths(styles.iter().map(|s| s.width))
+            .with_aggregation_policy(AggregationPolicy::MinMax),
+    )?;
+    Ok(())
+}
+
+/// Sends several series sampled at the same `t_s` [s] to one entity, one
+/// instance each (row `i` holds `series[0][i], series[1][i], ...`), in
+/// slices of [`SLICE_ROWS`]: the row id, the time and the offsets are
+/// shared, so k series cost far less than k entities.
+pub fn send_many(
+    rec: &RecordingStream,
+    entity: &str,
+    t_s: &[f64],
+    series: &[&[f64]],
+) -> Result<()> {
+    if let [one] = series {
+        return send(rec, entity, t_s, one);
+    }
+    let k = series.len();
+    for s in series {
+        if s.len() != t_s.len() {
+            return Err(ViewerError::Length {
+                entity: entity.into(),
+                what: "a series",
+                got: s.len(),
+                expected: t_s.len(),
+            });
+        }
+    }
+    if k == 0 {
+        return Ok(());
+    }
+    let mut buf = Vec::with_capacity(SLICE_ROWS.min(t_s.len()) * k);
+    for (c, t) in t_s.chunks(SLICE_ROWS).enumerate() {
+        let a = c * SLICE_ROWS;
+        buf.clear();
+        for i in a..a + t.len() {
+            buf.extend(series.iter().map(|s| s[i]));
+        }
+        rec.send_columns(
+            entity,
+            [TimeColumn::new_duration_secs(TIMELINE, t.iter().copied())],
+            Scalars::new(buf.iter().copied()).columns(std::iter::repeat_n(k, t.len()))?,
+        )?;
+    }
+    Ok(())
+}
+
 /// [`style`] then [`send`].
 pub fn series(
     rec: &RecordingStream,

@@ -149,7 +149,7 @@ fn subsystem_tab(r: &RunScene, ss: &SubsystemScene) -> ContainerLike {
         let u = unit_of(o.signal);
         plots.push(
             TimeSeriesView::new(format!("{} [{u}]: measured and models", o.signal))
-                .with_contents([measured, q(&format!("{base}/model/**"))])
+                .with_contents([measured, q(&format!("{base}/model"))])
                 .into(),
         );
         plots.push(
@@ -158,7 +158,7 @@ fn subsystem_tab(r: &RunScene, ss: &SubsystemScene) -> ContainerLike {
                 o.signal
             ))
             .with_contents([
-                q(&format!("{base}/residual/**")),
+                q(&format!("{base}/residual")),
                 q(&format!("{base}/band/**")),
             ])
             .into(),

@@ -4,8 +4,9 @@
 //! ```text
 //! runs/<run>/signals/<signal>                       measured signals of the log
 //! runs/<run>/<subsystem>/<output>/measured          a derived measurement (the load's rate)
-//! runs/<run>/<subsystem>/<output>/model/<label>     each model's simulation from the measured inputs
-//! runs/<run>/<subsystem>/<output>/residual/<label>  measured − simulated
+//! runs/<run>/<subsystem>/<output>/model             each model's simulation from the measured
+//!                                                   inputs, one instance per model (the legend names it)
+//! runs/<run>/<subsystem>/<output>/residual          measured − simulated, one instance per model
 //! runs/<run>/<subsystem>/<output>/band/<label>      ± the residual band (out of band = failing)
 //! runs/<run>/<subsystem>/failing/<label>/<output>/<regime>
 //!                                                   the failure lane: out-of-band intervals by regime

@@ -456,19 +456,17 @@ impl<'a> Scene<'a> {
                         },
                     )?;
                 }
-                for m in &o.models {
-                    let c = model_color(m.model_index);
-                    columns::style(
-                        rec,
-                        &format!("{base}/model/{}", m.label),
-                        Style::line(&m.label, c),
-                    )?;
-                    columns::style(
-                        rec,
-                        &format!("{base}/residual/{}", m.label),
-                        Style::line(&format!("{} residual", m.label), c),
-                    )?;
+                let names: Vec<String> = o.models.iter().map(|m| m.label.clone()).collect();
+                let resid: Vec<String> = names.iter().map(|l| format!("{l} residual")).collect();
+                fn styles<'n>(o: &OutputScene, names: &'n [String]) -> Vec<Style<'n>> {
+                    o.models
+                        .iter()
+                        .zip(names)
+                        .map(|(m, n)| Style::line(n, model_color(m.model_index)))
+                        .collect()
                 }
+                columns::style_many(rec, &format!("{base}/model"), &styles(o, &names))?;
+                columns::style_many(rec, &format!("{base}/residual"), &styles(o, &resid))?;
             }
             self.record_failures(rec, r, ss)?;
             rec.log_static(
@@ -611,44 +609,32 @@ impl<'a> Scene<'a> {
                 if let Measured::Derived(m) = &o.measured {
                     columns::send(rec, &format!("{base}/measured"), t, &m[from..to])?;
                 }
-                for m in &o.models {
-                    columns::send(
-                        rec,
-                        &format!("{base}/model/{}", m.label),
-                        t,
-                        &m.predicted[from..to],
-                    )?;
-                    columns::send(
-                        rec,
-                        &format!("{base}/residual/{}", m.label),
-                        t,
-                        &m.residual[from..to],
-                    )?;
-                }
+                let pred: Vec<&[f64]> = o.models.iter().map(|m| &m.predicted[from..to]).collect();
+                let resid: Vec<&[f64]> = o.models.iter().map(|m| &m.residual[from..to]).collect();
+                columns::send_many(rec, &format!("{base}/model"), t, &pred)?;
+                columns::send_many(rec, &format!("{base}/residual"), t, &resid)?;
             }
         }
         Ok(())
     }
 
-    /// Time series entities [`Self::record`] writes, with their sample
-    /// counts (for tests and the benchmark).
-    pub fn series_entities(&self) -> Vec<(String, usize)> {
+    /// Time series entities [`Self::record`] writes, with their rows and
+    /// instances per row (for tests and the benchmark).
+    pub fn series_entities(&self) -> Vec<(String, usize, usize)> {
         let mut out = Vec::new();
         for r in &self.runs {
             let n = r.data.t.len();
             for name in r.data.signals.keys() {
-                out.push((paths::signal(&r.key, name), n));
+                out.push((paths::signal(&r.key, name), n, 1));
             }
             for ss in &r.subsystems {
                 for o in &ss.outputs {
                     let base = paths::output(&r.key, ss.sub.name(), o.signal);
                     if let Measured::Derived(_) = o.measured {
-                        out.push((format!("{base}/measured"), n));
+                        out.push((format!("{base}/measured"), n, 1));
                     }
-                    for m in &o.models {
-                        out.push((format!("{base}/model/{}", m.label), n));
-                        out.push((format!("{base}/residual/{}", m.label), n));
-                    }
+                    out.push((format!("{base}/model"), n, o.models.len()));
+                    out.push((format!("{base}/residual"), n, o.models.len()));
                 }
             }
         }

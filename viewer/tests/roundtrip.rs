@@ -42,20 +42,19 @@ fn val_rerun_sdk_reads_back_entities_timelines_counts_and_values() {
 
     let pos = "runs/step_10/signals/pos".to_string();
     let dp = "runs/step_10/signals/dp".to_string();
-    let model_dp = "runs/step_10/valve/dp/model/with_valve_stiction".to_string();
-    let resid_dp = "runs/step_10/valve/dp/residual/with_valve_stiction".to_string();
+    let model_dp = "runs/step_10/valve/dp/model".to_string();
+    let resid_dp = "runs/step_10/valve/dp/residual".to_string();
     let rate = "runs/multisine/load/rate/measured".to_string();
-    let resid_clean = "runs/step_10/valve/dp/residual/baseline".to_string();
-    let dump = vec![pos, dp, model_dp, resid_dp, rate, resid_clean];
+    let dump = vec![pos, dp, model_dp, resid_dp, rate];
     let v = read_rrd(&path, dir.path(), &dump);
     assert_eq!(v["recordings"], 1);
     assert_eq!(v["blueprints"], 1, "the recording holds its blueprint");
     let ents = &v["entities"];
 
-    // Every time series: on the `t` timeline, one scalar per sample, and
-    // the same sum of values as written (the sum of up to 16 000 doubles
-    // in another order: 1e-12 relative, far above rounding, far below any
-    // lost or changed sample).
+    // Every time series: on the `t` timeline, one row per sample with one
+    // instance per model, and the same sum of values as written (the sum
+    // of up to 32 000 doubles in another order: 1e-12 relative per value,
+    // far above rounding, far below any lost or changed sample).
     let series = scene.series_entities();
     assert!(series.len() > 40, "{}", series.len());
     let sum_of = |path: &str| -> f64 {
@@ -73,32 +72,46 @@ fn val_rerun_sdk_reads_back_entities_timelines_counts_and_values() {
                     {
                         return m.iter().sum();
                     }
-                    for m in &o.models {
-                        if path == format!("{base}/model/{}", m.label) {
-                            return m.predicted.iter().sum();
-                        }
-                        if path == format!("{base}/residual/{}", m.label) {
-                            return m.residual.iter().sum();
-                        }
+                    if path == format!("{base}/model") {
+                        return o
+                            .models
+                            .iter()
+                            .map(|m| m.predicted.iter().sum::<f64>())
+                            .sum();
+                    }
+                    if path == format!("{base}/residual") {
+                        return o
+                            .models
+                            .iter()
+                            .map(|m| m.residual.iter().sum::<f64>())
+                            .sum();
                     }
                 }
             }
         }
         panic!("{path} not in the scene")
     };
-    for (p, n) in &series {
+    for (p, n, w) in &series {
         let e = &ents[format!("/{p}")];
         assert_eq!(e["static"], false, "{p}");
         assert_eq!(e["timelines"], serde_json::json!(["t"]), "{p}");
-        assert_eq!(e["scalars"]["n"].as_u64(), Some(*n as u64), "{p}");
-        assert_eq!(e["scalars"]["width"], 1, "{p}");
+        assert_eq!(e["scalars"]["rows"].as_u64(), Some(*n as u64), "{p}");
+        assert_eq!(e["scalars"]["width"].as_u64(), Some(*w as u64), "{p}");
+        assert_eq!(e["scalars"]["uniform_width"], true, "{p}");
         let want = sum_of(p);
         let got = e["scalars"]["sum"].as_f64().unwrap();
         assert!(
-            (got - want).abs() <= 1e-12 * want.abs().max(1.0) * *n as f64,
+            (got - want).abs() <= 1e-12 * want.abs().max(1.0) * (n * w) as f64,
             "{p}: sum {got} vs {want}"
         );
     }
+    // The legend names each model's instance, in order.
+    assert_eq!(
+        ents["/runs/step_10/valve/dp/model"]["names"],
+        serde_json::json!(["baseline", "with_valve_stiction"])
+    );
+    // Both models in every subsystem of both runs.
+    assert!(series.iter().filter(|(_, _, w)| *w == 2).count() >= 2 * 2 * 6);
     // Bit for bit: times (the run's seconds to whole ns, as rerun rounds)
     // and values of a signal, a model, a residual and a derived rate.
     let step = &scene.runs[0];
@@ -112,16 +125,21 @@ fn val_rerun_sdk_reads_back_entities_timelines_counts_and_values() {
         .iter()
         .find(|s| s.sub.name() == "valve")
         .unwrap();
-    let sticky_dp = &valve.outputs[0].models[1];
-    assert_eq!(sticky_dp.label, "with_valve_stiction");
+    let out = &valve.outputs[0];
+    assert_eq!(out.models[0].label, "baseline");
+    assert_eq!(out.models[1].label, "with_valve_stiction");
     let (_, measured_dp) = dumped(dir.path(), 1);
     let (_, model) = dumped(dir.path(), 2);
     let (_, resid) = dumped(dir.path(), 3);
-    assert_eq!(model, sticky_dp.predicted);
-    assert_eq!(resid, sticky_dp.residual);
-    // The residual drawn is the measurement drawn minus the model drawn.
-    for ((r, m), y) in resid.iter().zip(&model).zip(&measured_dp) {
-        assert_eq!(*r, y - m);
+    // Row-major, one instance per model in the order given.
+    let col = |x: &[f64], k: usize| -> Vec<f64> { x.iter().skip(k).step_by(2).copied().collect() };
+    for (k, m) in out.models.iter().enumerate() {
+        assert_eq!(col(&model, k), m.predicted, "{}", m.label);
+        assert_eq!(col(&resid, k), m.residual, "{}", m.label);
+        // The residual drawn is the measurement drawn minus the model drawn.
+        for ((r, p), y) in col(&resid, k).iter().zip(col(&model, k)).zip(&measured_dp) {
+            assert_eq!(*r, y - p);
+        }
     }
     let load = ms
         .subsystems
@@ -167,13 +185,11 @@ fn val_rerun_sdk_reads_back_entities_timelines_counts_and_values() {
     );
     // The error falling, as drawn: the sticky model's valve residual is
     // smaller than the clean model's on the sticky table's step.
-    let (_, resid_clean) = dumped(dir.path(), 5);
     let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+    let (clean, with) = (rms(&col(&resid, 0)), rms(&col(&resid, 1)));
     assert!(
-        rms(&resid) < 0.8 * rms(&resid_clean),
-        "with stiction {} vs baseline {}",
-        rms(&resid),
-        rms(&resid_clean)
+        with < 0.8 * clean,
+        "with stiction {with} vs baseline {clean}"
     );
 
     // Documents: models side by side, fit per model, the measures with
@@ -262,14 +278,15 @@ fn inv_a_log_without_a_signal_says_what_is_missing_and_writes_the_rest() {
     assert!(missing.contains("`drive`"), "{missing}");
     // The load and the loop need no drive: drawn, with every sample.
     let n = runs[0].t.len() as u64;
-    for p in [
-        "/runs/no_drive/load/rate/model/baseline",
-        "/runs/no_drive/loop/pos/residual/with_valve_stiction",
-        "/runs/no_drive/signals/pos",
+    for (p, w) in [
+        ("/runs/no_drive/load/rate/model", 2),
+        ("/runs/no_drive/loop/pos/residual", 2),
+        ("/runs/no_drive/signals/pos", 1),
     ] {
-        assert_eq!(ents[p]["scalars"]["n"].as_u64(), Some(n), "{p}");
+        assert_eq!(ents[p]["scalars"]["rows"].as_u64(), Some(n), "{p}");
+        assert_eq!(ents[p]["scalars"]["width"], w, "{p}");
     }
-    assert!(ents.get("/runs/no_drive/valve/dp/model/baseline").is_none());
+    assert!(ents.get("/runs/no_drive/valve/dp/model").is_none());
 }
 
 /// A replay sends the same samples as a recording, slice by slice.
@@ -291,10 +308,10 @@ fn inv_replay_sends_every_sample_once() {
     // Paced: not faster than 1.5 s / 40 (less the last slice's 50 ms).
     assert!(took.as_secs_f64() >= (1.5 - 0.05) / 40.0, "{took:?}");
     let v = read_rrd(&path, dir.path(), &[]);
-    for (p, n) in scene.series_entities() {
+    for (p, n, w) in scene.series_entities() {
         assert_eq!(
             v["entities"][format!("/{p}")]["scalars"]["n"].as_u64(),
-            Some(n as u64),
+            Some((n * w) as u64),
             "{p}"
         );
     }

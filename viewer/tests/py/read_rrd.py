@@ -3,11 +3,12 @@
 usage: read_rrd.py FILE.rrd [DUMP_DIR ENTITY...]
 
 Prints {"recordings", "blueprints", "entities": {path: {...}}} where each
-entity has: static, rows, timelines, components, and for Scalars the
-number of values, their sum, the first and last row's values and times
-[ns]; for text the texts. With DUMP_DIR, each named entity's times [ns,
-int64 LE] and values [float64 LE] (one scalar per row) are written to
-DUMP_DIR/<k>.t and DUMP_DIR/<k>.v, k its index in the list, sorted by time.
+entity has: static (every chunk static), rows, timelines, components, and
+for a series' style its names, for Scalars the number of values and of rows, the values per row (width),
+their sum, the first and last row's values and times [ns]; for text the
+texts. With DUMP_DIR, each named entity's times [ns, int64 LE] and values
+[float64 LE, row-major: width per row] are written to DUMP_DIR/<k>.t and
+DUMP_DIR/<k>.v, k its index in the list, sorted by time.
 """
 
 import json
@@ -54,6 +55,8 @@ def main() -> None:
             s["t"].append(t)
             s["v"].append(values)
             s["len"].append(lengths)
+        if "SeriesLines:names" in rb.schema.names:
+            e["names"] = [str(x) for x in rb.column("SeriesLines:names").flatten().to_pylist()]
         for text_col in ("TextDocument:text", "TextLog:text"):
             if text_col in rb.schema.names:
                 e["texts"].extend(str(x) for x in rb.column(text_col).to_pylist())
@@ -65,6 +68,7 @@ def main() -> None:
         e = out["entities"][p]
         e["scalars"] = {
             "n": int(len(v)),
+            "rows": int(len(lengths)),
             "width": width,
             "uniform_width": bool(np.all(lengths == width)),
             "sum": float(np.sum(v)),
@@ -82,7 +86,7 @@ def main() -> None:
             if dump_dir and p in dump:
                 k = dump.index(p)
                 ts.astype("<i8").tofile(f"{dump_dir}/{k}.t")
-                rows[:, 0].astype("<f8").tofile(f"{dump_dir}/{k}.v")
+                rows.astype("<f8").tofile(f"{dump_dir}/{k}.v")
     json.dump(out, sys.stdout)
 
 
