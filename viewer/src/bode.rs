@@ -81,7 +81,7 @@ fn grid(rec: &RecordingStream, path: &str, a: &Axes, dy: f64, unit: &str) -> Res
     while v <= a.y_hi + 1e-9 {
         let y = a.y(v);
         strips.push(vec![[0.0, y], [WIDTH, y]]);
-        labels_at.push([-34.0, y]);
+        labels_at.push([-48.0, y]);
         labels.push(format!("{v:.0} {unit}"));
         v += dy;
     }
@@ -102,45 +102,71 @@ fn grid(rec: &RecordingStream, path: &str, a: &Axes, dy: f64, unit: &str) -> Res
     Ok(())
 }
 
-fn vline(
+/// A label at `at` (plot units): a point too small to see, its text shown.
+fn label(
     rec: &RecordingStream,
     path: String,
-    a: &Axes,
-    f_hz: f64,
-    label: String,
+    at: [f32; 2],
+    text: String,
     c: [u8; 3],
 ) -> Result<()> {
-    let x = a.x(f_hz);
     rec.log_static(
         path,
-        &LineStrips2D::new([vec![[x, 0.0], [x, HEIGHT]]])
+        &Points2D::new([at])
+            .with_radii([0.1])
             .with_colors([Color::from_rgb(c[0], c[1], c[2])])
-            .with_radii([1.0])
-            .with_labels([label])
+            .with_labels([text])
             .with_show_labels(true),
     )?;
     Ok(())
 }
 
-/// A horizontal line at value `v` over the frequencies `f` \[Hz\].
+/// A vertical line at `f_hz`, its label at height `label_y` beside it.
+fn vline(
+    rec: &RecordingStream,
+    path: String,
+    a: &Axes,
+    f_hz: f64,
+    (text, label_y): (String, f32),
+    c: [u8; 3],
+) -> Result<()> {
+    let x = a.x(f_hz);
+    rec.log_static(
+        path.as_str(),
+        &LineStrips2D::new([vec![[x, 0.0], [x, HEIGHT]]])
+            .with_colors([Color::from_rgb(c[0], c[1], c[2])])
+            .with_radii([1.0]),
+    )?;
+    label(rec, format!("{path}/label"), [x + 60.0, label_y], text, c)
+}
+
+/// A horizontal line at value `v` over the frequencies `f` \[Hz\],
+/// labelled just above its left end when `text` is given.
 fn hline(
     rec: &RecordingStream,
     path: String,
     a: &Axes,
     f: (f64, f64),
     v: f64,
-    label: String,
+    text: Option<String>,
     c: [u8; 3],
 ) -> Result<()> {
     rec.log_static(
-        path,
+        path.as_str(),
         &LineStrips2D::new([vec![[a.x(f.0), a.y(v)], [a.x(f.1), a.y(v)]]])
             .with_colors([Color::from_rgb(c[0], c[1], c[2])])
-            .with_radii([1.2])
-            .with_labels([label])
-            .with_show_labels(true),
+            .with_radii([1.2]),
     )?;
-    Ok(())
+    match text {
+        Some(t) => label(
+            rec,
+            format!("{path}/label"),
+            [a.x(f.0) + 110.0, a.y(v) - 28.0],
+            t,
+            c,
+        ),
+        None => Ok(()),
+    }
 }
 
 /// Writes the Bode plot of run `r` under `runs/<run>/frf`; nothing when
@@ -214,7 +240,7 @@ pub(crate) fn record(
         &ga,
         (f_first, f_last),
         db(std::f64::consts::FRAC_1_SQRT_2),
-        "0.707 (−3 dB)".into(),
+        Some("0.707 (−3 dB)".into()),
         MARK,
     )?;
     for (i, fr) in rs.iter().enumerate() {
@@ -250,7 +276,7 @@ pub(crate) fn record(
                 format!("{gain}/{key}/bandwidth"),
                 &ga,
                 fb,
-                format!("fb {fb:.1} Hz ({name})"),
+                (format!("fb {fb:.1} Hz ({name})"), 12.0 + 18.0 * i as f32),
                 c,
             )?;
             // Fig. 24: the gain band below fb/2 and the phase limit below fb.
@@ -263,10 +289,8 @@ pub(crate) fn record(
                         &ga,
                         (f0, 0.5 * fb),
                         db(v),
-                        format!(
-                            "Fig. 24: 1 {} α ({name})",
-                            if tag == "upper" { "+" } else { "−" }
-                        ),
+                        (tag == "upper")
+                            .then(|| format!("Fig. 24: 1 ± α, α = {a:.3}, below fb/2 ({name})")),
                         SPEC,
                     )?;
                 }
@@ -277,7 +301,7 @@ pub(crate) fn record(
                 &pa,
                 (fmin.min(fb), fb),
                 -90.0,
-                format!("Fig. 24: lag < 90° below fb ({name})"),
+                Some(format!("Fig. 24: lag < 90° below fb ({name})")),
                 SPEC,
             )?;
         }
@@ -289,7 +313,10 @@ pub(crate) fn record(
                 format!("{gain}/{key}/eq2"),
                 &ga,
                 f,
-                format!("Eq. 2 limit {f:.1} Hz ({name})"),
+                (
+                    format!("Eq. 2 limit {f:.1} Hz ({name})"),
+                    HEIGHT - 12.0 - 18.0 * i as f32,
+                ),
                 dim(c),
             )?;
         }
