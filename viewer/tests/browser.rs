@@ -2,8 +2,8 @@
 //! 127.0.0.1, opened in headless Chromium (software rasteriser), draws
 //! the recording; the screenshot's plot areas are checked not to be blank.
 //!
-//! `FMSCOPE_UPDATE_SCREENSHOT=1` copies the screenshot to
-//! `docs/img/viewer-valve.png` (the README's picture).
+//! `FMSCOPE_UPDATE_SCREENSHOT=1` copies the screenshots to `docs/img/`
+//! (the README's pictures).
 
 use std::net::TcpStream;
 use std::os::unix::process::CommandExt;
@@ -69,66 +69,57 @@ fn near(a: [u8; 3], b: [u8; 3], tol: i32) -> bool {
 /// Viewport of the screenshots.
 const W: usize = 1600;
 const H: usize = 1000;
-/// The two models' colours (`scene::MODEL_COLORS`).
+/// The two models' colours (`scene::MODEL_COLORS`); the first is also the
+/// first excitation amplitude's in the Bode plot.
 const BLUE: [u8; 3] = [66, 146, 245];
 const ORANGE: [u8; 3] = [255, 150, 30];
+/// The Fig. 24 band's colour (`bode::SPEC`).
+const GREEN: [u8; 3] = [90, 200, 120];
 
-/// What a screenshot shows: the plot areas holding the models' colours.
-#[derive(Debug)]
-struct Verdict {
-    /// Bands of rows of the plot column with model colour in them:
-    /// (first row, last row, baseline pixels, with_valve_stiction pixels).
-    areas: Vec<(usize, usize, usize, usize)>,
-}
-
-impl Verdict {
-    /// At least two separate plot areas (measured and models overlaid; the
-    /// residuals) each drawing both models: 100 pixels of each colour,
-    /// where a blank plot, the loading or the welcome screen have none.
-    fn drawn(&self) -> bool {
-        self.areas
-            .iter()
-            .filter(|a| a.1 - a.0 >= 30 && a.2 >= 100 && a.3 >= 100)
-            .count()
-            >= 2
-    }
-}
-
-/// Finds the plot areas of the left 62 % of the window (the plot column;
-/// the documents sit right of it): rows with the models' colours, merged
-/// over gaps under 12 rows (a plot's own grid and legend gaps), split by
-/// the views' title bars.
-fn judge(shot: &Path) -> Verdict {
+/// Bands of rows, within columns `x0..x1` (fractions of the width), holding
+/// pixels of `colours` (within 40 per channel: anti-aliased lines), merged
+/// over gaps under 12 rows (a plot's own grid and legend gaps): (first
+/// row, last row, pixels of each colour).
+fn areas(shot: &Path, x0: f64, x1: f64, colours: &[[u8; 3]]) -> Vec<(usize, usize, Vec<usize>)> {
     let (w, h, px) = decode(shot);
-    let x1 = w * 62 / 100;
-    let rows: Vec<(usize, usize)> = (0..h)
-        .map(|y| {
-            let row = &px[y * w..y * w + x1];
-            (
-                row.iter().filter(|p| near(**p, BLUE, 40)).count(),
-                row.iter().filter(|p| near(**p, ORANGE, 40)).count(),
-            )
-        })
-        .collect();
-    let mut areas: Vec<(usize, usize, usize, usize)> = Vec::new();
-    for (y, (b, o)) in rows.iter().enumerate() {
-        if b + o == 0 {
+    let (a, b) = ((x0 * w as f64) as usize, (x1 * w as f64) as usize);
+    let mut out: Vec<(usize, usize, Vec<usize>)> = Vec::new();
+    for y in 0..h {
+        let row = &px[y * w + a..y * w + b];
+        let n: Vec<usize> = colours
+            .iter()
+            .map(|c| row.iter().filter(|p| near(**p, *c, 40)).count())
+            .collect();
+        if n.iter().sum::<usize>() == 0 {
             continue;
         }
-        match areas.last_mut() {
-            Some(a) if y - a.1 < 12 => {
-                a.1 = y;
-                a.2 += b;
-                a.3 += o;
+        match out.last_mut() {
+            Some(r) if y - r.1 < 12 => {
+                r.1 = y;
+                r.2.iter_mut().zip(&n).for_each(|(s, k)| *s += k);
             }
-            _ => areas.push((y, y, *b, *o)),
+            _ => out.push((y, y, n)),
         }
     }
-    Verdict { areas }
+    out
 }
 
-#[test]
-fn val_browser_web_viewer_draws_the_measurement_and_both_models() {
+/// Plot areas at least 30 rows tall with at least `min` pixels of every
+/// colour.
+fn drawn(areas: &[(usize, usize, Vec<usize>)], min: usize) -> usize {
+    areas
+        .iter()
+        .filter(|a| a.1 - a.0 >= 30 && a.2.iter().all(|n| *n >= min))
+        .count()
+}
+
+/// Writes `scene`, serves it with the rerun web viewer on 127.0.0.1 and
+/// screenshots it in headless Chromium every 2 s until `done` accepts
+/// three screenshots in a row or 4 minutes have passed (the software rasteriser on two
+/// busy cores takes 10–60 s). Returns whether `done` accepted it; the last
+/// screenshot is in `shot`, and in `docs/img/<name>` with
+/// `FMSCOPE_UPDATE_SCREENSHOT`.
+fn capture(scene: &Scene, shot: &Path, name: &str, done: impl Fn(&Path) -> bool) -> bool {
     let chromium = ["chromium", "chromium-browser"]
         .into_iter()
         .find(|c| {
@@ -138,25 +129,13 @@ fn val_browser_web_viewer_draws_the_measurement_and_both_models() {
                 .is_ok_and(|o| o.status.success())
         })
         .expect("chromium is not installed: run scripts/setup");
-    // The sticky valve on a 1 Hz sine: the clean model misses the stick-slip.
-    let runs = vec![run(&sticky(), "sine 1 3", "sine 1 3", 3.0)];
-    let models = [
-        ModelInput::new("baseline", Model::default_axis()),
-        ModelInput::new("with_valve_stiction", sticky()),
-    ];
-    let opts = SceneOptions {
-        first_tab: Some(Tab::Subsystem(fmscope_analysis::fit::Subsystem::Valve)),
-        ..Default::default()
-    };
-    let scene = Scene::compute(&runs, &models, &opts);
     let dir = tempfile::tempdir().unwrap();
-    let rrd = dir.path().join("valve.rrd");
+    let rrd = dir.path().join("shown.rrd");
     let sink = Sink::Save(rrd.clone());
     let rec = fmscope_viewer::open("fmscope", &sink, Some(scene.blueprint())).unwrap();
     scene.record(&rec).unwrap();
     fmscope_viewer::finish(&rec, &sink).unwrap();
     drop(rec);
-
     let (grpc, web) = (free_port(), free_port());
     let viewer = Group(
         Command::new(rerun_bin())
@@ -183,11 +162,8 @@ fn val_browser_web_viewer_draws_the_measurement_and_both_models() {
         wait_for_port(grpc, Duration::from_secs(30)),
         "gRPC server did not start"
     );
-    let shot = dir.path().join("shot.png");
     let url =
         format!("http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy");
-    // Capture every 2 s until both models are drawn (or 4 minutes: the
-    // software rasteriser on two busy cores takes 10–60 s).
     let mut driver = Command::new("python3")
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -195,7 +171,7 @@ fn val_browser_web_viewer_draws_the_measurement_and_both_models() {
         ))
         .arg(chromium)
         .arg(&url)
-        .arg(&shot)
+        .arg(shot)
         .args([W.to_string(), H.to_string()])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -204,34 +180,98 @@ fn val_browser_web_viewer_draws_the_measurement_and_both_models() {
     let mut to = driver.stdin.take().unwrap();
     let mut from = std::io::BufReader::new(driver.stdout.take().unwrap());
     let started = Instant::now();
-    let mut verdict = None;
+    let mut accepted = false;
+    // Once drawn, two more captures (4 s) so that the data still streaming
+    // in is drawn too; the last one must still pass.
+    let mut settle = 2;
     loop {
-        let mut line = String::new();
         use std::io::{BufRead, Write};
+        let mut line = String::new();
         if from.read_line(&mut line).unwrap() == 0 {
             break;
         }
-        let v = judge(&shot);
-        let done = v.drawn() || started.elapsed() > Duration::from_secs(240);
-        eprintln!("{} -> {v:?}", line.trim());
-        verdict = Some(v);
-        writeln!(to, "{}", if done { "done" } else { "again" }).unwrap();
-        if done {
+        let was = accepted;
+        accepted = done(shot);
+        eprintln!("{name}: {}, drawn: {accepted}", line.trim());
+        if was && accepted {
+            settle -= 1;
+        }
+        let stop = (accepted && settle == 0) || started.elapsed() > Duration::from_secs(240);
+        writeln!(to, "{}", if stop { "done" } else { "again" }).unwrap();
+        if stop {
             break;
         }
     }
     drop(to);
     let _ = driver.wait();
     drop(viewer);
+    assert!(shot.exists(), "the screenshot driver captured nothing");
     if std::env::var_os("FMSCOPE_UPDATE_SCREENSHOT").is_some() {
-        let to = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/img/viewer-valve.png");
+        let to = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../docs/img")
+            .join(name);
         std::fs::create_dir_all(to.parent().unwrap()).unwrap();
-        std::fs::copy(&shot, &to).unwrap();
+        std::fs::copy(shot, &to).unwrap();
     }
-    let v = verdict.expect("the screenshot driver captured nothing");
+    accepted
+}
+
+/// The valve tab of a sticky table's sine with the clean and the sticky
+/// model: the measurement and both models overlaid, and their residuals,
+/// each a plot area with both models' colours in it (the plot column is
+/// the left 62 % of the window, the documents sit right of it).
+#[test]
+fn val_browser_web_viewer_draws_the_measurement_and_both_models() {
+    let runs = vec![run(&sticky(), "sine 1 3", "sine 1 3", 3.0)];
+    let models = [
+        ModelInput::new("baseline", Model::default_axis()),
+        ModelInput::new("with_valve_stiction", sticky()),
+    ];
+    let opts = SceneOptions {
+        first_tab: Some(Tab::Subsystem(fmscope_analysis::fit::Subsystem::Valve)),
+        ..Default::default()
+    };
+    let scene = Scene::compute(&runs, &models, &opts);
+    let dir = tempfile::tempdir().unwrap();
+    let shot = dir.path().join("shot.png");
+    // 100 pixels of each model: a blank plot, the loading or the welcome
+    // screen have none; two areas: the overlay and the residuals.
+    let judge = |p: &Path| drawn(&areas(p, 0.0, 0.62, &[BLUE, ORANGE]), 100) >= 2;
+    let ok = capture(&scene, &shot, "viewer-valve.png", judge);
     assert!(
-        v.drawn(),
-        "the plots stayed blank: {v:?} after {:.0} s",
-        started.elapsed().as_secs_f64()
+        ok,
+        "the plots stayed blank: {:?}",
+        areas(&shot, 0.0, 0.62, &[BLUE, ORANGE])
+    );
+}
+
+/// The measures tab of a 0.5–60 Hz sweep (with a peak-rate step for the
+/// Eq. 2 limit): the gain and the phase plots (the right 60 % of the
+/// window) each draw the response, and the Fig. 24 band is drawn.
+#[test]
+fn val_browser_bode_plot_draws_the_response_and_the_fig24_band() {
+    let table = Model::default_axis();
+    let runs = vec![
+        run(&table, "chirp.mcap", "chirp 0.5 60 1 15", 15.0),
+        run(&table, "peak.mcap", "peak-rate", 1.0),
+    ];
+    let opts = SceneOptions {
+        first_tab: Some(Tab::Measures),
+        ..Default::default()
+    };
+    let scene = Scene::compute(&runs, &[], &opts);
+    let dir = tempfile::tempdir().unwrap();
+    let shot = dir.path().join("shot.png");
+    // The response in two plot areas (gain, phase), and the band's green
+    // in both (the 1 ± α lines and the 90° line sit apart from the curves).
+    let judge = |p: &Path| {
+        let green: usize = areas(p, 0.4, 1.0, &[GREEN]).iter().map(|a| a.2[0]).sum();
+        drawn(&areas(p, 0.4, 1.0, &[BLUE]), 50) >= 2 && green >= 200
+    };
+    let ok = capture(&scene, &shot, "viewer-bode.png", judge);
+    assert!(
+        ok,
+        "the Bode plot stayed blank: {:?}",
+        areas(&shot, 0.4, 1.0, &[BLUE, GREEN])
     );
 }
