@@ -52,15 +52,7 @@ pub fn subsystem_summary(run: &RunData, ss: &SubsystemScene) -> String {
         }
     ));
     for (label, why) in &ss.unavailable {
-        s.push_str(&format!(
-            "**{label}: not shown.** {why}. The {sub} subsystem needs {}.\n\n",
-            ss.sub
-                .required()
-                .iter()
-                .map(|n| format!("`{n}`"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
+        s.push_str(&format!("**{label}: not shown.** {why}.\n\n"));
     }
     if ss.outputs.is_empty() {
         return s;

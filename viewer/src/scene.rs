@@ -1,5 +1,6 @@
 //! [`Scene`]: what a recording shows, computed without rerun, then written.
 
+use fmscope_analysis::AnalysisError;
 use fmscope_analysis::fit::{RunData, SUBSYSTEMS, Subsystem};
 use fmscope_analysis::frf::SpecInputs;
 use fmscope_analysis::metric::Metric;
@@ -223,8 +224,17 @@ fn simulate(
             opts.subsystems
                 .iter()
                 .map(|&sub| {
-                    let checked =
-                        check_run(model, sub, run, &opts.validate).map_err(|e| e.to_string())?;
+                    let checked = check_run(model, sub, run, &opts.validate).map_err(|e| {
+                        match e {
+                            // Say what the subsystem needs when a signal is missing.
+                            AnalysisError::MissingChannel { .. } => format!(
+                                "{e} (the {} subsystem needs {})",
+                                sub.name(),
+                                sub.required().join(", ")
+                            ),
+                            e => e.to_string(),
+                        }
+                    })?;
                     Ok(checked
                         .into_iter()
                         .map(|(p, v)| {
@@ -316,12 +326,10 @@ impl<'a> Scene<'a> {
                         }
                         Err(why) => {
                             warnings.push(format!(
-                                "run {}: the {} view of model {} is empty: {why} (the {} subsystem needs {})",
+                                "run {}: the {} view of model {} is empty: {why}",
                                 run.name,
                                 sub.name(),
                                 labels[mi],
-                                sub.name(),
-                                sub.required().join(", ")
                             ));
                             ss.unavailable.push((labels[mi].clone(), why.clone()));
                         }

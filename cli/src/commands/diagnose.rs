@@ -120,6 +120,7 @@ pub fn split_runs(
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    a.sink.probe()?;
     let model = a.model.load()?;
     if !(a.min_reduction_pct > 0.0 && a.min_reduction_pct < 100.0) {
         anyhow::bail!(

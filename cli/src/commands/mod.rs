@@ -150,6 +150,15 @@ impl SinkArgs {
         }
     }
 
+    /// Fails at once when `--connect` names an address where no viewer
+    /// listens: before reading logs or simulating anything.
+    pub fn probe(&self) -> anyhow::Result<()> {
+        if let Some(u) = &self.connect {
+            fmscope_viewer::probe(u)?;
+        }
+        Ok(())
+    }
+
     /// The sink asked for, else saving to `default`.
     pub fn or_save(&self, default: PathBuf) -> fmscope_viewer::Sink {
         self.chosen().unwrap_or(fmscope_viewer::Sink::Save(default))

@@ -35,6 +35,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .sink
         .chosen()
         .unwrap_or(Sink::Connect(fmscope_viewer::DEFAULT_URL.into()));
+    if let Sink::Connect(u) = &sink {
+        fmscope_viewer::probe(u)?;
+    }
     let models = a
         .models
         .iter()

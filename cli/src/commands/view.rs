@@ -76,6 +76,7 @@ pub fn scene_options(
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    a.sink.probe()?;
     let models = a
         .models
         .iter()
