@@ -6,7 +6,8 @@
 use std::path::PathBuf;
 
 use fmscope_analysis::diagnose::{
-    DiagnoseOptions, Diagnosis, Verdict, add_and_fit, diagnose, effect_subsystem,
+    DiagnoseOptions, Diagnosis, Iterated, Verdict, add_and_fit, diagnose, diagnose_iterate,
+    effect_subsystem,
 };
 use fmscope_analysis::fit::{FitOptions, RunData};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -31,9 +32,11 @@ pub fn record_diagnosis(
     if let Some(best) = d
         .ranking
         .first()
-        .filter(|_| d.verdict == Verdict::MissingEffect)
+        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
     {
+        // Refitted here, so that the recording holds the fit's table.
         let (fixed, r) = add_and_fit(model, best.effect, fit_runs, fit)?;
+        fits.push(r);
         models.push(fmscope_viewer::ModelInput::new(
             format!("with_{}", best.effect),
             fixed,
@@ -41,7 +44,6 @@ pub fn record_diagnosis(
         opts.first_tab = Some(fmscope_viewer::Tab::Subsystem(effect_subsystem(
             best.effect,
         )?));
-        fits.push(r);
     }
     let runs = if held.is_empty() { fit_runs } else { held };
     let scene = fmscope_viewer::Scene::compute(runs, &models, &opts).with_documents(
@@ -63,9 +65,18 @@ pub struct Args {
     /// does not split them, every second log is held out.
     #[arg(required = true, value_name = "LOG")]
     pub logs: Vec<PathBuf>,
-    /// Logs to hold out (score on), overriding the split above.
-    #[arg(long = "held-out", value_name = "LOG")]
+    /// Logs to hold out (score on), overriding the split above: one or
+    /// more after the flag (`--held-out a.csv b.csv`), or the flag repeated.
+    #[arg(long = "held-out", value_name = "LOG", num_args = 1..)]
     pub held_out: Vec<PathBuf>,
+    /// Two or more effects missing: add the first-ranked counting effect,
+    /// refit, and diagnose again until none counts (JSON: `{verdict, added,
+    /// iterations}`).
+    #[arg(long)]
+    pub iterate: bool,
+    /// Most rounds of `--iterate`.
+    #[arg(long, default_value_t = 4, requires = "iterate")]
+    pub max_rounds: usize,
     /// Try only these effects (repeatable; default: every effect of the
     /// catalogue the model lacks).
     #[arg(long = "candidate", value_name = "EFFECT")]
@@ -158,6 +169,33 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     bar.set_prefix("candidates");
+    eprintln!("{how}");
+    eprintln!(
+        "fitted on: {}\nheld out:  {}",
+        names(&fit_runs),
+        names(&held)
+    );
+    if a.iterate {
+        if !only.is_empty() {
+            anyhow::bail!("--iterate searches the whole catalogue: leave out --candidate");
+        }
+        if a.max_rounds == 0 {
+            anyhow::bail!("--max-rounds 0: expected at least 1");
+        }
+        bar.set_length(bar.length().unwrap_or(0) * a.max_rounds as u64);
+        let it = diagnose_iterate(&model, &fit_runs, &held, a.max_rounds, &opts, &|e| {
+            bar.inc(1);
+            bar.set_message(e.to_string());
+        });
+        bar.finish_and_clear();
+        let it = it?;
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&it)?);
+        } else {
+            print_iterated(&it);
+        }
+        return Ok(());
+    }
     let d = diagnose(&model, &fit_runs, &held, &only, &opts, &|e| {
         bar.inc(1);
         bar.set_message(e.to_string());
@@ -167,7 +205,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&d)?);
     } else {
-        eprintln!("{how}");
         print_diagnosis(&d);
     }
     if let Some(sink) = a.sink.chosen() {
@@ -175,6 +212,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         record_diagnosis(&sink, &model, &fit_runs, &held, &d, &opts.fit)?;
     }
     Ok(())
+}
+
+fn names(runs: &[RunData]) -> String {
+    runs.iter()
+        .map(|r| r.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Each round of an iterated diagnosis, then what was added.
+pub fn print_iterated(it: &Iterated) {
+    for (i, d) in it.iterations.iter().enumerate() {
+        println!("round {}:", i + 1);
+        print_diagnosis(d);
+    }
+    println!(
+        "added: {}",
+        if it.added.is_empty() {
+            "nothing".to_string()
+        } else {
+            it.added.join(", ")
+        }
+    );
 }
 
 /// The diagnosis as a table, best first.
@@ -211,12 +271,21 @@ pub fn print_diagnosis(d: &Diagnosis) {
     for s in &d.skipped {
         println!("  {:<22} skipped: {}", s.effect, s.reason);
     }
+    for u in &d.unexplained {
+        println!(
+            "  {:<22} fails beyond the catalogue: error {:.4} (best candidate {:.4}), residual most at {}",
+            u.subsystem, u.error, u.best_candidate_error, u.regime
+        );
+    }
     if let Some(best) = d
         .ranking
         .first()
-        .filter(|_| d.verdict == Verdict::MissingEffect)
+        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
     {
-        println!("  {} fitted:", best.effect);
+        match best.form {
+            Some(f) => println!("  {} fitted ({f} form):", best.effect),
+            None => println!("  {} fitted:", best.effect),
+        }
         for p in &best.params {
             println!(
                 "    {:<46} {:>12.5e} ± {:.1e} (was {:.5e})",

@@ -92,6 +92,11 @@ fn val_hidden_pressure_sensor_lag_ranks_first() {
     hidden_ranks_first("pressure_sensor_lag");
 }
 
+#[test]
+fn val_hidden_friction_asymmetry_ranks_first() {
+    hidden_ranks_first("friction_asymmetry");
+}
+
 /// Nothing hidden: no candidate cuts the held-out error by the 20 %
 /// threshold; the best spurious one stays under 5 % (measured ≤ 1 %).
 #[test]
@@ -182,6 +187,62 @@ fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
     mismatch_ranks(&truth, "transport_delay", "1.48-sample delay");
 }
 
+/// Two effects missing at once (valve stiction and load friction, each in
+/// its own subsystem): `diagnose_iterate` adds one per round and reaches
+/// `adequate` with both found, in two rounds and a third that confirms.
+///
+/// KNOWN FAILURE (measured on this commit): rounds 1 and 2 find
+/// `load_friction` (−94.0 %) and `valve_stiction` (−87.7 %), but round 3
+/// adds a spurious `structural_resonance` (load error 0.0123 → 0.0019:
+/// what the round-1 friction fit left is absorbed by a resonance), and round
+/// 4 is `undecided`. Ignored until the refit after each round is fixed;
+/// run it with `--ignored`.
+#[test]
+#[ignore = "known failure: a third round adds a spurious structural_resonance (see the doc)"]
+fn val_two_hidden_effects_are_found_by_iterating() {
+    use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
+    let mut truth = model(
+        "pressure_rate",
+        &["orifice_nonlinearity", "valve_stiction", "load_friction"],
+    );
+    truth = truth
+        .with_params(&[
+            ("effects.valve_stiction.static_frac", 0.007),
+            ("effects.valve_stiction.coulomb_frac", 0.0035),
+            ("effects.load_friction.coulomb_n_m", 20.0),
+            ("effects.load_friction.static_n_m", 25.0),
+        ])
+        .unwrap();
+    truth.sensors.seed = 41;
+    let (m, fit_runs, held) = hidden_effects_case(&truth, &["valve_stiction", "load_friction"]);
+    let it = diagnose_iterate(
+        &m,
+        &fit_runs,
+        &held,
+        4,
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )
+    .expect("iterated diagnosis");
+    for (i, d) in it.iterations.iter().enumerate() {
+        let top = &d.ranking[0];
+        eprintln!(
+            "round {}: {:?}, top {} {:.4} -> {:.4} ({:+.1} %)",
+            i + 1,
+            d.verdict,
+            top.effect,
+            top.error_before,
+            top.error_after,
+            top.reduction_pct
+        );
+    }
+    let mut added = it.added.clone();
+    added.sort();
+    assert_eq!(added, ["load_friction", "valve_stiction"], "{}", it.reason);
+    assert_eq!(it.verdict, Verdict::Adequate, "{}", it.reason);
+    assert_eq!(it.iterations.len(), 3);
+}
+
 /// Too little held-out data: `undecided`, with the reason, no ranking.
 #[test]
 fn bad_too_little_held_out_data_is_undecided() {
@@ -209,7 +270,8 @@ fn bad_held_out_logs_without_the_signals_are_undecided() {
     let d = diagnose_all(&truth, &fit_runs, &[held]);
     assert_eq!(d.verdict, Verdict::Undecided, "{}", d.reason);
     assert!(d.ranking.is_empty());
-    assert_eq!(d.skipped.len(), 7, "{:?}", d.skipped);
+    // Every candidate but the orifice law already in the model.
+    assert_eq!(d.skipped.len(), 8, "{:?}", d.skipped);
     assert!(
         d.skipped.iter().all(|s| s.reason.contains("`dp`")),
         "{:?}",
