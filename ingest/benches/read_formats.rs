@@ -13,7 +13,7 @@
 //! ```
 //! `FMSCOPE_BENCH_MINUTES` shortens the run (default 10);
 //! `FMSCOPE_BENCH_BIG_MCAP_BYTES` sets the large file (default 2 GiB, 0
-//! skips it).
+//! skips it); `FMSCOPE_BENCH_READERS=fmscope` runs only ours.
 
 #[allow(dead_code)]
 #[path = "../tests/synthetic_mcap.rs"]
@@ -240,6 +240,10 @@ fn main() {
     let table_mb = (n * 13 * 8) as f64 / 1e6;
     drop(t);
     let dir = tempfile::tempdir().unwrap();
+    // FMSCOPE_BENCH_KEEP=DIR: write the files there and leave them (to
+    // profile one reader with `read_formats child fmscope DIR/bench.csv`).
+    let keep = std::env::var_os("FMSCOPE_BENCH_KEEP").map(std::path::PathBuf::from);
+    let files = keep.clone().unwrap_or_else(|| dir.path().to_path_buf());
     println!(
         "fmscope ingest read benchmark: {minutes} min × {rate_hz} Hz = {n} rows, 12 signals + t (table {table_mb:.0} MB as f64)"
     );
@@ -252,11 +256,12 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|---|---|");
     for ext in ["mcap", "parquet", "csv"] {
-        let path = dir.path().join(format!("bench.{ext}"));
+        let path = files.join(format!("bench.{ext}"));
         ingest::write(&path, std::slice::from_ref(&log)).unwrap();
         let mb = std::fs::metadata(&path).unwrap().len() as f64 / 1e6;
         let mut readers = vec![(Reader::Fmscope, "fmscope", 3)];
-        if ext == "mcap" {
+        if std::env::var("FMSCOPE_BENCH_READERS").as_deref() == Ok("fmscope") {
+        } else if ext == "mcap" {
             readers.push((
                 Reader::McapCrate,
                 "mcap crate 0.26 (LinearReader + serde_json)",
@@ -285,7 +290,9 @@ fn main() {
                 }
             );
         }
-        std::fs::remove_file(&path).unwrap();
+        if keep.is_none() {
+            std::fs::remove_file(&path).unwrap();
+        }
     }
     drop(log);
     let big: u64 = std::env::var("FMSCOPE_BENCH_BIG_MCAP_BYTES")

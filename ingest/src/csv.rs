@@ -1,47 +1,194 @@
 //! CSV: optional leading `# key: value` metadata lines, a header row of
 //! signal names, one row per sample, `.` as the decimal point. An empty
 //! field is a missing value.
+//!
+//! A file is read in blocks of whole lines by one thread per core, each
+//! over its own part of the file and into its own columns, which are then
+//! joined. Memory is the columns (1.5 × while they are joined on two
+//! cores) plus a few blocks, never the file; every message still names the
+//! line (and column) as a reading from the top would, the first bad line in
+//! the file winning.
 
 use std::collections::BTreeMap;
 use std::io::Write;
+use std::ops::Range;
 use std::path::Path;
 
 use crate::error::{IngestError, Warning, origin};
 use crate::runlog::{RawColumn, RowLabel, RunLog};
 
+/// Where the bytes come from: memory, or a file read in blocks.
+#[derive(Clone, Copy)]
+enum Src<'a> {
+    Mem(&'a [u8]),
+    #[cfg(unix)]
+    File(&'a std::fs::File),
+}
+
+/// Bytes read at once from a file (a line longer than this grows the block).
+const BLOCK: usize = 4 << 20;
+
+impl Src<'_> {
+    /// Copies `range` of the source into `buf` (replacing its contents).
+    fn read_range(&self, range: Range<u64>, buf: &mut Vec<u8>) -> std::io::Result<()> {
+        match self {
+            Src::Mem(b) => {
+                buf.clear();
+                buf.extend_from_slice(&b[range.start as usize..range.end as usize]);
+                Ok(())
+            }
+            #[cfg(unix)]
+            Src::File(f) => {
+                use std::os::unix::fs::FileExt;
+                buf.clear();
+                buf.resize((range.end - range.start) as usize, 0);
+                f.read_exact_at(buf, range.start)
+            }
+        }
+    }
+
+    /// Calls `f` on consecutive blocks of whole lines that together are
+    /// `range` (which starts at a line start and ends just after a newline);
+    /// stops early when `f` returns false.
+    fn blocks(&self, range: Range<u64>, mut f: impl FnMut(&[u8]) -> bool) -> std::io::Result<()> {
+        match self {
+            Src::Mem(b) => {
+                f(&b[range.start as usize..range.end as usize]);
+                Ok(())
+            }
+            #[cfg(unix)]
+            Src::File(file) => {
+                use std::os::unix::fs::FileExt;
+                let mut buf = vec![0u8; BLOCK.min((range.end - range.start) as usize)];
+                let mut have = 0usize;
+                let mut off = range.start;
+                while off < range.end || have > 0 {
+                    if have == buf.len() {
+                        buf.resize(buf.len().max(1) * 2, 0);
+                    }
+                    let n = ((range.end - off) as usize).min(buf.len() - have);
+                    file.read_exact_at(&mut buf[have..have + n], off)?;
+                    off += n as u64;
+                    have += n;
+                    let end = if off == range.end {
+                        have
+                    } else {
+                        match buf[..have].iter().rposition(|&b| b == b'\n') {
+                            Some(i) => i + 1,
+                            None => continue,
+                        }
+                    };
+                    if !f(&buf[..end]) {
+                        return Ok(());
+                    }
+                    buf.copy_within(end..have, 0);
+                    have -= end;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// The first line start at or after `pos` (`pos` itself when `pos` is
+    /// `floor`, the start of the data), or `end`.
+    fn line_start(&self, pos: u64, floor: u64, end: u64) -> std::io::Result<u64> {
+        if pos <= floor {
+            return Ok(floor);
+        }
+        let mut buf = Vec::new();
+        let mut at = pos - 1;
+        while at < end {
+            let to = (at + 64 * 1024).min(end);
+            self.read_range(at..to, &mut buf)?;
+            if let Some(i) = buf.iter().position(|&b| b == b'\n') {
+                return Ok(at + i as u64 + 1);
+            }
+            at = to;
+        }
+        Ok(end)
+    }
+
+    /// Just after the last newline in `range`, or `range.start` if none.
+    fn after_last_newline(&self, range: Range<u64>) -> std::io::Result<u64> {
+        let mut buf = Vec::new();
+        let mut to = range.end;
+        while to > range.start {
+            let from = to.saturating_sub(64 * 1024).max(range.start);
+            self.read_range(from..to, &mut buf)?;
+            if let Some(i) = buf.iter().rposition(|&b| b == b'\n') {
+                return Ok(from + i as u64 + 1);
+            }
+            to = from;
+        }
+        Ok(range.start)
+    }
+}
+
+/// Reads a CSV log file, in blocks (see the module docs).
+pub fn read(path: &Path, axis: Option<&str>) -> Result<RunLog, IngestError> {
+    #[cfg(unix)]
+    {
+        let f = std::fs::File::open(path).map_err(|e| IngestError::io(path, "read", e))?;
+        let len = f
+            .metadata()
+            .map_err(|e| IngestError::io(path, "read", e))?
+            .len();
+        read_src(path, Src::File(&f), len, axis)
+    }
+    #[cfg(not(unix))]
+    {
+        let bytes = std::fs::read(path).map_err(|e| IngestError::io(path, "read", e))?;
+        read_bytes(path, &bytes, axis)
+    }
+}
+
 /// Reads a CSV log held in memory (`path` names it in messages).
 pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, IngestError> {
-    let file = origin(path);
+    read_src(path, Src::Mem(bytes), bytes.len() as u64, axis)
+}
+
+/// What precedes the data: metadata, warnings, the column names.
+struct Head {
+    meta: BTreeMap<String, String>,
+    warnings: Vec<Warning>,
+    header: Vec<String>,
+    /// Line number of the header row.
+    header_line: usize,
+    /// Byte offset where the data rows start.
+    data_start: usize,
+}
+
+/// Reads the metadata lines and the header row from the start of the file
+/// (`bytes`, the whole file when `complete`). `Ok(None)`: the header row
+/// does not end inside `bytes`; read more.
+fn parse_head(file: &str, bytes: &[u8], complete: bool) -> Result<Option<Head>, IngestError> {
     let mut warnings = Vec::new();
     let mut meta = BTreeMap::new();
     let mut pos = 0usize;
     let mut line_no = 0usize;
-    // Splits off the next line (without its `\n` / `\r\n`); the flag tells
-    // whether it was terminated by a newline.
-    let next_line = |pos: &mut usize| -> Option<(&[u8], bool)> {
-        if *pos >= bytes.len() {
-            return None;
-        }
-        let rest = &bytes[*pos..];
-        let (line, terminated) = match memchr(rest) {
-            Some(i) => (&rest[..i], true),
-            None => (rest, false),
-        };
-        *pos += line.len() + usize::from(terminated);
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
-        Some((line, terminated))
-    };
     let header = loop {
-        let Some((line, _)) = next_line(&mut pos) else {
+        if pos >= bytes.len() {
+            if !complete {
+                return Ok(None);
+            }
             return Err(IngestError::Parse {
-                file,
+                file: file.into(),
                 location: format!("line {}", line_no + 1),
                 detail: "no header row (the file is empty or holds only metadata)".into(),
             });
+        }
+        // The next line, without its `\n` / `\r\n`.
+        let rest = &bytes[pos..];
+        let line = match memchr::memchr(b'\n', rest) {
+            Some(i) => &rest[..i],
+            None if !complete => return Ok(None),
+            None => rest,
         };
+        pos += (line.len() + 1).min(rest.len());
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
         line_no += 1;
         let text = std::str::from_utf8(line).map_err(|e| IngestError::Parse {
-            file: file.clone(),
+            file: file.into(),
             location: format!("line {line_no}"),
             detail: format!("not UTF-8 at byte {} of the line", e.valid_up_to()),
         })?;
@@ -55,7 +202,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
                     meta.insert(k.trim().to_string(), v.trim().to_string());
                 }
                 _ => warnings.push(Warning {
-                    file: file.clone(),
+                    file: file.into(),
                     location: format!("line {line_no}"),
                     message: format!("comment `{trimmed}` is not `# key: value`; ignored"),
                 }),
@@ -67,7 +214,48 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
             .map(|h| h.trim().trim_matches('"').to_string())
             .collect::<Vec<_>>();
     };
-    let header_line = line_no;
+    Ok(Some(Head {
+        meta,
+        warnings,
+        header,
+        header_line: line_no,
+        data_start: pos,
+    }))
+}
+
+fn read_src(
+    path: &Path,
+    src: Src<'_>,
+    len: u64,
+    axis: Option<&str>,
+) -> Result<RunLog, IngestError> {
+    let file = origin(path);
+    let io = |e: std::io::Error| IngestError::io(path, "read", e);
+    // The head: read more of the file until the header row ends in it.
+    let mut prefix = Vec::new();
+    let mut want = 64u64 << 10;
+    let Head {
+        meta,
+        mut warnings,
+        header,
+        header_line,
+        data_start,
+    } = loop {
+        let n = want.min(len);
+        let head = match src {
+            Src::Mem(b) => &b[..n as usize],
+            #[cfg(unix)]
+            Src::File(_) => {
+                src.read_range(0..n, &mut prefix).map_err(io)?;
+                &prefix[..]
+            }
+        };
+        if let Some(h) = parse_head(&file, head, n == len)? {
+            break h;
+        }
+        want *= 4;
+    };
+    drop(prefix);
     for (i, h) in header.iter().enumerate() {
         if h.is_empty() {
             return Err(IngestError::Parse {
@@ -87,29 +275,31 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
     let first_data_line = header_line + 1;
     // The terminated lines are parsed in parallel pieces; a last line
     // without newline is judged on its own below.
-    let data = &bytes[pos..];
-    let cut = data.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-    let (body, tail) = data.split_at(cut);
+    let data_start = data_start as u64;
+    let cut = src.after_last_newline(data_start..len).map_err(io)?;
+    let mut tail = Vec::new();
+    src.read_range(cut..len, &mut tail).map_err(io)?;
+    crate::prof("csv header");
     let Rows {
         mut values,
         mut valid,
+        mut finite,
         lines,
         line_count,
-    } = match parse_rows(body, ncol) {
+    } = match parse_rows(src, data_start..cut, ncol).map_err(io)? {
         Ok(rows) => rows,
         Err((line, stop)) => {
             let line_no = first_data_line + line;
-            return Err(IngestError::Parse {
-                file,
-                location: match &stop {
-                    Stop::Fields(_) => format!("line {line_no}"),
-                    Stop::NotNumber { col, .. } => {
-                        format!("line {line_no} column `{}`", header[*col])
-                    }
+            return Err(match stop {
+                Stop::Fields(n) => IngestError::Parse {
+                    file,
+                    location: format!("line {line_no}"),
+                    detail: format!("expected {ncol} fields, found {n}"),
                 },
-                detail: match stop {
-                    Stop::Fields(n) => format!("expected {ncol} fields, found {n}"),
-                    Stop::NotNumber { text, .. } => format!("`{text}` is not a number"),
+                Stop::NotNumber { col, text } => IngestError::Parse {
+                    file,
+                    location: format!("line {line_no} column `{}`", header[col]),
+                    detail: format!("`{text}` is not a number"),
                 },
             });
         }
@@ -119,7 +309,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
     let mut rows = values.first().map_or(0, Vec::len);
     let mut line_no = header_line + line_count;
     if !tail.is_empty() {
-        let line = tail.strip_suffix(b"\r").unwrap_or(tail);
+        let line = tail.strip_suffix(b"\r").unwrap_or(&tail);
         line_no += 1;
         if line.iter().all(|b| b.is_ascii_whitespace()) {
             if lines.is_none() {
@@ -148,6 +338,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
                     let f = trim(field);
                     let v = number(f);
                     values[c].push(v.unwrap_or(0.0));
+                    finite[c] &= v.is_none_or(f64::is_finite);
                     match (&mut valid[c], v.is_some()) {
                         (Some(m), ok) => m.push(ok),
                         (None, false) => {
@@ -163,14 +354,17 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
         }
     }
     debug_assert!(values.iter().all(|v| v.len() == rows));
+    crate::prof("csv parse");
     let columns = header
         .into_iter()
         .zip(values)
         .zip(valid)
-        .map(|((name, values), valid)| RawColumn {
+        .zip(finite)
+        .map(|(((name, values), valid), finite)| RawColumn {
             name,
             values,
             valid,
+            finite,
         })
         .collect();
     let axis = pick_axis(&file, &meta, axis)?;
@@ -196,6 +390,8 @@ struct Rows {
     values: Vec<Vec<f64>>,
     /// Per column, which rows hold a value (`None`: all of them).
     valid: Vec<Option<Vec<bool>>>,
+    /// Per column, whether every value parsed is finite.
+    finite: Vec<bool>,
     /// The line of each row (0 = the first data line), kept only when blank
     /// lines shifted them.
     lines: Option<Vec<usize>>,
@@ -204,7 +400,7 @@ struct Rows {
 }
 
 /// Why a data line is refused.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 enum Stop {
     /// The line has this many fields, not the header's.
     Fields(usize),
@@ -213,99 +409,70 @@ enum Stop {
 }
 
 /// Below this many bytes a body is parsed on the calling thread.
-const PARALLEL_BYTES: usize = 1 << 20;
+const PARALLEL_BYTES: u64 = 1 << 20;
 
-/// Parses whole lines into columns, in one piece per core (split at line
-/// boundaries). The first refused line in file order wins, as a sequential
-/// parse would find it: `Err((line index from the first data line, why))`.
-fn parse_rows(body: &[u8], ncol: usize) -> Result<Rows, (usize, Stop)> {
-    let threads = if body.len() < PARALLEL_BYTES {
+/// Runs `f` on each item, one scoped thread per item beyond the first
+/// (which runs on the calling thread); results in item order.
+fn on_threads<T: Send, R: Send>(items: Vec<T>, f: impl Fn(T) -> R + Sync) -> Vec<R> {
+    let f = &f;
+    std::thread::scope(|s| {
+        let mut items = items.into_iter();
+        let first = items.next();
+        let handles: Vec<_> = items.map(|x| s.spawn(move || f(x))).collect();
+        let mut out: Vec<R> = first.map(f).into_iter().collect();
+        out.extend(
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a CSV piece does not panic")),
+        );
+        out
+    })
+}
+
+/// Parses the whole lines of `body` into columns, in one piece per core
+/// (split at line boundaries), each piece into its own column buffers; the
+/// first piece's buffers then take the others' rows. The first refused
+/// line in file order wins, as a reading from the top would find it:
+/// `Ok(Err((line index from the first data line, why)))`.
+fn parse_rows(
+    src: Src<'_>,
+    body: Range<u64>,
+    ncol: usize,
+) -> std::io::Result<Result<Rows, (usize, Stop)>> {
+    let size = body.end - body.start;
+    let threads = if size < PARALLEL_BYTES {
         1
     } else {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
+        std::thread::available_parallelism().map_or(1, |n| n.get()) as u64
     };
-    // Piece boundaries: just after a newline near each even split.
-    let mut bounds = vec![0usize];
+    // Piece boundaries: line starts near each even split.
+    let mut bounds = vec![body.start];
     for k in 1..threads {
-        let at = body.len() * k / threads;
+        let at = body.start + size * k / threads;
         let last = *bounds.last().expect("non-empty");
-        let next = body[at.max(last)..]
-            .iter()
-            .position(|&b| b == b'\n')
-            .map_or(body.len(), |i| at.max(last) + i + 1);
-        if next > last && next < body.len() {
+        let next = src.line_start(at.max(last), body.start, body.end)?;
+        if next > last && next < body.end {
             bounds.push(next);
         }
     }
-    bounds.push(body.len());
-    let pieces: Vec<&[u8]> = bounds.windows(2).map(|w| &body[w[0]..w[1]]).collect();
-    // Each piece gets room for every row it can hold: no more than its lines,
-    // and no more than bytes / ncol (a sound row has ncol - 1 commas and a
-    // newline), so a long header over short lines cannot make it allocate
-    // beyond eight times the file.
-    let room: Vec<usize> = std::thread::scope(|s| {
-        let counts: Vec<_> = pieces
-            .iter()
-            .map(|p| s.spawn(move || count_newlines(p).min(p.len() / ncol)))
-            .collect();
-        counts
-            .into_iter()
-            .map(|h| h.join().expect("counting does not panic"))
-            .collect()
-    });
-    let total: usize = room.iter().sum();
-    let mut values: Vec<Vec<f64>> = (0..ncol).map(|_| vec![0.0; total]).collect();
-    // Per piece, per column: its share of each column buffer.
-    let mut shares: Vec<Vec<&mut [f64]>> = (0..pieces.len()).map(|_| Vec::new()).collect();
-    for col in values.iter_mut() {
-        let mut rest: &mut [f64] = col;
-        for (k, &r) in room.iter().enumerate() {
-            let (mine, more) = rest.split_at_mut(r);
-            shares[k].push(mine);
-            rest = more;
-        }
-    }
-    let outs: Vec<Piece> = std::thread::scope(|s| {
-        let handles: Vec<_> = pieces
-            .iter()
-            .zip(shares)
-            .map(|(p, mut out)| s.spawn(move || parse_piece(p, &mut out)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("parsing does not panic"))
-            .collect()
-    });
+    bounds.push(body.end);
+    let pieces: Vec<Range<u64>> = bounds.windows(2).map(|w| w[0]..w[1]).collect();
+    let rows_guess = (size / threads / (8 * ncol as u64).max(1)) as usize;
+    let outs: Vec<Piece> = on_threads(pieces, |p| {
+        let mut piece = Piece::new(ncol, rows_guess);
+        src.blocks(p, |b| piece.parse(b)).map(|()| piece)
+    })
+    .into_iter()
+    .collect::<std::io::Result<_>>()?;
+    crate::prof("csv pieces");
     let mut line0 = 0usize;
     for o in &outs {
         if let Some((line, stop)) = &o.stop {
-            let stop = match stop {
-                Stop::Fields(n) => Stop::Fields(*n),
-                Stop::NotNumber { col, text } => Stop::NotNumber {
-                    col: *col,
-                    text: text.clone(),
-                },
-            };
-            return Err((line0 + line, stop));
+            return Ok(Err((line0 + line, stop.clone())));
         }
         line0 += o.lines;
     }
     let rows: usize = outs.iter().map(|o| o.rows).sum();
-    // Rows sit at the start of each piece's room; close the holes that blank
-    // lines left (never for a file without blank lines).
-    if rows != total {
-        for col in values.iter_mut() {
-            let mut to = 0usize;
-            let mut from = 0usize;
-            for (o, &r) in outs.iter().zip(&room) {
-                col.copy_within(from..from + o.rows, to);
-                to += o.rows;
-                from += r;
-            }
-            col.truncate(rows);
-            col.shrink_to_fit();
-        }
-    }
     let valid = (0..ncol)
         .map(|c| {
             outs.iter().any(|o| o.valid[c].is_some()).then(|| {
@@ -336,83 +503,137 @@ fn parse_rows(body: &[u8], ncol: usize) -> Result<Rows, (usize, Stop)> {
         }
         l
     });
-    Ok(Rows {
+    // The first piece's columns take the other pieces' rows: one copy of
+    // those, a column per thread.
+    let mut outs = outs.into_iter();
+    let first = outs.next().expect("one piece at least");
+    let rest: Vec<Piece> = outs.collect();
+    let mut cols: Vec<(Vec<f64>, Vec<&[f64]>)> = first
+        .values
+        .into_iter()
+        .enumerate()
+        .map(|(c, v)| (v, rest.iter().map(|o| o.values[c].as_slice()).collect()))
+        .collect();
+    if !rest.is_empty() {
+        let per = cols.len().div_ceil(threads as usize);
+        std::thread::scope(|s| {
+            for group in cols.chunks_mut(per.max(1)) {
+                s.spawn(move || {
+                    for (v, more) in group {
+                        v.reserve_exact(more.iter().map(|m| m.len()).sum());
+                        for m in more.iter() {
+                            v.extend_from_slice(m);
+                        }
+                    }
+                });
+            }
+        });
+    }
+    let values = cols.into_iter().map(|(v, _)| v).collect();
+    let finite = (0..ncol)
+        .map(|c| first.finite[c] && rest.iter().all(|o| o.finite[c]))
+        .collect();
+    Ok(Ok(Rows {
         values,
         valid,
+        finite,
         lines,
         line_count: line0,
-    })
+    }))
 }
 
-fn count_newlines(b: &[u8]) -> usize {
-    // Summed in blocks so that the compiler vectorises the compare.
-    b.chunks(4096)
-        .map(|c| c.iter().filter(|&&x| x == b'\n').count())
-        .sum()
-}
-
-/// What one piece of lines gave.
+/// What one piece of lines gave so far.
 struct Piece {
     rows: usize,
     /// Lines read (up to and including a refused one).
     lines: usize,
     /// Indices (in this piece) of blank lines.
     blank: Vec<usize>,
+    values: Vec<Vec<f64>>,
     valid: Vec<Option<Vec<bool>>>,
+    /// Per column, whether every value so far is finite.
+    finite: Vec<bool>,
     stop: Option<(usize, Stop)>,
 }
 
-/// Parses the whole lines of `data` into `out` (one slice per column, room
-/// for every row), stopping at the first refused line.
-fn parse_piece(data: &[u8], out: &mut [&mut [f64]]) -> Piece {
-    let ncol = out.len();
-    let mut piece = Piece {
-        rows: 0,
-        lines: 0,
-        blank: Vec::new(),
-        valid: (0..ncol).map(|_| None).collect(),
-        stop: None,
-    };
-    let mut p = 0usize;
-    while p < data.len() {
-        let end = data[p..]
-            .iter()
-            .position(|&b| b == b'\n')
-            .map_or(data.len(), |i| p + i);
-        let line = &data[p..end];
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
-        p = end + 1;
-        let index = piece.lines;
-        piece.lines += 1;
-        if line.iter().all(|b| b.is_ascii_whitespace()) {
-            piece.blank.push(index);
-            continue;
+impl Piece {
+    fn new(ncol: usize, rows_guess: usize) -> Piece {
+        Piece {
+            rows: 0,
+            lines: 0,
+            blank: Vec::new(),
+            values: (0..ncol).map(|_| Vec::with_capacity(rows_guess)).collect(),
+            valid: (0..ncol).map(|_| None).collect(),
+            finite: vec![true; ncol],
+            stop: None,
         }
-        if let Err(stop) = parse_line(line, piece.rows, out, &mut piece.valid) {
-            piece.stop = Some((index, stop));
-            return piece;
-        }
-        piece.rows += 1;
     }
-    piece
+
+    /// Parses whole lines (`data` ends with a newline); false once a line
+    /// is refused.
+    fn parse(&mut self, data: &[u8]) -> bool {
+        let mut p = 0usize;
+        while p < data.len() {
+            let end = memchr::memchr(b'\n', &data[p..]).map_or(data.len(), |i| p + i);
+            let line = &data[p..end];
+            let line = line.strip_suffix(b"\r").unwrap_or(line);
+            p = end + 1;
+            let index = self.lines;
+            self.lines += 1;
+            if line.first().is_none_or(u8::is_ascii_whitespace)
+                && line.iter().all(u8::is_ascii_whitespace)
+            {
+                self.blank.push(index);
+                continue;
+            }
+            if let Err(stop) = parse_line(
+                line,
+                self.rows,
+                &mut self.values,
+                &mut self.valid,
+                &mut self.finite,
+            ) {
+                self.stop = Some((index, stop));
+                return false;
+            }
+            self.rows += 1;
+        }
+        true
+    }
 }
 
-/// One data line into row `row` of `out`; the line's field count is
-/// checked before any of its numbers is judged.
+/// One data line as row `row`, pushed onto `out` (one buffer per column);
+/// the line's field count is judged before any of its numbers. On an error
+/// some columns may hold a value of this row: the caller stops.
 fn parse_line(
     line: &[u8],
     row: usize,
-    out: &mut [&mut [f64]],
+    out: &mut [Vec<f64>],
     valid: &mut [Option<Vec<bool>>],
+    finite: &mut [bool],
 ) -> Result<(), Stop> {
     let ncol = out.len();
-    let fields = || line.iter().filter(|&&b| b == b',').count() + 1;
+    let fields = || memchr::memchr_iter(b',', line).count() + 1;
     let mut start = 0usize;
     for c in 0..ncol {
-        let end = line[start..]
-            .iter()
-            .position(|&b| b == b',')
-            .map_or(line.len(), |i| start + i);
+        let rest = &line[start..];
+        // The usual field: a number that fills it, parsed in one pass.
+        if let Some(b'0'..=b'9' | b'-' | b'.') = rest.first()
+            && let Ok((v, n)) = fast_float2::parse_partial::<f64, _>(rest)
+            && matches!(rest.get(n), None | Some(b','))
+        {
+            if (n == rest.len()) != (c + 1 == ncol) {
+                return Err(Stop::Fields(fields()));
+            }
+            out[c].push(v);
+            finite[c] &= v.is_finite();
+            if let Some(m) = &mut valid[c] {
+                m.push(true);
+            }
+            start += n + 1;
+            continue;
+        }
+        let end = memchr::memchr(b',', rest).map_or(line.len(), |i| start + i);
         let last = end == line.len();
         if last != (c + 1 == ncol) {
             return Err(Stop::Fields(fields()));
@@ -435,14 +656,14 @@ fn parse_line(
                 }
             }
         };
+        out[c].push(v.unwrap_or(0.0));
+        finite[c] &= v.is_none_or(f64::is_finite);
         match v {
-            Some(v) => {
-                out[c][row] = v;
+            Some(_) => {
                 if let Some(m) = &mut valid[c] {
                     m.push(true);
                 }
             }
-            // The buffer already holds 0.0 there.
             None => valid[c].get_or_insert_with(|| vec![true; row]).push(false),
         }
         start = end + 1;
@@ -514,10 +735,6 @@ fn trim(f: &[u8]) -> &[u8] {
         .rposition(|b| !b.is_ascii_whitespace())
         .map_or(s, |e| e + 1);
     &f[s..e.max(s)]
-}
-
-fn memchr(s: &[u8]) -> Option<usize> {
-    s.iter().position(|&b| b == b'\n')
 }
 
 /// The axis of a one-axis file: its `axis` metadata, else the one asked
@@ -600,7 +817,7 @@ pub fn write(path: &Path, log: &RunLog) -> Result<(), IngestError> {
 
 #[cfg(test)]
 mod tests {
-    use super::number;
+    use super::{Stop, number, parse_line};
 
     /// The fast path parses exactly as `str::parse::<f64>`: same values
     /// (bit for bit) and the same refusals, on plain decimals of every
@@ -670,6 +887,25 @@ mod tests {
                 want.map(f64::to_bits),
                 "`{c}`: fast {got:?}, std {want:?}"
             );
+            // The same field inside a line, first and last: the one-pass
+            // path of `parse_line` agrees (fields are trimmed first).
+            let field = c.trim_matches(|ch: char| ch.is_ascii_whitespace());
+            let want = field.parse::<f64>().ok();
+            for (k, line) in [(0, format!("{c},7")), (1, format!("7,{c}"))] {
+                let mut out = vec![Vec::new(), Vec::new()];
+                let mut valid = vec![None, None];
+                let got = parse_line(line.as_bytes(), 0, &mut out, &mut valid, &mut [true; 2]);
+                match want {
+                    Some(w) => {
+                        assert!(got.is_ok(), "`{line}`: {got:?}");
+                        assert_eq!(out[k][0].to_bits(), w.to_bits(), "`{line}`");
+                    }
+                    None => assert!(
+                        matches!(got, Err(Stop::NotNumber { col, .. }) if col == k),
+                        "`{line}`: {got:?}"
+                    ),
+                }
+            }
         }
     }
 }

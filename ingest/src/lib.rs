@@ -28,13 +28,30 @@ mod error;
 pub mod fuzzing;
 pub mod live;
 pub mod mcap;
+mod parallel;
 pub mod parquet;
+mod parquet_fast;
 mod runlog;
 mod thrift_pages;
 
 use std::path::Path;
 
 pub use error::{IngestError, Warning};
+
+#[doc(hidden)]
+pub fn prof(what: &str) {
+    use std::sync::Mutex;
+    static LAST: Mutex<Option<std::time::Instant>> = Mutex::new(None);
+    if std::env::var_os("FMSCOPE_INGEST_PROFILE").is_none() {
+        return;
+    }
+    let mut l = LAST.lock().unwrap();
+    let now = std::time::Instant::now();
+    if let Some(t) = *l {
+        eprintln!("PROF {what}: {:.1} ms", (now - t).as_secs_f64() * 1e3);
+    }
+    *l = Some(now);
+}
 pub use runlog::{REQUIRED, RunLog, SIGNALS, Source, unit_of};
 
 /// The three containers, chosen by file extension.
@@ -66,13 +83,17 @@ impl Format {
 /// Reads one axis of a log. `axis: None` takes the file's only axis (an
 /// MCAP file with several axes then is an error that lists them).
 pub fn read(path: &Path, axis: Option<&str>) -> Result<RunLog, IngestError> {
-    let format = Format::of(path)?;
-    if format == Format::Mcap {
+    prof("start");
+    let r = match Format::of(path)? {
         // Streamed chunk by chunk: memory is the table, not the file.
-        return mcap::read(path, axis);
-    }
-    let bytes = read_file(path).map_err(|e| IngestError::io(path, "read", e))?;
-    read_bytes(format, path, &bytes, axis)
+        Format::Mcap => mcap::read(path, axis),
+        // Read in blocks of lines by one thread per core.
+        Format::Csv => csv::read(path, axis),
+        // Column chunks read and decoded on every core.
+        Format::Parquet => parquet::read(path, axis),
+    };
+    prof("read");
+    r
 }
 
 /// Below this size a file is read on the calling thread.
@@ -81,7 +102,7 @@ const PARALLEL_READ_BYTES: u64 = 8 << 20;
 /// Reads a whole file. A large one is read in one range per core at once:
 /// copying out of the page cache (and faulting in the buffer) is most of
 /// the cost of a read, and it splits.
-fn read_file(path: &Path) -> std::io::Result<Vec<u8>> {
+pub(crate) fn read_file(path: &Path) -> std::io::Result<Vec<u8>> {
     #[cfg(unix)]
     {
         use std::io::Read;

@@ -1125,15 +1125,9 @@ fn sort_dedup(ch: &mut Chan, file: &str, warnings: &mut Vec<Warning>) {
 /// The median interval of message times in ns, in seconds (as
 /// `median_interval` of the times in seconds, without holding them).
 fn median_interval_ns(ns: &[u64]) -> Option<f64> {
-    if ns.len() < 2 {
-        return None;
-    }
-    let mut d: Vec<f64> = ns
-        .windows(2)
-        .map(|w| w[1] as f64 / 1e9 - w[0] as f64 / 1e9)
-        .collect();
-    let m = d.len() / 2;
-    Some(*d.select_nth_unstable_by(m, f64::total_cmp).1)
+    crate::runlog::median_of(ns.len().checked_sub(1)?, || {
+        ns.windows(2).map(|w| w[1] as f64 / 1e9 - w[0] as f64 / 1e9)
+    })
 }
 
 /// Puts a channel's signals `keys` (indices into `names`/`values`, its
@@ -1170,6 +1164,7 @@ fn align(
                     name: names[k].clone(),
                     values: v,
                     valid,
+                    finite: false,
                 }
             })
             .collect();
@@ -1188,6 +1183,7 @@ fn align(
             name: names[k].clone(),
             values: Vec::with_capacity(base.len()),
             valid: Some(Vec::with_capacity(base.len())),
+            finite: false,
         })
         .collect();
     let (mut before, mut after, mut in_gaps) = (0usize, 0usize, 0usize);

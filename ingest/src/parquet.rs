@@ -10,12 +10,80 @@ use polars::prelude::*;
 
 use crate::csv::pick_axis;
 use crate::error::{IngestError, Warning, origin};
+use crate::parquet_fast::PqSrc;
 use crate::runlog::{RawColumn, RowLabel, RunLog};
 
 const MAGIC: &[u8; 4] = b"PAR1";
 
+/// Reads a Parquet log file. Files of flat f64 columns (what fmscope and
+/// polars write) take the fast path (`parquet_fast`: column chunks read and
+/// decoded straight into the columns, on every core); any other file, or
+/// one the fast path does not like, is read whole and decoded by polars.
+pub fn read(path: &Path, axis: Option<&str>) -> Result<RunLog, IngestError> {
+    #[cfg(unix)]
+    {
+        let f = std::fs::File::open(path).map_err(|e| IngestError::io(path, "read", e))?;
+        let len = f
+            .metadata()
+            .map_err(|e| IngestError::io(path, "read", e))?
+            .len();
+        if let Some((columns, kv)) = crate::parquet_fast::read(PqSrc::File(&f), len) {
+            crate::prof("pq fast");
+            return finish(path, columns, kv, Vec::new(), axis);
+        }
+    }
+    let bytes = crate::read_file(path).map_err(|e| IngestError::io(path, "read", e))?;
+    read_polars(path, &bytes, axis)
+}
+
 /// Reads a Parquet log held in memory (`path` names it in messages).
 pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, IngestError> {
+    if let Some((columns, kv)) = crate::parquet_fast::read(PqSrc::Mem(bytes), bytes.len() as u64) {
+        return finish(path, columns, kv, Vec::new(), axis);
+    }
+    read_polars(path, bytes, axis)
+}
+
+/// [`read_bytes`] by polars' decoder alone (the reference the fast path is
+/// tested against).
+#[doc(hidden)]
+pub fn read_bytes_polars(
+    path: &Path,
+    bytes: &[u8],
+    axis: Option<&str>,
+) -> Result<RunLog, IngestError> {
+    read_polars(path, bytes, axis)
+}
+
+/// Whether the fast path reads these bytes (for the tests).
+#[doc(hidden)]
+pub fn fast_path_reads(bytes: &[u8]) -> bool {
+    crate::parquet_fast::read(PqSrc::Mem(bytes), bytes.len() as u64).is_some()
+}
+
+/// The table from the columns and key-value metadata a reader found.
+fn finish(
+    path: &Path,
+    columns: Vec<RawColumn>,
+    kv: Vec<(String, String)>,
+    warnings: Vec<Warning>,
+    axis: Option<&str>,
+) -> Result<RunLog, IngestError> {
+    let file = origin(path);
+    let mut meta = BTreeMap::new();
+    for (k, v) in kv {
+        // Arrow's own schema blob is an implementation detail, not run metadata.
+        if k == "ARROW:schema" {
+            continue;
+        }
+        meta.insert(k, v);
+    }
+    let axis = pick_axis(&file, &meta, axis)?;
+    RunLog::from_raw(&file, axis, meta, columns, RowLabel::Row, warnings, None)
+}
+
+/// The polars path: checks, then polars decodes the file held in memory.
+fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, IngestError> {
     let file = origin(path);
     if bytes.len() < 4 || &bytes[..4] != MAGIC {
         return Err(IngestError::BadMagic {
@@ -56,9 +124,11 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
     let result =
         std::panic::catch_unwind(|| -> PolarsResult<(DataFrame, Vec<(String, String)>)> {
             let mut reader = ParquetReader::new(Cursor::new(bytes));
+            crate::prof("pq checks");
             if let Some(why) = implausible(reader.get_metadata()?, bytes) {
                 return Err(PolarsError::ComputeError(why.into()));
             }
+            crate::prof("pq implausible");
             let kv = reader
                 .get_metadata()?
                 .key_value_metadata()
@@ -71,6 +141,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
                 .unwrap_or_default();
             Ok((reader.finish()?, kv))
         });
+    crate::prof("pq finish");
     let (df, kv) = match result {
         Ok(r) => r.map_err(pq_err)?,
         Err(_) => {
@@ -80,15 +151,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
             });
         }
     };
-    let mut meta = BTreeMap::new();
     let mut warnings = Vec::new();
-    for (k, v) in kv {
-        // Arrow's own schema blob is an implementation detail, not run metadata.
-        if k == "ARROW:schema" {
-            continue;
-        }
-        meta.insert(k, v);
-    }
     let mut kept = Vec::with_capacity(df.width());
     for col in df.columns() {
         let name = col.name().to_string();
@@ -108,11 +171,10 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
     }
     // Each column to one contiguous f64 buffer (polars holds one array per
     // row group): the columns spread over the cores.
-    let columns = per_column_parallel(&kept, |col| to_raw(col).map_err(pq_err))
+    let columns = crate::parallel::map(kept, |col| to_raw(col).map_err(pq_err))
         .into_iter()
         .collect::<Result<Vec<_>, _>>()?;
-    let axis = pick_axis(&file, &meta, axis)?;
-    RunLog::from_raw(&file, axis, meta, columns, RowLabel::Row, warnings, None)
+    finish(path, columns, kv, warnings, axis)
 }
 
 /// One numeric column as f64 values plus a validity mask (`None`: no nulls),
@@ -144,43 +206,8 @@ fn to_raw(col: &Column) -> PolarsResult<RawColumn> {
         name: col.name().to_string(),
         values,
         valid,
+        finite: false,
     })
-}
-
-/// `f` over `items`, the items dealt round-robin to one scoped thread per
-/// core; results in item order.
-pub(crate) fn per_column_parallel<T: Sync, R: Send>(
-    items: &[T],
-    f: impl Fn(&T) -> R + Sync,
-) -> Vec<R> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(items.len());
-    if threads <= 1 {
-        return items.iter().map(f).collect();
-    }
-    let f = &f;
-    let mut out: Vec<(usize, R)> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads)
-            .map(|k| {
-                s.spawn(move || {
-                    items
-                        .iter()
-                        .enumerate()
-                        .skip(k)
-                        .step_by(threads)
-                        .map(|(i, x)| (i, f(x)))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a column conversion does not panic"))
-            .collect()
-    });
-    out.sort_by_key(|(i, _)| *i);
-    out.into_iter().map(|(_, r)| r).collect()
 }
 
 /// Most rows accepted from one file (18.6 h at 4 kHz): a guard against a
@@ -190,60 +217,88 @@ pub const MAX_ROWS: usize = 1 << 28;
 /// Checks the footer's sizes before any column is decoded (polars sizes
 /// its buffers from them): a reason to refuse the file, or `None`.
 fn implausible(md: &polars::io::parquet::read::FileMetadata, bytes: &[u8]) -> Option<String> {
-    let file_len = bytes.len();
-    if md.num_rows > MAX_ROWS {
-        return Some(format!(
-            "footer claims {} rows, more than the {MAX_ROWS} accepted",
-            md.num_rows
-        ));
+    let file_len = bytes.len() as u64;
+    if let Some(why) = rows_problem(md) {
+        return Some(why);
     }
-    let mut sum = 0usize;
     for (g, rg) in md.row_groups.iter().enumerate() {
-        let rows = rg.num_rows();
-        sum = sum.saturating_add(rows);
         for (c, col) in rg.parquet_columns().iter().enumerate() {
-            let bad = |what: &str, v: i64| {
-                Some(format!(
-                    "row group {g} column chunk {c}: {what} {v} is impossible"
-                ))
+            let range = match chunk_range(g, c, col, rg.num_rows(), file_len) {
+                Ok(r) => r,
+                Err(why) => return Some(why),
             };
-            if col.num_values() < 0 || col.num_values() as u64 > rows as u64 {
-                return bad(&format!("value count (for {rows} rows)"), col.num_values());
-            }
-            if col.compressed_size() < 0 || col.compressed_size() as u64 > file_len as u64 {
-                return bad(
-                    &format!("compressed size (file of {file_len} bytes)"),
-                    col.compressed_size(),
-                );
-            }
-            if col.uncompressed_size() < 0 || col.uncompressed_size() as u64 > 1 << 34 {
-                return bad("uncompressed size", col.uncompressed_size());
-            }
-            if col.data_page_offset() < 0 || col.data_page_offset() as u64 >= file_len as u64 {
-                return bad("data page offset", col.data_page_offset());
-            }
-            let start = col
-                .dictionary_page_offset()
-                .unwrap_or(col.data_page_offset());
-            let end = start.saturating_add(col.compressed_size());
-            if start < 0 || end as u64 > file_len as u64 {
-                return bad("column chunk end", end);
-            }
             if let Err(why) = crate::thrift_pages::check_chunk(
-                &bytes[start as usize..end as usize],
+                &bytes[range.start as usize..range.end as usize],
                 col.num_values(),
             ) {
                 return Some(format!("row group {g} column chunk {c}: {why}"));
             }
         }
     }
-    if sum != md.num_rows {
-        return Some(format!(
+    sum_problem(md)
+}
+
+/// The footer's row count beyond [`MAX_ROWS`].
+pub(crate) fn rows_problem(md: &polars::io::parquet::read::FileMetadata) -> Option<String> {
+    (md.num_rows > MAX_ROWS).then(|| {
+        format!(
+            "footer claims {} rows, more than the {MAX_ROWS} accepted",
+            md.num_rows
+        )
+    })
+}
+
+/// The row groups' rows not adding up to the footer's count.
+pub(crate) fn sum_problem(md: &polars::io::parquet::read::FileMetadata) -> Option<String> {
+    let sum = md
+        .row_groups
+        .iter()
+        .fold(0usize, |s, rg| s.saturating_add(rg.num_rows()));
+    (sum != md.num_rows).then(|| {
+        format!(
             "footer claims {} rows but its row groups hold {sum}",
             md.num_rows
+        )
+    })
+}
+
+/// The byte range of column chunk `c` of row group `g` (`rows` rows) in a
+/// file of `file_len` bytes, after the footer's claims about it are checked.
+pub(crate) fn chunk_range(
+    g: usize,
+    c: usize,
+    col: &polars_parquet::parquet::metadata::ColumnChunkMetadata,
+    rows: usize,
+    file_len: u64,
+) -> Result<std::ops::Range<u64>, String> {
+    let bad =
+        |what: &str, v: i64| format!("row group {g} column chunk {c}: {what} {v} is impossible");
+    if col.num_values() < 0 || col.num_values() as u64 > rows as u64 {
+        return Err(bad(
+            &format!("value count (for {rows} rows)"),
+            col.num_values(),
         ));
     }
-    None
+    if col.compressed_size() < 0 || col.compressed_size() as u64 > file_len {
+        return Err(bad(
+            &format!("compressed size (file of {file_len} bytes)"),
+            col.compressed_size(),
+        ));
+    }
+    if col.uncompressed_size() < 0 || col.uncompressed_size() as u64 > 1 << 34 {
+        return Err(bad("uncompressed size", col.uncompressed_size()));
+    }
+    if col.data_page_offset() < 0 || col.data_page_offset() as u64 >= file_len {
+        return Err(bad("data page offset", col.data_page_offset()));
+    }
+    let start = col
+        .dictionary_page_offset()
+        .unwrap_or(col.data_page_offset());
+    let end = start.saturating_add(col.compressed_size());
+    if start < 0 || end as u64 > file_len {
+        return Err(bad("column chunk end", end));
+    }
+    Ok(start as u64..end as u64)
 }
 
 /// Writes one axis as Parquet (zstd), metadata (with `axis`) as key-value metadata.

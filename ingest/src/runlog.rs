@@ -81,11 +81,56 @@ impl Source {
 
 /// Median of successive differences (`None` below two samples).
 pub(crate) fn median_interval(t: &[f64]) -> Option<f64> {
-    if t.len() < 2 {
+    median_of(t.len().checked_sub(1)?, || {
+        t.windows(2).map(|w| w[1] - w[0])
+    })
+}
+
+/// The median (the element at sorted position n / 2 under `total_cmp`) of
+/// the `n` values `values()` yields. Regular sampling gives few distinct
+/// intervals: they are counted in a small table without holding the
+/// values; past 32 distinct ones the values are collected and selected.
+pub(crate) fn median_of<I: Iterator<Item = f64>>(n: usize, values: impl Fn() -> I) -> Option<f64> {
+    if n == 0 {
         return None;
     }
-    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let m = d.len() / 2;
+    let m = n / 2;
+    let mut table: Vec<(u64, usize)> = Vec::with_capacity(32);
+    let mut few = true;
+    let mut last = 0usize;
+    for x in values() {
+        let bits = x.to_bits();
+        if table.get(last).is_some_and(|e| e.0 == bits) {
+            table[last].1 += 1;
+            continue;
+        }
+        match table.iter().position(|e| e.0 == bits) {
+            Some(i) => {
+                table[i].1 += 1;
+                last = i;
+            }
+            None if table.len() < 32 => {
+                table.push((bits, 1));
+                last = table.len() - 1;
+            }
+            None => {
+                few = false;
+                break;
+            }
+        }
+    }
+    if few {
+        table.sort_by(|a, b| f64::from_bits(a.0).total_cmp(&f64::from_bits(b.0)));
+        let mut seen = 0usize;
+        for (bits, count) in table {
+            seen += count;
+            if seen > m {
+                return Some(f64::from_bits(bits));
+            }
+        }
+        return None;
+    }
+    let mut d: Vec<f64> = values().collect();
     Some(*d.select_nth_unstable_by(m, f64::total_cmp).1)
 }
 
@@ -98,8 +143,8 @@ pub(crate) fn fmt_s(x: f64) -> String {
 
 /// Says where the kept time base jumps by more than 1.5× its median
 /// interval: samples are missing there, and nothing fills them.
-fn warn_time_gaps(file: &str, t: &[f64], warnings: &mut Vec<Warning>) {
-    let Some(m) = median_interval(t) else { return };
+fn warn_time_gaps(file: &str, t: &[f64], median: Option<f64>, warnings: &mut Vec<Warning>) {
+    let Some(m) = median else { return };
     let lim = 1.5 * m;
     let mut count = 0usize;
     let mut shown = Vec::new();
@@ -125,29 +170,31 @@ fn warn_time_gaps(file: &str, t: &[f64], warnings: &mut Vec<Warning>) {
     }
 }
 
-fn table_source(frame: &DataFrame) -> Vec<Source> {
+/// The one source of a table: its columns after `t`, its rows, the median
+/// interval of its `t`.
+fn table_source(frame: &DataFrame, median_interval_s: Option<f64>) -> Vec<Source> {
     let names: Vec<String> = frame
         .get_column_names()
         .iter()
         .skip(1)
         .map(|s| s.to_string())
         .collect();
-    let t = frame
-        .column("t")
-        .ok()
-        .and_then(|c| {
-            c.as_materialized_series()
-                .f64()
-                .ok()
-                .and_then(|c| c.cont_slice().ok().map(|s| s.to_vec()))
-        })
-        .unwrap_or_default();
     vec![Source {
         name: "table".into(),
         signals: names,
         samples: frame.height(),
-        median_interval_s: median_interval(&t),
+        median_interval_s,
     }]
+}
+
+/// The frame's complete `t` column.
+fn t_of(frame: &DataFrame) -> &[f64] {
+    frame
+        .column("t")
+        .ok()
+        .and_then(|c| c.as_materialized_series().f64().ok())
+        .and_then(|c| c.cont_slice().ok())
+        .unwrap_or_default()
 }
 
 /// How rows are named in messages: CSV lines, Parquet rows, MCAP times.
@@ -169,6 +216,9 @@ pub(crate) struct RawColumn {
     pub name: String,
     pub values: Vec<f64>,
     pub valid: Option<Vec<bool>>,
+    /// Every value is known to be finite (the reader checked as it went);
+    /// `false`: [`RunLog::from_raw`] checks.
+    pub finite: bool,
 }
 
 impl RawColumn {
@@ -177,6 +227,7 @@ impl RawColumn {
             name,
             values,
             valid: None,
+            finite: false,
         }
     }
     fn is_valid(&self, i: usize) -> bool {
@@ -214,20 +265,23 @@ fn finish_column(
     c: RawColumn,
     keep: &[bool],
     kept: usize,
-    name_row: &dyn Fn(usize) -> String,
-    blanked: &mut Vec<(String, Tally)>,
-) -> Column {
-    let n = keep.len();
+    name_row: &(dyn Fn(usize) -> String + Sync),
+) -> (Column, Option<(String, Tally)>) {
+    let n = c.values.len();
     // Fast path: every row kept, nothing missing, all finite: move the buffer.
-    if kept == n && c.valid.is_none() && c.values.iter().all(|v| v.is_finite()) {
-        return Float64Chunked::from_vec(c.name.as_str().into(), c.values).into_column();
+    if kept == n && c.valid.is_none() && (c.finite || all_finite(&c.values)) {
+        return (
+            Float64Chunked::from_vec(c.name.as_str().into(), c.values).into_column(),
+            None,
+        );
     }
     let mut tally = Tally::default();
     let mut values = Vec::with_capacity(kept);
     let mut valid = Vec::with_capacity(kept);
     let mut any_missing = false;
     for i in 0..n {
-        if !keep[i] {
+        // An empty `keep`: every row is kept.
+        if !keep.is_empty() && !keep[i] {
             continue;
         }
         let present = c.is_valid(i);
@@ -252,10 +306,24 @@ fn finish_column(
     } else {
         Float64Chunked::from_vec(name.as_str().into(), values)
     };
-    if tally.count > 0 {
-        blanked.push((name, tally));
-    }
-    series.into_column()
+    let blanked = (tally.count > 0).then_some((name, tally));
+    (series.into_column(), blanked)
+}
+
+/// Whether each value is greater than the one before (in blocks without
+/// early exit, so that the compare vectorises).
+fn strictly_increasing(v: &[f64]) -> bool {
+    let (a, b) = (&v[..v.len().saturating_sub(1)], v.get(1..).unwrap_or(&[]));
+    a.chunks(1024)
+        .zip(b.chunks(1024))
+        .all(|(x, y)| x.iter().zip(y).fold(true, |ok, (p, q)| ok & (p < q)))
+}
+
+/// Whether every value is finite (in blocks without early exit, so that
+/// the compare vectorises).
+fn all_finite(v: &[f64]) -> bool {
+    v.chunks(1024)
+        .all(|c| c.iter().fold(true, |ok, x| ok & x.is_finite()))
 }
 
 impl RunLog {
@@ -345,7 +413,7 @@ impl RunLog {
         })?;
         Ok(RunLog {
             axis,
-            sources: table_source(&frame),
+            sources: table_source(&frame, median_interval(t_of(&frame))),
             frame,
             meta,
             warnings: Vec::new(),
@@ -449,12 +517,18 @@ impl RunLog {
             .filter(|(_, c)| REQUIRED.contains(&c.name.as_str()))
             .map(|(i, _)| i)
             .collect();
-        let mut keep = vec![false; n];
         let mut t_bad = Tally::default();
         let mut t_order = Tally::default();
         let mut req_missing: Vec<Tally> = req_idx.iter().map(|_| Tally::default()).collect();
         let mut last_t = f64::NEG_INFINITY;
-        for i in 0..n {
+        // The usual log: nothing missing, all finite, t increasing: every
+        // row is kept (`keep` stays empty), checked in a few vector passes.
+        let sound = |c: &RawColumn| c.valid.is_none() && (c.finite || all_finite(&c.values));
+        let clean = sound(&t)
+            && req_idx.iter().all(|&ci| sound(&columns[ci]))
+            && strictly_increasing(&t.values);
+        let mut keep = if clean { Vec::new() } else { vec![false; n] };
+        for i in (0..n).filter(|_| !clean) {
             let ti_v = t.values[i];
             if !t.is_valid(i) || !ti_v.is_finite() {
                 t_bad.add(|| name_row(i));
@@ -525,7 +599,11 @@ impl RunLog {
                 );
             }
         }
-        let kept = keep.iter().filter(|k| **k).count();
+        let kept = if clean {
+            n
+        } else {
+            keep.iter().filter(|k| **k).count()
+        };
         if kept == 0 {
             return Err(IngestError::NoSamples {
                 file: file.into(),
@@ -539,12 +617,17 @@ impl RunLog {
         }
         // Column order: t first, then as the reader found them. Each raw
         // buffer is dropped as soon as its table column is built.
+        crate::prof("from_raw checks");
         let mut cols = Vec::with_capacity(columns.len() + 1);
         let mut blank = Vec::new();
-        for c in columns {
-            cols.push(finish_column(c, &keep, kept, &name_row, &mut blank));
+        // The columns spread over the cores; they are independent.
+        for (col, tally) in
+            crate::parallel::map(columns, |c| finish_column(c, &keep, kept, &name_row))
+        {
+            cols.push(col);
+            blank.extend(tally);
         }
-        let t_col = finish_column(t, &keep, kept, &|i| format!("row {i}"), &mut blank);
+        let (t_col, _) = finish_column(t, &keep, kept, &|i| format!("row {i}"));
         cols.insert(0, t_col);
         for (name, tally) in blank {
             warn(
@@ -562,21 +645,58 @@ impl RunLog {
             location: "frame".into(),
             detail: e.to_string(),
         })?;
-        if let Some(tk) = frame
-            .column("t")
-            .ok()
-            .and_then(|c| c.as_materialized_series().f64().ok())
-            .and_then(|c| c.cont_slice().ok())
-        {
-            warn_time_gaps(file, tk, &mut warnings);
-        }
+        crate::prof("from_raw columns");
+        let median = median_interval(t_of(&frame));
+        crate::prof("from_raw median");
+        warn_time_gaps(file, t_of(&frame), median, &mut warnings);
         meta.insert("axis".into(), axis.clone());
         Ok(RunLog {
             axis,
-            sources: sources.unwrap_or_else(|| table_source(&frame)),
+            sources: sources.unwrap_or_else(|| table_source(&frame, median)),
             frame,
             meta,
             warnings,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median_of;
+
+    /// The counting median is the selected one, bit for bit, with few and
+    /// with many distinct values, odd and even counts, zeros of both signs.
+    #[test]
+    fn inv_median_of_is_the_selected_median() {
+        let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for case in 0..200 {
+            let n = 1 + (next() % 500) as usize;
+            let distinct = [1, 2, 5, 31, 32, 33, 1000][case % 7];
+            let pool: Vec<f64> = (0..distinct)
+                .map(|k| match k % 5 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    _ => (next() % 1000) as f64 * 1e-4 - 0.05,
+                })
+                .collect();
+            let v: Vec<f64> = (0..n)
+                .map(|_| pool[(next() % distinct as u64) as usize])
+                .collect();
+            let mut sorted = v.clone();
+            let want = *sorted.select_nth_unstable_by(n / 2, f64::total_cmp).1;
+            let got = median_of(n, || v.iter().copied()).unwrap();
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "case {case}: n {n}, {distinct} distinct"
+            );
+        }
+        assert_eq!(median_of(0, || std::iter::empty()), None);
     }
 }

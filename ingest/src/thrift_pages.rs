@@ -13,18 +13,19 @@ struct Rd<'a> {
     p: usize,
 }
 
-/// The integer fields of one struct (field id → value), nested structs kept by id.
+/// The integer (and boolean, as 0/1) fields of one struct (field id →
+/// value), nested structs kept by id.
 #[derive(Default)]
-struct Fields {
+pub(crate) struct Fields {
     ints: Vec<(i16, i64)>,
     structs: Vec<(i16, Fields)>,
 }
 
 impl Fields {
-    fn int(&self, id: i16) -> Option<i64> {
+    pub(crate) fn int(&self, id: i16) -> Option<i64> {
         self.ints.iter().find(|f| f.0 == id).map(|f| f.1)
     }
-    fn sub(&self, id: i16) -> Option<&Fields> {
+    pub(crate) fn sub(&self, id: i16) -> Option<&Fields> {
         self.structs.iter().find(|f| f.0 == id).map(|f| &f.1)
     }
 }
@@ -63,7 +64,12 @@ impl Rd<'_> {
     /// Reads (or skips) one value of compact type `t`.
     fn value(&mut self, t: u8, depth: u32, out: Option<(&mut Fields, i16)>) -> Result<(), String> {
         match t {
-            1 | 2 => {}
+            // A boolean field's value is its type: 1 true, 2 false.
+            1 | 2 => {
+                if let Some((f, id)) = out {
+                    f.ints.push((id, i64::from(t == 1)));
+                }
+            }
             3 => {
                 self.byte()?;
             }
@@ -195,4 +201,11 @@ pub(crate) fn check_chunk(chunk: &[u8], num_values: i64) -> Result<(), String> {
         r.p += comp as usize;
     }
     Ok(())
+}
+
+/// The page header at the start of `bytes` and its length in bytes.
+pub(crate) fn page_header(bytes: &[u8]) -> Result<(Fields, usize), String> {
+    let mut r = Rd { b: bytes, p: 0 };
+    let h = r.structure(0)?;
+    Ok((h, r.p))
 }

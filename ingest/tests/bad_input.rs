@@ -513,7 +513,8 @@ fn regress_parquet_page_header_with_negative_count_is_refused() {
 /// A CSV text of `rows` data rows (t, demand_pos, pos, dp) with what the
 /// reader must handle anywhere in it: blank lines, CRLF, padded fields,
 /// empty dp fields and `inf`. Returns the text, the file line of each row,
-/// and each row's expected dp (None where empty).
+/// and each row's expected dp (None where empty). One line is longer than
+/// the reader's 4 MiB block.
 fn awkward_csv(rows: usize) -> (String, Vec<usize>, Vec<Option<f64>>) {
     let mut s = String::from("# axis: inner\nt,demand_pos,pos,dp\n");
     let mut line = 2;
@@ -530,6 +531,8 @@ fn awkward_csv(rows: usize) -> (String, Vec<usize>, Vec<Option<f64>>) {
         let dp_text = match dp {
             None => String::new(),
             Some(x) if x.is_infinite() => "inf".into(),
+            // One field padded past the 4 MiB read block: the block grows.
+            Some(x) if i == rows / 3 => format!("{x}{}", " ".repeat(5 << 20)),
             Some(x) => format!(" {x} "),
         };
         line += 1;

@@ -6,5 +6,6 @@ mod conformance;
 mod fuzz_corpus;
 mod live;
 mod memory;
+mod parquet_fast;
 mod roundtrip;
 mod synthetic_mcap;
