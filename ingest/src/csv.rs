@@ -675,7 +675,7 @@ fn parse_line(
 /// plain decimal form (`-12.5e-3`) takes a faster parser with the same
 /// correctly rounded result; anything else (`inf`, `NaN`, garbage) goes
 /// to the standard library.
-fn number(f: &[u8]) -> Option<f64> {
+pub(crate) fn number(f: &[u8]) -> Option<f64> {
     if is_plain_decimal(f)
         && let Ok(v) = fast_float2::parse::<f64, _>(f)
     {

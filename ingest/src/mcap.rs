@@ -160,15 +160,6 @@ impl<R: Read + Seek> Src<'_, R> {
     }
 }
 
-/// Buffers reused from chunk to chunk: the memory of a walk is these plus
-/// one record, whatever the size of the file.
-#[derive(Default)]
-struct ChunkBufs {
-    compressed: Vec<u8>,
-    records: Vec<u8>,
-    zstd: Option<zstd::bulk::Decompressor<'static>>,
-}
-
 /// The fields of a Chunk record before its records.
 struct ChunkHead {
     start: u64,
@@ -249,17 +240,16 @@ fn refuse_chunk(h: &ChunkHead) -> Option<String> {
     None
 }
 
-/// Decompresses `data` (the chunk's records as stored) into `out` and
-/// checks its size and CRC; an uncompressed chunk is checked in place.
-fn decompress<'a>(
+/// Decompresses a chunk's records (`data`, as stored; taken, to be the
+/// result itself when uncompressed) and checks their size and CRC.
+fn decompress(
     h: &ChunkHead,
-    data: &'a [u8],
-    out: &'a mut Vec<u8>,
+    data: &mut Vec<u8>,
     zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
-) -> Result<&'a [u8], String> {
+) -> Result<Vec<u8>, String> {
     let n = h.uncompressed_size as usize;
-    let out: &[u8] = match h.compression.as_deref() {
-        Ok("") => data,
+    let out: Vec<u8> = match h.compression.as_deref() {
+        Ok("") => std::mem::take(data),
         Ok("zstd") => {
             let d = match zstd {
                 Some(d) => d,
@@ -267,14 +257,12 @@ fn decompress<'a>(
                     zstd.insert(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?)
                 }
             };
-            *out = d.decompress(data, n).map_err(|e| format!("zstd: {e}"))?;
-            out
+            d.decompress(data, n).map_err(|e| format!("zstd: {e}"))?
         }
         Ok("lz4") => {
-            out.clear();
-            out.reserve_exact(n);
-            lz4::Decoder::new(data)
-                .and_then(|d| d.take(n as u64 + 1).read_to_end(out))
+            let mut out = Vec::with_capacity(n);
+            lz4::Decoder::new(&data[..])
+                .and_then(|d| d.take(n as u64 + 1).read_to_end(&mut out))
                 .map_err(|e| format!("lz4: {e}"))?;
             out
         }
@@ -287,7 +275,7 @@ fn decompress<'a>(
         ));
     }
     if h.crc != 0 {
-        let got = crc32fast::hash(out);
+        let got = crc32fast::hash(&out);
         if got != h.crc {
             return Err(format!(
                 "CRC mismatch (expected {:08X}, got {got:08X})",
@@ -311,22 +299,55 @@ pub enum WalkEnd {
     Stopped,
 }
 
+/// What the reading side of a walk hands on, in file order.
+enum Item {
+    /// A warning (location, message).
+    Warn(String, String),
+    /// A top-level record (its offset, opcode and body).
+    Record(u64, u8, Vec<u8>),
+    /// The decompressed records of the chunk at this offset.
+    Chunk(u64, Vec<u8>),
+}
+
+/// Files from this size on are walked by two threads: one reads and
+/// decompresses chunks while the other visits the records of the last.
+pub const PIPELINE_BYTES: u64 = 4 << 20;
+
+/// Chunks decompressed ahead of the visitor at most (the pipeline's memory).
+const AHEAD: usize = 2;
+
 /// Visits every record in file order, chunks decompressed and their records
 /// flattened in place, streaming from `src` (a buffered file, or a
-/// `Cursor` over bytes): memory is one chunk (compressed and decompressed)
-/// or one record, whatever the size of the file. Only the top-level records
-/// for which `wants(opcode)` holds are read and visited (the others are
+/// `Cursor` over bytes): memory is a few chunks (compressed and
+/// decompressed) or one record, whatever the size of the file. A file of
+/// [`PIPELINE_BYTES`] or more is read and decompressed on a second thread,
+/// at most two chunks ahead of `visit`. Only the top-level records for
+/// which `wants(opcode)` holds are read and visited (the others are
 /// skipped unread); every record inside a chunk is visited. `visit` returns
 /// `false` to stop. Damage that leaves the rest readable (a chunk that
 /// fails its CRC or cannot be decompressed) becomes a warning and the walk
 /// goes on; a cut or garbled record ends the walk with a warning. Only a
 /// file that does not start with the magic is an error.
-pub fn walk_records<R: Read + Seek>(
+pub fn walk_records<R: Read + Seek + Send>(
     path: &Path,
     src: R,
     warnings: &mut Vec<Warning>,
-    wants: impl Fn(u8) -> bool,
+    wants: impl Fn(u8) -> bool + Sync,
+    visit: impl FnMut(&RecordRef<'_>) -> Result<bool, IngestError>,
+) -> Result<WalkEnd, IngestError> {
+    walk_records_with(path, src, warnings, wants, visit, None)
+}
+
+/// [`walk_records`] with the choice of pipeline forced (`Some(true)`: two
+/// threads whatever the size); for the tests.
+#[doc(hidden)]
+pub fn walk_records_with<R: Read + Seek + Send>(
+    path: &Path,
+    src: R,
+    warnings: &mut Vec<Warning>,
+    wants: impl Fn(u8) -> bool + Sync,
     mut visit: impl FnMut(&RecordRef<'_>) -> Result<bool, IngestError>,
+    pipeline: Option<bool>,
 ) -> Result<WalkEnd, IngestError> {
     let file = origin(path);
     let mut src = src;
@@ -357,36 +378,137 @@ pub fn walk_records<R: Read + Seek>(
             found: format!("{magic:02X?}"),
         });
     }
-    let warn = |w: &mut Vec<Warning>, loc: String, msg: String| {
-        w.push(Warning {
-            file: file.clone(),
-            location: loc,
-            message: msg,
-        })
+    // The visiting side: `Ok(false)` once the visitor stops.
+    let mut take = |item: Item, warnings: &mut Vec<Warning>| -> Result<bool, IngestError> {
+        match item {
+            Item::Warn(location, message) => {
+                warnings.push(Warning {
+                    file: file.clone(),
+                    location,
+                    message,
+                });
+                Ok(true)
+            }
+            Item::Record(offset, opcode, body) => visit(&RecordRef {
+                offset,
+                in_chunk: None,
+                opcode,
+                body: &body,
+            }),
+            Item::Chunk(off, data) => {
+                let mut p = 0usize;
+                while p < data.len() {
+                    let warn = |w: &mut Vec<Warning>, message: String| {
+                        w.push(Warning {
+                            file: file.clone(),
+                            location: format!("chunk at byte offset {off}"),
+                            message,
+                        })
+                    };
+                    if data.len() - p < 9 {
+                        warn(
+                            warnings,
+                            format!(
+                                "ends inside a record header at chunk offset {p}; dropped the last {} bytes of the chunk",
+                                data.len() - p
+                            ),
+                        );
+                        break;
+                    }
+                    let iop = data[p];
+                    let ilen = u64::from_le_bytes(data[p + 1..p + 9].try_into().expect("8"));
+                    if ilen > (data.len() - p - 9) as u64 {
+                        warn(
+                            warnings,
+                            format!(
+                                "record {} at chunk offset {p} claims {ilen} bytes, only {} remain; dropped the rest of the chunk",
+                                opname(iop),
+                                data.len() - p - 9
+                            ),
+                        );
+                        break;
+                    }
+                    let r = RecordRef {
+                        offset: off,
+                        in_chunk: Some(p as u64),
+                        opcode: iop,
+                        body: &data[p + 9..p + 9 + ilen as usize],
+                    };
+                    if !visit(&r)? {
+                        return Ok(false);
+                    }
+                    p += 9 + ilen as usize;
+                }
+                Ok(true)
+            }
+        }
     };
-    let mut bufs = ChunkBufs::default();
-    let mut body = Vec::new();
+    let pipeline = pipeline.unwrap_or(len >= PIPELINE_BYTES && crate::parallel::threads() >= 2);
+    if !pipeline {
+        let mut failed = None;
+        let end = produce(&mut src, &wants, &mut |item| match take(item, warnings) {
+            Ok(go) => go,
+            Err(e) => {
+                failed = Some(e);
+                false
+            }
+        })?;
+        return match failed {
+            Some(e) => Err(e),
+            None => Ok(end),
+        };
+    }
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Item>(AHEAD);
+    std::thread::scope(|s| {
+        let wants = &wants;
+        let reader = s.spawn(move || produce(&mut src, wants, &mut |item| tx.send(item).is_ok()));
+        let mut visited = Ok(true);
+        for item in rx.iter() {
+            visited = take(item, warnings);
+            if !matches!(visited, Ok(true)) {
+                break;
+            }
+        }
+        // Dropping the receiver stops the reader at its next item.
+        drop(rx);
+        let end = reader.join().expect("the MCAP reader does not panic");
+        match visited {
+            Err(e) => Err(e),
+            Ok(false) => Ok(WalkEnd::Stopped),
+            Ok(true) => end,
+        }
+    })
+}
+
+/// The reading side of [`walk_records`]: reads the records after the
+/// magic, decompresses chunks, and hands everything on in file order to
+/// `emit` (false: stop). Returns how the file ended.
+fn produce<R: Read + Seek>(
+    src: &mut Src<'_, R>,
+    wants: &(impl Fn(u8) -> bool + Sync),
+    emit: &mut dyn FnMut(Item) -> bool,
+) -> Result<WalkEnd, IngestError> {
+    let mut compressed = Vec::new();
+    let mut zstd = None;
     loop {
         let off = src.off;
         let remain = src.remain();
         if remain == 0 {
-            warn(
-                warnings,
+            emit(Item::Warn(
                 "file".into(),
                 format!(
                     "no Footer record: the file ends at byte offset {off} after its last complete record (an interrupted capture?); everything up to there was read"
                 ),
-            );
+            ));
             return Ok(WalkEnd::NoFooter { offset: off });
         }
         if remain < 9 {
-            warn(
-                warnings,
+            emit(Item::Warn(
                 "file".into(),
                 format!(
                     "truncated at byte offset {off}: {remain} bytes left, too few for a record header; dropped them"
                 ),
-            );
+            ));
             return Ok(WalkEnd::Truncated { offset: off });
         }
         let mut head = [0u8; 9];
@@ -394,26 +516,24 @@ pub fn walk_records<R: Read + Seek>(
         let opcode = head[0];
         let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
         if len > remain - 9 {
-            warn(
-                warnings,
+            emit(Item::Warn(
                 "file".into(),
                 format!(
                     "truncated at byte offset {off}: record {} claims {len} bytes but only {} remain; dropped the last {remain} bytes of the file",
                     opname(opcode),
                     remain - 9
                 ),
-            );
+            ));
             return Ok(WalkEnd::Truncated { offset: off });
         }
-        if opcode == op::CHUNK && wants(op::CHUNK) {
-            let Some((head, padding)) = chunk_head(&mut src, len)? else {
-                warn(
-                    warnings,
+        let go = if opcode == op::CHUNK && wants(op::CHUNK) {
+            let Some((head, padding)) = chunk_head(src, len)? else {
+                emit(Item::Warn(
                     format!("chunk at byte offset {off}"),
                     format!(
                         "chunk header is malformed ({len}-byte record); stopped reading here, dropped the last {remain} bytes of the file"
                     ),
-                );
+                ));
                 return Ok(WalkEnd::Truncated { offset: off });
             };
             let data = match refuse_chunk(&head) {
@@ -422,85 +542,41 @@ pub fn walk_records<R: Read + Seek>(
                     Err(why)
                 }
                 None => {
-                    src.read_into(&mut bufs.compressed, head.size)?;
+                    src.read_into(&mut compressed, head.size)?;
                     src.skip(padding)?;
-                    decompress(&head, &bufs.compressed, &mut bufs.records, &mut bufs.zstd)
+                    decompress(&head, &mut compressed, &mut zstd)
                 }
             };
             match data {
-                Err(why) => warn(
-                    warnings,
+                Err(why) => emit(Item::Warn(
                     format!("chunk at byte offset {off}"),
                     format!(
                         "{why}: dropped this chunk ({} compressed bytes, messages with log_time {}..={} ns)",
                         head.size, head.start, head.end
                     ),
-                ),
-                Ok(data) => {
-                    let mut p = 0usize;
-                    while p < data.len() {
-                        if data.len() - p < 9 {
-                            warn(
-                                warnings,
-                                format!("chunk at byte offset {off}"),
-                                format!(
-                                    "ends inside a record header at chunk offset {p}; dropped the last {} bytes of the chunk",
-                                    data.len() - p
-                                ),
-                            );
-                            break;
-                        }
-                        let iop = data[p];
-                        let ilen = u64::from_le_bytes(data[p + 1..p + 9].try_into().expect("8"));
-                        if ilen > (data.len() - p - 9) as u64 {
-                            warn(
-                                warnings,
-                                format!("chunk at byte offset {off}"),
-                                format!(
-                                    "record {} at chunk offset {p} claims {ilen} bytes, only {} remain; dropped the rest of the chunk",
-                                    opname(iop),
-                                    data.len() - p - 9
-                                ),
-                            );
-                            break;
-                        }
-                        let r = RecordRef {
-                            offset: off,
-                            in_chunk: Some(p as u64),
-                            opcode: iop,
-                            body: &data[p + 9..p + 9 + ilen as usize],
-                        };
-                        if !visit(&r)? {
-                            return Ok(WalkEnd::Stopped);
-                        }
-                        p += 9 + ilen as usize;
-                    }
-                }
+                )),
+                Ok(data) => emit(Item::Chunk(off, data)),
             }
         } else if wants(opcode) {
             if len > MAX_RECORD_BYTES {
-                warn(
-                    warnings,
+                src.skip(len)?;
+                emit(Item::Warn(
                     format!("{} record at byte offset {off}", opname(opcode)),
                     format!(
                         "claims {len} bytes, more than the {MAX_RECORD_BYTES} held in memory: skipped it"
                     ),
-                );
-                src.skip(len)?;
+                ))
             } else {
+                let mut body = Vec::new();
                 src.read_into(&mut body, len)?;
-                let r = RecordRef {
-                    offset: off,
-                    in_chunk: None,
-                    opcode,
-                    body: &body,
-                };
-                if !visit(&r)? {
-                    return Ok(WalkEnd::Stopped);
-                }
+                emit(Item::Record(off, opcode, body))
             }
         } else {
             src.skip(len)?;
+            true
+        };
+        if !go {
+            return Ok(WalkEnd::Stopped);
         }
         if opcode == op::FOOTER {
             return Ok(WalkEnd::Footer);
@@ -657,7 +733,7 @@ fn fast_json(ch: &mut Chan, d: &[u8]) -> Option<()> {
             if !(d[vs] == b'-' || d[vs].is_ascii_digit()) {
                 return None;
             }
-            let x: f64 = std::str::from_utf8(&d[vs..p]).ok()?.parse().ok()?;
+            let x: f64 = crate::csv::number(&d[vs..p])?;
             let s = ch.slot(pos, key);
             ch.store(s, x);
         }
@@ -688,7 +764,7 @@ struct Reading {
 }
 
 /// Reads every axis of an MCAP file, streaming from `src` (`only` restricts to one).
-fn read_axes<R: Read + Seek>(
+fn read_axes<R: Read + Seek + Send>(
     path: &Path,
     src: R,
     only: Option<&str>,
@@ -1283,7 +1359,7 @@ pub fn read_bytes(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLo
 }
 
 /// [`read`] from any seekable source (`path` names it in messages).
-pub fn read_from<R: Read + Seek>(
+pub fn read_from<R: Read + Seek + Send>(
     path: &Path,
     src: R,
     axis: Option<&str>,
@@ -1327,7 +1403,10 @@ pub fn read_all_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<RunLog>, IngestEr
 }
 
 /// [`read_all`] from any seekable source.
-pub fn read_all_from<R: Read + Seek>(path: &Path, src: R) -> Result<Vec<RunLog>, IngestError> {
+pub fn read_all_from<R: Read + Seek + Send>(
+    path: &Path,
+    src: R,
+) -> Result<Vec<RunLog>, IngestError> {
     let (_, logs) = read_axes(path, src, None)?;
     if logs.is_empty() {
         return Err(IngestError::NoAxis { file: origin(path) });

@@ -630,3 +630,64 @@ fn inv_csv_in_pieces_names_the_first_bad_line() {
         "{e}"
     );
 }
+
+#[test]
+fn inv_mcap_pipelined_walk_matches_inline_walk() {
+    // A file read by two threads (one decompressing ahead) gives the same
+    // records, warnings and end as one thread, on a file with a chunk
+    // that fails its CRC and a cut tail; and a visitor that stops part-way
+    // stops both alike.
+    let dir = tmp();
+    let full = dir.path().join("big.mcap");
+    ingest::write(&full, &[make_log("inner", 120_000)]).unwrap();
+    let mut bytes = std::fs::read(&full).unwrap();
+    // A byte inside the compressed records of the first chunk past the
+    // middle: that chunk fails to decompress (or its CRC) and is dropped.
+    let mut at = 8usize;
+    loop {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        if bytes[at] == 0x06 && at > bytes.len() / 2 {
+            bytes[at + 9 + len - 100] ^= 0x55;
+            break;
+        }
+        at += 9 + len;
+    }
+    bytes.truncate(bytes.len() * 9 / 10);
+    let p = dir.path().join("damaged.mcap");
+    type Seen = Vec<(u64, Option<u64>, u8, Vec<u8>)>;
+    let walk = |pipeline: bool, stop_after: usize| -> (Seen, Vec<ingest::Warning>, String) {
+        let mut seen = Vec::new();
+        let mut warnings = Vec::new();
+        let end = ingest::mcap::walk_records_with(
+            &p,
+            std::io::Cursor::new(&bytes),
+            &mut warnings,
+            |_| true,
+            |r| {
+                seen.push((r.offset, r.in_chunk, r.opcode, r.body.to_vec()));
+                Ok(seen.len() < stop_after)
+            },
+            Some(pipeline),
+        );
+        (seen, warnings, format!("{end:?}"))
+    };
+    for stop_after in [usize::MAX, 5000] {
+        let (a, wa, ea) = walk(false, stop_after);
+        let (b, wb, eb) = walk(true, stop_after);
+        assert!(a.len() > 1000, "{} records", a.len());
+        assert_eq!(a.len(), b.len(), "stop after {stop_after}");
+        assert!(a == b, "records differ (stop after {stop_after})");
+        assert_eq!(wa, wb);
+        assert_eq!(ea, eb);
+        if stop_after == usize::MAX {
+            let w: Vec<String> = wa.iter().map(|w| w.to_string()).collect();
+            assert!(w.iter().any(|w| w.contains("dropped this chunk")), "{w:?}");
+            assert!(
+                w.iter().any(|w| w.contains("truncated at byte offset")),
+                "{w:?}"
+            );
+        } else {
+            assert_eq!(ea, "Ok(Stopped)");
+        }
+    }
+}
