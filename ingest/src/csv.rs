@@ -279,7 +279,6 @@ fn read_src(
     let cut = src.after_last_newline(data_start..len).map_err(io)?;
     let mut tail = Vec::new();
     src.read_range(cut..len, &mut tail).map_err(io)?;
-    crate::prof("csv header");
     let Rows {
         mut values,
         mut valid,
@@ -354,7 +353,6 @@ fn read_src(
         }
     }
     debug_assert!(values.iter().all(|v| v.len() == rows));
-    crate::prof("csv parse");
     let columns = header
         .into_iter()
         .zip(values)
@@ -464,7 +462,6 @@ fn parse_rows(
     })
     .into_iter()
     .collect::<std::io::Result<_>>()?;
-    crate::prof("csv pieces");
     let mut line0 = 0usize;
     for o in &outs {
         if let Some((line, stop)) = &o.stop {

@@ -37,21 +37,6 @@ mod thrift_pages;
 use std::path::Path;
 
 pub use error::{IngestError, Warning};
-
-#[doc(hidden)]
-pub fn prof(what: &str) {
-    use std::sync::Mutex;
-    static LAST: Mutex<Option<std::time::Instant>> = Mutex::new(None);
-    if std::env::var_os("FMSCOPE_INGEST_PROFILE").is_none() {
-        return;
-    }
-    let mut l = LAST.lock().unwrap();
-    let now = std::time::Instant::now();
-    if let Some(t) = *l {
-        eprintln!("PROF {what}: {:.1} ms", (now - t).as_secs_f64() * 1e3);
-    }
-    *l = Some(now);
-}
 pub use runlog::{REQUIRED, RunLog, SIGNALS, Source, unit_of};
 
 /// The three containers, chosen by file extension.
@@ -83,17 +68,14 @@ impl Format {
 /// Reads one axis of a log. `axis: None` takes the file's only axis (an
 /// MCAP file with several axes then is an error that lists them).
 pub fn read(path: &Path, axis: Option<&str>) -> Result<RunLog, IngestError> {
-    prof("start");
-    let r = match Format::of(path)? {
+    match Format::of(path)? {
         // Streamed chunk by chunk: memory is the table, not the file.
         Format::Mcap => mcap::read(path, axis),
         // Read in blocks of lines by one thread per core.
         Format::Csv => csv::read(path, axis),
         // Column chunks read and decoded on every core.
         Format::Parquet => parquet::read(path, axis),
-    };
-    prof("read");
-    r
+    }
 }
 
 /// Below this size a file is read on the calling thread.

@@ -28,7 +28,6 @@ pub fn read(path: &Path, axis: Option<&str>) -> Result<RunLog, IngestError> {
             .map_err(|e| IngestError::io(path, "read", e))?
             .len();
         if let Some((columns, kv)) = crate::parquet_fast::read(PqSrc::File(&f), len) {
-            crate::prof("pq fast");
             return finish(path, columns, kv, Vec::new(), axis);
         }
     }
@@ -124,11 +123,9 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
     let result =
         std::panic::catch_unwind(|| -> PolarsResult<(DataFrame, Vec<(String, String)>)> {
             let mut reader = ParquetReader::new(Cursor::new(bytes));
-            crate::prof("pq checks");
             if let Some(why) = implausible(reader.get_metadata()?, bytes) {
                 return Err(PolarsError::ComputeError(why.into()));
             }
-            crate::prof("pq implausible");
             let kv = reader
                 .get_metadata()?
                 .key_value_metadata()
@@ -141,7 +138,6 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
                 .unwrap_or_default();
             Ok((reader.finish()?, kv))
         });
-    crate::prof("pq finish");
     let (df, kv) = match result {
         Ok(r) => r.map_err(pq_err)?,
         Err(_) => {

@@ -55,9 +55,12 @@ impl PqSrc<'_> {
 /// (and its checks) instead of making this allocate.
 const MAX_TABLE_PER_FILE_BYTE: u64 = 64;
 
+/// What a read gives: the columns and the key-value metadata.
+pub(crate) type Read = (Vec<RawColumn>, Vec<(String, String)>);
+
 /// The columns and key-value metadata of a simple file, or `None` (see the
 /// module docs).
-pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<(Vec<RawColumn>, Vec<(String, String)>)> {
+pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
     let mut buf = Vec::new();
     if len < 12
         || src.get(0..4, &mut buf)? != b"PAR1"

@@ -617,7 +617,6 @@ impl RunLog {
         }
         // Column order: t first, then as the reader found them. Each raw
         // buffer is dropped as soon as its table column is built.
-        crate::prof("from_raw checks");
         let mut cols = Vec::with_capacity(columns.len() + 1);
         let mut blank = Vec::new();
         // The columns spread over the cores; they are independent.
@@ -645,9 +644,7 @@ impl RunLog {
             location: "frame".into(),
             detail: e.to_string(),
         })?;
-        crate::prof("from_raw columns");
         let median = median_interval(t_of(&frame));
-        crate::prof("from_raw median");
         warn_time_gaps(file, t_of(&frame), median, &mut warnings);
         meta.insert("axis".into(), axis.clone());
         Ok(RunLog {
@@ -697,6 +694,6 @@ mod tests {
                 "case {case}: n {n}, {distinct} distinct"
             );
         }
-        assert_eq!(median_of(0, || std::iter::empty()), None);
+        assert_eq!(median_of(0, std::iter::empty), None);
     }
 }
