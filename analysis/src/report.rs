@@ -6,10 +6,12 @@ use std::fmt;
 
 use serde::Serialize;
 
+use crate::band;
 use crate::error::AnalysisError;
 use crate::frf::{
     self, FrequencyResponse, ResponsePoint, SizingCheck, SpecCheck, SpecInputs, UutEnvelope,
 };
+use crate::lpm;
 use crate::metric::Metric;
 use crate::rate::{self, PEAK_RATE_RESAMPLE_HZ};
 use crate::segment::{self, Segment, SegmentKind, SegmentOptions, TimeWindow};
@@ -69,10 +71,12 @@ pub struct ReportOptions {
     /// would remain). A transient decaying as `exp(-ζ wn t)` is down to
     /// 5e-5 after 0.5 s for `ζ fn ≥ 3.2 Hz`.
     pub dwell_settle_s: f64,
-    /// Welch segment length for sweeps \[s\] (default 4 s: 0.25 Hz bins); cut
-    /// down so that at least 8 segments are averaged.
+    /// Welch segment length for sweeps \[s\] with the Welch estimators
+    /// (default 4 s: 0.25 Hz bins); cut down so that at least 8 segments are
+    /// averaged.
     pub welch_segment_s: f64,
-    /// Welch estimate for sweeps (default H1).
+    /// Estimate for sweeps (default: the local rational method on the full
+    /// record, [`frf::Estimator::Local`]).
     pub estimator: frf::Estimator,
     /// Seed 2.2.2 desirable limit on overshoot \[%\] (default 10).
     pub max_overshoot_pct: f64,
@@ -95,7 +99,7 @@ impl Default for ReportOptions {
             min_coherence: 0.9,
             dwell_settle_s: 0.5,
             welch_segment_s: 4.0,
-            estimator: frf::Estimator::H1,
+            estimator: frf::Estimator::default(),
             max_overshoot_pct: 10.0,
             max_steady_state_error_pct: 10.0,
             uut: None,
@@ -269,8 +273,115 @@ fn required<'a>(name: &'static str, x: Option<&'a [f64]>, t: &[f64]) -> Result<&
     Ok(x)
 }
 
+/// The raw frequency-response points of one sweep segment, with the band
+/// they come from and what was left out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepPoints {
+    /// How they were estimated (`local_rational`, `local_polynomial`,
+    /// `local_periodic` for a periodic demand, `welch_h1`, `welch_h2`).
+    pub estimator: &'static str,
+    /// The points, in increasing frequency.
+    pub points: Vec<ResponsePoint>,
+    /// The sweep's own band, when the demand is one monotone sweep.
+    pub band: Option<band::SweepBand>,
+    /// Parts of the band left out because the demand there cannot be told
+    /// from the transient (a chirp's first or last moments), said for the
+    /// user.
+    pub left_out: Vec<String>,
+}
+
+/// The raw frequency-response points of one sweep segment (`t`, demand
+/// `u`, response `y`) by `opts.estimator`, only at frequencies the demand
+/// excites: inside the sweep's own band when the demand is one monotone
+/// sweep ([`band::sweep_band_hz`]), where the demand's power is at least
+/// [`frf::MIN_EXCITATION_REL`] of its peak, and (local estimate) where at
+/// least [`frf::MIN_TRANSIENT_FREE_SHARE`] of the demand around the bin is
+/// told apart from the transient. A periodic demand
+/// ([`band::period_samples`]) is estimated on its whole periods only (the
+/// trailing part period is dropped) and at its lines.
+pub fn sweep_points(
+    t: &[f64],
+    u: &[f64],
+    y: &[f64],
+    fs: f64,
+    opts: &ReportOptions,
+) -> Result<SweepPoints, AnalysisError> {
+    let band = band::sweep_band_hz(t, u);
+    let (f_lo, f_hi) = band.map_or((0.0, 0.5 * fs), |b| (b.f_lo_hz, b.f_hi_hz));
+    let len = u.len();
+    match opts.estimator {
+        frf::Estimator::Local(lo) => {
+            // A periodic demand (a multisine) is estimated on its whole
+            // periods, so that its DFT is empty between the lines.
+            let whole = match band {
+                None => band::period_samples(u).map_or(len, |p| len / p * p),
+                Some(_) => len,
+            };
+            let lf = lpm::local_frf(&u[..whole], &y[..whole], fs, f_lo, f_hi, &lo)?;
+            let est = &lf.estimates;
+            let points = frf::local_points(est);
+            let mut left_out = Vec::new();
+            if let (Some(first), Some(last)) = (points.first(), points.last()) {
+                let peak = est.iter().map(|e| e.input_power).fold(0.0, f64::max);
+                let excited = est
+                    .iter()
+                    .filter(|e| e.input_power >= frf::MIN_EXCITATION_REL * peak);
+                let (mut below, mut above) = (None::<f64>, None::<f64>);
+                for e in excited {
+                    if e.freq_hz < first.freq_hz {
+                        below = Some(below.map_or(e.freq_hz, |v| v.min(e.freq_hz)));
+                    }
+                    if e.freq_hz > last.freq_hz {
+                        above = Some(above.map_or(e.freq_hz, |v| v.max(e.freq_hz)));
+                    }
+                }
+                let why = "the demand there is too close to an end of the record to be told from the transient";
+                if let Some(a) = above {
+                    left_out.push(format!(
+                        "no response reported from {:.2} to {a:.2} Hz: {why} (a sweep's last moments); let the record run on past the end of the sweep",
+                        last.freq_hz
+                    ));
+                }
+                if let Some(b) = below {
+                    left_out.push(format!(
+                        "no response reported from {b:.2} to {:.2} Hz: {why} (a sweep's first moments); start the record before the sweep",
+                        first.freq_hz
+                    ));
+                }
+            }
+            Ok(SweepPoints {
+                estimator: if lf.periodic {
+                    "local_periodic"
+                } else {
+                    lo.name()
+                },
+                points,
+                band,
+                left_out,
+            })
+        }
+        est @ (frf::Estimator::H1 | frf::Estimator::H2) => {
+            let nperseg = ((opts.welch_segment_s * fs).round() as usize).min(2 * len / 9);
+            if nperseg < 64 {
+                return Err(AnalysisError::TooShort {
+                    what: "Welch estimate of a sweep",
+                    needed: "8 segments of 64 samples".into(),
+                    got: format!("{len} samples"),
+                });
+            }
+            let s = crate::welch::cross_spectra(u, y, fs, &WelchOptions::half_overlap(nperseg))?;
+            Ok(SweepPoints {
+                estimator: est.name(),
+                points: frf::welch_points(&s, f_lo.max(fs / nperseg as f64), f_hi, est),
+                band,
+                left_out: vec![],
+            })
+        }
+    }
+}
+
 /// Analyses one run: segmentation, step metrics, frequency response (sine
-/// dwells and Welch H1 on sweeps), peak rate and acceleration, Eq. 2,
+/// dwells and the local estimate on sweeps), peak rate and acceleration, Eq. 2,
 /// sizing, the Fig. 24 specification and stiction. Never panics; every
 /// item it cannot compute carries the reason.
 pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
@@ -599,31 +710,28 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
         })
         .collect();
     let n_dwell_groups = responses.len();
-    // Sweeps: Welch H1.
+    // Sweeps: the local estimate (default) or Welch, on the band the sweep
+    // excites.
     for seg in &segments {
         let SegmentKind::Sweep { amplitude_deg } = seg.kind else {
             continue;
         };
-        let len = seg.end - seg.start;
-        let nperseg = ((opts.welch_segment_s * fs).round() as usize).min(2 * len / 9);
-        if nperseg < 64 {
-            warnings.push(format!(
-                "sweep at {:.3} s skipped: {len} samples are too few for 8 Welch segments of 64 samples",
-                seg.t_start_s
-            ));
-            continue;
-        }
-        match crate::welch::cross_spectra(
+        match sweep_points(
+            &t[seg.start..seg.end],
             &demand[seg.start..seg.end],
             &pos[seg.start..seg.end],
             fs,
-            &WelchOptions::half_overlap(nperseg),
+            opts,
         ) {
-            Ok(s) => {
-                let pts = frf::welch_points(&s, fs / nperseg as f64, 0.5 * fs, opts.estimator);
+            Ok(SweepPoints {
+                estimator,
+                points: pts,
+                left_out,
+                ..
+            }) => {
                 // A sweep excites a band; a demand whose power sits in a few
-                // neighbouring bins is a short dwell seen through window
-                // leakage, and its "response" there would be invented.
+                // neighbouring bins is a short dwell seen through leakage,
+                // and its "response" there would be invented.
                 let (f_lo, f_hi) = pts.iter().fold((f64::MAX, 0.0_f64), |(lo, hi), p| {
                     (lo.min(p.freq_hz), hi.max(p.freq_hz))
                 });
@@ -637,8 +745,11 @@ pub fn analyse_run(signals: &RunSignals, opts: &ReportOptions) -> RunReport {
                     ));
                     continue;
                 }
+                for w in left_out {
+                    warnings.push(format!("sweep at {:.3} s: {w}", seg.t_start_s));
+                }
                 responses.push(frf::summarise(
-                    opts.estimator.name(),
+                    estimator,
                     amplitude_deg,
                     &pts,
                     opts.min_coherence,

@@ -5,11 +5,56 @@
 
 use std::path::PathBuf;
 
-use fmscope_analysis::diagnose::{DiagnoseOptions, Diagnosis, Verdict, diagnose};
+use fmscope_analysis::diagnose::{
+    DiagnoseOptions, Diagnosis, Iterated, Verdict, add_and_fit, diagnose, diagnose_iterate,
+    effect_subsystem,
+};
 use fmscope_analysis::fit::{FitOptions, RunData};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{ModelArgs, read_runs};
+
+/// Records the diagnosis: the held-out runs (or the fit runs when none is
+/// held out) with the baseline and, when an effect counts, the model with
+/// it added and refitted, side by side; the ranking and the refit's fit
+/// table as documents; the effect's subsystem first.
+pub fn record_diagnosis(
+    sink: &fmscope_viewer::Sink,
+    model: &fmscope_plant::Model,
+    fit_runs: &[RunData],
+    held: &[RunData],
+    d: &Diagnosis,
+    fit: &FitOptions,
+) -> anyhow::Result<()> {
+    let mut models = vec![fmscope_viewer::ModelInput::new("baseline", model.clone())];
+    let mut opts = fmscope_viewer::SceneOptions::default();
+    let mut fits = Vec::new();
+    if let Some(best) = d
+        .ranking
+        .first()
+        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
+    {
+        // Refitted here, so that the recording holds the fit's table.
+        let (fixed, r) = add_and_fit(model, best.effect, fit_runs, fit)?;
+        fits.push(r);
+        models.push(fmscope_viewer::ModelInput::new(
+            format!("with_{}", best.effect),
+            fixed,
+        ));
+        opts.first_tab = Some(fmscope_viewer::Tab::Subsystem(effect_subsystem(
+            best.effect,
+        )?));
+    }
+    let runs = if held.is_empty() { fit_runs } else { held };
+    let scene = fmscope_viewer::Scene::compute(runs, &models, &opts).with_documents(
+        fmscope_viewer::Documents {
+            fit: (!fits.is_empty()).then(|| fmscope_viewer::docs::fit_table(&fits)),
+            diagnosis: Some(fmscope_viewer::docs::diagnosis(d)),
+        },
+    );
+    eprintln!("{}", super::record_scene("fmscope", sink, &scene)?);
+    Ok(())
+}
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -20,9 +65,18 @@ pub struct Args {
     /// does not split them, every second log is held out.
     #[arg(required = true, value_name = "LOG")]
     pub logs: Vec<PathBuf>,
-    /// Logs to hold out (score on), overriding the split above.
-    #[arg(long = "held-out", value_name = "LOG")]
+    /// Logs to hold out (score on), overriding the split above: one or
+    /// more after the flag (`--held-out a.csv b.csv`), or the flag repeated.
+    #[arg(long = "held-out", value_name = "LOG", num_args = 1..)]
     pub held_out: Vec<PathBuf>,
+    /// Two or more effects missing: add the first-ranked counting effect,
+    /// refit, and diagnose again until none counts (JSON: `{verdict, added,
+    /// iterations}`).
+    #[arg(long)]
+    pub iterate: bool,
+    /// Most rounds of `--iterate`.
+    #[arg(long, default_value_t = 4, requires = "iterate")]
+    pub max_rounds: usize,
     /// Try only these effects (repeatable; default: every effect of the
     /// catalogue the model lacks).
     #[arg(long = "candidate", value_name = "EFFECT")]
@@ -39,6 +93,11 @@ pub struct Args {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also record the diagnosis for rerun: the held-out runs with the
+    /// baseline and the model with the first-ranked effect added and
+    /// refitted side by side, the ranking and the refit's table.
+    #[command(flatten)]
+    pub sink: super::SinkArgs,
 }
 
 /// Split `runs` into (fit, held-out): the model's `fitted_on` names first,
@@ -109,6 +168,33 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     bar.set_prefix("candidates");
+    eprintln!("{how}");
+    eprintln!(
+        "fitted on: {}\nheld out:  {}",
+        names(&fit_runs),
+        names(&held)
+    );
+    if a.iterate {
+        if !only.is_empty() {
+            anyhow::bail!("--iterate searches the whole catalogue: leave out --candidate");
+        }
+        if a.max_rounds == 0 {
+            anyhow::bail!("--max-rounds 0: expected at least 1");
+        }
+        bar.set_length(bar.length().unwrap_or(0) * a.max_rounds as u64);
+        let it = diagnose_iterate(&model, &fit_runs, &held, a.max_rounds, &opts, &|e| {
+            bar.inc(1);
+            bar.set_message(e.to_string());
+        });
+        bar.finish_and_clear();
+        let it = it?;
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&it)?);
+        } else {
+            print_iterated(&it);
+        }
+        return Ok(());
+    }
     let d = diagnose(&model, &fit_runs, &held, &only, &opts, &|e| {
         bar.inc(1);
         bar.set_message(e.to_string());
@@ -118,10 +204,36 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&d)?);
     } else {
-        eprintln!("{how}");
         print_diagnosis(&d);
     }
+    if let Some(sink) = a.sink.chosen() {
+        // Into stderr with --json, so that stdout stays one JSON document.
+        record_diagnosis(&sink, &model, &fit_runs, &held, &d, &opts.fit)?;
+    }
     Ok(())
+}
+
+fn names(runs: &[RunData]) -> String {
+    runs.iter()
+        .map(|r| r.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Each round of an iterated diagnosis, then what was added.
+pub fn print_iterated(it: &Iterated) {
+    for (i, d) in it.iterations.iter().enumerate() {
+        println!("round {}:", i + 1);
+        print_diagnosis(d);
+    }
+    println!(
+        "added: {}",
+        if it.added.is_empty() {
+            "nothing".to_string()
+        } else {
+            it.added.join(", ")
+        }
+    );
 }
 
 /// The diagnosis as a table, best first.
@@ -158,12 +270,21 @@ pub fn print_diagnosis(d: &Diagnosis) {
     for s in &d.skipped {
         println!("  {:<22} skipped: {}", s.effect, s.reason);
     }
+    for u in &d.unexplained {
+        println!(
+            "  {:<22} fails beyond the catalogue: error {:.4} (best candidate {:.4}), residual most at {}",
+            u.subsystem, u.error, u.best_candidate_error, u.regime
+        );
+    }
     if let Some(best) = d
         .ranking
         .first()
-        .filter(|_| d.verdict == Verdict::MissingEffect)
+        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
     {
-        println!("  {} fitted:", best.effect);
+        match best.form {
+            Some(f) => println!("  {} fitted ({f} form):", best.effect),
+            None => println!("  {} fitted:", best.effect),
+        }
         for p in &best.params {
             println!(
                 "    {:<46} {:>12.5e} ± {:.1e} (was {:.5e})",
