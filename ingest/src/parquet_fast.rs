@@ -299,6 +299,11 @@ fn decode_chunk(
         let unc = usize::try_from(h.int(2)?).ok()?;
         let body = chunk.get(body_at..body_at.checked_add(comp)?)?;
         p = body_at + comp;
+        // No page of PLAIN doubles is larger than its values plus their
+        // levels: a bigger claim is not sized into a buffer.
+        if unc > out.len().saturating_sub(row).saturating_mul(9) + 1024 {
+            return None;
+        }
         let (n, defs, values): (usize, &[u8], &[u8]) = match h.int(1)? {
             // DATA_PAGE (v1): levels and values compressed together.
             0 => {

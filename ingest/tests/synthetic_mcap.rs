@@ -128,14 +128,16 @@ pub fn write_synthetic_mcap(path: &Path, target_bytes: u64) -> usize {
 /// file whose table (t, demand_pos, pos, dp as f64: 32 bytes a row) takes
 /// `table_bytes`: 1.25 × the table plus 32 MiB, whatever the file's size.
 /// Why: at its peak the reader holds the signal values (24 bytes a row,
-/// moved into the table, never copied), the first channel's log_times
+/// moved into the table, never copied) and the first channel's log_times
 /// (8 bytes a row; they become `t` in place; the second channel's, equal
-/// to them, are dropped at once), and while it takes the median message
-/// interval one more 8-byte-a-row vector: 40 bytes a row = 1.25 × the
-/// table. Besides that: one chunk compressed and decompressed (under
-/// 200 kB each here), the 1 MiB read buffer, the row mask of the table
-/// check (1 byte a row, after the times are gone) and allocator slack:
-/// the 32 MiB. A reader that held the file would need at least its size.
+/// to them, are dropped at once): 32 bytes a row, 1.0 × the table; and,
+/// at most, one more 8-byte-a-row vector while it takes the median
+/// message interval (only when the intervals take more than 32 distinct
+/// values; here they do not): 1.25 × the table. Besides that: a few
+/// chunks compressed and decompressed (under 200 kB each here; the
+/// reading thread is at most two ahead), the 1 MiB read buffer and
+/// allocator slack: the 32 MiB. A reader that held the file would need at
+/// least its size.
 pub fn peak_bound(table_bytes: u64) -> u64 {
     table_bytes + table_bytes / 4 + (32 << 20)
 }
