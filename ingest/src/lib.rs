@@ -28,7 +28,9 @@ mod error;
 pub mod fuzzing;
 pub mod live;
 pub mod mcap;
+mod parallel;
 pub mod parquet;
+mod parquet_fast;
 mod runlog;
 mod thrift_pages;
 
@@ -66,13 +68,14 @@ impl Format {
 /// Reads one axis of a log. `axis: None` takes the file's only axis (an
 /// MCAP file with several axes then is an error that lists them).
 pub fn read(path: &Path, axis: Option<&str>) -> Result<RunLog, IngestError> {
-    let format = Format::of(path)?;
-    if format == Format::Mcap {
+    match Format::of(path)? {
         // Streamed chunk by chunk: memory is the table, not the file.
-        return mcap::read(path, axis);
+        Format::Mcap => mcap::read(path, axis),
+        // Read in blocks of lines by one thread per core.
+        Format::Csv => csv::read(path, axis),
+        // Column chunks read and decoded on every core.
+        Format::Parquet => parquet::read(path, axis),
     }
-    let bytes = read_file(path).map_err(|e| IngestError::io(path, "read", e))?;
-    read_bytes(format, path, &bytes, axis)
 }
 
 /// Below this size a file is read on the calling thread.
@@ -81,7 +84,7 @@ const PARALLEL_READ_BYTES: u64 = 8 << 20;
 /// Reads a whole file. A large one is read in one range per core at once:
 /// copying out of the page cache (and faulting in the buffer) is most of
 /// the cost of a read, and it splits.
-fn read_file(path: &Path) -> std::io::Result<Vec<u8>> {
+pub(crate) fn read_file(path: &Path) -> std::io::Result<Vec<u8>> {
     #[cfg(unix)]
     {
         use std::io::Read;
