@@ -32,6 +32,8 @@ pub mod signal;
 pub mod sine;
 pub mod step;
 pub mod stiction;
+pub mod stiction_estimate;
+pub mod trend;
 pub mod validate;
 pub mod welch;
 

@@ -3,6 +3,7 @@
 
 pub mod emps;
 pub mod indep;
+pub mod trend;
 
 use fmscope_analysis::step::{StepOptions, step_metrics};
 use fmscope_plant::{Model, Procedure, RunOptions, Simulation, Trace};
