@@ -22,18 +22,22 @@
 //!    reason and left out.
 //! 2. [`EstimateOptions::windows`] windows of at most [`EstimateOptions::window_s`]
 //!    spread evenly over the run; at each breakaway level of a grid (0, then
-//!    geometric from [`EstimateOptions::min_level`] to [`EstimateOptions::max_level`],
-//!    then refined around the best) the valve subsystem's cost on each
+//!    geometric in steps of 1.2 from [`EstimateOptions::min_level`] to
+//!    [`EstimateOptions::max_level`], then in steps of 3.7 % around the two
+//!    lowest minima) the valve subsystem's cost on each
 //!    window (multiple shooting, as the fit: [`crate::fit::subsystem_cost`]),
 //!    the sliding level held at [`EstimateOptions::coulomb_ratio`] of the
 //!    breakaway level.
 //! 3. The estimate minimises the summed cost (parabolic in log-level between
 //!    grid points); each window's own minimum is an independent estimate
 //!    from a quarter of the data, and their spread gives the interval:
-//!    `estimate ± t(0.975, K−1)·sd/√K`, never narrower than
+//!    `estimate ± t(0.975, K−1)·sd/√K`, widened to hold every window's
+//!    estimate, never narrower than
 //!    [`EstimateOptions::floor_abs`] or [`EstimateOptions::floor_rel`] of the estimate.
 //! 4. A run whose interval is wider than [`EstimateOptions::max_width`] cannot
-//!    tell, and says so (its windows disagree).
+//!    tell, and says so (its windows disagree); so does a run through which
+//!    the spool stays stuck at every level above some value (the cost is
+//!    flat there: the stiction is at least that, how much more it cannot say).
 //!
 //! WARNING: the estimate is the *reference model's* level: a model whose
 //! flow gain, bulk modulus or leakage is off absorbs part of the stiction
@@ -54,6 +58,12 @@ use crate::report::{ReportOptions, RunSignals, analyse_run};
 pub const STATIC_PATH: &str = "effects.valve_stiction.static_frac";
 /// See [`STATIC_PATH`].
 pub const COULOMB_PATH: &str = "effects.valve_stiction.coulomb_frac";
+
+/// Ratio of the coarse grid of levels (0.0005 to 0.08 in 29 steps).
+const GRID_RATIO: f64 = 1.2;
+/// Refined levels each side of a coarse minimum, in steps of
+/// `GRID_RATIO^(1/(REFINE_STEPS+1))` (3.7 %).
+const REFINE_STEPS: i32 = 4;
 
 /// Where a run's number came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -127,8 +137,8 @@ impl RunEstimate {
 pub struct EstimateOptions {
     /// Windows per run (default 4): independent estimates for the interval.
     pub windows: usize,
-    /// Longest window [s] (default 2): 4 × 2 s of a 20 s run bound the cost
-    /// (52 runs in well under 30 s on 2 cores).
+    /// Longest window [s] (default 1.5): 4 × 1.5 s of a 20 s run bound the
+    /// cost (52 runs in under 30 s on 2 cores).
     pub window_s: f64,
     /// Shortest usable run [s] (default 1).
     pub min_duration_s: f64,
@@ -161,7 +171,7 @@ impl Default for EstimateOptions {
     fn default() -> Self {
         Self {
             windows: 4,
-            window_s: 2.0,
+            window_s: 1.5,
             min_duration_s: 1.0,
             min_reversals: 4,
             reversal_frac: 0.05,
@@ -188,7 +198,7 @@ impl EstimateOptions {
         if self.windows < 2 {
             return bad("windows", self.windows as f64, "at least 2");
         }
-        if !(self.window_s > 0.0) {
+        if self.window_s.is_nan() || self.window_s <= 0.0 {
             return bad("window_s", self.window_s, "> 0");
         }
         if !(self.coulomb_ratio >= 0.0 && self.coulomb_ratio <= 1.0) {
@@ -403,12 +413,12 @@ pub fn estimate_stiction(
             })
             .collect()
     };
-    // Coarse grid: 0, then × 1.5 steps.
+    // Coarse grid: 0, then steps of × GRID_RATIO.
     let mut levels = vec![0.0];
     let mut l = opts.min_level;
     while l < opts.max_level {
         levels.push(l);
-        l *= 1.5;
+        l *= GRID_RATIO;
     }
     levels.push(opts.max_level);
     let mut costs: Vec<Vec<f64>> = levels.iter().map(|&l| eval(l)).collect();
@@ -421,21 +431,51 @@ pub fn estimate_stiction(
         );
         return Ok(out);
     }
-    // Refine: steps of 1.5^(1/6) around the coarse best (and around 0's
-    // neighbour when the best is 0).
-    let best = curve_min(&levels, &tot).max(opts.min_level);
-    for j in -5..=5 {
-        let l = best * 1.5f64.powf(j as f64 / 6.0);
-        if j != 0 && l > 0.0 && l <= opts.max_level {
-            levels.push(l);
-            costs.push(eval(l));
+    // Refine around the two lowest local minima of the summed cost: the
+    // cost of a stick-slip level can be a needle a few per cent wide
+    // (`fit::stick_slip_start`), which a coarse step can straddle.
+    let mut minima: Vec<usize> = (0..levels.len())
+        .filter(|&i| {
+            (i == 0 || tot[i] <= tot[i - 1]) && (i + 1 == levels.len() || tot[i] <= tot[i + 1])
+        })
+        .collect();
+    minima.sort_by(|&a, &b| tot[a].total_cmp(&tot[b]));
+    let coarse = levels.clone();
+    for &i in minima.iter().take(2) {
+        let centre = coarse[i].max(opts.min_level);
+        for j in -REFINE_STEPS..=REFINE_STEPS {
+            let l = centre * GRID_RATIO.powf(j as f64 / (REFINE_STEPS + 1) as f64);
+            if j != 0 && l > 0.0 && l <= opts.max_level {
+                levels.push(l);
+                costs.push(eval(l));
+            }
         }
     }
     let mut order: Vec<usize> = (0..levels.len()).collect();
     order.sort_by(|&a, &b| levels[a].total_cmp(&levels[b]));
     let levels: Vec<f64> = order.iter().map(|&i| levels[i]).collect();
     let costs: Vec<Vec<f64>> = order.iter().map(|&i| costs[i].clone()).collect();
-    let est = curve_min(&levels, &total(&costs));
+    let tot = total(&costs);
+    let est = curve_min(&levels, &tot);
+    // A spool stuck throughout: every level from some point on gives the
+    // same cost (the model's spool never breaks loose either), and the run
+    // says only that the stiction is at least that.
+    let cmin = tot.iter().copied().fold(f64::INFINITY, f64::min);
+    let flat: Vec<f64> = levels
+        .iter()
+        .zip(&tot)
+        .filter(|(_, c)| (**c - cmin).abs() <= 1e-9 * cmin.abs().max(1e-300))
+        .map(|(l, _)| *l)
+        .collect();
+    if flat.len() >= 2 && flat[flat.len() - 1] > GRID_RATIO * flat[0] {
+        out.reason = Some(format!(
+            "the run cannot tell: the spool stays stuck through it at any stiction from {:.4} to {:.4} of the span (at least {:.4}; the drive never reverses by more than that)",
+            flat[0],
+            flat[flat.len() - 1],
+            flat[0]
+        ));
+        return Ok(out);
+    }
     let per: Vec<f64> = (0..k)
         .map(|j| {
             let c: Vec<f64> = costs.iter().map(|c| c[j]).collect();
@@ -447,16 +487,19 @@ pub fn estimate_stiction(
     let half = (t975(k - 1) * sd / (k as f64).sqrt())
         .max(opts.floor_abs)
         .max(opts.floor_rel * est);
+    // The interval holds every window's own estimate too.
+    let (wmin, wmax) = per
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
+    let (lo, hi) = ((est - half).min(wmin).max(0.0), (est + half).max(wmax));
     out.estimate = Some(est);
-    out.lo = Some((est - half).max(0.0));
-    out.hi = Some(est + half);
+    out.lo = Some(lo);
+    out.hi = Some(hi);
     out.window_estimates = per;
     out.source = EstimateSource::Fit;
-    if 2.0 * half > opts.max_width {
+    if hi - lo > opts.max_width {
         out.reason = Some(format!(
-            "the run cannot tell: its windows disagree ({:.4}–{:.4} of the span, wider than {})",
-            est - half,
-            est + half,
+            "the run cannot tell: its windows disagree ({lo:.4}–{hi:.4} of the span, wider than {})",
             opts.max_width
         ));
         return Ok(out);

@@ -14,9 +14,10 @@
 //! - **Alert**: the first run whose estimate is above the threshold; if
 //!   none is, a change point where the growth rate jumped
 //!   ([`TrendOptions::rate_jump_factor`] times, its lower bound above 0).
-//! - **Forecast**: where the line of the last segment reaches the threshold,
-//!   with the dates where the lines of the slope's bounds through the
-//!   segment's median point reach it.
+//! - **Forecast**: where the Theil–Sen line of the most recent runs of the
+//!   last segment ([`TrendOptions::forecast_runs`]) reaches the threshold,
+//!   with the dates where the lines of its slope's bounds, through its
+//!   median point moved by the median's standard error, reach it.
 //!
 //! Small robust statistics written here (a median, pairwise slopes and a
 //! normal quantile): no maintained Rust crate offers Theil–Sen with Sen's
@@ -50,6 +51,12 @@ pub struct TrendOptions {
     /// A change point alerts when the slope after it is at least this many
     /// times the slope before (default 3) and its lower bound is above 0.
     pub rate_jump_factor: f64,
+    /// The forecast's line is fitted on this many of the most recent runs
+    /// of the last segment (default 8): a clogging valve's growth speeds
+    /// up, and a line through the whole history (its flat start included)
+    /// forecasts late (on the simulated year, a forecast at half-time from
+    /// all 12 runs said day 278, 246–570, for a crossing on day 236).
+    pub forecast_runs: usize,
 }
 
 impl Default for TrendOptions {
@@ -60,6 +67,7 @@ impl Default for TrendOptions {
             min_segment: 5,
             change_penalty: 4.0,
             rate_jump_factor: 3.0,
+            forecast_runs: 8,
         }
     }
 }
@@ -117,6 +125,10 @@ pub struct Forecast {
     pub hi_date: Option<String>,
     /// Days from the last run to the crossing.
     pub days_from_last: f64,
+    /// Runs the forecast's line is fitted on: the most recent ones.
+    pub runs: usize,
+    /// The first of them (its `started_at`).
+    pub since: String,
 }
 
 /// The trend of one table and axis.
@@ -421,14 +433,28 @@ pub fn trend(
         level_at_last,
         kendall_tau: kendall_tau(&days, &y),
     });
-    if slope > 0.0 && level_at_last < opts.threshold {
+    // The forecast: the recent growth, the last `forecast_runs` of the
+    // segment.
+    let f0 = a.max(days.len().saturating_sub(opts.forecast_runs.max(3)));
+    let (fx, fy) = (&days[f0..], &y[f0..]);
+    if let Some((fb, fa, fb_lo, fb_hi)) = theil_sen(fx, fy)
+        && fb > 0.0
+        && fa + fb * last < opts.threshold
+    {
         let day_of = |d: f64| t0 + chrono::Duration::seconds((d * 86_400.0).round() as i64);
-        let cross = (opts.threshold - intercept) / slope;
-        // The bounds' lines through the segment's median point.
-        let (xm, ym) = (median(xs), median(ys));
-        let through = |b: f64| (b > 0.0).then(|| xm + (opts.threshold - ym) / b);
-        let lo = through(s_hi).unwrap_or(cross).min(cross).max(last);
-        let hi = through(s_lo).map(|h| h.max(cross));
+        let cross = (opts.threshold - fa) / fb;
+        // The bounds' lines through the median point, moved by the median's
+        // standard error (1.2533 · 1.4826 · MAD / √n).
+        let (xm, ym) = (median(fx), median(fy));
+        let res: Vec<f64> = fx.iter().zip(fy).map(|(u, v)| v - fa - fb * u).collect();
+        let mad = median(&res.iter().map(|r| r.abs()).collect::<Vec<_>>());
+        let se = 1.2533 * 1.4826 * mad / (fx.len() as f64).sqrt();
+        let through = |b: f64, y0: f64| (b > 0.0).then(|| xm + (opts.threshold - y0) / b);
+        let lo = through(fb_hi, ym + se)
+            .unwrap_or(cross)
+            .min(cross)
+            .max(last);
+        let hi = through(fb_lo, ym - se).map(|h| h.max(cross));
         // Days beyond ~270 years do not fit a date; say "not in sight".
         let ok = |d: f64| d.is_finite() && d < 1e5;
         if ok(cross) {
@@ -437,6 +463,8 @@ pub fn trend(
                 lo_date: format_time(day_of(lo)),
                 hi_date: hi.filter(|h| ok(*h)).map(|h| format_time(day_of(h))),
                 days_from_last: cross - last,
+                runs: fx.len(),
+                since: format_time(used[f0].0),
             });
         }
     }

@@ -97,7 +97,7 @@ pub fn simulate_year(
                 0.15 + 0.1 * unit(seed, k64, 2)
             };
             m.controller.dither_amp_v = dither_v;
-            m.controller.dither_phase_rad = 6.283 * unit(seed, k64, 3);
+            m.controller.dither_phase_rad = std::f64::consts::TAU * unit(seed, k64, 3);
             let var = |salt: u64, span: f64| 1.0 + span * (2.0 * unit(seed, k64, salt) - 1.0);
             m.sensors.seed = 1000 * seed + k64;
             m.sensors.dp_noise_bar *= 0.5 + 1.5 * unit(seed, k64, 4);

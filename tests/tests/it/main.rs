@@ -12,3 +12,4 @@ mod layering;
 mod model_check;
 mod real_data;
 mod seed_figures;
+mod trend;
