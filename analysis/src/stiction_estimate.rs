@@ -165,6 +165,8 @@ pub struct EstimateOptions {
     pub floor_rel: f64,
     /// An interval wider than this cannot tell (default 0.01 of the span).
     pub max_width: f64,
+    /// Threads of [`estimate_runs`] (default 0: one per core).
+    pub threads: usize,
 }
 
 impl Default for EstimateOptions {
@@ -182,6 +184,7 @@ impl Default for EstimateOptions {
             floor_abs: 5e-4,
             floor_rel: 0.1,
             max_width: 0.01,
+            threads: 0,
         }
     }
 }
@@ -517,10 +520,13 @@ pub fn estimate_runs(
     opts: &EstimateOptions,
 ) -> Result<Vec<RunEstimate>> {
     opts.check()?;
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(runs.len().max(1));
+    let threads = match opts.threads {
+        0 => std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+        n => n,
+    }
+    .min(runs.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let mut slots: Vec<Option<Result<RunEstimate>>> = vec![None; runs.len()];
     let results = std::sync::Mutex::new(&mut slots);

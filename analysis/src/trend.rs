@@ -471,6 +471,21 @@ pub fn trend(
     Ok(out)
 }
 
+/// The whole path from logs to trend: each run's estimate on `reference`
+/// ([`crate::stiction_estimate::estimate_runs`], on every core), then
+/// [`trend`]. `runs` are `(run, started_at)`.
+pub fn trend_of_runs(
+    table: &str,
+    axis: &str,
+    runs: &[(crate::fit::RunData, String)],
+    reference: &fmscope_plant::Model,
+    estimate: &crate::stiction_estimate::EstimateOptions,
+    opts: &TrendOptions,
+) -> Result<Trend> {
+    let est = crate::stiction_estimate::estimate_runs(runs, reference, estimate)?;
+    trend(table, axis, &est, opts)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -36,6 +36,9 @@ enum Command {
     Replay(commands::replay::Args),
     /// Run a test procedure on the simulated axis and write the log.
     Simulate(commands::simulate::Args),
+    /// Valve stiction over months of runs of one table: each run's estimate,
+    /// the trend, change points, an alert and when to change the valve.
+    Trend(commands::trend::Args),
     /// Compare the model with logs subsystem by subsystem: fit and where it fails.
     Validate(commands::validate::Args),
     /// See it in rerun: the runs, each model against the measurement
@@ -63,6 +66,7 @@ fn main() -> std::process::ExitCode {
         Command::Model(a) => commands::model::run(a),
         Command::Replay(a) => commands::replay::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
+        Command::Trend(a) => commands::trend::run(a),
         Command::Validate(a) => commands::validate::run(a),
         Command::View(a) => commands::view::run(a),
     };

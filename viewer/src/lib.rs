@@ -49,6 +49,7 @@ mod paths;
 mod scene;
 mod sink;
 pub mod stream;
+pub mod trend;
 
 pub use error::{Result, ViewerError};
 pub use paths::entity_key;

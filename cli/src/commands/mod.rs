@@ -9,6 +9,7 @@ pub mod metrics;
 pub mod model;
 pub mod replay;
 pub mod simulate;
+pub mod trend;
 pub mod validate;
 pub mod view;
 

@@ -251,3 +251,83 @@ fn val_trend_flat_year_raises_no_alert() {
         "{fit:?}"
     );
 }
+
+/// On data fmscope did not write: the independent generator
+/// (`fmscope-indep`, its own integrator and controller, the seed's dither
+/// on, coloured and quantised noise) with Kano et al.'s stiction map
+/// growing from none (S = 0 to 0.04 of the spool span, J = S/3); the
+/// reference model holds the generator's nominal numbers (`indep_model`).
+/// On a multisine (fast reversals of the spool command) the estimate (the
+/// Karnopp breakaway level) rank-correlates with Kano's S (Spearman ≥ 0.9,
+/// the bar). The same levels on a 1 Hz 5° sine dwell are printed,
+/// not asserted: under dither a slow reversal lets the dither carry the
+/// spool through its stick band, and the estimate reads low (a known
+/// limit, README). The ratio to (S + J)/2, the breakaway level of the same
+/// map for monotone inputs (He et al.), is printed: the two forms differ.
+#[test]
+fn val_indep_kano_stiction_estimate_rank_correlates() {
+    use fmscope_indep::{Axis, Effect, RunOptions, simulate};
+    let axis = Axis::nominal();
+    let reference = fmscope_tests::indep::indep_model(&axis, 1);
+    let levels = [0.0, 0.005, 0.01, 0.015, 0.02, 0.025, 0.03, 0.04];
+    let runs_of = |test: &str, levels: &[f64]| -> Vec<RunEstimate> {
+        let inputs: Vec<(fmscope_analysis::fit::RunData, String)> = levels
+            .iter()
+            .enumerate()
+            .map(|(k, &s)| {
+                let effects = if s > 0.0 {
+                    vec![Effect::KanoStiction {
+                        s_frac: s,
+                        j_frac: s / 3.0,
+                    }]
+                } else {
+                    vec![]
+                };
+                let run = simulate(
+                    &axis,
+                    &effects,
+                    test,
+                    &RunOptions {
+                        duration_s: 4.0,
+                        seed: 40 + k as u64,
+                        ..Default::default()
+                    },
+                )
+                .expect("the generator runs");
+                (
+                    fmscope_tests::indep::indep_run_data(&format!("indep{k}"), &run),
+                    format!("2026-{:02}-01T09:00:00Z", k + 1),
+                )
+            })
+            .collect();
+        let est = estimate_runs(&inputs, &reference, &EstimateOptions::default()).unwrap();
+        for (s, e) in levels.iter().zip(&est) {
+            eprintln!(
+                "{test}: Kano S {s:.3}: estimate {} [{}, {}] used {} {}; / ((S+J)/2) = {:.2}",
+                e.estimate.map_or("-".into(), |v| format!("{v:.4}")),
+                e.lo.map_or("-".into(), |v| format!("{v:.4}")),
+                e.hi.map_or("-".into(), |v| format!("{v:.4}")),
+                e.used,
+                e.reason.as_deref().unwrap_or(""),
+                e.estimate.unwrap_or(f64::NAN) / (s * 2.0 / 3.0)
+            );
+        }
+        est
+    };
+    let est = runs_of("multisine 1 60 1.5 4", &levels);
+    runs_of("sine 1 5", &[0.0, 0.01, 0.02, 0.04]);
+    let (mut s_used, mut v_used) = (Vec::new(), Vec::new());
+    for (s, e) in levels.iter().zip(&est) {
+        if e.used {
+            s_used.push(*s);
+            v_used.push(e.estimate.unwrap());
+        }
+    }
+    assert!(s_used.len() >= 6, "{} of 8 used", s_used.len());
+    let rho = spearman(&s_used, &v_used);
+    eprintln!(
+        "indep Kano, multisine: Spearman {rho:.3} over {} runs",
+        s_used.len()
+    );
+    assert!(rho >= 0.9, "Spearman {rho}");
+}
