@@ -331,7 +331,9 @@ pub struct SensorParams {
     pub pos_noise_deg: f64,
     /// Differential-pressure noise, 1σ [bar]. Default 0.2.
     pub dp_noise_bar: f64,
-    /// Seed of the noise generator: same model and seed, same output bit for bit.
+    /// Seed of the noise generator: same model, seed and test, same output
+    /// bit for bit. Each test draws its own stream from the seed and the
+    /// test's label, so two runs of one seed share no noise.
     pub seed: u64,
 }
 

@@ -466,7 +466,7 @@ impl Simulation {
             state,
             spool_slip: StickSlip::at_rest(),
             load_slip,
-            rng: Pcg64Mcg::seed_from_u64(model.sensors.seed),
+            rng: Pcg64Mcg::seed_from_u64(noise_stream(model.sensors.seed, &test_label(test))),
             fs_hz,
             n_samples: (duration_s * fs_hz).round() as usize + 1,
             k: 0,
@@ -857,6 +857,22 @@ fn axpy(s: &State, h: f64, k: &State) -> State {
     o
 }
 
+/// The noise stream of one run: the model's seed mixed with the test's
+/// label (FNV-1a, then SplitMix64's finaliser), so the runs of one seed
+/// (the fit's and the held-out ones) draw independent noise, and one seed
+/// and test give the same stream on every machine and Rust version.
+pub(crate) fn noise_stream(seed: u64, test_label: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in test_label.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    let mut z = seed ^ h;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
 fn test_label(p: &Procedure) -> String {
     match p {
         Procedure::Step { amp_deg } => format!("step {amp_deg} deg"),
@@ -943,7 +959,8 @@ mod tests {
 
     /// The default axis with both stick-slip effects in their default forms
     /// (no `form`, no `stribeck_exponent` in the file) gives, bit for bit,
-    /// the output of main at 262c796, before the forms existed: FNV-1a of
+    /// the output of main at 262c796, before the forms existed (the whole
+    /// runs' hashes retaken when each test got its own noise stream): FNV-1a of
     /// every column of `step 10` and `sine 1 30` (1 s each) and of the two
     /// subsystem simulations. Hashes taken on x86_64 Linux (glibc `exp`,
     /// `sin`); another libm may round those differently, hence the cfg.
@@ -957,11 +974,11 @@ mod tests {
         .unwrap();
         assert_eq!(
             fnv(run(&m, "step 10", 1.0).columns()),
-            0x7a37_924d_1b2f_5e47
+            0x1b4f_9425_e9ce_1a84
         );
         assert_eq!(
             fnv(run(&m, "sine 1 30", 1.0).columns()),
-            0xcaef_3842_3544_d051
+            0x6c0a_54e1_eb14_0051
         );
         let n = 2000;
         let t: Vec<f64> = (0..n).map(|k| k as f64 / 4000.0).collect();
@@ -1000,6 +1017,36 @@ mod tests {
         )
         .unwrap();
         assert_eq!(fnv(&[l.pos_deg, l.rate_deg_s]), 0xa381_f6cb_ecf6_bc16);
+    }
+
+    /// Two tests of one seed draw independent noise (issue 11, item 5):
+    /// before the step (t < 0.1 s) `step 1` and `step 2` are the same motion,
+    /// so their measurement errors `pos − true_pos` (noise + quantisation)
+    /// differ only by the noise stream. Their correlation over the 400
+    /// pre-step samples is within ±0.25 (5σ of a zero correlation at
+    /// n = 400 is 0.25; one shared stream gives exactly 1), and a repeated
+    /// test gives its own stream back bit for bit.
+    #[test]
+    fn inv_each_test_of_a_seed_draws_its_own_noise() {
+        let m = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
+        let err = |t: &Trace| -> Vec<f64> {
+            let (p, q) = (col(t, "pos"), col(t, "true_pos"));
+            p.iter().zip(q).take(400).map(|(p, q)| p - q).collect()
+        };
+        let (a, b) = (err(&run(&m, "step 1", 0.2)), err(&run(&m, "step 2", 0.2)));
+        let again = err(&run(&m, "step 1", 0.2));
+        assert!(
+            a.iter()
+                .zip(&again)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let (ma, mb) = (mean(&a), mean(&b));
+        let cov: f64 = a.iter().zip(&b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+        let var = |v: &[f64], m: f64| v.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+        let r = cov / (var(&a, ma) * var(&b, mb)).sqrt();
+        eprintln!("noise correlation of step 1 and step 2 (seed 1): {r:.3}");
+        assert!(r.abs() < 0.25, "correlation {r}");
     }
 
     /// `two_parameter` stiction (fs = 0.02, fd = 0.01) on a slow sine
