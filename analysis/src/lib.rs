@@ -1,9 +1,18 @@
-//! fmscope-analysis: the performance measures of Vu & Thamm (SPIE 8015,
-//! 2011) on sampled signals (`&\[f64\]`), from step metrics to the closed-loop
-//! specification. The principal entry point is
-//! [`report::analyse_run`], which turns one run's [`report::RunSignals`] into a
-//! serialisable [`report::RunReport`]; every item that cannot be measured is a
-//! [`metric::Metric::Unavailable`] with its reason, never NaN.
+//! fmscope-analysis: the numerics of fmscope, in two rooms.
+//!
+//! - [`measures`]: the performance measures of Vu & Thamm (SPIE 8015,
+//!   2011) on sampled signals (`&\[f64\]`), from step metrics to the
+//!   closed-loop specification, model-free. The principal entry point is
+//!   [`report::analyse_run`], which turns one run's [`report::RunSignals`]
+//!   into a serialisable [`report::RunReport`]; every item that cannot be
+//!   measured is a [`metric::Metric::Unavailable`] with its reason, never NaN.
+//! - [`checking`]: the nonlinear model of the axis against the
+//!   measurements, subsystem by subsystem: [`fit`], [`model_check`] and
+//!   [`validate`] (where it fails), [`diagnose`] (which effect is missing).
+//!
+//! Beside them, over many runs: [`stiction_estimate`] (a run's valve
+//! stiction from the fit) and [`trend`] (its growth over months). Each
+//! room's modules are re-exported at the root (`fmscope_analysis::fit`).
 //!
 //! ```
 //! use fmscope_analysis::sine::dwell_response;
@@ -17,25 +26,18 @@
 //! assert!((p.delay_s - 0.002).abs() < 1e-9);
 //! ```
 
-pub mod band;
-pub mod diagnose;
+pub mod checking;
 pub mod error;
-pub mod fit;
-pub mod frf;
-pub mod lpm;
+pub mod measures;
 pub mod metric;
-pub mod model_check;
-pub mod rate;
-pub mod report;
-pub mod segment;
 pub mod signal;
-pub mod sine;
-pub mod step;
-pub mod stiction;
 pub mod stiction_estimate;
 pub mod trend;
-pub mod validate;
-pub mod welch;
+
+// The rooms' modules at the crate's root too: `fmscope_analysis::fit` is
+// `fmscope_analysis::checking::fit`.
+pub use checking::{diagnose, fit, model_check, validate};
+pub use measures::{band, frf, lpm, rate, report, segment, sine, step, stiction, welch};
 
 pub use error::{AnalysisError, Result};
 pub use metric::Metric;

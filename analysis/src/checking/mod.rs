@@ -1,0 +1,11 @@
+//! The second room: checking the nonlinear model of the axis against the
+//! measurements, subsystem by subsystem (seed §3): the fit of a model's
+//! free parameters ([`fit`]), its validation on held-out runs and where it
+//! fails ([`model_check`], [`validate`]), and which physical effect of the
+//! catalogue is missing ([`diagnose`]). Each takes a `fmscope_plant::Model`
+//! and the runs' signals.
+
+pub mod diagnose;
+pub mod fit;
+pub mod model_check;
+pub mod validate;
