@@ -137,8 +137,8 @@ impl RunEstimate {
 pub struct EstimateOptions {
     /// Windows per run (default 4): independent estimates for the interval.
     pub windows: usize,
-    /// Longest window [s] (default 1.5): 4 × 1.5 s of a 20 s run bound the
-    /// cost (52 runs in under 30 s on 2 cores).
+    /// Longest window [s] (default 1): 4 × 1 s of a 20 s run bound the cost
+    /// (46 levels × 4 s of valve subsystem per run, whatever its length).
     pub window_s: f64,
     /// Shortest usable run [s] (default 1).
     pub min_duration_s: f64,
@@ -173,7 +173,7 @@ impl Default for EstimateOptions {
     fn default() -> Self {
         Self {
             windows: 4,
-            window_s: 1.5,
+            window_s: 1.0,
             min_duration_s: 1.0,
             min_reversals: 4,
             reversal_frac: 0.05,

@@ -1305,3 +1305,194 @@ mod viewer_commands {
         );
     }
 }
+
+/// `fmscope trend` (issue 14) on logs written by `fmscope simulate`.
+mod trend_command {
+    use std::process::Command;
+
+    fn fmscope(args: &[&str]) -> (i32, String, String) {
+        let out = Command::new(env!("CARGO_BIN_EXE_fmscope"))
+            .args(args)
+            .output()
+            .expect("run fmscope");
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    }
+
+    /// Simulate one 2 s run of `test` on table `table` with stiction `s`
+    /// started on `date`, as CSV.
+    fn simulate(
+        dir: &std::path::Path,
+        name: &str,
+        test: &str,
+        s: f64,
+        date: &str,
+        table: &str,
+    ) -> String {
+        let path = dir.join(name);
+        let p = path.to_str().unwrap().to_string();
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--test",
+            test,
+            "--duration",
+            "2",
+            "--effect",
+            "valve_stiction",
+            "--set",
+            &format!("effects.valve_stiction.static_frac={s}"),
+            "--set",
+            &format!("effects.valve_stiction.coulomb_frac={}", s / 2.0),
+            "--set",
+            &format!("run.started_at={date}"),
+            "--set",
+            &format!("run.table={table}"),
+            "--set",
+            "controller.dither_amp_v=0.2",
+            "--out",
+            &p,
+        ]);
+        assert_eq!(code, 0, "{err}");
+        p
+    }
+
+    /// Six monthly multisines with the stiction growing 0.004 → 0.024,
+    /// written in shuffled order, and a step (no reversals): the JSON has
+    /// the issue's keys, the runs in `started_at` order, the step left out
+    /// with its reason, the estimates rising (each within 0.004 of the
+    /// truth: the interval floor is 10 % and the year's test reads the
+    /// multisine within 12 %), the alert on a run over the threshold
+    /// 0.015, and the text and the recording are written.
+    #[test]
+    fn trend_orders_estimates_alerts_and_records() {
+        let dir = tempfile::tempdir().unwrap();
+        let levels = [0.004, 0.008, 0.012, 0.016, 0.02, 0.024];
+        let mut logs = Vec::new();
+        for k in [3usize, 0, 5, 1, 4, 2] {
+            logs.push(simulate(
+                dir.path(),
+                &format!("m{k}.csv"),
+                "multisine 1 60 1.5 2",
+                levels[k],
+                &format!("2026-{:02}-10T09:00:00Z", k + 1),
+                "fms-7",
+            ));
+        }
+        logs.push(simulate(
+            dir.path(),
+            "step.csv",
+            "step 10",
+            0.01,
+            "2026-03-20T09:00:00Z",
+            "fms-7",
+        ));
+        let mut args = vec!["trend", "--json", "--threshold", "0.015"];
+        args.extend(logs.iter().map(String::as_str));
+        let (code, out, err) = fmscope(&args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        for key in [
+            "table",
+            "axis",
+            "threshold",
+            "runs",
+            "fit",
+            "change_points",
+            "alert",
+            "forecast",
+        ] {
+            assert!(v.get(key).is_some(), "no {key}: {out}");
+        }
+        assert_eq!(v["table"], "fms-7");
+        let runs = v["runs"].as_array().unwrap();
+        assert_eq!(runs.len(), 7);
+        let dates: Vec<&str> = runs
+            .iter()
+            .map(|r| r["started_at"].as_str().unwrap())
+            .collect();
+        let mut sorted = dates.clone();
+        sorted.sort();
+        assert_eq!(dates, sorted);
+        let step = runs
+            .iter()
+            .find(|r| r["run"].as_str().unwrap().ends_with("step.csv"))
+            .unwrap();
+        assert_eq!(step["used"], false);
+        assert!(
+            step["reason"].as_str().unwrap().contains("reversals"),
+            "{step}"
+        );
+        let est: Vec<f64> = runs
+            .iter()
+            .filter(|r| r["used"] == true)
+            .map(|r| r["estimate"].as_f64().unwrap())
+            .collect();
+        assert_eq!(est.len(), 6, "{out}");
+        for (e, s) in est.iter().zip(levels) {
+            assert!((e - s).abs() < 0.004, "estimate {e} for {s}");
+        }
+        let alert = &v["alert"];
+        assert_eq!(alert["kind"], "threshold", "{alert}");
+        assert!(v["fit"]["slope_per_day"].as_f64().unwrap() > 0.0);
+
+        let rrd = dir.path().join("trend.rrd");
+        let mut args = vec![
+            "trend",
+            "--threshold",
+            "0.015",
+            "--save",
+            rrd.to_str().unwrap(),
+        ];
+        args.extend(logs.iter().map(String::as_str));
+        let (code, out, err) = fmscope(&args);
+        assert_eq!(code, 0, "{err}");
+        assert!(out.contains("ALERT") && out.contains("left out"), "{out}");
+        assert!(
+            out.chars().any(|c| ('▁'..='█').contains(&c)),
+            "no sparkline: {out}"
+        );
+        assert!(std::fs::metadata(&rrd).unwrap().len() > 0);
+    }
+
+    /// Logs of two tables without `--table`: refused, naming both.
+    #[test]
+    fn trend_refuses_two_tables_without_table() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = simulate(
+            dir.path(),
+            "a.csv",
+            "sine 2 2",
+            0.0,
+            "2026-01-01T00:00:00Z",
+            "fms-1",
+        );
+        let b = simulate(
+            dir.path(),
+            "b.csv",
+            "sine 2 2",
+            0.0,
+            "2026-02-01T00:00:00Z",
+            "fms-2",
+        );
+        let (code, _, err) = fmscope(&["trend", &a, &b]);
+        assert_eq!(code, 2);
+        assert!(
+            err.contains("--table") && err.contains("fms-1") && err.contains("fms-2"),
+            "{err}"
+        );
+        let (code, out, err) = fmscope(&["trend", "--table", "fms-2", "--json", &a, &b]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let left = v["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["run"].as_str().unwrap().ends_with("a.csv"))
+            .unwrap()
+            .clone();
+        assert!(left["reason"].as_str().unwrap().contains("fms-1"), "{left}");
+    }
+}

@@ -59,7 +59,7 @@ fn series(
             &SeriesPoints::new()
                 .with_names([name])
                 .with_colors([color])
-                .with_marker_sizes([4.0]),
+                .with_marker_sizes([4.0_f32]),
         )?;
     } else {
         rec.log_static(
@@ -67,7 +67,7 @@ fn series(
             &SeriesLines::new()
                 .with_names([name])
                 .with_colors([color])
-                .with_widths([1.5]),
+                .with_widths([1.5_f32]),
         )?;
     }
     rec.send_columns(
@@ -227,7 +227,7 @@ pub fn record(rec: &RecordingStream, tr: &Trend) -> Result<()> {
             ("forecast earliest", Some(&f.lo_date)),
             ("forecast latest", f.hi_date.as_ref()),
         ] {
-            if let Some(s) = date.and_then(|d| secs(d)) {
+            if let Some(s) = date.and_then(|d| secs(d.as_str())) {
                 series(
                     rec,
                     &format!("{PLOT}/{}", name.replace(' ', "_")),

@@ -231,7 +231,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 &started_at,
                 format!(
                     "of table {:?}, not {t:?}",
-                    if table.is_empty() { "(none)" } else { &table }
+                    if table.is_empty() {
+                        "(none)"
+                    } else {
+                        table.as_str()
+                    }
                 ),
             ));
             continue;
