@@ -129,3 +129,34 @@ fn inv_only_the_viewer_depends_on_rerun() {
         );
     }
 }
+
+/// The Python binding (`python/`, crate `fmscope-py`) is a leaf that only
+/// glues: it alone depends on pyo3, nothing depends on it, and it reaches
+/// rerun through the viewer and the formats through ingest, never the CLI.
+#[test]
+fn inv_the_python_binding_is_a_thin_leaf() {
+    let deps = workspace_deps();
+    let Some(py) = deps.get("fmscope-py") else {
+        panic!("fmscope-py is not in the workspace")
+    };
+    assert!(
+        py.iter().any(|x| x == "pyo3"),
+        "fmscope-py is the crate that owns pyo3"
+    );
+    for b in ["fmscope-cli", "rerun", "mcap"] {
+        assert!(
+            !py.iter().any(|x| x == b),
+            "fmscope-py depends on {b}: it glues the library crates only"
+        );
+    }
+    for (krate, d) in &deps_of_kind(true) {
+        if krate != "fmscope-py" {
+            for b in ["pyo3", "fmscope-py"] {
+                assert!(
+                    !d.iter().any(|x| x == b),
+                    "{krate} depends on {b}: only the binding may, and nothing on it"
+                );
+            }
+        }
+    }
+}

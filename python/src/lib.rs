@@ -1,0 +1,950 @@
+//! `fmscope._fmscope`: the native half of the `fmscope` Python package.
+//! Glue only, and the same glue as the CLI's (`cli/src/commands/*.rs`):
+//! every function calls the library functions the matching subcommand
+//! calls, with the same defaults and the same checks, so that Python and
+//! `fmscope ... --json` give the same numbers. Results cross as the JSON
+//! the CLI prints (`serde_json` of the same structs) and frames as Arrow C
+//! streams; `fmscope/__init__.py` wraps both in typed objects.
+//!
+//! Every long call releases the GIL; progress goes to an optional
+//! callback `progress(stage, done, total, message)`.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use fmscope_analysis::diagnose::{DiagnoseOptions, Verdict, diagnose, diagnose_iterate};
+use fmscope_analysis::fit::{
+    FitOptions, FitResult, RunData, SUBSYSTEMS, Subsystem, fit_added_effect, fit_subsystem,
+};
+use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
+use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run};
+use fmscope_plant::{Procedure, RunOptions, SampledDemand, Simulation};
+use polars::prelude::{Column, DataFrame};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+
+mod arrow;
+mod errors;
+mod model;
+
+use arrow::{ArrowTable, columns_of};
+use errors::{IntoPy, glue};
+use model::PyModel;
+
+/// Progress of a long call, to a Python callable (or nowhere).
+struct Progress(Option<Py<PyAny>>);
+
+impl Progress {
+    fn emit(&self, stage: &str, done: usize, total: usize, message: &str) {
+        if let Some(cb) = &self.0 {
+            Python::attach(|py| {
+                if let Err(e) = cb.call1(py, (stage, done, total, message)) {
+                    e.write_unraisable(py, Some(cb.bind(py)));
+                }
+            });
+        }
+    }
+}
+
+/// A log as the analysis takes it: every complete signal by name (a
+/// column with gaps is left out, as the CLI leaves it out) and its `test`
+/// metadata (`cli/src/commands/mod.rs::run_data_of`).
+fn run_data_of(log: &ingest::RunLog, name: &str) -> RunData {
+    let mut signals = BTreeMap::new();
+    for s in log.signals() {
+        if s != "t"
+            && let Some(c) = log.column(&s)
+        {
+            signals.insert(s.clone(), c.to_vec());
+        }
+    }
+    RunData {
+        name: name.to_string(),
+        test: log.meta.get("test").cloned().unwrap_or_default(),
+        t: log.t_s().to_vec(),
+        signals,
+    }
+}
+
+/// A log argument: a file to read, or a table handed over from Python.
+enum LogIn {
+    Path(PathBuf),
+    Run(RunData),
+}
+
+/// The logs of a call: each a path, or a `(name, test, table)` tuple (a
+/// frame from `read_log` or `simulate`), in order. Tables are read here,
+/// with the GIL held; files later, without it.
+fn logs_in(logs: &Bound<'_, PyAny>) -> anyhow::Result<Vec<LogIn>> {
+    let mut out = Vec::new();
+    for item in logs.try_iter().map_err(|e| anyhow::anyhow!("{e}"))? {
+        let item = item.map_err(|e| anyhow::anyhow!("{e}"))?;
+        if let Ok(t) = item.cast::<PyTuple>() {
+            let name: String = t.get_item(0)?.extract()?;
+            let test: String = t.get_item(1)?.extract()?;
+            let cols = columns_of(&t.get_item(2)?).with_context(|| format!("log {name}"))?;
+            out.push(LogIn::Run(run_data_of_columns(&name, &test, cols)?));
+        } else {
+            let p: PathBuf = item.extract().map_err(|_| {
+                anyhow::Error::new(errors::Glue {
+                    kind: "FrameError",
+                    message: format!(
+                        "a log is a path or a frame from read_log/simulate, got {}",
+                        item.get_type()
+                            .name()
+                            .map_or("?".to_string(), |n| n.to_string())
+                    ),
+                })
+            })?;
+            out.push(LogIn::Path(p));
+        }
+    }
+    Ok(out)
+}
+
+/// A table's columns as a log, checked as `RunLog::from_columns` checks
+/// them, then as the analysis sees it: a column with missing values (a
+/// slower channel's gaps) is left out, as the CLI leaves it out of a file.
+fn run_data_of_columns(
+    name: &str,
+    test: &str,
+    cols: Vec<arrow::Column>,
+) -> anyhow::Result<RunData> {
+    let cols = cols
+        .into_iter()
+        .filter(|c| c.missing == 0 || ingest::REQUIRED.contains(&c.name.as_str()))
+        .map(|c| (c.name, c.values))
+        .collect();
+    let mut meta = BTreeMap::new();
+    if !test.is_empty() {
+        meta.insert("test".to_string(), test.to_string());
+    }
+    let log = ingest::RunLog::from_columns("inner", meta, cols)
+        .with_context(|| format!("log {name}"))?;
+    Ok(run_data_of(&log, name))
+}
+
+/// Read the paths (`cli/src/commands/mod.rs::read_runs`: the same context
+/// and the same warnings).
+fn read_runs(
+    logs: Vec<LogIn>,
+    axis: Option<&str>,
+    warnings: &mut Vec<String>,
+) -> anyhow::Result<Vec<RunData>> {
+    logs.into_iter()
+        .map(|l| match l {
+            LogIn::Run(r) => Ok(r),
+            LogIn::Path(p) => {
+                let log =
+                    ingest::read(&p, axis).with_context(|| format!("reading {}", p.display()))?;
+                warnings.extend(log.warnings.iter().map(|w| w.to_string()));
+                Ok(run_data_of(&log, &p.display().to_string()))
+            }
+        })
+        .collect()
+}
+
+fn json_of<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).expect("results serialise")
+}
+
+fn dict_of<'py>(py: Python<'py>, m: &BTreeMap<String, String>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in m {
+        d.set_item(k, v)?;
+    }
+    Ok(d)
+}
+
+fn parse_subsystems(names: Vec<String>) -> anyhow::Result<Vec<Subsystem>> {
+    names
+        .iter()
+        .map(|s| {
+            SUBSYSTEMS
+                .into_iter()
+                .find(|x| x.name() == s)
+                .map_or_else(
+                    || {
+                        glue(
+                            "OptionError",
+                            format!(
+                                "unknown subsystem `{s}`: expected compensator, valve, load or loop"
+                            ),
+                        )
+                    },
+                    Ok,
+                )
+        })
+        .collect()
+}
+
+/// `fmscope inspect`'s reading of one log: `(table, axis, meta, warnings,
+/// sources)`.
+#[pyfunction]
+#[pyo3(signature = (path, axis=None))]
+fn read_log<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    axis: Option<String>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let log = py
+        .detach(|| {
+            ingest::read(&path, axis.as_deref())
+                .with_context(|| format!("reading {}", path.display()))
+        })
+        .py_err()?;
+    let warnings: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
+    let sources = PyList::empty(py);
+    for s in &log.sources {
+        let d = PyDict::new(py);
+        d.set_item("name", &s.name)?;
+        d.set_item("samples", s.samples)?;
+        d.set_item("rate_hz", s.rate_hz())?;
+        d.set_item("signals", &s.signals)?;
+        sources.append(d)?;
+    }
+    let meta = dict_of(py, &log.meta)?;
+    let axis = log.axis.clone();
+    let table = Bound::new(py, ArrowTable::new(log.frame))?;
+    PyTuple::new(
+        py,
+        [
+            table.into_any(),
+            axis.into_pyobject(py)?.into_any(),
+            meta.into_any(),
+            warnings.into_pyobject(py)?,
+            sources.into_any(),
+        ],
+    )
+}
+
+/// Write a table as a log (.csv, .parquet or .mcap), checked as
+/// `RunLog::from_columns` checks it.
+#[pyfunction]
+#[pyo3(signature = (table, path, axis, meta))]
+fn write_log(
+    py: Python<'_>,
+    table: &Bound<'_, PyAny>,
+    path: PathBuf,
+    axis: String,
+    meta: BTreeMap<String, String>,
+) -> PyResult<()> {
+    let cols: Vec<(String, Vec<f64>)> = columns_of(table)
+        .with_context(|| format!("writing {}", path.display()))
+        .py_err()?
+        .into_iter()
+        .map(|c| (c.name, c.values))
+        .collect();
+    py.detach(|| -> anyhow::Result<()> {
+        let log = ingest::RunLog::from_columns(axis, meta, cols)
+            .with_context(|| format!("writing {}", path.display()))?;
+        ingest::write(&path, &[log]).with_context(|| format!("writing {}", path.display()))?;
+        Ok(())
+    })
+    .py_err()
+}
+
+/// `fmscope simulate`: run `test` on the model (with `sensors.seed` set
+/// to `seed` as `--seed` sets it); `(table, meta)`.
+#[pyfunction]
+#[pyo3(signature = (model, test, seed=None, duration=None, progress=None))]
+fn simulate<'py>(
+    py: Python<'py>,
+    model: &PyModel,
+    test: &str,
+    seed: Option<u64>,
+    duration: Option<f64>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let mut m = model.model.clone();
+    if let Some(seed) = seed {
+        m = fmscope_plant::Model::from_toml_with(
+            &m.to_toml(),
+            &[("sensors.seed".into(), seed.to_string())],
+            &[],
+        )
+        .with_context(|| format!("in {}", model.name))
+        .py_err()?;
+    }
+    let progress = Progress(progress);
+    let test = test.to_string();
+    let log = py
+        .detach(|| -> anyhow::Result<ingest::RunLog> {
+            let procedure = Procedure::parse(&test)?;
+            let replay = match &procedure {
+                Procedure::Replay { path } => Some(read_demand(std::path::Path::new(path))?),
+                _ => None,
+            };
+            let sim = Simulation::new(
+                &m,
+                &procedure,
+                RunOptions {
+                    duration_s: duration,
+                    replay,
+                    ..Default::default()
+                },
+            )?;
+            progress.emit("simulate", 0, sim.len(), &test);
+            let n = sim.len();
+            // `Simulation::run` and the CLI's `to_runlog`, as `fmscope simulate`.
+            let (signals, columns, meta) = sim.run()?.into_parts();
+            progress.emit("simulate", n, n, &test);
+            let meta: BTreeMap<String, String> = meta.into_iter().collect();
+            let axis = meta.get("axis").cloned().unwrap_or_else(|| "inner".into());
+            let columns = signals
+                .iter()
+                .zip(columns)
+                .map(|(s, c)| (s.name.to_string(), c))
+                .collect();
+            Ok(ingest::RunLog::from_columns(axis, meta, columns)?)
+        })
+        .py_err()?;
+    let meta = dict_of(py, &log.meta)?;
+    let table = Bound::new(py, ArrowTable::new(log.frame))?;
+    PyTuple::new(py, [table.into_any(), meta.into_any()])
+}
+
+/// The demand columns of a log, for `replay FILE`.
+fn read_demand(path: &std::path::Path) -> anyhow::Result<SampledDemand> {
+    let log = ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
+    let get = |name: &str| log.column(name).map(<[f64]>::to_vec);
+    Ok(SampledDemand {
+        t_s: log.t_s().to_vec(),
+        pos_deg: match get("demand_pos") {
+            Some(p) => p,
+            None => {
+                return glue(
+                    "MissingSignalError",
+                    format!("replay {}: no `demand_pos` column", path.display()),
+                );
+            }
+        },
+        vel_deg_s: get("demand_vel"),
+        acc_deg_s2: get("demand_acc"),
+    })
+}
+
+/// `fmscope metrics --json`: the seed's measures of each log;
+/// `[(name, axis, report_json, report_text)]` and the read warnings.
+#[pyfunction]
+#[pyo3(signature = (logs, axis=None, uut_rate=None, uut_acc=None, epsilon=None, margin=None))]
+fn metrics<'py>(
+    py: Python<'py>,
+    logs: &Bound<'py, PyAny>,
+    axis: Option<String>,
+    uut_rate: Option<f64>,
+    uut_acc: Option<f64>,
+    epsilon: Option<f64>,
+    margin: Option<f64>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let opts = ReportOptions {
+        uut: uut_rate
+            .zip(uut_acc)
+            .map(|(rate_deg_s, acc_deg_s2)| UutEnvelope {
+                rate_deg_s,
+                acc_deg_s2,
+            }),
+        spec: epsilon
+            .zip(margin)
+            .map(|(max_orientation_error, error_margin)| SpecInputs {
+                max_orientation_error,
+                error_margin,
+            }),
+        ..ReportOptions::default()
+    };
+    if uut_rate.is_some() != uut_acc.is_some() || epsilon.is_some() != margin.is_some() {
+        return glue(
+            "OptionError",
+            "give uut_rate with uut_acc, and epsilon with margin",
+        )
+        .py_err();
+    }
+    let logs = logs_in(logs).py_err()?;
+    let (reports, warnings) = py
+        .detach(|| -> anyhow::Result<_> {
+            let mut warnings = Vec::new();
+            let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
+            let reports: Vec<(String, String, String)> = runs
+                .iter()
+                .map(|r| {
+                    let signals = RunSignals {
+                        t: Some(&r.t),
+                        demand_pos: r.get("demand_pos"),
+                        pos: r.get("pos"),
+                        vel: r.get("vel"),
+                        dp: r.get("dp"),
+                        dp_demand: r.get("dp_demand"),
+                        drive: r.get("drive"),
+                    };
+                    let rep = analyse_run(&signals, &opts);
+                    (r.name.clone(), json_of(&rep), rep.to_string())
+                })
+                .collect();
+            Ok((reports, warnings))
+        })
+        .py_err()?;
+    PyTuple::new(
+        py,
+        [
+            reports.into_pyobject(py)?.into_any(),
+            warnings.into_pyobject(py)?,
+        ],
+    )
+}
+
+/// `fmscope validate --json`: `(json, text, warnings)`.
+#[pyfunction]
+#[pyo3(signature = (model, logs, subsystems=Vec::new(), axis=None))]
+fn validate<'py>(
+    py: Python<'py>,
+    model: &PyModel,
+    logs: &Bound<'py, PyAny>,
+    subsystems: Vec<String>,
+    axis: Option<String>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let subs = parse_subsystems(subsystems).py_err()?;
+    let logs = logs_in(logs).py_err()?;
+    let m = model.model.clone();
+    let (json, text, warnings) = py
+        .detach(|| -> anyhow::Result<_> {
+            let mut warnings = Vec::new();
+            let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
+            let report = fmscope_analysis::model_check::check_model(
+                &m,
+                &runs,
+                &subs,
+                &fmscope_analysis::validate::ValidateOptions::default(),
+            )?;
+            if report.subsystems.iter().all(|s| s.runs.is_empty()) {
+                let why: Vec<String> = report
+                    .subsystems
+                    .iter()
+                    .flat_map(|s| {
+                        s.skipped
+                            .iter()
+                            .map(move |(r, w)| format!("{} on {r}: {w}", s.name))
+                    })
+                    .collect();
+                return glue(
+                    "UnusableRunsError",
+                    format!(
+                        "no subsystem could be checked on these logs: {}",
+                        why.join("; ")
+                    ),
+                );
+            }
+            Ok((json_of(&report), report.to_string(), warnings))
+        })
+        .py_err()?;
+    PyTuple::new(
+        py,
+        [
+            json.into_pyobject(py)?.into_any(),
+            text.into_pyobject(py)?.into_any(),
+            warnings.into_pyobject(py)?,
+        ],
+    )
+}
+
+/// `fmscope fit --json`: fit the free parameters subsystem by subsystem;
+/// `(fitted model, results json, notes, warnings)`.
+#[pyfunction]
+#[pyo3(signature = (model, logs, subsystems=Vec::new(), add=Vec::new(), max_iterations=30, axis=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn fit<'py>(
+    py: Python<'py>,
+    model: &PyModel,
+    logs: &Bound<'py, PyAny>,
+    subsystems: Vec<String>,
+    add: Vec<String>,
+    max_iterations: usize,
+    axis: Option<String>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let subs = parse_subsystems(subsystems).py_err()?;
+    let logs = logs_in(logs).py_err()?;
+    let progress = Progress(progress);
+    let start = model.model.clone();
+    let (fitted, results, notes, warnings) = py
+        .detach(|| -> anyhow::Result<_> {
+            let mut model = start;
+            for effect in &add {
+                model = fmscope_analysis::fit::add_effect_for_fit(&model, effect)?;
+            }
+            if model.fit.free.is_empty() {
+                return glue(
+                    "FitError",
+                    "the model marks no parameter as free: add [[fit.free]] tables with path, min and max (see README)",
+                );
+            }
+            let mut warnings = Vec::new();
+            let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
+            let subsystems = if subs.is_empty() {
+                vec![Subsystem::Compensator, Subsystem::Valve, Subsystem::Load]
+            } else {
+                subs
+            };
+            for f in &model.fit.free {
+                if subsystems.iter().any(|s| s.owns(&f.path)) {
+                    continue;
+                }
+                let owner = SUBSYSTEMS.iter().find(|s| s.owns(&f.path));
+                return match owner {
+                    Some(o) => glue(
+                        "FitError",
+                        format!(
+                            "free parameter {}: no subsystem fitted here owns it ({}); the {} subsystem fits it: add --subsystem {}, or remove it from [[fit.free]]",
+                            f.path,
+                            subsystems
+                                .iter()
+                                .map(|s| s.name())
+                                .collect::<Vec<_>>()
+                                .join(", "),
+                            o.name(),
+                            o.name()
+                        ),
+                    ),
+                    None => glue(
+                        "FitError",
+                        format!(
+                            "free parameter {}: no subsystem fits it (noise, integration and run settings are not fitted); remove it from [[fit.free]]",
+                            f.path
+                        ),
+                    ),
+                };
+            }
+            let opts = FitOptions {
+                max_iterations,
+                ..FitOptions::default()
+            };
+            let mut results: Vec<FitResult> = Vec::new();
+            let mut notes = Vec::new();
+            for sub in subsystems {
+                if !model.fit.free.iter().any(|f| sub.owns(&f.path)) {
+                    notes.push(format!("{}: no free parameter, not fitted", sub.name()));
+                    continue;
+                }
+                let added = add.iter().find(|e| {
+                    fmscope_analysis::diagnose::effect_subsystem(e).is_ok_and(|s| s == sub)
+                });
+                let mut on_progress = |p: fmscope_analysis::fit::Progress| {
+                    progress.emit(
+                        sub.name(),
+                        p.iteration,
+                        p.max_iterations,
+                        &format!("cost {:.4e}", p.cost),
+                    );
+                };
+                let fitted = match added {
+                    Some(e) => fit_added_effect(&model, e, sub, &runs, &opts, &mut on_progress),
+                    None => fit_subsystem(&model, sub, &runs, &opts, &mut on_progress),
+                };
+                match fitted {
+                    Ok((m, res)) => {
+                        model = m;
+                        results.push(res);
+                    }
+                    Err(e) => notes.push(format!("{}: skipped: {e}", sub.name())),
+                }
+            }
+            if results.is_empty() {
+                return glue(
+                    "FitError",
+                    format!(
+                        "nothing was fitted ({}); no model returned",
+                        notes.join("; ")
+                    ),
+                );
+            }
+            model.fit.fitted_on = runs
+                .iter()
+                .map(|r| r.name.clone())
+                .filter(|name| results.iter().any(|res| res.runs.contains(name)))
+                .collect();
+            Ok((model, json_of(&results), notes, warnings))
+        })
+        .py_err()?;
+    let fitted = Bound::new(
+        py,
+        PyModel {
+            model: fitted,
+            name: format!("{}_fitted", model.name),
+        },
+    )?;
+    PyTuple::new(
+        py,
+        [
+            fitted.into_any(),
+            results.into_pyobject(py)?.into_any(),
+            notes.into_pyobject(py)?,
+            warnings.into_pyobject(py)?,
+        ],
+    )
+}
+
+/// Split runs into (fit, held-out) as `fmscope diagnose` does without
+/// `--held-out` (`cli/src/commands/diagnose.rs::split_runs`).
+fn split_runs(
+    runs: Vec<RunData>,
+    fitted_on: &[String],
+) -> (Vec<RunData>, Vec<RunData>, String) {
+    let named = runs.iter().filter(|r| fitted_on.contains(&r.name)).count();
+    if named > 0 && named < runs.len() {
+        let (fit, held) = runs.into_iter().partition(|r| fitted_on.contains(&r.name));
+        return (
+            fit,
+            held,
+            "fit on the runs the model names in fit.fitted_on".into(),
+        );
+    }
+    let (mut fit, mut held) = (Vec::new(), Vec::new());
+    for (i, r) in runs.into_iter().enumerate() {
+        if i % 2 == 1 {
+            held.push(r)
+        } else {
+            fit.push(r)
+        }
+    }
+    (
+        fit,
+        held,
+        "the model's fit.fitted_on does not split these logs: every second log held out".into(),
+    )
+}
+
+/// `fmscope diagnose --json`: which effect of the catalogue is the model
+/// missing; `(json, how the runs were split, warnings, model with the
+/// added effects or None)`. With `save`, the diagnosis is also recorded
+/// for rerun (`--save`).
+#[pyfunction]
+#[pyo3(signature = (model, logs, held_out=None, candidates=Vec::new(), iterate=false, max_rounds=4, max_iterations=30, min_reduction_pct=20.0, axis=None, save=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn diagnose_<'py>(
+    py: Python<'py>,
+    model: &PyModel,
+    logs: &Bound<'py, PyAny>,
+    held_out: Option<&Bound<'py, PyAny>>,
+    candidates: Vec<String>,
+    iterate: bool,
+    max_rounds: usize,
+    max_iterations: usize,
+    min_reduction_pct: f64,
+    axis: Option<String>,
+    save: Option<PathBuf>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    if !(min_reduction_pct > 0.0 && min_reduction_pct < 100.0) {
+        return glue(
+            "OptionError",
+            format!("--min-reduction-pct {min_reduction_pct}: expected a value in (0, 100)"),
+        )
+        .py_err();
+    }
+    if iterate && !candidates.is_empty() {
+        return glue(
+            "OptionError",
+            "--iterate searches the whole catalogue: leave out --candidate",
+        )
+        .py_err();
+    }
+    if iterate && max_rounds == 0 {
+        return glue("OptionError", "--max-rounds 0: expected at least 1").py_err();
+    }
+    let logs = logs_in(logs).py_err()?;
+    let held = match held_out {
+        Some(h) => Some(logs_in(h).py_err()?),
+        None => None,
+    };
+    let m = model.model.clone();
+    let progress = Progress(progress);
+    let (json, how, warnings, added_model) = py
+        .detach(|| -> anyhow::Result<_> {
+            let mut warnings = Vec::new();
+            let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
+            let (fit_runs, held, how) = match held {
+                None => split_runs(runs, &m.fit.fitted_on),
+                Some(h) if h.is_empty() => split_runs(runs, &m.fit.fitted_on),
+                Some(h) => (
+                    runs,
+                    read_runs(h, axis.as_deref(), &mut warnings)?,
+                    "held-out logs given with --held-out".into(),
+                ),
+            };
+            let opts = DiagnoseOptions {
+                min_reduction: min_reduction_pct / 100.0,
+                fit: FitOptions {
+                    max_iterations,
+                    ..FitOptions::default()
+                },
+                ..DiagnoseOptions::default()
+            };
+            let only: Vec<&str> = candidates.iter().map(String::as_str).collect();
+            let per_round = if only.is_empty() {
+                fmscope_plant::EFFECT_NAMES
+                    .iter()
+                    .filter(|e| m.effect(e).is_none())
+                    .count()
+            } else {
+                only.len()
+            };
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let total = if iterate {
+                per_round * max_rounds
+            } else {
+                per_round
+            };
+            let on_progress = |e: &str| {
+                let i = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                progress.emit("candidates", i, total, e);
+            };
+            if iterate {
+                let it = diagnose_iterate(&m, &fit_runs, &held, max_rounds, &opts, &on_progress)?;
+                let added = (!it.added.is_empty()).then(|| it.model.clone());
+                return Ok((json_of(&it), how, warnings, added));
+            }
+            let d = diagnose(&m, &fit_runs, &held, &only, &opts, &on_progress)?;
+            let added = d
+                .ranking
+                .first()
+                .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
+                .and_then(|r| r.model.as_deref().cloned());
+            if let Some(path) = &save {
+                record_diagnosis(
+                    &fmscope_viewer::Sink::Save(path.clone()),
+                    &m,
+                    &fit_runs,
+                    &held,
+                    &d,
+                    &opts.fit,
+                )?;
+            }
+            Ok((json_of(&d), how, warnings, added))
+        })
+        .py_err()?;
+    let added = match added_model {
+        Some(am) => Bound::new(
+            py,
+            PyModel {
+                model: am,
+                name: format!("{}_diagnosed", model.name),
+            },
+        )?
+        .into_any(),
+        None => py.None().into_bound(py),
+    };
+    PyTuple::new(
+        py,
+        [
+            json.into_pyobject(py)?.into_any(),
+            how.into_pyobject(py)?.into_any(),
+            warnings.into_pyobject(py)?,
+            added,
+        ],
+    )
+}
+
+/// The recording of `fmscope diagnose --save`
+/// (`cli/src/commands/diagnose.rs::record_diagnosis`).
+fn record_diagnosis(
+    sink: &fmscope_viewer::Sink,
+    model: &fmscope_plant::Model,
+    fit_runs: &[RunData],
+    held: &[RunData],
+    d: &fmscope_analysis::diagnose::Diagnosis,
+    fit: &FitOptions,
+) -> anyhow::Result<()> {
+    let mut models = vec![fmscope_viewer::ModelInput::new("baseline", model.clone())];
+    let mut opts = fmscope_viewer::SceneOptions::default();
+    let mut fits = Vec::new();
+    if let Some(best) = d
+        .ranking
+        .first()
+        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
+    {
+        let (fixed, r) =
+            fmscope_analysis::diagnose::add_and_fit(model, best.effect, fit_runs, fit)?;
+        fits.push(r);
+        models.push(fmscope_viewer::ModelInput::new(
+            format!("with_{}", best.effect),
+            fixed,
+        ));
+        opts.first_tab = Some(fmscope_viewer::Tab::Subsystem(
+            fmscope_analysis::diagnose::effect_subsystem(best.effect)?,
+        ));
+    }
+    let runs = if held.is_empty() { fit_runs } else { held };
+    let scene = fmscope_viewer::Scene::compute(runs, &models, &opts).with_documents(
+        fmscope_viewer::Documents {
+            fit: (!fits.is_empty()).then(|| fmscope_viewer::docs::fit_table(&fits)),
+            diagnosis: Some(fmscope_viewer::docs::diagnosis(d)),
+        },
+    );
+    record_scene(sink, &scene)?;
+    Ok(())
+}
+
+/// Opens a recording on `sink`, writes `scene`, flushes
+/// (`cli/src/commands/mod.rs::record_scene`); the views that cannot be
+/// drawn are returned as warnings.
+fn record_scene(
+    sink: &fmscope_viewer::Sink,
+    scene: &fmscope_viewer::Scene,
+) -> anyhow::Result<Vec<String>> {
+    let rec = fmscope_viewer::open("fmscope", sink, Some(scene.blueprint()))?;
+    scene.record(&rec)?;
+    fmscope_viewer::finish(&rec, sink)?;
+    drop(rec);
+    Ok(scene.warnings.clone())
+}
+
+/// `fmscope view`: the runs as a rerun recording, each model against the
+/// measurement subsystem by subsystem. `save` writes an .rrd file;
+/// `connect` streams to a viewer at that URL; `spawn` starts one.
+/// Returns the warnings of the views that cannot be drawn.
+#[pyfunction]
+#[pyo3(signature = (logs, models=Vec::new(), save=None, connect=None, spawn=false, subsystems=Vec::new(), epsilon=None, margin=None, open_on=None, axis=None))]
+#[allow(clippy::too_many_arguments)]
+fn record<'py>(
+    py: Python<'py>,
+    logs: &Bound<'py, PyAny>,
+    models: Vec<PyModel>,
+    save: Option<PathBuf>,
+    connect: Option<String>,
+    spawn: bool,
+    subsystems: Vec<String>,
+    epsilon: Option<f64>,
+    margin: Option<f64>,
+    open_on: Option<String>,
+    axis: Option<String>,
+) -> PyResult<Vec<String>> {
+    let sink = match (save, connect, spawn) {
+        (Some(p), None, false) => fmscope_viewer::Sink::Save(p),
+        (None, Some(u), false) => fmscope_viewer::Sink::Connect(u),
+        (None, None, true) => fmscope_viewer::Sink::Spawn,
+        _ => {
+            return glue(
+                "OptionError",
+                "say one of save=PATH, connect=URL or spawn=True",
+            )
+            .py_err();
+        }
+    };
+    if let fmscope_viewer::Sink::Connect(u) = &sink {
+        fmscope_viewer::probe(u).py_err()?;
+    }
+    let subs = parse_subsystems(subsystems).py_err()?;
+    let tab = match open_on.as_deref() {
+        None => None,
+        Some("signals") => Some(fmscope_viewer::Tab::Signals),
+        Some("measures") => Some(fmscope_viewer::Tab::Measures),
+        Some("documents") => Some(fmscope_viewer::Tab::Documents),
+        Some(s) => match parse_subsystems(vec![s.to_string()]) {
+            Ok(v) => Some(fmscope_viewer::Tab::Subsystem(v[0])),
+            Err(_) => {
+                return glue(
+                    "OptionError",
+                    format!(
+                        "unknown tab `{s}`: expected compensator, valve, load, loop, signals, measures or documents"
+                    ),
+                )
+                .py_err();
+            }
+        },
+    };
+    let logs = logs_in(logs).py_err()?;
+    let inputs: Vec<fmscope_viewer::ModelInput> = models
+        .iter()
+        .map(|m| {
+            fmscope_viewer::ModelInput::new(fmscope_viewer::entity_key(&m.name), m.model.clone())
+        })
+        .collect();
+    py.detach(|| -> anyhow::Result<Vec<String>> {
+        let mut warnings = Vec::new();
+        let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
+        let mut opts = fmscope_viewer::SceneOptions::default();
+        if !subs.is_empty() {
+            opts.subsystems = subs;
+        }
+        if let (Some(e), Some(m)) = (epsilon, margin) {
+            opts.report.spec = Some(SpecInputs {
+                max_orientation_error: e,
+                error_margin: m,
+            });
+            opts.spec_assumed = false;
+        }
+        opts.first_tab = tab;
+        let scene = fmscope_viewer::Scene::compute(&runs, &inputs, &opts);
+        warnings.extend(record_scene(&sink, &scene)?);
+        Ok(warnings)
+    })
+    .py_err()
+}
+
+/// A subsystem driven by its measured inputs on one run, as `validate`
+/// and `view` compute it (`fit::predict`; the valve and load restarted
+/// from the measurement every 50 ms): a table of `t`, then for each
+/// output `<signal>` (measured), `<signal>_model` and `<signal>_residual`
+/// (model − measured).
+#[pyfunction]
+#[pyo3(signature = (model, log, subsystem, axis=None))]
+fn predict<'py>(
+    py: Python<'py>,
+    model: &PyModel,
+    log: &Bound<'py, PyAny>,
+    subsystem: String,
+    axis: Option<String>,
+) -> PyResult<Bound<'py, ArrowTable>> {
+    let sub = parse_subsystems(vec![subsystem]).py_err()?[0];
+    let logs = logs_in(&PyList::new(py, [log])?).py_err()?;
+    let m = model.model.clone();
+    let frame = py
+        .detach(|| -> anyhow::Result<DataFrame> {
+            let mut warnings = Vec::new();
+            let run = read_runs(logs, axis.as_deref(), &mut warnings)?.remove(0);
+            let preds = fmscope_analysis::fit::predict(&m, sub, &run)
+                .with_context(|| format!("the {} subsystem on {}", sub.name(), run.name))?;
+            let mut cols = vec![Column::new("t".into(), run.t.clone())];
+            for p in preds {
+                let res: Vec<f64> = p
+                    .predicted
+                    .iter()
+                    .zip(&p.measured)
+                    .map(|(a, b)| a - b)
+                    .collect();
+                cols.push(Column::new(p.signal.into(), p.measured));
+                cols.push(Column::new(format!("{}_model", p.signal).into(), p.predicted));
+                cols.push(Column::new(format!("{}_residual", p.signal).into(), res));
+            }
+            Ok(DataFrame::new(run.t.len(), cols)?)
+        })
+        .py_err()?;
+    Bound::new(py, ArrowTable::new(frame))
+}
+
+/// The names of the effect catalogue and of the controller structures.
+#[pyfunction]
+fn catalogue() -> (Vec<&'static str>, Vec<&'static str>) {
+    (
+        fmscope_plant::EFFECT_NAMES.to_vec(),
+        fmscope_plant::STRUCTURE_NAMES.to_vec(),
+    )
+}
+
+#[pymodule]
+fn _fmscope(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyModel>()?;
+    m.add_class::<ArrowTable>()?;
+    m.add_function(wrap_pyfunction!(read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(write_log, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics, m)?)?;
+    m.add_function(wrap_pyfunction!(validate, m)?)?;
+    m.add_function(wrap_pyfunction!(fit, m)?)?;
+    m.add("diagnose", wrap_pyfunction!(diagnose_, m)?)?;
+    m.add_function(wrap_pyfunction!(record, m)?)?;
+    m.add_function(wrap_pyfunction!(predict, m)?)?;
+    m.add_function(wrap_pyfunction!(catalogue, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

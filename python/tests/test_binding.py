@@ -1,0 +1,188 @@
+"""The binding's surface: logs in and out, models, simulate, metrics,
+validate, fit, diagnose, recordings, progress and the GIL."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import polars as pl
+import pyarrow as pa
+import pytest
+
+import fmscope
+
+
+def test_inv_read_log_returns_the_written_frame_in_every_format(tmp_path: Path) -> None:
+    # What simulate returns is what every format stores: the same values
+    # bit for bit (MCAP and Parquet hold float64; the CSV writer prints the
+    # shortest representation that parses back to the same double).
+    run = fmscope.simulate(fmscope.Model.default(), "step 2", seed=7, duration=0.5)
+    assert run.frame.columns[0] == "t"
+    assert {"demand_pos", "pos", "dp", "drive"} <= set(run.frame.columns)
+    assert run.frame.height == 2001  # 0.5 s at 4 kHz, both ends
+    for ext in ("mcap", "parquet", "csv"):
+        p = tmp_path / f"r.{ext}"
+        fmscope.write_log(run, p)
+        back = fmscope.read_log(p)
+        assert back.frame.equals(run.frame), ext
+        assert back.meta["test"] == "step 2"
+        assert back.axis == "inner"
+        assert back.warnings == []
+        assert back.name == str(p)
+
+
+def test_inv_the_arrow_stream_is_read_by_polars_and_pyarrow(logs: dict[str, Path]) -> None:
+    table, *_ = fmscope._fmscope.read_log(str(logs["step"]))
+    a = pa.table(table)
+    b = pl.DataFrame(table)
+    assert a.num_rows == b.height == len(table)
+    assert a.column_names == b.columns
+    assert a.column("pos").to_pylist() == b["pos"].to_list()
+    # Every call of __arrow_c_stream__ is a fresh stream.
+    assert pl.DataFrame(table).equals(b)
+
+
+def test_inv_frames_and_paths_give_the_same_numbers(logs: dict[str, Path]) -> None:
+    # A log handed over as a frame crosses back through the Arrow stream:
+    # the analysis sees exactly the file's columns.
+    m_path = fmscope.metrics(logs["step"])
+    m_frame = fmscope.metrics(fmscope.read_log(logs["step"]))
+    assert m_path.to_dict() == m_frame.to_dict()
+
+
+def test_inv_model_set_get_effects_and_free(tmp_path: Path) -> None:
+    m = fmscope.Model.default()
+    assert m.effects == ["orifice_nonlinearity"]
+    assert m.set("load.inertia_kg_m2", 2.5) is m  # in place, chainable
+    assert m.get("load.inertia_kg_m2") == 2.5
+    m.effect_on("valve_stiction", static_frac=0.02)
+    assert m.effects == ["orifice_nonlinearity", "valve_stiction"]
+    assert m.get("effects.valve_stiction.static_frac") == 0.02
+    m.set("effects.valve_stiction.form", "two_parameter")
+    m.set_free("effects.valve_stiction.static_frac", 0.0, 0.1)
+    assert m.free == [{"path": "effects.valve_stiction.static_frac", "min": 0.0, "max": 0.1}]
+    m.effect_off("valve_stiction")  # its free parameter goes with it
+    assert m.effects == ["orifice_nonlinearity"] and m.free == []
+    c = m.copy().set("sensors.seed", 9)
+    assert c != m and m.get("sensors.seed") != 9
+    p = tmp_path / "m.toml"
+    m.save(p)
+    assert fmscope.Model.load(p) == m
+    assert fmscope.Model.load(p).name == "m"
+    assert len(fmscope.Model.default(free=True).free) > 5
+    assert fmscope.Model.default("displacement", effects=[]).effects == []
+    assert m.to_dict()["load"]["inertia_kg_m2"] == 2.5
+
+
+def test_inv_simulate_is_deterministic_and_the_seed_changes_the_noise() -> None:
+    m = fmscope.Model.default()
+    a = fmscope.simulate(m, "sine 1 1", seed=1, duration=0.25)
+    b = fmscope.simulate(m, "sine 1 1", seed=1, duration=0.25)
+    c = fmscope.simulate(m, "sine 1 1", seed=2, duration=0.25)
+    assert a.frame.equals(b.frame)
+    assert not a.frame["pos"].equals(c.frame["pos"])
+    # The demand has no noise: the same whatever the seed.
+    assert a.frame["demand_pos"].equals(c.frame["demand_pos"])
+
+
+def test_inv_metrics_measures_a_step(logs: dict[str, Path]) -> None:
+    m = fmscope.metrics(logs["step"])
+    steps = m.steps
+    assert steps.height == 1
+    # The default axis settles a 1° step well inside the seed's 10 %
+    # overshoot limit (README: rise 12.7 ms for pressure_rate).
+    d = m.to_dict()
+    assert d["steps"]["value"][0]["metrics"]["rise_time_s"] < 0.05
+    assert "rise" in str(m)
+    two = fmscope.metrics([logs["step"], logs["sine"]])
+    assert [x.log for x in two] == [str(logs["step"]), str(logs["sine"])]
+
+
+def test_inv_validate_the_true_model_fits(logs: dict[str, Path]) -> None:
+    # The model that made the logs: every subsystem it can drive fits
+    # above 90 % (held-out runs of the default axis validate at 98-100 %,
+    # README; these are 1 s runs with their own noise seeds).
+    v = fmscope.validate(fmscope.Model.default(), list(logs.values()))
+    subs = v.subsystems
+    assert set(subs["subsystem"]) == {"compensator", "valve", "load", "loop"}
+    assert (subs["fit_pct"] > 90).all(), subs
+    assert isinstance(v.regimes, pl.DataFrame)
+    assert "valve" in str(v)
+
+
+def test_inv_fit_recovers_a_shifted_inertia(logs: dict[str, Path]) -> None:
+    # The inertia moved 30 % off and freed: the load fit brings it back to
+    # within 2 % (README: J within 0.7 % on the standard test set; these
+    # logs are 3 s in all).
+    true_j = fmscope.Model.default().get("load.inertia_kg_m2")
+    m = fmscope.Model.default().set("load.inertia_kg_m2", 1.3 * true_j)
+    m.set_free("load.inertia_kg_m2", 0.5 * true_j, 2 * true_j)
+    seen: list[tuple[str, int, int, str]] = []
+    f = fmscope.fit(m, list(logs.values()), progress=lambda *a: seen.append(a))
+    j = f.model.get("load.inertia_kg_m2")
+    assert abs(j / true_j - 1) < 0.02, j
+    assert m.get("load.inertia_kg_m2") == 1.3 * true_j  # the input is unchanged
+    assert f.params["path"].to_list() == ["load.inertia_kg_m2"]
+    assert f.model.fitted_on == [str(p) for p in logs.values()]
+    assert seen and all(s[0] == "load" for s in seen)
+    # Compensator and valve have nothing free: said, not silent.
+    assert any("compensator: no free parameter" in n for n in f.notes)
+
+
+def test_inv_long_calls_release_the_gil(logs: dict[str, Path]) -> None:
+    # While a fit runs in a thread, this thread keeps running Python.
+    m = fmscope.Model.default(free=True)
+    done = threading.Event()
+    ticks = 0
+
+    def work() -> None:
+        fmscope.fit(m, list(logs.values()), subsystems=["valve"], progress=False)
+        done.set()
+
+    th = threading.Thread(target=work)
+    th.start()
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0.001)
+    th.join()
+    assert ticks > 50, ticks
+
+
+def test_inv_diagnose_gives_a_verdict_and_a_ranking(logs: dict[str, Path]) -> None:
+    d = fmscope.diagnose(
+        fmscope.Model.default(),
+        [logs["step"], logs["sine"]],
+        held_out=[logs["step5"]],
+        candidates=["valve_null_bias", "internal_leakage"],
+        progress=False,
+    )
+    assert d.verdict in {"missing_effect", "adequate", "undecided"}
+    assert set(d.ranking["effect"]) | {s["effect"] for s in d.to_dict()["skipped"]} == {
+        "valve_null_bias",
+        "internal_leakage",
+    }
+    assert d.to_dict()["held_out_runs"] == [str(logs["step5"])]
+
+
+def test_inv_to_rrd_writes_a_recording_rerun_reads(tmp_path: Path, logs: dict[str, Path]) -> None:
+    rerun = pytest.importorskip("rerun")
+    out = fmscope.to_rrd(
+        [logs["sine"]], tmp_path / "v.rrd", models={"true": fmscope.Model.default()},
+        subsystems=["valve"],
+    )
+    assert out.stat().st_size > 10_000
+    entities = set()
+    for ch in rerun.experimental.RrdReader(str(out)).stream():
+        entities.add(str(ch.entity_path))
+    assert any("valve" in e for e in entities), sorted(entities)[:20]
+
+
+def test_inv_progress_prints_to_stderr_by_default(
+    logs: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    m = fmscope.Model.default().set_free("load.inertia_kg_m2", 0.5, 5.0)
+    fmscope.fit(m, [logs["sine"]])
+    err = capsys.readouterr().err
+    assert "load [" in err and "cost" in err
