@@ -208,20 +208,31 @@ class Metrics:
         """The report as ``fmscope metrics --json`` prints it."""
         return self.report
 
+    def value(self, key: str) -> Any:
+        """A measure's value, or ``None`` when it is unavailable (then
+        ``unavailable(key)`` says why)."""
+        v = self.report.get(key)
+        if isinstance(v, dict) and v.get("status") == "unavailable":
+            return None
+        return v
+
+    def unavailable(self, key: str) -> str | None:
+        """Why a measure is missing, or ``None`` when it is there."""
+        v = self.report.get(key)
+        if isinstance(v, dict) and v.get("status") == "unavailable":
+            return v.get("reason")
+        return None
+
     @property
     def steps(self) -> pl.DataFrame:
-        """One row per step: its metrics and pass/fail."""
-        s = self.report.get("steps", {})
-        rows = s.get("value") if isinstance(s, dict) else None
-        if not isinstance(rows, list):
-            return pl.DataFrame()
-        return pl.json_normalize(rows, separator=".")
+        """One row per step: its metrics and pass/fail (empty when none)."""
+        rows = self.value("steps")
+        return pl.DataFrame(rows) if rows else pl.DataFrame()
 
     @property
     def frequency_response(self) -> pl.DataFrame:
-        """The closed-loop frequency response's points (frequency, gain, phase ...)."""
-        fr = self.report.get("frequency_response", {})
-        v = fr.get("value") if isinstance(fr, dict) else None
+        """The closed-loop frequency response's points (empty when none)."""
+        v = self.value("frequency_response")
         pts = v.get("points") if isinstance(v, dict) else None
         return pl.DataFrame(pts) if pts else pl.DataFrame()
 

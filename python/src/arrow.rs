@@ -135,15 +135,21 @@ pub fn columns_of(obj: &Bound<'_, PyAny>) -> anyhow::Result<Vec<Column>> {
             return glue("FrameError", "an Arrow batch is not a struct of columns");
         };
         for (col, arr) in out.iter_mut().zip(st.values()) {
-            let name = &col.name;
+            let name = col.name.clone();
             let s = Series::from_arrow(name.as_str().into(), arr.clone())
                 .map_err(|e| anyhow::anyhow!("column `{name}`: {e}"))?;
-            let s = s.cast(&DataType::Float64).map_err(|e| {
-                Box::new(crate::errors::Glue {
-                    kind: "FrameError",
-                    message: format!("column `{name}`: not numeric ({e})"),
-                })
-            })?;
+            if !(s.dtype().is_primitive_numeric() || s.dtype().is_bool()) {
+                return glue(
+                    "FrameError",
+                    format!(
+                        "column `{name}`: not numeric ({}); a log's columns are numbers",
+                        s.dtype()
+                    ),
+                );
+            }
+            let s = s
+                .cast(&DataType::Float64)
+                .map_err(|e| anyhow::anyhow!("column `{name}`: {e}"))?;
             let ca = s.f64().expect("cast to f64");
             col.missing += ca.null_count();
             col.values.extend(ca.iter().map(|v| v.unwrap_or(f64::NAN)));

@@ -149,6 +149,7 @@ fn classify(e: &anyhow::Error) -> (&'static str, Attrs) {
 
 /// Attributes the glue adds from its context (the model file a message
 /// names).
+#[derive(Debug)]
 pub struct ModelFile(pub String);
 
 impl std::fmt::Display for ModelFile {

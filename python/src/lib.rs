@@ -896,7 +896,7 @@ fn predict<'py>(
     axis: Option<String>,
 ) -> PyResult<Bound<'py, ArrowTable>> {
     let sub = parse_subsystems(vec![subsystem]).py_err()?[0];
-    let logs = logs_in(&PyList::new(py, [log])?).py_err()?;
+    let logs = logs_in(PyList::new(py, [log])?.as_any()).py_err()?;
     let m = model.model.clone();
     let frame = py
         .detach(|| -> anyhow::Result<DataFrame> {

@@ -160,3 +160,59 @@ fn inv_the_python_binding_is_a_thin_leaf() {
         }
     }
 }
+
+/// Every package `fmscope-py` builds with, with its features, as `cargo
+/// tree` resolves them for `packages` (`-p fmscope-py` alone, or the whole
+/// workspace with dev-dependencies, as `cargo test --workspace` builds).
+fn features_of(args: &[&str]) -> BTreeMap<String, String> {
+    let out = Command::new(env!("CARGO"))
+        .args(["tree", "--offline", "--prefix", "none", "-f", "{p}|{f}"])
+        .args(args)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .output()
+        .expect("cargo tree");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut m: BTreeMap<String, std::collections::BTreeSet<String>> = BTreeMap::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let Some((pkg, feats)) = line.split_once('|') else {
+            continue;
+        };
+        // `name vX.Y.Z`, without the path or `(proc-macro)` / `(*)` marks.
+        let id: String = pkg.split_whitespace().take(2).collect::<Vec<_>>().join(" ");
+        let feats = feats.trim_end_matches(" (*)");
+        m.entry(id)
+            .or_default()
+            .extend(feats.split(',').filter(|f| !f.is_empty()).map(String::from));
+    }
+    m.into_iter()
+        .map(|(k, v)| (k, v.into_iter().collect::<Vec<_>>().join(",")))
+        .collect()
+}
+
+/// maturin builds `fmscope-py` alone; cargo unifies features over the
+/// packages it builds, so any dependency whose features differ from the
+/// `cargo test --workspace` build would be compiled again, with
+/// everything above it (libc alone drags polars and rerun: ~400 crates,
+/// half an hour on the shared cores). The binding therefore asks for the
+/// features the workspace unifies (python/Cargo.toml): every package it
+/// shares with the workspace must have the same features.
+#[test]
+fn inv_the_binding_builds_with_the_workspace_features() {
+    let alone = features_of(&["-p", "fmscope-py", "-e", "normal,build"]);
+    let workspace = features_of(&["--workspace"]);
+    let differ: Vec<String> = alone
+        .iter()
+        .filter_map(|(pkg, f)| {
+            let w = workspace.get(pkg)?;
+            (w != f).then(|| format!("{pkg}: alone [{f}], in the workspace [{w}]"))
+        })
+        .collect();
+    assert!(
+        differ.is_empty(),
+        "fmscope-py alone resolves other features than the workspace (maturin would recompile them): add the workspace's features to python/Cargo.toml: {differ:#?}"
+    );
+}
