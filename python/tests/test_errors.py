@@ -17,9 +17,11 @@ from conftest import run_cli
 def cli_error(cli: Path, *args: str) -> str:
     r = run_cli(cli, *args)
     assert r.returncode == 2, r
-    line = r.stderr.strip().splitlines()[-1]
-    assert line.startswith("error: "), r.stderr
-    return line.removeprefix("error: ")
+    # The message may span lines (a TOML error quotes the file); it is
+    # what follows the last `error: ` (warnings may come before it).
+    at = r.stderr.rfind("error: ")
+    assert at >= 0, r.stderr
+    return r.stderr[at + len("error: "):].rstrip("\n")
 
 
 def csv_without_pos(tmp_path: Path) -> Path:
@@ -45,7 +47,7 @@ def test_val_cli_csv_without_pos_names_the_file_and_the_signal(tmp_path: Path, c
         fmscope.metrics(p)
     assert e.value.signal == "pos"
     assert e.value.file == str(p)
-    assert e.value.axis == "inner"
+    assert e.value.axis == "unnamed"  # a CSV without `# axis:` metadata
     assert "`pos`" in str(e.value) and str(p) in str(e.value)
     assert str(e.value) == cli_error(cli, "metrics", str(p))
     # The same from validate and read_log.
@@ -69,7 +71,8 @@ def test_val_cli_bad_model_text_is_a_parse_error(tmp_path: Path, cli: Path, logs
     p.write_text("[load]\ninertia = 'heavy'\n")
     with pytest.raises(fmscope.ModelParseError) as e:
         fmscope.Model.load(p)
-    assert str(e.value) == cli_error(cli, "validate", "--model", str(p), str(logs["step"]))
+    # The TOML message ends in a newline, which the CLI's eprintln doubles.
+    assert str(e.value).rstrip("\n") == cli_error(cli, "validate", "--model", str(p), str(logs["step"]))
     assert str(p) in str(e.value)
 
 
