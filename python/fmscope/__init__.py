@@ -132,7 +132,7 @@ def _logs_arg(logs: LogLike | Iterable[LogLike]) -> list[Any]:
     out: list[Any] = []
     for i, item in enumerate(logs):
         if isinstance(item, Log):
-            out.append((item.name, item.test, item.frame))
+            out.append((item.name, item.test, item.frame, dict(item.meta)))
         elif isinstance(item, pl.DataFrame):
             out.append((f"frame{i}", "", item))
         elif isinstance(item, (str, os.PathLike)):
@@ -552,6 +552,84 @@ def diagnose(
     return Diagnosis(json.loads(j), how, m)
 
 
+class Trend:
+    """The valve's stiction over months of runs of one table and axis
+    (``fmscope_analysis::trend``): each run's estimate in fractions of the
+    spool span with its interval and source (or why it cannot tell), the
+    robust (Theil–Sen) line, change points, an alert and a forecast of when
+    it will cross the threshold."""
+
+    def __init__(self, report: dict[str, Any]) -> None:
+        self.report = report
+
+    def to_dict(self) -> dict[str, Any]:
+        """The trend as JSON (issue 14's shape)."""
+        return self.report
+
+    @property
+    def runs(self) -> pl.DataFrame:
+        """One row per run in ``started_at`` order: estimate, lo, hi,
+        source, used, and the reason when it is not used."""
+        cols = ["run", "started_at", "test", "estimate", "lo", "hi", "source", "used", "reason",
+                "reversals", "dither_amp_v", "stuck_time_pct"]
+        schema = {"run": pl.String, "started_at": pl.String, "test": pl.String,
+                  "estimate": pl.Float64, "lo": pl.Float64, "hi": pl.Float64,
+                  "source": pl.String, "used": pl.Boolean, "reason": pl.String,
+                  "reversals": pl.Int64, "dither_amp_v": pl.Float64,
+                  "stuck_time_pct": pl.Float64}
+        rows = [{k: r.get(k) for k in cols} for r in self.report["runs"]]
+        return pl.DataFrame(rows, schema=schema).with_columns(
+            pl.col("started_at").str.to_datetime(time_zone="UTC", strict=False).alias("date")
+        )
+
+    @property
+    def fit(self) -> dict[str, Any] | None:
+        return self.report["fit"]
+
+    @property
+    def alert(self) -> dict[str, Any] | None:
+        return self.report["alert"]
+
+    @property
+    def forecast(self) -> dict[str, Any] | None:
+        return self.report["forecast"]
+
+    @property
+    def change_points(self) -> pl.DataFrame:
+        return pl.DataFrame(self.report["change_points"])
+
+    @property
+    def threshold(self) -> float:
+        return self.report["threshold"]
+
+    def __repr__(self) -> str:
+        used = sum(r["used"] for r in self.report["runs"])
+        return (f"Trend({self.report['table']}/{self.report['axis']}: {used} of "
+                f"{len(self.report['runs'])} runs used, alert {self.alert and self.alert['kind']}, "
+                f"forecast {self.forecast and self.forecast['crossing_date']})")
+
+
+def trend(
+    logs: LogLike | Iterable[LogLike],
+    model: Model | None = None,
+    threshold: float | None = None,
+    table: str | None = None,
+    axis: str | None = None,
+    progress: Progress = False,
+) -> Trend:
+    """The valve's stiction across the runs of one table and axis, ordered
+    by their ``started_at``: each run's estimate on the reference ``model``
+    (default: the documented default axis; ``valve_stiction`` is added if
+    it lacks it), the trend, change points, an alert when it crosses
+    ``threshold`` (default 0.02 of the spool span) or its growth jumps, and
+    a forecast of the crossing. A run that cannot tell (no ``drive``, too
+    few reversals) is listed with the reason and left out of the fit."""
+    m = model if model is not None else Model.default()
+    j, warnings = _native.trend(m, _logs_arg(logs), threshold, table, axis, _progress(progress))
+    _warn(warnings)
+    return Trend(json.loads(j))
+
+
 def _models_arg(models: Model | Sequence[Model] | Mapping[str, Model]) -> list[Model]:
     if isinstance(models, Model):
         return [models]
@@ -615,7 +693,7 @@ def view(
 
 
 __all__ = [
-    "EFFECTS", "STRUCTURES", "Diagnosis", "Fit", "Log", "Metrics", "Model", "Validation",
-    "diagnose", "fit", "metrics", "predict", "read_log", "simulate", "to_rrd", "validate", "view",
+    "EFFECTS", "STRUCTURES", "Diagnosis", "Fit", "Log", "Metrics", "Model", "Trend", "Validation",
+    "diagnose", "fit", "metrics", "predict", "read_log", "simulate", "to_rrd", "trend", "validate", "view",
     "write_log",
 ] + [n for n in dir() if n.endswith(("Error", "Warning"))]

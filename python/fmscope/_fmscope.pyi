@@ -10,7 +10,7 @@ from typing_extensions import Self
 __version__: str
 
 _Progress = Callable[[str, int, int, str], object] | None
-_Logs = Sequence[str | tuple[str, str, Any]]
+_Logs = Sequence[str | tuple[str, str, Any] | tuple[str, str, Any, dict[str, str]]]
 
 class ArrowTable:
     """A table to hand to an Arrow consumer (``polars.DataFrame(t)``,
@@ -120,4 +120,12 @@ def record(
 def predict(
     model: Model, log: str | tuple[str, str, Any], subsystem: str, axis: str | None = None
 ) -> ArrowTable: ...
+def trend(
+    model: Model,
+    logs: _Logs,
+    threshold: float | None = None,
+    table: str | None = None,
+    axis: str | None = None,
+    progress: _Progress = None,
+) -> tuple[str, list[str]]: ...
 def catalogue() -> tuple[list[str], list[str]]: ...

@@ -70,7 +70,7 @@ fn run_data_of(log: &ingest::RunLog, name: &str) -> RunData {
 /// A log argument: a file to read, or a table handed over from Python.
 enum LogIn {
     Path(PathBuf),
-    Run(RunData),
+    Run(RunData, BTreeMap<String, String>),
 }
 
 /// The logs of a call: each a path, or a `(name, test, table)` tuple (a
@@ -84,7 +84,12 @@ fn logs_in(logs: &Bound<'_, PyAny>) -> anyhow::Result<Vec<LogIn>> {
             let name: String = t.get_item(0)?.extract()?;
             let test: String = t.get_item(1)?.extract()?;
             let cols = columns_of(&t.get_item(2)?).with_context(|| format!("log {name}"))?;
-            out.push(LogIn::Run(run_data_of_columns(&name, &test, cols)?));
+            let meta: BTreeMap<String, String> = if t.len() > 3 {
+                t.get_item(3)?.extract()?
+            } else {
+                BTreeMap::new()
+            };
+            out.push(LogIn::Run(run_data_of_columns(&name, &test, cols)?, meta));
         } else {
             let p: PathBuf = item.extract().map_err(|_| {
                 anyhow::Error::new(errors::Glue {
@@ -120,8 +125,8 @@ fn run_data_of_columns(
     if !test.is_empty() {
         meta.insert("test".to_string(), test.to_string());
     }
-    let log = ingest::RunLog::from_columns("inner", meta, cols)
-        .with_context(|| format!("log {name}"))?;
+    let log =
+        ingest::RunLog::from_columns("inner", meta, cols).with_context(|| format!("log {name}"))?;
     Ok(run_data_of(&log, name))
 }
 
@@ -132,14 +137,29 @@ fn read_runs(
     axis: Option<&str>,
     warnings: &mut Vec<String>,
 ) -> anyhow::Result<Vec<RunData>> {
+    Ok(read_runs_meta(logs, axis, warnings)?
+        .into_iter()
+        .map(|(r, _)| r)
+        .collect())
+}
+
+/// [`read_runs`] with each log's metadata.
+fn read_runs_meta(
+    logs: Vec<LogIn>,
+    axis: Option<&str>,
+    warnings: &mut Vec<String>,
+) -> anyhow::Result<Vec<(RunData, BTreeMap<String, String>)>> {
     logs.into_iter()
         .map(|l| match l {
-            LogIn::Run(r) => Ok(r),
+            LogIn::Run(r, meta) => Ok((r, meta)),
             LogIn::Path(p) => {
                 let log =
                     ingest::read(&p, axis).with_context(|| format!("reading {}", p.display()))?;
                 warnings.extend(log.warnings.iter().map(|w| w.to_string()));
-                Ok(run_data_of(&log, &p.display().to_string()))
+                Ok((
+                    run_data_of(&log, &p.display().to_string()),
+                    log.meta.clone(),
+                ))
             }
         })
         .collect()
@@ -161,20 +181,17 @@ fn parse_subsystems(names: Vec<String>) -> anyhow::Result<Vec<Subsystem>> {
     names
         .iter()
         .map(|s| {
-            SUBSYSTEMS
-                .into_iter()
-                .find(|x| x.name() == s)
-                .map_or_else(
-                    || {
-                        glue(
-                            "OptionError",
-                            format!(
-                                "unknown subsystem `{s}`: expected compensator, valve, load or loop"
-                            ),
-                        )
-                    },
-                    Ok,
-                )
+            SUBSYSTEMS.into_iter().find(|x| x.name() == s).map_or_else(
+                || {
+                    glue(
+                        "OptionError",
+                        format!(
+                            "unknown subsystem `{s}`: expected compensator, valve, load or loop"
+                        ),
+                    )
+                },
+                Ok,
+            )
         })
         .collect()
 }
@@ -585,10 +602,7 @@ fn fit<'py>(
 
 /// Split runs into (fit, held-out) as `fmscope diagnose` does without
 /// `--held-out` (`cli/src/commands/diagnose.rs::split_runs`).
-fn split_runs(
-    runs: Vec<RunData>,
-    fitted_on: &[String],
-) -> (Vec<RunData>, Vec<RunData>, String) {
+fn split_runs(runs: Vec<RunData>, fitted_on: &[String]) -> (Vec<RunData>, Vec<RunData>, String) {
     let named = runs.iter().filter(|r| fitted_on.contains(&r.name)).count();
     if named > 0 && named < runs.len() {
         let (fit, held) = runs.into_iter().partition(|r| fitted_on.contains(&r.name));
@@ -913,13 +927,93 @@ fn predict<'py>(
                     .map(|(a, b)| a - b)
                     .collect();
                 cols.push(Column::new(p.signal.into(), p.measured));
-                cols.push(Column::new(format!("{}_model", p.signal).into(), p.predicted));
+                cols.push(Column::new(
+                    format!("{}_model", p.signal).into(),
+                    p.predicted,
+                ));
                 cols.push(Column::new(format!("{}_residual", p.signal).into(), res));
             }
             Ok(DataFrame::new(run.t.len(), cols)?)
         })
         .py_err()?;
     Bound::new(py, ArrowTable::new(frame))
+}
+
+/// The valve's stiction over runs (issue 14, `fmscope_analysis::trend`):
+/// each run's estimate on the reference `model` (`valve_stiction` added
+/// if it lacks it), then the robust trend of one table and axis ordered by
+/// `started_at`, its change points, alert and forecast. Runs of another
+/// table or axis than the first run's (or than `table`/`axis` given) are
+/// refused, naming them. `(json, warnings)`.
+#[pyfunction]
+#[pyo3(signature = (model, logs, threshold=None, table=None, axis=None, progress=None))]
+fn trend<'py>(
+    py: Python<'py>,
+    model: &PyModel,
+    logs: &Bound<'py, PyAny>,
+    threshold: Option<f64>,
+    table: Option<String>,
+    axis: Option<String>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    use fmscope_analysis::stiction_estimate::{EstimateOptions, estimate_runs};
+    use fmscope_analysis::trend::{TrendOptions, trend};
+    let logs = logs_in(logs).py_err()?;
+    let m = model.model.clone();
+    let progress = Progress(progress);
+    let (json, warnings) = py
+        .detach(|| -> anyhow::Result<_> {
+            let mut warnings = Vec::new();
+            let runs = read_runs_meta(logs, axis.as_deref(), &mut warnings)?;
+            if runs.is_empty() {
+                return glue("UnusableRunsError", "no log given");
+            }
+            let key = |meta: &BTreeMap<String, String>, k: &str| {
+                meta.get(k).cloned().unwrap_or_default()
+            };
+            let table = table.unwrap_or_else(|| key(&runs[0].1, "table"));
+            let axis = axis.unwrap_or_else(|| key(&runs[0].1, "axis"));
+            let other: Vec<String> = runs
+                .iter()
+                .filter(|(_, meta)| key(meta, "table") != table || key(meta, "axis") != axis)
+                .map(|(r, meta)| {
+                    format!("{} (table `{}`, axis `{}`)", r.name, key(meta, "table"), key(meta, "axis"))
+                })
+                .collect();
+            if !other.is_empty() {
+                return glue(
+                    "TrendError",
+                    format!(
+                        "a trend is of one table and axis (`{table}`, `{axis}`); these logs are of another: {}",
+                        other.join(", ")
+                    ),
+                );
+            }
+            let inputs: Vec<(RunData, String)> = runs
+                .into_iter()
+                .map(|(r, meta)| {
+                    let at = key(&meta, "started_at");
+                    (r, at)
+                })
+                .collect();
+            progress.emit("estimate", 0, inputs.len(), "stiction per run");
+            let est = estimate_runs(&inputs, &m, &EstimateOptions::default())?;
+            progress.emit("estimate", inputs.len(), inputs.len(), "stiction per run");
+            let opts = TrendOptions {
+                threshold: threshold.unwrap_or(fmscope_analysis::trend::DEFAULT_THRESHOLD),
+                ..TrendOptions::default()
+            };
+            let tr = trend(&table, &axis, &est, &opts)?;
+            Ok((json_of(&tr), warnings))
+        })
+        .py_err()?;
+    PyTuple::new(
+        py,
+        [
+            json.into_pyobject(py)?.into_any(),
+            warnings.into_pyobject(py)?,
+        ],
+    )
 }
 
 /// The names of the effect catalogue and of the controller structures.
@@ -944,6 +1038,7 @@ fn _fmscope(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("diagnose", wrap_pyfunction!(diagnose_, m)?)?;
     m.add_function(wrap_pyfunction!(record, m)?)?;
     m.add_function(wrap_pyfunction!(predict, m)?)?;
+    m.add_function(wrap_pyfunction!(trend, m)?)?;
     m.add_function(wrap_pyfunction!(catalogue, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -158,7 +158,10 @@ impl PyModel {
         let mut sets = Vec::new();
         if let Some(p) = params {
             for (k, v) in p.iter() {
-                sets.push((format!("effects.{name}.{}", k.extract::<String>()?), raw_value(&v)?));
+                sets.push((
+                    format!("effects.{name}.{}", k.extract::<String>()?),
+                    raw_value(&v)?,
+                ));
             }
         }
         slf.rebuild(&sets, &[name.to_string()])?;

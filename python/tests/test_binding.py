@@ -204,3 +204,27 @@ def test_inv_progress_prints_to_stderr_by_default(
     fmscope.fit(m, [logs["sine"]])
     err = capsys.readouterr().err
     assert "load [" in err and "cost" in err
+
+
+def test_inv_trend_orders_runs_and_reports_those_without_drive() -> None:
+    # Four runs given out of date order, one without `drive`: the trend
+    # lists them by started_at and leaves the drive-less one out, saying why.
+    runs = []
+    for k, day in enumerate([30, 0, 20, 10]):
+        m = fmscope.Model.default().effect_on(
+            "valve_stiction", static_frac=0.004 + 0.001 * day, coulomb_frac=0.002)
+        m.set("run.started_at", f"2026-02-{1 + day:02d}T09:00:00Z").set("run.table", "t1")
+        log = fmscope.simulate(m, "sine 1 0.25", seed=k, duration=4.0, name=f"day{day}")
+        if day == 20:
+            log = fmscope.Log(log.frame.drop("drive"), log.axis, log.meta, name=log.name)
+        runs.append(log)
+    tr = fmscope.trend(runs)
+    r = tr.runs
+    assert r["run"].to_list() == ["day0", "day10", "day20", "day30"]
+    row = r.filter(pl.col("run") == "day20").row(0, named=True)
+    assert not row["used"] and "drive" in row["reason"]
+    assert tr.to_dict()["table"] == "t1"
+    with pytest.raises(fmscope.TrendError, match="one table"):
+        other = fmscope.simulate(fmscope.Model.default().set("run.table", "t2"), "step 1",
+                                 duration=0.5, name="elsewhere")
+        fmscope.trend([*runs, other])
