@@ -213,7 +213,7 @@ def test_inv_trend_orders_runs_and_reports_those_without_drive() -> None:
     for k, day in enumerate([30, 0, 20, 10]):
         m = fmscope.Model.default().effect_on(
             "valve_stiction", static_frac=0.004 + 0.001 * day, coulomb_frac=0.002)
-        m.set("run.started_at", f"2026-02-{1 + day:02d}T09:00:00Z").set("run.table", "t1")
+        m.set("run.started_at", f"2026-01-{1 + day:02d}T09:00:00Z").set("run.table", "t1")
         log = fmscope.simulate(m, "sine 1 0.25", seed=k, duration=4.0, name=f"day{day}")
         if day == 20:
             log = fmscope.Log(log.frame.drop("drive"), log.axis, log.meta, name=log.name)
