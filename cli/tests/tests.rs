@@ -251,7 +251,12 @@ mod commands {
             .map(|(p, q)| (p - q).abs())
             .fold(0.0, f64::max);
         assert!(worst < 1e-9, "{worst}");
-        // The same model and seed then give the same response.
+        // The same model then gives the same response but for the noise:
+        // the replay is a test of its own and draws its own noise stream
+        // from the seed (issue 11 item 5), so the loop reacts to other
+        // noise. Measured: 8.2e-4 deg at most; a demand replayed wrong by
+        // one sample would differ by the sine's slope times 0.25 ms, more
+        // than 5e-3 deg at its zero crossings.
         let worst = x
             .column("pos")
             .unwrap()
@@ -259,7 +264,7 @@ mod commands {
             .zip(y.column("pos").unwrap())
             .map(|(p, q)| (p - q).abs())
             .fold(0.0, f64::max);
-        assert!(worst < 1e-6, "{worst}");
+        assert!(worst < 5e-3, "{worst}");
     }
 
     #[test]

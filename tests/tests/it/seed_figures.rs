@@ -67,9 +67,12 @@ fn val_seed_fig05_08_stiction_sticks_at_quarter_degree_not_at_30_deg() {
         100.0 * frac,
         100.0 * frac0
     );
-    // Measured: 17.6 % and 4 episodes against 0 % and none. The seed: no
-    // motion below about ±1 deg/s of demanded velocity.
-    assert!(frac > 0.10 && frac0 < 0.02, "stuck {frac} vs {frac0}");
+    // Measured: 8.9 % and 2.25 episodes against 0 % and none (17.6 % and
+    // 4 when every test of a seed shared one noise sequence: the stuck
+    // time depends on where the spool froze, hence on the noise). The
+    // seed: no motion below about ±1 deg/s of demanded velocity. The bar
+    // is 5 % stuck, against the clean valve's 2 %.
+    assert!(frac > 0.05 && frac0 < 0.02, "stuck {frac} vs {frac0}");
     assert!(n >= 2.0 && n0 == 0.0, "{n} vs {n0} episodes");
     assert!(
         (0.7..1.4).contains(&v_break),
