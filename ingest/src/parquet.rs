@@ -114,18 +114,49 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
             ),
         });
     }
+    let footer = &bytes[bytes.len() - 8 - footer_len as usize..bytes.len() - 8];
+    if let Err(why) = crate::thrift_pages::check_footer(footer) {
+        return Err(IngestError::Parquet {
+            file,
+            detail: format!("the footer is malformed: {why}"),
+        });
+    }
     let pq_err = |e: PolarsError| IngestError::Parquet {
         file: file.clone(),
         detail: e.to_string(),
     };
     // polars is robust on malformed input in practice; the unwind guard
     // turns a panic deep in a decoder into an error instead of a crash.
+    type Decoded = (DataFrame, Vec<(String, String)>, Vec<(String, String)>);
     let result =
-        std::panic::catch_unwind(|| -> PolarsResult<(DataFrame, Vec<(String, String)>)> {
+        std::panic::catch_unwind(|| -> PolarsResult<Decoded> {
             let mut reader = ParquetReader::new(Cursor::new(bytes));
             if let Some(why) = implausible(reader.get_metadata()?, bytes) {
                 return Err(PolarsError::ComputeError(why.into()));
             }
+            // Only the numeric columns are decoded: a column of another type
+            // is dropped with a warning, and one polars cannot even hold (a
+            // zoned timestamp, in this build) must not cost the file.
+            let mut keep = Vec::new();
+            let mut dropped = Vec::new();
+            for (i, (name, field)) in reader.schema()?.iter().enumerate() {
+                match column_kind(&field.dtype) {
+                    Kind::Read => keep.push(i),
+                    Kind::NotNumeric => dropped.push((
+                        name.to_string(),
+                        format!("type {:?} is not numeric", field.dtype),
+                    )),
+                    Kind::Narrow => dropped.push((
+                        name.to_string(),
+                        format!(
+                            "type {:?} is numeric, but not one this build decodes \
+                             (32/64-bit integers, 32/64-bit floats, booleans)",
+                            field.dtype
+                        ),
+                    )),
+                }
+            }
+            let mut reader = reader.with_projection(Some(keep));
             let kv = reader
                 .get_metadata()?
                 .key_value_metadata()
@@ -136,9 +167,9 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
                         .collect()
                 })
                 .unwrap_or_default();
-            Ok((reader.finish()?, kv))
+            Ok((reader.finish()?, kv, dropped))
         });
-    let (df, kv) = match result {
+    let (df, kv, dropped) = match result {
         Ok(r) => r.map_err(pq_err)?,
         Err(_) => {
             return Err(IngestError::Parquet {
@@ -147,7 +178,14 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
             });
         }
     };
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<Warning> = dropped
+        .into_iter()
+        .map(|(name, why)| Warning {
+            file: file.clone(),
+            location: format!("column {name}"),
+            message: format!("{why}: dropped this column ({} rows)", df.height()),
+        })
+        .collect();
     let mut kept = Vec::with_capacity(df.width());
     for col in df.columns() {
         let name = col.name().to_string();
@@ -171,6 +209,28 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
         .into_iter()
         .collect::<Result<Vec<_>, _>>()?;
     finish(path, columns, kv, warnings, axis)
+}
+
+/// How a Parquet column of Arrow type `t` is read.
+enum Kind {
+    /// As a signal, cast to f64.
+    Read,
+    /// Dropped: not a number.
+    NotNumeric,
+    /// Dropped: a number of a width this polars build (features trimmed
+    /// for build time) cannot hold.
+    Narrow,
+}
+
+fn column_kind(t: &ArrowDataType) -> Kind {
+    use ArrowDataType as A;
+    match t {
+        A::Boolean | A::Int32 | A::Int64 | A::UInt32 | A::UInt64 | A::Float32 | A::Float64 => {
+            Kind::Read
+        }
+        A::Int8 | A::Int16 | A::UInt8 | A::UInt16 | A::Float16 => Kind::Narrow,
+        _ => Kind::NotNumeric,
+    }
 }
 
 /// One numeric column as f64 values plus a validity mask (`None`: no nulls),

@@ -74,6 +74,12 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
     if footer_len + 12 > len {
         return None;
     }
+    // A footer polars' decoder would choke on goes to the polars path,
+    // which refuses it with the reason.
+    let footer = src.get(len - 8 - footer_len..len - 8, &mut buf)?;
+    if crate::thrift_pages::check_footer(footer).is_err() {
+        return None;
+    }
     // polars parses the footer (its Thrift decoder can panic on a bad one).
     let (md, schema) = std::panic::catch_unwind(|| -> Option<_> {
         let (md, schema) = match src {

@@ -1,11 +1,19 @@
-//! A bounds check of Parquet page headers before polars decodes them.
+//! A bounds check of Parquet's Thrift structures (the footer and the page
+//! headers) before polars decodes them.
 //!
-//! polars-parquet 0.55.2 sizes buffers from page-header counts and aborts
-//! the process (allocation failure, not a catchable panic) on some
-//! inconsistent headers found by fuzzing. This walks each column chunk's
-//! pages (Thrift compact protocol, only the fields needed) and refuses
-//! counts that cannot hold: more values than the chunk, negative sizes, a
-//! page running past its chunk.
+//! polars-parquet 0.55.2 sizes buffers from counts it reads from the file
+//! and aborts the process (an allocation failure, not a catchable panic)
+//! on some inconsistent ones found by fuzzing:
+//! - a footer list that declares more elements than it holds
+//!   (`read_list`'s `Vec::with_capacity(list.size)`; a 2^32-element list
+//!   asked for 214 GB), or a field of another type that polars reads as a
+//!   list all the same (it dispatches on field ids, not declared types):
+//!   [`check_footer`] walks the footer as polars reads it, and refuses a
+//!   field of the wrong type and a list or map that claims more elements
+//!   than bytes remain;
+//! - page-header counts: [`check_chunk`] walks each column chunk's pages
+//!   and refuses counts that cannot hold (more values than the chunk,
+//!   negative sizes, a page running past its chunk).
 
 /// A tiny Thrift compact-protocol reader over one buffer.
 struct Rd<'a> {
@@ -32,7 +40,7 @@ impl Fields {
 
 impl Rd<'_> {
     fn byte(&mut self) -> Result<u8, String> {
-        let v = *self.b.get(self.p).ok_or("page header ends early")?;
+        let v = *self.b.get(self.p).ok_or("the Thrift data ends early")?;
         self.p += 1;
         Ok(v)
     }
@@ -56,7 +64,7 @@ impl Rd<'_> {
     fn skip(&mut self, n: u64) -> Result<(), String> {
         let n = usize::try_from(n).map_err(|_| "length too large")?;
         if self.b.len() - self.p < n {
-            return Err("page header ends early".into());
+            return Err("the Thrift data ends early".into());
         }
         self.p += n;
         Ok(())
@@ -92,8 +100,12 @@ impl Rd<'_> {
                     u64::from(h >> 4)
                 };
                 let et = h & 0x0f;
-                if n > self.b.len() as u64 {
-                    return Err("list longer than the header".into());
+                // Every element takes at least one byte.
+                if n > (self.b.len() - self.p) as u64 {
+                    return Err(format!(
+                        "a list declares {n} elements with {} bytes left",
+                        self.b.len() - self.p
+                    ));
                 }
                 for _ in 0..n {
                     if et == 1 || et == 2 {
@@ -107,8 +119,11 @@ impl Rd<'_> {
                 let n = self.varint()?;
                 if n > 0 {
                     let kv = self.byte()?;
-                    if n > self.b.len() as u64 {
-                        return Err("map longer than the header".into());
+                    if n > (self.b.len() - self.p) as u64 {
+                        return Err(format!(
+                            "a map declares {n} entries with {} bytes left",
+                            self.b.len() - self.p
+                        ));
                     }
                     for _ in 0..n {
                         self.value(kv >> 4, depth + 1, None)?;
@@ -127,6 +142,12 @@ impl Rd<'_> {
         Ok(())
     }
     fn structure(&mut self, depth: u32) -> Result<Fields, String> {
+        self.structure_of(Kind::Any, depth)
+    }
+    /// Reads a struct of kind `kind`: the fields polars reads whatever their
+    /// declared type must have the type the format gives them; any other
+    /// field is walked by its declared type, as polars skips it.
+    fn structure_of(&mut self, kind: Kind, depth: u32) -> Result<Fields, String> {
         if depth > 16 {
             return Err("Thrift nesting too deep".into());
         }
@@ -144,9 +165,186 @@ impl Rd<'_> {
                 last.wrapping_add(i16::from(h >> 4))
             };
             last = id;
-            self.value(t, depth, Some((&mut f, id)))?;
+            match want(kind, id) {
+                None => self.value(t, depth, Some((&mut f, id)))?,
+                Some(w) => self.wanted(w, t, depth, kind, id)?,
+            }
         }
     }
+    /// Reads field `id` of a `kind` struct, declared of type `t`, that
+    /// polars reads as `w`.
+    fn wanted(&mut self, w: Want, t: u8, depth: u32, kind: Kind, id: i16) -> Result<(), String> {
+        let fits = match w {
+            Want::Int => matches!(t, 4..=6),
+            Want::Byte => t == 3,
+            Want::Bool => matches!(t, 1 | 2),
+            Want::Bin => t == 8,
+            Want::Struct(_) => t == 12,
+            Want::List(_) => matches!(t, 9 | 10),
+        };
+        if !fits {
+            return Err(format!(
+                "{kind:?} field {id} has Thrift type {t}, the format gives it {w:?}"
+            ));
+        }
+        match w {
+            Want::Int => {
+                self.zigzag()?;
+            }
+            Want::Byte => {
+                self.byte()?;
+            }
+            Want::Bool => {}
+            Want::Bin => {
+                let n = self.varint()?;
+                self.skip(n)?;
+            }
+            Want::Struct(k) => {
+                self.structure_of(k, depth + 1)?;
+            }
+            Want::List(e) => {
+                let h = self.byte()?;
+                let n = if h >> 4 == 15 {
+                    self.varint()?
+                } else {
+                    u64::from(h >> 4)
+                };
+                let left = (self.b.len() - self.p) as u64;
+                if n > left {
+                    return Err(format!(
+                        "{kind:?} field {id}: a list declares {n} elements with {left} bytes left"
+                    ));
+                }
+                let et = h & 0x0f;
+                let fits = match e {
+                    Elem::Int => matches!(et, 4..=6),
+                    Elem::Bin => et == 8,
+                    Elem::Struct(_) => et == 12,
+                };
+                if n > 0 && !fits {
+                    return Err(format!(
+                        "{kind:?} field {id}: list elements of Thrift type {et}, the format gives {e:?}"
+                    ));
+                }
+                for _ in 0..n {
+                    match e {
+                        Elem::Int => {
+                            self.zigzag()?;
+                        }
+                        Elem::Bin => {
+                            let n = self.varint()?;
+                            self.skip(n)?;
+                        }
+                        Elem::Struct(k) => {
+                            self.structure_of(k, depth + 2)?;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The Parquet footer's structs that polars-parquet 0.55.2's decoder
+/// (`handwritten_thrift/file_metadata_thrift.rs`) reads by field id.
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    /// Any struct polars skips, or a page header: walked by declared types.
+    Any,
+    FileMetaData,
+    SchemaElement,
+    RowGroup,
+    ColumnChunk,
+    ColumnMetaData,
+    Statistics,
+    KeyValue,
+    SortingColumn,
+    ColumnOrder,
+    LogicalType,
+    DecimalType,
+    TimeType,
+    TimeUnit,
+    IntType,
+}
+
+/// What polars reads at a field: it dispatches on the field id and reads
+/// its own type there, whatever type the file declares, so a mismatch
+/// would make it read (and size a buffer from) bytes this walk skipped.
+#[derive(Clone, Copy, Debug)]
+enum Want {
+    Int,
+    Byte,
+    Bool,
+    Bin,
+    Struct(Kind),
+    List(Elem),
+}
+
+/// A list's elements, as polars reads them.
+#[derive(Clone, Copy, Debug)]
+enum Elem {
+    Int,
+    Bin,
+    Struct(Kind),
+}
+
+/// Field `id` of a `kind` struct as polars reads it (`None`: polars skips
+/// it by its declared type), after the Parquet format's `parquet.thrift`.
+fn want(kind: Kind, id: i16) -> Option<Want> {
+    use Kind as K;
+    use Want as W;
+    Some(match (kind, id) {
+        (K::FileMetaData, 1 | 3) => W::Int,
+        (K::FileMetaData, 2) => W::List(Elem::Struct(K::SchemaElement)),
+        (K::FileMetaData, 4) => W::List(Elem::Struct(K::RowGroup)),
+        (K::FileMetaData, 5) => W::List(Elem::Struct(K::KeyValue)),
+        (K::FileMetaData, 6) => W::Bin,
+        (K::FileMetaData, 7) => W::List(Elem::Struct(K::ColumnOrder)),
+        (K::SchemaElement, 1..=3 | 5..=9) => W::Int,
+        (K::SchemaElement, 4) => W::Bin,
+        (K::SchemaElement, 10) => W::Struct(K::LogicalType),
+        (K::RowGroup, 1) => W::List(Elem::Struct(K::ColumnChunk)),
+        (K::RowGroup, 2 | 3 | 5..=7) => W::Int,
+        (K::RowGroup, 4) => W::List(Elem::Struct(K::SortingColumn)),
+        (K::ColumnChunk, 1) => W::Bin,
+        (K::ColumnChunk, 2 | 4..=7) => W::Int,
+        (K::ColumnChunk, 3) => W::Struct(K::ColumnMetaData),
+        (K::ColumnMetaData, 1 | 4..=7 | 9..=11 | 14 | 15) => W::Int,
+        (K::ColumnMetaData, 2) => W::List(Elem::Int),
+        (K::ColumnMetaData, 3) => W::List(Elem::Bin),
+        (K::ColumnMetaData, 12) => W::Struct(K::Statistics),
+        (K::Statistics, 1 | 2 | 5 | 6) => W::Bin,
+        (K::Statistics, 3 | 4) => W::Int,
+        (K::Statistics, 7 | 8) => W::Bool,
+        (K::KeyValue, 1 | 2) => W::Bin,
+        (K::SortingColumn, 1) => W::Int,
+        (K::SortingColumn, 2 | 3) => W::Bool,
+        // Empty structs (union variants): polars skips their fields by type.
+        (K::ColumnOrder, 1 | 2) => W::Struct(K::Any),
+        (K::LogicalType, 1..=4 | 6 | 11..=15) => W::Struct(K::Any),
+        (K::LogicalType, 5) => W::Struct(K::DecimalType),
+        (K::LogicalType, 7 | 8) => W::Struct(K::TimeType),
+        (K::LogicalType, 10) => W::Struct(K::IntType),
+        (K::DecimalType, 1 | 2) => W::Int,
+        (K::TimeType, 1) => W::Bool,
+        (K::TimeType, 2) => W::Struct(K::TimeUnit),
+        (K::TimeUnit, 1..=3) => W::Struct(K::Any),
+        (K::IntType, 1) => W::Byte,
+        (K::IntType, 2) => W::Bool,
+        _ => return None,
+    })
+}
+
+/// Checks a file's footer (the Thrift `FileMetaData`, without the length
+/// and magic that follow it): a well-formed struct in which every field
+/// polars reads has the format's type, and every list and map declares no
+/// more elements than there are bytes left to hold them.
+pub(crate) fn check_footer(footer: &[u8]) -> Result<(), String> {
+    let mut r = Rd { b: footer, p: 0 };
+    r.structure_of(Kind::FileMetaData, 0)
+        .map_err(|e| format!("footer at byte {}: {e}", r.p))?;
+    Ok(())
 }
 
 /// Checks the pages of one column chunk `chunk` (its bytes, from its first
@@ -208,4 +406,38 @@ pub(crate) fn page_header(bytes: &[u8]) -> Result<(Fields, usize), String> {
     let mut r = Rd { b: bytes, p: 0 };
     let h = r.structure(0)?;
     Ok((h, r.p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::check_footer;
+
+    #[test]
+    fn a_footer_list_longer_than_its_bytes_is_refused() {
+        // FileMetaData { 1: version = 1, 2: schema = list<struct> of 2^32-1 }
+        // with three bytes after the header: the declared length cannot fit.
+        let f = [0x15, 0x02, 0x19, 0xfc, 0xff, 0xff, 0xff, 0xff, 0x0f, 0, 0, 0];
+        let e = check_footer(&f).unwrap_err();
+        assert!(e.contains("declares 4294967295 elements with 3 bytes left"), "{e}");
+    }
+
+    #[test]
+    fn a_field_polars_reads_as_a_list_must_be_one() {
+        // FileMetaData { 1: version = 1, 2: an i32 } : polars would read the
+        // bytes after field 2's header as a list header.
+        let f = [0x15, 0x02, 0x15, 0x02, 0x00];
+        let e = check_footer(&f).unwrap_err();
+        assert!(e.contains("FileMetaData field 2 has Thrift type 5"), "{e}");
+        // The same field as an empty list of structs, then the stop: accepted.
+        assert!(check_footer(&[0x15, 0x02, 0x19, 0x0c, 0x00]).is_ok());
+    }
+
+    #[test]
+    fn a_field_polars_skips_is_walked_by_its_declared_type() {
+        // FileMetaData { 1: version, 9: an unknown binary of 2 bytes }.
+        assert!(check_footer(&[0x15, 0x02, 0x88, 0x02, 0xaa, 0xbb, 0x00]).is_ok());
+        // The same binary claiming 5 bytes: the footer ends early.
+        let e = check_footer(&[0x15, 0x02, 0x88, 0x05, 0xaa, 0xbb, 0x00]).unwrap_err();
+        assert!(e.contains("ends early"), "{e}");
+    }
 }

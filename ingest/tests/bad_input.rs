@@ -370,10 +370,14 @@ fn regress_polars_parquet_decoder_panic_becomes_an_error() {
     // polars-parquet 0.55.2 panics inside its thrift decoder.
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data/regress_polars_thrift_panic.parquet");
+    // The mutation typed Statistics.is_max_value_exact (a bool) as a list,
+    // on which polars' `expect("thrift bool field")` panics; the footer walk
+    // now refuses it before polars reads it.
     let e = ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("regress_polars_thrift_panic.parquet")
-            && e.contains("the Parquet decoder failed on malformed data"),
+            && e.contains("the footer is malformed")
+            && e.contains("Statistics field 7 has Thrift type 9, the format gives it Bool"),
         "{e}"
     );
 }
@@ -486,7 +490,10 @@ fn inv_mcap_out_of_order_and_duplicate_log_times() {
 fn regress_parquet_footer_claiming_more_values_than_rows_is_refused() {
     // Found by the parquet fuzz target: a footer whose column chunk claims
     // 20 values for 19 rows made polars-parquet 0.55.2 try to allocate 2^61
-    // bytes (an abort, not a panic). The footer is now checked first.
+    // bytes (an abort, not a panic). The footer is now checked first. (The
+    // fuzzer had also retyped RowGroup.file_offset as binary, which the
+    // footer walk now refuses first; that byte is restored, 0x28 -> 0x26, so
+    // the file still tests the value count.)
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data/regress_polars_oom_value_count.parquet");
     let e = ingest::read(&p, None).unwrap_err().to_string();
@@ -506,6 +513,24 @@ fn regress_parquet_page_header_with_negative_count_is_refused() {
     let e = ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("row group 0 column chunk 6: page header at chunk offset 0: -20 values"),
+        "{e}"
+    );
+}
+
+#[test]
+fn regress_parquet_footer_list_longer_than_the_footer_is_refused() {
+    // Found by the parquet fuzz target (CI, stop 10): FileMetaData.schema
+    // retyped as an i32. polars reads field 2 as a list whatever its type,
+    // took the following bytes for a list header of ~2^32 elements and
+    // reserved 214 GB for it (`read_list`'s `with_capacity`, an abort, not a
+    // panic). The footer is now walked as polars reads it, first.
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/regress_polars_oom_footer_list.parquet");
+    let e = ingest::read(&p, None).unwrap_err().to_string();
+    assert!(
+        e.contains("regress_polars_oom_footer_list.parquet")
+            && e.contains("the footer is malformed")
+            && e.contains("FileMetaData field 2 has Thrift type 5"),
         "{e}"
     );
 }

@@ -108,6 +108,34 @@ fn val_parquet_fast_path_matches_polars_on_pyarrow_page_layouts() {
 }
 
 #[test]
+fn val_a_pyarrow_footer_with_every_field_polars_reads_passes_the_footer_walk() {
+    // make.py's footer_rich.parquet: statistics, a page index, sorting
+    // columns and seven logical types. The footer walk that guards polars'
+    // decoder (thrift_pages::check_footer) must accept all of it: the
+    // numeric columns read, the others are dropped with a warning each,
+    // and none of them (a zoned timestamp, an int8, which this polars build
+    // cannot hold) costs the file.
+    let p = pages("footer_rich.parquet");
+    let log = ingest::read(&p, None).unwrap();
+    assert_eq!(log.len(), 3000);
+    let signals = log.signals();
+    for s in ["t", "demand_pos", "pos", "dp", "vel", "ok"] {
+        assert!(signals.iter().any(|x| x == s), "{s} missing from {signals:?}");
+    }
+    let ok = log.column_with_gaps("ok").unwrap();
+    assert_eq!((ok[4], ok[5]), (Some(1.0), Some(0.0)), "bool column i % 2 == 0");
+    let w: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
+    let has = |col: &str, what: &str| {
+        w.iter().any(|x| x.contains(&format!("column {col}")) && x.contains(what))
+    };
+    for s in ["label", "stamp", "gain", "day", "tod"] {
+        assert!(has(s, "is not numeric: dropped this column (3000 rows)"), "{s}: {w:?}");
+    }
+    assert!(has("mode", "Int8 is numeric, but not one this build decodes"), "{w:?}");
+    assert_eq!(log.meta["table"], "fms-2");
+}
+
+#[test]
 fn inv_parquet_damage_reads_as_before_whichever_path() {
     // Every cut and a flipped byte in every 97th position: the fast path
     // either reads what polars reads or hands the file to the polars path,

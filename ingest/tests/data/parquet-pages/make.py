@@ -38,3 +38,23 @@ pq.write_table(table, "v1_snappy.parquet", data_page_version="1.0", compression=
                use_dictionary=False, **common)
 pq.write_table(table, "v2_dictionary.parquet", data_page_version="2.0", compression="zstd",
                use_dictionary=True, **common)
+
+# A footer with what the files above leave out, every field polars'
+# footer decoder reads by id (ingest's footer walk must accept them all):
+# column statistics, a page index, sorting columns, logical types
+# (string, timestamp with a zone, decimal, date, time, int8, bool).
+from datetime import date, datetime, time, timezone
+from decimal import Decimal
+
+rich = table.append_column("label", pa.array([f"s{i % 5}" for i in range(n)]))
+rich = rich.append_column("stamp", pa.array(
+    [datetime(2026, 1, 1, tzinfo=timezone.utc)] * n, pa.timestamp("us", tz="UTC")))
+rich = rich.append_column("gain", pa.array([Decimal("1.25")] * n, pa.decimal128(9, 3)))
+rich = rich.append_column("day", pa.array([date(2026, 1, 2)] * n, pa.date32()))
+rich = rich.append_column("tod", pa.array([time(12, 0)] * n, pa.time64("us")))
+rich = rich.append_column("mode", pa.array([i % 3 for i in range(n)], pa.int8()))
+rich = rich.append_column("ok", pa.array([i % 2 == 0 for i in range(n)]))
+rich = rich.replace_schema_metadata({"axis": "inner", "table": "fms-2"})
+pq.write_table(rich, "footer_rich.parquet", row_group_size=1024, compression="zstd",
+               write_statistics=True, write_page_index=True,
+               sorting_columns=[pq.SortingColumn(0)])
