@@ -161,6 +161,18 @@ pub fn format_time(t: DateTime<Utc>) -> String {
     t.to_rfc3339_opts(SecondsFormat::Secs, true)
 }
 
+/// The RFC 3339 instant `days` days (to the second) after the instant
+/// `start`; `None` when `start` is not RFC 3339 or the result is out of
+/// range.
+pub fn days_after(start: &str, days: f64) -> Option<String> {
+    let t = parse_time(start)?;
+    let secs = (days * 86_400.0).round();
+    if !secs.is_finite() || secs.abs() > 1e12 {
+        return None;
+    }
+    Some(format_time(t + chrono::Duration::try_seconds(secs as i64)?))
+}
+
 /// Median of a slice (NaN-free); 0 for an empty one.
 pub fn median(x: &[f64]) -> f64 {
     if x.is_empty() {
@@ -490,6 +502,18 @@ pub fn trend_of_runs(
 mod tests {
     use super::*;
     use crate::stiction_estimate::EstimateSource;
+
+    #[test]
+    fn days_after_crosses_months_and_leap_days() {
+        // 2028 is a leap year: 60 days after 2028-01-01 is 1 March (Feb
+        // has 29 days); half a day adds 12 h.
+        assert_eq!(
+            days_after("2028-01-01T09:00:00Z", 60.5).as_deref(),
+            Some("2028-03-01T21:00:00Z")
+        );
+        assert_eq!(days_after("not a date", 1.0), None);
+        assert_eq!(days_after("2028-01-01T09:00:00Z", f64::NAN), None);
+    }
 
     fn est(name: &str, at: &str, v: f64) -> RunEstimate {
         RunEstimate {

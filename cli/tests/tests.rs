@@ -428,6 +428,37 @@ mod commands {
             .and_then(|x| x.parse().ok())
             .unwrap_or_else(|| panic!("{falls}"));
         assert!(pct > 50.0, "{falls}");
+        // The year of runs: the stiction trend rises (Kendall τ above 0.8,
+        // a rank correlation a flat trend reaches by chance with p < 1e-6 over
+        // 15 runs) and the alert fires, no earlier than the run before the
+        // table's true crossing and at most three runs (42 days) after it: the
+        // estimate reads 10-15 % low under dither (README, Stiction over
+        // months), which delays the alert by about one run.
+        let line = |start: &str| -> &str {
+            out.lines()
+                .find(|l| l.trim_start().starts_with(start))
+                .unwrap_or_else(|| panic!("no `{start}` line in:\n{out}"))
+        };
+        let tau: f64 = line("trend ")
+            .split("Kendall τ ")
+            .nth(1)
+            .and_then(|x| x.trim().parse().ok())
+            .unwrap_or_else(|| panic!("{out}"));
+        assert!(tau > 0.8, "{tau}");
+        let date_in = |l: &str, key: &str| -> String {
+            l.split(key).nth(1).unwrap_or_else(|| panic!("{l}"))[..10].to_string()
+        };
+        let alert_day = date_in(line("ALERT"), "(");
+        let true_day = date_in(line("the table was given"), " on ");
+        let days = |d: &str| -> i64 {
+            // Days from 2026-01-01, months of 2026.
+            let m: usize = d[5..7].parse().unwrap();
+            let dd: i64 = d[8..10].parse().unwrap();
+            let before = [0, 31, 59, 90, 120, 151, 181, 212, 243, 273, 304, 334];
+            before[m - 1] + dd
+        };
+        let late = days(&alert_day) - days(&true_day);
+        assert!((-14..=42).contains(&late), "alert {alert_day}, true crossing {true_day}");
         // ... and the recording of it, with the one command that opens it.
         assert!(out.contains(&format!("rerun {}", rrd.display())), "{out}");
         assert!(std::fs::metadata(&rrd).unwrap().len() > 1_000_000);

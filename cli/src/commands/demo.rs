@@ -4,7 +4,8 @@
 //! side; valve stiction with and without dither; the model fitted subsystem
 //! by subsystem and validated on held-out runs; then a table whose valve has
 //! grown sticky: where the model fails, the diagnosis, the effect added and
-//! the error falling.
+//! the error falling; and a year of runs while the valve clogs, with the
+//! stiction trend, its alert and its forecast.
 
 use std::path::{Path, PathBuf};
 
@@ -245,7 +246,78 @@ fn story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
             "  {test:<22} Δp coherence with the pressure demand at 2 Hz: {coherence} (seed Fig. 3–4)"
         );
     }
-    fit_story(dir, rrd)
+    fit_story(dir, rrd)?;
+    trend_story(dir)
+}
+
+/// The table's routine runs over most of a year while its valve clogs, as
+/// `fmscope trend` reads them: each run's stiction estimate, the trend, the
+/// alert and the forecast, against the level the table was given.
+fn trend_story(dir: &Path) -> anyhow::Result<()> {
+    use fmscope_analysis::stiction_estimate::{EstimateOptions, estimate_runs};
+    use fmscope_analysis::trend::{TrendOptions, days_after, trend};
+    const RUNS: usize = 24;
+    const EVERY_DAYS: f64 = 14.0;
+    const ONSET_DAY: f64 = 100.0;
+    const END_LEVEL: f64 = 0.03;
+    let last_day = EVERY_DAYS * (RUNS - 1) as f64;
+    let level = |day: f64| END_LEVEL * ((day - ONSET_DAY) / (last_day - ONSET_DAY)).max(0.0);
+    let first = "2026-01-05T09:00:00Z";
+    let tests = ["sine 1 0.25", "sine 0.5 2", "sine 1 5"];
+    println!(
+        "\nA year of routine runs while the valve clogs (fmscope trend): {RUNS} runs {EVERY_DAYS} days apart, \
+         the breakaway growing from day {ONSET_DAY} to {END_LEVEL} of the spool span, dither on"
+    );
+    let reference = Model::default_axis();
+    let mut inputs = Vec::with_capacity(RUNS);
+    for k in 0..RUNS {
+        let day = EVERY_DAYS * k as f64;
+        let mut m = reference.clone();
+        m.add_effect("valve_stiction")?;
+        let mut m = m.with_params(&[
+            ("effects.valve_stiction.static_frac", level(day)),
+            ("effects.valve_stiction.coulomb_frac", 0.5 * level(day)),
+        ])?;
+        m.sensors.seed = 700 + k as u64;
+        m.run.table = "fms-demo".into();
+        m.run.started_at = days_after(first, day).context("run date")?;
+        let test = tests[k % tests.len()];
+        let p = Procedure::parse(test)?;
+        let opts = RunOptions {
+            duration_s: Some(2.0),
+            ..Default::default()
+        };
+        let trace = Simulation::new(&m, &p, opts)?.run()?;
+        let path = dir.join(format!("trend-{k:02}.mcap"));
+        ingest::write(&path, &[to_runlog(trace)?])?;
+        let log = ingest::read(&path, None)?;
+        let started_at = log.meta.get("started_at").cloned().unwrap_or_default();
+        inputs.push((super::run_data_of(&log, test), started_at));
+    }
+    let est = estimate_runs(&inputs, &reference, &EstimateOptions::default())?;
+    let tr = trend("fms-demo", "inner", &est, &TrendOptions::default())?;
+    let text = super::trend::render(&tr);
+    // The summary under the per-run table (`fmscope trend` prints both).
+    let summary = text.split_once("\nestimate").map_or(text.as_str(), |(_, s)| s);
+    for line in format!("estimate{summary}").lines() {
+        println!("  {line}");
+    }
+    for r in tr.runs.iter().filter(|r| !r.used) {
+        println!(
+            "  left out: {} ({}): {}",
+            r.test,
+            r.started_at,
+            r.reason.as_deref().unwrap_or("no reason given")
+        );
+    }
+    let crossing = ONSET_DAY + tr.threshold / END_LEVEL * (last_day - ONSET_DAY);
+    println!(
+        "  the table was given: {:.4} at the last run; it crossed the threshold {} on {}",
+        level(last_day),
+        tr.threshold,
+        days_after(first, crossing).unwrap_or_default()
+    );
+    Ok(())
 }
 
 /// Logs of `table` running `tests`, written as MCAP and read back as fit runs.
