@@ -1016,7 +1016,9 @@ mod tests {
             },
         )
         .unwrap();
-        assert_eq!(fnv(&[l.pos_deg, l.rate_deg_s]), 0xa381_f6cb_ecf6_bc16);
+        // The load's hash is of the commit where `simulate_load` began to
+        // locate stick-slip events inside a step as the whole axis does.
+        assert_eq!(fnv(&[l.pos_deg, l.rate_deg_s]), 0x9a48_50a5_fa21_6076);
     }
 
     /// Two tests of one seed draw independent noise (issue 11, item 5):

@@ -387,45 +387,77 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
             break;
         }
         for j in 0..steps {
-            let a0 = j as f64 / steps as f64;
-            if load.friction.is_some() {
-                let applied = act.torque(pl(k, a0)) - load.offset - spring(&s);
-                slip.begin_step(s[1], applied, load.breakaway());
-            }
-            let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
-                let torque_h = act.torque(pl(k, a0 + tau / period));
-                let ts = spring(y);
-                let (dth_t, dw_t) = match &load.resonance {
-                    Some(r) => (y[3], ts / r.jt),
-                    None => (0.0, 0.0),
-                };
-                let moving = !(load.friction.is_some() && slip.stuck);
-                let (dth_m, dw_m) = if moving {
-                    let mut tq = torque_h - load.b * y[1] - ts;
-                    if let Some(fr) = &load.friction {
-                        tq -= fr.sliding(slip.dir, y[1]);
+            // One step, its stick/slip event located inside it as in the
+            // whole-axis simulation (`Simulation::rk4_located`, up to two
+            // events per step), so the load follows the same trajectory for
+            // the same Δp: an unlocated event sticks the load up to a step
+            // late, an error that a fit absorbs into the other parameters.
+            let mut theta = j as f64 / steps as f64; // fraction of the period done
+            let (mut left, mut depth) = (h, 2u8);
+            loop {
+                if load.friction.is_some() {
+                    let applied = act.torque(pl(k, theta)) - load.offset - spring(&s);
+                    slip.begin_step(s[1], applied, load.breakaway());
+                }
+                let sp = slip;
+                let th0 = theta;
+                let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
+                    let torque_h = act.torque(pl(k, th0 + tau / period));
+                    let ts = spring(y);
+                    let (dth_t, dw_t) = match &load.resonance {
+                        Some(r) => (y[3], ts / r.jt),
+                        None => (0.0, 0.0),
+                    };
+                    let moving = !(load.friction.is_some() && sp.stuck);
+                    let (dth_m, dw_m) = if moving {
+                        let mut tq = torque_h - load.b * y[1] - ts;
+                        if let Some(fr) = &load.friction {
+                            tq -= fr.sliding(sp.dir, y[1]);
+                        }
+                        tq -= load.offset + load.asymmetric(y[1]);
+                        (y[1], tq * inv_jm)
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    if load.resonance.is_some() {
+                        [dth_m, dw_m, dth_t, dw_t]
+                    } else {
+                        [dth_m, dw_m, dth_m, dw_m]
                     }
-                    tq -= load.offset + load.asymmetric(y[1]);
-                    (y[1], tq * inv_jm)
-                } else {
-                    (0.0, 0.0)
                 };
-                if load.resonance.is_some() {
-                    [dth_m, dw_m, dth_t, dw_t]
+                let mut next = rk4(&s, 0.0, left, f);
+                let mut step = left;
+                let crossing = load.friction.is_some()
+                    && !sp.stuck
+                    && s[1] * sp.dir > 0.0
+                    && next[1] * sp.dir <= 0.0;
+                let frac = if crossing {
+                    s[1] / (s[1] - next[1])
                 } else {
-                    [dth_m, dw_m, dth_m, dw_m]
+                    1.0
+                };
+                let located = depth > 0 && frac > 1e-3 && frac < 1.0 - 1e-3;
+                if located {
+                    step = frac * left;
+                    next = rk4(&s, 0.0, step, f);
+                    next[1] = 0.0;
                 }
-            };
-            let mut next = rk4(&s, 0.0, h, f);
-            if load.friction.is_some() {
-                let a1 = (j + 1) as f64 / steps as f64;
-                let applied = act.torque(pl(k, a1)) - load.offset - spring(&next);
-                slip.end_step(&mut next[1], applied, load.breakaway());
-                if load.resonance.is_none() {
-                    next[3] = next[1];
+                if load.friction.is_some() {
+                    let applied =
+                        act.torque(pl(k, th0 + step / period)) - load.offset - spring(&next);
+                    slip.end_step(&mut next[1], applied, load.breakaway());
+                    if load.resonance.is_none() {
+                        next[3] = next[1];
+                    }
                 }
+                s = next;
+                theta += step / period;
+                if !located {
+                    break;
+                }
+                left -= step;
+                depth -= 1;
             }
-            s = next;
         }
     }
     Ok(out)
@@ -615,6 +647,54 @@ mod tests {
                 "T0 = {t0}: pos {pos}, want {want_pos}"
             );
         }
+    }
+
+    /// A free load coasting against pure Coulomb friction (Tc = Ts = 20
+    /// N·m, no viscous term, Δp = 0) stops where the sliding law says:
+    /// after `t* = J·ω0/Tc` (mid-step here), at `θ* = J·ω0²/(2·Tc)`, and
+    /// stays there. With the stop located inside the step (as the whole
+    /// axis locates it) RK4 is exact on the constant deceleration, so the
+    /// rest position holds to 1e-9 deg; an unlocated stop lets the friction
+    /// run on to the end of its step and ends up to `Tc/(2J)·h²` short
+    /// (1e-5 deg here), and at a reversal it pushes the wrong way for the
+    /// rest of the step (before the location, a load with friction scored
+    /// 0.0139 against its own simulation's 0.0018 on the two-effect case).
+    #[test]
+    fn val_coulomb_stop_of_a_coasting_load_is_located_inside_the_step() {
+        let mut m = offset_load(0.0);
+        m.add_effect("load_friction").unwrap();
+        for e in &mut m.effects {
+            if let Effect::LoadFriction {
+                coulomb_n_m,
+                static_n_m,
+                viscous_n_m_s_per_rad,
+                ..
+            } = e
+            {
+                (*coulomb_n_m, *static_n_m, *viscous_n_m_s_per_rad) = (20.0, 20.0, 0.0);
+            }
+        }
+        m.validate().unwrap();
+        let w0 = 100.0 * DEG;
+        let (j, tc) = (m.load.inertia_kg_m2, 20.0);
+        let t_stop = j * w0 / tc;
+        // The stop falls between samples (not on a step boundary).
+        assert!((t_stop * 4000.0).fract() > 0.05, "{t_stop}");
+        let r = free_load(&m, 100.0);
+        let want_deg = j * w0 * w0 / (2.0 * tc) / DEG;
+        let k_stop = (t_stop * 4000.0).ceil() as usize;
+        for k in k_stop..r.pos_deg.len() {
+            assert_eq!(r.rate_deg_s[k], 0.0, "sample {k} moves");
+            assert!(
+                (r.pos_deg[k] - want_deg).abs() < 1e-9,
+                "sample {k}: {} deg, want {want_deg}",
+                r.pos_deg[k]
+            );
+        }
+        // Before the stop, the rate falls at Tc/J.
+        let k = k_stop - 10;
+        let want_rate = (w0 - tc / j * k as f64 / 4000.0) / DEG;
+        assert!((r.rate_deg_s[k] - want_rate).abs() < 1e-9, "{}", r.rate_deg_s[k]);
     }
 
     /// A body at rest stays stuck under a constant torque T0 when the
