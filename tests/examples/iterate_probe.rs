@@ -1,0 +1,59 @@
+//! Probe: the two-effect iteration of `val_two_hidden_effects_are_found_by_iterating`,
+//! printing each round's model (the load's parameters and the added
+//! effects') so that a spurious third round can be traced to what moved.
+use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
+use fmscope_tests::*;
+
+fn main() {
+    let mut truth = model(
+        "pressure_rate",
+        &["orifice_nonlinearity", "valve_stiction", "load_friction"],
+    );
+    truth = truth
+        .with_params(&[
+            ("effects.valve_stiction.static_frac", 0.007),
+            ("effects.valve_stiction.coulomb_frac", 0.0035),
+            ("effects.load_friction.coulomb_n_m", 20.0),
+            ("effects.load_friction.static_n_m", 25.0),
+        ])
+        .unwrap();
+    truth.sensors.seed = 41;
+    let (m, fit_runs, held) = hidden_effects_case(&truth, &["valve_stiction", "load_friction"]);
+    let paths = [
+        "load.inertia_kg_m2",
+        "load.viscous_n_m_s_per_rad",
+        "effects.load_friction.coulomb_n_m",
+        "effects.load_friction.static_n_m",
+        "effects.load_friction.stribeck_vel_deg_s",
+        "effects.structural_resonance.freq_hz",
+        "effects.structural_resonance.damping_ratio",
+        "effects.structural_resonance.table_inertia_frac",
+    ];
+    let show = |label: &str, mm: &fmscope_plant::Model| {
+        println!("{label}");
+        for p in paths {
+            if let Ok(v) = mm.param(p) {
+                let t = truth.param(p).map_or("-".into(), |t| format!("{t:.4e}"));
+                println!("  {p:<48} {v:.4e}  (truth {t})");
+            }
+        }
+    };
+    show("start", &m);
+    let it = diagnose_iterate(&m, &fit_runs, &held, 3, &DiagnoseOptions::default(), &|_| {})
+        .expect("iterated diagnosis");
+    for (i, d) in it.iterations.iter().enumerate() {
+        let top = &d.ranking[0];
+        println!(
+            "round {}: {:?} top {} {:.4} -> {:.4} ({:+.1} %)",
+            i + 1,
+            d.verdict,
+            top.effect,
+            top.error_before,
+            top.error_after,
+            top.reduction_pct
+        );
+        if let Some(mm) = &top.model {
+            show(&format!("  model with {}", top.effect), mm);
+        }
+    }
+}
