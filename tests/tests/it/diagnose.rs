@@ -191,14 +191,17 @@ fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
 /// its own subsystem): `diagnose_iterate` adds one per round and reaches
 /// `adequate` with both found, in two rounds and a third that confirms.
 ///
-/// KNOWN FAILURE (measured on this commit): rounds 1 and 2 find
-/// `load_friction` (−94.0 %) and `valve_stiction` (−87.7 %), but round 3
-/// adds a spurious `structural_resonance` (load error 0.0123 → 0.0019:
-/// what the round-1 friction fit left is absorbed by a resonance), and round
-/// 4 is `undecided`. Ignored until the refit after each round is fixed;
-/// run it with `--ignored`.
+/// KNOWN FAILURE (measured 2026-12-15): round 1 finds `load_friction`
+/// (0.2008 -> 0.0017, −99.1 %, the load's floor) and round 2
+/// `valve_stiction` (0.8054 -> 0.1383, −82.8 %, far above the valve's
+/// floor: the Karnopp stick-slip cost is a needle the fit does not reach),
+/// and round 3 adds a spurious `valve_null_bias` (−41 %) that absorbs what
+/// the stiction fit left. (Before the load subsystem located its
+/// stick-slip events, round 3 added a `structural_resonance`: the true
+/// model itself scored 0.0139 on the load.) Ignored until the stiction fit
+/// reaches its floor; run it with `--ignored`.
 #[test]
-#[ignore = "known failure: a third round adds a spurious structural_resonance (see the doc)"]
+#[ignore = "known failure: a third round adds a spurious valve_null_bias (see the doc)"]
 fn val_two_hidden_effects_are_found_by_iterating() {
     use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
     let mut truth = model(
