@@ -34,6 +34,8 @@ enum Command {
     /// Stream a logged run to a rerun viewer at its recorded pace, with the
     /// models simulated alongside.
     Replay(commands::replay::Args),
+    /// The service: upload logs, validate, diagnose and view them over HTTP.
+    Serve(commands::serve::Args),
     /// Run a test procedure on the simulated axis and write the log.
     Simulate(commands::simulate::Args),
     /// Compare the model with logs subsystem by subsystem: fit and where it fails.
@@ -62,6 +64,7 @@ fn main() -> std::process::ExitCode {
         Command::Metrics(a) => commands::metrics::run(a),
         Command::Model(a) => commands::model::run(a),
         Command::Replay(a) => commands::replay::run(a),
+        Command::Serve(a) => commands::serve::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Validate(a) => commands::validate::run(a),
         Command::View(a) => commands::view::run(a),

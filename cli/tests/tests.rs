@@ -1305,3 +1305,6 @@ mod viewer_commands {
         );
     }
 }
+
+/// `fmscope serve`: the service over HTTP (`serve/mod.rs`).
+mod serve;

@@ -6,18 +6,15 @@
 use std::path::PathBuf;
 
 use fmscope_analysis::diagnose::{
-    DiagnoseOptions, Diagnosis, Iterated, Verdict, add_and_fit, diagnose, diagnose_iterate,
-    effect_subsystem,
+    DiagnoseOptions, Diagnosis, Iterated, Verdict, diagnose, diagnose_iterate,
 };
 use fmscope_analysis::fit::{FitOptions, RunData};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{ModelArgs, read_runs};
 
-/// Records the diagnosis: the held-out runs (or the fit runs when none is
-/// held out) with the baseline and, when an effect counts, the model with
-/// it added and refitted, side by side; the ranking and the refit's fit
-/// table as documents; the effect's subsystem first.
+/// Records the diagnosis (`fmscope_service::glue::diagnosis_scene`, as the
+/// service's diagnose jobs do) on `sink`.
 pub fn record_diagnosis(
     sink: &fmscope_viewer::Sink,
     model: &fmscope_plant::Model,
@@ -26,32 +23,7 @@ pub fn record_diagnosis(
     d: &Diagnosis,
     fit: &FitOptions,
 ) -> anyhow::Result<()> {
-    let mut models = vec![fmscope_viewer::ModelInput::new("baseline", model.clone())];
-    let mut opts = fmscope_viewer::SceneOptions::default();
-    let mut fits = Vec::new();
-    if let Some(best) = d
-        .ranking
-        .first()
-        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
-    {
-        // Refitted here, so that the recording holds the fit's table.
-        let (fixed, r) = add_and_fit(model, best.effect, fit_runs, fit)?;
-        fits.push(r);
-        models.push(fmscope_viewer::ModelInput::new(
-            format!("with_{}", best.effect),
-            fixed,
-        ));
-        opts.first_tab = Some(fmscope_viewer::Tab::Subsystem(effect_subsystem(
-            best.effect,
-        )?));
-    }
-    let runs = if held.is_empty() { fit_runs } else { held };
-    let scene = fmscope_viewer::Scene::compute(runs, &models, &opts).with_documents(
-        fmscope_viewer::Documents {
-            fit: (!fits.is_empty()).then(|| fmscope_viewer::docs::fit_table(&fits)),
-            diagnosis: Some(fmscope_viewer::docs::diagnosis(d)),
-        },
-    );
+    let scene = fmscope_service::glue::diagnosis_scene(model, fit_runs, held, d, fit)?;
     eprintln!("{}", super::record_scene("fmscope", sink, &scene)?);
     Ok(())
 }
@@ -100,35 +72,7 @@ pub struct Args {
     pub sink: super::SinkArgs,
 }
 
-/// Split `runs` into (fit, held-out): the model's `fitted_on` names first,
-/// else every second run held out. Returns how it split, in words.
-pub fn split_runs(
-    runs: Vec<RunData>,
-    fitted_on: &[String],
-) -> (Vec<RunData>, Vec<RunData>, String) {
-    let named = runs.iter().filter(|r| fitted_on.contains(&r.name)).count();
-    if named > 0 && named < runs.len() {
-        let (fit, held) = runs.into_iter().partition(|r| fitted_on.contains(&r.name));
-        return (
-            fit,
-            held,
-            "fit on the runs the model names in fit.fitted_on".into(),
-        );
-    }
-    let (mut fit, mut held) = (Vec::new(), Vec::new());
-    for (i, r) in runs.into_iter().enumerate() {
-        if i % 2 == 1 {
-            held.push(r)
-        } else {
-            fit.push(r)
-        }
-    }
-    (
-        fit,
-        held,
-        "the model's fit.fitted_on does not split these logs: every second log held out".into(),
-    )
-}
+pub use fmscope_service::glue::split_runs;
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.sink.probe()?;

@@ -5,10 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::diagnose::effect_subsystem;
-use fmscope_analysis::fit::{
-    FitOptions, FitResult, SUBSYSTEMS, Subsystem, fit_added_effect, fit_subsystem,
-};
+use fmscope_analysis::fit::{FitOptions, FitResult, SUBSYSTEMS, Subsystem};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{ModelArgs, read_runs};
@@ -69,83 +66,35 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     } else {
         a.subsystems.clone()
     };
-    // A free parameter that no chosen subsystem fits would be left at its
-    // start without a word: refuse, naming the subsystem that would fit it.
-    for f in &model.fit.free {
-        if subsystems.iter().any(|s| s.owns(&f.path)) {
-            continue;
-        }
-        let owner = SUBSYSTEMS.iter().find(|s| s.owns(&f.path));
-        match owner {
-            Some(o) => anyhow::bail!(
-                "free parameter {}: no subsystem fitted here owns it ({}); the {} subsystem fits it: add --subsystem {}, or remove it from [[fit.free]]",
-                f.path,
-                subsystems
-                    .iter()
-                    .map(|s| s.name())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                o.name(),
-                o.name()
-            ),
-            None => anyhow::bail!(
-                "free parameter {}: no subsystem fits it (noise, integration and run settings are not fitted); remove it from [[fit.free]]",
-                f.path
-            ),
-        }
-    }
     let opts = FitOptions {
         max_iterations: a.max_iterations,
         ..FitOptions::default()
     };
-    let mut results: Vec<FitResult> = Vec::new();
-    for sub in subsystems {
-        if !model.fit.free.iter().any(|f| sub.owns(&f.path)) {
-            eprintln!("{}: no free parameter, not fitted", sub.name());
-            continue;
-        }
-        let bar = ProgressBar::new(opts.max_iterations as u64);
-        bar.set_style(
-            ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {msg}")
-                .expect("template")
-                .progress_chars("=> "),
-        );
-        bar.set_prefix(sub.name());
-        // An effect just added is fitted from several starts
-        // (`fit_added_effect`).
-        let added = a
-            .add
-            .iter()
-            .find(|e| effect_subsystem(e).is_ok_and(|s| s == sub));
-        let mut on_progress = |p: fmscope_analysis::fit::Progress| {
+    // The fit loop the service's fit jobs run too.
+    let bar = ProgressBar::new(opts.max_iterations as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {msg}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
+    let fitted = fmscope_service::glue::fit_model(
+        &model,
+        &runs,
+        &subsystems,
+        &a.add,
+        &opts,
+        &mut |_, p: fmscope_analysis::fit::Progress| {
+            bar.set_prefix(p.subsystem.name());
             bar.set_position(p.iteration as u64);
             bar.set_message(format!("cost {:.4e}", p.cost));
-        };
-        let fitted = match added {
-            Some(e) => fit_added_effect(&model, e, sub, &runs, &opts, &mut on_progress),
-            None => fit_subsystem(&model, sub, &runs, &opts, &mut on_progress),
-        };
-        bar.finish_and_clear();
-        match fitted {
-            Ok((m, res)) => {
-                model = m;
-                results.push(res);
-            }
-            Err(e) => eprintln!("{}: skipped: {e}", sub.name()),
-        }
+        },
+    );
+    bar.finish_and_clear();
+    let fitted = fitted.map_err(|e| anyhow::anyhow!("{e:#}; {} not written", a.out.display()))?;
+    for (sub, why) in &fitted.skipped {
+        eprintln!("{}: {why}", sub.name());
     }
-    if results.is_empty() {
-        anyhow::bail!(
-            "nothing was fitted (see the subsystems skipped above); {} not written",
-            a.out.display()
-        );
-    }
-    // The runs some subsystem actually used, in the order given.
-    model.fit.fitted_on = runs
-        .iter()
-        .map(|r| r.name.clone())
-        .filter(|name| results.iter().any(|res| res.runs.contains(name)))
-        .collect();
+    let (model, results): (_, Vec<FitResult>) = (fitted.model, fitted.results);
     std::fs::write(
         &a.out,
         format!(

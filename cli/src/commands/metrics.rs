@@ -54,15 +54,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     for path in &a.logs {
         let log = ingest::read(path, a.axis.as_deref())
             .with_context(|| format!("reading {}", path.display()))?;
-        let signals = super::signals_of(&log);
-        let report = analyse_run(&signals, &opts);
         if a.json {
-            reports.push(serde_json::json!({
-                "log": path.display().to_string(),
-                "axis": log.axis,
-                "report": report,
-            }));
+            // The function the service's `/api/v1/runs/{id}/metrics` calls.
+            reports.push(fmscope_service::glue::metrics_entry(
+                &log,
+                &path.display().to_string(),
+                &opts,
+            ));
         } else {
+            let report = analyse_run(&super::signals_of(&log), &opts);
             println!("== {} (axis {})", path.display(), log.axis);
             for w in &log.warnings {
                 println!("   warning: {w}");

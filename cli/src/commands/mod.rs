@@ -8,6 +8,7 @@ pub mod log;
 pub mod metrics;
 pub mod model;
 pub mod replay;
+pub mod serve;
 pub mod simulate;
 pub mod validate;
 pub mod view;
@@ -15,39 +16,10 @@ pub mod view;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::report::RunSignals;
 use fmscope_plant::Model;
 
-/// The analysis inputs of a log: its columns by their log-format names.
-pub fn signals_of(log: &ingest::RunLog) -> RunSignals<'_> {
-    RunSignals {
-        t: Some(log.t_s()),
-        demand_pos: log.column("demand_pos"),
-        pos: log.column("pos"),
-        vel: log.column("vel"),
-        dp: log.column("dp"),
-        dp_demand: log.column("dp_demand"),
-        drive: log.column("drive"),
-    }
-}
-
-/// A log as the fit sees it: every signal by name, and its `test` metadata.
-pub fn run_data_of(log: &ingest::RunLog, name: &str) -> fmscope_analysis::fit::RunData {
-    let mut signals = std::collections::BTreeMap::new();
-    for s in log.signals() {
-        if s != "t"
-            && let Some(c) = log.column(&s)
-        {
-            signals.insert(s.clone(), c.to_vec());
-        }
-    }
-    fmscope_analysis::fit::RunData {
-        name: name.to_string(),
-        test: log.meta.get("test").cloned().unwrap_or_default(),
-        t: log.t_s().to_vec(),
-        signals,
-    }
-}
+// The glue the service shares, so that both give the same numbers.
+pub use fmscope_service::glue::{run_data_of, signals_of};
 
 /// Read logs for a fit or a validation, each named by its file.
 pub fn read_runs(

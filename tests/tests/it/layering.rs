@@ -129,3 +129,43 @@ fn inv_only_the_viewer_depends_on_rerun() {
         );
     }
 }
+
+/// The service is a leaf like the CLI: only the CLI depends on it, and it
+/// reaches rerun through the viewer and the formats through ingest; the
+/// HTTP and SQL stack (axum, tokio, rusqlite) stays out of every library
+/// crate below it.
+#[test]
+fn inv_only_the_cli_depends_on_the_service() {
+    let deps = workspace_deps();
+    let all = deps_of_kind(true);
+    for (krate, d) in &all {
+        if krate != "fmscope-cli" {
+            assert!(
+                !d.iter().any(|x| x == "fmscope-service"),
+                "{krate} depends on fmscope-service: only the CLI may"
+            );
+        }
+    }
+    let service = deps
+        .get("fmscope-service")
+        .expect("fmscope-service is in the workspace");
+    for b in ["fmscope-cli", "rerun", "polars", "pyo3"] {
+        assert!(
+            !service.iter().any(|x| x == b),
+            "fmscope-service depends on {b}: it glues ingest, analysis and the viewer"
+        );
+    }
+    for krate in [
+        "fmscope-plant",
+        "fmscope-ingest",
+        "fmscope-analysis",
+        "fmscope-viewer",
+    ] {
+        for b in ["axum", "rusqlite", "utoipa", "fmscope-service"] {
+            assert!(
+                !deps[krate].iter().any(|x| x == b),
+                "{krate} depends on {b}: the service's stack stays in the service"
+            );
+        }
+    }
+}

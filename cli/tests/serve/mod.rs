@@ -1,0 +1,573 @@
+//! `fmscope serve`: a real server on loopback (the `fmscope` binary) and a
+//! real HTTP client (ureq), end to end against the CLI's own numbers for
+//! the same files; bad input; faults (kill -9 during an upload and a job).
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn fmscope(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_fmscope"))
+        .args(args)
+        .output()
+        .expect("run fmscope");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A server process on a free loopback port, killed (SIGKILL) when dropped.
+pub struct Server {
+    child: Child,
+    pub base: String,
+    pub dir: PathBuf,
+}
+
+impl Server {
+    pub fn start(dir: &Path, extra: &[&str]) -> Server {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_fmscope"))
+            .args(["serve", "--data-dir", dir.to_str().unwrap()])
+            .args(["--listen", "127.0.0.1:0"])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("fmscope serve");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let base = line
+            .split_whitespace()
+            .find(|w| w.starts_with("http://"))
+            .unwrap_or_else(|| panic!("no address in {line:?}"))
+            .to_string();
+        Server {
+            child,
+            base,
+            dir: dir.to_path_buf(),
+        }
+    }
+
+    /// SIGKILL: no chance to clean up.
+    pub fn kill9(mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn token(dir: &Path, scope: &str) -> String {
+    let (code, out, err) = fmscope(&[
+        "serve",
+        "token",
+        "create",
+        "--data-dir",
+        dir.to_str().unwrap(),
+        "--scope",
+        scope,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let t = out.trim().to_string();
+    assert!(t.starts_with("fms_") && t.len() > 40, "{t}");
+    t
+}
+
+/// An agent that returns 4xx/5xx answers instead of erring on them.
+pub fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(300)))
+        .build()
+        .into()
+}
+
+/// (status, body bytes).
+pub fn get(a: &ureq::Agent, url: &str, token: Option<&str>) -> (u16, Vec<u8>) {
+    let mut r = a.get(url);
+    if let Some(t) = token {
+        r = r.header("Authorization", &format!("Bearer {t}"));
+    }
+    let resp = r.call().unwrap();
+    let status = resp.status().as_u16();
+    let mut body = Vec::new();
+    resp.into_body().into_reader().read_to_end(&mut body).unwrap();
+    (status, body)
+}
+
+pub fn get_json(a: &ureq::Agent, url: &str) -> Value {
+    let (s, b) = get(a, url, None);
+    assert_eq!(s, 200, "{url}: {}", String::from_utf8_lossy(&b));
+    serde_json::from_slice(&b).unwrap()
+}
+
+/// POST raw bytes: (status, JSON answer).
+pub fn post(a: &ureq::Agent, url: &str, token: Option<&str>, body: &[u8]) -> (u16, Value) {
+    let mut r = a.post(url);
+    if let Some(t) = token {
+        r = r.header("Authorization", &format!("Bearer {t}"));
+    }
+    let resp = r.send(body).unwrap();
+    let status = resp.status().as_u16();
+    let text = resp.into_body().read_to_string().unwrap();
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+    )
+}
+
+pub fn upload(s: &Server, a: &ureq::Agent, tok: &str, file: &Path) -> (u16, Value) {
+    let name = file.file_name().unwrap().to_str().unwrap();
+    post(
+        a,
+        &s.url(&format!("/api/v1/runs?name={name}")),
+        Some(tok),
+        &std::fs::read(file).unwrap(),
+    )
+}
+
+/// Polls a job until it is done or failed.
+pub fn wait_job(s: &Server, a: &ureq::Agent, id: i64, within: Duration) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let j = get_json(a, &s.url(&format!("/api/v1/jobs/{id}")));
+        if j["status"] == "done" || j["status"] == "failed" {
+            return j;
+        }
+        assert!(t0.elapsed() < within, "job {id} not finished: {j}");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+pub fn submit(s: &Server, a: &ureq::Agent, tok: &str, kind: &str, model: i64, runs: &[i64]) -> i64 {
+    let body = serde_json::json!({"kind": kind, "model": model, "runs": runs}).to_string();
+    let (st, v) = post(a, &s.url("/api/v1/jobs"), Some(tok), body.as_bytes());
+    assert_eq!(st, 202, "{v}");
+    assert_eq!(v["status"], "queued");
+    v["id"].as_i64().unwrap()
+}
+
+/// Files under `dir/blobs` and `dir/tmp`.
+pub fn stored_files(dir: &Path) -> (usize, usize) {
+    fn count(p: &Path) -> usize {
+        std::fs::read_dir(p).map_or(0, |rd| {
+            rd.flatten()
+                .map(|e| {
+                    if e.path().is_dir() {
+                        count(&e.path())
+                    } else {
+                        1
+                    }
+                })
+                .sum()
+        })
+    }
+    (count(&dir.join("blobs")), count(&dir.join("tmp")))
+}
+
+/// The model of the CLI's fit end-to-end test: the default axis with J
+/// mistuned to 1.6 kg·m² and free.
+fn mistuned_model() -> String {
+    let (code, model, _) = fmscope(&["model", "--default", "--effects", "orifice_nonlinearity"]);
+    assert_eq!(code, 0);
+    model.replace("inertia_kg_m2 = 1.0", "inertia_kg_m2 = 1.6")
+        + "\n[[fit.free]]\npath = \"load.inertia_kg_m2\"\nmin = 0.2\nmax = 5.0\n"
+}
+
+/// Simulated logs in three containers (as the CLI's fit test).
+fn simulated(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for (test, file) in [
+        ("step 10", "a.mcap"),
+        ("chirp 1 40 2 4", "b.parquet"),
+        ("multisine 1 30 2 3", "held.csv"),
+    ] {
+        let p = dir.join(file);
+        let (code, _, err) = fmscope(&["simulate", "--test", test, "--out", p.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+        out.push(p);
+    }
+    out
+}
+
+/// Upload → list → metrics → fit job → diagnose job → report → .rrd, each
+/// number the CLI's for the same files.
+#[test]
+fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let logs = simulated(work.path());
+    let model_path = work.path().join("m.toml");
+    std::fs::write(&model_path, mistuned_model()).unwrap();
+    let w = token(&data, "write");
+    let s = Server::start(&data, &[]);
+    let a = agent();
+
+    // Upload: 201 with an id; the same file again is the same run (200).
+    let mut ids = Vec::new();
+    for f in &logs {
+        let (st, v) = upload(&s, &a, &w, f);
+        assert_eq!(st, 201, "{v}");
+        assert_eq!(v["created"], true);
+        ids.push(v["id"].as_i64().unwrap());
+    }
+    let (st, v) = upload(&s, &a, &w, &logs[0]);
+    assert_eq!(st, 200, "{v}");
+    assert_eq!((v["id"].as_i64(), v["created"].as_bool()), (Some(ids[0]), Some(false)));
+    let formats: Vec<String> = ids
+        .iter()
+        .map(|id| get_json(&a, &s.url(&format!("/api/v1/runs/{id}")))["format"].as_str().unwrap().into())
+        .collect();
+    assert_eq!(formats, ["mcap", "parquet", "csv"], "detected from the content");
+
+    // List and filter.
+    let list = get_json(&a, &s.url("/api/v1/runs"));
+    assert_eq!(list["runs"].as_array().unwrap().len(), 3);
+    let steps = get_json(&a, &s.url("/api/v1/runs?test=step"));
+    let steps: Vec<i64> = steps["runs"].as_array().unwrap().iter().map(|r| r["id"].as_i64().unwrap()).collect();
+    assert_eq!(steps, [ids[0]]);
+    let none = get_json(&a, &s.url("/api/v1/runs?axis=nonexistent"));
+    assert!(none["runs"].as_array().unwrap().is_empty());
+    let detail = get_json(&a, &s.url(&format!("/api/v1/runs/{}", ids[0])));
+    assert!(detail["signals"].as_array().unwrap().iter().any(|x| x == "pos"), "{detail}");
+
+    // Metrics: exactly the CLI's `metrics --json` entry for the same file
+    // (the same function on the same samples: no tolerance).
+    for (id, f) in ids.iter().zip(&logs) {
+        let (code, out, err) = fmscope(&["metrics", "--json", f.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+        let cli: Value = serde_json::from_str(&out).unwrap();
+        let srv = get_json(&a, &s.url(&format!("/api/v1/runs/{id}/metrics")));
+        assert_eq!(srv["report"], cli[0]["report"], "{}", f.display());
+        assert_eq!(srv["axis"], cli[0]["axis"]);
+        assert_eq!(srv["log"], f.file_name().unwrap().to_str().unwrap());
+    }
+
+    // The model, then a fit job on the first two runs.
+    let (st, m) = post(
+        &a,
+        &s.url("/api/v1/models?name=axis1"),
+        Some(&w),
+        &std::fs::read(&model_path).unwrap(),
+    );
+    assert_eq!(st, 201, "{m}");
+    assert_eq!(m["version"], 1);
+    let fit = submit(&s, &a, &w, "fit", m["id"].as_i64().unwrap(), &ids[..2]);
+    let job = wait_job(&s, &a, fit, Duration::from_secs(600));
+    assert_eq!(job["status"], "done", "{job}");
+    assert_eq!(job["progress"], 1.0);
+    // The CLI's fit on the same files.
+    let cli_fitted = work.path().join("fitted.toml");
+    let (code, out, err) = fmscope(&[
+        "fit",
+        "--json",
+        "--model",
+        model_path.to_str().unwrap(),
+        logs[0].to_str().unwrap(),
+        logs[1].to_str().unwrap(),
+        "--out",
+        cli_fitted.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let cli_fit: Value = serde_json::from_str(&out).unwrap();
+    let srv_fit = &job["result"];
+    assert_eq!(srv_fit.as_array().unwrap().len(), cli_fit.as_array().unwrap().len());
+    for (x, y) in srv_fit.as_array().unwrap().iter().zip(cli_fit.as_array().unwrap()) {
+        assert_eq!(x["subsystem"], y["subsystem"]);
+        assert_eq!(x["iterations"], y["iterations"]);
+        // Same code, same samples: the estimates agree to rounding (1e-9
+        // relative leaves room for a different summation order only).
+        for (p, q) in x["params"].as_array().unwrap().iter().zip(y["params"].as_array().unwrap()) {
+            let (u, v) = (p["value"].as_f64().unwrap(), q["value"].as_f64().unwrap());
+            assert!((u - v).abs() <= 1e-9 * v.abs(), "{} {u} vs {v}", p["path"]);
+        }
+    }
+    // The fitted model is stored as version 2 of the name, recording its runs.
+    let fitted_id = job["out_model"].as_i64().unwrap();
+    let fm = get_json(&a, &s.url(&format!("/api/v1/models/{fitted_id}")));
+    assert_eq!((fm["name"].as_str(), fm["version"].as_i64()), (Some("axis1"), Some(2)));
+    let fitted_on: Vec<i64> = fm["fitted_on"].as_array().unwrap().iter().map(|x| x.as_i64().unwrap()).collect();
+    assert_eq!(fitted_on, &ids[..2]);
+    let (st, toml) = get(&a, &s.url(&format!("/api/v1/models/{fitted_id}/toml")), None);
+    assert_eq!(st, 200);
+    let srv_model = fmscope_plant::Model::from_toml(&String::from_utf8(toml).unwrap()).unwrap();
+    let j = srv_model.param("load.inertia_kg_m2").unwrap();
+    // As the CLI's test: J = 1 kg·m² recovered within 3 % from two runs.
+    assert!((j - 1.0).abs() < 0.03, "{j}");
+
+    // Diagnose with the fitted model on all three: the third is held out.
+    let diag = submit(&s, &a, &w, "diagnose", fitted_id, &ids);
+    let dj = wait_job(&s, &a, diag, Duration::from_secs(900));
+    assert_eq!(dj["status"], "done", "{dj}");
+    let mut args = vec!["diagnose", "--json", "--model", cli_fitted.to_str().unwrap()];
+    args.extend(logs.iter().map(|p| p.to_str().unwrap()));
+    let (code, out, err) = fmscope(&args);
+    assert_eq!(code, 0, "{err}");
+    let cli_d: Value = serde_json::from_str(&out).unwrap();
+    let srv_d = &dj["result"];
+    assert_eq!(srv_d["verdict"], cli_d["verdict"], "{srv_d}\n{cli_d}");
+    assert_eq!(srv_d["held_out_runs"].as_array().unwrap().len(), 1);
+    assert_eq!(srv_d["held_out_runs"][0], format!("run{}", ids[2]));
+    let effects = |d: &Value| -> Vec<String> {
+        d["ranking"].as_array().unwrap().iter().map(|r| r["effect"].as_str().unwrap().to_string()).collect()
+    };
+    assert_eq!(effects(srv_d), effects(&cli_d));
+    for (x, y) in srv_d["ranking"].as_array().unwrap().iter().zip(cli_d["ranking"].as_array().unwrap()) {
+        let (u, v) = (x["error_after"].as_f64().unwrap(), y["error_after"].as_f64().unwrap());
+        // As above: the same computation; 1e-9 relative for summation order.
+        assert!((u - v).abs() <= 1e-9 * v.abs().max(1e-12), "{} {u} vs {v}", x["effect"]);
+    }
+
+    // The recordings: the job's and a run's, read by the official SDK.
+    for path in [format!("/api/v1/jobs/{diag}/rrd"), format!("/api/v1/runs/{}/rrd", ids[0])] {
+        let (st, rrd) = get(&a, &s.url(&path), None);
+        assert_eq!(st, 200, "{path}");
+        let f = work.path().join("x.rrd");
+        std::fs::write(&f, &rrd).unwrap();
+        let r = crate::read_rrd(&f);
+        assert!(!r["entities"].as_object().unwrap().is_empty(), "{path}: {r}");
+    }
+    // The view link opens the web viewer on the recording.
+    let no_redirect: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .max_redirects(0)
+        .build()
+        .into();
+    let r = no_redirect.get(&s.url(&format!("/api/v1/jobs/{diag}/view"))).call().unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    let loc = r.headers()["location"].to_str().unwrap().to_string();
+    assert_eq!(
+        loc,
+        format!(
+            "http://127.0.0.1:9090/?url={}",
+            s.url(&format!("/api/v1/jobs/{diag}/rrd")).replace(':', "%3A").replace('/', "%2F")
+        )
+    );
+}
+
+/// Each bad input gets its 4xx and stores nothing.
+#[test]
+fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let good = work.path().join("a.mcap");
+    let (code, _, err) = fmscope(&["simulate", "--test", "step 2", "--duration", "3", "--out", good.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let bytes = std::fs::read(&good).unwrap();
+    let w = token(&data, "write");
+    let r = token(&data, "read");
+    let s = Server::start(&data, &["--max-upload-mb", "1"]);
+    let a = agent();
+    let nothing_stored = |what: &str| {
+        let runs = get_json(&a, &s.url("/api/v1/runs"));
+        assert!(runs["runs"].as_array().unwrap().is_empty(), "{what}: {runs}");
+        let models = get_json(&a, &s.url("/api/v1/models"));
+        assert!(models["models"].as_array().unwrap().is_empty(), "{what}: {models}");
+        assert_eq!(stored_files(&data), (0, 0), "{what}: files left");
+    };
+    let cases: Vec<(&str, String, Option<&str>, Vec<u8>, u16, &str)> = vec![
+        (
+            "truncated MCAP",
+            "/api/v1/runs?name=cut.mcap".into(),
+            Some(&w),
+            bytes[..bytes.len() / 2].to_vec(),
+            422,
+            "cut.mcap",
+        ),
+        (
+            "CSV without pos",
+            "/api/v1/runs?name=nopos.csv".into(),
+            Some(&w),
+            b"t,demand_pos\n0,0\n0.001,0.1\n0.002,0.2\n".to_vec(),
+            422,
+            "pos",
+        ),
+        (
+            "over the size limit",
+            "/api/v1/runs?name=big.csv".into(),
+            Some(&w),
+            vec![b'1'; 2 << 20],
+            413,
+            "limit",
+        ),
+        ("no token", "/api/v1/runs?name=a.mcap".into(), None, bytes.clone(), 401, "token"),
+        ("a read token", "/api/v1/runs?name=a.mcap".into(), Some(&r), bytes.clone(), 403, "write token"),
+        ("an unknown token", "/api/v1/runs?name=a.mcap".into(), Some("fms_nope"), bytes.clone(), 401, "unknown token"),
+        (
+            "a path as the name",
+            "/api/v1/runs?name=..%2F..%2Fetc%2Fpasswd".into(),
+            Some(&w),
+            bytes.clone(),
+            400,
+            "bare file name",
+        ),
+        ("binary junk", "/api/v1/runs?name=x.bin".into(), Some(&w), vec![0u8, 159, 146, 150, 0, 1, 2], 415, "not MCAP"),
+        (
+            "a model that does not parse",
+            "/api/v1/models?name=m".into(),
+            Some(&w),
+            b"[load\ninertia_kg_m2 = ".to_vec(),
+            422,
+            "model m",
+        ),
+        ("a model with no token", "/api/v1/models?name=m".into(), None, b"".to_vec(), 401, "token"),
+        ("a job with a read token", "/api/v1/jobs".into(), Some(&r), br#"{"kind":"fit","model":1,"runs":[1]}"#.to_vec(), 403, "write token"),
+        ("a job of no kind", "/api/v1/jobs".into(), Some(&w), br#"{"kind":"bake","model":1,"runs":[1]}"#.to_vec(), 400, "bake"),
+        ("a job on nothing", "/api/v1/jobs".into(), Some(&w), br#"{"kind":"fit","model":1,"runs":[1]}"#.to_vec(), 404, "model 1"),
+    ];
+    for (what, path, tok, body, want, says) in cases {
+        let (st, v) = post(&a, &s.url(&path), tok, &body);
+        assert_eq!(st, want, "{what}: {v}");
+        let msg = v["error"].as_str().unwrap_or_else(|| panic!("{what}: {v}"));
+        assert!(msg.contains(says), "{what}: {msg}");
+        nothing_stored(what);
+    }
+    // A read token reads; the good file then goes in with the write token.
+    assert_eq!(get(&a, &s.url("/api/v1/runs"), Some(&r)).0, 200);
+    let (st, v) = upload(&s, &a, &w, &good);
+    assert_eq!(st, 201, "{v}");
+    assert_eq!(stored_files(&data), (1, 0));
+    // The stored file is named by its content, never by the upload's name.
+    let sha = v["run"]["sha256"].as_str().unwrap();
+    assert!(data.join("blobs").join(&sha[..2]).join(sha).is_file());
+    drop(s);
+
+    // --private: every read needs a token too.
+    let s = Server::start(&data, &["--private"]);
+    assert_eq!(get(&a, &s.url("/api/v1/runs"), None).0, 401);
+    assert_eq!(get(&a, &s.url("/api/v1/runs"), Some(&r)).0, 200);
+    drop(s);
+
+    // The rate limit: 5 per second (bursts of 10) turns a burst of 40 away
+    // in part, with 429 and Retry-After.
+    let s = Server::start(&data, &["--rate-limit", "5"]);
+    let codes: Vec<u16> = (0..40).map(|_| get(&a, &s.url("/api/v1/runs"), None).0).collect();
+    let limited = codes.iter().filter(|&&c| c == 429).count();
+    assert!(limited >= 20 && codes[0] == 200, "{codes:?}");
+}
+
+/// `kill -9` in the middle of an upload and of a job: after a restart no
+/// partial run or file, the job runs again to the result of an
+/// uninterrupted run, and nothing stored before is lost.
+#[test]
+fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let logs = simulated(work.path());
+    let w = token(&data, "write");
+    let a = agent();
+    let s = Server::start(&data, &[]);
+    let (st, v) = upload(&s, &a, &w, &logs[0]);
+    assert_eq!(st, 201, "{v}");
+    let first = v["id"].as_i64().unwrap();
+    let (st, v) = upload(&s, &a, &w, &logs[1]);
+    assert_eq!(st, 201, "{v}");
+    let second = v["id"].as_i64().unwrap();
+    let (st, m) = post(&a, &s.url("/api/v1/models?name=m"), Some(&w), mistuned_model().as_bytes());
+    assert_eq!(st, 201, "{m}");
+    let model = m["id"].as_i64().unwrap();
+    let files_before = stored_files(&data).0;
+
+    // Half of an upload, then SIGKILL.
+    let bytes = std::fs::read(&logs[2]).unwrap();
+    let addr = s.base.trim_start_matches("http://").to_string();
+    let mut tcp = std::net::TcpStream::connect(&addr).unwrap();
+    write!(
+        tcp,
+        "POST /api/v1/runs?name=held.csv HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {w}\r\nContent-Length: {}\r\n\r\n",
+        bytes.len()
+    )
+    .unwrap();
+    tcp.write_all(&bytes[..bytes.len() / 2]).unwrap();
+    tcp.flush().unwrap();
+    // Until the server holds part of it in its temporary file.
+    let t0 = Instant::now();
+    while stored_files(&data).1 == 0 {
+        assert!(t0.elapsed() < Duration::from_secs(20), "the upload never reached the disk");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    s.kill9();
+    drop(tcp);
+
+    let s = Server::start(&data, &[]);
+    let runs = get_json(&a, &s.url("/api/v1/runs"));
+    let ids: Vec<i64> = runs["runs"].as_array().unwrap().iter().map(|r| r["id"].as_i64().unwrap()).collect();
+    assert_eq!(ids, [first, second], "no partial run");
+    assert_eq!(stored_files(&data), (files_before, 0), "no partial file");
+
+    // A fit job, killed while it runs.
+    let job = submit(&s, &a, &w, "fit", model, &[first, second]);
+    let t0 = Instant::now();
+    loop {
+        let j = get_json(&a, &s.url(&format!("/api/v1/jobs/{job}")));
+        if j["status"] == "running" && j["progress"].as_f64().unwrap() > 0.0 {
+            break;
+        }
+        assert_ne!(j["status"], "done", "the job finished before it could be killed");
+        assert!(t0.elapsed() < Duration::from_secs(120), "{j}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    s.kill9();
+    let s = Server::start(&data, &[]);
+    let j = wait_job(&s, &a, job, Duration::from_secs(600));
+    assert_eq!(j["status"], "done", "{j}");
+    assert_eq!(j["attempts"], 2, "it ran again after the restart");
+    // The same job uninterrupted: the same estimates and cost.
+    let again = submit(&s, &a, &w, "fit", model, &[first, second]);
+    let k = wait_job(&s, &a, again, Duration::from_secs(600));
+    assert_eq!(k["attempts"], 1);
+    for (x, y) in j["result"].as_array().unwrap().iter().zip(k["result"].as_array().unwrap()) {
+        assert_eq!(x["params"], y["params"]);
+        assert_eq!(x["cost_end"], y["cost_end"]);
+    }
+    // Nothing stored before is lost: both runs, the model and its two fits.
+    assert_eq!(get_json(&a, &s.url("/api/v1/runs"))["runs"].as_array().unwrap().len(), 2);
+    let versions: Vec<i64> = get_json(&a, &s.url("/api/v1/models"))["models"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["version"].as_i64().unwrap())
+        .collect();
+    assert_eq!(versions, [1, 2, 3]);
+}
+
+/// The OpenAPI document names the interface that scripts rely on.
+#[test]
+fn inv_cli_serve_openapi_documents_the_interface() {
+    let work = tempfile::tempdir().unwrap();
+    let s = Server::start(&work.path().join("data"), &[]);
+    let doc = get_json(&agent(), &s.url("/openapi.json"));
+    assert!(doc["openapi"].as_str().unwrap().starts_with("3."), "{doc}");
+    let paths = doc["paths"].as_object().unwrap();
+    for p in [
+        "/api/v1/runs",
+        "/api/v1/runs/{id}",
+        "/api/v1/runs/{id}/metrics",
+        "/api/v1/runs/{id}/rrd",
+        "/api/v1/jobs",
+        "/api/v1/jobs/{id}",
+        "/api/v1/models",
+    ] {
+        assert!(paths.contains_key(p), "{p} missing: {:?}", paths.keys());
+    }
+    assert!(paths["/api/v1/runs"]["post"]["responses"]["422"].is_object());
+    assert_eq!(
+        doc["components"]["securitySchemes"]["bearer"]["scheme"],
+        "bearer"
+    );
+}

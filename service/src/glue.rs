@@ -1,0 +1,248 @@
+//! The glue the command line and the service share, so that both give the
+//! same numbers for the same files: a log's analysis inputs, the metrics
+//! report, the fit loop over subsystems, the diagnosis split and its
+//! recording. The CLI calls these (`cli/src/commands`), and so do the
+//! service's upload and jobs.
+
+use std::collections::BTreeMap;
+
+use fmscope_analysis::diagnose::{Diagnosis, Verdict, add_and_fit, effect_subsystem};
+use fmscope_analysis::fit::{
+    FitOptions, FitResult, Progress, RunData, Subsystem, fit_added_effect, fit_subsystem,
+};
+use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run};
+use fmscope_plant::Model;
+
+/// The analysis inputs of a log: its columns by their log-format names.
+pub fn signals_of(log: &ingest::RunLog) -> RunSignals<'_> {
+    RunSignals {
+        t: Some(log.t_s()),
+        demand_pos: log.column("demand_pos"),
+        pos: log.column("pos"),
+        vel: log.column("vel"),
+        dp: log.column("dp"),
+        dp_demand: log.column("dp_demand"),
+        drive: log.column("drive"),
+    }
+}
+
+/// A log as the fit sees it: every signal by name, and its `test` metadata.
+pub fn run_data_of(log: &ingest::RunLog, name: &str) -> RunData {
+    let mut signals = BTreeMap::new();
+    for s in log.signals() {
+        if s != "t"
+            && let Some(c) = log.column(&s)
+        {
+            signals.insert(s.clone(), c.to_vec());
+        }
+    }
+    RunData {
+        name: name.to_string(),
+        test: log.meta.get("test").cloned().unwrap_or_default(),
+        t: log.t_s().to_vec(),
+        signals,
+    }
+}
+
+/// One entry of `fmscope metrics --json`: `{"log", "axis", "report"}`,
+/// the seed's performance measures of `log`, labelled `label`.
+pub fn metrics_entry(
+    log: &ingest::RunLog,
+    label: &str,
+    opts: &ReportOptions,
+) -> serde_json::Value {
+    let report = analyse_run(&signals_of(log), opts);
+    serde_json::json!({
+        "log": label,
+        "axis": log.axis,
+        "report": report,
+    })
+}
+
+/// The subsystems `fmscope fit` fits when none is named, in order.
+pub const DEFAULT_FIT_SUBSYSTEMS: [Subsystem; 3] =
+    [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load];
+
+/// What [`fit_model`] did.
+pub struct Fitted {
+    /// The model with every fitted subsystem's parameters, and
+    /// `fit.fitted_on` the runs some subsystem used (in the order given).
+    pub model: Model,
+    pub results: Vec<FitResult>,
+    /// Subsystems not fitted, with the reason (no free parameter, or the
+    /// fit's error).
+    pub skipped: Vec<(Subsystem, String)>,
+}
+
+/// Fits `model`'s free parameters subsystem by subsystem, each from its own
+/// measured inputs, as `fmscope fit` does; an effect of `added` is fitted
+/// from several starts (`fit_added_effect`). `progress` hears each
+/// iteration with the index of the subsystem in `subsystems`.
+///
+/// Errors: a free parameter that no chosen subsystem owns (naming the one
+/// that would fit it), no free parameter at all, nothing fitted.
+pub fn fit_model(
+    model: &Model,
+    runs: &[RunData],
+    subsystems: &[Subsystem],
+    added: &[String],
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(usize, Progress),
+) -> anyhow::Result<Fitted> {
+    let mut model = model.clone();
+    if model.fit.free.is_empty() {
+        anyhow::bail!(
+            "the model marks no parameter as free: add [[fit.free]] tables with path, min and max (see README)"
+        );
+    }
+    for f in &model.fit.free {
+        if subsystems.iter().any(|s| s.owns(&f.path)) {
+            continue;
+        }
+        let owner = fmscope_analysis::fit::SUBSYSTEMS
+            .iter()
+            .find(|s| s.owns(&f.path));
+        match owner {
+            Some(o) => anyhow::bail!(
+                "free parameter {}: no subsystem fitted here owns it ({}); the {} subsystem fits it: add --subsystem {}, or remove it from [[fit.free]]",
+                f.path,
+                subsystems
+                    .iter()
+                    .map(|s| s.name())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                o.name(),
+                o.name()
+            ),
+            None => anyhow::bail!(
+                "free parameter {}: no subsystem fits it (noise, integration and run settings are not fitted); remove it from [[fit.free]]",
+                f.path
+            ),
+        }
+    }
+    let mut results = Vec::new();
+    let mut skipped = Vec::new();
+    for (k, &sub) in subsystems.iter().enumerate() {
+        if !model.fit.free.iter().any(|f| sub.owns(&f.path)) {
+            skipped.push((sub, "no free parameter, not fitted".to_string()));
+            continue;
+        }
+        let effect = added
+            .iter()
+            .find(|e| effect_subsystem(e).is_ok_and(|s| s == sub));
+        let mut on_progress = |p: Progress| progress(k, p);
+        let fitted = match effect {
+            Some(e) => fit_added_effect(&model, e, sub, runs, opts, &mut on_progress),
+            None => fit_subsystem(&model, sub, runs, opts, &mut on_progress),
+        };
+        match fitted {
+            Ok((m, res)) => {
+                model = m;
+                results.push(res);
+            }
+            Err(e) => skipped.push((sub, format!("skipped: {e}"))),
+        }
+    }
+    if results.is_empty() {
+        let why: Vec<String> = skipped
+            .iter()
+            .map(|(s, w)| format!("{}: {w}", s.name()))
+            .collect();
+        anyhow::bail!("nothing was fitted ({})", why.join("; "));
+    }
+    model.fit.fitted_on = runs
+        .iter()
+        .map(|r| r.name.clone())
+        .filter(|name| results.iter().any(|res| res.runs.contains(name)))
+        .collect();
+    Ok(Fitted {
+        model,
+        results,
+        skipped,
+    })
+}
+
+/// Split `runs` into (fit, held-out): the model's `fitted_on` names first,
+/// else every second run held out. Returns how it split, in words.
+pub fn split_runs(
+    runs: Vec<RunData>,
+    fitted_on: &[String],
+) -> (Vec<RunData>, Vec<RunData>, String) {
+    let named = runs.iter().filter(|r| fitted_on.contains(&r.name)).count();
+    if named > 0 && named < runs.len() {
+        let (fit, held) = runs.into_iter().partition(|r| fitted_on.contains(&r.name));
+        return (
+            fit,
+            held,
+            "fit on the runs the model names in fit.fitted_on".into(),
+        );
+    }
+    let (mut fit, mut held) = (Vec::new(), Vec::new());
+    for (i, r) in runs.into_iter().enumerate() {
+        if i % 2 == 1 {
+            held.push(r)
+        } else {
+            fit.push(r)
+        }
+    }
+    (
+        fit,
+        held,
+        "the model's fit.fitted_on does not split these logs: every second log held out".into(),
+    )
+}
+
+/// The recording of a diagnosis: the held-out runs (or the fit runs when
+/// none is held out) with the baseline and, when an effect counts, the
+/// model with it added and refitted, side by side; the ranking and the
+/// refit's fit table as documents; the effect's subsystem first.
+pub fn diagnosis_scene<'a>(
+    model: &Model,
+    fit_runs: &'a [RunData],
+    held: &'a [RunData],
+    d: &Diagnosis,
+    fit: &FitOptions,
+) -> anyhow::Result<fmscope_viewer::Scene<'a>> {
+    let mut models = vec![fmscope_viewer::ModelInput::new("baseline", model.clone())];
+    let mut opts = fmscope_viewer::SceneOptions::default();
+    let mut fits = Vec::new();
+    if let Some(best) = d
+        .ranking
+        .first()
+        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
+    {
+        // Refitted here, so that the recording holds the fit's table.
+        let (fixed, r) = add_and_fit(model, best.effect, fit_runs, fit)?;
+        fits.push(r);
+        models.push(fmscope_viewer::ModelInput::new(
+            format!("with_{}", best.effect),
+            fixed,
+        ));
+        opts.first_tab = Some(fmscope_viewer::Tab::Subsystem(effect_subsystem(
+            best.effect,
+        )?));
+    }
+    let runs = if held.is_empty() { fit_runs } else { held };
+    Ok(
+        fmscope_viewer::Scene::compute(runs, &models, &opts).with_documents(
+            fmscope_viewer::Documents {
+                fit: (!fits.is_empty()).then(|| fmscope_viewer::docs::fit_table(&fits)),
+                diagnosis: Some(fmscope_viewer::docs::diagnosis(d)),
+            },
+        ),
+    )
+}
+
+/// Records `scene` into the .rrd file `path` (its view warnings returned).
+pub fn save_scene(
+    app: &'static str,
+    path: &std::path::Path,
+    scene: &fmscope_viewer::Scene,
+) -> anyhow::Result<Vec<String>> {
+    let sink = fmscope_viewer::Sink::Save(path.to_path_buf());
+    let rec = fmscope_viewer::open(app, &sink, Some(scene.blueprint()))?;
+    scene.record(&rec)?;
+    fmscope_viewer::finish(&rec, &sink)?;
+    drop(rec);
+    Ok(scene.warnings.clone())
+}

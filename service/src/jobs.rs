@@ -1,0 +1,292 @@
+//! Jobs: fit, validate and diagnose against a stored model, run by a pool
+//! of worker threads that claim them from the catalog one at a time. A
+//! job's report, recording and fitted model are stored when it finishes;
+//! a job that was running when the server stopped is queued again at the
+//! next start and runs from the beginning (the analysis is deterministic,
+//! so it comes to the same result).
+
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose};
+use fmscope_analysis::fit::{FitOptions, RunData};
+use fmscope_analysis::model_check::check_model;
+use fmscope_analysis::validate::ValidateOptions;
+use fmscope_plant::Model;
+
+use crate::catalog::{Catalog, Job};
+use crate::glue;
+use crate::store::Store;
+
+/// The kinds of job.
+pub const KINDS: [&str; 3] = ["fit", "validate", "diagnose"];
+
+/// Wakes idle workers when a job is queued.
+#[derive(Default)]
+pub struct Bell {
+    rung: Mutex<u64>,
+    cv: Condvar,
+}
+
+impl Bell {
+    pub fn ring(&self) {
+        *self.rung.lock().expect("bell") += 1;
+        self.cv.notify_all();
+    }
+    fn wait(&self, seen: &mut u64, timeout: Duration) {
+        let g = self.rung.lock().expect("bell");
+        let (g, _) = self
+            .cv
+            .wait_timeout_while(g, timeout, |n| *n == *seen)
+            .expect("bell");
+        *seen = *g;
+    }
+}
+
+/// What the workers need.
+pub struct Ctx {
+    pub catalog: Arc<Catalog>,
+    pub store: Store,
+    pub bell: Arc<Bell>,
+}
+
+/// Starts `n` worker threads named `{name}-{k}`.
+pub fn spawn_workers(ctx: Arc<Ctx>, name: &str, n: usize) {
+    for k in 0..n {
+        let ctx = ctx.clone();
+        let me = format!("{name}-{k}");
+        std::thread::Builder::new()
+            .name(me.clone())
+            .spawn(move || worker(&ctx, &me))
+            .expect("a worker thread");
+    }
+}
+
+fn worker(ctx: &Ctx, me: &str) {
+    let mut seen = 0;
+    loop {
+        match ctx.catalog.claim_job(me) {
+            Ok(Some(job)) => {
+                let id = job.id;
+                let outcome = run_job(ctx, &job).map_err(|e| format!("{e:#}"));
+                if let Err(e) = ctx.catalog.finish_job(id, outcome) {
+                    eprintln!("job {id}: storing the outcome failed: {e:#}");
+                }
+            }
+            Ok(None) => ctx.bell.wait(&mut seen, Duration::from_millis(500)),
+            Err(e) => {
+                eprintln!("{me}: claiming a job failed: {e:#}");
+                std::thread::sleep(Duration::from_secs(1));
+            }
+        }
+    }
+}
+
+/// Progress into the catalog, at most a few times a second.
+struct Reporter<'a> {
+    catalog: &'a Catalog,
+    job: i64,
+    last: Mutex<Instant>,
+}
+
+impl Reporter<'_> {
+    fn report(&self, fraction: f64, message: &str) {
+        let mut last = self.last.lock().expect("reporter");
+        if last.elapsed() < Duration::from_millis(250) {
+            return;
+        }
+        *last = Instant::now();
+        let _ = self
+            .catalog
+            .job_progress(self.job, fraction.clamp(0.0, 1.0), message);
+    }
+}
+
+/// The name a stored run has in fits and reports: `run<ID>`.
+pub fn run_label(id: i64) -> String {
+    format!("run{id}")
+}
+
+/// Reads stored run `id` as the analysis sees it.
+pub fn load_run(catalog: &Catalog, store: &Store, id: i64) -> anyhow::Result<RunData> {
+    let r = catalog
+        .run(id)?
+        .ok_or_else(|| anyhow::anyhow!("run {id} does not exist"))?;
+    let bytes = store.read(&r.run.sha256)?;
+    let format = crate::api::format_named(&r.run.format)?;
+    let log = ingest::read_bytes(format, Path::new(&r.run.name), &bytes, Some(&r.run.axis))?;
+    Ok(glue::run_data_of(&log, &run_label(id)))
+}
+
+/// Reads stored model `id`: its TOML text and the checked model.
+pub fn load_model(catalog: &Catalog, store: &Store, id: i64) -> anyhow::Result<(String, Model)> {
+    let m = catalog
+        .model(id)?
+        .ok_or_else(|| anyhow::anyhow!("model {id} does not exist"))?;
+    let text = String::from_utf8(store.read(&m.sha256)?)?;
+    let model = Model::from_toml_with(&text, &[], &[])?;
+    Ok((m.name, model))
+}
+
+type Outcome = (serde_json::Value, Option<String>, Option<i64>);
+
+fn run_job(ctx: &Ctx, job: &Job) -> anyhow::Result<Outcome> {
+    let rep = Reporter {
+        catalog: &ctx.catalog,
+        job: job.id,
+        last: Mutex::new(Instant::now() - Duration::from_secs(1)),
+    };
+    rep.report(0.0, "reading the runs");
+    let (name, model) = load_model(&ctx.catalog, &ctx.store, job.model)?;
+    let runs = job
+        .runs
+        .iter()
+        .map(|&id| load_run(&ctx.catalog, &ctx.store, id))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    match job.kind.as_str() {
+        "fit" => fit_job(ctx, job, &rep, &name, &model, &runs),
+        "validate" => validate_job(ctx, &rep, &model, &runs),
+        "diagnose" => diagnose_job(ctx, &rep, &model, runs),
+        k => anyhow::bail!("unknown job kind `{k}`: expected fit, validate or diagnose"),
+    }
+}
+
+/// Saves a scene as an .rrd in the store.
+fn store_scene(ctx: &Ctx, scene: &fmscope_viewer::Scene) -> anyhow::Result<String> {
+    let tmp = ctx.store.tmp_path("rrd");
+    glue::save_scene("fmscope", &tmp, scene)?;
+    Ok(ctx.store.put_file(&tmp)?)
+}
+
+fn fit_job(
+    ctx: &Ctx,
+    job: &Job,
+    rep: &Reporter,
+    name: &str,
+    model: &Model,
+    runs: &[RunData],
+) -> anyhow::Result<Outcome> {
+    let subs = glue::DEFAULT_FIT_SUBSYSTEMS;
+    let opts = FitOptions {
+        max_iterations: 30,
+        ..FitOptions::default()
+    };
+    let fitted = glue::fit_model(model, runs, &subs, &[], &opts, &mut |k, p| {
+        let f = (k as f64 + p.iteration as f64 / p.max_iterations.max(1) as f64)
+            / subs.len() as f64;
+        rep.report(
+            f,
+            &format!(
+                "{}: iteration {}/{}, cost {:.4e}",
+                p.subsystem.name(),
+                p.iteration,
+                p.max_iterations,
+                p.cost
+            ),
+        );
+    })?;
+    let text = format!(
+        "# fitted by fmscope serve (job {}) from {}\n{}",
+        job.id,
+        runs.iter()
+            .map(|r| r.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        fitted.model.to_toml()
+    );
+    let sha = ctx.store.put(text.as_bytes())?;
+    let fitted_on: Vec<i64> = job
+        .runs
+        .iter()
+        .copied()
+        .filter(|&id| fitted.model.fit.fitted_on.contains(&run_label(id)))
+        .collect();
+    let info = ctx
+        .catalog
+        .insert_model(name, &sha, &fitted_on, Some(job.id))?;
+    rep.report(0.95, "recording");
+    let models = [
+        fmscope_viewer::ModelInput::new("before", model.clone()),
+        fmscope_viewer::ModelInput::new("fitted", fitted.model.clone()),
+    ];
+    let scene = fmscope_viewer::Scene::compute(runs, &models, &Default::default()).with_documents(
+        fmscope_viewer::Documents {
+            fit: Some(fmscope_viewer::docs::fit_table(&fitted.results)),
+            diagnosis: None,
+        },
+    );
+    let rrd = store_scene(ctx, &scene)?;
+    Ok((
+        serde_json::to_value(&fitted.results)?,
+        Some(rrd),
+        Some(info.id),
+    ))
+}
+
+fn validate_job(
+    ctx: &Ctx,
+    rep: &Reporter,
+    model: &Model,
+    runs: &[RunData],
+) -> anyhow::Result<Outcome> {
+    rep.report(0.1, "checking each subsystem");
+    let report = check_model(model, runs, &[], &ValidateOptions::default())?;
+    if report.subsystems.iter().all(|s| s.runs.is_empty()) {
+        let why: Vec<String> = report
+            .subsystems
+            .iter()
+            .flat_map(|s| {
+                s.skipped
+                    .iter()
+                    .map(move |(r, w)| format!("{} on {r}: {w}", s.name))
+            })
+            .collect();
+        anyhow::bail!(
+            "no subsystem could be checked on these logs: {}",
+            why.join("; ")
+        );
+    }
+    rep.report(0.8, "recording");
+    let models = [fmscope_viewer::ModelInput::new("model", model.clone())];
+    let scene = fmscope_viewer::Scene::compute(runs, &models, &Default::default());
+    let rrd = store_scene(ctx, &scene)?;
+    Ok((serde_json::to_value(&report)?, Some(rrd), None))
+}
+
+fn diagnose_job(
+    ctx: &Ctx,
+    rep: &Reporter,
+    model: &Model,
+    runs: Vec<RunData>,
+) -> anyhow::Result<Outcome> {
+    let (fit_runs, held, how) = glue::split_runs(runs, &model.fit.fitted_on);
+    // As `fmscope diagnose` with its defaults.
+    let opts = DiagnoseOptions {
+        min_reduction: 0.2,
+        fit: FitOptions {
+            max_iterations: 30,
+            ..FitOptions::default()
+        },
+        ..DiagnoseOptions::default()
+    };
+    let total = fmscope_plant::EFFECT_NAMES
+        .iter()
+        .filter(|e| model.effect(e).is_none())
+        .count()
+        .max(1);
+    let done = AtomicUsize::new(0);
+    rep.report(0.0, &how);
+    let d = diagnose(model, &fit_runs, &held, &[], &opts, &|e| {
+        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+        rep.report(
+            0.9 * n as f64 / total as f64,
+            &format!("candidate {n}/{total}: {e}"),
+        );
+    })?;
+    rep.report(0.9, "recording");
+    let scene = glue::diagnosis_scene(model, &fit_runs, &held, &d, &opts.fit)?;
+    let rrd = store_scene(ctx, &scene)?;
+    Ok((serde_json::to_value(&d)?, Some(rrd), None))
+}
