@@ -235,6 +235,7 @@ fn check_name(name: &str) -> ApiResult<()> {
 
 /// Query of an upload.
 #[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct UploadQuery {
     /// The file's name (metadata and messages only).
     pub name: String,
@@ -290,27 +291,40 @@ pub async fn upload(
             ),
         )
     };
-    if let Some(len) = headers
+    let declared = headers
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
-        .and_then(|s| s.parse::<u64>().ok())
-        && len > limit
-    {
-        return Err(too_big());
-    }
-    // Streamed to a temporary file in the store, hashed on the way.
+        .and_then(|s| s.parse::<u64>().ok());
+    // Streamed to a temporary file in the store, hashed on the way; over
+    // the limit, the rest is read and dropped (up to 8 times the limit, so
+    // that the client hears the 413 instead of a reset connection).
     let mut pending = app.store.pending().map_err(anyhow::Error::from)?;
     let mut body = body;
     let mut buf: Vec<u8> = Vec::with_capacity(1 << 20);
+    let mut over = declared.is_some_and(|n| n > limit);
+    let mut seen: u64 = 0;
     while let Some(frame) = body.frame().await {
         let frame = frame.map_err(|e| bad(StatusCode::BAD_REQUEST, format!("reading the body: {e}")))?;
         if let Ok(data) = frame.into_data() {
-            if pending.bytes + (buf.len() + data.len()) as u64 > limit {
-                return Err(too_big());
+            seen += data.len() as u64;
+            if over || seen > limit {
+                over = true;
+                if seen > 8 * limit {
+                    break;
+                }
+                continue;
             }
             buf.extend_from_slice(&data);
             if buf.len() >= 1 << 20 {
                 tokio::task::block_in_place(|| pending.write(&buf)).map_err(anyhow::Error::from)?;
+                buf.clear();
+            }
+        }
+    }
+    if over {
+        return Err(too_big());
+    }
+    tokio::task::block_in_place(|| pending.write(&buf)).map_err(anyhow::Error::from)?;
                 buf.clear();
             }
         }
@@ -325,8 +339,16 @@ pub async fn upload(
         let log = ingest::read_bytes(format, Path::new(&q.name), &bytes, q.axis.as_deref())
             .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
         let metrics = crate::glue::metrics_entry(&log, &q.name, &Default::default());
+        // The file's own metadata first (an empty value is none), then the request's.
+        let meta = |k: &str, given: &Option<String>| {
+            log.meta
+                .get(k)
+                .filter(|v| !v.trim().is_empty())
+                .cloned()
+                .or(given.clone())
+        };
+        let started = meta("started_at", &q.started_at);
         let t = log.t_s();
-        let meta = |k: &str, given: &Option<String>| log.meta.get(k).cloned().or(given.clone());
         let warnings: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
         let n = NewRun {
             sha256: String::new(),
@@ -343,8 +365,13 @@ pub async fn upload(
             duration_s: if t.len() > 1 { t[t.len() - 1] - t[0] } else { 0.0 },
             warnings: warnings.clone(),
             metrics,
+            stiction: serde_json::Value::Null,
         };
         drop(bytes);
+        // The per-run stiction estimate of the trend, on the default axis
+        // as the reference model (the nominal table), made as it arrives.
+        let stiction = crate::trend::estimate(&log, &started.unwrap_or_default())?;
+        let n = NewRun { stiction, ..n };
         // The file first, then the row: a crash between them leaves an
         // unreferenced file, never a run without its file.
         let sha = app2.store.commit(pending).map_err(anyhow::Error::from)?;
@@ -489,6 +516,7 @@ pub async fn run_view(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) ->
 // ---- models
 
 #[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct ModelQuery {
     /// The model's name: each upload under a name is its next version.
     pub name: String,
@@ -693,7 +721,7 @@ impl utoipa::Modify for Security {
     info(title = "fmscope service", description = "Upload test-run logs of hydraulic flight motion simulators; validate, diagnose and view them."),
     paths(upload, list_runs, get_run, run_metrics, run_rrd, run_view,
           upload_model, list_models, get_model, get_model_toml,
-          create_job, list_jobs, get_job, job_rrd, job_view),
+          create_job, list_jobs, get_job, job_rrd, job_view, crate::trend::get_trend),
     modifiers(&Security)
 )]
 pub struct ApiDoc;

@@ -72,7 +72,11 @@ fn migrations() -> Migrations<'static> {
             scope TEXT NOT NULL,
             created_at TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%SZ', 'now'))
         );",
-    )])
+    ),
+    // The run's valve-stiction estimate on the default axis
+    // (`stiction_estimate::estimate_stiction`), for the trend.
+    M::up("ALTER TABLE runs ADD COLUMN stiction TEXT;"),
+    ])
 }
 
 /// What a token may do: `read` (every GET) or `write` (also uploads and jobs).
@@ -147,10 +151,13 @@ pub struct NewRun {
     pub duration_s: f64,
     pub warnings: Vec<String>,
     pub metrics: serde_json::Value,
+    /// The stiction estimate (`RunEstimate`) as JSON.
+    pub stiction: serde_json::Value,
 }
 
 /// Filters of the run list; `from`/`to` bound `started_at` (RFC 3339, inclusive).
 #[derive(Debug, Clone, Default, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct RunFilter {
     pub table: Option<String>,
     pub axis: Option<String>,
@@ -353,8 +360,8 @@ impl Catalog {
                 return Ok((id, false));
             }
             tx.execute(
-                "INSERT INTO runs (sha256, axis, name, format, bytes, tbl, test, started_at, meta, signals, samples, duration_s, warnings, metrics)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
+                "INSERT INTO runs (sha256, axis, name, format, bytes, tbl, test, started_at, meta, signals, samples, duration_s, warnings, metrics, stiction)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
                 params![
                     n.sha256,
                     n.axis,
@@ -370,6 +377,7 @@ impl Catalog {
                     n.duration_s,
                     serde_json::to_string(&n.warnings).expect("json"),
                     n.metrics.to_string(),
+                    n.stiction.to_string(),
                 ],
             )?;
             let id = tx.last_insert_rowid();
@@ -421,6 +429,26 @@ impl Catalog {
                 .optional()
         })?;
         Ok(s.and_then(|s| serde_json::from_str(&s).ok()))
+    }
+
+    /// The stored stiction estimates of a table and axis with their run
+    /// ids, in `started_at` order.
+    pub fn stiction_estimates_with_ids(
+        &self,
+        table: &str,
+        axis: &str,
+    ) -> anyhow::Result<Vec<(i64, serde_json::Value)>> {
+        let rows: Vec<(i64, Option<String>)> = self.with(|c| {
+            let mut st = c.prepare_cached(
+                "SELECT id, stiction FROM runs WHERE tbl = ?1 AND axis = ?2 ORDER BY coalesce(started_at, uploaded_at), id",
+            )?;
+            let rows = st.query_map(params![table, axis], |r| Ok((r.get(0)?, r.get(1)?)))?;
+            rows.collect()
+        })?;
+        Ok(rows
+            .into_iter()
+            .filter_map(|(id, s)| Some((id, serde_json::from_str(&s?).ok()?)))
+            .collect())
     }
 
     pub fn run_rrd(&self, id: i64) -> anyhow::Result<Option<String>> {

@@ -15,6 +15,7 @@ pub mod glue;
 pub mod jobs;
 pub mod page;
 pub mod store;
+pub mod trend;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -105,6 +106,7 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/v1/jobs/{id}", get(api::get_job))
         .route("/api/v1/jobs/{id}/rrd", get(api::job_rrd))
         .route("/api/v1/jobs/{id}/view", get(api::job_view))
+        .route("/api/v1/trend", get(trend::get_trend))
         .layer(axum::middleware::from_fn_with_state(app.clone(), api::guard))
         // Bodies are limited by the handlers themselves (streamed uploads).
         .layer(axum::extract::DefaultBodyLimit::disable())

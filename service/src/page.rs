@@ -181,7 +181,8 @@ pub async fn index(
 ) -> Result<Html<String>, ApiError> {
     let cat = app.catalog.clone();
     let f2 = f.clone();
-    let (all, runs, metrics, jobs) = tokio::task::spawn_blocking(move || {
+    let app2 = app.clone();
+    let (all, runs, metrics, jobs, trend) = tokio::task::spawn_blocking(move || {
         let all = cat.list_runs(&RunFilter::default())?;
         let runs = cat.list_runs(&f2)?;
         let metrics: Vec<serde_json::Value> = runs
@@ -189,11 +190,15 @@ pub async fn index(
             .map(|r| cat.run_metrics(r.id).map(Option::unwrap_or_default))
             .collect::<anyhow::Result<_>>()?;
         let jobs = cat.jobs()?;
-        anyhow::Ok((all, runs, metrics, jobs))
+        let trend = match (&f2.table, &f2.axis) {
+            (Some(t), Some(a)) => Some(crate::trend::compute(&app2, t, a, None)?),
+            _ => None,
+        };
+        anyhow::Ok((all, runs, metrics, jobs, trend))
     })
     .await
     .map_err(|e| ApiError(axum::http::StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
-    Ok(Html(render(&app, &f, &all, &runs, &metrics, &jobs)))
+    Ok(Html(render(&app, &f, &all, &runs, &metrics, &jobs, trend.as_ref())))
 }
 
 fn render(
@@ -203,6 +208,7 @@ fn render(
     runs: &[Run],
     metrics: &[serde_json::Value],
     jobs: &[Job],
+    trend: Option<&fmscope_analysis::trend::Trend>,
 ) -> String {
     let mut h = String::new();
     h += r#"<!doctype html><html lang="en"><head><meta charset="utf-8"><title>fmscope</title>
@@ -236,14 +242,55 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}t
         (None, None) => "all tables and axes".into(),
     };
     let _ = write!(h, "<h2 id=\"title\">{} — {} run(s)</h2>", esc(&title), runs.len());
-    // The stiction trend: the index of each run in order.
-    let points: Vec<(String, f64)> = runs
-        .iter()
-        .zip(metrics)
-        .filter_map(|(r, m)| stiction_pct(m).map(|v| (format!("#{}", r.id), v)))
-        .collect();
-    h += "<h3>Stiction index by run</h3>";
-    h += &svg_plot(&points, "stiction index [%]", None);
+    match trend {
+        // The trend of issue 14: each used run's estimate, the threshold, the alert.
+        Some(tr) => {
+            let points: Vec<(String, f64)> = tr
+                .runs
+                .iter()
+                .filter(|r| r.used)
+                .filter_map(|r| Some((format!("#{}", r.run.trim_start_matches("run")), 100.0 * r.estimate?)))
+                .collect();
+            h += "<h3>Valve stiction trend</h3>";
+            h += &svg_plot(&points, "stiction [% of spool span]", Some(100.0 * tr.threshold));
+            let _ = write!(
+                h,
+                r#"<p id="alert" class="{}">{}</p>"#,
+                if tr.alert.is_some() { "fail" } else { "ok" },
+                esc(&match &tr.alert {
+                    Some(a) => format!("ALERT ({}) at {}: {}", a.kind, a.run, a.reason),
+                    None => format!(
+                        "no alert: {} of {} run(s) estimated, threshold {:.1} % of the spool span",
+                        points.len(),
+                        tr.runs.len(),
+                        100.0 * tr.threshold
+                    ),
+                })
+            );
+            if let Some(fc) = &tr.forecast {
+                let _ = write!(
+                    h,
+                    "<p>forecast: crosses the threshold on {} ({} to {})</p>",
+                    esc(&fc.crossing_date),
+                    esc(&fc.lo_date),
+                    esc(fc.hi_date.as_deref().unwrap_or("never"))
+                );
+            }
+            for w in &tr.warnings {
+                let _ = write!(h, "<p class=\"fail\">warning: {}</p>", esc(w));
+            }
+        }
+        // Across tables no trend is meaningful: the model-free index per run.
+        None => {
+            let points: Vec<(String, f64)> = runs
+                .iter()
+                .zip(metrics)
+                .filter_map(|(r, m)| stiction_pct(m).map(|v| (format!("#{}", r.id), v)))
+                .collect();
+            h += "<h3>Stiction index by run (choose a table and axis for the trend)</h3>";
+            h += &svg_plot(&points, "stiction index [%]", None);
+        }
+    }
     let diag = diagnoses_by_run(jobs);
     h += r#"<h3>Runs</h3><table id="runs"><tr><th>run</th><th>file</th><th>test</th><th>started</th><th>samples</th><th>peak rate [deg/s]</th><th>stiction index [%]</th><th>failing measures</th><th>failing subsystems</th><th>warnings</th><th>view</th></tr>"#;
     for (r, m) in runs.iter().zip(metrics) {

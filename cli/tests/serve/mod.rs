@@ -571,3 +571,252 @@ fn inv_cli_serve_openapi_documents_the_interface() {
         "bearer"
     );
 }
+
+fn chromium() -> &'static str {
+    ["chromium", "chromium-browser"]
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .expect("chromium is not installed: run scripts/setup")
+}
+
+/// Headless Chromium on `url`: `--dump-dom` (the DOM after the page's
+/// scripts ran) or a screenshot into `shot`.
+fn browse(url: &str, shot: Option<&Path>) -> String {
+    let profile = tempfile::tempdir().unwrap();
+    let mut c = Command::new(chromium());
+    c.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--no-first-run",
+        "--disable-sync",
+        "--window-size=1280,1000",
+    ])
+    .arg(format!("--user-data-dir={}", profile.path().display()));
+    match shot {
+        Some(p) => c.arg(format!("--screenshot={}", p.display())),
+        None => c.arg("--dump-dom"),
+    };
+    let out = c.arg(url).output().expect("chromium");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs of one table and axis with growing valve stiction: the trend
+/// endpoint is `analysis::trend` of the same files (estimated on the
+/// default axis, as the service does), it follows the runs as they
+/// arrive, and the web page shows the runs, their measures and the trend
+/// plot in a real browser (headless Chromium), with the viewer links.
+#[test]
+fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
+    use fmscope_analysis::stiction_estimate::{EstimateOptions, estimate_stiction};
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    // Four weekly runs of a sine dwell, the valve stickier each time.
+    let levels = [0.004, 0.012, 0.022, 0.032];
+    let mut files = Vec::new();
+    for (k, s) in levels.iter().enumerate() {
+        let p = work.path().join(format!("week{k}.mcap"));
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--effect",
+            "valve_stiction",
+            "--set",
+            &format!("effects.valve_stiction.static_frac={s}"),
+            "--set",
+            &format!("effects.valve_stiction.coulomb_frac={}", s / 2.0),
+            "--test",
+            "sine 0.5 2",
+            "--duration",
+            "6",
+            "--out",
+            p.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        files.push(p);
+    }
+    let w = token(&data, "write");
+    let s = Server::start(&data, &[]);
+    let a = agent();
+    let mut ids = Vec::new();
+    let mut expected = Vec::new();
+    for (k, f) in files.iter().enumerate() {
+        let started = format!("2026-0{}-01T09:00:00Z", k + 1);
+        let (st, v) = post(
+            &a,
+            &s.url(&format!(
+                "/api/v1/runs?name=week{k}.mcap&table=fms-2&started_at={started}"
+            )),
+            Some(&w),
+            &std::fs::read(f).unwrap(),
+        );
+        assert_eq!(st, 201, "{v}");
+        let id = v["id"].as_i64().unwrap();
+        assert_eq!(v["run"]["table"], "fms-2");
+        assert_eq!(v["run"]["started_at"], started.as_str());
+        ids.push(id);
+        // What the analysis says of the same file.
+        let log = ingest::read(f, None).unwrap();
+        let rd = fmscope_service::glue::run_data_of(&log, &format!("run{id}"));
+        expected.push(
+            estimate_stiction(&rd, &started, &fmscope_plant::Model::default_axis(), &EstimateOptions::default())
+                .unwrap(),
+        );
+        // Updated as runs arrive: the trend lists every run so far.
+        let tr = get_json(&a, &s.url("/api/v1/trend?table=fms-2&axis=inner"));
+        assert_eq!(tr["runs"].as_array().unwrap().len(), k + 1, "{tr}");
+    }
+    let axis = ingest::read(&files[0], None).unwrap().axis;
+    assert_eq!(axis, "inner");
+    let want = fmscope_analysis::trend::trend("fms-2", "inner", &expected, &Default::default()).unwrap();
+    let got = get_json(&a, &s.url("/api/v1/trend?table=fms-2&axis=inner"));
+    // The same estimates of the same samples, stored as JSON and read back:
+    // equal as JSON (serde_json round-trips f64 exactly).
+    assert_eq!(got, serde_json::to_value(&want).unwrap());
+    // The estimates grow with the stiction simulated (Spearman ρ = 1 over
+    // four levels 3x apart or more, each far above the estimate's spread).
+    let est: Vec<f64> = got["runs"].as_array().unwrap().iter().map(|r| r["estimate"].as_f64().unwrap_or(f64::NAN)).collect();
+    assert!(est.windows(2).all(|p| p[1] > p[0]), "{est:?}");
+    // Past the 0.02 default threshold: the alert names the first run above it.
+    assert_eq!(got["alert"]["kind"], "threshold", "{got}");
+    assert_eq!(get(&a, &s.url("/api/v1/trend?table=fms-2"), None).0, 400);
+
+    // The page, in a real browser.
+    let url = s.url("/?table=fms-2&axis=inner");
+    let dom = browse(&url, None);
+    assert!(dom.contains("fms-2 / inner — 4 run(s)"), "{dom}");
+    assert_eq!(dom.matches("<tr class=\"run\"").count(), 4);
+    assert_eq!(dom.matches("class=\"pt\"").count(), 4, "one trend point per run");
+    assert!(dom.contains("ALERT (threshold)"), "{dom}");
+    assert!(dom.contains("id=\"upload\""));
+    for id in &ids {
+        let link = format!(
+            "http://127.0.0.1:9090/?url={}",
+            s.url(&format!("/api/v1/runs/{id}/rrd")).replace(':', "%3A").replace('/', "%2F")
+        );
+        assert!(dom.contains(&link), "no viewer link for run {id}");
+    }
+    let shot = work.path().join("page.png");
+    browse(&url, Some(&shot));
+    assert!(std::fs::metadata(&shot).unwrap().len() > 10_000, "a screenshot with content");
+    if std::env::var_os("FMSCOPE_UPDATE_SCREENSHOT").is_some() {
+        let to = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/img/service-page.png");
+        std::fs::copy(&shot, to).unwrap();
+    }
+}
+
+/// The rerun web viewer of the pip package (`rerun_cli/rerun`, the binary
+/// itself so that killing it ends it), in its own process group.
+struct WebViewer(Child);
+
+impl Drop for WebViewer {
+    fn drop(&mut self) {
+        // SAFETY: signalling the process group this test started.
+        unsafe {
+            libc::kill(-(self.0.id() as i32), libc::SIGKILL);
+        }
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn wait_for_port(port: u16, within: Duration) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < within {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    false
+}
+
+/// A run's `view` link in a real browser: the redirect opens the rerun web
+/// viewer, which fetches the run's .rrd from the service (the recording is
+/// made on that first request, so a new file in the store proves the
+/// viewer followed the link) and draws it.
+#[test]
+fn val_cli_serve_view_link_opens_the_web_viewer_on_the_recording() {
+    use std::os::unix::process::CommandExt;
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let f = work.path().join("a.mcap");
+    let (code, _, err) = fmscope(&["simulate", "--test", "sine 1 3", "--duration", "3", "--out", f.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let out = Command::new("python3")
+        .args(["-c", "import os, rerun_cli; print(os.path.join(rerun_cli.__path__[0], 'rerun'))"])
+        .output()
+        .expect("python3");
+    assert!(out.status.success(), "rerun-sdk is not installed: run scripts/setup");
+    let rerun = String::from_utf8(out.stdout).unwrap().trim().to_string();
+    let (grpc, web) = (free_port(), free_port());
+    let _viewer = WebViewer(
+        Command::new(rerun)
+            .args(["--web-viewer", "--bind", "127.0.0.1"])
+            .args(["--port", &grpc.to_string(), "--web-viewer-port", &web.to_string()])
+            .env("RERUN_ANALYTICS", "0")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .process_group(0)
+            .spawn()
+            .expect("rerun binary"),
+    );
+    assert!(wait_for_port(web, Duration::from_secs(60)), "web viewer did not start");
+    let w = token(&data, "write");
+    let s = Server::start(&data, &["--web-viewer", &format!("http://127.0.0.1:{web}")]);
+    let a = agent();
+    let (st, v) = upload(&s, &a, &w, &f);
+    assert_eq!(st, 201, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    let before = stored_files(&data).0;
+    let shot = work.path().join("viewer.png");
+    let mut driver = Command::new("python3")
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../viewer/tests/py/screenshot.py"))
+        .arg(chromium())
+        .arg(s.url(&format!("/api/v1/runs/{id}/view")))
+        .arg(&shot)
+        .args(["1280", "800"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("python3");
+    let mut to = driver.stdin.take().unwrap();
+    let mut from = BufReader::new(driver.stdout.take().unwrap());
+    let t0 = Instant::now();
+    let mut fetched = false;
+    // Once fetched, three more captures (6 s) for the viewer to draw it.
+    let mut settle = 3;
+    loop {
+        let mut line = String::new();
+        if from.read_line(&mut line).unwrap() == 0 {
+            break;
+        }
+        fetched = fetched || stored_files(&data).0 > before;
+        if fetched {
+            settle -= 1;
+        }
+        let stop = settle == 0 || t0.elapsed() > Duration::from_secs(180);
+        writeln!(to, "{}", if stop { "done" } else { "again" }).unwrap();
+        if stop {
+            break;
+        }
+    }
+    drop(to);
+    let _ = driver.wait();
+    assert!(fetched, "the web viewer never fetched the run's recording");
+    assert!(shot.exists());
+    if std::env::var_os("FMSCOPE_UPDATE_SCREENSHOT").is_some() {
+        let to = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/img/service-viewer.png");
+        std::fs::copy(&shot, to).unwrap();
+    }
+}
