@@ -22,7 +22,8 @@ fn arg(name: &str, default: f64) -> f64 {
 /// A CSV log of about `mb` MB: a 1 Hz sine demand and a lagging response,
 /// offset by `k` so that every file is different.
 fn csv_log(k: usize, mb: f64) -> Vec<u8> {
-    let mut s = String::from("# table: bench\n# axis: inner\n# test: sine 1 Hz\nt,demand_pos,pos\n");
+    let mut s =
+        String::from("# table: bench\n# axis: inner\n# test: sine 1 Hz\nt,demand_pos,pos\n");
     let mut i = 0usize;
     while (s.len() as f64) < mb * 1e6 {
         let t = i as f64 / 4000.0;
@@ -129,7 +130,10 @@ fn main() {
                     let t = Instant::now();
                     let resp = agent.get(format!("{base}{path}")).call().expect("read");
                     let mut body = Vec::new();
-                    resp.into_body().into_reader().read_to_end(&mut body).unwrap();
+                    resp.into_body()
+                        .into_reader()
+                        .read_to_end(&mut body)
+                        .unwrap();
                     assert!(!body.is_empty());
                     mine.push(t.elapsed().as_secs_f64());
                     i += 1;
@@ -157,5 +161,7 @@ fn main() {
         1e3 * pct(&rl, 0.5),
         1e3 * pct(&rl, 0.99)
     );
-    println!("nothing lost: {uploads} runs listed, each stored under the SHA-256 of the bytes sent");
+    println!(
+        "nothing lost: {uploads} runs listed, each stored under the SHA-256 of the bytes sent"
+    );
 }

@@ -89,7 +89,11 @@ async fn require(app: &Arc<App>, headers: &HeaderMap, need: Scope) -> ApiResult<
         None => Err(bad(StatusCode::UNAUTHORIZED, "unknown token")),
         Some(s) if s < need => Err(bad(
             StatusCode::FORBIDDEN,
-            format!("a {} token cannot do this: it needs a {} token", s.name(), need.name()),
+            format!(
+                "a {} token cannot do this: it needs a {} token",
+                s.name(),
+                need.name()
+            ),
         )),
         Some(_) => Ok(()),
     }
@@ -304,7 +308,8 @@ pub async fn upload(
     let mut over = declared.is_some_and(|n| n > limit);
     let mut seen: u64 = 0;
     while let Some(frame) = body.frame().await {
-        let frame = frame.map_err(|e| bad(StatusCode::BAD_REQUEST, format!("reading the body: {e}")))?;
+        let frame =
+            frame.map_err(|e| bad(StatusCode::BAD_REQUEST, format!("reading the body: {e}")))?;
         if let Ok(data) = frame.into_data() {
             seen += data.len() as u64;
             if over || seen > limit {
@@ -325,17 +330,16 @@ pub async fn upload(
         return Err(too_big());
     }
     tokio::task::block_in_place(|| pending.write(&buf)).map_err(anyhow::Error::from)?;
-                buf.clear();
-            }
-        }
-    }
-    tokio::task::block_in_place(|| pending.write(&buf)).map_err(anyhow::Error::from)?;
     drop(buf);
     let app2 = app.clone();
     let (id, created, warnings) = blocking(move || {
         let bytes = std::fs::read(&pending.path).map_err(anyhow::Error::from)?;
-        let format = detect_format(&bytes)
-            .map_err(|e| bad(StatusCode::UNSUPPORTED_MEDIA_TYPE, format!("{}: {e}", q.name)))?;
+        let format = detect_format(&bytes).map_err(|e| {
+            bad(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                format!("{}: {e}", q.name),
+            )
+        })?;
         let log = ingest::read_bytes(format, Path::new(&q.name), &bytes, q.axis.as_deref())
             .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
         let metrics = crate::glue::metrics_entry(&log, &q.name, &Default::default());
@@ -362,7 +366,11 @@ pub async fn upload(
             meta: serde_json::to_value(&log.meta).map_err(anyhow::Error::from)?,
             signals: log.signals(),
             samples: log.len() as i64,
-            duration_s: if t.len() > 1 { t[t.len() - 1] - t[0] } else { 0.0 },
+            duration_s: if t.len() > 1 {
+                t[t.len() - 1] - t[0]
+            } else {
+                0.0
+            },
             warnings: warnings.clone(),
             metrics,
             stiction: serde_json::Value::Null,
@@ -380,7 +388,10 @@ pub async fn upload(
     })
     .await?;
     let cat = app.catalog.clone();
-    let run = blocking(move || Ok(cat.run(id)?)).await?.expect("just stored").run;
+    let run = blocking(move || Ok(cat.run(id)?))
+        .await?
+        .expect("just stored")
+        .run;
     let status = if created {
         StatusCode::CREATED
     } else {
@@ -462,7 +473,10 @@ fn rrd_response(bytes: Vec<u8>) -> Response {
 /// seed's measures, for `rerun FILE.rrd` or the web viewer.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/rrd", params(("id" = i64, Path)),
     responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>), (status = 404, body = ErrorBody)))]
-pub async fn run_rrd(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> ApiResult<Response> {
+pub async fn run_rrd(
+    State(app): State<Arc<App>>,
+    UrlPath(id): UrlPath<i64>,
+) -> ApiResult<Response> {
     let app2 = app.clone();
     let bytes = blocking(move || {
         if let Some(sha) = app2.catalog.run_rrd(id)? {
@@ -535,15 +549,26 @@ pub async fn upload_model(
 ) -> ApiResult<(StatusCode, Json<ModelInfo>)> {
     require(&app, &headers, Scope::Write).await?;
     check_name(&q.name)?;
-    let bytes = axum::body::to_bytes(body, 4 << 20)
-        .await
-        .map_err(|e| bad(StatusCode::PAYLOAD_TOO_LARGE, format!("model {}: {e} (limit 4 MB)", q.name)))?;
+    let bytes = axum::body::to_bytes(body, 4 << 20).await.map_err(|e| {
+        bad(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            format!("model {}: {e} (limit 4 MB)", q.name),
+        )
+    })?;
     let app2 = app.clone();
     let info = blocking(move || {
-        let text = std::str::from_utf8(&bytes)
-            .map_err(|_| bad(StatusCode::UNPROCESSABLE_ENTITY, format!("model {}: not UTF-8 text", q.name)))?;
-        fmscope_plant::Model::from_toml_with(text, &[], &[])
-            .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, format!("model {}: {e}", q.name)))?;
+        let text = std::str::from_utf8(&bytes).map_err(|_| {
+            bad(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                format!("model {}: not UTF-8 text", q.name),
+            )
+        })?;
+        fmscope_plant::Model::from_toml_with(text, &[], &[]).map_err(|e| {
+            bad(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                format!("model {}: {e}", q.name),
+            )
+        })?;
         let sha = app2.store.put(&bytes).map_err(anyhow::Error::from)?;
         Ok(app2.catalog.insert_model(&q.name, &sha, &[], None)?)
     })
@@ -586,7 +611,10 @@ pub async fn get_model_toml(
 ) -> ApiResult<Response> {
     let app2 = app.clone();
     let bytes = blocking(move || {
-        let m = app2.catalog.model(id)?.ok_or_else(|| not_found("model", id))?;
+        let m = app2
+            .catalog
+            .model(id)?
+            .ok_or_else(|| not_found("model", id))?;
         Ok(app2.store.read(&m.sha256).map_err(anyhow::Error::from)?)
     })
     .await?;
@@ -666,7 +694,10 @@ pub async fn list_jobs(State(app): State<Arc<App>>) -> ApiResult<Json<JobList>> 
 /// A job: status, progress, and when done its report.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}", params(("id" = i64, Path)),
     responses((status = 200, body = Job), (status = 404, body = ErrorBody)))]
-pub async fn get_job(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> ApiResult<Json<Job>> {
+pub async fn get_job(
+    State(app): State<Arc<App>>,
+    UrlPath(id): UrlPath<i64>,
+) -> ApiResult<Json<Job>> {
     let cat = app.catalog.clone();
     blocking(move || cat.job(id)?.ok_or_else(|| not_found("job", id)))
         .await
@@ -677,7 +708,10 @@ pub async fn get_job(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> 
 /// table or the diagnosis.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/rrd", params(("id" = i64, Path)),
     responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
-pub async fn job_rrd(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> ApiResult<Response> {
+pub async fn job_rrd(
+    State(app): State<Arc<App>>,
+    UrlPath(id): UrlPath<i64>,
+) -> ApiResult<Response> {
     let app2 = app.clone();
     let bytes = blocking(move || {
         let j = app2.catalog.job(id)?.ok_or_else(|| not_found("job", id))?;
@@ -729,7 +763,9 @@ pub struct ApiDoc;
 pub async fn openapi_json() -> Response {
     (
         [(header::CONTENT_TYPE, "application/json")],
-        ApiDoc::openapi().to_pretty_json().expect("the document serialises"),
+        ApiDoc::openapi()
+            .to_pretty_json()
+            .expect("the document serialises"),
     )
         .into_response()
 }
@@ -740,8 +776,14 @@ mod tests {
 
     #[test]
     fn inv_format_is_detected_from_the_content_not_the_name() {
-        assert_eq!(detect_format(b"\x89MCAP0\r\n...").unwrap(), ingest::Format::Mcap);
-        assert_eq!(detect_format(b"PAR1\x15\x04").unwrap(), ingest::Format::Parquet);
+        assert_eq!(
+            detect_format(b"\x89MCAP0\r\n...").unwrap(),
+            ingest::Format::Mcap
+        );
+        assert_eq!(
+            detect_format(b"PAR1\x15\x04").unwrap(),
+            ingest::Format::Parquet
+        );
         assert_eq!(detect_format(b"t,pos\n0,1\n").unwrap(), ingest::Format::Csv);
         // A UTF-8 character cut at the end of the 4 kB probe is still text.
         let mut text = "a".repeat(4095).into_bytes();
@@ -753,7 +795,15 @@ mod tests {
 
     #[test]
     fn inv_no_uploaded_name_can_name_a_path() {
-        for bad in ["../../etc/passwd", "a/b.csv", "..", "a\\b", "x\0y", "", "a\nb"] {
+        for bad in [
+            "../../etc/passwd",
+            "a/b.csv",
+            "..",
+            "a\\b",
+            "x\0y",
+            "",
+            "a\nb",
+        ] {
             assert!(check_name(bad).is_err(), "{bad:?} accepted");
         }
         let long = "a".repeat(256);

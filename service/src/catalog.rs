@@ -15,8 +15,9 @@ use utoipa::ToSchema;
 
 /// The schema, one migration per version (`PRAGMA user_version`).
 fn migrations() -> Migrations<'static> {
-    Migrations::new(vec![M::up(
-        "CREATE TABLE runs (
+    Migrations::new(vec![
+        M::up(
+            "CREATE TABLE runs (
             id INTEGER PRIMARY KEY,
             sha256 TEXT NOT NULL,
             axis TEXT NOT NULL,
@@ -72,10 +73,10 @@ fn migrations() -> Migrations<'static> {
             scope TEXT NOT NULL,
             created_at TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%SZ', 'now'))
         );",
-    ),
-    // The run's valve-stiction estimate on the default axis
-    // (`stiction_estimate::estimate_stiction`), for the trend.
-    M::up("ALTER TABLE runs ADD COLUMN stiction TEXT;"),
+        ),
+        // The run's valve-stiction estimate on the default axis
+        // (`stiction_estimate::estimate_stiction`), for the trend.
+        M::up("ALTER TABLE runs ADD COLUMN stiction TEXT;"),
     ])
 }
 
@@ -230,8 +231,7 @@ fn json_col<T: serde::de::DeserializeOwned + Default>(s: String) -> T {
     serde_json::from_str(&s).unwrap_or_default()
 }
 
-const RUN_COLS: &str =
-    "id, name, sha256, format, bytes, tbl, axis, test, started_at, samples, duration_s, uploaded_at";
+const RUN_COLS: &str = "id, name, sha256, format, bytes, tbl, axis, test, started_at, samples, duration_s, uploaded_at";
 
 fn run_row(r: &rusqlite::Row) -> rusqlite::Result<Run> {
     Ok(Run {
@@ -301,7 +301,10 @@ impl Catalog {
     }
 
     /// Runs `f` on a pooled connection.
-    pub fn with<R>(&self, f: impl FnOnce(&mut Connection) -> rusqlite::Result<R>) -> anyhow::Result<R> {
+    pub fn with<R>(
+        &self,
+        f: impl FnOnce(&mut Connection) -> rusqlite::Result<R>,
+    ) -> anyhow::Result<R> {
         let conn = self.pool.lock().expect("pool").pop();
         let mut conn = match conn {
             Some(c) => c,
@@ -395,10 +398,7 @@ impl Catalog {
                    AND (?4 IS NULL OR started_at >= ?4) AND (?5 IS NULL OR started_at <= ?5)
                  ORDER BY coalesce(started_at, uploaded_at), id"
             ))?;
-            let rows = st.query_map(
-                params![f.table, f.axis, f.test, f.from, f.to],
-                run_row,
-            )?;
+            let rows = st.query_map(params![f.table, f.axis, f.test, f.from, f.to], run_row)?;
             rows.collect()
         })
     }
@@ -412,8 +412,7 @@ impl Catalog {
                     Ok(RunDetail {
                         run: run_row(r)?,
                         signals: json_col(r.get(12)?),
-                        meta: serde_json::from_str(&r.get::<_, String>(13)?)
-                            .unwrap_or_default(),
+                        meta: serde_json::from_str(&r.get::<_, String>(13)?).unwrap_or_default(),
                         warnings: json_col(r.get(14)?),
                     })
                 },
@@ -501,8 +500,9 @@ impl Catalog {
 
     pub fn models(&self) -> anyhow::Result<Vec<ModelInfo>> {
         self.with(|c| {
-            let mut st =
-                c.prepare_cached(&format!("SELECT {MODEL_COLS} FROM models ORDER BY name, version"))?;
+            let mut st = c.prepare_cached(&format!(
+                "SELECT {MODEL_COLS} FROM models ORDER BY name, version"
+            ))?;
             let rows = st.query_map([], model_row)?;
             rows.collect()
         })

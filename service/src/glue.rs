@@ -46,11 +46,7 @@ pub fn run_data_of(log: &ingest::RunLog, name: &str) -> RunData {
 
 /// One entry of `fmscope metrics --json`: `{"log", "axis", "report"}`,
 /// the seed's performance measures of `log`, labelled `label`.
-pub fn metrics_entry(
-    log: &ingest::RunLog,
-    label: &str,
-    opts: &ReportOptions,
-) -> serde_json::Value {
+pub fn metrics_entry(log: &ingest::RunLog, label: &str, opts: &ReportOptions) -> serde_json::Value {
     let report = analyse_run(&signals_of(log), opts);
     serde_json::json!({
         "log": label,

@@ -174,8 +174,8 @@ fn fit_job(
         ..FitOptions::default()
     };
     let fitted = glue::fit_model(model, runs, &subs, &[], &opts, &mut |k, p| {
-        let f = (k as f64 + p.iteration as f64 / p.max_iterations.max(1) as f64)
-            / subs.len() as f64;
+        let f =
+            (k as f64 + p.iteration as f64 / p.max_iterations.max(1) as f64) / subs.len() as f64;
         rep.report(
             f,
             &format!(

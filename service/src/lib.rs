@@ -107,7 +107,10 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/v1/jobs/{id}/rrd", get(api::job_rrd))
         .route("/api/v1/jobs/{id}/view", get(api::job_view))
         .route("/api/v1/trend", get(trend::get_trend))
-        .layer(axum::middleware::from_fn_with_state(app.clone(), api::guard))
+        .layer(axum::middleware::from_fn_with_state(
+            app.clone(),
+            api::guard,
+        ))
         // Bodies are limited by the handlers themselves (streamed uploads).
         .layer(axum::extract::DefaultBodyLimit::disable())
         .with_state(app)

@@ -69,7 +69,10 @@ pub fn failing_subsystems(diagnosis: &serde_json::Value) -> Vec<String> {
         && best["significant"] == true
         && let Some(s) = best["subsystem"].as_str()
     {
-        out.push(format!("{s} (missing {})", best["effect"].as_str().unwrap_or("?")));
+        out.push(format!(
+            "{s} (missing {})",
+            best["effect"].as_str().unwrap_or("?")
+        ));
     }
     for u in diagnosis["unexplained"].as_array().into_iter().flatten() {
         if let Some(s) = u["subsystem"].as_str() {
@@ -100,7 +103,14 @@ pub fn svg_plot(points: &[(String, f64)], y_label: &str, limit: Option<f64>) -> 
         .max(1e-9)
         * 1.15;
     let n = points.len();
-    let x = |i: usize| l + (w - l - r) * if n == 1 { 0.5 } else { i as f64 / (n - 1) as f64 };
+    let x = |i: usize| {
+        l + (w - l - r)
+            * if n == 1 {
+                0.5
+            } else {
+                i as f64 / (n - 1) as f64
+            }
+    };
     let y = |v: f64| t + (h - t - b) * (1.0 - v / ymax);
     let _ = write!(
         s,
@@ -198,7 +208,15 @@ pub async fn index(
     })
     .await
     .map_err(|e| ApiError(axum::http::StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
-    Ok(Html(render(&app, &f, &all, &runs, &metrics, &jobs, trend.as_ref())))
+    Ok(Html(render(
+        &app,
+        &f,
+        &all,
+        &runs,
+        &metrics,
+        &jobs,
+        trend.as_ref(),
+    )))
 }
 
 fn render(
@@ -241,7 +259,12 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}t
         (None, Some(a)) => format!("axis {a}"),
         (None, None) => "all tables and axes".into(),
     };
-    let _ = write!(h, "<h2 id=\"title\">{} — {} run(s)</h2>", esc(&title), runs.len());
+    let _ = write!(
+        h,
+        "<h2 id=\"title\">{} — {} run(s)</h2>",
+        esc(&title),
+        runs.len()
+    );
     match trend {
         // The trend of issue 14: each used run's estimate, the threshold, the alert.
         Some(tr) => {
@@ -249,10 +272,19 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}t
                 .runs
                 .iter()
                 .filter(|r| r.used)
-                .filter_map(|r| Some((format!("#{}", r.run.trim_start_matches("run")), 100.0 * r.estimate?)))
+                .filter_map(|r| {
+                    Some((
+                        format!("#{}", r.run.trim_start_matches("run")),
+                        100.0 * r.estimate?,
+                    ))
+                })
                 .collect();
             h += "<h3>Valve stiction trend</h3>";
-            h += &svg_plot(&points, "stiction [% of spool span]", Some(100.0 * tr.threshold));
+            h += &svg_plot(
+                &points,
+                "stiction [% of spool span]",
+                Some(100.0 * tr.threshold),
+            );
             let _ = write!(
                 h,
                 r#"<p id="alert" class="{}">{}</p>"#,
@@ -326,11 +358,17 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}t
                 Some(_) => "none".into(),
                 None => "not diagnosed".into(),
             },
-            view = esc(&crate::api::viewer_link(app, &format!("/api/v1/runs/{}/rrd", r.id))),
+            view = esc(&crate::api::viewer_link(
+                app,
+                &format!("/api/v1/runs/{}/rrd", r.id)
+            )),
             djob = match &subs {
                 Some((j, _)) => format!(
                     r#" · <a href="{}">diagnosis (job {j})</a>"#,
-                    esc(&crate::api::viewer_link(app, &format!("/api/v1/jobs/{j}/rrd")))
+                    esc(&crate::api::viewer_link(
+                        app,
+                        &format!("/api/v1/jobs/{j}/rrd")
+                    ))
                 ),
                 None => String::new(),
             },
@@ -368,7 +406,10 @@ mod tests {
             "sizing": {"rate_pass": false, "acc_pass": true},
             "steps": [{"overshoot_pass": true}, {"overshoot_pass": false}],
         });
-        assert_eq!(failing_measures(&v), ["sizing.rate_pass", "steps[1].overshoot_pass"]);
+        assert_eq!(
+            failing_measures(&v),
+            ["sizing.rate_pass", "steps[1].overshoot_pass"]
+        );
     }
 
     #[test]
@@ -380,7 +421,10 @@ mod tests {
         });
         assert_eq!(
             failing_subsystems(&d),
-            ["valve (missing valve_stiction)", "load (beyond the catalogue)"]
+            [
+                "valve (missing valve_stiction)",
+                "load (beyond the catalogue)"
+            ]
         );
         let ok = serde_json::json!({"verdict": "adequate", "ranking": [], "unexplained": []});
         assert!(failing_subsystems(&ok).is_empty());
@@ -388,6 +432,9 @@ mod tests {
 
     #[test]
     fn inv_html_is_escaped() {
-        assert_eq!(esc("<a href='x'>&\"</a>"), "&lt;a href=&#39;x&#39;&gt;&amp;&quot;&lt;/a&gt;");
+        assert_eq!(
+            esc("<a href='x'>&\"</a>"),
+            "&lt;a href=&#39;x&#39;&gt;&amp;&quot;&lt;/a&gt;"
+        );
     }
 }

@@ -76,7 +76,12 @@ pub struct TrendQuery {
 }
 
 /// The trend of a table and axis, from the stored runs.
-pub fn compute(app: &App, table: &str, axis: &str, threshold: Option<f64>) -> anyhow::Result<Trend> {
+pub fn compute(
+    app: &App,
+    table: &str,
+    axis: &str,
+    threshold: Option<f64>,
+) -> anyhow::Result<Trend> {
     let rows = app.catalog.stiction_estimates_with_ids(table, axis)?;
     let est: Vec<RunEstimate> = rows
         .iter()

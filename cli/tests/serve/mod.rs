@@ -106,7 +106,10 @@ pub fn get(a: &ureq::Agent, url: &str, token: Option<&str>) -> (u16, Vec<u8>) {
     let resp = r.call().unwrap();
     let status = resp.status().as_u16();
     let mut body = Vec::new();
-    resp.into_body().into_reader().read_to_end(&mut body).unwrap();
+    resp.into_body()
+        .into_reader()
+        .read_to_end(&mut body)
+        .unwrap();
     (status, body)
 }
 
@@ -160,6 +163,36 @@ pub fn submit(s: &Server, a: &ureq::Agent, tok: &str, kind: &str, model: i64, ru
     assert_eq!(st, 202, "{v}");
     assert_eq!(v["status"], "queued");
     v["id"].as_i64().unwrap()
+}
+
+/// `a` equals `b` as JSON, numbers within 1e-12 relative.
+pub fn assert_close(a: &Value, b: &Value, at: &str) {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-12 * y.abs().max(1e-300),
+                "{at}: {x} vs {y}"
+            );
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}: lengths");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                assert_close(p, q, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            assert_eq!(
+                x.keys().collect::<Vec<_>>(),
+                y.keys().collect::<Vec<_>>(),
+                "{at}: keys"
+            );
+            for (k, p) in x {
+                assert_close(p, &y[k], &format!("{at}.{k}"));
+            }
+        }
+        _ => assert_eq!(a, b, "{at}"),
+    }
 }
 
 /// Files under `dir/blobs` and `dir/tmp`.
@@ -228,32 +261,57 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     }
     let (st, v) = upload(&s, &a, &w, &logs[0]);
     assert_eq!(st, 200, "{v}");
-    assert_eq!((v["id"].as_i64(), v["created"].as_bool()), (Some(ids[0]), Some(false)));
+    assert_eq!(
+        (v["id"].as_i64(), v["created"].as_bool()),
+        (Some(ids[0]), Some(false))
+    );
     let formats: Vec<String> = ids
         .iter()
-        .map(|id| get_json(&a, &s.url(&format!("/api/v1/runs/{id}")))["format"].as_str().unwrap().into())
+        .map(|id| {
+            get_json(&a, &s.url(&format!("/api/v1/runs/{id}")))["format"]
+                .as_str()
+                .unwrap()
+                .into()
+        })
         .collect();
-    assert_eq!(formats, ["mcap", "parquet", "csv"], "detected from the content");
+    assert_eq!(
+        formats,
+        ["mcap", "parquet", "csv"],
+        "detected from the content"
+    );
 
     // List and filter.
     let list = get_json(&a, &s.url("/api/v1/runs"));
     assert_eq!(list["runs"].as_array().unwrap().len(), 3);
     let steps = get_json(&a, &s.url("/api/v1/runs?test=step"));
-    let steps: Vec<i64> = steps["runs"].as_array().unwrap().iter().map(|r| r["id"].as_i64().unwrap()).collect();
+    let steps: Vec<i64> = steps["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_i64().unwrap())
+        .collect();
     assert_eq!(steps, [ids[0]]);
     let none = get_json(&a, &s.url("/api/v1/runs?axis=nonexistent"));
     assert!(none["runs"].as_array().unwrap().is_empty());
     let detail = get_json(&a, &s.url(&format!("/api/v1/runs/{}", ids[0])));
-    assert!(detail["signals"].as_array().unwrap().iter().any(|x| x == "pos"), "{detail}");
+    assert!(
+        detail["signals"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|x| x == "pos"),
+        "{detail}"
+    );
 
-    // Metrics: exactly the CLI's `metrics --json` entry for the same file
-    // (the same function on the same samples: no tolerance).
+    // Metrics: the CLI's `metrics --json` entry for the same file (the
+    // same function on the same samples; 1e-12 relative only for the JSON
+    // text's decimal-to-f64 parse, see `assert_close`).
     for (id, f) in ids.iter().zip(&logs) {
         let (code, out, err) = fmscope(&["metrics", "--json", f.to_str().unwrap()]);
         assert_eq!(code, 0, "{err}");
         let cli: Value = serde_json::from_str(&out).unwrap();
         let srv = get_json(&a, &s.url(&format!("/api/v1/runs/{id}/metrics")));
-        assert_eq!(srv["report"], cli[0]["report"], "{}", f.display());
+        assert_close(&srv["report"], &cli[0]["report"], &f.display().to_string());
         assert_eq!(srv["axis"], cli[0]["axis"]);
         assert_eq!(srv["log"], f.file_name().unwrap().to_str().unwrap());
     }
@@ -262,7 +320,7 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     let (st, m) = post(
         &a,
         &s.url("/api/v1/models?name=axis1"),
-        Some(&w),
+        Some(w.as_str()),
         &std::fs::read(&model_path).unwrap(),
     );
     assert_eq!(st, 201, "{m}");
@@ -286,13 +344,26 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     assert_eq!(code, 0, "{err}");
     let cli_fit: Value = serde_json::from_str(&out).unwrap();
     let srv_fit = &job["result"];
-    assert_eq!(srv_fit.as_array().unwrap().len(), cli_fit.as_array().unwrap().len());
-    for (x, y) in srv_fit.as_array().unwrap().iter().zip(cli_fit.as_array().unwrap()) {
+    assert_eq!(
+        srv_fit.as_array().unwrap().len(),
+        cli_fit.as_array().unwrap().len()
+    );
+    for (x, y) in srv_fit
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(cli_fit.as_array().unwrap())
+    {
         assert_eq!(x["subsystem"], y["subsystem"]);
         assert_eq!(x["iterations"], y["iterations"]);
         // Same code, same samples: the estimates agree to rounding (1e-9
         // relative leaves room for a different summation order only).
-        for (p, q) in x["params"].as_array().unwrap().iter().zip(y["params"].as_array().unwrap()) {
+        for (p, q) in x["params"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(y["params"].as_array().unwrap())
+        {
             let (u, v) = (p["value"].as_f64().unwrap(), q["value"].as_f64().unwrap());
             assert!((u - v).abs() <= 1e-9 * v.abs(), "{} {u} vs {v}", p["path"]);
         }
@@ -300,10 +371,22 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     // The fitted model is stored as version 2 of the name, recording its runs.
     let fitted_id = job["out_model"].as_i64().unwrap();
     let fm = get_json(&a, &s.url(&format!("/api/v1/models/{fitted_id}")));
-    assert_eq!((fm["name"].as_str(), fm["version"].as_i64()), (Some("axis1"), Some(2)));
-    let fitted_on: Vec<i64> = fm["fitted_on"].as_array().unwrap().iter().map(|x| x.as_i64().unwrap()).collect();
+    assert_eq!(
+        (fm["name"].as_str(), fm["version"].as_i64()),
+        (Some("axis1"), Some(2))
+    );
+    let fitted_on: Vec<i64> = fm["fitted_on"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_i64().unwrap())
+        .collect();
     assert_eq!(fitted_on, &ids[..2]);
-    let (st, toml) = get(&a, &s.url(&format!("/api/v1/models/{fitted_id}/toml")), None);
+    let (st, toml) = get(
+        &a,
+        &s.url(&format!("/api/v1/models/{fitted_id}/toml")),
+        None,
+    );
     assert_eq!(st, 200);
     let srv_model = fmscope_plant::Model::from_toml(&String::from_utf8(toml).unwrap()).unwrap();
     let j = srv_model.param("load.inertia_kg_m2").unwrap();
@@ -314,7 +397,12 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     let diag = submit(&s, &a, &w, "diagnose", fitted_id, &ids);
     let dj = wait_job(&s, &a, diag, Duration::from_secs(900));
     assert_eq!(dj["status"], "done", "{dj}");
-    let mut args = vec!["diagnose", "--json", "--model", cli_fitted.to_str().unwrap()];
+    let mut args = vec![
+        "diagnose",
+        "--json",
+        "--model",
+        cli_fitted.to_str().unwrap(),
+    ];
     args.extend(logs.iter().map(|p| p.to_str().unwrap()));
     let (code, out, err) = fmscope(&args);
     assert_eq!(code, 0, "{err}");
@@ -324,23 +412,46 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     assert_eq!(srv_d["held_out_runs"].as_array().unwrap().len(), 1);
     assert_eq!(srv_d["held_out_runs"][0], format!("run{}", ids[2]));
     let effects = |d: &Value| -> Vec<String> {
-        d["ranking"].as_array().unwrap().iter().map(|r| r["effect"].as_str().unwrap().to_string()).collect()
+        d["ranking"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["effect"].as_str().unwrap().to_string())
+            .collect()
     };
     assert_eq!(effects(srv_d), effects(&cli_d));
-    for (x, y) in srv_d["ranking"].as_array().unwrap().iter().zip(cli_d["ranking"].as_array().unwrap()) {
-        let (u, v) = (x["error_after"].as_f64().unwrap(), y["error_after"].as_f64().unwrap());
+    for (x, y) in srv_d["ranking"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(cli_d["ranking"].as_array().unwrap())
+    {
+        let (u, v) = (
+            x["error_after"].as_f64().unwrap(),
+            y["error_after"].as_f64().unwrap(),
+        );
         // As above: the same computation; 1e-9 relative for summation order.
-        assert!((u - v).abs() <= 1e-9 * v.abs().max(1e-12), "{} {u} vs {v}", x["effect"]);
+        assert!(
+            (u - v).abs() <= 1e-9 * v.abs().max(1e-12),
+            "{} {u} vs {v}",
+            x["effect"]
+        );
     }
 
     // The recordings: the job's and a run's, read by the official SDK.
-    for path in [format!("/api/v1/jobs/{diag}/rrd"), format!("/api/v1/runs/{}/rrd", ids[0])] {
+    for path in [
+        format!("/api/v1/jobs/{diag}/rrd"),
+        format!("/api/v1/runs/{}/rrd", ids[0]),
+    ] {
         let (st, rrd) = get(&a, &s.url(&path), None);
         assert_eq!(st, 200, "{path}");
         let f = work.path().join("x.rrd");
         std::fs::write(&f, &rrd).unwrap();
         let r = crate::read_rrd(&f);
-        assert!(!r["entities"].as_object().unwrap().is_empty(), "{path}: {r}");
+        assert!(
+            !r["entities"].as_object().unwrap().is_empty(),
+            "{path}: {r}"
+        );
     }
     // The view link opens the web viewer on the recording.
     let no_redirect: ureq::Agent = ureq::Agent::config_builder()
@@ -348,14 +459,19 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
         .max_redirects(0)
         .build()
         .into();
-    let r = no_redirect.get(&s.url(&format!("/api/v1/jobs/{diag}/view"))).call().unwrap();
+    let r = no_redirect
+        .get(&s.url(&format!("/api/v1/jobs/{diag}/view")))
+        .call()
+        .unwrap();
     assert_eq!(r.status().as_u16(), 303);
     let loc = r.headers()["location"].to_str().unwrap().to_string();
     assert_eq!(
         loc,
         format!(
             "http://127.0.0.1:9090/?url={}",
-            s.url(&format!("/api/v1/jobs/{diag}/rrd")).replace(':', "%3A").replace('/', "%2F")
+            s.url(&format!("/api/v1/jobs/{diag}/rrd"))
+                .replace(':', "%3A")
+                .replace('/', "%2F")
         )
     );
 }
@@ -366,7 +482,15 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
     let work = tempfile::tempdir().unwrap();
     let data = work.path().join("data");
     let good = work.path().join("a.mcap");
-    let (code, _, err) = fmscope(&["simulate", "--test", "step 2", "--duration", "3", "--out", good.to_str().unwrap()]);
+    let (code, _, err) = fmscope(&[
+        "simulate",
+        "--test",
+        "step 2",
+        "--duration",
+        "3",
+        "--out",
+        good.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{err}");
     let bytes = std::fs::read(&good).unwrap();
     let w = token(&data, "write");
@@ -375,16 +499,22 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
     let a = agent();
     let nothing_stored = |what: &str| {
         let runs = get_json(&a, &s.url("/api/v1/runs"));
-        assert!(runs["runs"].as_array().unwrap().is_empty(), "{what}: {runs}");
+        assert!(
+            runs["runs"].as_array().unwrap().is_empty(),
+            "{what}: {runs}"
+        );
         let models = get_json(&a, &s.url("/api/v1/models"));
-        assert!(models["models"].as_array().unwrap().is_empty(), "{what}: {models}");
+        assert!(
+            models["models"].as_array().unwrap().is_empty(),
+            "{what}: {models}"
+        );
         assert_eq!(stored_files(&data), (0, 0), "{what}: files left");
     };
     let cases: Vec<(&str, String, Option<&str>, Vec<u8>, u16, &str)> = vec![
         (
             "truncated MCAP",
             "/api/v1/runs?name=cut.mcap".into(),
-            Some(&w),
+            Some(w.as_str()),
             bytes[..bytes.len() / 2].to_vec(),
             422,
             "cut.mcap",
@@ -392,7 +522,7 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
         (
             "CSV without pos",
             "/api/v1/runs?name=nopos.csv".into(),
-            Some(&w),
+            Some(w.as_str()),
             b"t,demand_pos\n0,0\n0.001,0.1\n0.002,0.2\n".to_vec(),
             422,
             "pos",
@@ -400,35 +530,91 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
         (
             "over the size limit",
             "/api/v1/runs?name=big.csv".into(),
-            Some(&w),
+            Some(w.as_str()),
             vec![b'1'; 2 << 20],
             413,
             "limit",
         ),
-        ("no token", "/api/v1/runs?name=a.mcap".into(), None, bytes.clone(), 401, "token"),
-        ("a read token", "/api/v1/runs?name=a.mcap".into(), Some(&r), bytes.clone(), 403, "write token"),
-        ("an unknown token", "/api/v1/runs?name=a.mcap".into(), Some("fms_nope"), bytes.clone(), 401, "unknown token"),
+        (
+            "no token",
+            "/api/v1/runs?name=a.mcap".into(),
+            None,
+            bytes.clone(),
+            401,
+            "token",
+        ),
+        (
+            "a read token",
+            "/api/v1/runs?name=a.mcap".into(),
+            Some(r.as_str()),
+            bytes.clone(),
+            403,
+            "write token",
+        ),
+        (
+            "an unknown token",
+            "/api/v1/runs?name=a.mcap".into(),
+            Some("fms_nope"),
+            bytes.clone(),
+            401,
+            "unknown token",
+        ),
         (
             "a path as the name",
             "/api/v1/runs?name=..%2F..%2Fetc%2Fpasswd".into(),
-            Some(&w),
+            Some(w.as_str()),
             bytes.clone(),
             400,
             "bare file name",
         ),
-        ("binary junk", "/api/v1/runs?name=x.bin".into(), Some(&w), vec![0u8, 159, 146, 150, 0, 1, 2], 415, "not MCAP"),
+        (
+            "binary junk",
+            "/api/v1/runs?name=x.bin".into(),
+            Some(w.as_str()),
+            vec![0u8, 159, 146, 150, 0, 1, 2],
+            415,
+            "not MCAP",
+        ),
         (
             "a model that does not parse",
             "/api/v1/models?name=m".into(),
-            Some(&w),
+            Some(w.as_str()),
             b"[load\ninertia_kg_m2 = ".to_vec(),
             422,
             "model m",
         ),
-        ("a model with no token", "/api/v1/models?name=m".into(), None, b"".to_vec(), 401, "token"),
-        ("a job with a read token", "/api/v1/jobs".into(), Some(&r), br#"{"kind":"fit","model":1,"runs":[1]}"#.to_vec(), 403, "write token"),
-        ("a job of no kind", "/api/v1/jobs".into(), Some(&w), br#"{"kind":"bake","model":1,"runs":[1]}"#.to_vec(), 400, "bake"),
-        ("a job on nothing", "/api/v1/jobs".into(), Some(&w), br#"{"kind":"fit","model":1,"runs":[1]}"#.to_vec(), 404, "model 1"),
+        (
+            "a model with no token",
+            "/api/v1/models?name=m".into(),
+            None,
+            b"".to_vec(),
+            401,
+            "token",
+        ),
+        (
+            "a job with a read token",
+            "/api/v1/jobs".into(),
+            Some(r.as_str()),
+            br#"{"kind":"fit","model":1,"runs":[1]}"#.to_vec(),
+            403,
+            "write token",
+        ),
+        (
+            "a job of no kind",
+            "/api/v1/jobs".into(),
+            Some(w.as_str()),
+            br#"{"kind":"bake","model":1,"runs":[1]}"#.to_vec(),
+            400,
+            "bake",
+        ),
+        (
+            "a job on nothing",
+            "/api/v1/jobs".into(),
+            Some(w.as_str()),
+            br#"{"kind":"fit","model":1,"runs":[1]}"#.to_vec(),
+            404,
+            "model 1",
+        ),
     ];
     for (what, path, tok, body, want, says) in cases {
         let (st, v) = post(&a, &s.url(&path), tok, &body);
@@ -438,7 +624,7 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
         nothing_stored(what);
     }
     // A read token reads; the good file then goes in with the write token.
-    assert_eq!(get(&a, &s.url("/api/v1/runs"), Some(&r)).0, 200);
+    assert_eq!(get(&a, &s.url("/api/v1/runs"), Some(r.as_str())).0, 200);
     let (st, v) = upload(&s, &a, &w, &good);
     assert_eq!(st, 201, "{v}");
     assert_eq!(stored_files(&data), (1, 0));
@@ -450,13 +636,15 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
     // --private: every read needs a token too.
     let s = Server::start(&data, &["--private"]);
     assert_eq!(get(&a, &s.url("/api/v1/runs"), None).0, 401);
-    assert_eq!(get(&a, &s.url("/api/v1/runs"), Some(&r)).0, 200);
+    assert_eq!(get(&a, &s.url("/api/v1/runs"), Some(r.as_str())).0, 200);
     drop(s);
 
     // The rate limit: 5 per second (bursts of 10) turns a burst of 40 away
     // in part, with 429 and Retry-After.
     let s = Server::start(&data, &["--rate-limit", "5"]);
-    let codes: Vec<u16> = (0..40).map(|_| get(&a, &s.url("/api/v1/runs"), None).0).collect();
+    let codes: Vec<u16> = (0..40)
+        .map(|_| get(&a, &s.url("/api/v1/runs"), None).0)
+        .collect();
     let limited = codes.iter().filter(|&&c| c == 429).count();
     assert!(limited >= 20 && codes[0] == 200, "{codes:?}");
 }
@@ -478,7 +666,12 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
     let (st, v) = upload(&s, &a, &w, &logs[1]);
     assert_eq!(st, 201, "{v}");
     let second = v["id"].as_i64().unwrap();
-    let (st, m) = post(&a, &s.url("/api/v1/models?name=m"), Some(&w), mistuned_model().as_bytes());
+    let (st, m) = post(
+        &a,
+        &s.url("/api/v1/models?name=m"),
+        Some(w.as_str()),
+        mistuned_model().as_bytes(),
+    );
     assert_eq!(st, 201, "{m}");
     let model = m["id"].as_i64().unwrap();
     let files_before = stored_files(&data).0;
@@ -498,7 +691,10 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
     // Until the server holds part of it in its temporary file.
     let t0 = Instant::now();
     while stored_files(&data).1 == 0 {
-        assert!(t0.elapsed() < Duration::from_secs(20), "the upload never reached the disk");
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "the upload never reached the disk"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     s.kill9();
@@ -506,7 +702,12 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
 
     let s = Server::start(&data, &[]);
     let runs = get_json(&a, &s.url("/api/v1/runs"));
-    let ids: Vec<i64> = runs["runs"].as_array().unwrap().iter().map(|r| r["id"].as_i64().unwrap()).collect();
+    let ids: Vec<i64> = runs["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_i64().unwrap())
+        .collect();
     assert_eq!(ids, [first, second], "no partial run");
     assert_eq!(stored_files(&data), (files_before, 0), "no partial file");
 
@@ -518,7 +719,10 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
         if j["status"] == "running" && j["progress"].as_f64().unwrap() > 0.0 {
             break;
         }
-        assert_ne!(j["status"], "done", "the job finished before it could be killed");
+        assert_ne!(
+            j["status"], "done",
+            "the job finished before it could be killed"
+        );
         assert!(t0.elapsed() < Duration::from_secs(120), "{j}");
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -531,12 +735,23 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
     let again = submit(&s, &a, &w, "fit", model, &[first, second]);
     let k = wait_job(&s, &a, again, Duration::from_secs(600));
     assert_eq!(k["attempts"], 1);
-    for (x, y) in j["result"].as_array().unwrap().iter().zip(k["result"].as_array().unwrap()) {
+    for (x, y) in j["result"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(k["result"].as_array().unwrap())
+    {
         assert_eq!(x["params"], y["params"]);
         assert_eq!(x["cost_end"], y["cost_end"]);
     }
     // Nothing stored before is lost: both runs, the model and its two fits.
-    assert_eq!(get_json(&a, &s.url("/api/v1/runs"))["runs"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        get_json(&a, &s.url("/api/v1/runs"))["runs"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
     let versions: Vec<i64> = get_json(&a, &s.url("/api/v1/models"))["models"]
         .as_array()
         .unwrap()
@@ -605,7 +820,11 @@ fn browse(url: &str, shot: Option<&Path>) -> String {
         None => c.arg("--dump-dom"),
     };
     let out = c.arg(url).output().expect("chromium");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -654,7 +873,7 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
             &s.url(&format!(
                 "/api/v1/runs?name=week{k}.mcap&table=fms-2&started_at={started}"
             )),
-            Some(&w),
+            Some(w.as_str()),
             &std::fs::read(f).unwrap(),
         );
         assert_eq!(st, 201, "{v}");
@@ -666,8 +885,13 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
         let log = ingest::read(f, None).unwrap();
         let rd = fmscope_service::glue::run_data_of(&log, &format!("run{id}"));
         expected.push(
-            estimate_stiction(&rd, &started, &fmscope_plant::Model::default_axis(), &EstimateOptions::default())
-                .unwrap(),
+            estimate_stiction(
+                &rd,
+                &started,
+                &fmscope_plant::Model::default_axis(),
+                &EstimateOptions::default(),
+            )
+            .unwrap(),
         );
         // Updated as runs arrive: the trend lists every run so far.
         let tr = get_json(&a, &s.url("/api/v1/trend?table=fms-2&axis=inner"));
@@ -675,14 +899,21 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
     }
     let axis = ingest::read(&files[0], None).unwrap().axis;
     assert_eq!(axis, "inner");
-    let want = fmscope_analysis::trend::trend("fms-2", "inner", &expected, &Default::default()).unwrap();
+    let want =
+        fmscope_analysis::trend::trend("fms-2", "inner", &expected, &Default::default()).unwrap();
     let got = get_json(&a, &s.url("/api/v1/trend?table=fms-2&axis=inner"));
     // The same estimates of the same samples, stored as JSON and read back:
-    // equal as JSON (serde_json round-trips f64 exactly).
-    assert_eq!(got, serde_json::to_value(&want).unwrap());
+    // equal but for the last bit of a float (serde_json's default parser
+    // may round a decimal to the neighbouring f64), so 1e-12 relative.
+    assert_close(&got, &serde_json::to_value(&want).unwrap(), "trend");
     // The estimates grow with the stiction simulated (Spearman ρ = 1 over
     // four levels 3x apart or more, each far above the estimate's spread).
-    let est: Vec<f64> = got["runs"].as_array().unwrap().iter().map(|r| r["estimate"].as_f64().unwrap_or(f64::NAN)).collect();
+    let est: Vec<f64> = got["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["estimate"].as_f64().unwrap_or(f64::NAN))
+        .collect();
     assert!(est.windows(2).all(|p| p[1] > p[0]), "{est:?}");
     // Past the 0.02 default threshold: the alert names the first run above it.
     assert_eq!(got["alert"]["kind"], "threshold", "{got}");
@@ -693,19 +924,28 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
     let dom = browse(&url, None);
     assert!(dom.contains("fms-2 / inner — 4 run(s)"), "{dom}");
     assert_eq!(dom.matches("<tr class=\"run\"").count(), 4);
-    assert_eq!(dom.matches("class=\"pt\"").count(), 4, "one trend point per run");
+    assert_eq!(
+        dom.matches("class=\"pt\"").count(),
+        4,
+        "one trend point per run"
+    );
     assert!(dom.contains("ALERT (threshold)"), "{dom}");
     assert!(dom.contains("id=\"upload\""));
     for id in &ids {
         let link = format!(
             "http://127.0.0.1:9090/?url={}",
-            s.url(&format!("/api/v1/runs/{id}/rrd")).replace(':', "%3A").replace('/', "%2F")
+            s.url(&format!("/api/v1/runs/{id}/rrd"))
+                .replace(':', "%3A")
+                .replace('/', "%2F")
         );
         assert!(dom.contains(&link), "no viewer link for run {id}");
     }
     let shot = work.path().join("page.png");
     browse(&url, Some(&shot));
-    assert!(std::fs::metadata(&shot).unwrap().len() > 10_000, "a screenshot with content");
+    assert!(
+        std::fs::metadata(&shot).unwrap().len() > 10_000,
+        "a screenshot with content"
+    );
     if std::env::var_os("FMSCOPE_UPDATE_SCREENSHOT").is_some() {
         let to = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/img/service-page.png");
         std::fs::copy(&shot, to).unwrap();
@@ -727,7 +967,11 @@ impl Drop for WebViewer {
 }
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn wait_for_port(port: u16, within: Duration) -> bool {
@@ -751,19 +995,38 @@ fn val_cli_serve_view_link_opens_the_web_viewer_on_the_recording() {
     let work = tempfile::tempdir().unwrap();
     let data = work.path().join("data");
     let f = work.path().join("a.mcap");
-    let (code, _, err) = fmscope(&["simulate", "--test", "sine 1 3", "--duration", "3", "--out", f.to_str().unwrap()]);
+    let (code, _, err) = fmscope(&[
+        "simulate",
+        "--test",
+        "sine 1 3",
+        "--duration",
+        "3",
+        "--out",
+        f.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{err}");
     let out = Command::new("python3")
-        .args(["-c", "import os, rerun_cli; print(os.path.join(rerun_cli.__path__[0], 'rerun'))"])
+        .args([
+            "-c",
+            "import os, rerun_cli; print(os.path.join(rerun_cli.__path__[0], 'rerun'))",
+        ])
         .output()
         .expect("python3");
-    assert!(out.status.success(), "rerun-sdk is not installed: run scripts/setup");
+    assert!(
+        out.status.success(),
+        "rerun-sdk is not installed: run scripts/setup"
+    );
     let rerun = String::from_utf8(out.stdout).unwrap().trim().to_string();
     let (grpc, web) = (free_port(), free_port());
     let _viewer = WebViewer(
         Command::new(rerun)
             .args(["--web-viewer", "--bind", "127.0.0.1"])
-            .args(["--port", &grpc.to_string(), "--web-viewer-port", &web.to_string()])
+            .args([
+                "--port",
+                &grpc.to_string(),
+                "--web-viewer-port",
+                &web.to_string(),
+            ])
             .env("RERUN_ANALYTICS", "0")
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -771,7 +1034,10 @@ fn val_cli_serve_view_link_opens_the_web_viewer_on_the_recording() {
             .spawn()
             .expect("rerun binary"),
     );
-    assert!(wait_for_port(web, Duration::from_secs(60)), "web viewer did not start");
+    assert!(
+        wait_for_port(web, Duration::from_secs(60)),
+        "web viewer did not start"
+    );
     let w = token(&data, "write");
     let s = Server::start(&data, &["--web-viewer", &format!("http://127.0.0.1:{web}")]);
     let a = agent();
@@ -781,7 +1047,10 @@ fn val_cli_serve_view_link_opens_the_web_viewer_on_the_recording() {
     let before = stored_files(&data).0;
     let shot = work.path().join("viewer.png");
     let mut driver = Command::new("python3")
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../viewer/tests/py/screenshot.py"))
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../viewer/tests/py/screenshot.py"
+        ))
         .arg(chromium())
         .arg(s.url(&format!("/api/v1/runs/{id}/view")))
         .arg(&shot)
