@@ -10,6 +10,7 @@ pub mod model;
 pub mod replay;
 pub mod serve;
 pub mod simulate;
+pub mod trend;
 pub mod validate;
 pub mod view;
 
