@@ -128,6 +128,13 @@ fn classify(e: &anyhow::Error) -> (&'static str, Attrs) {
         if let Some(g) = cause.downcast_ref::<Glue>() {
             return (g.kind, vec![]);
         }
+        // The refusals of the glue the CLI and the service share.
+        if let Some(g) = cause.downcast_ref::<fmscope_glue::GlueError>() {
+            return match g {
+                fmscope_glue::GlueError::Fit(_) => ("FitError", vec![]),
+                fmscope_glue::GlueError::UnusableRuns(_) => ("UnusableRunsError", vec![]),
+            };
+        }
         if let Some(x) = cause.downcast_ref::<IngestError>() {
             return ingest_kind(x);
         }

@@ -1,8 +1,11 @@
 //! `fmscope._fmscope`: the native half of the `fmscope` Python package.
 //! Glue only, and the same glue as the CLI's (`cli/src/commands/*.rs`):
 //! every function calls the library functions the matching subcommand
-//! calls, with the same defaults and the same checks, so that Python and
-//! `fmscope ... --json` give the same numbers. Results cross as the JSON
+//! calls, with the same defaults and the same checks, and where the CLI
+//! assembles them (a log's analysis inputs, the fit loop, validation's
+//! refusal, the diagnosis split and recording) it calls the same
+//! `fmscope_glue` functions, so that Python, the service and `fmscope ...
+//! --json` give the same numbers. Results cross as the JSON
 //! the CLI prints (`serde_json` of the same structs) and frames as Arrow C
 //! streams; `fmscope/__init__.py` wraps both in typed objects.
 //!
@@ -18,7 +21,8 @@ use fmscope_analysis::fit::{
     FitOptions, FitResult, RunData, SUBSYSTEMS, Subsystem, fit_added_effect, fit_subsystem,
 };
 use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
-use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run};
+use fmscope_glue::run_data_of;
+use fmscope_analysis::report::{ReportOptions, analyse_run};
 use fmscope_plant::{Procedure, RunOptions, SampledDemand, Simulation};
 use polars::prelude::{Column, DataFrame};
 use pyo3::prelude::*;
@@ -44,26 +48,6 @@ impl Progress {
                 }
             });
         }
-    }
-}
-
-/// A log as the analysis takes it: every complete signal by name (a
-/// column with gaps is left out, as the CLI leaves it out) and its `test`
-/// metadata (`cli/src/commands/mod.rs::run_data_of`).
-fn run_data_of(log: &ingest::RunLog, name: &str) -> RunData {
-    let mut signals = BTreeMap::new();
-    for s in log.signals() {
-        if s != "t"
-            && let Some(c) = log.column(&s)
-        {
-            signals.insert(s.clone(), c.to_vec());
-        }
-    }
-    RunData {
-        name: name.to_string(),
-        test: log.meta.get("test").cloned().unwrap_or_default(),
-        t: log.t_s().to_vec(),
-        signals,
     }
 }
 
@@ -385,15 +369,7 @@ fn metrics<'py>(
             let reports: Vec<(String, String, String)> = runs
                 .iter()
                 .map(|r| {
-                    let signals = RunSignals {
-                        t: Some(&r.t),
-                        demand_pos: r.get("demand_pos"),
-                        pos: r.get("pos"),
-                        vel: r.get("vel"),
-                        dp: r.get("dp"),
-                        dp_demand: r.get("dp_demand"),
-                        drive: r.get("drive"),
-                    };
+                    let signals = r.report_signals();
                     let rep = analyse_run(&signals, &opts);
                     (r.name.clone(), json_of(&rep), rep.to_string())
                 })
@@ -427,30 +403,12 @@ fn validate<'py>(
         .detach(|| -> anyhow::Result<_> {
             let mut warnings = Vec::new();
             let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
-            let report = fmscope_analysis::model_check::check_model(
+            let report = fmscope_glue::validate_runs(
                 &m,
                 &runs,
                 &subs,
                 &fmscope_analysis::validate::ValidateOptions::default(),
             )?;
-            if report.subsystems.iter().all(|s| s.runs.is_empty()) {
-                let why: Vec<String> = report
-                    .subsystems
-                    .iter()
-                    .flat_map(|s| {
-                        s.skipped
-                            .iter()
-                            .map(move |(r, w)| format!("{} on {r}: {w}", s.name))
-                    })
-                    .collect();
-                return glue(
-                    "UnusableRunsError",
-                    format!(
-                        "no subsystem could be checked on these logs: {}",
-                        why.join("; ")
-                    ),
-                );
-            }
             Ok((json_of(&report), report.to_string(), warnings))
         })
         .py_err()?;
@@ -489,96 +447,39 @@ fn fit<'py>(
             for effect in &add {
                 model = fmscope_analysis::fit::add_effect_for_fit(&model, effect)?;
             }
-            if model.fit.free.is_empty() {
-                return glue(
-                    "FitError",
-                    "the model marks no parameter as free: add [[fit.free]] tables with path, min and max (see README)",
-                );
-            }
             let mut warnings = Vec::new();
             let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
             let subsystems = if subs.is_empty() {
-                vec![Subsystem::Compensator, Subsystem::Valve, Subsystem::Load]
+                fmscope_glue::DEFAULT_FIT_SUBSYSTEMS.to_vec()
             } else {
                 subs
             };
-            for f in &model.fit.free {
-                if subsystems.iter().any(|s| s.owns(&f.path)) {
-                    continue;
-                }
-                let owner = SUBSYSTEMS.iter().find(|s| s.owns(&f.path));
-                return match owner {
-                    Some(o) => glue(
-                        "FitError",
-                        format!(
-                            "free parameter {}: no subsystem fitted here owns it ({}); the {} subsystem fits it: add --subsystem {}, or remove it from [[fit.free]]",
-                            f.path,
-                            subsystems
-                                .iter()
-                                .map(|s| s.name())
-                                .collect::<Vec<_>>()
-                                .join(", "),
-                            o.name(),
-                            o.name()
-                        ),
-                    ),
-                    None => glue(
-                        "FitError",
-                        format!(
-                            "free parameter {}: no subsystem fits it (noise, integration and run settings are not fitted); remove it from [[fit.free]]",
-                            f.path
-                        ),
-                    ),
-                };
-            }
             let opts = FitOptions {
                 max_iterations,
                 ..FitOptions::default()
             };
-            let mut results: Vec<FitResult> = Vec::new();
-            let mut notes = Vec::new();
-            for sub in subsystems {
-                if !model.fit.free.iter().any(|f| sub.owns(&f.path)) {
-                    notes.push(format!("{}: no free parameter, not fitted", sub.name()));
-                    continue;
-                }
-                let added = add.iter().find(|e| {
-                    fmscope_analysis::diagnose::effect_subsystem(e).is_ok_and(|s| s == sub)
-                });
-                let mut on_progress = |p: fmscope_analysis::fit::Progress| {
+            // The fit loop of `fmscope fit` and the service's fit jobs.
+            let fitted = fmscope_glue::fit_model(
+                &model,
+                &runs,
+                &subsystems,
+                &add,
+                &opts,
+                &mut |_, p: fmscope_analysis::fit::Progress| {
                     progress.emit(
-                        sub.name(),
+                        p.subsystem.name(),
                         p.iteration,
                         p.max_iterations,
                         &format!("cost {:.4e}", p.cost),
                     );
-                };
-                let fitted = match added {
-                    Some(e) => fit_added_effect(&model, e, sub, &runs, &opts, &mut on_progress),
-                    None => fit_subsystem(&model, sub, &runs, &opts, &mut on_progress),
-                };
-                match fitted {
-                    Ok((m, res)) => {
-                        model = m;
-                        results.push(res);
-                    }
-                    Err(e) => notes.push(format!("{}: skipped: {e}", sub.name())),
-                }
-            }
-            if results.is_empty() {
-                return glue(
-                    "FitError",
-                    format!(
-                        "nothing was fitted ({}); no model returned",
-                        notes.join("; ")
-                    ),
-                );
-            }
-            model.fit.fitted_on = runs
+                },
+            )?;
+            let notes: Vec<String> = fitted
+                .skipped
                 .iter()
-                .map(|r| r.name.clone())
-                .filter(|name| results.iter().any(|res| res.runs.contains(name)))
+                .map(|(sub, why)| format!("{}: {why}", sub.name()))
                 .collect();
+            let (model, results) = (fitted.model, fitted.results);
             Ok((model, json_of(&results), notes, warnings))
         })
         .py_err()?;
@@ -597,33 +498,6 @@ fn fit<'py>(
             notes.into_pyobject(py)?,
             warnings.into_pyobject(py)?,
         ],
-    )
-}
-
-/// Split runs into (fit, held-out) as `fmscope diagnose` does without
-/// `--held-out` (`cli/src/commands/diagnose.rs::split_runs`).
-fn split_runs(runs: Vec<RunData>, fitted_on: &[String]) -> (Vec<RunData>, Vec<RunData>, String) {
-    let named = runs.iter().filter(|r| fitted_on.contains(&r.name)).count();
-    if named > 0 && named < runs.len() {
-        let (fit, held) = runs.into_iter().partition(|r| fitted_on.contains(&r.name));
-        return (
-            fit,
-            held,
-            "fit on the runs the model names in fit.fitted_on".into(),
-        );
-    }
-    let (mut fit, mut held) = (Vec::new(), Vec::new());
-    for (i, r) in runs.into_iter().enumerate() {
-        if i % 2 == 1 {
-            held.push(r)
-        } else {
-            fit.push(r)
-        }
-    }
-    (
-        fit,
-        held,
-        "the model's fit.fitted_on does not split these logs: every second log held out".into(),
     )
 }
 
@@ -677,8 +551,8 @@ fn diagnose_<'py>(
             let mut warnings = Vec::new();
             let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
             let (fit_runs, held, how) = match held {
-                None => split_runs(runs, &m.fit.fitted_on),
-                Some(h) if h.is_empty() => split_runs(runs, &m.fit.fitted_on),
+                None => fmscope_glue::split_runs(runs, &m.fit.fitted_on),
+                Some(h) if h.is_empty() => fmscope_glue::split_runs(runs, &m.fit.fitted_on),
                 Some(h) => (
                     runs,
                     read_runs(h, axis.as_deref(), &mut warnings)?,
@@ -768,32 +642,7 @@ fn record_diagnosis(
     d: &fmscope_analysis::diagnose::Diagnosis,
     fit: &FitOptions,
 ) -> anyhow::Result<()> {
-    let mut models = vec![fmscope_viewer::ModelInput::new("baseline", model.clone())];
-    let mut opts = fmscope_viewer::SceneOptions::default();
-    let mut fits = Vec::new();
-    if let Some(best) = d
-        .ranking
-        .first()
-        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
-    {
-        let (fixed, r) =
-            fmscope_analysis::diagnose::add_and_fit(model, best.effect, fit_runs, fit)?;
-        fits.push(r);
-        models.push(fmscope_viewer::ModelInput::new(
-            format!("with_{}", best.effect),
-            fixed,
-        ));
-        opts.first_tab = Some(fmscope_viewer::Tab::Subsystem(
-            fmscope_analysis::diagnose::effect_subsystem(best.effect)?,
-        ));
-    }
-    let runs = if held.is_empty() { fit_runs } else { held };
-    let scene = fmscope_viewer::Scene::compute(runs, &models, &opts).with_documents(
-        fmscope_viewer::Documents {
-            fit: (!fits.is_empty()).then(|| fmscope_viewer::docs::fit_table(&fits)),
-            diagnosis: Some(fmscope_viewer::docs::diagnosis(d)),
-        },
-    );
+    let scene = fmscope_glue::diagnosis_scene(model, fit_runs, held, d, fit)?;
     record_scene(sink, &scene)?;
     Ok(())
 }

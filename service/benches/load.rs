@@ -81,7 +81,8 @@ fn main() {
                         .header("Authorization", &format!("Bearer {token}"))
                         .send(&f[..])
                         .expect("upload");
-                    let v: serde_json::Value = r.body_mut().read_json().unwrap();
+                    let v: serde_json::Value =
+                        serde_json::from_str(&r.body_mut().read_to_string().unwrap()).unwrap();
                     (
                         t.elapsed().as_secs_f64(),
                         v["id"].as_i64().unwrap(),
@@ -94,13 +95,16 @@ fn main() {
     });
     let up_wall = t0.elapsed().as_secs_f64();
     // Nothing lost: every file is one run, under its own hash.
-    let list: serde_json::Value = agent
-        .get(format!("{base}/api/v1/runs"))
-        .call()
-        .unwrap()
-        .body_mut()
-        .read_json()
-        .unwrap();
+    let list: serde_json::Value = serde_json::from_str(
+        &agent
+            .get(format!("{base}/api/v1/runs"))
+            .call()
+            .unwrap()
+            .body_mut()
+            .read_to_string()
+            .unwrap(),
+    )
+    .unwrap();
     let runs = list["runs"].as_array().unwrap();
     assert_eq!(runs.len(), uploads, "every upload is a run");
     for ((_, _, sha), f) in results.iter().zip(&files) {

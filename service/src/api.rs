@@ -342,7 +342,7 @@ pub async fn upload(
         })?;
         let log = ingest::read_bytes(format, Path::new(&q.name), &bytes, q.axis.as_deref())
             .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
-        let metrics = crate::glue::metrics_entry(&log, &q.name, &Default::default());
+        let metrics = fmscope_glue::metrics_entry(&log, &q.name, &Default::default());
         // The file's own metadata first (an empty value is none), then the request's.
         let meta = |k: &str, given: &Option<String>| {
             log.meta
@@ -489,7 +489,7 @@ pub async fn run_rrd(
         let runs = [run];
         let scene = fmscope_viewer::Scene::compute(&runs, &[], &Default::default());
         let tmp = app2.store.tmp_path("rrd");
-        crate::glue::save_scene("fmscope", &tmp, &scene)?;
+        fmscope_glue::save_scene("fmscope", &tmp, &scene)?;
         let sha = app2.store.put_file(&tmp).map_err(anyhow::Error::from)?;
         app2.catalog.set_run_rrd(id, &sha)?;
         Ok(app2.store.read(&sha).map_err(anyhow::Error::from)?)

@@ -519,6 +519,18 @@ impl Catalog {
         })
     }
 
+    /// The model a fit job stored, if it stored one.
+    pub fn model_of_job(&self, job: i64) -> anyhow::Result<Option<ModelInfo>> {
+        self.with(|c| {
+            c.query_row(
+                &format!("SELECT {MODEL_COLS} FROM models WHERE job = ?1 ORDER BY id LIMIT 1"),
+                [job],
+                model_row,
+            )
+            .optional()
+        })
+    }
+
     // ---- jobs
 
     pub fn insert_job(&self, kind: &str, model: i64, runs: &[i64]) -> anyhow::Result<i64> {

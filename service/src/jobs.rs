@@ -12,12 +12,11 @@ use std::time::{Duration, Instant};
 
 use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose};
 use fmscope_analysis::fit::{FitOptions, RunData};
-use fmscope_analysis::model_check::check_model;
 use fmscope_analysis::validate::ValidateOptions;
 use fmscope_plant::Model;
 
 use crate::catalog::{Catalog, Job};
-use crate::glue;
+use fmscope_glue as glue;
 use crate::store::Store;
 
 /// The kinds of job.
@@ -203,9 +202,14 @@ fn fit_job(
         .copied()
         .filter(|&id| fitted.model.fit.fitted_on.contains(&run_label(id)))
         .collect();
-    let info = ctx
-        .catalog
-        .insert_model(name, &sha, &fitted_on, Some(job.id))?;
+    // A rerun of a job killed after it stored its model keeps that version
+    // (the same bytes: the fit is deterministic) instead of adding another.
+    let info = match ctx.catalog.model_of_job(job.id)? {
+        Some(m) => m,
+        None => ctx
+            .catalog
+            .insert_model(name, &sha, &fitted_on, Some(job.id))?,
+    };
     rep.report(0.95, "recording");
     let models = [
         fmscope_viewer::ModelInput::new("before", model.clone()),
@@ -232,22 +236,7 @@ fn validate_job(
     runs: &[RunData],
 ) -> anyhow::Result<Outcome> {
     rep.report(0.1, "checking each subsystem");
-    let report = check_model(model, runs, &[], &ValidateOptions::default())?;
-    if report.subsystems.iter().all(|s| s.runs.is_empty()) {
-        let why: Vec<String> = report
-            .subsystems
-            .iter()
-            .flat_map(|s| {
-                s.skipped
-                    .iter()
-                    .map(move |(r, w)| format!("{} on {r}: {w}", s.name))
-            })
-            .collect();
-        anyhow::bail!(
-            "no subsystem could be checked on these logs: {}",
-            why.join("; ")
-        );
-    }
+    let report = glue::validate_runs(model, runs, &[], &ValidateOptions::default())?;
     rep.report(0.8, "recording");
     let models = [fmscope_viewer::ModelInput::new("model", model.clone())];
     let scene = fmscope_viewer::Scene::compute(runs, &models, &Default::default());

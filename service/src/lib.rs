@@ -2,8 +2,9 @@
 //! every table; the service keeps one catalog of runs, models and jobs
 //! (fit, validate, diagnose), serves their reports and recordings, and a
 //! web page. Glue only: the logs are read by ingest, the numbers come from
-//! analysis, the recordings from the viewer ([`glue`] is shared with the
-//! command line, so both give the same numbers for the same files).
+//! analysis, the recordings from the viewer ([`fmscope_glue`] is shared
+//! with the command line and the Python binding, so all give the same
+//! numbers for the same files).
 //!
 //! On first start the data directory gets an embedded SQLite catalog
 //! (write-ahead log) and a content-addressed file store
@@ -11,7 +12,6 @@
 
 pub mod api;
 pub mod catalog;
-pub mod glue;
 pub mod jobs;
 pub mod page;
 pub mod store;

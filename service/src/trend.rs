@@ -24,7 +24,7 @@ use crate::api::{ApiError, ErrorBody};
 pub fn estimate(log: &ingest::RunLog, started_at: &str) -> anyhow::Result<Value> {
     // Named as the run will be once stored is not known yet: the file's
     // name goes in, the trend names runs by `run<ID>` (set when read back).
-    let data = crate::glue::run_data_of(log, "");
+    let data = fmscope_glue::run_data_of(log, "");
     let est = estimate_stiction(
         &data,
         started_at,

@@ -183,15 +183,7 @@ pub(crate) const VIEW_SIGNALS: [&str; 8] = [
 ];
 
 fn signals_of(r: &RunData) -> RunSignals<'_> {
-    RunSignals {
-        t: Some(&r.t),
-        demand_pos: r.get("demand_pos"),
-        pos: r.get("pos"),
-        vel: r.get("vel"),
-        dp: r.get("dp"),
-        dp_demand: r.get("dp_demand"),
-        drive: r.get("drive"),
-    }
+    r.report_signals()
 }
 
 fn unique_labels(models: &[ModelInput]) -> Vec<String> {

@@ -139,6 +139,22 @@ impl RunData {
         self.signals.get(name).map(Vec::as_slice)
     }
 
+    /// The inputs of the seed's performance measures
+    /// ([`crate::report::analyse_run`]): the run's columns by their
+    /// log-format names (the viewer, the CLI, the service and the Python
+    /// binding all take them this way).
+    pub fn report_signals(&self) -> crate::report::RunSignals<'_> {
+        crate::report::RunSignals {
+            t: Some(&self.t),
+            demand_pos: self.get("demand_pos"),
+            pos: self.get("pos"),
+            vel: self.get("vel"),
+            dp: self.get("dp"),
+            dp_demand: self.get("dp_demand"),
+            drive: self.get("drive"),
+        }
+    }
+
     /// The first signal of `names` that the run lacks.
     pub fn missing(&self, names: &[&'static str]) -> Option<&'static str> {
         names.iter().copied().find(|n| self.get(n).is_none())

@@ -13,7 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{ModelArgs, read_runs};
 
-/// Records the diagnosis (`fmscope_service::glue::diagnosis_scene`, as the
+/// Records the diagnosis (`fmscope_glue::diagnosis_scene`, as the
 /// service's diagnose jobs do) on `sink`.
 pub fn record_diagnosis(
     sink: &fmscope_viewer::Sink,
@@ -23,7 +23,7 @@ pub fn record_diagnosis(
     d: &Diagnosis,
     fit: &FitOptions,
 ) -> anyhow::Result<()> {
-    let scene = fmscope_service::glue::diagnosis_scene(model, fit_runs, held, d, fit)?;
+    let scene = fmscope_glue::diagnosis_scene(model, fit_runs, held, d, fit)?;
     eprintln!("{}", super::record_scene("fmscope", sink, &scene)?);
     Ok(())
 }
@@ -72,7 +72,7 @@ pub struct Args {
     pub sink: super::SinkArgs,
 }
 
-pub use fmscope_service::glue::split_runs;
+pub use fmscope_glue::split_runs;
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.sink.probe()?;

@@ -77,7 +77,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .expect("template")
             .progress_chars("=> "),
     );
-    let fitted = fmscope_service::glue::fit_model(
+    let fitted = fmscope_glue::fit_model(
         &model,
         &runs,
         &subsystems,

@@ -56,7 +56,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .with_context(|| format!("reading {}", path.display()))?;
         if a.json {
             // The function the service's `/api/v1/runs/{id}/metrics` calls.
-            reports.push(fmscope_service::glue::metrics_entry(
+            reports.push(fmscope_glue::metrics_entry(
                 &log,
                 &path.display().to_string(),
                 &opts,

@@ -19,8 +19,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use fmscope_plant::Model;
 
-// The glue the service shares, so that both give the same numbers.
-pub use fmscope_service::glue::{run_data_of, signals_of};
+// The glue the service and the Python binding share, so that all give the
+// same numbers.
+pub use fmscope_glue::{run_data_of, signals_of};
 
 /// Read logs for a fit or a validation, each named by its file.
 pub fn read_runs(

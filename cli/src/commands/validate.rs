@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 
 use fmscope_analysis::fit::Subsystem;
-use fmscope_analysis::model_check::check_model;
 use fmscope_analysis::validate::ValidateOptions;
 
 use super::{ModelArgs, read_runs};
@@ -31,22 +30,8 @@ pub struct Args {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let model = a.model.load()?;
     let runs = read_runs(&a.logs, a.axis.as_deref())?;
-    let report = check_model(&model, &runs, &a.subsystems, &ValidateOptions::default())?;
-    if report.subsystems.iter().all(|s| s.runs.is_empty()) {
-        let why: Vec<String> = report
-            .subsystems
-            .iter()
-            .flat_map(|s| {
-                s.skipped
-                    .iter()
-                    .map(move |(r, w)| format!("{} on {r}: {w}", s.name))
-            })
-            .collect();
-        anyhow::bail!(
-            "no subsystem could be checked on these logs: {}",
-            why.join("; ")
-        );
-    }
+    let report =
+        fmscope_glue::validate_runs(&model, &runs, &a.subsystems, &ValidateOptions::default())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -883,7 +883,7 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
         ids.push(id);
         // What the analysis says of the same file.
         let log = ingest::read(f, None).unwrap();
-        let rd = fmscope_service::glue::run_data_of(&log, &format!("run{id}"));
+        let rd = fmscope_glue::run_data_of(&log, &format!("run{id}"));
         expected.push(
             estimate_stiction(
                 &rd,

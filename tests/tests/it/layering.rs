@@ -170,6 +170,52 @@ fn inv_only_the_cli_depends_on_the_service() {
     }
 }
 
+/// The glue the three leaves share (`glue/`, crate `fmscope-glue`: the
+/// CLI, the service and the Python binding call it, so they give the same
+/// numbers): it sits on the library crates and carries none of a leaf's
+/// stack (HTTP, SQL, Python, argument parsing), so any leaf may depend on
+/// it; nothing but the leaves does.
+#[test]
+fn inv_the_shared_glue_sits_between_the_libraries_and_the_leaves() {
+    let deps = workspace_deps();
+    let glue = deps
+        .get("fmscope-glue")
+        .expect("fmscope-glue is in the workspace");
+    for b in [
+        "fmscope-cli",
+        "fmscope-service",
+        "fmscope-py",
+        "axum",
+        "tokio",
+        "rusqlite",
+        "pyo3",
+        "polars",
+        "rerun",
+        "clap",
+    ] {
+        assert!(
+            !glue.iter().any(|x| x == b),
+            "fmscope-glue depends on {b}: it glues the library crates only"
+        );
+    }
+    for leaf in ["fmscope-cli", "fmscope-service", "fmscope-py"] {
+        assert!(
+            deps[leaf].iter().any(|x| x == "fmscope-glue"),
+            "{leaf} does not call the shared glue: it would drift from the others"
+        );
+    }
+    for (krate, d) in &deps_of_kind(true) {
+        if !["fmscope-cli", "fmscope-service", "fmscope-py", "fmscope-tests"]
+            .contains(&krate.as_str())
+        {
+            assert!(
+                !d.iter().any(|x| x == "fmscope-glue"),
+                "{krate} depends on fmscope-glue: only the leaves may"
+            );
+        }
+    }
+}
+
 /// The Python binding (`python/`, crate `fmscope-py`) is a leaf that only
 /// glues: it alone depends on pyo3, nothing depends on it, and it reaches
 /// rerun through the viewer and the formats through ingest, never the CLI.

@@ -1,8 +1,11 @@
-//! The glue the command line and the service share, so that both give the
-//! same numbers for the same files: a log's analysis inputs, the metrics
-//! report, the fit loop over subsystems, the diagnosis split and its
-//! recording. The CLI calls these (`cli/src/commands`), and so do the
-//! service's upload and jobs.
+//! The glue the command line, the service and the Python binding share, so
+//! that all three give the same numbers for the same files: a log's
+//! analysis inputs, the metrics report, the fit loop over subsystems, the
+//! diagnosis split and its recording. The CLI calls these
+//! (`cli/src/commands`), and so do the service's upload and jobs
+//! (`service/`) and the binding (`python/src/lib.rs`). A crate of its own,
+//! with no HTTP or Python in it, so that each leaf may depend on it
+//! (`tests/tests/it/layering.rs`).
 
 use std::collections::BTreeMap;
 
@@ -10,8 +13,32 @@ use fmscope_analysis::diagnose::{Diagnosis, Verdict, add_and_fit, effect_subsyst
 use fmscope_analysis::fit::{
     FitOptions, FitResult, Progress, RunData, Subsystem, fit_added_effect, fit_subsystem,
 };
+use fmscope_analysis::model_check::{ModelCheck, check_model};
 use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run};
+use fmscope_analysis::validate::ValidateOptions;
 use fmscope_plant::Model;
+
+/// The refusals the glue itself makes (before or after it calls the
+/// analysis), as a type, so that each leaf can tell them apart (the Python
+/// binding raises `FitError` and `UnusableRunsError` for them).
+#[derive(Debug)]
+pub enum GlueError {
+    /// Nothing to fit: no free parameter, one no chosen subsystem owns, or
+    /// every subsystem's fit failed.
+    Fit(String),
+    /// No subsystem could be checked on the logs given.
+    UnusableRuns(String),
+}
+
+impl std::fmt::Display for GlueError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GlueError::Fit(m) | GlueError::UnusableRuns(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for GlueError {}
 
 /// The analysis inputs of a log: its columns by their log-format names.
 pub fn signals_of(log: &ingest::RunLog) -> RunSignals<'_> {
@@ -24,6 +51,36 @@ pub fn signals_of(log: &ingest::RunLog) -> RunSignals<'_> {
         dp_demand: log.column("dp_demand"),
         drive: log.column("drive"),
     }
+}
+
+/// `fmscope validate`: every chosen subsystem (all when none is) of
+/// `model` checked on `runs`; refused ([`GlueError::UnusableRuns`],
+/// naming each subsystem and why) when no subsystem could be checked on
+/// any of them.
+pub fn validate_runs(
+    model: &Model,
+    runs: &[RunData],
+    subsystems: &[Subsystem],
+    opts: &ValidateOptions,
+) -> anyhow::Result<ModelCheck> {
+    let report = check_model(model, runs, subsystems, opts)?;
+    if report.subsystems.iter().all(|s| s.runs.is_empty()) {
+        let why: Vec<String> = report
+            .subsystems
+            .iter()
+            .flat_map(|s| {
+                s.skipped
+                    .iter()
+                    .map(move |(r, w)| format!("{} on {r}: {w}", s.name))
+            })
+            .collect();
+        return Err(GlueError::UnusableRuns(format!(
+            "no subsystem could be checked on these logs: {}",
+            why.join("; ")
+        ))
+        .into());
+    }
+    Ok(report)
 }
 
 /// A log as the fit sees it: every signal by name, and its `test` metadata.
@@ -86,10 +143,11 @@ pub fn fit_model(
     progress: &mut dyn FnMut(usize, Progress),
 ) -> anyhow::Result<Fitted> {
     let mut model = model.clone();
+    let refuse = |m: String| -> anyhow::Error { GlueError::Fit(m).into() };
     if model.fit.free.is_empty() {
-        anyhow::bail!(
-            "the model marks no parameter as free: add [[fit.free]] tables with path, min and max (see README)"
-        );
+        return Err(refuse(
+            "the model marks no parameter as free: add [[fit.free]] tables with path, min and max (see README)".into(),
+        ));
     }
     for f in &model.fit.free {
         if subsystems.iter().any(|s| s.owns(&f.path)) {
@@ -98,8 +156,8 @@ pub fn fit_model(
         let owner = fmscope_analysis::fit::SUBSYSTEMS
             .iter()
             .find(|s| s.owns(&f.path));
-        match owner {
-            Some(o) => anyhow::bail!(
+        return Err(refuse(match owner {
+            Some(o) => format!(
                 "free parameter {}: no subsystem fitted here owns it ({}); the {} subsystem fits it: add --subsystem {}, or remove it from [[fit.free]]",
                 f.path,
                 subsystems
@@ -110,11 +168,11 @@ pub fn fit_model(
                 o.name(),
                 o.name()
             ),
-            None => anyhow::bail!(
+            None => format!(
                 "free parameter {}: no subsystem fits it (noise, integration and run settings are not fitted); remove it from [[fit.free]]",
                 f.path
             ),
-        }
+        }));
     }
     let mut results = Vec::new();
     let mut skipped = Vec::new();
@@ -144,7 +202,7 @@ pub fn fit_model(
             .iter()
             .map(|(s, w)| format!("{}: {w}", s.name()))
             .collect();
-        anyhow::bail!("nothing was fitted ({})", why.join("; "));
+        return Err(refuse(format!("nothing was fitted ({})", why.join("; "))));
     }
     model.fit.fitted_on = runs
         .iter()
