@@ -237,6 +237,18 @@ fn check_name(name: &str) -> ApiResult<()> {
 
 // ---- runs
 
+/// Reads and drops up to `cap` bytes of a body nobody will use.
+async fn drain(mut body: Body, cap: u64) {
+    let mut seen = 0u64;
+    while seen <= cap
+        && let Some(Ok(frame)) = body.frame().await
+    {
+        if let Ok(d) = frame.into_data() {
+            seen += d.len() as u64;
+        }
+    }
+}
+
 /// Query of an upload.
 #[derive(Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
@@ -245,10 +257,22 @@ pub struct UploadQuery {
     pub name: String,
     /// The axis to read in a file holding several.
     pub axis: Option<String>,
-    /// Run metadata, when the file does not carry it (the file's own wins).
+    /// Run metadata: given here, it overrides the file's own (the upload's
+    /// warnings say so when they differ).
     pub table: Option<String>,
     pub test: Option<String>,
     pub started_at: Option<String>,
+    /// `accept`: store a file the reader found incomplete (truncated, no
+    /// footer: a capture that was interrupted), the part that reads. By
+    /// default such a file is refused with 422.
+    pub partial: Option<String>,
+}
+
+/// A reader's warning that the file itself is incomplete (cut short or
+/// without its footer), not a gap in one channel: ingest names the
+/// location `file`, or drops the rest of the file.
+fn incomplete_file(w: &ingest::Warning) -> bool {
+    w.location == "file" || w.message.contains("bytes of the file")
 }
 
 /// The answer to an upload.
@@ -283,9 +307,17 @@ pub async fn upload(
     headers: HeaderMap,
     body: Body,
 ) -> ApiResult<(StatusCode, Json<Uploaded>)> {
-    require(&app, &headers, Scope::Write).await?;
-    check_name(&q.name)?;
     let limit = app.config.max_upload_bytes;
+    let refused = match require(&app, &headers, Scope::Write).await {
+        Ok(()) => check_name(&q.name).err(),
+        Err(e) => Some(e),
+    };
+    if let Some(e) = refused {
+        // Read (and drop) the body first, so that the client, still
+        // sending it, hears the refusal instead of a reset connection.
+        drain(body, limit).await;
+        return Err(e);
+    }
     let too_big = || {
         bad(
             StatusCode::PAYLOAD_TOO_LARGE,
@@ -342,27 +374,55 @@ pub async fn upload(
         })?;
         let log = ingest::read_bytes(format, Path::new(&q.name), &bytes, q.axis.as_deref())
             .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
+        match q.partial.as_deref() {
+            None | Some("accept") => {}
+            Some(p) => {
+                return Err(bad(
+                    StatusCode::BAD_REQUEST,
+                    format!("partial={p}: expected partial=accept or nothing"),
+                ));
+            }
+        }
+        if q.partial.is_none()
+            && let Some(w) = log.warnings.iter().find(|w| incomplete_file(w))
+        {
+            return Err(bad(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                format!(
+                    "{w}; the file is incomplete: upload the whole file, or add partial=accept to store the part that reads"
+                ),
+            ));
+        }
         let metrics = fmscope_glue::metrics_entry(&log, &q.name, &Default::default());
-        // The file's own metadata first (an empty value is none), then the request's.
-        let meta = |k: &str, given: &Option<String>| {
-            log.meta
-                .get(k)
-                .filter(|v| !v.trim().is_empty())
-                .cloned()
-                .or(given.clone())
+        let mut warnings: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
+        // The request's metadata over the file's (an empty value is none);
+        // where they differ, a warning says which was kept.
+        let mut meta = |k: &str, given: &Option<String>| {
+            let file = log.meta.get(k).filter(|v| !v.trim().is_empty()).cloned();
+            match (file, given) {
+                (Some(f), Some(g)) if &f != g => {
+                    warnings.push(format!(
+                        "{}: {k}: the request's `{g}` replaces the file's `{f}`",
+                        q.name
+                    ));
+                    Some(g.clone())
+                }
+                (f, g) => g.clone().or(f),
+            }
         };
+        let table = meta("table", &q.table);
+        let test = meta("test", &q.test);
         let started = meta("started_at", &q.started_at);
         let t = log.t_s();
-        let warnings: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
         let n = NewRun {
             sha256: String::new(),
             axis: log.axis.clone(),
             name: q.name.clone(),
             format: format_name(format).into(),
             bytes: pending.bytes as i64,
-            table: meta("table", &q.table),
-            test: meta("test", &q.test),
-            started_at: meta("started_at", &q.started_at),
+            table,
+            test,
+            started_at: started.clone(),
             meta: serde_json::to_value(&log.meta).map_err(anyhow::Error::from)?,
             signals: log.signals(),
             samples: log.len() as i64,
@@ -471,7 +531,7 @@ fn rrd_response(bytes: Vec<u8>) -> Response {
 
 /// A run's recording (.rrd, made on first request): its signals and the
 /// seed's measures, for `rerun FILE.rrd` or the web viewer.
-#[utoipa::path(get, path = "/api/v1/runs/{id}/rrd", params(("id" = i64, Path)),
+#[utoipa::path(get, path = "/api/v1/runs/{id}/recording.rrd", params(("id" = i64, Path)),
     responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>), (status = 404, body = ErrorBody)))]
 pub async fn run_rrd(
     State(app): State<Arc<App>>,
@@ -512,6 +572,8 @@ pub fn url_encode(s: &str) -> String {
 }
 
 /// The web viewer's address opening the recording at `path` of this server.
+/// The path ends in `.rrd`: the web viewer takes an http URL as a
+/// recording to stream only by that extension.
 pub fn viewer_link(app: &App, path: &str) -> String {
     format!(
         "{}/?url={}",
@@ -524,7 +586,7 @@ pub fn viewer_link(app: &App, path: &str) -> String {
 #[utoipa::path(get, path = "/api/v1/runs/{id}/view", params(("id" = i64, Path)),
     responses((status = 303, description = "to the web viewer")))]
 pub async fn run_view(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> Redirect {
-    Redirect::to(&viewer_link(&app, &format!("/api/v1/runs/{id}/rrd")))
+    Redirect::to(&viewer_link(&app, &format!("/api/v1/runs/{id}/recording.rrd")))
 }
 
 // ---- models
@@ -547,8 +609,14 @@ pub async fn upload_model(
     headers: HeaderMap,
     body: Body,
 ) -> ApiResult<(StatusCode, Json<ModelInfo>)> {
-    require(&app, &headers, Scope::Write).await?;
-    check_name(&q.name)?;
+    let refused = match require(&app, &headers, Scope::Write).await {
+        Ok(()) => check_name(&q.name).err(),
+        Err(e) => Some(e),
+    };
+    if let Some(e) = refused {
+        drain(body, 4 << 20).await;
+        return Err(e);
+    }
     let bytes = axum::body::to_bytes(body, 4 << 20).await.map_err(|e| {
         bad(
             StatusCode::PAYLOAD_TOO_LARGE,
@@ -642,9 +710,18 @@ pub struct NewJob {
 pub async fn create_job(
     State(app): State<Arc<App>>,
     headers: HeaderMap,
-    body: axum::body::Bytes,
+    body: Body,
 ) -> ApiResult<(StatusCode, Json<Job>)> {
-    require(&app, &headers, Scope::Write).await?;
+    if let Err(e) = require(&app, &headers, Scope::Write).await {
+        drain(body, 1 << 20).await;
+        return Err(e);
+    }
+    let body = axum::body::to_bytes(body, 1 << 20).await.map_err(|e| {
+        bad(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            format!("job: {e} (limit 1 MB)"),
+        )
+    })?;
     let j: NewJob = serde_json::from_slice(&body).map_err(|e| {
         bad(
             StatusCode::BAD_REQUEST,
@@ -706,7 +783,7 @@ pub async fn get_job(
 
 /// A finished job's recording (.rrd): the runs with the model(s), the fit
 /// table or the diagnosis.
-#[utoipa::path(get, path = "/api/v1/jobs/{id}/rrd", params(("id" = i64, Path)),
+#[utoipa::path(get, path = "/api/v1/jobs/{id}/recording.rrd", params(("id" = i64, Path)),
     responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
 pub async fn job_rrd(
     State(app): State<Arc<App>>,
@@ -731,7 +808,7 @@ pub async fn job_rrd(
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/view", params(("id" = i64, Path)),
     responses((status = 303, description = "to the web viewer")))]
 pub async fn job_view(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> Redirect {
-    Redirect::to(&viewer_link(&app, &format!("/api/v1/jobs/{id}/rrd")))
+    Redirect::to(&viewer_link(&app, &format!("/api/v1/jobs/{id}/recording.rrd")))
 }
 
 // ---- the document
@@ -827,8 +904,8 @@ mod tests {
     #[test]
     fn inv_url_encoding_leaves_only_unreserved_characters() {
         assert_eq!(
-            url_encode("http://127.0.0.1:8080/api/v1/runs/3/rrd"),
-            "http%3A%2F%2F127.0.0.1%3A8080%2Fapi%2Fv1%2Fruns%2F3%2Frrd"
+            url_encode("http://127.0.0.1:8080/api/v1/runs/3/recording.rrd"),
+            "http%3A%2F%2F127.0.0.1%3A8080%2Fapi%2Fv1%2Fruns%2F3%2Frecording.rrd"
         );
     }
 }

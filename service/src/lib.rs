@@ -94,7 +94,7 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/v1/runs", post(api::upload).get(api::list_runs))
         .route("/api/v1/runs/{id}", get(api::get_run))
         .route("/api/v1/runs/{id}/metrics", get(api::run_metrics))
-        .route("/api/v1/runs/{id}/rrd", get(api::run_rrd))
+        .route("/api/v1/runs/{id}/recording.rrd", get(api::run_rrd))
         .route("/api/v1/runs/{id}/view", get(api::run_view))
         .route(
             "/api/v1/models",
@@ -104,7 +104,7 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/v1/models/{id}/toml", get(api::get_model_toml))
         .route("/api/v1/jobs", post(api::create_job).get(api::list_jobs))
         .route("/api/v1/jobs/{id}", get(api::get_job))
-        .route("/api/v1/jobs/{id}/rrd", get(api::job_rrd))
+        .route("/api/v1/jobs/{id}/recording.rrd", get(api::job_rrd))
         .route("/api/v1/jobs/{id}/view", get(api::job_view))
         .route("/api/v1/trend", get(trend::get_trend))
         .layer(axum::middleware::from_fn_with_state(

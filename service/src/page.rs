@@ -336,7 +336,7 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}t
         let _ = write!(
             h,
             r#"<tr class="run" data-id="{id}"><td>#{id}</td><td>{name}</td><td>{test}</td><td>{started}</td><td>{samples}</td><td>{peak}</td><td>{stic}</td><td class="{fc}">{fails}</td><td class="{sc}">{subs}</td><td>{nwarn}</td>
-<td><a href="/api/v1/runs/{id}/metrics">metrics</a> · <a href="/api/v1/runs/{id}/rrd">.rrd</a> · <a class="viewer" href="{view}">web viewer</a>{djob}</td></tr>"#,
+<td><a href="/api/v1/runs/{id}/metrics">metrics</a> · <a href="/api/v1/runs/{id}/recording.rrd">.rrd</a> · <a class="viewer" href="{view}">web viewer</a>{djob}</td></tr>"#,
             id = r.id,
             name = esc(&r.name),
             test = esc(r.test.as_deref().unwrap_or("")),
@@ -360,14 +360,14 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}t
             },
             view = esc(&crate::api::viewer_link(
                 app,
-                &format!("/api/v1/runs/{}/rrd", r.id)
+                &format!("/api/v1/runs/{}/recording.rrd", r.id)
             )),
             djob = match &subs {
                 Some((j, _)) => format!(
                     r#" · <a href="{}">diagnosis (job {j})</a>"#,
                     esc(&crate::api::viewer_link(
                         app,
-                        &format!("/api/v1/jobs/{j}/rrd")
+                        &format!("/api/v1/jobs/{j}/recording.rrd")
                     ))
                 ),
                 None => String::new(),

@@ -25,7 +25,6 @@ fn fmscope(args: &[&str]) -> (i32, String, String) {
 pub struct Server {
     child: Child,
     pub base: String,
-    pub dir: PathBuf,
 }
 
 impl Server {
@@ -47,11 +46,7 @@ impl Server {
             .find(|w| w.starts_with("http://"))
             .unwrap_or_else(|| panic!("no address in {line:?}"))
             .to_string();
-        Server {
-            child,
-            base,
-            dir: dir.to_path_buf(),
-        }
+        Server { child, base }
     }
 
     /// SIGKILL: no chance to clean up.
@@ -440,8 +435,8 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
 
     // The recordings: the job's and a run's, read by the official SDK.
     for path in [
-        format!("/api/v1/jobs/{diag}/rrd"),
-        format!("/api/v1/runs/{}/rrd", ids[0]),
+        format!("/api/v1/jobs/{diag}/recording.rrd"),
+        format!("/api/v1/runs/{}/recording.rrd", ids[0]),
     ] {
         let (st, rrd) = get(&a, &s.url(&path), None);
         assert_eq!(st, 200, "{path}");
@@ -469,7 +464,7 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
         loc,
         format!(
             "http://127.0.0.1:9090/?url={}",
-            s.url(&format!("/api/v1/jobs/{diag}/rrd"))
+            s.url(&format!("/api/v1/jobs/{diag}/recording.rrd"))
                 .replace(':', "%3A")
                 .replace('/', "%2F")
         )
@@ -495,7 +490,9 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
     let bytes = std::fs::read(&good).unwrap();
     let w = token(&data, "write");
     let r = token(&data, "read");
-    let s = Server::start(&data, &["--max-upload-mb", "1"]);
+    // The limit above the good file (2 MB), below the oversized one.
+    assert!(bytes.len() < 4 << 20, "{} bytes", bytes.len());
+    let s = Server::start(&data, &["--max-upload-mb", "4"]);
     let a = agent();
     let nothing_stored = |what: &str| {
         let runs = get_json(&a, &s.url("/api/v1/runs"));
@@ -531,7 +528,7 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
             "over the size limit",
             "/api/v1/runs?name=big.csv".into(),
             Some(w.as_str()),
-            vec![b'1'; 2 << 20],
+            vec![b'1'; 5 << 20],
             413,
             "limit",
         ),
@@ -773,7 +770,7 @@ fn inv_cli_serve_openapi_documents_the_interface() {
         "/api/v1/runs",
         "/api/v1/runs/{id}",
         "/api/v1/runs/{id}/metrics",
-        "/api/v1/runs/{id}/rrd",
+        "/api/v1/runs/{id}/recording.rrd",
         "/api/v1/jobs",
         "/api/v1/jobs/{id}",
         "/api/v1/models",
@@ -934,7 +931,7 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
     for id in &ids {
         let link = format!(
             "http://127.0.0.1:9090/?url={}",
-            s.url(&format!("/api/v1/runs/{id}/rrd"))
+            s.url(&format!("/api/v1/runs/{id}/recording.rrd"))
                 .replace(':', "%3A")
                 .replace('/', "%2F")
         );
