@@ -21,8 +21,8 @@ use fmscope_analysis::fit::{
     FitOptions, FitResult, RunData, SUBSYSTEMS, Subsystem, fit_added_effect, fit_subsystem,
 };
 use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
-use fmscope_glue::run_data_of;
 use fmscope_analysis::report::{ReportOptions, analyse_run};
+use fmscope_glue::run_data_of;
 use fmscope_plant::{Procedure, RunOptions, SampledDemand, Simulation};
 use polars::prelude::{Column, DataFrame};
 use pyo3::prelude::*;

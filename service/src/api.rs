@@ -586,7 +586,10 @@ pub fn viewer_link(app: &App, path: &str) -> String {
 #[utoipa::path(get, path = "/api/v1/runs/{id}/view", params(("id" = i64, Path)),
     responses((status = 303, description = "to the web viewer")))]
 pub async fn run_view(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> Redirect {
-    Redirect::to(&viewer_link(&app, &format!("/api/v1/runs/{id}/recording.rrd")))
+    Redirect::to(&viewer_link(
+        &app,
+        &format!("/api/v1/runs/{id}/recording.rrd"),
+    ))
 }
 
 // ---- models
@@ -808,7 +811,10 @@ pub async fn job_rrd(
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/view", params(("id" = i64, Path)),
     responses((status = 303, description = "to the web viewer")))]
 pub async fn job_view(State(app): State<Arc<App>>, UrlPath(id): UrlPath<i64>) -> Redirect {
-    Redirect::to(&viewer_link(&app, &format!("/api/v1/jobs/{id}/recording.rrd")))
+    Redirect::to(&viewer_link(
+        &app,
+        &format!("/api/v1/jobs/{id}/recording.rrd"),
+    ))
 }
 
 // ---- the document

@@ -16,8 +16,8 @@ use fmscope_analysis::validate::ValidateOptions;
 use fmscope_plant::Model;
 
 use crate::catalog::{Catalog, Job};
-use fmscope_glue as glue;
 use crate::store::Store;
+use fmscope_glue as glue;
 
 /// The kinds of job.
 pub const KINDS: [&str; 3] = ["fit", "validate", "diagnose"];

@@ -205,8 +205,13 @@ fn inv_the_shared_glue_sits_between_the_libraries_and_the_leaves() {
         );
     }
     for (krate, d) in &deps_of_kind(true) {
-        if !["fmscope-cli", "fmscope-service", "fmscope-py", "fmscope-tests"]
-            .contains(&krate.as_str())
+        if ![
+            "fmscope-cli",
+            "fmscope-service",
+            "fmscope-py",
+            "fmscope-tests",
+        ]
+        .contains(&krate.as_str())
         {
             assert!(
                 !d.iter().any(|x| x == "fmscope-glue"),
