@@ -17,9 +17,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use fmscope_analysis::diagnose::{DiagnoseOptions, Verdict, diagnose, diagnose_iterate};
-use fmscope_analysis::fit::{
-    FitOptions, FitResult, RunData, SUBSYSTEMS, Subsystem, fit_added_effect, fit_subsystem,
-};
+use fmscope_analysis::fit::{FitOptions, RunData, SUBSYSTEMS, Subsystem};
 use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
 use fmscope_analysis::report::{ReportOptions, analyse_run};
 use fmscope_glue::run_data_of;

@@ -507,7 +507,9 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
         );
         assert_eq!(stored_files(&data), (0, 0), "{what}: files left");
     };
-    let cases: Vec<(&str, String, Option<&str>, Vec<u8>, u16, &str)> = vec![
+    // (what, path, token, body, the status, a word of the message)
+    type Case<'a> = (&'a str, String, Option<&'a str>, Vec<u8>, u16, &'a str);
+    let cases: Vec<Case> = vec![
         (
             "truncated MCAP",
             "/api/v1/runs?name=cut.mcap".into(),
