@@ -965,13 +965,11 @@ impl Drop for WebViewer {
     }
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+/// The viewer tests' helpers: the pip package's `rerun` binary, free ports.
+#[allow(dead_code)]
+#[path = "../../../viewer/tests/support.rs"]
+mod viewer_support;
+use viewer_support::{free_port, rerun_bin};
 
 fn wait_for_port(port: u16, within: Duration) -> bool {
     let t0 = Instant::now();
@@ -1004,18 +1002,7 @@ fn val_cli_serve_view_link_opens_the_web_viewer_on_the_recording() {
         f.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
-    let out = Command::new("python3")
-        .args([
-            "-c",
-            "import os, rerun_cli; print(os.path.join(rerun_cli.__path__[0], 'rerun'))",
-        ])
-        .output()
-        .expect("python3");
-    assert!(
-        out.status.success(),
-        "rerun-sdk is not installed: run scripts/setup"
-    );
-    let rerun = String::from_utf8(out.stdout).unwrap().trim().to_string();
+    let rerun = rerun_bin();
     let (grpc, web) = (free_port(), free_port());
     let _viewer = WebViewer(
         Command::new(rerun)
