@@ -1345,6 +1345,9 @@ mod viewer_commands {
     }
 }
 
+/// `fmscope serve`: the service over HTTP (`serve/mod.rs`).
+mod serve;
+
 /// `fmscope trend` (issue 14) on logs written by `fmscope simulate`.
 mod trend_command {
     use std::process::Command;

@@ -130,6 +130,97 @@ fn inv_only_the_viewer_depends_on_rerun() {
     }
 }
 
+/// The service is a leaf like the CLI: only the CLI depends on it, and it
+/// reaches rerun through the viewer and the formats through ingest; the
+/// HTTP and SQL stack (axum, tokio, rusqlite) stays out of every library
+/// crate below it.
+#[test]
+fn inv_only_the_cli_depends_on_the_service() {
+    let deps = workspace_deps();
+    let all = deps_of_kind(true);
+    for (krate, d) in &all {
+        if krate != "fmscope-cli" {
+            assert!(
+                !d.iter().any(|x| x == "fmscope-service"),
+                "{krate} depends on fmscope-service: only the CLI may"
+            );
+        }
+    }
+    let service = deps
+        .get("fmscope-service")
+        .expect("fmscope-service is in the workspace");
+    for b in ["fmscope-cli", "rerun", "polars", "pyo3"] {
+        assert!(
+            !service.iter().any(|x| x == b),
+            "fmscope-service depends on {b}: it glues ingest, analysis and the viewer"
+        );
+    }
+    for krate in [
+        "fmscope-plant",
+        "fmscope-ingest",
+        "fmscope-analysis",
+        "fmscope-viewer",
+    ] {
+        for b in ["axum", "rusqlite", "utoipa", "fmscope-service"] {
+            assert!(
+                !deps[krate].iter().any(|x| x == b),
+                "{krate} depends on {b}: the service's stack stays in the service"
+            );
+        }
+    }
+}
+
+/// The glue the three leaves share (`glue/`, crate `fmscope-glue`: the
+/// CLI, the service and the Python binding call it, so they give the same
+/// numbers): it sits on the library crates and carries none of a leaf's
+/// stack (HTTP, SQL, Python, argument parsing), so any leaf may depend on
+/// it; nothing but the leaves does.
+#[test]
+fn inv_the_shared_glue_sits_between_the_libraries_and_the_leaves() {
+    let deps = workspace_deps();
+    let glue = deps
+        .get("fmscope-glue")
+        .expect("fmscope-glue is in the workspace");
+    for b in [
+        "fmscope-cli",
+        "fmscope-service",
+        "fmscope-py",
+        "axum",
+        "tokio",
+        "rusqlite",
+        "pyo3",
+        "polars",
+        "rerun",
+        "clap",
+    ] {
+        assert!(
+            !glue.iter().any(|x| x == b),
+            "fmscope-glue depends on {b}: it glues the library crates only"
+        );
+    }
+    for leaf in ["fmscope-cli", "fmscope-service", "fmscope-py"] {
+        assert!(
+            deps[leaf].iter().any(|x| x == "fmscope-glue"),
+            "{leaf} does not call the shared glue: it would drift from the others"
+        );
+    }
+    for (krate, d) in &deps_of_kind(true) {
+        if ![
+            "fmscope-cli",
+            "fmscope-service",
+            "fmscope-py",
+            "fmscope-tests",
+        ]
+        .contains(&krate.as_str())
+        {
+            assert!(
+                !d.iter().any(|x| x == "fmscope-glue"),
+                "{krate} depends on fmscope-glue: only the leaves may"
+            );
+        }
+    }
+}
+
 /// The Python binding (`python/`, crate `fmscope-py`) is a leaf that only
 /// glues: it alone depends on pyo3, nothing depends on it, and it reaches
 /// rerun through the viewer and the formats through ingest, never the CLI.
