@@ -26,6 +26,7 @@ mod error;
 mod friction;
 mod limiter;
 mod load;
+mod mechanics;
 pub mod model;
 mod overrides;
 pub mod procedure;
@@ -41,13 +42,14 @@ pub use error::PlantError;
 pub use friction::{StickSlip, Stribeck};
 pub use limiter::CommandLimiter;
 pub use load::{Load, Resonance};
+pub use mechanics::{LoadMechanics, LoadState};
 pub use model::{
     EFFECT_NAMES, Effect, FitSpec, FreeParam, Model, STRUCTURE_NAMES, StictionForm, Structure,
 };
 pub use procedure::{
     DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, Demand, Procedure, STANDARD_TEST_SET, SampledDemand,
 };
-pub use sim::{RunOptions, Simulation};
+pub use sim::{RunOptions, Simulation, load_of};
 pub use stiction::TwoParameterStiction;
 pub use trace::{SIGNALS, Signal, Trace};
 pub use valve::ServoValve;

@@ -21,6 +21,7 @@ use crate::controller::{Controller, Mode};
 use crate::friction::{StickSlip, Stribeck};
 use crate::limiter::CommandLimiter;
 use crate::load::{Load, Resonance};
+use crate::mechanics::{LoadMechanics, LoadState};
 use crate::model::{Effect, Model, StictionForm};
 use crate::procedure::{Generator, Procedure, SampledDemand};
 use crate::stiction::TwoParameterStiction;
@@ -84,6 +85,14 @@ pub(crate) struct Plant {
     pub(crate) sensor_lag_inv_s: Option<f64>,
     /// 1/Jm [1/(kg·m²)].
     inv_jm: f64,
+}
+
+/// The load of `model` in SI, as the plant integrates it (inertias, the
+/// viscous friction, the offset, the `load_friction`, `structural_resonance`
+/// and `friction_asymmetry` effects): for external mechanics that must
+/// reproduce the same load (`fmscope-mujoco`).
+pub fn load_of(model: &Model) -> Load {
+    Plant::from_model(model).load
 }
 
 /// A zero-order-held signal delayed by `delay_periods = n + f` sample
@@ -275,6 +284,35 @@ impl Plant {
         };
         d
     }
+
+    /// The derivative of the hydraulic states only (spool, load pressure,
+    /// pressure reading) with the actuator rate `w_m` given from outside
+    /// (external load mechanics); the load's entries are zero.
+    #[inline(always)]
+    fn deriv_hydraulic(&self, s: &State, u: f64, spool: &StickSlip, w_m: f64) -> State {
+        let mut d = [0.0; N];
+        if !(self.valve.stiction.is_some() && spool.stuck) {
+            d[X] = s[XD];
+            d[XD] = self.valve.spool_accel(s[X], s[XD], u, spool);
+        }
+        let q = self.valve.flow(s[X], s[PL]);
+        d[PL] = self.actuator.dpl_dt(q, w_m, s[PL]);
+        d[P_MEAS] = match self.sensor_lag_inv_s {
+            Some(inv) => (s[PL] - s[P_MEAS]) * inv,
+            None => d[PL],
+        };
+        d
+    }
+}
+
+/// Load mechanics stepped outside the plant, with the coupling's memory.
+struct External {
+    mechanics: Box<dyn LoadMechanics + Send>,
+    /// The actuator side's mean acceleration over the last step [rad/s²],
+    /// to extrapolate its rate over the next pressure step.
+    accel_rad_s2: f64,
+    /// The first error the mechanics reported; the run stops with it.
+    error: Option<String>,
 }
 
 /// One hydraulic FMS axis in closed loop, running one test.
@@ -321,6 +359,8 @@ pub struct Simulation {
     stuck_cmd_hist: Vec<f64>,
     has_dp_demand: bool,
     meta: Vec<(String, String)>,
+    /// External load mechanics ([`Simulation::with_load_mechanics`]).
+    external: Option<External>,
 }
 
 impl Simulation {
@@ -485,7 +525,38 @@ impl Simulation {
             stuck_cmd_hist,
             has_dp_demand,
             meta,
+            external: None,
         })
+    }
+
+    /// Let `mechanics` step the load instead of the plant's own integrator
+    /// (see [`LoadMechanics`]): the plant keeps the controller, the valve,
+    /// the actuator pressure and the sensors, and the model's load section
+    /// and load effects are the mechanics' to honour. They start from the
+    /// run's initial state (at rest unless `initial_rate_deg_s` is set).
+    pub fn with_load_mechanics(
+        mut self,
+        mut mechanics: Box<dyn LoadMechanics + Send>,
+    ) -> Result<Self, PlantError> {
+        let s = &self.state;
+        mechanics
+            .reset(LoadState {
+                actuator_angle_rad: s[TH_M],
+                actuator_rate_rad_s: s[W_M],
+                table_angle_rad: s[TH_T],
+                table_rate_rad_s: s[W_T],
+            })
+            .map_err(|reason| PlantError::Input {
+                what: "external load mechanics",
+                reason,
+            })?;
+        self.meta.push(("load_mechanics".into(), "external".into()));
+        self.external = Some(External {
+            mechanics,
+            accel_rad_s2: 0.0,
+            error: None,
+        });
+        Ok(self)
     }
 
     /// Number of controller samples the run will produce.
@@ -570,6 +641,12 @@ impl Simulation {
             return Ok(false);
         }
         let t = self.k as f64 / self.fs_hz;
+        if let Some(reason) = self.external.as_mut().and_then(|e| e.error.take()) {
+            return Err(PlantError::Input {
+                what: "external load mechanics",
+                reason: format!("at t = {t:.6} s: {reason}"),
+            });
+        }
         self.check_state(t)?;
         let demand = self.generator.at(t);
         if !(demand.pos_deg.is_finite()
@@ -712,7 +789,62 @@ impl Simulation {
     /// One RK4 step of the continuous plant, with the stick/slip states
     /// committed before and after it.
     fn rk4(&mut self, u: f64, h: f64) {
+        if self.external.is_some() {
+            self.cosim_step(u, h);
+            return;
+        }
         self.rk4_located(u, h, 2);
+    }
+
+    /// One physics step with external load mechanics: the hydraulic states
+    /// by RK4 with the actuator rate extrapolated over the step, then the
+    /// mechanics under the step's mean hydraulic torque (see
+    /// [`LoadMechanics`]).
+    fn cosim_step(&mut self, u: f64, h: f64) {
+        let p = &self.plant;
+        let s = self.state;
+        let Some(ext) = self.external.as_mut() else {
+            return;
+        };
+        if ext.error.is_some() {
+            return;
+        }
+        if p.valve.stiction.is_some() {
+            let applied = p.valve.spool_applied(s[X], u);
+            self.spool_slip
+                .begin_step(s[XD], applied, p.valve.spool_breakaway());
+        }
+        let sp = self.spool_slip;
+        let (w0, a) = (s[W_M], ext.accel_rad_s2);
+        let k1 = p.deriv_hydraulic(&s, u, &sp, w0);
+        let k2 = p.deriv_hydraulic(&axpy(&s, 0.5 * h, &k1), u, &sp, w0 + 0.5 * h * a);
+        let k3 = p.deriv_hydraulic(&axpy(&s, 0.5 * h, &k2), u, &sp, w0 + 0.5 * h * a);
+        let k4 = p.deriv_hydraulic(&axpy(&s, h, &k3), u, &sp, w0 + h * a);
+        let mut n = s;
+        for i in [X, XD, PL, P_MEAS] {
+            n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        if n[X].abs() > 1.0 {
+            n[X] = n[X].clamp(-1.0, 1.0);
+            n[XD] = 0.0;
+        }
+        if p.valve.stiction.is_some() {
+            let applied = p.valve.spool_applied(n[X], u);
+            self.spool_slip
+                .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
+        }
+        let torque = 0.5 * (p.actuator.torque(s[PL]) + p.actuator.torque(n[PL]));
+        match ext.mechanics.step(torque, h) {
+            Ok(l) => {
+                ext.accel_rad_s2 = (l.actuator_rate_rad_s - w0) / h;
+                n[TH_M] = l.actuator_angle_rad;
+                n[W_M] = l.actuator_rate_rad_s;
+                n[TH_T] = l.table_angle_rad;
+                n[W_T] = l.table_rate_rad_s;
+            }
+            Err(e) => ext.error = Some(e),
+        }
+        self.state = n;
     }
 
     /// One RK4 step with the stick/slip states committed before it. When a
