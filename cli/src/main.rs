@@ -29,6 +29,9 @@ enum Command {
     Log(commands::log::Args),
     /// The seed's performance measures of test-run logs.
     Metrics(commands::metrics::Args),
+    /// The load of a model file as MJCF (MuJoCo's model format): inertia,
+    /// friction, stops, the two-inertia resonance, a torque actuator.
+    Mjcf(commands::mjcf::Args),
     /// Print a model file (the documented default, or a checked copy of one).
     Model(commands::model::Args),
     /// Stream a logged run to a rerun viewer at its recorded pace, with the
@@ -60,6 +63,7 @@ fn main() -> std::process::ExitCode {
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Log(a) => commands::log::run(a),
         Command::Metrics(a) => commands::metrics::run(a),
+        Command::Mjcf(a) => commands::mjcf::run(a),
         Command::Model(a) => commands::model::run(a),
         Command::Replay(a) => commands::replay::run(a),
         Command::Simulate(a) => commands::simulate::run(a),

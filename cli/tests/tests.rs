@@ -189,6 +189,35 @@ mod commands {
         )
     }
 
+    /// `fmscope mjcf` writes the model's load as MJCF on stdout (text
+    /// only), in radians, with the two-inertia resonance as a second body,
+    /// and says on stderr what the MuJoCo stepper applies beside it; a bad
+    /// option is refused by name.
+    #[test]
+    fn mjcf_writes_the_load_as_mujoco_xml() {
+        let (code, out, err) = fmscope(&[
+            "mjcf",
+            "--effect",
+            "load_friction",
+            "--effect",
+            "structural_resonance",
+            "--stops-deg",
+            "90",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(out.contains(r#"<compiler angle="radian""#), "{out}");
+        assert!(out.contains(r#"<joint name="twist""#), "{out}");
+        assert!(out.contains(r#"frictionloss="30""#), "{out}");
+        assert!(
+            out.contains(r#"range="-1.5707963267948966 1.5707963267948966""#),
+            "{out}"
+        );
+        assert!(err.contains("Stribeck"), "{err}");
+        let (code, _, err) = fmscope(&["mjcf", "--timestep", "-1"]);
+        assert_ne!(code, 0);
+        assert!(err.contains("--timestep"), "{err}");
+    }
+
     #[test]
     fn simulate_writes_every_format_with_the_same_values() {
         let dir = tempfile::tempdir().unwrap();

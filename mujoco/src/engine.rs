@@ -15,7 +15,9 @@
 //! start); the asymmetry torque is faded in over |ω| < 1e-3 rad/s so that
 //! it acts only while the load moves, as in the plant.
 
-use fmscope_plant::{LoadMechanics, LoadState, Model};
+use fmscope_plant::{
+    LoadMechanics, LoadState, Model, PlantError, Procedure, RunOptions, Simulation, Trace,
+};
 use mujoco_rs::prelude::*;
 
 use crate::mjcf::{AxisMechanics, MjcfError, MjcfOptions};
@@ -33,6 +35,20 @@ pub enum EngineError {
     Compile(String),
     #[error("MuJoCo model has no joint `{0}`")]
     NoJoint(&'static str),
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+}
+
+/// Run `test` on `model` with the load stepped by MuJoCo inside the closed
+/// loop (stops and time step as [`MjcfOptions::default`]): the
+/// plant's controller, valve, actuator pressure and sensors, MuJoCo's
+/// mechanics. The run's metadata names MuJoCo under `load_mechanics`.
+pub fn simulate(model: &Model, test: &Procedure, opts: RunOptions) -> Result<Trace, EngineError> {
+    let load = MujocoLoad::from_model(model, &MjcfOptions::default())?;
+    let trace = Simulation::new(model, test, opts)?
+        .with_load_mechanics(Box::new(load))?
+        .run()?;
+    Ok(trace)
 }
 
 /// The load of a model, compiled and stepped by MuJoCo.
@@ -55,7 +71,8 @@ impl MujocoLoad {
     /// Compile `axis`'s MJCF.
     pub fn new(axis: AxisMechanics) -> Result<Self, EngineError> {
         let xml = axis.mjcf();
-        let model = MjModel::from_xml_string(&xml).map_err(|e| EngineError::Compile(e.to_string()))?;
+        let model =
+            MjModel::from_xml_string(&xml).map_err(|e| EngineError::Compile(e.to_string()))?;
         let joint = |name: &'static str| -> Result<usize, EngineError> {
             let id = model
                 .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
@@ -151,6 +168,10 @@ impl MujocoLoad {
 }
 
 impl LoadMechanics for MujocoLoad {
+    fn name(&self) -> String {
+        "MuJoCo 3.17.0 (mujoco-rs 7.0.0, implicitfast)".into()
+    }
+
     fn reset(&mut self, s: LoadState) -> Result<(), String> {
         self.data.reset();
         let (ia, it) = (self.q_axis, self.q_twist);

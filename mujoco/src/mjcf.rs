@@ -103,9 +103,7 @@ impl AxisMechanics {
     pub fn from_model(model: &Model, opts: &MjcfOptions) -> Result<Self, MjcfError> {
         model.validate()?;
         let load = fmscope_plant::load_of(model);
-        let stops_deg = opts
-            .stops_deg
-            .unwrap_or(model.limiter.pos_limit_deg + 10.0);
+        let stops_deg = opts.stops_deg.unwrap_or(model.limiter.pos_limit_deg + 10.0);
         if !(stops_deg.is_finite() && stops_deg >= 0.0) {
             return Err(MjcfError::Option {
                 what: "--stops-deg",
@@ -177,11 +175,14 @@ impl AxisMechanics {
         let h = self.timestep_s;
         // Two time steps: the stiffest reference MuJoCo's `refsafe` accepts.
         let tc = 2.0 * h;
-        let soft = format!(
-            r#"solreffriction="{tc} 1" solimpfriction="{IMPEDANCE} {IMPEDANCE} 0.001""#
-        );
+        let soft =
+            format!(r#"solreffriction="{tc} 1" solimpfriction="{IMPEDANCE} {IMPEDANCE} 0.001""#);
         let mut x = String::new();
-        let _ = writeln!(x, "<!-- {}: the load of an fmscope model as MJCF.", self.title);
+        let _ = writeln!(
+            x,
+            "<!-- {}: the load of an fmscope model as MJCF.",
+            self.title
+        );
         let _ = writeln!(
             x,
             "     Written by `fmscope mjcf` (fmscope-mujoco {}); SI units, radians.",
@@ -215,10 +216,7 @@ impl AxisMechanics {
         let _ = writeln!(x, r#"    <flag contact="disable"/>"#);
         let _ = writeln!(x, "  </option>");
         let _ = writeln!(x, "  <worldbody>");
-        let _ = writeln!(
-            x,
-            r#"    <light pos="0 0 2" dir="0 0 -1"/>"#
-        );
+        let _ = writeln!(x, r#"    <light pos="0 0 2" dir="0 0 -1"/>"#);
         let first = if self.resonance.is_some() {
             "actuator"
         } else {
@@ -307,8 +305,9 @@ mod tests {
     /// form, so MuJoCo's parser reads back the same double.
     #[test]
     fn inv_numbers_round_trip_through_the_text() {
-        let mut m = Model::default_with("pressure_rate", &["load_friction", "structural_resonance"])
-            .unwrap();
+        let mut m =
+            Model::default_with("pressure_rate", &["load_friction", "structural_resonance"])
+                .unwrap();
         m.load.inertia_kg_m2 = 1.0 / 3.0;
         let a = AxisMechanics::from_model(&m, &MjcfOptions::default()).unwrap();
         let xml = a.mjcf();

@@ -10,13 +10,16 @@
 //! how an independent rigid-body engine (MuJoCo, in `fmscope-mujoco`) steps
 //! the load inside the closed loop.
 //!
-//! Coupling, per physics step of length `h`: the pressure is integrated
-//! first (RK4) with the actuator rate extrapolated linearly from the last
-//! step's mean acceleration, then the mechanics advance under the mean of
-//! the torques at both ends of the step. The coupling is explicit: it is
-//! stable while `ωh·h` is small (ωh the hydraulic natural frequency; 0.07 on
-//! the default axis at 125 µs), and its error is measured in
-//! `fmscope-mujoco`'s tests against the plant's own path.
+//! Coupling, per physics step of length `h` (Strang splitting, as the
+//! Störmer–Verlet scheme splits a spring and a mass): the pressure (and the
+//! valve) over `h/2` with the actuator rate held, the mechanics over `h`
+//! under the torque of that half-step pressure, the pressure over the
+//! second `h/2` with the new rate. For the hydraulic spring and the load's
+//! mass this is second order and adds no energy (a first version, pressure
+//! first with the rate extrapolated, then the load under the mean torque,
+//! pumped energy into the lightly damped two-inertia mode and left the
+//! closed loop ringing); its error is measured in `fmscope-mujoco`'s tests
+//! against the plant's own path.
 //!
 //! WARNING: with external mechanics, the model's load section and load
 //! effects are the external engine's to honour; the plant does not apply
@@ -39,6 +42,10 @@ pub struct LoadState {
 
 /// Load mechanics stepped by someone else than the plant.
 pub trait LoadMechanics {
+    /// What steps the load, for the run's metadata (`load_mechanics`).
+    fn name(&self) -> String {
+        "external".into()
+    }
     /// Start from `state` (called once, when attached to a simulation).
     fn reset(&mut self, state: LoadState) -> Result<(), String>;
     /// Advance by `h_s` [s] with the hydraulic torque `torque_n_m` = Dm·PL

@@ -305,12 +305,9 @@ impl Plant {
     }
 }
 
-/// Load mechanics stepped outside the plant, with the coupling's memory.
+/// Load mechanics stepped outside the plant.
 struct External {
     mechanics: Box<dyn LoadMechanics + Send>,
-    /// The actuator side's mean acceleration over the last step [rad/s²],
-    /// to extrapolate its rate over the next pressure step.
-    accel_rad_s2: f64,
     /// The first error the mechanics reported; the run stops with it.
     error: Option<String>,
 }
@@ -550,10 +547,9 @@ impl Simulation {
                 what: "external load mechanics",
                 reason,
             })?;
-        self.meta.push(("load_mechanics".into(), "external".into()));
+        self.meta.push(("load_mechanics".into(), mechanics.name()));
         self.external = Some(External {
             mechanics,
-            accel_rad_s2: 0.0,
             error: None,
         });
         Ok(self)
@@ -796,9 +792,12 @@ impl Simulation {
         self.rk4_located(u, h, 2);
     }
 
-    /// One physics step with external load mechanics: the hydraulic states
-    /// by RK4 with the actuator rate extrapolated over the step, then the
-    /// mechanics under the step's mean hydraulic torque (see
+    /// One physics step with external load mechanics, split as Strang
+    /// (Störmer–Verlet) splitting does: the hydraulic states (valve,
+    /// pressure, reading) by RK4 over the first half step with the actuator
+    /// rate held at its start, the mechanics over the whole step under the
+    /// hydraulic torque of that half-step pressure, then the hydraulic
+    /// states over the second half with the new rate held (see
     /// [`LoadMechanics`]).
     fn cosim_step(&mut self, u: f64, h: f64) {
         let p = &self.plant;
@@ -815,15 +814,29 @@ impl Simulation {
                 .begin_step(s[XD], applied, p.valve.spool_breakaway());
         }
         let sp = self.spool_slip;
-        let (w0, a) = (s[W_M], ext.accel_rad_s2);
-        let k1 = p.deriv_hydraulic(&s, u, &sp, w0);
-        let k2 = p.deriv_hydraulic(&axpy(&s, 0.5 * h, &k1), u, &sp, w0 + 0.5 * h * a);
-        let k3 = p.deriv_hydraulic(&axpy(&s, 0.5 * h, &k2), u, &sp, w0 + 0.5 * h * a);
-        let k4 = p.deriv_hydraulic(&axpy(&s, h, &k3), u, &sp, w0 + h * a);
-        let mut n = s;
-        for i in [X, XD, PL, P_MEAS] {
-            n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        let half = |y: &State, w: f64| -> State {
+            let hh = 0.5 * h;
+            let k1 = p.deriv_hydraulic(y, u, &sp, w);
+            let k2 = p.deriv_hydraulic(&axpy(y, 0.5 * hh, &k1), u, &sp, w);
+            let k3 = p.deriv_hydraulic(&axpy(y, 0.5 * hh, &k2), u, &sp, w);
+            let k4 = p.deriv_hydraulic(&axpy(y, hh, &k3), u, &sp, w);
+            let mut n = *y;
+            for i in [X, XD, PL, P_MEAS] {
+                n[i] += hh / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            n
+        };
+        let mut n = half(&s, s[W_M]);
+        match ext.mechanics.step(p.actuator.torque(n[PL]), h) {
+            Ok(l) => {
+                n[TH_M] = l.actuator_angle_rad;
+                n[W_M] = l.actuator_rate_rad_s;
+                n[TH_T] = l.table_angle_rad;
+                n[W_T] = l.table_rate_rad_s;
+            }
+            Err(e) => ext.error = Some(e),
         }
+        let mut n = half(&n, n[W_M]);
         if n[X].abs() > 1.0 {
             n[X] = n[X].clamp(-1.0, 1.0);
             n[XD] = 0.0;
@@ -832,17 +845,6 @@ impl Simulation {
             let applied = p.valve.spool_applied(n[X], u);
             self.spool_slip
                 .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
-        }
-        let torque = 0.5 * (p.actuator.torque(s[PL]) + p.actuator.torque(n[PL]));
-        match ext.mechanics.step(torque, h) {
-            Ok(l) => {
-                ext.accel_rad_s2 = (l.actuator_rate_rad_s - w0) / h;
-                n[TH_M] = l.actuator_angle_rad;
-                n[W_M] = l.actuator_rate_rad_s;
-                n[TH_T] = l.table_angle_rad;
-                n[W_T] = l.table_rate_rad_s;
-            }
-            Err(e) => ext.error = Some(e),
         }
         self.state = n;
     }

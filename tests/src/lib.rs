@@ -148,12 +148,28 @@ pub fn hidden_effects_case(
     Vec<fmscope_analysis::fit::RunData>,
     Vec<fmscope_analysis::fit::RunData>,
 ) {
+    hidden_effects_case_with(truth, hidden, &run)
+}
+
+/// [`hidden_effects_case`] with the table's logs made by `generate`
+/// (`generate(truth, test, duration_s)`): another simulator of the same
+/// model, such as the axis with its load stepped by MuJoCo
+/// (`fmscope-mujoco`).
+pub fn hidden_effects_case_with(
+    truth: &Model,
+    hidden: &[&str],
+    generate: &dyn Fn(&Model, &str, f64) -> Trace,
+) -> (
+    Model,
+    Vec<fmscope_analysis::fit::RunData>,
+    Vec<fmscope_analysis::fit::RunData>,
+) {
     use fmscope_analysis::fit::Subsystem;
     use fmscope_plant::FreeParam;
     let logs = |tests: &[(&str, f64)]| -> Vec<fmscope_analysis::fit::RunData> {
         tests
             .iter()
-            .map(|(t, d)| run_data(t, &run(truth, t, *d)))
+            .map(|(t, d)| run_data(t, &generate(truth, t, *d)))
             .collect()
     };
     let (fit_runs, held) = (
@@ -329,6 +345,16 @@ pub fn hidden_cases(hidden: Option<&'static str>) -> Vec<HiddenCase> {
 /// on them ([`hidden_effect_case`]), then every candidate.
 pub fn diagnose_case(c: &HiddenCase) -> fmscope_analysis::diagnose::Diagnosis {
     let (m, fit_runs, held) = hidden_effect_case(&c.truth, c.hidden);
+    diagnose_all(&m, &fit_runs, &held)
+}
+
+/// [`diagnose_case`] on logs made by `generate` (see
+/// [`hidden_effects_case_with`]).
+pub fn diagnose_case_with(
+    c: &HiddenCase,
+    generate: &dyn Fn(&Model, &str, f64) -> Trace,
+) -> fmscope_analysis::diagnose::Diagnosis {
+    let (m, fit_runs, held) = hidden_effects_case_with(&c.truth, c.hidden.as_slice(), generate);
     diagnose_all(&m, &fit_runs, &held)
 }
 

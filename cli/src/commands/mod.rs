@@ -6,6 +6,7 @@ pub mod fit;
 pub mod inspect;
 pub mod log;
 pub mod metrics;
+pub mod mjcf;
 pub mod model;
 pub mod replay;
 pub mod simulate;

@@ -31,6 +31,12 @@ pub struct Args {
     /// 100 000 samples/s, 25 times a 4 kHz table).
     #[arg(long, requires = "stream")]
     pub realtime: bool,
+    /// Step the load (inertia, friction, resonance, stops) with MuJoCo
+    /// inside the closed loop instead of the plant's own integrator: logs
+    /// whose mechanics fmscope did not write. Needs a build with
+    /// `--features mujoco` (see the README).
+    #[arg(long)]
+    pub mujoco: bool,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -49,6 +55,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             ..Default::default()
         },
     )?;
+    let sim = if a.mujoco {
+        mujoco_load(sim, &model)?
+    } else {
+        sim
+    };
     let n = sim.len();
     if let Some(addr) = a.stream {
         return stream(sim, addr, a.realtime, &model.run.axis, a.out.as_deref());
@@ -68,6 +79,24 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// The run with its load stepped by MuJoCo.
+#[cfg(feature = "mujoco")]
+fn mujoco_load(sim: Simulation, model: &fmscope_plant::Model) -> anyhow::Result<Simulation> {
+    let load = fmscope_mujoco::engine::MujocoLoad::from_model(model, &Default::default())?;
+    let axis = load.axis();
+    for note in axis.applied_by_stepper() {
+        eprintln!("note: applied by the MuJoCo stepper as a generalised force: {note}");
+    }
+    Ok(sim.with_load_mechanics(Box::new(load))?)
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn mujoco_load(_: Simulation, _: &fmscope_plant::Model) -> anyhow::Result<Simulation> {
+    anyhow::bail!(
+        "--mujoco: this fmscope was built without MuJoCo; run scripts/setup, then build it with `cargo build --release -p fmscope-cli --features mujoco`"
+    )
 }
 
 /// The simulated axis standing in for the table: each controller sample is

@@ -26,7 +26,10 @@ fn val_mujoco_mjcf_rigid_load_compiles_with_the_model_values() {
     assert_eq!(a.damping_n_m_s_per_rad, 40.0);
     assert_eq!(m.dof_frictionloss()[0], 30.0);
     assert!(m.jnt_limited()[0]);
-    assert_eq!(m.jnt_range()[0], [-std::f64::consts::PI, std::f64::consts::PI]);
+    assert_eq!(
+        m.jnt_range()[0],
+        [-std::f64::consts::PI, std::f64::consts::PI]
+    );
     assert_eq!(m.opt().timestep, a.timestep_s);
     assert_eq!(a.timestep_s, 125e-6);
     // The soft-constraint settings: time constant two steps, impedance 0.9999.
@@ -79,7 +82,11 @@ fn val_mujoco_python_reads_the_mjcf() {
         .output()
         .expect("python3 (scripts/setup installs mujoco==3.17.0)");
     std::fs::remove_dir_all(&dir).ok();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     let v: Vec<&str> = text.split_whitespace().collect();
     assert_eq!(&v[..3], &["3", "2", "1"]);

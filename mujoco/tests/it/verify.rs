@@ -193,7 +193,10 @@ fn val_mujoco_dry_friction_creep_is_below_the_rate_noise() {
         "val_mujoco creep {creep_deg_s:.3e} deg/s after 1 s at 20 N·m (Ts 30), moved {:.3e} deg; rate noise 1σ {noise:.3e} deg/s",
         s.table_angle_rad / DEG
     );
-    assert!(noise > 0.0 && creep_deg_s < 1e-2 * noise, "{creep_deg_s} vs {noise}");
+    assert!(
+        noise > 0.0 && creep_deg_s < 1e-2 * noise,
+        "{creep_deg_s} vs {noise}"
+    );
 }
 
 /// The travel stops: full hydraulic torque (Dm·Ps = 2100 N·m) into the
@@ -310,10 +313,7 @@ fn ring(x: &[f64], h: f64) -> (f64, f64) {
     let n = x.len() - 4;
     let a = DMatrix::from_fn(n, 4, |r, c| x[r + 3 - c]);
     let b = DVector::from_fn(n, |r, _| x[r + 4]);
-    let coef = a
-        .svd(true, true)
-        .solve(&b, 1e-14)
-        .expect("least squares");
+    let coef = a.svd(true, true).solve(&b, 1e-14).expect("least squares");
     #[rustfmt::skip]
     let companion = Matrix4::new(
         coef[0], coef[1], coef[2], coef[3],

@@ -129,3 +129,45 @@ fn inv_only_the_viewer_depends_on_rerun() {
         );
     }
 }
+
+/// MuJoCo belongs to `fmscope-mujoco` alone (a leaf beside the plant):
+/// no other library crate depends on `mujoco-rs` or on it, so the plant,
+/// analysis and formats build and test without MuJoCo, and it stays free
+/// of the formats, tables and the viewer. The CLI reaches it only through
+/// `fmscope-mujoco` (its MJCF text without the `engine` feature).
+#[test]
+fn inv_only_fmscope_mujoco_depends_on_mujoco() {
+    let deps = workspace_deps();
+    let mj = deps
+        .get("fmscope-mujoco")
+        .expect("fmscope-mujoco is in the workspace");
+    assert!(mj.iter().any(|x| x == "mujoco-rs"));
+    for (krate, d) in &deps {
+        if krate != "fmscope-mujoco" {
+            assert!(
+                !d.iter().any(|x| x == "mujoco-rs"),
+                "{krate} depends on mujoco-rs: only fmscope-mujoco may"
+            );
+        }
+        if !["fmscope-mujoco", "fmscope-cli"].contains(&krate.as_str()) {
+            assert!(
+                !d.iter().any(|x| x == "fmscope-mujoco"),
+                "{krate} depends on fmscope-mujoco: only the CLI (a leaf) may"
+            );
+        }
+    }
+    for b in [
+        "fmscope-ingest",
+        "fmscope-analysis",
+        "fmscope-viewer",
+        "fmscope-cli",
+        "polars",
+        "rerun",
+        "tokio",
+    ] {
+        assert!(
+            !mj.iter().any(|x| x == b),
+            "fmscope-mujoco depends on {b}: it is physics beside the plant"
+        );
+    }
+}
