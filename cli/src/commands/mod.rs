@@ -10,6 +10,7 @@ pub mod mjcf;
 pub mod model;
 pub mod replay;
 pub mod simulate;
+pub mod trend;
 pub mod validate;
 pub mod view;
 
