@@ -128,47 +128,46 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
     // polars is robust on malformed input in practice; the unwind guard
     // turns a panic deep in a decoder into an error instead of a crash.
     type Decoded = (DataFrame, Vec<(String, String)>, Vec<(String, String)>);
-    let result =
-        std::panic::catch_unwind(|| -> PolarsResult<Decoded> {
-            let mut reader = ParquetReader::new(Cursor::new(bytes));
-            if let Some(why) = implausible(reader.get_metadata()?, bytes) {
-                return Err(PolarsError::ComputeError(why.into()));
-            }
-            // Only the numeric columns are decoded: a column of another type
-            // is dropped with a warning, and one polars cannot even hold (a
-            // zoned timestamp, in this build) must not cost the file.
-            let mut keep = Vec::new();
-            let mut dropped = Vec::new();
-            for (i, (name, field)) in reader.schema()?.iter().enumerate() {
-                match column_kind(&field.dtype) {
-                    Kind::Read => keep.push(i),
-                    Kind::NotNumeric => dropped.push((
-                        name.to_string(),
-                        format!("type {:?} is not numeric", field.dtype),
-                    )),
-                    Kind::Narrow => dropped.push((
-                        name.to_string(),
-                        format!(
-                            "type {:?} is numeric, but not one this build decodes \
+    let result = std::panic::catch_unwind(|| -> PolarsResult<Decoded> {
+        let mut reader = ParquetReader::new(Cursor::new(bytes));
+        if let Some(why) = implausible(reader.get_metadata()?, bytes) {
+            return Err(PolarsError::ComputeError(why.into()));
+        }
+        // Only the numeric columns are decoded: a column of another type
+        // is dropped with a warning, and one polars cannot even hold (a
+        // zoned timestamp, in this build) must not cost the file.
+        let mut keep = Vec::new();
+        let mut dropped = Vec::new();
+        for (i, (name, field)) in reader.schema()?.iter().enumerate() {
+            match column_kind(&field.dtype) {
+                Kind::Read => keep.push(i),
+                Kind::NotNumeric => dropped.push((
+                    name.to_string(),
+                    format!("type {:?} is not numeric", field.dtype),
+                )),
+                Kind::Narrow => dropped.push((
+                    name.to_string(),
+                    format!(
+                        "type {:?} is numeric, but not one this build decodes \
                              (32/64-bit integers, 32/64-bit floats, booleans)",
-                            field.dtype
-                        ),
-                    )),
-                }
+                        field.dtype
+                    ),
+                )),
             }
-            let mut reader = reader.with_projection(Some(keep));
-            let kv = reader
-                .get_metadata()?
-                .key_value_metadata()
-                .as_ref()
-                .map(|kv| {
-                    kv.iter()
-                        .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                        .collect()
-                })
-                .unwrap_or_default();
-            Ok((reader.finish()?, kv, dropped))
-        });
+        }
+        let mut reader = reader.with_projection(Some(keep));
+        let kv = reader
+            .get_metadata()?
+            .key_value_metadata()
+            .as_ref()
+            .map(|kv| {
+                kv.iter()
+                    .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                    .collect()
+            })
+            .unwrap_or_default();
+        Ok((reader.finish()?, kv, dropped))
+    });
     let (df, kv, dropped) = match result {
         Ok(r) => r.map_err(pq_err)?,
         Err(_) => {

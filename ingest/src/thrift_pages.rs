@@ -416,9 +416,14 @@ mod tests {
     fn a_footer_list_longer_than_its_bytes_is_refused() {
         // FileMetaData { 1: version = 1, 2: schema = list<struct> of 2^32-1 }
         // with three bytes after the header: the declared length cannot fit.
-        let f = [0x15, 0x02, 0x19, 0xfc, 0xff, 0xff, 0xff, 0xff, 0x0f, 0, 0, 0];
+        let f = [
+            0x15, 0x02, 0x19, 0xfc, 0xff, 0xff, 0xff, 0xff, 0x0f, 0, 0, 0,
+        ];
         let e = check_footer(&f).unwrap_err();
-        assert!(e.contains("declares 4294967295 elements with 3 bytes left"), "{e}");
+        assert!(
+            e.contains("declares 4294967295 elements with 3 bytes left"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -120,18 +120,32 @@ fn val_a_pyarrow_footer_with_every_field_polars_reads_passes_the_footer_walk() {
     assert_eq!(log.len(), 3000);
     let signals = log.signals();
     for s in ["t", "demand_pos", "pos", "dp", "vel", "ok"] {
-        assert!(signals.iter().any(|x| x == s), "{s} missing from {signals:?}");
+        assert!(
+            signals.iter().any(|x| x == s),
+            "{s} missing from {signals:?}"
+        );
     }
     let ok = log.column_with_gaps("ok").unwrap();
-    assert_eq!((ok[4], ok[5]), (Some(1.0), Some(0.0)), "bool column i % 2 == 0");
+    assert_eq!(
+        (ok[4], ok[5]),
+        (Some(1.0), Some(0.0)),
+        "bool column i % 2 == 0"
+    );
     let w: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
     let has = |col: &str, what: &str| {
-        w.iter().any(|x| x.contains(&format!("column {col}")) && x.contains(what))
+        w.iter()
+            .any(|x| x.contains(&format!("column {col}")) && x.contains(what))
     };
     for s in ["label", "stamp", "gain", "day", "tod"] {
-        assert!(has(s, "is not numeric: dropped this column (3000 rows)"), "{s}: {w:?}");
+        assert!(
+            has(s, "is not numeric: dropped this column (3000 rows)"),
+            "{s}: {w:?}"
+        );
     }
-    assert!(has("mode", "Int8 is numeric, but not one this build decodes"), "{w:?}");
+    assert!(
+        has("mode", "Int8 is numeric, but not one this build decodes"),
+        "{w:?}"
+    );
     assert_eq!(log.meta["table"], "fms-2");
 }
 

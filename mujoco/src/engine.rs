@@ -11,6 +11,23 @@
 //! differs from the model's time step swaps in a copy of the model with
 //! that step: the transport delay splits a controller period in two).
 //!
+//! **The angles handed to the plant are MuJoCo's less its half-step
+//! lead.** MuJoCo's step is semi-implicit (symplectic) Euler: the rate
+//! first, `v₁ = v₀ + h·a(q₀, v₀, τ)`, then the angle with the new rate,
+//! `q₁ = q₀ + h·v₁`. Under a constant acceleration from rest that gives
+//! `qₙ = a·tₙ²/2 + (h/2)·vₙ`: the angle is the staggered (leapfrog) angle
+//! at `tₙ + h/2`, and read as the angle at `tₙ` it leads the plant's RK4 by
+//! `h/2·ω` (62.5 µs at the plant's 125 µs step). Inside the closed loop that
+//! lead is a time shift between the load pressure and the motion, which the
+//! diagnosis read as a `pressure_sensor_lag` on data with nothing hidden.
+//! Each step therefore books the lead, `e₁ = e₀ + (h/2)·(v₁ − v₀)` (from
+//! MuJoCo's `q₁ = q₀ + h·v₁`, `q − e` is exactly the trapezoidal integral of
+//! MuJoCo's rates, second order, and stays right when the step changes
+//! length or a stop or friction stops the load), [`MujocoLoad::state`]
+//! reports `q − e`, and a reset starts MuJoCo `e = (h/2)·v` ahead. MuJoCo's
+//! own dynamics are untouched: its spring, friction and limit forces act
+//! on its staggered angle, as in any MuJoCo model.
+//!
 //! WARNING: the applied torques are explicit (evaluated at the step's
 //! start); the asymmetry torque is faded in over |ω| < 1e-3 rad/s so that
 //! it acts only while the load moves, as in the plant.
@@ -21,6 +38,10 @@ use fmscope_plant::{
 use mujoco_rs::prelude::*;
 
 use crate::mjcf::{AxisMechanics, MjcfError, MjcfOptions};
+
+/// MuJoCo steps per physics step of the plant in [`simulate`] (see
+/// [`MujocoLoad::with_substeps`]).
+pub const DEFAULT_SUBSTEPS: usize = 1;
 
 /// The rate below which the load counts as at rest for the asymmetry
 /// torque [rad/s] (MuJoCo's friction creep is ~1e-7 rad/s).
@@ -44,7 +65,17 @@ pub enum EngineError {
 /// plant's controller, valve, actuator pressure and sensors, MuJoCo's
 /// mechanics. The run's metadata names MuJoCo under `load_mechanics`.
 pub fn simulate(model: &Model, test: &Procedure, opts: RunOptions) -> Result<Trace, EngineError> {
-    let load = MujocoLoad::from_model(model, &MjcfOptions::default())?;
+    simulate_with_substeps(model, test, opts, DEFAULT_SUBSTEPS)
+}
+
+/// [`simulate`] with `substeps` MuJoCo steps per physics step of the plant.
+pub fn simulate_with_substeps(
+    model: &Model,
+    test: &Procedure,
+    opts: RunOptions,
+    substeps: usize,
+) -> Result<Trace, EngineError> {
+    let load = MujocoLoad::from_model(model, &MjcfOptions::default())?.with_substeps(substeps);
     let trace = Simulation::new(model, test, opts)?
         .with_load_mechanics(Box::new(load))?
         .run()?;
@@ -60,6 +91,11 @@ pub struct MujocoLoad {
     /// qpos / dof index of the actuator hinge and of the twist (two-inertia).
     q_axis: usize,
     q_twist: Option<usize>,
+    /// MuJoCo's angle lead over the trapezoidal integral of its rates, of
+    /// the actuator hinge and of the twist [rad] (module docs).
+    lead_rad: [f64; 2],
+    /// MuJoCo steps per step of the plant ([`MujocoLoad::with_substeps`]).
+    substeps: usize,
 }
 
 impl MujocoLoad {
@@ -91,7 +127,23 @@ impl MujocoLoad {
             axis,
             q_axis,
             q_twist,
+            lead_rad: [0.0; 2],
+            substeps: 1,
         })
+    }
+
+    /// Take `n` MuJoCo steps of `h/n` for each step `h` of the plant, the
+    /// hydraulic torque held, the applied torques re-evaluated each time
+    /// (`n` = 0 counts as 1). MuJoCo's first-order errors (the implicit
+    /// damping's lag, the soft constraints' slip) shrink as `h/n`.
+    pub fn with_substeps(mut self, n: usize) -> Self {
+        self.substeps = n.max(1);
+        self
+    }
+
+    /// MuJoCo steps per step of the plant.
+    pub fn substeps(&self) -> usize {
+        self.substeps
     }
 
     /// The mechanics it was built from.
@@ -109,8 +161,20 @@ impl MujocoLoad {
         &self.data
     }
 
-    /// The current angles and rates.
+    /// The current angles and rates, at the same instant: MuJoCo's angles
+    /// less their half-step lead (module docs).
     pub fn state(&self) -> LoadState {
+        let raw = self.raw_state();
+        let [e_m, e_tw] = self.lead_rad;
+        LoadState {
+            actuator_angle_rad: raw.actuator_angle_rad - e_m,
+            table_angle_rad: raw.table_angle_rad - e_m - e_tw,
+            ..raw
+        }
+    }
+
+    /// MuJoCo's own angles (half a step ahead of its rates) and rates.
+    pub fn raw_state(&self) -> LoadState {
         let (q, v) = (self.data.qpos(), self.data.qvel());
         let (th_m, w_m) = (q[self.q_axis], v[self.q_axis]);
         let (th_t, w_t) = match self.q_twist {
@@ -123,6 +187,12 @@ impl MujocoLoad {
             table_angle_rad: th_t,
             table_rate_rad_s: w_t,
         }
+    }
+
+    /// The rates of the actuator hinge and of the twist [rad/s].
+    fn dof_rates(&self) -> [f64; 2] {
+        let v = self.data.qvel();
+        [v[self.q_axis], self.q_twist.map_or(0.0, |i| v[i])]
     }
 
     /// The generalised torque on the actuator hinge that MJCF cannot say
@@ -169,17 +239,27 @@ impl MujocoLoad {
 
 impl LoadMechanics for MujocoLoad {
     fn name(&self) -> String {
-        "MuJoCo 3.17.0 (mujoco-rs 7.0.0, implicitfast)".into()
+        format!(
+            "MuJoCo 3.17.0 (mujoco-rs 7.0.0, implicitfast, {} step(s) per plant step)",
+            self.substeps
+        )
     }
 
     fn reset(&mut self, s: LoadState) -> Result<(), String> {
         self.data.reset();
         let (ia, it) = (self.q_axis, self.q_twist);
+        // MuJoCo starts half a step ahead of `s` (module docs).
+        let half_h = 0.5 * self.axis.timestep_s / self.substeps as f64;
+        let w_tw = s.table_rate_rad_s - s.actuator_rate_rad_s;
+        self.lead_rad = [
+            half_h * s.actuator_rate_rad_s,
+            if it.is_some() { half_h * w_tw } else { 0.0 },
+        ];
         {
             let q = self.data.qpos_mut();
-            q[ia] = s.actuator_angle_rad;
+            q[ia] = s.actuator_angle_rad + self.lead_rad[0];
             if let Some(i) = it {
-                q[i] = s.table_angle_rad - s.actuator_angle_rad;
+                q[i] = s.table_angle_rad - s.actuator_angle_rad + self.lead_rad[1];
             }
         }
         let v = self.data.qvel_mut();
@@ -191,13 +271,22 @@ impl LoadMechanics for MujocoLoad {
     }
 
     fn step(&mut self, torque_n_m: f64, h_s: f64) -> Result<LoadState, String> {
-        self.set_timestep(h_s);
-        let w = self.data.qvel()[self.q_axis];
-        let applied = self.applied_n_m(w);
-        self.data.ctrl_mut()[0] = torque_n_m;
-        self.data.qfrc_applied_mut()[self.q_axis] = applied;
+        let n = self.substeps;
+        let h = h_s / n as f64;
+        self.set_timestep(h);
         let before = self.bad_qacc();
-        self.data.step();
+        let w = self.data.qvel()[self.q_axis];
+        for _ in 0..n {
+            let applied = self.applied_n_m(self.data.qvel()[self.q_axis]);
+            self.data.ctrl_mut()[0] = torque_n_m;
+            self.data.qfrc_applied_mut()[self.q_axis] = applied;
+            let v0 = self.dof_rates();
+            self.data.step();
+            let v1 = self.dof_rates();
+            for i in 0..2 {
+                self.lead_rad[i] += 0.5 * h * (v1[i] - v0[i]);
+            }
+        }
         let s = self.state();
         if self.bad_qacc() != before
             || ![
