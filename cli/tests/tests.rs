@@ -218,6 +218,55 @@ mod commands {
         assert!(err.contains("--timestep"), "{err}");
     }
 
+    /// `simulate --mujoco` in a build with MuJoCo (`--features mujoco`):
+    /// the load stepped by MuJoCo, named in the log's metadata, and a 1°
+    /// step that tracks as the plant's own run (within 1 % of the step:
+    /// the two mechanics agree to 0.1 % of the amplitude, loop_mode.rs).
+    #[cfg(feature = "mujoco")]
+    #[test]
+    fn simulate_mujoco_steps_the_load_with_mujoco() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut last = Vec::new();
+        for extra in [&["--mujoco"][..], &[]] {
+            let path = dir.path().join(format!("run{}.parquet", extra.len()));
+            let mut args = vec!["simulate", "--test", "step 1", "--duration", "0.3"];
+            args.extend(extra);
+            args.extend(["--out", path.to_str().unwrap()]);
+            let (code, _, err) = fmscope(&args);
+            assert_eq!(code, 0, "{err}");
+            let log = ingest::read(&path, None).unwrap();
+            assert_eq!(
+                log.meta
+                    .get("load_mechanics")
+                    .is_some_and(|m| m.starts_with("MuJoCo 3.17.0")),
+                !extra.is_empty(),
+                "{:?}",
+                log.meta
+            );
+            last.push(*log.column("pos").unwrap().last().unwrap());
+        }
+        assert!((last[0] - last[1]).abs() < 0.01, "{last:?}");
+    }
+
+    /// Without MuJoCo linked, `simulate --mujoco` says how to build it.
+    #[cfg(not(feature = "mujoco"))]
+    #[test]
+    fn simulate_mujoco_without_the_feature_says_how_to_build_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run.csv");
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--test",
+            "step 1",
+            "--mujoco",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_ne!(code, 0);
+        assert!(err.contains("--features mujoco"), "{err}");
+        assert!(err.contains("scripts/setup"), "{err}");
+    }
+
     #[test]
     fn simulate_writes_every_format_with_the_same_values() {
         let dir = tempfile::tempdir().unwrap();

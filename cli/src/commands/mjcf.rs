@@ -11,10 +11,10 @@ pub struct Args {
     pub model: ModelArgs,
     /// Travel stops ± [deg] of the actuator hinge (default: 10° beyond the
     /// command limiter's displacement limit; 0: none).
-    #[arg(long, value_name = "DEG")]
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub stops_deg: Option<f64>,
     /// MuJoCo's time step [s] (default: the plant's physics step).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub timestep: Option<f64>,
 }
 

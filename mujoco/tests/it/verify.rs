@@ -40,7 +40,21 @@ fn closed_loop(model: &Model, test: &str, duration_s: f64) -> Trace {
 /// MuJoCo driven by `dp_bar` at the sample times `t_s`: table position
 /// [deg] and rate [deg/s] at the samples.
 pub fn mujoco_driven(model: &Model, t_s: &[f64], dp_bar: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let mut load = MujocoLoad::from_model(model, &MjcfOptions::default()).unwrap();
+    let (pos, rate, _) = mujoco_driven_substeps(model, t_s, dp_bar, 1);
+    (pos, rate)
+}
+
+/// [`mujoco_driven`] with `substeps` MuJoCo steps per plant step; also
+/// MuJoCo's own table angle [deg], half a step ahead (engine.rs).
+pub fn mujoco_driven_substeps(
+    model: &Model,
+    t_s: &[f64],
+    dp_bar: &[f64],
+    substeps: usize,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut load = MujocoLoad::from_model(model, &MjcfOptions::default())
+        .unwrap()
+        .with_substeps(substeps);
     load.reset(LoadState::default()).unwrap();
     let period = t_s[1] - t_s[0];
     let h = load.axis().timestep_s;
@@ -49,9 +63,11 @@ pub fn mujoco_driven(model: &Model, t_s: &[f64], dp_bar: &[f64]) -> (Vec<f64>, V
     let dm = model.actuator.dm_m3_per_rad;
     let n = t_s.len();
     let (mut pos, mut rate) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut raw = Vec::with_capacity(n);
     let mut s = LoadState::default();
     for k in 0..n {
         pos.push(s.table_angle_rad / DEG);
+        raw.push(load.raw_state().table_angle_rad / DEG);
         rate.push(s.table_rate_rad_s / DEG);
         if k + 1 == n {
             break;
@@ -62,12 +78,22 @@ pub fn mujoco_driven(model: &Model, t_s: &[f64], dp_bar: &[f64]) -> (Vec<f64>, V
             s = load.step(dm * pl, h).unwrap();
         }
     }
-    (pos, rate)
+    (pos, rate, raw)
 }
 
 /// Both mechanics driven by the closed loop's load pressure; returns
 /// (max |Δpos| [deg], travel [deg], max |Δrate| [deg/s], peak rate [deg/s]).
 fn compare(model: &Model, test: &str, duration_s: f64) -> (f64, f64, f64, f64) {
+    compare_substeps(model, test, duration_s, 1)
+}
+
+/// [`compare`] with `substeps` MuJoCo steps per plant step.
+fn compare_substeps(
+    model: &Model,
+    test: &str,
+    duration_s: f64,
+    substeps: usize,
+) -> (f64, f64, f64, f64) {
     let tr = closed_loop(model, test, duration_s);
     let (t, dp) = (tr.column("t").unwrap(), tr.column("true_dp").unwrap());
     let plant = simulate_load(
@@ -81,7 +107,7 @@ fn compare(model: &Model, test: &str, duration_s: f64) -> (f64, f64, f64, f64) {
         },
     )
     .unwrap();
-    let (pos, rate) = mujoco_driven(model, t, dp);
+    let (pos, rate, raw) = mujoco_driven_substeps(model, t, dp, substeps);
     let max_abs_diff = |a: &[f64], b: &[f64]| {
         a.iter()
             .zip(b)
@@ -99,9 +125,13 @@ fn compare(model: &Model, test: &str, duration_s: f64) -> (f64, f64, f64, f64) {
         max_abs_diff(&plant.rate_deg_s, &rate),
         peak(&plant.rate_deg_s),
     );
+    let raw_dp = max_abs_diff(&plant.pos_deg, &raw);
     eprintln!(
-        "val_mujoco {test:<22} max |Δpos| {:.3e} deg of {:.3} deg travel ({:.2e}), max |Δrate| {:.3e} deg/s of {:.3} deg/s peak ({:.2e})",
+        "val_mujoco {test:<22} ×{substeps} max |Δpos| {:.3e} deg ({:.3} h·peak; MuJoCo's own angle {:.3e}, {:.3} h·peak) of {:.3} deg travel ({:.2e}), max |Δrate| {:.3e} deg/s of {:.3} deg/s peak ({:.2e})",
         r.0,
+        r.0 / (H_S * r.3),
+        raw_dp,
+        raw_dp / (H_S * r.3),
         r.1,
         r.0 / r.1,
         r.2,
@@ -115,10 +145,12 @@ fn model(effects: &[&str]) -> Model {
     Model::default_with("pressure_rate", effects).unwrap()
 }
 
-/// MuJoCo's semi-implicit Euler advances the position with the step's end
-/// rate, RK4 with its mean: MuJoCo's position leads by about h/2 times the
-/// rate. The position tolerance is therefore one step's travel at the peak
-/// rate, h·max|ω| (twice the expected lead).
+/// MuJoCo's semi-implicit Euler advances the angle with the step's end
+/// rate, RK4 with its mean: MuJoCo's own angle leads by about h/2 times the
+/// rate. `MujocoLoad` books that lead and reports the angle at the rates'
+/// instant (engine.rs); what is left integrates MuJoCo's first-order rate
+/// error (its implicit damping and soft friction), so the position
+/// tolerance is one step's travel at the peak rate, h·max|ω|.
 const H_S: f64 = 125e-6;
 
 /// Steps of 10° on the rigid load with Coulomb + Stribeck + viscous
@@ -143,14 +175,33 @@ fn val_mujoco_sine() {
 }
 
 /// A chirp 5 → 250 Hz through the two-inertia resonance (table side
-/// 120 Hz with the actuator held, 190 Hz free): the twist rings in both;
-/// the same tolerances (measured 0.5 h·peak, 0.16 %).
+/// 120 Hz with the actuator held, 190 Hz free): the twist rings in both.
+/// No dry friction, so the motion is inertia and spring: the angle's
+/// half-step lead is all MuJoCo's position error had (0.50 h·peak read raw),
+/// and with it booked the position agrees to a tenth of h·peak (measured
+/// 0.03 h·peak); rate 0.5 % (measured 0.16 %).
 #[test]
 fn val_mujoco_chirp_through_the_resonance() {
     let m = model(&["orifice_nonlinearity", "structural_resonance"]);
     let (dp, _, dr, peak) = compare(&m, "chirp 5 250 0.5 2", 2.0);
-    assert!(dp < H_S * peak, "{dp} deg against h·peak = {}", H_S * peak);
+    assert!(
+        dp < 0.1 * H_S * peak,
+        "{dp} deg against h·peak/10 = {}",
+        0.1 * H_S * peak
+    );
     assert!(dr < 5e-3 * peak, "{dr} of {peak}");
+}
+
+/// Four MuJoCo steps per plant step (`MujocoLoad::with_substeps`) shrink
+/// MuJoCo's first-order rate error on the chirp through the resonance by
+/// more than half (first order: about four times; the plant's RK4 error is
+/// far smaller, O(h⁴)).
+#[test]
+fn inv_mujoco_substeps_shrink_the_rate_error() {
+    let m = model(&["orifice_nonlinearity", "structural_resonance"]);
+    let (_, _, dr1, _) = compare_substeps(&m, "chirp 5 250 0.5 2", 2.0, 1);
+    let (_, _, dr4, _) = compare_substeps(&m, "chirp 5 250 0.5 2", 2.0, 4);
+    assert!(dr4 < 0.5 * dr1, "×4 {dr4} against ×1 {dr1} deg/s");
 }
 
 /// A 0.2 Hz 0.05° sine: peak demanded rate 0.063 °/s, so dry friction
