@@ -98,6 +98,18 @@ pub enum MjcfError {
     },
 }
 
+/// A body's inertia about its hinge `j` [kg·m²] (mass 1, no offset: only
+/// the rotation about the axis matters) and what the viewer draws: a disc
+/// (`cylinder` attributes) and a pointer (`box` attributes).
+fn inertia_and_looks(x: &mut String, indent: &str, j: f64, cylinder: &str, pointer: &str) {
+    let _ = writeln!(
+        x,
+        r#"{indent}<inertial pos="0 0 0" mass="1" diaginertia="{j} {j} {j}"/>"#
+    );
+    let _ = writeln!(x, r#"{indent}<geom type="cylinder" {cylinder}/>"#);
+    let _ = writeln!(x, r#"{indent}<geom type="box" {pointer}/>"#);
+}
+
 impl AxisMechanics {
     /// The load of `model` (validated), with the stops and time step of `opts`.
     pub fn from_model(model: &Model, opts: &MjcfOptions) -> Result<Self, MjcfError> {
@@ -240,18 +252,12 @@ impl AxisMechanics {
             r#"      <joint name="axis" type="hinge" axis="0 0 1" damping="{}"{friction}{range}/>"#,
             self.damping_n_m_s_per_rad
         );
-        let j = self.jm_kg_m2;
-        let _ = writeln!(
-            x,
-            r#"      <inertial pos="0 0 0" mass="1" diaginertia="{j} {j} {j}"/>"#
-        );
-        let _ = writeln!(
-            x,
-            r#"      <geom type="cylinder" size="0.08 0.05" rgba="0.5 0.5 0.55 1"/>"#
-        );
-        let _ = writeln!(
-            x,
-            r#"      <geom type="box" pos="0.12 0 0.06" size="0.12 0.01 0.01" rgba="0.9 0.5 0.1 1"/>"#
+        inertia_and_looks(
+            &mut x,
+            "      ",
+            self.jm_kg_m2,
+            r#"size="0.08 0.05" rgba="0.5 0.5 0.55 1""#,
+            r#"pos="0.12 0 0.06" size="0.12 0.01 0.01" rgba="0.9 0.5 0.1 1""#,
         );
         if let Some(r) = &self.resonance {
             let _ = writeln!(x, r#"      <body name="table" pos="0 0 0.2">"#);
@@ -260,18 +266,12 @@ impl AxisMechanics {
                 r#"        <joint name="twist" type="hinge" axis="0 0 1" stiffness="{}" damping="{}"/>"#,
                 r.k, r.c
             );
-            let jt = r.jt;
-            let _ = writeln!(
-                x,
-                r#"        <inertial pos="0 0 0" mass="1" diaginertia="{jt} {jt} {jt}"/>"#
-            );
-            let _ = writeln!(
-                x,
-                r#"        <geom type="cylinder" size="0.3 0.02" rgba="0.3 0.45 0.7 1"/>"#
-            );
-            let _ = writeln!(
-                x,
-                r#"        <geom type="box" pos="0.3 0 0.03" size="0.08 0.015 0.015" rgba="0.9 0.1 0.1 1"/>"#
+            inertia_and_looks(
+                &mut x,
+                "        ",
+                r.jt,
+                r#"size="0.3 0.02" rgba="0.3 0.45 0.7 1""#,
+                r#"pos="0.3 0 0.03" size="0.08 0.015 0.015" rgba="0.9 0.1 0.1 1""#,
             );
             let _ = writeln!(x, "      </body>");
         }

@@ -837,15 +837,7 @@ impl Simulation {
             Err(e) => ext.error = Some(e),
         }
         let mut n = half(&n, n[W_M]);
-        if n[X].abs() > 1.0 {
-            n[X] = n[X].clamp(-1.0, 1.0);
-            n[XD] = 0.0;
-        }
-        if p.valve.stiction.is_some() {
-            let applied = p.valve.spool_applied(n[X], u);
-            self.spool_slip
-                .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
-        }
+        self.finish_spool(&mut n, u);
         self.state = n;
     }
 
@@ -903,9 +895,10 @@ impl Simulation {
         self.state = n;
     }
 
-    /// End of a step: stroke end stops, then the stick/slip commits.
+    /// End of a step of the spool: its stroke end stops, then its
+    /// stick/slip commits.
     #[inline]
-    fn finish_step(&mut self, n: &mut State, u: f64) {
+    fn finish_spool(&mut self, n: &mut State, u: f64) {
         let p = &self.plant;
         if n[X].abs() > 1.0 {
             n[X] = n[X].clamp(-1.0, 1.0);
@@ -916,6 +909,13 @@ impl Simulation {
             self.spool_slip
                 .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
         }
+    }
+
+    /// End of a step: stroke end stops, then the stick/slip commits.
+    #[inline]
+    fn finish_step(&mut self, n: &mut State, u: f64) {
+        self.finish_spool(n, u);
+        let p = &self.plant;
         if p.load.friction.is_some() {
             let applied = p.load_applied(n);
             self.load_slip

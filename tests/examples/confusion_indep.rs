@@ -10,6 +10,7 @@
 //! (forms as in the rows: `kano_stiction`, `nothing`, ...; none: all).
 
 use fmscope_plant::EFFECT_NAMES;
+use fmscope_tests::confusion::print_markdown;
 use fmscope_tests::indep::{indep_cases, indep_effect_case};
 use fmscope_tests::{diagnose_all, outcome};
 
@@ -72,34 +73,7 @@ fn main() {
             d.reason
         );
     }
-    let short = |s: &str| -> String {
-        s.split('_')
-            .map(|w| w.chars().take(4).collect::<String>())
-            .collect::<Vec<_>>()
-            .join("_")
-    };
-    println!(
-        "\n| hidden (form) \\ diagnosed | {} |",
-        cols.iter()
-            .map(|c| short(c))
-            .collect::<Vec<_>>()
-            .join(" | ")
-    );
-    println!("|---|{}", "---|".repeat(cols.len()));
-    for (i, row) in rows.iter().enumerate() {
-        println!(
-            "| {row} | {} |",
-            matrix[i]
-                .iter()
-                .map(|n| if *n == 0 {
-                    ".".to_string()
-                } else {
-                    n.to_string()
-                })
-                .collect::<Vec<_>>()
-                .join(" | ")
-        );
-    }
+    print_markdown("hidden (form) \\ diagnosed", &cols, &rows, &matrix);
     println!(
         "\n{right} of {} cases diagnosed right; smallest held-out error reduction of a correctly ranked hidden effect: {}; {:.0} s in all",
         cases.len(),

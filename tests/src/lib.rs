@@ -1,6 +1,7 @@
 //! Helpers shared by the cross-crate tests: run a test procedure on a model
 //! and measure what the seed's figures show.
 
+pub mod confusion;
 pub mod emps;
 pub mod indep;
 pub mod trend;

@@ -37,16 +37,11 @@ fn closed_loop(model: &Model, test: &str, duration_s: f64) -> Trace {
     .unwrap()
 }
 
-/// MuJoCo driven by `dp_bar` at the sample times `t_s`: table position
-/// [deg] and rate [deg/s] at the samples.
-pub fn mujoco_driven(model: &Model, t_s: &[f64], dp_bar: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let (pos, rate, _) = mujoco_driven_substeps(model, t_s, dp_bar, 1);
-    (pos, rate)
-}
-
-/// [`mujoco_driven`] with `substeps` MuJoCo steps per plant step; also
-/// MuJoCo's own table angle [deg], half a step ahead (engine.rs).
-pub fn mujoco_driven_substeps(
+/// MuJoCo driven by `dp_bar` at the sample times `t_s`, with `substeps`
+/// MuJoCo steps per plant step: table position [deg] and rate [deg/s] at
+/// the samples, and MuJoCo's own table angle [deg], half a step ahead
+/// (engine.rs).
+fn mujoco_driven(
     model: &Model,
     t_s: &[f64],
     dp_bar: &[f64],
@@ -107,7 +102,7 @@ fn compare_substeps(
         },
     )
     .unwrap();
-    let (pos, rate, raw) = mujoco_driven_substeps(model, t, dp, substeps);
+    let (pos, rate, raw) = mujoco_driven(model, t, dp, substeps);
     let max_abs_diff = |a: &[f64], b: &[f64]| {
         a.iter()
             .zip(b)
@@ -155,7 +150,8 @@ const H_S: f64 = 125e-6;
 
 /// Steps of 10° on the rigid load with Coulomb + Stribeck + viscous
 /// friction. Rate within 0.5 % of its peak: MuJoCo's first-order rate
-/// error O(h·ω̇) at the step's torque transients (measured 0.22 %).
+/// error O(h·ω̇) at the step's torque transients (measured 0.17 %);
+/// position measured 0.26 h·peak (MuJoCo's own angle: 0.33).
 #[test]
 fn val_mujoco_step() {
     let m = model(&["orifice_nonlinearity", "load_friction"]);
@@ -165,7 +161,10 @@ fn val_mujoco_step() {
 }
 
 /// A 2 Hz 5° sine through velocity reversals (the friction's sign changes
-/// at each): the same tolerances (measured 0.26 h·peak, 0.23 %).
+/// at each): the same tolerances (measured 0.60 h·peak, 0.22 %; MuJoCo's
+/// own angle 0.33 h·peak: viscous and dry friction dominate this motion,
+/// and the first-order lag of MuJoCo's implicit damping, presumably, is
+/// what the raw angle's lead partly cancelled; not separated here).
 #[test]
 fn val_mujoco_sine() {
     let m = model(&["orifice_nonlinearity", "load_friction"]);
@@ -208,7 +207,7 @@ fn inv_mujoco_substeps_shrink_the_rate_error() {
 /// (Ts = 30 N·m) dominates and the load sticks and slips. The soft
 /// constraint's slip starts within a step of Karnopp's and its rate is
 /// sharp, so the rate's tolerance is 1 % of its peak (measured 0.47 %);
-/// position within 0.2 % of the travel (measured 0.09 %: nothing moves
+/// position within 0.2 % of the travel (measured 0.11 %: nothing moves
 /// while stuck, so no lead accumulates).
 #[test]
 fn val_mujoco_low_rate_dry_friction() {
