@@ -536,7 +536,10 @@ mod commands {
             before[m - 1] + dd
         };
         let late = days(&alert_day) - days(&true_day);
-        assert!((-14..=42).contains(&late), "alert {alert_day}, true crossing {true_day}");
+        assert!(
+            (-14..=42).contains(&late),
+            "alert {alert_day}, true crossing {true_day}"
+        );
         // ... and the recording of it, with the one command that opens it.
         assert!(out.contains(&format!("rerun {}", rrd.display())), "{out}");
         assert!(std::fs::metadata(&rrd).unwrap().len() > 1_000_000);

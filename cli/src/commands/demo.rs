@@ -298,7 +298,9 @@ fn trend_story(dir: &Path) -> anyhow::Result<()> {
     let tr = trend("fms-demo", "inner", &est, &TrendOptions::default())?;
     let text = super::trend::render(&tr);
     // The summary under the per-run table (`fmscope trend` prints both).
-    let summary = text.split_once("\nestimate").map_or(text.as_str(), |(_, s)| s);
+    let summary = text
+        .split_once("\nestimate")
+        .map_or(text.as_str(), |(_, s)| s);
     for line in format!("estimate{summary}").lines() {
         println!("  {line}");
     }
