@@ -25,4 +25,6 @@
 
 #[cfg(feature = "engine")]
 pub mod engine;
+#[cfg(feature = "engine")]
+pub mod gimbal;
 pub mod mjcf;
