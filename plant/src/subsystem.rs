@@ -694,7 +694,11 @@ mod tests {
         // Before the stop, the rate falls at Tc/J.
         let k = k_stop - 10;
         let want_rate = (w0 - tc / j * k as f64 / 4000.0) / DEG;
-        assert!((r.rate_deg_s[k] - want_rate).abs() < 1e-9, "{}", r.rate_deg_s[k]);
+        assert!(
+            (r.rate_deg_s[k] - want_rate).abs() < 1e-9,
+            "{}",
+            r.rate_deg_s[k]
+        );
     }
 
     /// A body at rest stays stuck under a constant torque T0 when the

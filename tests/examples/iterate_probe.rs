@@ -39,8 +39,15 @@ fn main() {
         }
     };
     show("start", &m);
-    let it = diagnose_iterate(&m, &fit_runs, &held, 3, &DiagnoseOptions::default(), &|_| {})
-        .expect("iterated diagnosis");
+    let it = diagnose_iterate(
+        &m,
+        &fit_runs,
+        &held,
+        3,
+        &DiagnoseOptions::default(),
+        &|_| {},
+    )
+    .expect("iterated diagnosis");
     for (i, d) in it.iterations.iter().enumerate() {
         let top = &d.ranking[0];
         println!(
