@@ -207,7 +207,7 @@ fn inv_mujoco_substeps_shrink_the_rate_error() {
 /// (Ts = 30 N·m) dominates and the load sticks and slips. The soft
 /// constraint's slip starts within a step of Karnopp's and its rate is
 /// sharp, so the rate's tolerance is 1 % of its peak (measured 0.47 %);
-/// position within 0.2 % of the travel (measured 0.11 %: nothing moves
+/// position within 0.2 % of the travel (measured 0.12 %: nothing moves
 /// while stuck, so no lead accumulates).
 #[test]
 fn val_mujoco_low_rate_dry_friction() {
