@@ -21,6 +21,7 @@ use crate::controller::{Controller, Mode};
 use crate::friction::{StickSlip, Stribeck};
 use crate::limiter::CommandLimiter;
 use crate::load::{Load, Resonance};
+use crate::mechanics::{LoadMechanics, LoadState};
 use crate::model::{Effect, Model, StictionForm};
 use crate::procedure::{Generator, Procedure, SampledDemand};
 use crate::stiction::TwoParameterStiction;
@@ -84,6 +85,14 @@ pub(crate) struct Plant {
     pub(crate) sensor_lag_inv_s: Option<f64>,
     /// 1/Jm [1/(kg·m²)].
     inv_jm: f64,
+}
+
+/// The load of `model` in SI, as the plant integrates it (inertias, the
+/// viscous friction, the offset, the `load_friction`, `structural_resonance`
+/// and `friction_asymmetry` effects): for external mechanics that must
+/// reproduce the same load (`fmscope-mujoco`).
+pub fn load_of(model: &Model) -> Load {
+    Plant::from_model(model).load
 }
 
 /// A zero-order-held signal delayed by `delay_periods = n + f` sample
@@ -275,6 +284,32 @@ impl Plant {
         };
         d
     }
+
+    /// The derivative of the hydraulic states only (spool, load pressure,
+    /// pressure reading) with the actuator rate `w_m` given from outside
+    /// (external load mechanics); the load's entries are zero.
+    #[inline(always)]
+    fn deriv_hydraulic(&self, s: &State, u: f64, spool: &StickSlip, w_m: f64) -> State {
+        let mut d = [0.0; N];
+        if !(self.valve.stiction.is_some() && spool.stuck) {
+            d[X] = s[XD];
+            d[XD] = self.valve.spool_accel(s[X], s[XD], u, spool);
+        }
+        let q = self.valve.flow(s[X], s[PL]);
+        d[PL] = self.actuator.dpl_dt(q, w_m, s[PL]);
+        d[P_MEAS] = match self.sensor_lag_inv_s {
+            Some(inv) => (s[PL] - s[P_MEAS]) * inv,
+            None => d[PL],
+        };
+        d
+    }
+}
+
+/// Load mechanics stepped outside the plant.
+struct External {
+    mechanics: Box<dyn LoadMechanics + Send>,
+    /// The first error the mechanics reported; the run stops with it.
+    error: Option<String>,
 }
 
 /// One hydraulic FMS axis in closed loop, running one test.
@@ -321,6 +356,8 @@ pub struct Simulation {
     stuck_cmd_hist: Vec<f64>,
     has_dp_demand: bool,
     meta: Vec<(String, String)>,
+    /// External load mechanics ([`Simulation::with_load_mechanics`]).
+    external: Option<External>,
 }
 
 impl Simulation {
@@ -485,7 +522,37 @@ impl Simulation {
             stuck_cmd_hist,
             has_dp_demand,
             meta,
+            external: None,
         })
+    }
+
+    /// Let `mechanics` step the load instead of the plant's own integrator
+    /// (see [`LoadMechanics`]): the plant keeps the controller, the valve,
+    /// the actuator pressure and the sensors, and the model's load section
+    /// and load effects are the mechanics' to honour. They start from the
+    /// run's initial state (at rest unless `initial_rate_deg_s` is set).
+    pub fn with_load_mechanics(
+        mut self,
+        mut mechanics: Box<dyn LoadMechanics + Send>,
+    ) -> Result<Self, PlantError> {
+        let s = &self.state;
+        mechanics
+            .reset(LoadState {
+                actuator_angle_rad: s[TH_M],
+                actuator_rate_rad_s: s[W_M],
+                table_angle_rad: s[TH_T],
+                table_rate_rad_s: s[W_T],
+            })
+            .map_err(|reason| PlantError::Input {
+                what: "external load mechanics",
+                reason,
+            })?;
+        self.meta.push(("load_mechanics".into(), mechanics.name()));
+        self.external = Some(External {
+            mechanics,
+            error: None,
+        });
+        Ok(self)
     }
 
     /// Number of controller samples the run will produce.
@@ -570,6 +637,12 @@ impl Simulation {
             return Ok(false);
         }
         let t = self.k as f64 / self.fs_hz;
+        if let Some(reason) = self.external.as_mut().and_then(|e| e.error.take()) {
+            return Err(PlantError::Input {
+                what: "external load mechanics",
+                reason: format!("at t = {t:.6} s: {reason}"),
+            });
+        }
         self.check_state(t)?;
         let demand = self.generator.at(t);
         if !(demand.pos_deg.is_finite()
@@ -712,7 +785,60 @@ impl Simulation {
     /// One RK4 step of the continuous plant, with the stick/slip states
     /// committed before and after it.
     fn rk4(&mut self, u: f64, h: f64) {
+        if self.external.is_some() {
+            self.cosim_step(u, h);
+            return;
+        }
         self.rk4_located(u, h, 2);
+    }
+
+    /// One physics step with external load mechanics, split as Strang
+    /// (Störmer–Verlet) splitting does: the hydraulic states (valve,
+    /// pressure, reading) by RK4 over the first half step with the actuator
+    /// rate held at its start, the mechanics over the whole step under the
+    /// hydraulic torque of that half-step pressure, then the hydraulic
+    /// states over the second half with the new rate held (see
+    /// [`LoadMechanics`]).
+    fn cosim_step(&mut self, u: f64, h: f64) {
+        let p = &self.plant;
+        let s = self.state;
+        let Some(ext) = self.external.as_mut() else {
+            return;
+        };
+        if ext.error.is_some() {
+            return;
+        }
+        if p.valve.stiction.is_some() {
+            let applied = p.valve.spool_applied(s[X], u);
+            self.spool_slip
+                .begin_step(s[XD], applied, p.valve.spool_breakaway());
+        }
+        let sp = self.spool_slip;
+        let half = |y: &State, w: f64| -> State {
+            let hh = 0.5 * h;
+            let k1 = p.deriv_hydraulic(y, u, &sp, w);
+            let k2 = p.deriv_hydraulic(&axpy(y, 0.5 * hh, &k1), u, &sp, w);
+            let k3 = p.deriv_hydraulic(&axpy(y, 0.5 * hh, &k2), u, &sp, w);
+            let k4 = p.deriv_hydraulic(&axpy(y, hh, &k3), u, &sp, w);
+            let mut n = *y;
+            for i in [X, XD, PL, P_MEAS] {
+                n[i] += hh / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            n
+        };
+        let mut n = half(&s, s[W_M]);
+        match ext.mechanics.step(p.actuator.torque(n[PL]), h) {
+            Ok(l) => {
+                n[TH_M] = l.actuator_angle_rad;
+                n[W_M] = l.actuator_rate_rad_s;
+                n[TH_T] = l.table_angle_rad;
+                n[W_T] = l.table_rate_rad_s;
+            }
+            Err(e) => ext.error = Some(e),
+        }
+        let mut n = half(&n, n[W_M]);
+        self.finish_spool(&mut n, u);
+        self.state = n;
     }
 
     /// One RK4 step with the stick/slip states committed before it. When a
@@ -769,9 +895,10 @@ impl Simulation {
         self.state = n;
     }
 
-    /// End of a step: stroke end stops, then the stick/slip commits.
+    /// End of a step of the spool: its stroke end stops, then its
+    /// stick/slip commits.
     #[inline]
-    fn finish_step(&mut self, n: &mut State, u: f64) {
+    fn finish_spool(&mut self, n: &mut State, u: f64) {
         let p = &self.plant;
         if n[X].abs() > 1.0 {
             n[X] = n[X].clamp(-1.0, 1.0);
@@ -782,6 +909,13 @@ impl Simulation {
             self.spool_slip
                 .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
         }
+    }
+
+    /// End of a step: stroke end stops, then the stick/slip commits.
+    #[inline]
+    fn finish_step(&mut self, n: &mut State, u: f64) {
+        self.finish_spool(n, u);
+        let p = &self.plant;
         if p.load.friction.is_some() {
             let applied = p.load_applied(n);
             self.load_slip
