@@ -715,7 +715,10 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
     let t0 = Instant::now();
     loop {
         let j = get_json(&a, &s.url(&format!("/api/v1/jobs/{job}")));
-        if j["status"] == "running" && j["progress"].as_f64().unwrap() > 0.0 {
+        // Killed as soon as it runs: on a quiet machine the fit takes about
+        // a second, and its progress moves only between subsystems, so
+        // waiting for progress > 0 at a 50 ms poll let it finish first.
+        if j["status"] == "running" {
             break;
         }
         assert_ne!(
@@ -723,7 +726,7 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
             "the job finished before it could be killed"
         );
         assert!(t0.elapsed() < Duration::from_secs(120), "{j}");
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::sleep(Duration::from_millis(5));
     }
     s.kill9();
     let s = Server::start(&data, &[]);
