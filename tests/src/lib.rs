@@ -141,6 +141,25 @@ pub fn hidden_effect_case(
     hidden_effects_case(truth, hidden.as_slice())
 }
 
+/// The two-effect case (`val_two_hidden_effects_are_found_by_iterating`
+/// and its probes): a table with valve stiction (0.007/0.0035) and load
+/// friction (20/25 N·m), seed 41.
+pub fn two_hidden_effects_truth() -> Model {
+    let mut truth = model(
+        "pressure_rate",
+        &["orifice_nonlinearity", "valve_stiction", "load_friction"],
+    )
+    .with_params(&[
+        ("effects.valve_stiction.static_frac", 0.007),
+        ("effects.valve_stiction.coulomb_frac", 0.0035),
+        ("effects.load_friction.coulomb_n_m", 20.0),
+        ("effects.load_friction.static_n_m", 25.0),
+    ])
+    .expect("valid two-effect table");
+    truth.sensors.seed = 41;
+    truth
+}
+
 /// [`hidden_effect_case`] with several effects hidden at once.
 pub fn hidden_effects_case(
     truth: &Model,

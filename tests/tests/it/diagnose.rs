@@ -204,19 +204,7 @@ fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
 #[ignore = "known failure: a third round adds a spurious valve_null_bias (see the doc)"]
 fn val_two_hidden_effects_are_found_by_iterating() {
     use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
-    let mut truth = model(
-        "pressure_rate",
-        &["orifice_nonlinearity", "valve_stiction", "load_friction"],
-    );
-    truth = truth
-        .with_params(&[
-            ("effects.valve_stiction.static_frac", 0.007),
-            ("effects.valve_stiction.coulomb_frac", 0.0035),
-            ("effects.load_friction.coulomb_n_m", 20.0),
-            ("effects.load_friction.static_n_m", 25.0),
-        ])
-        .unwrap();
-    truth.sensors.seed = 41;
+    let truth = two_hidden_effects_truth();
     let (m, fit_runs, held) = hidden_effects_case(&truth, &["valve_stiction", "load_friction"]);
     let it = diagnose_iterate(
         &m,
