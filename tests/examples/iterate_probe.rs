@@ -37,16 +37,10 @@ fn main() {
     )
     .expect("iterated diagnosis");
     for (i, d) in it.iterations.iter().enumerate() {
-        let top = &d.ranking[0];
-        println!(
-            "round {}: {:?} top {} {:.4} -> {:.4} ({:+.1} %)",
-            i + 1,
-            d.verdict,
-            top.effect,
-            top.error_before,
-            top.error_after,
-            top.reduction_pct
-        );
+        println!("{}", round_line(i + 1, d));
+        let Some(top) = d.ranking.first() else {
+            continue;
+        };
         if let Some(mm) = &top.model {
             show(&format!("  model with {}", top.effect), mm);
         }

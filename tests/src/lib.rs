@@ -141,6 +141,18 @@ pub fn hidden_effect_case(
     hidden_effects_case(truth, hidden.as_slice())
 }
 
+/// One line per round of an iterated diagnosis: its verdict and its top
+/// candidate's error before and after (`round` counts from 1).
+pub fn round_line(round: usize, d: &fmscope_analysis::diagnose::Diagnosis) -> String {
+    match d.ranking.first() {
+        Some(top) => format!(
+            "round {round}: {:?}, top {} {:.4} -> {:.4} ({:+.1} %)",
+            d.verdict, top.effect, top.error_before, top.error_after, top.reduction_pct
+        ),
+        None => format!("round {round}: {:?}, no candidate ranked", d.verdict),
+    }
+}
+
 /// The two-effect case (`val_two_hidden_effects_are_found_by_iterating`
 /// and its probes): a table with valve stiction (0.007/0.0035) and load
 /// friction (20/25 N·m), seed 41.

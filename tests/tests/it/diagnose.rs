@@ -216,16 +216,7 @@ fn val_two_hidden_effects_are_found_by_iterating() {
     )
     .expect("iterated diagnosis");
     for (i, d) in it.iterations.iter().enumerate() {
-        let top = &d.ranking[0];
-        eprintln!(
-            "round {}: {:?}, top {} {:.4} -> {:.4} ({:+.1} %)",
-            i + 1,
-            d.verdict,
-            top.effect,
-            top.error_before,
-            top.error_after,
-            top.reduction_pct
-        );
+        eprintln!("{}", round_line(i + 1, d));
     }
     let mut added = it.added.clone();
     added.sort();
