@@ -160,8 +160,9 @@ pub struct EstimateOptions {
     pub max_level: f64,
     /// Narrowest half-interval, absolute (default 5e-4, the grid's floor).
     pub floor_abs: f64,
-    /// Narrowest half-interval, relative to the estimate (default 0.1: the
-    /// fit's levels are good to 10–20 %, see `fit::fit_added_effect`).
+    /// Narrowest half-interval, relative to the estimate (default 0.1: this
+    /// estimate scans the standard 50 ms cost, a needle in the level, whose
+    /// least lands within 10–20 % of the table's breakaway).
     pub floor_rel: f64,
     /// An interval wider than this cannot tell (default 0.01 of the span).
     pub max_width: f64,

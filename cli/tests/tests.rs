@@ -506,6 +506,36 @@ mod commands {
             .and_then(|x| x.parse().ok())
             .unwrap_or_else(|| panic!("{falls}"));
         assert!(pct > 50.0, "{falls}");
+        // Refitted with the effect, the valve's flow gain and bulk modulus
+        // stay within 5 % of the table's (issue 10; measured 2026-12-15:
+        // 0.00 % and 2.3 %): no bulk modulus dragged to absorb the
+        // stiction. The stick-slip levels are not compared: the fit that
+        // wins is the two-parameter form, the table's is Karnopp's.
+        let refit: Vec<(&str, f64, f64)> = out
+            .lines()
+            .filter(|l| l.contains("(the table: "))
+            .filter_map(|l| {
+                let mut w = l.split_whitespace();
+                let (path, value) = (w.next()?, w.next()?.parse().ok()?);
+                let table = l
+                    .rsplit("(the table: ")
+                    .next()?
+                    .trim_end_matches(')')
+                    .parse()
+                    .ok()?;
+                Some((path, value, table))
+            })
+            .collect();
+        for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
+            let (_, v, t) = refit
+                .iter()
+                .find(|(p, _, _)| *p == path)
+                .unwrap_or_else(|| panic!("{path} not in the refit: {out}"));
+            assert!(
+                (v / t - 1.0).abs() < 0.05,
+                "{path}: {v} against the table's {t}"
+            );
+        }
         // The year of runs: the stiction trend rises (Kendall τ above 0.8,
         // a rank correlation a flat trend reaches by chance with p < 1e-6 over
         // 15 runs) and the alert fires, no earlier than the run before the

@@ -1129,6 +1129,7 @@ mod tests {
                 rate_deg_s: &rate,
                 initial_dp_bar: 0.0,
                 dp_restart: None,
+                spool_restart: crate::subsystem::SpoolRestart::Off,
             },
         )
         .unwrap();

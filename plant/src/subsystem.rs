@@ -41,6 +41,52 @@ pub struct ValveRun<'a> {
     /// with nothing but the leakage to pull it back, so a free run drifts on
     /// the smallest spool error; a restart keeps the comparison on the flow.
     pub dp_restart: Option<(&'a [f64], usize)>,
+    /// With `dp_restart`: how the spool is restarted from the measured
+    /// flow balance, `Q = (Vt/4β)·dΔp/dt + Dm·ω + Ctp·Δp` inverted through
+    /// the valve's flow law (the slope of the measured Δp fitted over
+    /// ±[`SPOOL_RESTART_HALF_WINDOW_S`]); with the `two_parameter` form the
+    /// stuck command moves with it. The spool's velocity and its stick/slip
+    /// state run on. Without it a spool that sticks a little longer or
+    /// shorter than the measured one stays off by its whole jump until the
+    /// next slip, and a stiction parameter's cost is a needle.
+    pub spool_restart: SpoolRestart,
+}
+
+/// How [`simulate_valve`] restarts the spool from the measured flow.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SpoolRestart {
+    /// The spool runs on; only Δp restarts.
+    #[default]
+    Off,
+    /// At every Δp restart the spool is put where the flow says: a missed
+    /// slip costs one restart horizon, but every restart moves the spool by
+    /// the noise of the measured slope, which a stuck spool then keeps.
+    AtRestarts,
+}
+
+/// Half-width of the window over which the measured Δp's slope is fitted
+/// for a spool restart [s]: 1 ms (9 samples at 4 kHz), a tenth of a spool
+/// settling time and short against the 50 ms horizon; on 0.2 bar of noise
+/// the slope's standard error is about 100 bar/s.
+pub const SPOOL_RESTART_HALF_WINDOW_S: f64 = 1e-3;
+
+/// Least-squares slope of `y` over samples `k − w ..= k + w` (clipped to
+/// the series), per sample.
+fn local_slope(y: &[f64], k: usize, w: usize) -> f64 {
+    let (a, b) = (k.saturating_sub(w), (k + w).min(y.len() - 1));
+    if b <= a {
+        return 0.0;
+    }
+    let m = (b - a + 1) as f64;
+    let xm = (a + b) as f64 / 2.0;
+    let ym = y[a..=b].iter().sum::<f64>() / m;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, v) in y[a..=b].iter().enumerate() {
+        let dx = (a + i) as f64 - xm;
+        sxy += dx * (v - ym);
+        sxx += dx * dx;
+    }
+    sxy / sxx
 }
 
 /// Free-run output of the valve subsystem at the input samples.
@@ -186,17 +232,24 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
     // The spool command of each drive sample, through the `two_parameter`
     // stiction map when that form is on (the same map, start and order as
     // `Simulation`).
+    // The stuck command is updated sample by sample, so that a spool
+    // restart can move it.
     let command = |drive: f64| drive / drive_limit + valve.bias;
-    let stuck: Vec<f64> = match valve.command_stiction {
-        Some(st) => run
-            .drive_v
-            .iter()
-            .scan(st.at_rest(valve.bias), |x_s, &d| {
-                *x_s = st.update(*x_s, command(d));
-                Some(*x_s)
-            })
-            .collect(),
-        None => Vec::new(),
+    let mut stuck: Vec<f64> = Vec::with_capacity(n);
+    let mut x_s = valve
+        .command_stiction
+        .map_or(0.0, |st| st.at_rest(valve.bias));
+    let half_window = ((SPOOL_RESTART_HALF_WINDOW_S / period).round() as usize).max(1);
+    // Where the measured flow balance puts the spool at sample `k`.
+    let flow_spool = |k: usize| -> f64 {
+        let Some((dp, _)) = run.dp_restart else {
+            return f64::NAN;
+        };
+        let pl = dp[k] * BAR;
+        let q = local_slope(dp, k, half_window) * BAR / period / act.four_beta_over_vt
+            + act.dm * run.rate_deg_s[k] * DEG
+            + act.ctp * pl;
+        valve.spool_for_flow(q, pl)
     };
     let rate = |k: usize, a: f64| -> f64 {
         let k1 = (k + 1).min(n - 1);
@@ -215,6 +268,19 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
             let shift = dp[k] * BAR - s[3];
             s[2] += shift;
             s[3] += shift;
+            if run.spool_restart == SpoolRestart::AtRestarts {
+                let x = flow_spool(k);
+                if x.is_finite() {
+                    s[0] = x;
+                    // The frictionless spool of the `two_parameter` form
+                    // settles on the stuck command: it is where the spool is.
+                    x_s = x;
+                }
+            }
+        }
+        if let Some(st) = valve.command_stiction {
+            x_s = st.update(x_s, command(run.drive_v[k]));
+            stuck.push(x_s);
         }
         out.dp_bar.push(s[3] / BAR);
         out.spool.push(s[0]);
@@ -526,6 +592,7 @@ mod tests {
                 rate_deg_s: &rate,
                 initial_dp_bar: 0.0,
                 dp_restart: None,
+                spool_restart: SpoolRestart::Off,
             },
         )
         .unwrap()
@@ -759,6 +826,91 @@ mod tests {
         }
     }
 
+    /// The spool restart inverts the flow balance: the whole axis with the
+    /// catalogue's Karnopp stiction on a 1 Hz, 5° sine, noise-free, its
+    /// true Δp and rate fed to the valve subsystem restarted every 50 ms
+    /// (200 samples). At each restart the subsystem's spool is the axis'
+    /// spool to 2e-3 of the stroke (a seventh of the stick band 0.014;
+    /// measured 6.4e-4: the slope of Δp fitted over ±1 ms against its
+    /// instant value). With the breakaway 3 % high, the free-running spool
+    /// misses a slip and is off by most of a jump (fs − fd = 0.007;
+    /// measured 6.6e-3) at some restart; restarted, it is put back within
+    /// the same 2e-3.
+    #[test]
+    fn val_spool_restart_puts_the_spool_where_the_flow_says() {
+        let mut m =
+            Model::default_with("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
+                .unwrap();
+        m.sensors.dp_noise_bar = 0.0;
+        m.sensors.pos_noise_deg = 0.0;
+        let p = Procedure::parse("sine 1 5").unwrap();
+        let opts = RunOptions {
+            duration_s: Some(1.0),
+            ..Default::default()
+        };
+        let tr = Simulation::new(&m, &p, opts).unwrap().run().unwrap();
+        let c = |name: &str| tr.column(name).unwrap();
+        let worst = |model: &Model, spool_restart: SpoolRestart| -> f64 {
+            let v = simulate_valve(
+                model,
+                &ValveRun {
+                    t_s: c("t"),
+                    drive_v: c("drive"),
+                    rate_deg_s: c("true_vel"),
+                    initial_dp_bar: c("true_dp")[0],
+                    dp_restart: Some((c("true_dp"), 200)),
+                    spool_restart,
+                },
+            )
+            .unwrap();
+            (200..v.spool.len())
+                .step_by(200)
+                .map(|k| (v.spool[k] - c("spool_pos")[k]).abs())
+                .fold(0.0, f64::max)
+        };
+        let path = "effects.valve_stiction.static_frac";
+        let high = m
+            .with_params(&[(path, 1.03 * m.param(path).unwrap())])
+            .unwrap();
+        let (own, high_with, high_without) = (
+            worst(&m, SpoolRestart::AtRestarts),
+            worst(&high, SpoolRestart::AtRestarts),
+            worst(&high, SpoolRestart::Off),
+        );
+        eprintln!(
+            "spool at the restarts: {own:.2e}; breakaway 3 % high: {high_with:.2e} restarted, {high_without:.2e} free"
+        );
+        assert!(own < 2e-3, "{own}");
+        assert!(high_with < 2e-3, "{high_with}");
+        assert!(high_without > 5e-3, "{high_without}");
+    }
+
+    /// The flow law inverted: every spool position of the stroke comes
+    /// back from its flow to 1e-12 at several load pressures, and a flow
+    /// beyond the open valve's gives the stop.
+    #[test]
+    fn inv_spool_for_flow_inverts_the_flow_law() {
+        let m = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
+        let valve = Plant::from_model(&m).valve;
+        for pl_bar in [-150.0, -20.0, 0.0, 35.0, 150.0] {
+            let pl = pl_bar * BAR;
+            for i in -20..=20 {
+                let x = i as f64 / 20.0;
+                let back = valve.spool_for_flow(valve.flow(x, pl), pl);
+                assert!((back - x).abs() < 1e-12, "x {x} at {pl_bar} bar: {back}");
+            }
+            assert_eq!(
+                valve.spool_for_flow(2.0 * valve.flow(1.0, pl).abs() + 1.0, pl),
+                1.0
+            );
+            assert_eq!(
+                valve.spool_for_flow(-2.0 * valve.flow(-1.0, pl).abs() - 1.0, pl),
+                -1.0
+            );
+        }
+        assert_eq!(valve.spool_for_flow(f64::NAN, 0.0), 0.0);
+    }
+
     /// Multiple shooting: at every restart sample the output equals the
     /// measurement it restarts from (the valve's Δp without a transducer
     /// lag, the load's rate), whatever the free run had drifted to; a
@@ -787,6 +939,7 @@ mod tests {
                 rate_deg_s: &zero,
                 initial_dp_bar: 0.0,
                 dp_restart: Some((&meas, 40)),
+                spool_restart: SpoolRestart::Off,
             },
         )
         .unwrap();
@@ -823,6 +976,7 @@ mod tests {
                 rate_deg_s: &zero,
                 initial_dp_bar: 0.0,
                 dp_restart: Some((&meas[..10], 40)),
+                spool_restart: SpoolRestart::Off,
             },
         )
         .unwrap_err()

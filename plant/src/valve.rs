@@ -80,6 +80,31 @@ impl ServoValve {
         a
     }
 
+    /// The spool position `x ∈ [−1, 1]` that passes the load flow `q`
+    /// [m³/s] at load pressure `pl` [Pa]: [`Self::flow`] inverted by
+    /// bisection (it increases with `x` wherever the drop across the metering
+    /// orifice is positive, i.e. for `|pl| < Ps`). A flow beyond what the
+    /// open valve passes gives the stop it lies beyond.
+    pub fn spool_for_flow(&self, q: f64, pl: f64) -> f64 {
+        let (mut lo, mut hi) = (-1.0, 1.0);
+        if !q.is_finite() || self.flow(hi, pl) <= q {
+            return if q.is_nan() { 0.0 } else { hi };
+        }
+        if self.flow(lo, pl) >= q {
+            return lo;
+        }
+        // 60 halvings: 2 / 2^60 ≈ 2e-18 of the stroke.
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if self.flow(mid, pl) < q {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
     /// Load flow [m³/s] at spool `x` and load pressure `pl` [Pa].
     #[inline]
     pub fn flow(&self, x: f64, pl: f64) -> f64 {

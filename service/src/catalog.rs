@@ -8,7 +8,7 @@
 use std::path::Path;
 use std::sync::Mutex;
 
-use rusqlite::{Connection, OptionalExtension, params};
+use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use rusqlite_migration::{M, Migrations};
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -212,7 +212,12 @@ pub struct Job {
 }
 
 /// The catalog. Connections are pooled; each is in WAL mode with a busy
-/// timeout, so concurrent writers queue instead of failing.
+/// timeout, so concurrent writers queue instead of failing. A transaction
+/// that reads before it writes begins IMMEDIATE (takes the write lock
+/// first): a deferred one that has read cannot wait for the lock once
+/// another connection has written since, and SQLite fails it at once with
+/// "database is locked" whatever the busy timeout (seen in the kill -9
+/// test, an upload beside the previous upload's metrics job).
 pub struct Catalog {
     path: std::path::PathBuf,
     pool: Mutex<Vec<Connection>>,
@@ -351,7 +356,7 @@ impl Catalog {
     /// `(id, true)` when new.
     pub fn insert_run(&self, n: &NewRun) -> anyhow::Result<(i64, bool)> {
         self.with(|c| {
-            let tx = c.transaction()?;
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             let existing: Option<i64> = tx
                 .query_row(
                     "SELECT id FROM runs WHERE sha256 = ?1 AND axis = ?2",
@@ -477,7 +482,7 @@ impl Catalog {
         job: Option<i64>,
     ) -> anyhow::Result<ModelInfo> {
         self.with(|c| {
-            let tx = c.transaction()?;
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             let v: i64 = tx.query_row(
                 "SELECT coalesce(max(version), 0) + 1 FROM models WHERE name = ?1",
                 [name],

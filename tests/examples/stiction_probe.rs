@@ -30,13 +30,20 @@ fn main() {
             &mm,
             Subsystem::Valve,
             &fit_runs,
-            0.0025,
+            fmscope_analysis::fit::Shooting::STICK_SLIP,
         )
         .unwrap();
-        let c3 =
-            fmscope_analysis::fit::subsystem_cost_restarted(&mm, Subsystem::Valve, &fit_runs, 0.01)
-                .unwrap();
-        println!("static {l:.5}: cost {c:.4e}  2.5 ms {c2:.4e}  10 ms {c3:.4e}");
+        let c3 = fmscope_analysis::fit::subsystem_cost_restarted(
+            &mm,
+            Subsystem::Valve,
+            &fit_runs,
+            fmscope_analysis::fit::Shooting {
+                horizon_s: 0.01,
+                spool: fmscope_analysis::fit::Spool::AtRestarts,
+            },
+        )
+        .unwrap();
+        println!("static {l:.5}: cost {c:.4e}  2.5 ms, spool {c2:.4e}  10 ms, spool {c3:.4e}");
     }
     if std::env::var("PROBE_SCAN_ONLY").is_ok() {
         return;

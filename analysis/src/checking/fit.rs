@@ -23,7 +23,7 @@
 
 use std::collections::BTreeMap;
 
-use fmscope_plant::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve};
+use fmscope_plant::subsystem::{LoadRun, SpoolRestart, ValveRun, simulate_load, simulate_valve};
 use fmscope_plant::{Biquad, Model, Procedure, RunOptions, SampledDemand, Simulation, Structure};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -198,6 +198,68 @@ impl RunData {
 /// 25 ms let the bulk modulus drift 8–10 %.
 pub const SUBSYSTEM_RESTART_S: f64 = 0.05;
 
+/// How the valve and load subsystems are restarted from the measurement
+/// (multiple shooting).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shooting {
+    /// Restart horizon [s].
+    pub horizon_s: f64,
+    /// How the valve's spool is restarted from the measured flow balance
+    /// (`fmscope_plant::subsystem::SpoolRestart`).
+    pub spool: Spool,
+}
+
+/// The spool restart of a [`Shooting`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Spool {
+    /// The spool runs on.
+    Off,
+    /// Put where the flow says at every Δp restart.
+    AtRestarts,
+}
+
+impl Shooting {
+    /// Every error measure and every fit but a stick-slip's: the Δp (valve)
+    /// or the rate (load) restarted every [`SUBSYSTEM_RESTART_S`], the
+    /// spool running on.
+    pub const STANDARD: Shooting = Shooting {
+        horizon_s: SUBSYSTEM_RESTART_S,
+        spool: Spool::Off,
+    };
+
+    /// The fit of a valve stiction (either form): Δp and spool restarted
+    /// every 2.5 ms. The spool's stick/slip history is a needle in its
+    /// levels over 50 ms (a breakaway 1 % high misses a slip the measured
+    /// drive only just reached, and the model's spool stays off by the
+    /// whole jump for the rest of the horizon: on the hidden-effect suite's
+    /// 0.02/0.012 stiction the standard cost is 7.7e-3 at the table's
+    /// levels, 2.3 at −1 % and 10.4 at +1 %). Restarted from the measured
+    /// flow every 2.5 ms, a missed slip costs 2.5 ms; the cost is a bowl
+    /// in all four of the valve's parameters with its least within 1 % of
+    /// the table's breakaway, at its flow gain and within 10 % of its bulk
+    /// modulus (`tests/examples/bowl_probe.rs`). The error the diagnosis
+    /// reports stays the standard measure, so [`fit_added_effect`] fits a
+    /// stiction on both and keeps the one of lower standard cost.
+    pub const STICK_SLIP: Shooting = Shooting {
+        horizon_s: 0.0025,
+        spool: Spool::AtRestarts,
+    };
+
+    /// [`Self::STANDARD`] with another horizon [s].
+    pub fn every(horizon_s: f64) -> Shooting {
+        Shooting {
+            horizon_s,
+            ..Self::STANDARD
+        }
+    }
+}
+
+impl Default for Shooting {
+    fn default() -> Self {
+        Self::STANDARD
+    }
+}
+
 /// A restart horizon `restart_s` [s] in samples at `fs_hz` (at least 1).
 fn restart_samples(restart_s: f64, fs_hz: f64) -> usize {
     ((restart_s * fs_hz).round() as usize).max(1)
@@ -283,17 +345,18 @@ fn replayable(run: &RunData) -> bool {
 
 /// The subsystem's predictions on one run (the loop gives `pos`, then `dp`).
 pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Prediction>> {
-    predict_restarted(model, sub, run, SUBSYSTEM_RESTART_S)
+    predict_restarted(model, sub, run, Shooting::STANDARD)
 }
 
-/// [`predict`] with the valve and load restarted from the measurement every
-/// `restart_s` [s] instead of [`SUBSYSTEM_RESTART_S`].
+/// [`predict`] with the valve and load restarted from the measurement as
+/// `shooting` says instead of [`Shooting::STANDARD`].
 pub fn predict_restarted(
     model: &Model,
     sub: Subsystem,
     run: &RunData,
-    restart_s: f64,
+    shooting: Shooting,
 ) -> Result<Vec<Prediction>> {
+    let restart_s = shooting.horizon_s;
     if let Some(name) = run.missing(sub.required()) {
         return Err(AnalysisError::MissingChannel { name });
     }
@@ -330,6 +393,10 @@ pub fn predict_restarted(
                     rate_deg_s: &rate,
                     initial_dp_bar: dp[0],
                     dp_restart: Some((dp, restart_samples(restart_s, fs))),
+                    spool_restart: match shooting.spool {
+                        Spool::Off => SpoolRestart::Off,
+                        Spool::AtRestarts => SpoolRestart::AtRestarts,
+                    },
                 },
             )?;
             Ok(vec![Prediction {
@@ -736,15 +803,15 @@ pub fn effect_faint_values(effect: &str) -> &'static [(&'static str, f64)] {
 /// Cost ½‖r‖² of `sub`'s normalised residual on the runs that can drive it
 /// (what [`fit_subsystem`] minimises).
 pub fn subsystem_cost(model: &Model, sub: Subsystem, runs: &[RunData]) -> Result<f64> {
-    subsystem_cost_restarted(model, sub, runs, SUBSYSTEM_RESTART_S)
+    subsystem_cost_restarted(model, sub, runs, Shooting::STANDARD)
 }
 
-/// [`subsystem_cost`] with the restart horizon `restart_s` [s].
+/// [`subsystem_cost`] restarted as `shooting` says.
 pub fn subsystem_cost_restarted(
     model: &Model,
     sub: Subsystem,
     runs: &[RunData],
-    restart_s: f64,
+    shooting: Shooting,
 ) -> Result<f64> {
     let usable: Vec<&RunData> = runs
         .iter()
@@ -752,7 +819,7 @@ pub fn subsystem_cost_restarted(
             r.missing(sub.required()).is_none() && (sub != Subsystem::Loop || replayable(r))
         })
         .collect();
-    Ok(cost(&residual_restarted(model, sub, &usable, restart_s)?))
+    Ok(cost(&residual_restarted(model, sub, &usable, shooting)?))
 }
 
 /// The starts for fitting `effect` just added to `model` (by
@@ -773,22 +840,18 @@ pub fn effect_starts(model: &Model, effect: &str) -> Result<Vec<Model>> {
 /// breakaway levels from 0.1× to 4× the catalogue's in 10 % steps with
 /// sliding/breakaway ratios 0.25–1 (0.5–1 for the load), then scans around
 /// the best point, the level in 2 % steps (±10 %) and the ratio in steps of
-/// 0.025 (±0.125). `None` for the other effects. The cost of a stick-slip
-/// level is sharp: on the hidden-effect suite's logs, a breakaway level
-/// 10 % off the table's costs 300 times the table's own, so the local fit
-/// must start within a few per cent of it; about 200 simulations of the
-/// subsystem.
-///
-/// WARNING: on simulated logs the valley is a needle (the subsystem replays
-/// the table's spool exactly only at the table's levels): the search finds
-/// a start that makes the diagnosis (a hidden 0.01/0.006 stiction went from
-/// −0.2 % to 74 % error reduction in the benchmark), not the table's
-/// levels; a grid 5 times finer in the ratio did not find them either.
+/// 0.025 (±0.125). `None` for the other effects. About 200 simulations of
+/// the subsystem, each costed with `shooting` (the restarts the start is
+/// then fitted with: for a valve stiction [`Shooting::STICK_SLIP`], a bowl
+/// around the table's levels, or the standard ones; the load's friction
+/// always with the standard restarts, where its subsystem restarts the rate
+/// from the measurement and a stuck body is released by the shift).
 pub fn stick_slip_start(
     model: &Model,
     effect: &str,
     sub: Subsystem,
     runs: &[RunData],
+    shooting: Shooting,
 ) -> Result<Option<Model>> {
     let (breakaway, sliding, lo_ratio): (&str, &str, f64) = match effect {
         "valve_stiction" => (
@@ -808,7 +871,7 @@ pub fn stick_slip_start(
         model
             .with_params(&[(breakaway, level), (sliding, ratio.clamp(0.0, 1.0) * level)])
             .ok()
-            .and_then(|m| subsystem_cost(&m, sub, runs).ok())
+            .and_then(|m| subsystem_cost_restarted(&m, sub, runs, shooting).ok())
             .filter(|c| c.is_finite())
             .unwrap_or(f64::INFINITY)
     };
@@ -867,7 +930,9 @@ pub fn fit_subsystem_from(
     let mut order: Vec<(usize, f64)> = (0..starts.len()).map(|i| (i, 0.0)).collect();
     if starts.len() > max_fits.max(1) {
         for (i, c) in order.iter_mut() {
-            *c = subsystem_cost(&starts[*i], sub, runs).unwrap_or(f64::INFINITY);
+            let shooting = fit_shooting(&starts[*i], sub, opts);
+            *c =
+                subsystem_cost_restarted(&starts[*i], sub, runs, shooting).unwrap_or(f64::INFINITY);
         }
         order.sort_by(|a, b| a.1.total_cmp(&b.1));
         order.truncate(max_fits.max(1));
@@ -952,11 +1017,11 @@ pub fn at_prior_start(model: &Model, effect: &str, sub: Subsystem) -> Result<Opt
 /// wins, its start and form noted in the warnings. The parameters' `start` is their value
 /// in `with`.
 ///
-/// WARNING: the cost of a stick-slip level is sharp (on the hidden-effect
-/// suite's logs, a breakaway level 10 % off the table's costs 300 times the
-/// table's own), so the fit may end in a neighbouring minimum with the
-/// coupled parameters (bulk modulus) moved; the fitted levels are good to
-/// 10–20 %, not to their standard errors.
+/// A valve stiction is fitted twice, on [`Shooting::STICK_SLIP`] restarts
+/// and on `opts.shooting`, each from its own cheapest starts, and the fit of
+/// lower cost on `opts.shooting` wins (the measure the diagnosis scores);
+/// the warnings say which. Its `cost_end` is on the measure it was fitted
+/// on.
 pub fn fit_added_effect(
     with: &Model,
     effect: &str,
@@ -988,35 +1053,61 @@ pub fn fit_added_effect_in(
     opts: &FitOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Model, FitResult)> {
-    // (start, whether from the pre-fit values, form)
-    let mut starts: Vec<(Model, bool, usize)> = Vec::new();
-    for (fi, form) in forms.iter().enumerate() {
-        let w = if form.is_empty() {
-            with.clone()
-        } else {
-            let set: Vec<(String, String)> = form
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.to_string()))
-                .collect();
-            let mut m = Model::from_toml_with(&with.to_toml(), &set, &[])?;
-            m.fit = with.fit.clone();
-            m
+    // A valve stiction is fitted twice, on each measure from the starts
+    // that measure ranks cheapest: on the stick-slip restarts (a bowl
+    // around the table's levels, `Shooting::STICK_SLIP`) and on the
+    // standard ones (the measure the diagnosis scores); the fit with the
+    // lower standard cost on the fitting runs wins. On data in another
+    // form than the catalogue's (the independent generator's Kano map) the
+    // stick-slip fit alone cut the held-out error by 30 % where the
+    // standard one cuts 50 %; on the catalogue's own form it finds the
+    // table's levels to 1 % where the standard fit ends in a neighbouring
+    // minimum.
+    let measures: &[bool] = if sub == Subsystem::Valve && effect == "valve_stiction" {
+        &[true, false]
+    } else {
+        &[opts.stick_slip]
+    };
+    // (start, whether from the pre-fit values, form, fitted on the stick-slip measure)
+    let mut starts: Vec<(Model, bool, usize, bool)> = Vec::new();
+    for &stick_slip in measures {
+        let o = FitOptions {
+            stick_slip,
+            ..*opts
         };
-        let prior = at_prior_start(&w, effect, sub)?;
-        for (base, is_prior) in [(Some(w), false), (prior, true)] {
-            let Some(base) = base else { continue };
-            for m in effect_starts(&base, effect)? {
-                starts.push((m, is_prior, fi));
-            }
-            if let Some(m) = stick_slip_start(&base, effect, sub, runs)? {
-                starts.push((m, is_prior, fi));
+        for (fi, form) in forms.iter().enumerate() {
+            let w = if form.is_empty() {
+                with.clone()
+            } else {
+                let set: Vec<(String, String)> = form
+                    .iter()
+                    .map(|(k, v)| (k.to_string(), v.to_string()))
+                    .collect();
+                let mut m = Model::from_toml_with(&with.to_toml(), &set, &[])?;
+                m.fit = with.fit.clone();
+                m
+            };
+            let prior = at_prior_start(&w, effect, sub)?;
+            for (base, is_prior) in [(Some(w), false), (prior, true)] {
+                let Some(base) = base else { continue };
+                for m in effect_starts(&base, effect)? {
+                    starts.push((m, is_prior, fi, stick_slip));
+                }
+                let shooting = fit_shooting(&base, sub, &o);
+                if let Some(m) = stick_slip_start(&base, effect, sub, runs, shooting)? {
+                    starts.push((m, is_prior, fi, stick_slip));
+                }
             }
         }
     }
     let costs: Vec<f64> = starts
         .iter()
-        .map(|(m, _, _)| {
-            subsystem_cost(m, sub, runs)
+        .map(|(m, _, _, stick_slip)| {
+            let o = FitOptions {
+                stick_slip: *stick_slip,
+                ..*opts
+            };
+            subsystem_cost_restarted(m, sub, runs, fit_shooting(m, sub, &o))
                 .ok()
                 .filter(|c| c.is_finite())
                 .unwrap_or(f64::INFINITY)
@@ -1024,27 +1115,46 @@ pub fn fit_added_effect_in(
         .collect();
     let mut order: Vec<usize> = (0..starts.len()).collect();
     order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
-    // The two cheapest of each form: a form's starts compete only among
-    // themselves (a cheap start of one form must not crowd out the other's
-    // best). Refining a third start (the cheapest pre-fit one when neither
-    // is) was tried: on the suite's 0.025/0.015 stiction it won on the
-    // fitting runs with the bulk modulus dragged to 0.49e9 and cut the
-    // held-out error by 26 % instead of 66 %; the stick-slip cost is too
-    // sharp for the fitting runs' cost to rank starts that far apart.
+    // The two cheapest of each form and measure: a form's starts compete
+    // only among themselves (a cheap start of one form must not crowd out
+    // the other's best). Refining a third start (the cheapest pre-fit one
+    // when neither is) was tried: on the suite's 0.025/0.015 stiction it
+    // won on the fitting runs with the bulk modulus dragged to 0.49e9 and
+    // cut the held-out error by 26 % instead of 66 %; the stick-slip cost
+    // is too sharp for the fitting runs' cost to rank starts that far
+    // apart.
     let mut chosen: Vec<usize> = Vec::new();
-    for f in 0..forms.len() {
-        chosen.extend(order.iter().copied().filter(|&i| starts[i].2 == f).take(2));
+    for &m in measures {
+        for f in 0..forms.len() {
+            chosen.extend(
+                order
+                    .iter()
+                    .copied()
+                    .filter(|&i| starts[i].2 == f && starts[i].3 == m)
+                    .take(2),
+            );
+        }
     }
-    let mut best: Option<(Model, FitResult, usize)> = None;
+    // Fits compared on the standard measure whatever they were fitted on.
+    let mut best: Option<(Model, FitResult, usize, f64)> = None;
     let mut first_err = None;
     for &i in &chosen {
-        match fit_subsystem(&starts[i].0, sub, runs, opts, progress) {
+        let o = FitOptions {
+            stick_slip: starts[i].3,
+            ..*opts
+        };
+        match fit_subsystem(&starts[i].0, sub, runs, &o, progress) {
             Ok((m, r)) => {
-                if best
-                    .as_ref()
-                    .is_none_or(|(_, b, _)| r.cost_end < b.cost_end)
-                {
-                    best = Some((m, r, i));
+                let c = if measures.len() > 1 {
+                    subsystem_cost_restarted(&m, sub, runs, opts.shooting)
+                        .ok()
+                        .filter(|c| c.is_finite())
+                        .unwrap_or(f64::INFINITY)
+                } else {
+                    r.cost_end
+                };
+                if best.as_ref().is_none_or(|(_, _, _, b)| c < *b) {
+                    best = Some((m, r, i, c));
                 }
             }
             Err(e) => {
@@ -1052,7 +1162,7 @@ pub fn fit_added_effect_in(
             }
         }
     }
-    let Some((m, mut r, i)) = best else {
+    let Some((m, mut r, i, _)) = best else {
         return Err(first_err.unwrap_or_else(|| AnalysisError::Fit {
             subsystem: sub.name(),
             reason: "no start to fit from".into(),
@@ -1060,13 +1170,18 @@ pub fn fit_added_effect_in(
     };
     let is_prior = starts[i].1;
     r.warnings.push(format!(
-        "fitted from {} of {} starts; the best started from the {} values{}",
+        "fitted from {} of {} starts; the best started from the {} values{}{}",
         chosen.len(),
         starts.len(),
         if is_prior {
             "pre-fit (datasheet)"
         } else {
             "fitted"
+        },
+        match (measures.len(), starts[i].3) {
+            (1, _) => "",
+            (_, true) => ", fitted on the stick-slip restarts",
+            (_, false) => ", fitted on the standard restarts",
         },
         match forms.len() {
             1 => String::new(),
@@ -1127,6 +1242,13 @@ pub struct FitOptions {
     /// |correlation| between two parameters above which they are reported
     /// as not separately identifiable (default 0.95).
     pub max_correlation: f64,
+    /// How the valve and load are restarted from the measurement in the
+    /// cost (default [`Shooting::STANDARD`]).
+    pub shooting: Shooting,
+    /// A valve stiction fitted on [`Shooting::STICK_SLIP`] restarts instead
+    /// of `shooting` (default false; [`fit_added_effect`] fits a stiction on
+    /// both).
+    pub stick_slip: bool,
 }
 
 impl Default for FitOptions {
@@ -1135,6 +1257,8 @@ impl Default for FitOptions {
             max_iterations: 30,
             rel_tolerance: 1e-6,
             max_correlation: 0.95,
+            shooting: Shooting::STANDARD,
+            stick_slip: false,
         }
     }
 }
@@ -1149,19 +1273,15 @@ pub struct Progress {
 }
 
 /// Normalised residual of a subsystem over several runs.
-fn residual(model: &Model, sub: Subsystem, runs: &[&RunData]) -> Result<Vec<f64>> {
-    residual_restarted(model, sub, runs, SUBSYSTEM_RESTART_S)
-}
-
 fn residual_restarted(
     model: &Model,
     sub: Subsystem,
     runs: &[&RunData],
-    restart_s: f64,
+    shooting: Shooting,
 ) -> Result<Vec<f64>> {
     let mut r = Vec::new();
     for run in runs {
-        for p in predict_restarted(model, sub, run, restart_s)? {
+        for p in predict_restarted(model, sub, run, shooting)? {
             let n = p.measured.len() as f64;
             let mean = p.measured.iter().sum::<f64>() / n;
             let sd = (p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n).sqrt();
@@ -1257,6 +1377,16 @@ fn cost(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
 }
 
+/// The restarts `sub` is fitted with: [`Shooting::STICK_SLIP`] for a valve
+/// with `valve_stiction` on when `opts.stick_slip`, else `opts.shooting`.
+pub fn fit_shooting(model: &Model, sub: Subsystem, opts: &FitOptions) -> Shooting {
+    if opts.stick_slip && sub == Subsystem::Valve && model.effect("valve_stiction").is_some() {
+        Shooting::STICK_SLIP
+    } else {
+        opts.shooting
+    }
+}
+
 /// Bounded Levenberg–Marquardt of a subsystem's free parameters.
 fn fit_nonlinear(
     model: &Model,
@@ -1276,7 +1406,7 @@ fn fit_nonlinear(
         model,
         &free,
         sub,
-        &|m: &Model| residual(m, sub, runs),
+        &|m: &Model| residual_restarted(m, sub, runs, fit_shooting(model, sub, opts)),
         opts,
         progress,
     )
@@ -1507,7 +1637,7 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
         .filter(|f| Subsystem::Compensator.owns(&f.path))
         .cloned()
         .collect();
-    let r0 = residual(model, Subsystem::Compensator, runs)?;
+    let r0 = residual_restarted(model, Subsystem::Compensator, runs, Shooting::STANDARD)?;
     let c0 = cost(&r0);
     if free.is_empty() {
         return Ok((model.clone(), Vec::new(), c0, c0, 0, true, Vec::new()));
@@ -1833,7 +1963,7 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
         clamped.push((*path, v.clamp(f.min, f.max)));
     }
     let fitted = model.with_params(&clamped)?;
-    let r1 = residual(&fitted, Subsystem::Compensator, runs)?;
+    let r1 = residual_restarted(&fitted, Subsystem::Compensator, runs, Shooting::STANDARD)?;
     let params = clamped
         .iter()
         .zip(&chosen)

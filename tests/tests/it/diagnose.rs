@@ -193,15 +193,17 @@ fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
 ///
 /// KNOWN FAILURE (measured 2026-12-15): round 1 finds `load_friction`
 /// (0.2008 -> 0.0017, −99.1 %, the load's floor) and round 2
-/// `valve_stiction` (0.8054 -> 0.1383, −82.8 %, far above the valve's
-/// floor: the Karnopp stick-slip cost is a needle the fit does not reach),
-/// and round 3 adds a spurious `valve_null_bias` (−41 %) that absorbs what
-/// the stiction fit left. (Before the load subsystem located its
-/// stick-slip events, round 3 added a `structural_resonance`: the true
-/// model itself scored 0.0139 on the load.) Ignored until the stiction fit
-/// reaches its floor; run it with `--ignored`.
+/// `valve_stiction` (0.8054 -> 0.0783, −90.3 %, its levels fitted on the
+/// stick-slip shooting); round 3 adds nothing (the best, `internal_leakage`,
+/// cuts 6.4 %), but the valve's 0.078 stays above `max_adequate_error`
+/// (0.05), so the verdict is `missing_effect`, not `adequate`: the 50 ms
+/// error measure is a needle in the stick-slip levels. (Before the
+/// stick-slip shooting, stiction stopped at 0.138 and round 3 added a
+/// spurious `valve_null_bias`; before the load subsystem located its
+/// stick-slip events, a `structural_resonance`.) Ignored until the valve's
+/// measure reaches its floor; run it with `--ignored`.
 #[test]
-#[ignore = "known failure: a third round adds a spurious valve_null_bias (see the doc)"]
+#[ignore = "known failure: the valve stays at 0.078 after stiction is added, above max_adequate_error (see the doc)"]
 fn val_two_hidden_effects_are_found_by_iterating() {
     use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
     let truth = two_hidden_effects_truth();

@@ -421,3 +421,49 @@ fn val_compensator_pressure_law_from_inner_loop_tests_alone() {
         .to_string();
     assert!(e.contains("inner-loop tests alone"), "{e}");
 }
+
+/// The cost a valve stiction is fitted with (`Shooting::STICK_SLIP`: Δp
+/// and spool restarted from the measurement every 2.5 ms) is a bowl around
+/// the table's stick-slip levels, where the 50 ms cost every other fit uses
+/// is a needle. Logs of the hidden-effect suite's table with a 0.02/0.012
+/// Karnopp stiction (its fitting runs), every other parameter the table's:
+/// - STICK_SLIP: the breakaway 1 % off either way costs within 1.5× the
+///   table's own (measured 0.95× and 1.11×), and the least cost of a scan
+///   from −10 % to +10 % in 1 % steps lies within 2 % of the table's
+///   breakaway (measured: −1 %);
+/// - the 50 ms cost: +1 % costs over 100× the table's own (measured
+///   1350×), the reason a fit on it stopped wherever it started.
+#[test]
+fn val_the_stick_slip_cost_is_a_bowl_around_the_tables_levels() {
+    use fmscope_analysis::fit::{Shooting, subsystem_cost_restarted};
+    let path = "effects.valve_stiction.static_frac";
+    let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
+        .with_params(&[(path, 0.02), ("effects.valve_stiction.coulomb_frac", 0.012)])
+        .unwrap();
+    let (_, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+    let cost = |k: i32, s: Shooting| {
+        let m = truth
+            .with_params(&[(path, 0.02 * (1.0 + 0.01 * k as f64))])
+            .unwrap();
+        subsystem_cost_restarted(&m, Subsystem::Valve, &fit_runs, s).unwrap()
+    };
+    let own = cost(0, Shooting::STICK_SLIP);
+    let (lo, hi) = (
+        cost(-1, Shooting::STICK_SLIP),
+        cost(1, Shooting::STICK_SLIP),
+    );
+    eprintln!(
+        "stick-slip cost: −1 % {:.2}×, +1 % {:.2}× the table's",
+        lo / own,
+        hi / own
+    );
+    assert!(lo < 1.5 * own && hi < 1.5 * own, "{lo} {own} {hi}");
+    let best = (-10..=10)
+        .min_by(|&a, &b| cost(a, Shooting::STICK_SLIP).total_cmp(&cost(b, Shooting::STICK_SLIP)))
+        .unwrap();
+    eprintln!("least stick-slip cost at {best:+} %");
+    assert!(best.abs() <= 2, "{best}");
+    let needle = cost(1, Shooting::STANDARD) / cost(0, Shooting::STANDARD);
+    eprintln!("50 ms cost: +1 % {needle:.0}× the table's");
+    assert!(needle > 100.0, "{needle}");
+}
