@@ -14,9 +14,8 @@
 //! mass matrix there, the load inertia the seed's model would be given)
 //! times its own acceleration. Their difference is the coupling.
 //!
-//! WARNING: not yet the issue's gimbal: no controllers, valves or closed
-//! loop (each axis driven by its own fmscope controller), no HWIL profile
-//! and no `simulate --gimbal`; the motion is prescribed, not tracked.
+//! The closed loop (each axis with its own fmscope controller and valve,
+//! the frames stepped by MuJoCo) is [`crate::gimbal_loop`].
 
 use std::f64::consts::PI;
 use std::fmt::Write;
@@ -51,6 +50,12 @@ pub const AXES: [(&str, &str); 3] = [("outer", "0 0 1"), ("middle", "0 1 0"), ("
 impl Gimbal {
     /// The gimbal as MJCF (radians, no contacts; opens in MuJoCo's viewer).
     pub fn mjcf(&self) -> String {
+        self.mjcf_with_damping([0.0; 3])
+    }
+
+    /// [`Gimbal::mjcf`] with viscous damping on each hinge [N·m·s/rad],
+    /// outermost first (the axes' `load.viscous_n_m_s_per_rad`).
+    pub fn mjcf_with_damping(&self, damping_n_m_s_per_rad: [f64; 3]) -> String {
         let mut x = String::new();
         let _ = writeln!(x, r#"<mujoco model="fmscope three-axis gimbal">"#);
         let _ = writeln!(
@@ -68,13 +73,14 @@ impl Gimbal {
             .zip(AXES)
             .enumerate()
         {
+            let b = damping_n_m_s_per_rad[depth];
             let ind = "  ".repeat(depth + 2);
             let [cx, cy, cz] = f.com_m;
             let [ix, iy, iz] = f.inertia_kg_m2;
             let _ = writeln!(x, r#"{ind}<body name="{name}">"#);
             let _ = writeln!(
                 x,
-                r#"{ind}  <joint name="{name}" type="hinge" axis="{axis}"/>"#
+                r#"{ind}  <joint name="{name}" type="hinge" axis="{axis}" damping="{b}"/>"#
             );
             let _ = writeln!(
                 x,

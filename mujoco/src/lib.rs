@@ -27,4 +27,6 @@
 pub mod engine;
 #[cfg(feature = "engine")]
 pub mod gimbal;
+#[cfg(feature = "engine")]
+pub mod gimbal_loop;
 pub mod mjcf;
