@@ -248,6 +248,97 @@ mod commands {
         assert!((last[0] - last[1]).abs() < 0.01, "{last:?}");
     }
 
+    /// `simulate --gimbal G.toml --test "hwil FILE"` (the committed gimbal
+    /// and profile, mujoco/data): one MCAP with the three axes, each with
+    /// its demand (the profile's Euler angles), the coupling and actuator
+    /// torques and the one-axis twin's position; the run prints the
+    /// coupling table. The first second is the boost's roll oscillation
+    /// (30°/s at 2 Hz, inner axis) and the pitch-over's first 60°/s: each
+    /// axis tracks within 0.5° RMS (the pressure_rate axis lags its rate
+    /// demand: measured 0.035 / 0.14 / 0.12°), and up to 0.6 s the inner
+    /// axis' demand is the integral of the profile's roll rate.
+    #[cfg(feature = "mujoco")]
+    #[test]
+    fn simulate_gimbal_hwil_writes_three_axes() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("hwil.mcap");
+        let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../mujoco/data");
+        let (code, _, err) = fmscope(&[
+            "simulate",
+            "--gimbal",
+            &format!("{data}/gimbal.toml"),
+            "--test",
+            &format!("hwil {data}/hwil/boost_turn_terminal.csv"),
+            "--duration",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(err.contains("| middle |") && err.contains("coupling"), "{err}");
+        for axis in ["outer", "middle", "inner"] {
+            let log = ingest::read(&out, Some(axis)).unwrap();
+            assert_eq!(log.len(), 4001, "{axis}");
+            assert!(log.meta["test"].contains("hwil"), "{:?}", log.meta);
+            assert!(log.meta["load_mechanics"].contains(axis), "{:?}", log.meta);
+            for c in ["coupling_torque_n_m", "actuator_torque_n_m", "true_pos_one_axis"] {
+                assert!(log.column(c).is_some(), "{axis}: no {c}");
+            }
+            let (p, d) = (log.column("true_pos").unwrap(), log.column("demand_pos").unwrap());
+            let rms = (p.iter().zip(d).map(|(p, d)| (p - d).powi(2)).sum::<f64>()
+                / p.len() as f64)
+                .sqrt();
+            let one = log.column("true_pos_one_axis").unwrap();
+            let dc = (p.iter().zip(one).map(|(p, d)| (p - d).powi(2)).sum::<f64>()
+                / p.len() as f64)
+                .sqrt();
+            eprintln!(
+                "{axis}: RMS error {rms} deg, coupled − one-axis {dc} deg, demand peak {}",
+                d.iter().fold(0.0_f64, |m, x| m.max(x.abs()))
+            );
+            assert!(rms < 0.5, "{axis}: RMS error {rms}");
+            if axis == "inner" {
+                // Up to 0.6 s only the roll rate p is on, so φ̇ = p: the
+                // demand is the running integral of the profile's p (the
+                // trapezoid is exact on its linearly interpolated rates).
+                let csv = std::fs::read_to_string(format!("{data}/hwil/boost_turn_terminal.csv"))
+                    .unwrap();
+                let rows: Vec<(f64, f64)> = csv
+                    .lines()
+                    .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
+                    .map(|l| {
+                        let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                        (f[0], f[1])
+                    })
+                    .take_while(|(t, _)| *t <= 0.6)
+                    .collect();
+                let (mut phi, mut want) = (0.0_f64, 0.0_f64);
+                for w in rows.windows(2) {
+                    phi += 0.5 * (w[0].1 + w[1].1) * (w[1].0 - w[0].0);
+                    want = want.max(phi);
+                }
+                let got = d[..2401].iter().fold(0.0_f64, |m, x| m.max(*x));
+                assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+            }
+        }
+        let e = ingest::read(&out, None).unwrap_err().to_string();
+        assert!(e.contains("middle"), "{e}");
+    }
+
+    /// Without MuJoCo linked, `simulate --gimbal` says how to build it.
+    #[cfg(not(feature = "mujoco"))]
+    #[test]
+    fn simulate_gimbal_without_the_feature_says_how_to_build_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run.mcap");
+        let g = concat!(env!("CARGO_MANIFEST_DIR"), "/../mujoco/data/gimbal.toml");
+        let (code, _, err) = fmscope(&[
+            "simulate", "--gimbal", g, "--test", "fig24", "--out", out.to_str().unwrap(),
+        ]);
+        assert_ne!(code, 0);
+        assert!(err.contains("--features mujoco"), "{err}");
+    }
+
     /// Without MuJoCo linked, `simulate --mujoco` says how to build it.
     #[cfg(not(feature = "mujoco"))]
     #[test]

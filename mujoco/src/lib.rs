@@ -29,4 +29,6 @@ pub mod engine;
 pub mod gimbal;
 #[cfg(feature = "engine")]
 pub mod gimbal_loop;
+#[cfg(feature = "engine")]
+pub mod hwil;
 pub mod mjcf;

@@ -37,9 +37,25 @@ pub struct Args {
     /// `--features mujoco` (see the README).
     #[arg(long)]
     pub mujoco: bool,
+    /// Simulate the three-axis gimbal of this file instead of one axis:
+    /// each axis with its own controller and valve, the frames stepped by
+    /// MuJoCo. `--test` is `hwil FILE` (a missile's body rates, CSV
+    /// t_s,p_deg_s,q_deg_s,r_deg_s), `fig24 [AMP_DEG]` (the seed's Fig. 24
+    /// edge: each axis a sine at half its Eq. 2 bandwidth) or any one-axis
+    /// test, given to all three. Writes one MCAP with the three axes.
+    /// Needs `--features mujoco`.
+    #[arg(long, value_name = "G.toml", conflicts_with_all = ["model", "structure", "mujoco", "stream"])]
+    pub gimbal: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    if let Some(g) = &a.gimbal {
+        let out = a
+            .out
+            .as_ref()
+            .expect("clap requires --out without --stream");
+        return gimbal(g, &a.test, a.duration, out);
+    }
     let model = a.model.load()?;
     let test = Procedure::parse(&a.test)?;
     let replay = match &test {
@@ -96,6 +112,116 @@ fn mujoco_load(sim: Simulation, model: &fmscope_plant::Model) -> anyhow::Result<
 fn mujoco_load(_: Simulation, _: &fmscope_plant::Model) -> anyhow::Result<Simulation> {
     anyhow::bail!(
         "--mujoco: this fmscope was built without MuJoCo; run scripts/setup, then build it with `cargo build --release -p fmscope-cli --features mujoco`"
+    )
+}
+
+/// `--gimbal`: the three axes in closed loop, one MCAP.
+#[cfg(feature = "mujoco")]
+fn gimbal(file: &Path, test: &str, duration_s: Option<f64>, out: &Path) -> anyhow::Result<()> {
+    use fmscope_mujoco::gimbal_loop::{self, AxisDemand, GimbalFile};
+    use fmscope_mujoco::hwil::{self, BodyRates};
+    let text = std::fs::read_to_string(file)
+        .with_context(|| format!("reading gimbal file {}", file.display()))?;
+    let spec =
+        GimbalFile::from_toml(&text).with_context(|| format!("gimbal file {}", file.display()))?;
+    let dir = file.parent().unwrap_or(Path::new("."));
+    let models = spec.axis_models(dir, |p| std::fs::read_to_string(p).map_err(|e| e.to_string()))?;
+    let words: Vec<&str> = test.split_whitespace().collect();
+    let demands: [AxisDemand; 3] = match words.as_slice() {
+        ["hwil", path] => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading HWIL profile {path}"))?;
+            BodyRates::from_csv(&text, path)?.gimbal_demands(1e-3, path)?
+        }
+        ["hwil", ..] => anyhow::bail!("--test \"{test}\": expected `hwil FILE`"),
+        ["fig24", rest @ ..] => {
+            let amp_deg = match rest {
+                [] => 2.0,
+                [a] => a
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|a| a.is_finite() && *a > 0.0)
+                    .with_context(|| format!("--test \"{test}\": AMP_DEG `{a}` is not a number > 0"))?,
+                _ => anyhow::bail!("--test \"{test}\": expected `fig24 [AMP_DEG]`"),
+            };
+            let (d, f) = hwil::fig24(&models, amp_deg);
+            eprintln!(
+                "fig24: sines of {amp_deg}° at {:.2} / {:.2} / {:.2} Hz (outer / middle / inner), half the Eq. 2 bandwidth at the limiters' acceleration",
+                f[0], f[1], f[2]
+            );
+            d
+        }
+        _ => {
+            let p = Procedure::parse(test)?;
+            if matches!(p, Procedure::Replay { .. }) {
+                anyhow::bail!("--gimbal --test \"{test}\": use `hwil FILE` for a sampled profile");
+            }
+            std::array::from_fn(|_| AxisDemand::test(p.clone()))
+        }
+    };
+    let g = spec.gimbal();
+    let run = gimbal_loop::simulate(&g, &models, &demands, duration_s)?;
+    let alone = gimbal_loop::simulate_uncoupled(&models, &demands, duration_s)?;
+    let summary = gimbal_loop::summarise(&run, &alone, 0);
+    eprintln!(
+        "| axis | peak actuator torque (N·m) | peak coupling (N·m) | coupling / actuator | RMS error, coupled (deg) | RMS error, one-axis (deg) | RMS error the coupling adds (deg) |"
+    );
+    eprintln!("|---|---|---|---|---|---|---|");
+    for (i, s) in summary.iter().enumerate() {
+        eprintln!(
+            "| {} | {:.1} | {:.2} | {:.2} % | {:.3e} | {:.3e} | {:.3e} |",
+            ["outer", "middle", "inner"][i],
+            s.peak_actuator_n_m,
+            s.peak_coupling_n_m,
+            s.coupling_pct(),
+            s.rms_error_coupled_deg,
+            s.rms_error_uncoupled_deg,
+            s.rms_coupling_error_deg
+        );
+    }
+    let n = run.traces[0].len();
+    let gimbal_loop::GimbalRun {
+        traces,
+        actuator_torque_n_m,
+        coupling_n_m,
+    } = run;
+    let mut logs = Vec::with_capacity(3);
+    for (((trace, torque), coupling), twin) in traces
+        .into_iter()
+        .zip(actuator_torque_n_m)
+        .zip(coupling_n_m)
+        .zip(&alone)
+    {
+        let (signals, columns, meta) = trace.into_parts();
+        let mut meta: BTreeMap<String, String> = meta.into_iter().collect();
+        meta.insert("gimbal".into(), file.display().to_string());
+        let axis = meta.get("axis").cloned().unwrap_or_default();
+        let mut cols: Vec<(String, Vec<f64>)> = signals
+            .iter()
+            .zip(columns)
+            .map(|(s, c)| (s.name.to_string(), c))
+            .collect();
+        cols.push(("actuator_torque_n_m".into(), torque));
+        cols.push(("coupling_torque_n_m".into(), coupling));
+        // The one-axis twin's true position: the run without the coupling.
+        let one_axis = twin.column("true_pos").map(<[f64]>::to_vec);
+        cols.push(("true_pos_one_axis".into(), one_axis.unwrap_or_default()));
+        logs.push(ingest::RunLog::from_columns(axis, meta, cols)?);
+    }
+    ingest::write(out, &logs).with_context(|| format!("writing {}", out.display()))?;
+    eprintln!(
+        "wrote 3 axes × {n} samples ({:.3} s at {} Hz) to {}",
+        (n - 1) as f64 / models[0].controller.rate_hz,
+        models[0].controller.rate_hz,
+        out.display()
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn gimbal(_: &Path, _: &str, _: Option<f64>, _: &Path) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "--gimbal: this fmscope was built without MuJoCo; run scripts/setup, then build it with `cargo build --release -p fmscope-cli --features mujoco`"
     )
 }
 

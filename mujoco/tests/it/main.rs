@@ -5,6 +5,7 @@
 mod generator;
 mod gimbal;
 mod gimbal_loop;
+mod hwil;
 mod loop_mode;
 mod mjcf;
 mod verify;
