@@ -275,18 +275,27 @@ mod commands {
             out.to_str().unwrap(),
         ]);
         assert_eq!(code, 0, "{err}");
-        assert!(err.contains("| middle |") && err.contains("coupling"), "{err}");
+        assert!(
+            err.contains("| middle |") && err.contains("coupling"),
+            "{err}"
+        );
         for axis in ["outer", "middle", "inner"] {
             let log = ingest::read(&out, Some(axis)).unwrap();
             assert_eq!(log.len(), 4001, "{axis}");
             assert!(log.meta["test"].contains("hwil"), "{:?}", log.meta);
             assert!(log.meta["load_mechanics"].contains(axis), "{:?}", log.meta);
-            for c in ["coupling_torque_n_m", "actuator_torque_n_m", "true_pos_one_axis"] {
+            for c in [
+                "coupling_torque_n_m",
+                "actuator_torque_n_m",
+                "true_pos_one_axis",
+            ] {
                 assert!(log.column(c).is_some(), "{axis}: no {c}");
             }
-            let (p, d) = (log.column("true_pos").unwrap(), log.column("demand_pos").unwrap());
-            let rms = (p.iter().zip(d).map(|(p, d)| (p - d).powi(2)).sum::<f64>()
-                / p.len() as f64)
+            let (p, d) = (
+                log.column("true_pos").unwrap(),
+                log.column("demand_pos").unwrap(),
+            );
+            let rms = (p.iter().zip(d).map(|(p, d)| (p - d).powi(2)).sum::<f64>() / p.len() as f64)
                 .sqrt();
             let one = log.column("true_pos_one_axis").unwrap();
             let dc = (p.iter().zip(one).map(|(p, d)| (p - d).powi(2)).sum::<f64>()
@@ -333,7 +342,13 @@ mod commands {
         let out = dir.path().join("run.mcap");
         let g = concat!(env!("CARGO_MANIFEST_DIR"), "/../mujoco/data/gimbal.toml");
         let (code, _, err) = fmscope(&[
-            "simulate", "--gimbal", g, "--test", "fig24", "--out", out.to_str().unwrap(),
+            "simulate",
+            "--gimbal",
+            g,
+            "--test",
+            "fig24",
+            "--out",
+            out.to_str().unwrap(),
         ]);
         assert_ne!(code, 0);
         assert!(err.contains("--features mujoco"), "{err}");

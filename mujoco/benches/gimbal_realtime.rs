@@ -37,7 +37,11 @@ fn main() {
         .unwrap();
     let sine = || AxisDemand::test(Procedure::parse("sine 2 5").unwrap());
     let cases: [(&str, [AxisDemand; 3], f64); 3] = [
-        ("sine 2 5 on all three axes, 10 s", [sine(), sine(), sine()], 10.0),
+        (
+            "sine 2 5 on all three axes, 10 s",
+            [sine(), sine(), sine()],
+            10.0,
+        ),
         ("hwil boost_turn_terminal.csv, 4 s", hwil, 4.0),
         ("fig24 (2°), 4 s", fig24(&models, 2.0).0, 4.0),
     ];

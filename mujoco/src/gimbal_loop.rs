@@ -53,7 +53,11 @@ use crate::gimbal::{AXES, Frame, Gimbal};
 const SAME_INSTANT_S: f64 = 1e-9;
 
 /// The load effects the rigid MuJoCo frames do not have.
-const LOAD_EFFECTS: [&str; 3] = ["load_friction", "structural_resonance", "friction_asymmetry"];
+const LOAD_EFFECTS: [&str; 3] = [
+    "load_friction",
+    "structural_resonance",
+    "friction_asymmetry",
+];
 
 /// Why a gimbal file or run is refused.
 #[derive(Debug, thiserror::Error)]
@@ -129,8 +133,14 @@ impl GimbalFile {
             if !(s.mass_kg.is_finite() && s.mass_kg > 0.0) {
                 return Err(bad(format!("mass_kg = {}: expected > 0", s.mass_kg)));
             }
-            if let Some(v) = s.inertia_kg_m2.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-                return Err(bad(format!("inertia_kg_m2 has {v}: expected three values > 0")));
+            if let Some(v) = s
+                .inertia_kg_m2
+                .iter()
+                .find(|v| !(v.is_finite() && **v > 0.0))
+            {
+                return Err(bad(format!(
+                    "inertia_kg_m2 has {v}: expected three values > 0"
+                )));
             }
             let [a, b, c] = s.inertia_kg_m2;
             if a + b < c || b + c < a || a + c < b {
@@ -261,9 +271,7 @@ impl AxisDemand {
     /// Sampled demand, named `label` in the run's `test` metadata.
     pub fn sampled(label: &str, s: SampledDemand) -> Self {
         Self {
-            test: Procedure::Replay {
-                path: label.into(),
-            },
+            test: Procedure::Replay { path: label.into() },
             replay: Some(s),
         }
     }
@@ -357,7 +365,8 @@ pub fn simulate_uncoupled(
     for (m, d) in models.iter().zip(demands) {
         out.push(Simulation::new(m, &d.test, options(d, duration_s))?.run()?);
     }
-    Ok(out.try_into().ok().expect("three axes"))
+    let mut out = out.into_iter();
+    Ok(std::array::from_fn(|_| out.next().expect("three axes")))
 }
 
 /// The gimbal `g` in closed loop: axis `i` runs `models[i]` (controller,
@@ -438,7 +447,8 @@ pub fn simulate(
     for r in results {
         traces.push(r.map_err(EngineError::from)?);
     }
-    let traces: [Trace; 3] = traces.try_into().ok().expect("three axes");
+    let mut traces = traces.into_iter();
+    let traces: [Trace; 3] = std::array::from_fn(|_| traces.next().expect("three axes"));
     let c = shared.coord.lock().unwrap_or_else(|p| p.into_inner());
     // Per controller sample: the physics step starting at its time.
     let fs = models[0].controller.rate_hz;

@@ -61,17 +61,21 @@ impl BodyRates {
             .lines()
             .enumerate()
             .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-        let (_, header) = lines
-            .next()
-            .ok_or_else(|| bad("no header line".into()))?;
+        let (_, header) = lines.next().ok_or_else(|| bad("no header line".into()))?;
         let names: Vec<&str> = header.split(',').map(str::trim).collect();
         let col = |n: &str| {
-            names
-                .iter()
-                .position(|h| *h == n)
-                .ok_or_else(|| bad(format!("no `{n}` column (header: `{header}`); expected t_s, p_deg_s, q_deg_s, r_deg_s")))
+            names.iter().position(|h| *h == n).ok_or_else(|| {
+                bad(format!(
+                    "no `{n}` column (header: `{header}`); expected t_s, p_deg_s, q_deg_s, r_deg_s"
+                ))
+            })
         };
-        let idx = [col("t_s")?, col("p_deg_s")?, col("q_deg_s")?, col("r_deg_s")?];
+        let idx = [
+            col("t_s")?,
+            col("p_deg_s")?,
+            col("q_deg_s")?,
+            col("r_deg_s")?,
+        ];
         let mut cols: [Vec<f64>; 4] = Default::default();
         for (no, line) in lines {
             let fields: Vec<&str> = line.split(',').map(str::trim).collect();
@@ -91,11 +95,17 @@ impl BodyRates {
             }
             let t = &cols[0];
             if t.len() > 1 && t[t.len() - 1] <= t[t.len() - 2] {
-                return Err(bad(format!("line {}: `t_s` is not strictly increasing", no + 1)));
+                return Err(bad(format!(
+                    "line {}: `t_s` is not strictly increasing",
+                    no + 1
+                )));
             }
         }
         if cols[0].len() < 2 {
-            return Err(bad(format!("{} sample(s); at least 2 needed", cols[0].len())));
+            return Err(bad(format!(
+                "{} sample(s); at least 2 needed",
+                cols[0].len()
+            )));
         }
         let [t_s, p_deg_s, q_deg_s, r_deg_s] = cols;
         Ok(Self {
@@ -112,7 +122,11 @@ impl BodyRates {
         let j = self.t_s.partition_point(|&x| x <= t).clamp(1, n - 1);
         let a = ((t - self.t_s[j - 1]) / (self.t_s[j] - self.t_s[j - 1])).clamp(0.0, 1.0);
         let lerp = |y: &[f64]| (y[j - 1] + a * (y[j] - y[j - 1])) * DEG;
-        [lerp(&self.p_deg_s), lerp(&self.q_deg_s), lerp(&self.r_deg_s)]
+        [
+            lerp(&self.p_deg_s),
+            lerp(&self.q_deg_s),
+            lerp(&self.r_deg_s),
+        ]
     }
 
     /// The gimbal's demands (outer ψ, middle θ, inner φ), sampled every
@@ -131,7 +145,11 @@ impl BodyRates {
             [p + st / ct * u, q * cf - r * sf, u / ct]
         };
         let mut e = [0.0_f64; 3];
-        let (mut t_s, mut ang, mut rate) = (Vec::new(), [(); 3].map(|_| Vec::new()), [(); 3].map(|_| Vec::new()));
+        let (mut t_s, mut ang, mut rate) = (
+            Vec::new(),
+            [(); 3].map(|_| Vec::new()),
+            [(); 3].map(|_| Vec::new()),
+        );
         for k in 0..=n {
             let t = t0 + k as f64 * dt_s;
             if e[1].abs() > MAX_PITCH_DEG * DEG {
@@ -156,7 +174,9 @@ impl BodyRates {
             let k2 = f(t + 0.5 * h, add(e, k1, 0.5 * h));
             let k3 = f(t + 0.5 * h, add(e, k2, 0.5 * h));
             let k4 = f(t + h, add(e, k3, h));
-            e = std::array::from_fn(|i| e[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+            e = std::array::from_fn(|i| {
+                e[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            });
         }
         let names = ["outer ψ", "middle θ", "inner φ"];
         Ok(std::array::from_fn(|axis| {

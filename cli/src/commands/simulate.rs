@@ -125,7 +125,9 @@ fn gimbal(file: &Path, test: &str, duration_s: Option<f64>, out: &Path) -> anyho
     let spec =
         GimbalFile::from_toml(&text).with_context(|| format!("gimbal file {}", file.display()))?;
     let dir = file.parent().unwrap_or(Path::new("."));
-    let models = spec.axis_models(dir, |p| std::fs::read_to_string(p).map_err(|e| e.to_string()))?;
+    let models = spec.axis_models(dir, |p| {
+        std::fs::read_to_string(p).map_err(|e| e.to_string())
+    })?;
     let words: Vec<&str> = test.split_whitespace().collect();
     let demands: [AxisDemand; 3] = match words.as_slice() {
         ["hwil", path] => {
@@ -141,7 +143,9 @@ fn gimbal(file: &Path, test: &str, duration_s: Option<f64>, out: &Path) -> anyho
                     .parse::<f64>()
                     .ok()
                     .filter(|a| a.is_finite() && *a > 0.0)
-                    .with_context(|| format!("--test \"{test}\": AMP_DEG `{a}` is not a number > 0"))?,
+                    .with_context(|| {
+                        format!("--test \"{test}\": AMP_DEG `{a}` is not a number > 0")
+                    })?,
                 _ => anyhow::bail!("--test \"{test}\": expected `fig24 [AMP_DEG]`"),
             };
             let (d, f) = hwil::fig24(&models, amp_deg);

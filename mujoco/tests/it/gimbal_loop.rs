@@ -3,8 +3,7 @@
 
 use fmscope_mujoco::gimbal::{Frame, Gimbal, GimbalDynamics};
 use fmscope_mujoco::gimbal_loop::{
-    AxisDemand, GimbalError, GimbalFile, simulate, simulate_uncoupled, sized_axis_model,
-    summarise,
+    AxisDemand, GimbalError, GimbalFile, simulate, simulate_uncoupled, sized_axis_model, summarise,
 };
 use fmscope_plant::{Model, Procedure, SampledDemand};
 
@@ -164,14 +163,21 @@ fn val_gimbal_loop_gyroscopic_torque_moves_the_middle_axis_as_an_offset_would() 
 fn regress_gimbal_file_bad_input_is_named() {
     let ok = "[outer]\nmass_kg = 1\ninertia_kg_m2 = [1, 1, 1]\n[middle]\nmass_kg = 1\ninertia_kg_m2 = [1, 1, 1]\n[inner]\nmass_kg = 1\ninertia_kg_m2 = [1, 1, 1]\n";
     assert!(GimbalFile::from_toml(ok).is_ok());
-    let e = GimbalFile::from_toml(&ok.replace("[1, 1, 1]\n[inner]", "[1, 1, 3]\n[inner]"))
-        .unwrap_err();
+    let e =
+        GimbalFile::from_toml(&ok.replace("[1, 1, 1]\n[inner]", "[1, 1, 3]\n[inner]")).unwrap_err();
     assert!(
         matches!(&e, GimbalError::Axis { axis: "middle", reason } if reason.contains("triangle")),
         "{e}"
     );
-    let e = GimbalFile::from_toml(&ok.replace("mass_kg = 1\ninertia_kg_m2 = [1, 1, 1]\n[middle]", "mass_kg = -1\ninertia_kg_m2 = [1, 1, 1]\n[middle]")).unwrap_err();
-    assert!(e.to_string().contains("outer") && e.to_string().contains("mass_kg"), "{e}");
+    let e = GimbalFile::from_toml(&ok.replace(
+        "mass_kg = 1\ninertia_kg_m2 = [1, 1, 1]\n[middle]",
+        "mass_kg = -1\ninertia_kg_m2 = [1, 1, 1]\n[middle]",
+    ))
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("outer") && e.to_string().contains("mass_kg"),
+        "{e}"
+    );
     let g = gimbal();
     let mut m = models(&g);
     m[2].add_effect("load_friction").unwrap();
@@ -181,5 +187,8 @@ fn regress_gimbal_file_bad_input_is_named() {
         AxisDemand::hold(0.1),
     ];
     let e = simulate(&g, &m, &d, Some(0.1)).err().unwrap();
-    assert!(e.to_string().contains("inner") && e.to_string().contains("load_friction"), "{e}");
+    assert!(
+        e.to_string().contains("inner") && e.to_string().contains("load_friction"),
+        "{e}"
+    );
 }

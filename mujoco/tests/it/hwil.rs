@@ -28,9 +28,9 @@ fn val_hwil_angles_are_the_euler_angles_of_the_body_rotation() {
         f64::from(u8::from(i == j)) + s * kx[i][j] + (1.0 - c) * kk
     };
     let want = [
-        r(1, 0).atan2(r(0, 0)),  // ψ, outer
-        (-r(2, 0)).asin(),       // θ, middle
-        r(2, 1).atan2(r(2, 2)),  // φ, inner
+        r(1, 0).atan2(r(0, 0)), // ψ, outer
+        (-r(2, 0)).asin(),      // θ, middle
+        r(2, 1).atan2(r(2, 2)), // φ, inner
     ];
     for (axis, want) in d.iter().zip(want) {
         let s = axis.replay.as_ref().unwrap();
@@ -45,7 +45,10 @@ fn val_hwil_angles_are_the_euler_angles_of_the_body_rotation() {
 /// 180°/s in the midcourse roll, q and r 120°/s in the weave).
 #[test]
 fn regress_hwil_committed_profile_reads() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/hwil/boost_turn_terminal.csv");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/hwil/boost_turn_terminal.csv"
+    );
     let text = std::fs::read_to_string(path).unwrap();
     let b = BodyRates::from_csv(&text, path).unwrap();
     assert_eq!(b.t_s.len(), 801);
