@@ -27,4 +27,8 @@
 pub mod engine;
 #[cfg(feature = "engine")]
 pub mod gimbal;
+#[cfg(feature = "engine")]
+pub mod gimbal_loop;
+#[cfg(feature = "engine")]
+pub mod hwil;
 pub mod mjcf;
