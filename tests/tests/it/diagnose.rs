@@ -193,12 +193,11 @@ fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
 ///
 /// KNOWN FAILURE (measured 2026-12-15): round 1 finds `load_friction`
 /// (0.2008 -> 0.0017, −99.1 %, the load's floor) and round 2
-/// `valve_stiction` (0.8054 -> 0.0783, −90.3 %, its levels fitted on the
-/// stick-slip shooting); round 3 adds nothing (the best, `internal_leakage`,
-/// cuts 6.4 %), but the valve's 0.078 stays above `max_adequate_error`
+/// `valve_stiction` (0.8054 -> 0.0783, −90.3 %); round 3 adds nothing (no
+/// candidate counts), but the valve's 0.078 stays above `max_adequate_error`
 /// (0.05), so the verdict is `missing_effect`, not `adequate`: the 50 ms
 /// error measure is a needle in the stick-slip levels. (Before the
-/// stick-slip shooting, stiction stopped at 0.138 and round 3 added a
+/// stick-slip fit on two measures, stiction stopped at 0.138 and round 3 added a
 /// spurious `valve_null_bias`; before the load subsystem located its
 /// stick-slip events, a `structural_resonance`.) Ignored until the valve's
 /// measure reaches its floor; run it with `--ignored`.
