@@ -1,6 +1,9 @@
 //! Probe: the short-horizon, spool-restarted valve cost around a hidden
 //! stiction, from the truth's other parameters and from the baseline fit's.
-use fmscope_analysis::fit::{Subsystem, add_effect_for_fit, subsystem_cost_restarted};
+use fmscope_analysis::fit::{
+    Shooting, Spool, Subsystem, add_effect_for_fit, subsystem_cost_restarted,
+};
+use fmscope_plant::Model;
 use fmscope_tests::*;
 
 fn main() {
@@ -24,6 +27,21 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(0.0025);
+    // The cost of `m` with `set` on the fitting runs, restarted every `h`
+    // with the spool.
+    let cost = |m: &Model, set: &[(&str, f64)]| -> f64 {
+        let shooting = Shooting {
+            horizon_s: h,
+            spool: Spool::AtRestarts,
+        };
+        subsystem_cost_restarted(
+            &m.with_params(set).unwrap(),
+            Subsystem::Valve,
+            &fit_runs,
+            shooting,
+        )
+        .unwrap()
+    };
     for b in [3e8, 6e8, 9e8, 1.1e9, 1.2e9, 1.3e9, 1.6e9] {
         for q in [36.0, 38.0, 40.0, 42.0] {
             let set = [
@@ -32,26 +50,7 @@ fn main() {
                 ("actuator.bulk_modulus_pa", b),
                 ("valve.rated_flow_lpm", q),
             ];
-            let ct = subsystem_cost_restarted(
-                &truth.with_params(&set).unwrap(),
-                Subsystem::Valve,
-                &fit_runs,
-                fmscope_analysis::fit::Shooting {
-                    horizon_s: h,
-                    spool: fmscope_analysis::fit::Spool::AtRestarts,
-                },
-            )
-            .unwrap();
-            let cb = subsystem_cost_restarted(
-                &base.with_params(&set).unwrap(),
-                Subsystem::Valve,
-                &fit_runs,
-                fmscope_analysis::fit::Shooting {
-                    horizon_s: h,
-                    spool: fmscope_analysis::fit::Spool::AtRestarts,
-                },
-            )
-            .unwrap();
+            let (ct, cb) = (cost(&truth, &set), cost(&base, &set));
             println!("beta {b:.2e} q {q}: truth-others {ct:.4e}  baseline-others {cb:.4e}");
         }
     }
@@ -62,26 +61,7 @@ fn main() {
                 ("effects.valve_stiction.static_frac", l),
                 ("effects.valve_stiction.coulomb_frac", l * ratio),
             ];
-            let ct = subsystem_cost_restarted(
-                &truth.with_params(&set).unwrap(),
-                Subsystem::Valve,
-                &fit_runs,
-                fmscope_analysis::fit::Shooting {
-                    horizon_s: h,
-                    spool: fmscope_analysis::fit::Spool::AtRestarts,
-                },
-            )
-            .unwrap();
-            let cb = subsystem_cost_restarted(
-                &base.with_params(&set).unwrap(),
-                Subsystem::Valve,
-                &fit_runs,
-                fmscope_analysis::fit::Shooting {
-                    horizon_s: h,
-                    spool: fmscope_analysis::fit::Spool::AtRestarts,
-                },
-            )
-            .unwrap();
+            let (ct, cb) = (cost(&truth, &set), cost(&base, &set));
             println!(
                 "ratio {ratio} static {l:.5}: truth-others {ct:.4e}  baseline-others {cb:.4e}"
             );
