@@ -231,26 +231,14 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
     };
     // The spool command of each drive sample, through the `two_parameter`
     // stiction map when that form is on (the same map, start and order as
-    // `Simulation`).
-    // The stuck command is updated sample by sample, so that a spool
-    // restart can move it.
+    // `Simulation`), updated sample by sample so that a spool restart can
+    // move the stuck command.
     let command = |drive: f64| drive / drive_limit + valve.bias;
     let mut stuck: Vec<f64> = Vec::with_capacity(n);
     let mut x_s = valve
         .command_stiction
         .map_or(0.0, |st| st.at_rest(valve.bias));
     let half_window = ((SPOOL_RESTART_HALF_WINDOW_S / period).round() as usize).max(1);
-    // Where the measured flow balance puts the spool at sample `k`.
-    let flow_spool = |k: usize| -> f64 {
-        let Some((dp, _)) = run.dp_restart else {
-            return f64::NAN;
-        };
-        let pl = dp[k] * BAR;
-        let q = local_slope(dp, k, half_window) * BAR / period / act.four_beta_over_vt
-            + act.dm * run.rate_deg_s[k] * DEG
-            + act.ctp * pl;
-        valve.spool_for_flow(q, pl)
-    };
     let rate = |k: usize, a: f64| -> f64 {
         let k1 = (k + 1).min(n - 1);
         (run.rate_deg_s[k] + a * (run.rate_deg_s[k1] - run.rate_deg_s[k])) * DEG
@@ -269,7 +257,12 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
             s[2] += shift;
             s[3] += shift;
             if run.spool_restart == SpoolRestart::AtRestarts {
-                let x = flow_spool(k);
+                // Where the measured flow balance puts the spool.
+                let pl = dp[k] * BAR;
+                let q = local_slope(dp, k, half_window) * BAR / period / act.four_beta_over_vt
+                    + act.dm * run.rate_deg_s[k] * DEG
+                    + act.ctp * pl;
+                let x = valve.spool_for_flow(q, pl);
                 if x.is_finite() {
                     s[0] = x;
                     // The frictionless spool of the `two_parameter` form

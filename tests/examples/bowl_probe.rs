@@ -1,7 +1,7 @@
 //! Probe: the short-horizon, spool-restarted valve cost around a hidden
 //! stiction, from the truth's other parameters and from the baseline fit's.
 use fmscope_analysis::fit::{
-    Shooting, Spool, Subsystem, add_effect_for_fit, subsystem_cost_restarted,
+    Shooting, SpoolRestart, Subsystem, add_effect_for_fit, subsystem_cost_restarted,
 };
 use fmscope_plant::Model;
 use fmscope_tests::*;
@@ -32,7 +32,7 @@ fn main() {
     let cost = |m: &Model, set: &[(&str, f64)]| -> f64 {
         let shooting = Shooting {
             horizon_s: h,
-            spool: Spool::AtRestarts,
+            spool: SpoolRestart::AtRestarts,
         };
         subsystem_cost_restarted(
             &m.with_params(set).unwrap(),

@@ -13,14 +13,14 @@ fn main() {
             "50 ms+spool",
             Shooting {
                 horizon_s: 0.05,
-                spool: fmscope_analysis::fit::Spool::AtRestarts,
+                spool: fmscope_analysis::fit::SpoolRestart::AtRestarts,
             },
         ),
         (
             "10 ms+spool",
             Shooting {
                 horizon_s: 0.01,
-                spool: fmscope_analysis::fit::Spool::AtRestarts,
+                spool: fmscope_analysis::fit::SpoolRestart::AtRestarts,
             },
         ),
         ("2.5 ms+spool", Shooting::STICK_SLIP),

@@ -39,7 +39,7 @@ fn main() {
             &fit_runs,
             fmscope_analysis::fit::Shooting {
                 horizon_s: 0.01,
-                spool: fmscope_analysis::fit::Spool::AtRestarts,
+                spool: fmscope_analysis::fit::SpoolRestart::AtRestarts,
             },
         )
         .unwrap();

@@ -23,7 +23,8 @@
 
 use std::collections::BTreeMap;
 
-use fmscope_plant::subsystem::{LoadRun, SpoolRestart, ValveRun, simulate_load, simulate_valve};
+pub use fmscope_plant::subsystem::SpoolRestart;
+use fmscope_plant::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve};
 use fmscope_plant::{Biquad, Model, Procedure, RunOptions, SampledDemand, Simulation, Structure};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -204,18 +205,8 @@ pub const SUBSYSTEM_RESTART_S: f64 = 0.05;
 pub struct Shooting {
     /// Restart horizon [s].
     pub horizon_s: f64,
-    /// How the valve's spool is restarted from the measured flow balance
-    /// (`fmscope_plant::subsystem::SpoolRestart`).
-    pub spool: Spool,
-}
-
-/// The spool restart of a [`Shooting`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Spool {
-    /// The spool runs on.
-    Off,
-    /// Put where the flow says at every Δp restart.
-    AtRestarts,
+    /// How the valve's spool is restarted from the measured flow balance.
+    pub spool: SpoolRestart,
 }
 
 impl Shooting {
@@ -224,7 +215,7 @@ impl Shooting {
     /// spool running on.
     pub const STANDARD: Shooting = Shooting {
         horizon_s: SUBSYSTEM_RESTART_S,
-        spool: Spool::Off,
+        spool: SpoolRestart::Off,
     };
 
     /// The fit of a valve stiction (either form): Δp and spool restarted
@@ -242,22 +233,8 @@ impl Shooting {
     /// stiction on both and keeps the one of lower standard cost.
     pub const STICK_SLIP: Shooting = Shooting {
         horizon_s: 0.0025,
-        spool: Spool::AtRestarts,
+        spool: SpoolRestart::AtRestarts,
     };
-
-    /// [`Self::STANDARD`] with another horizon [s].
-    pub fn every(horizon_s: f64) -> Shooting {
-        Shooting {
-            horizon_s,
-            ..Self::STANDARD
-        }
-    }
-}
-
-impl Default for Shooting {
-    fn default() -> Self {
-        Self::STANDARD
-    }
 }
 
 /// A restart horizon `restart_s` [s] in samples at `fs_hz` (at least 1).
@@ -393,10 +370,7 @@ pub fn predict_restarted(
                     rate_deg_s: &rate,
                     initial_dp_bar: dp[0],
                     dp_restart: Some((dp, restart_samples(restart_s, fs))),
-                    spool_restart: match shooting.spool {
-                        Spool::Off => SpoolRestart::Off,
-                        Spool::AtRestarts => SpoolRestart::AtRestarts,
-                    },
+                    spool_restart: shooting.spool,
                 },
             )?;
             Ok(vec![Prediction {
@@ -1018,8 +992,8 @@ pub fn at_prior_start(model: &Model, effect: &str, sub: Subsystem) -> Result<Opt
 /// in `with`.
 ///
 /// A valve stiction is fitted twice, on [`Shooting::STICK_SLIP`] restarts
-/// and on `opts.shooting`, each from its own cheapest starts, and the fit of
-/// lower cost on `opts.shooting` wins (the measure the diagnosis scores);
+/// and on the standard ones, each from its own cheapest starts, and the fit
+/// of lower standard cost wins (the measure the diagnosis scores);
 /// the warnings say which. Its `cost_end` is on the measure it was fitted
 /// on.
 pub fn fit_added_effect(
@@ -1070,29 +1044,30 @@ pub fn fit_added_effect_in(
     };
     // (start, whether from the pre-fit values, form, fitted on the stick-slip measure)
     let mut starts: Vec<(Model, bool, usize, bool)> = Vec::new();
-    for &stick_slip in measures {
-        let o = FitOptions {
-            stick_slip,
-            ..*opts
+    for (fi, form) in forms.iter().enumerate() {
+        let w = if form.is_empty() {
+            with.clone()
+        } else {
+            let set: Vec<(String, String)> = form
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect();
+            let mut m = Model::from_toml_with(&with.to_toml(), &set, &[])?;
+            m.fit = with.fit.clone();
+            m
         };
-        for (fi, form) in forms.iter().enumerate() {
-            let w = if form.is_empty() {
-                with.clone()
-            } else {
-                let set: Vec<(String, String)> = form
-                    .iter()
-                    .map(|(k, v)| (k.to_string(), v.to_string()))
-                    .collect();
-                let mut m = Model::from_toml_with(&with.to_toml(), &set, &[])?;
-                m.fit = with.fit.clone();
-                m
-            };
-            let prior = at_prior_start(&w, effect, sub)?;
-            for (base, is_prior) in [(Some(w), false), (prior, true)] {
-                let Some(base) = base else { continue };
-                for m in effect_starts(&base, effect)? {
-                    starts.push((m, is_prior, fi, stick_slip));
+        let prior = at_prior_start(&w, effect, sub)?;
+        for (base, is_prior) in [(Some(w), false), (prior, true)] {
+            let Some(base) = base else { continue };
+            let fixed = effect_starts(&base, effect)?;
+            for &stick_slip in measures {
+                for m in &fixed {
+                    starts.push((m.clone(), is_prior, fi, stick_slip));
                 }
+                let o = FitOptions {
+                    stick_slip,
+                    ..*opts
+                };
                 let shooting = fit_shooting(&base, sub, &o);
                 if let Some(m) = stick_slip_start(&base, effect, sub, runs, shooting)? {
                     starts.push((m, is_prior, fi, stick_slip));
@@ -1146,7 +1121,7 @@ pub fn fit_added_effect_in(
         match fit_subsystem(&starts[i].0, sub, runs, &o, progress) {
             Ok((m, r)) => {
                 let c = if measures.len() > 1 {
-                    subsystem_cost_restarted(&m, sub, runs, opts.shooting)
+                    subsystem_cost_restarted(&m, sub, runs, Shooting::STANDARD)
                         .ok()
                         .filter(|c| c.is_finite())
                         .unwrap_or(f64::INFINITY)
@@ -1242,12 +1217,9 @@ pub struct FitOptions {
     /// |correlation| between two parameters above which they are reported
     /// as not separately identifiable (default 0.95).
     pub max_correlation: f64,
-    /// How the valve and load are restarted from the measurement in the
-    /// cost (default [`Shooting::STANDARD`]).
-    pub shooting: Shooting,
     /// A valve stiction fitted on [`Shooting::STICK_SLIP`] restarts instead
-    /// of `shooting` (default false; [`fit_added_effect`] fits a stiction on
-    /// both).
+    /// of [`Shooting::STANDARD`] (default false; [`fit_added_effect`] fits a
+    /// stiction on both).
     pub stick_slip: bool,
 }
 
@@ -1257,7 +1229,6 @@ impl Default for FitOptions {
             max_iterations: 30,
             rel_tolerance: 1e-6,
             max_correlation: 0.95,
-            shooting: Shooting::STANDARD,
             stick_slip: false,
         }
     }
@@ -1378,12 +1349,12 @@ fn cost(r: &[f64]) -> f64 {
 }
 
 /// The restarts `sub` is fitted with: [`Shooting::STICK_SLIP`] for a valve
-/// with `valve_stiction` on when `opts.stick_slip`, else `opts.shooting`.
+/// with `valve_stiction` on when `opts.stick_slip`, else the standard ones.
 pub fn fit_shooting(model: &Model, sub: Subsystem, opts: &FitOptions) -> Shooting {
     if opts.stick_slip && sub == Subsystem::Valve && model.effect("valve_stiction").is_some() {
         Shooting::STICK_SLIP
     } else {
-        opts.shooting
+        Shooting::STANDARD
     }
 }
 
