@@ -888,6 +888,78 @@ pub fn stick_slip_start(
     ])?))
 }
 
+/// A valve stiction's two levels polished on the standard restarts: the
+/// breakaway level (stick band) and then the sliding/breakaway ratio
+/// scanned ±1.5 % in 0.1 % steps around `model`'s, the other held, the
+/// level of least [`Shooting::STANDARD`] cost kept, up to three rounds
+/// while one still gains. On the table's own stick-slip that cost is a
+/// needle about 0.1 % wide (0.1 % off costs 1.3–6× the table's levels,
+/// 1 % off 23–72×: `cargo run -p fmscope-tests --example needle_probe`),
+/// narrower than a least-squares step can land on, while the stick-slip
+/// restarts' bowl ([`Shooting::STICK_SLIP`]) puts its least within about
+/// 1 % of it. About 190 simulations of the subsystem at most. Returns the
+/// polished model (the same when nothing gains) and its standard cost.
+pub fn polish_stiction_levels(model: &Model, runs: &[RunData]) -> Result<(Model, f64)> {
+    const LEVEL: &str = "effects.valve_stiction.static_frac";
+    const SLIDING: &str = "effects.valve_stiction.coulomb_frac";
+    let sub = Subsystem::Valve;
+    let bounds = |path: &str| {
+        model
+            .fit
+            .free
+            .iter()
+            .find(|f| f.path == path)
+            .map(|f| (f.min, f.max))
+    };
+    let (Some(lb), Some(sb)) = (bounds(LEVEL), bounds(SLIDING)) else {
+        let c = subsystem_cost(model, sub, runs)?;
+        return Ok((model.clone(), c));
+    };
+    let eval = |level: f64, sliding: f64| -> f64 {
+        if !(lb.0..=lb.1).contains(&level) || !(sb.0..=sb.1).contains(&sliding) || sliding > level
+        {
+            return f64::INFINITY;
+        }
+        model
+            .with_params(&[(LEVEL, level), (SLIDING, sliding)])
+            .ok()
+            .and_then(|m| subsystem_cost(&m, sub, runs).ok())
+            .filter(|c| c.is_finite())
+            .unwrap_or(f64::INFINITY)
+    };
+    let (mut level, mut sliding) = (model.param(LEVEL)?, model.param(SLIDING)?);
+    let mut best = eval(level, sliding);
+    for _ in 0..3 {
+        let before = best;
+        let (l0, r0) = (level, sliding / level.max(f64::MIN_POSITIVE));
+        for k in -15..=15 {
+            let l = l0 * (1.0 + 0.001 * f64::from(k));
+            let c = eval(l, r0 * l);
+            if c < best {
+                (best, level, sliding) = (c, l, r0 * l);
+            }
+        }
+        let s0 = sliding;
+        for k in -15..=15 {
+            let s = s0 * (1.0 + 0.001 * f64::from(k));
+            let c = eval(level, s);
+            if c < best {
+                (best, sliding) = (c, s);
+            }
+        }
+        if best >= before {
+            break;
+        }
+    }
+    if !best.is_finite() {
+        return Err(AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: "the stiction levels cannot be simulated near their fitted values".into(),
+        });
+    }
+    Ok((model.with_params(&[(LEVEL, level), (SLIDING, sliding)])?, best))
+}
+
 /// [`fit_subsystem`] from the `max_fits` of `starts` (the same model at
 /// different parameter values) whose cost is lowest before fitting; the fit
 /// of lowest final cost, with a note of which start it came from when there
@@ -994,8 +1066,11 @@ pub fn at_prior_start(model: &Model, effect: &str, sub: Subsystem) -> Result<Opt
 /// A valve stiction is fitted twice, on [`Shooting::STICK_SLIP`] restarts
 /// and on the standard ones, each from its own cheapest starts, and the fit
 /// of lower standard cost wins (the measure the diagnosis scores);
-/// the warnings say which. Its `cost_end` is on the measure it was fitted
-/// on.
+/// the warnings say which. Before that comparison each stick-slip fit has
+/// its two levels polished onto the standard measure's needle
+/// ([`polish_stiction_levels`]; on the demo's sticky valve this takes the
+/// held-out valve error from 0.109 to 0.036). Its `cost_end` is on the
+/// measure it was fitted on.
 pub fn fit_added_effect(
     with: &Model,
     effect: &str,
@@ -1119,8 +1194,19 @@ pub fn fit_added_effect_in(
             ..*opts
         };
         match fit_subsystem(&starts[i].0, sub, runs, &o, progress) {
-            Ok((m, r)) => {
-                let c = if measures.len() > 1 {
+            Ok((mut m, mut r)) => {
+                let c = if measures.len() > 1 && starts[i].3 {
+                    // Near the table's levels: polished onto the standard
+                    // measure's needle.
+                    match polish_stiction_levels(&m, runs) {
+                        Ok((polished, c)) => {
+                            note_polish(&m, &polished, &mut r);
+                            m = polished;
+                            c
+                        }
+                        Err(_) => f64::INFINITY,
+                    }
+                } else if measures.len() > 1 {
                     subsystem_cost_restarted(&m, sub, runs, Shooting::STANDARD)
                         .ok()
                         .filter(|c| c.is_finite())
@@ -1172,6 +1258,27 @@ pub fn fit_added_effect_in(
         p.start = with.param(&p.path)?;
     }
     Ok((m, r))
+}
+
+/// `r`'s values set to `after`'s where a polish moved them from `before`'s,
+/// with a warning that says by how much.
+fn note_polish(before: &Model, after: &Model, r: &mut FitResult) {
+    let mut moved = Vec::new();
+    for p in r.params.iter_mut() {
+        let (Ok(a), Ok(b)) = (after.param(&p.path), before.param(&p.path)) else {
+            continue;
+        };
+        if a != b {
+            p.value = a;
+            moved.push(format!("{} {:+.2} %", p.path, 100.0 * (a / b - 1.0)));
+        }
+    }
+    if !moved.is_empty() {
+        r.warnings.push(format!(
+            "polished on the standard restarts after the stick-slip fit: {}",
+            moved.join(", ")
+        ));
+    }
 }
 
 /// One fitted parameter.

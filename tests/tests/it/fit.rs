@@ -467,3 +467,45 @@ fn val_the_stick_slip_cost_is_a_bowl_around_the_tables_levels() {
     eprintln!("50 ms cost: +1 % {needle:.0}× the table's");
     assert!(needle > 100.0, "{needle}");
 }
+
+/// The polish onto the standard measure's needle: from the table's
+/// stiction levels put 0.8 % (breakaway) and 0.6 % (sliding) off, about
+/// where the stick-slip bowl's least lies, everything else at the table's,
+/// `polish_stiction_levels` lands within 0.3 % of both levels (three
+/// scan steps; the needle is about 0.1 % wide) and at a standard cost
+/// within 1.5× the table's own (at the start it is over 5×); with the
+/// stiction levels not free it changes nothing.
+#[test]
+fn val_stiction_levels_are_polished_onto_the_standard_needle() {
+    use fmscope_analysis::fit::{polish_stiction_levels, subsystem_cost};
+    let (ls, lc) = (
+        "effects.valve_stiction.static_frac",
+        "effects.valve_stiction.coulomb_frac",
+    );
+    let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
+        .with_params(&[(ls, 0.02), (lc, 0.012)])
+        .unwrap();
+    let (_, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+    let own = subsystem_cost(&truth, Subsystem::Valve, &fit_runs).unwrap();
+    let mut off = truth
+        .with_params(&[(ls, 0.02 * 1.008), (lc, 0.012 * 0.994)])
+        .unwrap();
+    let before = subsystem_cost(&off, Subsystem::Valve, &fit_runs).unwrap();
+    // Not free: left as it is.
+    let (same, c) = polish_stiction_levels(&off, &fit_runs).unwrap();
+    assert_eq!(same.param(ls).unwrap(), off.param(ls).unwrap());
+    assert_eq!(c, before);
+    off.fit.free = vec![free(ls, 0.0, 0.1), free(lc, 0.0, 0.1)];
+    let (p, after) = polish_stiction_levels(&off, &fit_runs).unwrap();
+    let (dl, dc) = (p.param(ls).unwrap() / 0.02 - 1.0, p.param(lc).unwrap() / 0.012 - 1.0);
+    eprintln!(
+        "start {:.2}× the table's cost, polished {:.2}×; levels {:+.2} %, {:+.2} %",
+        before / own,
+        after / own,
+        100.0 * dl,
+        100.0 * dc
+    );
+    assert!(before > 5.0 * own, "{before} {own}");
+    assert!(after < 1.5 * own, "{after} {own}");
+    assert!(dl.abs() < 0.003 && dc.abs() < 0.003, "{dl} {dc}");
+}
