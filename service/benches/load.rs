@@ -4,7 +4,9 @@
 //! concurrent reads (run list, run detail, metrics); prints a table of
 //! throughput and p50/p99 latency, and checks that nothing was lost.
 //!
-//! `cargo bench -p fmscope-service --bench load [-- --uploads 16 --mb 10 --read-s 60 --readers 8]`
+//! `cargo bench -p fmscope-service --bench load [-- --uploads 16 --mb 10 --read-s 60 --readers 8]
+//! [--catalog postgres://USER@HOST:PORT/DB]` (an empty database: the
+//! catalog of the run; default a SQLite file in a temporary directory).
 
 use std::io::Read;
 use std::sync::{Arc, Mutex};
@@ -21,6 +23,12 @@ fn arg(name: &str, default: f64) -> f64 {
 
 /// A CSV log of about `mb` MB: a 1 Hz sine demand and a lagging response,
 /// offset by `k` so that every file is different.
+fn string_arg(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    let i = args.iter().position(|a| a == name)?;
+    args.get(i + 1).cloned()
+}
+
 fn csv_log(k: usize, mb: f64) -> Vec<u8> {
     let mut s =
         String::from("# table: bench\n# axis: inner\n# test: sine 1 Hz\nt,demand_pos,pos\n");
@@ -48,8 +56,19 @@ fn main() {
     let read_s = arg("--read-s", 60.0);
     let readers = arg("--readers", 8.0) as usize;
     let dir = tempfile::tempdir().unwrap();
-    let token = fmscope_service::create_token(dir.path(), fmscope_service::Scope::Write).unwrap();
+    let catalog = string_arg("--catalog");
+    let token = fmscope_service::create_token(
+        dir.path(),
+        catalog.as_deref(),
+        fmscope_service::Scope::Write,
+    )
+    .unwrap();
+    eprintln!(
+        "catalog: {}",
+        catalog.as_deref().unwrap_or("SQLite in a temporary directory")
+    );
     let mut config = fmscope_service::Config::new(dir.path().to_path_buf());
+    config.catalog = catalog;
     config.listen = "127.0.0.1:0".parse().unwrap();
     config.rate_per_s = 1e6;
     let (tx, rx) = std::sync::mpsc::channel();

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, OpenApi, ToSchema};
 
 use crate::App;
-use crate::catalog::{Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
+use crate::catalog::{Catalog, Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
 
 /// An error answer: a status and `{"error": message}`.
 #[derive(Debug)]
@@ -545,7 +545,7 @@ pub async fn run_rrd(
         if app2.catalog.run(id)?.is_none() {
             return Err(not_found("run", id));
         }
-        let run = crate::jobs::load_run(&app2.catalog, &app2.store, id)?;
+        let run = crate::jobs::load_run(&*app2.catalog, &app2.store, id)?;
         let runs = [run];
         let scene = fmscope_viewer::Scene::compute(&runs, &[], &Default::default());
         let tmp = app2.store.tmp_path("rrd");

@@ -1,12 +1,16 @@
-//! Jobs: fit, validate and diagnose against a stored model, run by a pool
-//! of worker threads that claim them from the catalog one at a time. A
-//! job's report, recording and fitted model are stored when it finishes;
-//! a job that was running when the server stopped is queued again at the
-//! next start and runs from the beginning (the analysis is deterministic,
-//! so it comes to the same result).
+//! Jobs: fit, validate and diagnose against a stored model, run by worker
+//! threads that claim them from the catalog one at a time: the threads of
+//! a server, or of `fmscope serve --worker` processes on other machines
+//! sharing a PostgreSQL catalog. A job's report, recording and fitted
+//! model are stored when it finishes. While a job runs, its worker renews
+//! the job's lease every third of the lease; a job whose worker died is
+//! run again from the beginning (the analysis is deterministic, so it
+//! comes to the same result): on one machine because the next start
+//! queues it again, on a shared catalog because its lease runs out and
+//! another worker claims it.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
@@ -15,7 +19,7 @@ use fmscope_analysis::fit::{FitOptions, RunData};
 use fmscope_analysis::validate::ValidateOptions;
 use fmscope_plant::Model;
 
-use crate::catalog::{Catalog, Job};
+use crate::catalog::{Catalog, Claim, Job};
 use crate::store::Store;
 use fmscope_glue as glue;
 
@@ -46,32 +50,55 @@ impl Bell {
 
 /// What the workers need.
 pub struct Ctx {
-    pub catalog: Arc<Catalog>,
+    pub catalog: Arc<dyn Catalog>,
     pub store: Store,
     pub bell: Arc<Bell>,
+    /// How long a running job's lease lasts without a heartbeat before
+    /// another worker may claim it (shared catalogs only).
+    pub lease: Duration,
 }
 
-/// Starts `n` worker threads named `{name}-{k}`.
-pub fn spawn_workers(ctx: Arc<Ctx>, name: &str, n: usize) {
-    for k in 0..n {
-        let ctx = ctx.clone();
-        let me = format!("{name}-{k}");
-        std::thread::Builder::new()
-            .name(me.clone())
-            .spawn(move || worker(&ctx, &me))
-            .expect("a worker thread");
-    }
+/// This process's name for workers: `host:pid`, unique across the
+/// machines that share a catalog.
+pub fn process_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "host".into());
+    format!("{host}:{}", std::process::id())
+}
+
+/// Starts `n` worker threads named `{name}/worker-{k}`.
+pub fn spawn_workers(ctx: Arc<Ctx>, name: &str, n: usize) -> Vec<std::thread::JoinHandle<()>> {
+    (0..n)
+        .map(|k| {
+            let ctx = ctx.clone();
+            let me = format!("{name}/worker-{k}");
+            std::thread::Builder::new()
+                .name(format!("worker-{k}"))
+                .spawn(move || worker(&ctx, &me))
+                .expect("a worker thread")
+        })
+        .collect()
 }
 
 fn worker(ctx: &Ctx, me: &str) {
     let mut seen = 0;
     loop {
-        match ctx.catalog.claim_job(me) {
+        match ctx.catalog.claim_job(me, ctx.lease) {
             Ok(Some(job)) => {
-                let id = job.id;
-                let outcome = run_job(ctx, &job).map_err(|e| format!("{e:#}"));
-                if let Err(e) = ctx.catalog.finish_job(id, outcome) {
-                    eprintln!("job {id}: storing the outcome failed: {e:#}");
+                let claim = Claim::of(&job);
+                let outcome = with_heartbeat(ctx, &claim, || {
+                    run_job(ctx, &job, &claim).map_err(|e| format!("{e:#}"))
+                });
+                match ctx.catalog.finish_job(&claim, &outcome) {
+                    Ok(true) => {}
+                    Ok(false) => eprintln!(
+                        "{me}: job {} (attempt {}) was claimed again by another worker after its lease ran out: this outcome is dropped",
+                        claim.job, claim.attempt
+                    ),
+                    Err(e) => eprintln!("{me}: job {}: storing the outcome failed: {e:#}", claim.job),
                 }
             }
             Ok(None) => ctx.bell.wait(&mut seen, Duration::from_millis(500)),
@@ -83,10 +110,47 @@ fn worker(ctx: &Ctx, me: &str) {
     }
 }
 
+/// Runs `f` while a thread renews `claim`'s lease every third of it.
+fn with_heartbeat<R>(ctx: &Ctx, claim: &Claim, f: impl FnOnce() -> R) -> R {
+    let done = AtomicBool::new(false);
+    let wake = (Mutex::new(()), Condvar::new());
+    let every = ctx.lease / 3;
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            let mut g = wake.0.lock().expect("heartbeat");
+            loop {
+                if done.load(Ordering::Acquire) {
+                    return;
+                }
+                g = wake.1.wait_timeout(g, every).expect("heartbeat").0;
+                if done.load(Ordering::Acquire) {
+                    return;
+                }
+                match ctx.catalog.heartbeat(claim) {
+                    Ok(true) => {}
+                    Ok(false) => {
+                        eprintln!(
+                            "{}: job {} was claimed again by another worker (its lease ran out)",
+                            claim.worker, claim.job
+                        );
+                        return;
+                    }
+                    Err(e) => eprintln!("{}: job {}: heartbeat failed: {e:#}", claim.worker, claim.job),
+                }
+            }
+        });
+        let r = f();
+        done.store(true, Ordering::Release);
+        let _g = wake.0.lock().expect("heartbeat");
+        wake.1.notify_all();
+        r
+    })
+}
+
 /// Progress into the catalog, at most a few times a second.
 struct Reporter<'a> {
-    catalog: &'a Catalog,
-    job: i64,
+    catalog: &'a dyn Catalog,
+    claim: &'a Claim,
     last: Mutex<Instant>,
 }
 
@@ -99,7 +163,7 @@ impl Reporter<'_> {
         *last = Instant::now();
         let _ = self
             .catalog
-            .job_progress(self.job, fraction.clamp(0.0, 1.0), message);
+            .job_progress(self.claim, fraction.clamp(0.0, 1.0), message);
     }
 }
 
@@ -109,7 +173,7 @@ pub fn run_label(id: i64) -> String {
 }
 
 /// Reads stored run `id` as the analysis sees it.
-pub fn load_run(catalog: &Catalog, store: &Store, id: i64) -> anyhow::Result<RunData> {
+pub fn load_run(catalog: &dyn Catalog, store: &Store, id: i64) -> anyhow::Result<RunData> {
     let r = catalog
         .run(id)?
         .ok_or_else(|| anyhow::anyhow!("run {id} does not exist"))?;
@@ -120,7 +184,7 @@ pub fn load_run(catalog: &Catalog, store: &Store, id: i64) -> anyhow::Result<Run
 }
 
 /// Reads stored model `id`: its TOML text and the checked model.
-pub fn load_model(catalog: &Catalog, store: &Store, id: i64) -> anyhow::Result<(String, Model)> {
+pub fn load_model(catalog: &dyn Catalog, store: &Store, id: i64) -> anyhow::Result<(String, Model)> {
     let m = catalog
         .model(id)?
         .ok_or_else(|| anyhow::anyhow!("model {id} does not exist"))?;
@@ -131,18 +195,18 @@ pub fn load_model(catalog: &Catalog, store: &Store, id: i64) -> anyhow::Result<(
 
 type Outcome = (serde_json::Value, Option<String>, Option<i64>);
 
-fn run_job(ctx: &Ctx, job: &Job) -> anyhow::Result<Outcome> {
+fn run_job(ctx: &Ctx, job: &Job, claim: &Claim) -> anyhow::Result<Outcome> {
     let rep = Reporter {
-        catalog: &ctx.catalog,
-        job: job.id,
+        catalog: &*ctx.catalog,
+        claim,
         last: Mutex::new(Instant::now() - Duration::from_secs(1)),
     };
     rep.report(0.0, "reading the runs");
-    let (name, model) = load_model(&ctx.catalog, &ctx.store, job.model)?;
+    let (name, model) = load_model(&*ctx.catalog, &ctx.store, job.model)?;
     let runs = job
         .runs
         .iter()
-        .map(|&id| load_run(&ctx.catalog, &ctx.store, id))
+        .map(|&id| load_run(&*ctx.catalog, &ctx.store, id))
         .collect::<anyhow::Result<Vec<_>>>()?;
     match job.kind.as_str() {
         "fit" => fit_job(ctx, job, &rep, &name, &model, &runs),

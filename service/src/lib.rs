@@ -8,7 +8,10 @@
 //!
 //! On first start the data directory gets an embedded SQLite catalog
 //! (write-ahead log) and a content-addressed file store
-//! ([`store`]); nothing else is installed.
+//! ([`store`]); nothing else is installed. Beyond one machine, the
+//! catalog is a PostgreSQL database (`--catalog postgres://…`), the files
+//! an object store, and `fmscope serve --worker` processes on any machine
+//! ([`work`]) claim jobs from the one queue in the catalog.
 
 pub mod api;
 pub mod catalog;
@@ -26,17 +29,31 @@ use axum::routing::get;
 
 pub use catalog::{Catalog, Scope};
 
+/// How long a running job's lease lasts without a heartbeat (default).
+pub const DEFAULT_LEASE: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// How a server runs.
 #[derive(Debug, Clone)]
 pub struct Config {
+    /// Local data: the SQLite catalog and the files by default, and the
+    /// scratch directory `tmp/` always (one per process).
     pub data_dir: PathBuf,
+    /// The catalog: `None` for `DIR/catalog.sqlite`, or `postgres://…`
+    /// ([`catalog::open`]).
+    pub catalog: Option<String>,
+    /// The files: `None` for `DIR/blobs`, a directory, or `s3://bucket/prefix`
+    /// ([`store::Location::parse`]).
+    pub store: Option<String>,
+    /// A running job's lease: renewed every third of it by its worker;
+    /// past it, on a shared catalog, another worker claims the job.
+    pub lease: std::time::Duration,
     /// Where to listen (default loopback `127.0.0.1:8080`; port 0 picks one).
     pub listen: SocketAddr,
     /// Largest upload accepted [bytes].
     pub max_upload_bytes: u64,
     /// Requests per second per client address (bursts of twice that).
     pub rate_per_s: f64,
-    /// Job worker threads.
+    /// Job worker threads (0: this server runs none; `--worker` processes do).
     pub workers: usize,
     /// Every read needs a read token too (writes always need a write token).
     pub private: bool,
@@ -52,6 +69,9 @@ impl Config {
     pub fn new(data_dir: PathBuf) -> Config {
         Config {
             data_dir,
+            catalog: None,
+            store: None,
+            lease: DEFAULT_LEASE,
             listen: "127.0.0.1:8080".parse().expect("an address"),
             max_upload_bytes: 256 << 20,
             rate_per_s: 200.0,
@@ -66,7 +86,7 @@ impl Config {
 /// The running service's state.
 pub struct App {
     pub config: Config,
-    pub catalog: Arc<Catalog>,
+    pub catalog: Arc<dyn Catalog>,
     pub store: store::Store,
     pub bell: Arc<jobs::Bell>,
     pub limiter: api::Limiter,
@@ -116,27 +136,60 @@ pub fn router(app: Arc<App>) -> Router {
         .with_state(app)
 }
 
-/// Creates a token of `scope` in the catalog under `data_dir` (printed once
-/// by the CLI; only its hash is stored).
-pub fn create_token(data_dir: &std::path::Path, scope: Scope) -> anyhow::Result<String> {
-    Catalog::open(data_dir)?.create_token(scope)
+/// Creates a token of `scope` in the catalog (`catalog` as `--catalog`,
+/// default the SQLite file under `data_dir`); printed once by the CLI,
+/// only its hash is stored.
+pub fn create_token(
+    data_dir: &std::path::Path,
+    catalog: Option<&str>,
+    scope: Scope,
+) -> anyhow::Result<String> {
+    catalog::open(catalog, data_dir)?.create_token(scope)
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
+}
+
+/// The catalog and the store of `config`, opened on this (non-async)
+/// thread: the PostgreSQL client runs a runtime of its own.
+fn open_data(
+    config: &Config,
+    rt: &tokio::runtime::Runtime,
+) -> anyhow::Result<(Arc<dyn Catalog>, store::Store)> {
+    let catalog: Arc<dyn Catalog> =
+        Arc::from(catalog::open(config.catalog.as_deref(), &config.data_dir)?);
+    let location = store::Location::parse(config.store.as_deref(), &config.data_dir)?;
+    let store = store::Store::open(&config.data_dir, &location, rt.handle().clone())?;
+    Ok((catalog, store))
 }
 
 /// Runs the server until the process ends: opens the catalog and store,
-/// queues again the jobs a stopped server left running, starts the
-/// workers, and answers. `ready` hears the address it listens on.
+/// queues again the jobs a stopped server left running (one machine's
+/// catalog; a shared one relies on leases), starts the workers, and
+/// answers. `ready` hears the address it listens on.
 pub fn serve(config: Config, ready: impl FnOnce(SocketAddr)) -> anyhow::Result<()> {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
-    rt.block_on(async move {
-        let catalog = Arc::new(Catalog::open(&config.data_dir)?);
-        let store = store::Store::open(&config.data_dir)?;
+    let rt = runtime()?;
+    let (catalog, store) = open_data(&config, &rt)?;
+    if !catalog.shared() {
         let requeued = catalog.requeue_running()?;
         if requeued > 0 {
             eprintln!("{requeued} job(s) were running when the server stopped: queued again");
         }
+        if config.workers == 0 {
+            eprintln!(
+                "warning: --workers 0 on a catalog of one machine ({}): no job will run (--worker processes need --catalog postgres://...)",
+                catalog.describe()
+            );
+        }
+    }
+    // Kept beyond the runtime: a PostgreSQL connection must not be
+    // dropped on an async thread.
+    let keep = catalog.clone();
+    let r = rt.block_on(async move {
         let listener = tokio::net::TcpListener::bind(config.listen)
             .await
             .map_err(|e| anyhow::anyhow!("listening on {}: {e}", config.listen))?;
@@ -151,8 +204,9 @@ pub fn serve(config: Config, ready: impl FnOnce(SocketAddr)) -> anyhow::Result<(
             catalog: catalog.clone(),
             store: store.clone(),
             bell: bell.clone(),
+            lease: config.lease,
         });
-        jobs::spawn_workers(ctx, "worker", config.workers);
+        jobs::spawn_workers(ctx, &jobs::process_name(), config.workers);
         let app = Arc::new(App {
             limiter: api::Limiter::new(config.rate_per_s),
             config,
@@ -167,6 +221,37 @@ pub fn serve(config: Config, ready: impl FnOnce(SocketAddr)) -> anyhow::Result<(
             router(app).into_make_service_with_connect_info::<SocketAddr>(),
         )
         .await?;
-        Ok(())
-    })
+        anyhow::Ok(())
+    });
+    drop(rt);
+    drop(keep);
+    r
+}
+
+/// `fmscope serve --worker`: no HTTP listener; `config.workers` threads
+/// claim jobs from the shared catalog and run them until the process
+/// ends. `ready` hears this process's worker name (`host:pid`).
+pub fn work(config: Config, ready: impl FnOnce(&str, &str, &str)) -> anyhow::Result<()> {
+    let rt = runtime()?;
+    let (catalog, store) = open_data(&config, &rt)?;
+    if !catalog.shared() {
+        anyhow::bail!(
+            "--worker shares a job queue through a PostgreSQL catalog: give --catalog postgres://USER@HOST:PORT/DB (the catalog is {})",
+            catalog.describe()
+        );
+    }
+    let name = jobs::process_name();
+    ready(&name, &catalog.describe(), store.describe());
+    let ctx = Arc::new(jobs::Ctx {
+        catalog,
+        store,
+        bell: Arc::new(jobs::Bell::default()),
+        lease: config.lease,
+    });
+    for t in jobs::spawn_workers(ctx, &name, config.workers.max(1)) {
+        if t.join().is_err() {
+            anyhow::bail!("a worker thread of {name} panicked");
+        }
+    }
+    Ok(())
 }

@@ -1,5 +1,7 @@
-//! `fmscope serve [--data-dir DIR] [--listen 127.0.0.1:8080]`: the service
-//! (`fmscope_service`), and `fmscope serve token create --data-dir DIR
+//! `fmscope serve [--data-dir DIR] [--listen 127.0.0.1:8080] [--catalog
+//! postgres://…] [--store DIR|s3://…]`: the service (`fmscope_service`);
+//! `fmscope serve --worker --catalog postgres://…`: a job worker without
+//! an HTTP listener; and `fmscope serve token create --data-dir DIR
 //! --scope read|write`, which prints a new token once.
 
 use std::io::Write;
@@ -11,9 +13,29 @@ use std::path::PathBuf;
 pub struct Args {
     #[command(subcommand)]
     pub command: Option<Sub>,
-    /// Where the catalog and the files live (created on first start).
+    /// Where the catalog and the files live (created on first start);
+    /// with --catalog and --store elsewhere, this process's scratch only
+    /// (give each process its own).
     #[arg(long, value_name = "DIR", default_value = "fmscope-data")]
     pub data_dir: PathBuf,
+    /// The catalog: default the SQLite file DIR/catalog.sqlite; a
+    /// `postgres://USER[:PASSWORD]@HOST:PORT/DB` URL to share one between
+    /// machines (servers and --worker processes).
+    #[arg(long, value_name = "URL")]
+    pub catalog: Option<String>,
+    /// The files: default DIR/blobs; a directory (`file:///DIR` or a
+    /// path) or `s3://BUCKET/PREFIX` (built with `--features s3`).
+    #[arg(long, value_name = "URL")]
+    pub store: Option<String>,
+    /// A job worker only: no HTTP listener; claims jobs from the shared
+    /// catalog (needs --catalog postgres://…) and runs them.
+    #[arg(long)]
+    pub worker: bool,
+    /// A running job's lease [s]: its worker renews it every third of
+    /// this; a job whose worker stopped renewing it for this long is
+    /// claimed again by another worker (shared catalogs).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub lease_s: f64,
     /// Address to listen on: loopback unless told otherwise (port 0 picks a free one).
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub listen: SocketAddr,
@@ -23,7 +45,7 @@ pub struct Args {
     /// Requests per second from one client address (bursts of twice that).
     #[arg(long, value_name = "N", default_value_t = 200.0)]
     pub rate_limit: f64,
-    /// Job worker threads.
+    /// Job worker threads (0: none in a server; --worker processes run the jobs).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub workers: usize,
     /// Every read needs a token too (writes always need a write token).
@@ -54,6 +76,9 @@ pub enum TokenSub {
         /// The data directory of the server.
         #[arg(long, value_name = "DIR", default_value = "fmscope-data")]
         data_dir: PathBuf,
+        /// The server's --catalog, if it has one.
+        #[arg(long, value_name = "URL")]
+        catalog: Option<String>,
         /// `read` (every GET) or `write` (also uploads, models and jobs).
         #[arg(long, value_parser = ["read", "write"])]
         scope: String,
@@ -62,24 +87,47 @@ pub enum TokenSub {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(Sub::Token {
-        command: TokenSub::Create { data_dir, scope },
+        command:
+            TokenSub::Create {
+                data_dir,
+                catalog,
+                scope,
+            },
     }) = a.command
     {
         let scope = fmscope_service::Scope::parse(&scope).expect("clap checked it");
-        let token = fmscope_service::create_token(&data_dir, scope)?;
+        let token = fmscope_service::create_token(&data_dir, catalog.as_deref(), scope)?;
         println!("{token}");
         return Ok(());
     }
+    if !(a.lease_s.is_finite() && a.lease_s >= 0.3) {
+        anyhow::bail!(
+            "--lease-s {}: expected a number of seconds of at least 0.3",
+            a.lease_s
+        );
+    }
     let config = fmscope_service::Config {
         data_dir: a.data_dir,
+        catalog: a.catalog,
+        store: a.store,
+        lease: std::time::Duration::from_secs_f64(a.lease_s),
         listen: a.listen,
         max_upload_bytes: a.max_upload_mb << 20,
         rate_per_s: a.rate_limit,
-        workers: a.workers.max(1),
+        workers: a.workers,
         private: a.private,
         web_viewer: a.web_viewer,
         public_url: a.public_url,
     };
+    if a.worker {
+        let n = config.workers.max(1);
+        return fmscope_service::work(config, |name, catalog, store| {
+            println!(
+                "fmscope serve --worker: {n} worker(s) as {name} on {catalog}, files in {store}"
+            );
+            let _ = std::io::stdout().flush();
+        });
+    }
     let dir = config.data_dir.display().to_string();
     fmscope_service::serve(config, |addr| {
         println!("fmscope serve: listening on http://{addr} (data in {dir})");

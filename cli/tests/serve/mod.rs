@@ -1078,3 +1078,5 @@ fn val_cli_serve_view_link_opens_the_web_viewer_on_the_recording() {
         std::fs::copy(&shot, to).unwrap();
     }
 }
+
+mod pg;

@@ -1,17 +1,15 @@
-//! The catalog: runs, models, jobs and tokens in an embedded SQLite
-//! database (`DIR/catalog.sqlite`, write-ahead log, so readers never wait
-//! for a writer and a crash loses no committed row). Every row that names a
-//! file names it by content address ([`crate::store`]); a run row is
-//! written only after its file is in place, so a crash never leaves a run
-//! without its file.
+//! The catalog of one machine: an embedded SQLite database
+//! (`DIR/catalog.sqlite`, write-ahead log, so readers never wait for a
+//! writer and a crash loses no committed row).
 
 use std::path::Path;
 use std::sync::Mutex;
 
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use rusqlite_migration::{M, Migrations};
-use serde::Serialize;
-use utoipa::ToSchema;
+use super::{
+    Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope,
+};
 
 /// The schema, one migration per version (`PRAGMA user_version`).
 fn migrations() -> Migrations<'static> {
@@ -77,138 +75,9 @@ fn migrations() -> Migrations<'static> {
         // The run's valve-stiction estimate on the default axis
         // (`stiction_estimate::estimate_stiction`), for the trend.
         M::up("ALTER TABLE runs ADD COLUMN stiction TEXT;"),
+        // The lease of a running job: renewed by its worker while it runs.
+        M::up("ALTER TABLE jobs ADD COLUMN heartbeat_at TEXT;"),
     ])
-}
-
-/// What a token may do: `read` (every GET) or `write` (also uploads and jobs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Scope {
-    Read,
-    Write,
-}
-
-impl Scope {
-    pub fn parse(s: &str) -> Option<Scope> {
-        match s {
-            "read" => Some(Scope::Read),
-            "write" => Some(Scope::Write),
-            _ => None,
-        }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            Scope::Read => "read",
-            Scope::Write => "write",
-        }
-    }
-}
-
-/// A run as the catalog lists it.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct Run {
-    pub id: i64,
-    /// The name it was uploaded under (metadata only: never a path).
-    pub name: String,
-    /// SHA-256 of the stored file.
-    pub sha256: String,
-    /// `mcap`, `parquet` or `csv`, detected from the content.
-    pub format: String,
-    pub bytes: i64,
-    /// The log's `table` metadata (or the request's `table=`).
-    pub table: Option<String>,
-    pub axis: String,
-    pub test: Option<String>,
-    /// RFC 3339 start of the run (`started_at` metadata).
-    pub started_at: Option<String>,
-    pub samples: i64,
-    pub duration_s: f64,
-    pub uploaded_at: String,
-}
-
-/// A run with its signals, metadata and the reader's warnings.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct RunDetail {
-    #[serde(flatten)]
-    pub run: Run,
-    pub signals: Vec<String>,
-    #[schema(value_type = Object)]
-    pub meta: serde_json::Value,
-    pub warnings: Vec<String>,
-}
-
-/// A run to insert.
-pub struct NewRun {
-    pub sha256: String,
-    pub axis: String,
-    pub name: String,
-    pub format: String,
-    pub bytes: i64,
-    pub table: Option<String>,
-    pub test: Option<String>,
-    pub started_at: Option<String>,
-    pub meta: serde_json::Value,
-    pub signals: Vec<String>,
-    pub samples: i64,
-    pub duration_s: f64,
-    pub warnings: Vec<String>,
-    pub metrics: serde_json::Value,
-    /// The stiction estimate (`RunEstimate`) as JSON.
-    pub stiction: serde_json::Value,
-}
-
-/// Filters of the run list; `from`/`to` bound `started_at` (RFC 3339, inclusive).
-#[derive(Debug, Clone, Default, serde::Deserialize, utoipa::IntoParams)]
-#[into_params(parameter_in = Query)]
-pub struct RunFilter {
-    pub table: Option<String>,
-    pub axis: Option<String>,
-    /// Runs whose `test` contains this text.
-    pub test: Option<String>,
-    pub from: Option<String>,
-    pub to: Option<String>,
-}
-
-/// A stored model version.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct ModelInfo {
-    pub id: i64,
-    pub name: String,
-    /// 1, 2, ... per name: every upload or fit of a name is a new version.
-    pub version: i64,
-    pub sha256: String,
-    /// The runs a fit by the service used (ids); empty for an upload.
-    pub fitted_on: Vec<i64>,
-    /// The fit job that made it, if one did.
-    pub job: Option<i64>,
-    pub created_at: String,
-}
-
-/// A job and where it stands.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct Job {
-    pub id: i64,
-    /// `fit`, `validate` or `diagnose`.
-    pub kind: String,
-    pub model: i64,
-    pub runs: Vec<i64>,
-    /// `queued`, `running`, `done` or `failed`.
-    pub status: String,
-    /// 0 to 1.
-    pub progress: f64,
-    pub message: String,
-    /// The report: the CLI's `fit --json`, `validate --json` or `diagnose --json`.
-    #[schema(value_type = Object)]
-    pub result: Option<serde_json::Value>,
-    pub error: Option<String>,
-    /// The fitted model a fit job stored.
-    pub out_model: Option<i64>,
-    /// How many times it was started (more than 1: it was running when a
-    /// server stopped, and ran again).
-    pub attempts: i64,
-    #[serde(skip)]
-    pub rrd: Option<String>,
-    pub created_at: String,
-    pub finished_at: Option<String>,
 }
 
 /// The catalog. Connections are pooled; each is in WAL mode with a busy
@@ -218,7 +87,7 @@ pub struct Job {
 /// another connection has written since, and SQLite fails it at once with
 /// "database is locked" whatever the busy timeout (seen in the kill -9
 /// test, an upload beside the previous upload's metrics job).
-pub struct Catalog {
+pub struct SqliteCatalog {
     path: std::path::PathBuf,
     pool: Mutex<Vec<Connection>>,
 }
@@ -255,7 +124,7 @@ fn run_row(r: &rusqlite::Row) -> rusqlite::Result<Run> {
     })
 }
 
-const JOB_COLS: &str = "id, kind, model, runs, status, progress, message, result, error, out_model, attempts, rrd, created_at, finished_at";
+const JOB_COLS: &str = "id, kind, model, runs, status, progress, message, result, error, out_model, attempts, worker, rrd, created_at, started_at, finished_at";
 
 fn job_row(r: &rusqlite::Row) -> rusqlite::Result<Job> {
     Ok(Job {
@@ -272,9 +141,11 @@ fn job_row(r: &rusqlite::Row) -> rusqlite::Result<Job> {
         error: r.get(8)?,
         out_model: r.get(9)?,
         attempts: r.get(10)?,
-        rrd: r.get(11)?,
-        created_at: r.get(12)?,
-        finished_at: r.get(13)?,
+        worker: r.get(11)?,
+        rrd: r.get(12)?,
+        created_at: r.get(13)?,
+        started_at: r.get(14)?,
+        finished_at: r.get(15)?,
     })
 }
 
@@ -292,15 +163,25 @@ fn model_row(r: &rusqlite::Row) -> rusqlite::Result<ModelInfo> {
 
 const MODEL_COLS: &str = "id, name, version, sha256, fitted_on, job, created_at";
 
-impl Catalog {
+impl SqliteCatalog {
     /// Opens (creating, migrating) `DIR/catalog.sqlite`.
-    pub fn open(dir: &Path) -> anyhow::Result<Catalog> {
-        std::fs::create_dir_all(dir)?;
-        let path = dir.join("catalog.sqlite");
-        let mut c = open_conn(&path)?;
-        migrations().to_latest(&mut c)?;
-        Ok(Catalog {
-            path,
+    pub fn open(dir: &Path) -> anyhow::Result<SqliteCatalog> {
+        SqliteCatalog::open_file(&dir.join("catalog.sqlite"))
+    }
+
+    /// Opens (creating, migrating) the SQLite file at `path`.
+    pub fn open_file(path: &Path) -> anyhow::Result<SqliteCatalog> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
+        }
+        let mut c =
+            open_conn(path).map_err(|e| anyhow::anyhow!("opening {}: {e}", path.display()))?;
+        migrations()
+            .to_latest(&mut c)
+            .map_err(|e| anyhow::anyhow!("migrating {}: {e}", path.display()))?;
+        Ok(SqliteCatalog {
+            path: path.to_path_buf(),
             pool: Mutex::new(vec![c]),
         })
     }
@@ -322,25 +203,31 @@ impl Catalog {
         }
         Ok(r?)
     }
+}
 
-    // ---- tokens
+/// Now, as the catalog writes times: `2024-05-01T12:00:00Z`.
+const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%SZ', 'now')";
 
-    /// A new token of `scope`: returned once, stored as its SHA-256 only.
-    pub fn create_token(&self, scope: Scope) -> anyhow::Result<String> {
-        let token = format!("fms_{}", crate::store::random_hex(24));
-        let hash = crate::store::sha256_hex(token.as_bytes());
+impl Catalog for SqliteCatalog {
+    fn describe(&self) -> String {
+        format!("SQLite {}", self.path.display())
+    }
+
+    fn shared(&self) -> bool {
+        false
+    }
+
+    fn insert_token_hash(&self, hash: &str, scope: Scope) -> anyhow::Result<()> {
         self.with(|c| {
             c.execute(
                 "INSERT INTO tokens (hash, scope) VALUES (?1, ?2)",
                 params![hash, scope.name()],
             )
         })?;
-        Ok(token)
+        Ok(())
     }
 
-    /// The scope of `token`, if it is one.
-    pub fn token_scope(&self, token: &str) -> anyhow::Result<Option<Scope>> {
-        let hash = crate::store::sha256_hex(token.as_bytes());
+    fn scope_of_hash(&self, hash: &str) -> anyhow::Result<Option<Scope>> {
         let s: Option<String> = self.with(|c| {
             c.query_row("SELECT scope FROM tokens WHERE hash = ?1", [hash], |r| {
                 r.get(0)
@@ -350,11 +237,7 @@ impl Catalog {
         Ok(s.as_deref().and_then(Scope::parse))
     }
 
-    // ---- runs
-
-    /// Inserts a run, or finds the same file (hash and axis) stored before:
-    /// `(id, true)` when new.
-    pub fn insert_run(&self, n: &NewRun) -> anyhow::Result<(i64, bool)> {
+    fn insert_run(&self, n: &NewRun) -> anyhow::Result<(i64, bool)> {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             let existing: Option<i64> = tx
@@ -394,7 +277,7 @@ impl Catalog {
         })
     }
 
-    pub fn list_runs(&self, f: &RunFilter) -> anyhow::Result<Vec<Run>> {
+    fn list_runs(&self, f: &RunFilter) -> anyhow::Result<Vec<Run>> {
         self.with(|c| {
             let mut st = c.prepare_cached(&format!(
                 "SELECT {RUN_COLS} FROM runs
@@ -408,7 +291,7 @@ impl Catalog {
         })
     }
 
-    pub fn run(&self, id: i64) -> anyhow::Result<Option<RunDetail>> {
+    fn run(&self, id: i64) -> anyhow::Result<Option<RunDetail>> {
         self.with(|c| {
             c.query_row(
                 &format!("SELECT {RUN_COLS}, signals, meta, warnings FROM runs WHERE id = ?1"),
@@ -426,8 +309,7 @@ impl Catalog {
         })
     }
 
-    /// The stored metrics report of a run (the CLI's `metrics --json` entry).
-    pub fn run_metrics(&self, id: i64) -> anyhow::Result<Option<serde_json::Value>> {
+    fn run_metrics(&self, id: i64) -> anyhow::Result<Option<serde_json::Value>> {
         let s: Option<String> = self.with(|c| {
             c.query_row("SELECT metrics FROM runs WHERE id = ?1", [id], |r| r.get(0))
                 .optional()
@@ -435,9 +317,7 @@ impl Catalog {
         Ok(s.and_then(|s| serde_json::from_str(&s).ok()))
     }
 
-    /// The stored stiction estimates of a table and axis with their run
-    /// ids, in `started_at` order.
-    pub fn stiction_estimates_with_ids(
+    fn stiction_estimates_with_ids(
         &self,
         table: &str,
         axis: &str,
@@ -455,7 +335,7 @@ impl Catalog {
             .collect())
     }
 
-    pub fn run_rrd(&self, id: i64) -> anyhow::Result<Option<String>> {
+    fn run_rrd(&self, id: i64) -> anyhow::Result<Option<String>> {
         Ok(self
             .with(|c| {
                 c.query_row("SELECT rrd FROM runs WHERE id = ?1", [id], |r| {
@@ -466,15 +346,12 @@ impl Catalog {
             .flatten())
     }
 
-    pub fn set_run_rrd(&self, id: i64, sha: &str) -> anyhow::Result<()> {
+    fn set_run_rrd(&self, id: i64, sha: &str) -> anyhow::Result<()> {
         self.with(|c| c.execute("UPDATE runs SET rrd = ?2 WHERE id = ?1", params![id, sha]))?;
         Ok(())
     }
 
-    // ---- models
-
-    /// Stores a new version of model `name`.
-    pub fn insert_model(
+    fn insert_model(
         &self,
         name: &str,
         sha: &str,
@@ -503,7 +380,7 @@ impl Catalog {
         })
     }
 
-    pub fn models(&self) -> anyhow::Result<Vec<ModelInfo>> {
+    fn models(&self) -> anyhow::Result<Vec<ModelInfo>> {
         self.with(|c| {
             let mut st = c.prepare_cached(&format!(
                 "SELECT {MODEL_COLS} FROM models ORDER BY name, version"
@@ -513,7 +390,7 @@ impl Catalog {
         })
     }
 
-    pub fn model(&self, id: i64) -> anyhow::Result<Option<ModelInfo>> {
+    fn model(&self, id: i64) -> anyhow::Result<Option<ModelInfo>> {
         self.with(|c| {
             c.query_row(
                 &format!("SELECT {MODEL_COLS} FROM models WHERE id = ?1"),
@@ -524,8 +401,7 @@ impl Catalog {
         })
     }
 
-    /// The model a fit job stored, if it stored one.
-    pub fn model_of_job(&self, job: i64) -> anyhow::Result<Option<ModelInfo>> {
+    fn model_of_job(&self, job: i64) -> anyhow::Result<Option<ModelInfo>> {
         self.with(|c| {
             c.query_row(
                 &format!("SELECT {MODEL_COLS} FROM models WHERE job = ?1 ORDER BY id LIMIT 1"),
@@ -536,9 +412,7 @@ impl Catalog {
         })
     }
 
-    // ---- jobs
-
-    pub fn insert_job(&self, kind: &str, model: i64, runs: &[i64]) -> anyhow::Result<i64> {
+    fn insert_job(&self, kind: &str, model: i64, runs: &[i64]) -> anyhow::Result<i64> {
         self.with(|c| {
             c.execute(
                 "INSERT INTO jobs (kind, model, runs) VALUES (?1, ?2, ?3)",
@@ -548,7 +422,7 @@ impl Catalog {
         })
     }
 
-    pub fn job(&self, id: i64) -> anyhow::Result<Option<Job>> {
+    fn job(&self, id: i64) -> anyhow::Result<Option<Job>> {
         self.with(|c| {
             c.query_row(
                 &format!("SELECT {JOB_COLS} FROM jobs WHERE id = ?1"),
@@ -559,7 +433,7 @@ impl Catalog {
         })
     }
 
-    pub fn jobs(&self) -> anyhow::Result<Vec<Job>> {
+    fn jobs(&self) -> anyhow::Result<Vec<Job>> {
         self.with(|c| {
             let mut st = c.prepare_cached(&format!("SELECT {JOB_COLS} FROM jobs ORDER BY id"))?;
             let rows = st.query_map([], job_row)?;
@@ -567,14 +441,14 @@ impl Catalog {
         })
     }
 
-    /// Takes the oldest queued job for `worker` (one statement, so two
-    /// workers never take the same job), marking it running.
-    pub fn claim_job(&self, worker: &str) -> anyhow::Result<Option<Job>> {
+    /// The queued jobs only: one machine owns this file, and its running
+    /// jobs are requeued when its server starts ([`Catalog::requeue_running`]).
+    fn claim_job(&self, worker: &str, _lease: std::time::Duration) -> anyhow::Result<Option<Job>> {
         self.with(|c| {
             c.query_row(
                 &format!(
                     "UPDATE jobs SET status = 'running', worker = ?1, attempts = attempts + 1,
-                        progress = 0, started_at = strftime('%Y-%m-%dT%H:%M:%SZ', 'now')
+                        progress = 0, started_at = {NOW}, heartbeat_at = {NOW}
                      WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
                      RETURNING {JOB_COLS}"
                 ),
@@ -585,9 +459,20 @@ impl Catalog {
         })
     }
 
-    /// Jobs that were running when the server stopped go back in the queue:
-    /// their results were never stored, so they run again from the start.
-    pub fn requeue_running(&self) -> anyhow::Result<usize> {
+    fn heartbeat(&self, claim: &Claim) -> anyhow::Result<bool> {
+        let n = self.with(|c| {
+            c.execute(
+                &format!(
+                    "UPDATE jobs SET heartbeat_at = {NOW}
+                     WHERE id = ?1 AND worker = ?2 AND attempts = ?3 AND status = 'running'"
+                ),
+                params![claim.job, claim.worker, claim.attempt],
+            )
+        })?;
+        Ok(n == 1)
+    }
+
+    fn requeue_running(&self) -> anyhow::Result<usize> {
         self.with(|c| {
             c.execute(
                 "UPDATE jobs SET status = 'queued', progress = 0, message = 'requeued after a restart' WHERE status = 'running'",
@@ -596,39 +481,41 @@ impl Catalog {
         })
     }
 
-    pub fn job_progress(&self, id: i64, progress: f64, message: &str) -> anyhow::Result<()> {
+    fn job_progress(&self, claim: &Claim, progress: f64, message: &str) -> anyhow::Result<()> {
         self.with(|c| {
             c.execute(
-                "UPDATE jobs SET progress = ?2, message = ?3 WHERE id = ?1 AND status = 'running'",
-                params![id, progress, message],
+                &format!(
+                    "UPDATE jobs SET progress = ?4, message = ?5, heartbeat_at = {NOW}
+                     WHERE id = ?1 AND worker = ?2 AND attempts = ?3 AND status = 'running'"
+                ),
+                params![claim.job, claim.worker, claim.attempt, progress, message],
             )
         })?;
         Ok(())
     }
 
-    /// Stores a job's outcome: its report, recording and fitted model, or its error.
-    pub fn finish_job(
-        &self,
-        id: i64,
-        outcome: Result<(serde_json::Value, Option<String>, Option<i64>), String>,
-    ) -> anyhow::Result<()> {
-        self.with(|c| match &outcome {
+    fn finish_job(&self, claim: &Claim, outcome: &Outcome) -> anyhow::Result<bool> {
+        const MINE: &str = "id = ?1 AND worker = ?2 AND attempts = ?3 AND status = 'running'";
+        let n = self.with(|c| match outcome {
             Ok((result, rrd, out_model)) => c.execute(
-                "UPDATE jobs SET status = 'done', progress = 1, message = 'done', result = ?2, rrd = ?3, out_model = ?4,
-                    finished_at = strftime('%Y-%m-%dT%H:%M:%SZ', 'now') WHERE id = ?1",
-                params![id, result.to_string(), rrd, out_model],
+                &format!(
+                    "UPDATE jobs SET status = 'done', progress = 1, message = 'done', result = ?4, rrd = ?5, out_model = ?6,
+                        finished_at = {NOW} WHERE {MINE}"
+                ),
+                params![claim.job, claim.worker, claim.attempt, result.to_string(), rrd, out_model],
             ),
             Err(e) => c.execute(
-                "UPDATE jobs SET status = 'failed', message = 'failed', error = ?2,
-                    finished_at = strftime('%Y-%m-%dT%H:%M:%SZ', 'now') WHERE id = ?1",
-                params![id, e],
+                &format!(
+                    "UPDATE jobs SET status = 'failed', message = 'failed', error = ?4,
+                        finished_at = {NOW} WHERE {MINE}"
+                ),
+                params![claim.job, claim.worker, claim.attempt, e],
             ),
         })?;
-        Ok(())
+        Ok(n == 1)
     }
 
-    /// Counts of rows, for tests and the page.
-    pub fn counts(&self) -> anyhow::Result<(i64, i64, i64)> {
+    fn counts(&self) -> anyhow::Result<(i64, i64, i64)> {
         self.with(|c| {
             c.query_row(
                 "SELECT (SELECT count(*) FROM runs), (SELECT count(*) FROM models), (SELECT count(*) FROM jobs)",
