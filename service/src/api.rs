@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, OpenApi, ToSchema};
 
 use crate::App;
-use crate::catalog::{Catalog, Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
+use crate::catalog::{Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
 
 /// An error answer: a status and `{"error": message}`.
 #[derive(Debug)]

@@ -12,7 +12,7 @@ use axum::response::Html;
 
 use crate::App;
 use crate::api::ApiError;
-use crate::catalog::{Catalog, Job, Run, RunFilter};
+use crate::catalog::{Job, Run, RunFilter};
 
 /// Text made safe for HTML.
 pub fn esc(s: &str) -> String {

@@ -18,7 +18,6 @@ use serde_json::Value;
 use utoipa::IntoParams;
 
 use crate::App;
-use crate::catalog::Catalog;
 use crate::api::{ApiError, ErrorBody};
 
 /// The stiction estimate of a log just read (JSON of a `RunEstimate`).
