@@ -65,7 +65,9 @@ fn main() {
     .unwrap();
     eprintln!(
         "catalog: {}",
-        catalog.as_deref().unwrap_or("SQLite in a temporary directory")
+        catalog
+            .as_deref()
+            .unwrap_or("SQLite in a temporary directory")
     );
     let mut config = fmscope_service::Config::new(dir.path().to_path_buf());
     config.catalog = catalog;

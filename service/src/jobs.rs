@@ -98,7 +98,9 @@ fn worker(ctx: &Ctx, me: &str) {
                         "{me}: job {} (attempt {}) was claimed again by another worker after its lease ran out: this outcome is dropped",
                         claim.job, claim.attempt
                     ),
-                    Err(e) => eprintln!("{me}: job {}: storing the outcome failed: {e:#}", claim.job),
+                    Err(e) => {
+                        eprintln!("{me}: job {}: storing the outcome failed: {e:#}", claim.job)
+                    }
                 }
             }
             Ok(None) => ctx.bell.wait(&mut seen, Duration::from_millis(500)),
@@ -135,7 +137,10 @@ fn with_heartbeat<R>(ctx: &Ctx, claim: &Claim, f: impl FnOnce() -> R) -> R {
                         );
                         return;
                     }
-                    Err(e) => eprintln!("{}: job {}: heartbeat failed: {e:#}", claim.worker, claim.job),
+                    Err(e) => eprintln!(
+                        "{}: job {}: heartbeat failed: {e:#}",
+                        claim.worker, claim.job
+                    ),
                 }
             }
         });
@@ -184,7 +189,11 @@ pub fn load_run(catalog: &dyn Catalog, store: &Store, id: i64) -> anyhow::Result
 }
 
 /// Reads stored model `id`: its TOML text and the checked model.
-pub fn load_model(catalog: &dyn Catalog, store: &Store, id: i64) -> anyhow::Result<(String, Model)> {
+pub fn load_model(
+    catalog: &dyn Catalog,
+    store: &Store,
+    id: i64,
+) -> anyhow::Result<(String, Model)> {
     let m = catalog
         .model(id)?
         .ok_or_else(|| anyhow::anyhow!("model {id} does not exist"))?;

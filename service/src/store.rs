@@ -70,9 +70,7 @@ impl Location {
             return Ok(Location::Local(PathBuf::from(path)));
         }
         if s.contains("://") {
-            anyhow::bail!(
-                "--store {s}: expected a directory, file:///DIR or s3://BUCKET[/PREFIX]"
-            );
+            anyhow::bail!("--store {s}: expected a directory, file:///DIR or s3://BUCKET[/PREFIX]");
         }
         Ok(Location::Local(PathBuf::from(s)))
     }
@@ -402,7 +400,12 @@ mod tests {
         // The stale staging file went; a fresh one may be another live
         // process's put and stays.
         assert!(!staged.exists() && fresh.exists());
-        assert_eq!(std::fs::read_dir(d.path().join("blobs/2c")).unwrap().count(), 2);
+        assert_eq!(
+            std::fs::read_dir(d.path().join("blobs/2c"))
+                .unwrap()
+                .count(),
+            2
+        );
         assert_eq!(s.read(&a).unwrap(), b"hello");
     }
 

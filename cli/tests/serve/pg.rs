@@ -182,7 +182,10 @@ impl Pg {
     /// The catalog URL (the server trusts loopback; the password is there
     /// to show it never reaches a message).
     fn url(&self) -> String {
-        format!("postgres://fmscope:pw-never-shown@127.0.0.1:{}/postgres", self.port)
+        format!(
+            "postgres://fmscope:pw-never-shown@127.0.0.1:{}/postgres",
+            self.port
+        )
     }
 }
 
@@ -319,7 +322,10 @@ fn val_cli_serve_pg_catalog_answers_as_sqlite() {
     let (lite_ids, lite_model) = load(&s_lite, &a, &w_lite, &logs);
     let (st, v) = upload(&s_pg, &a, &w, &logs[0]);
     assert_eq!(st, 200, "{v}");
-    assert_eq!((v["id"].as_i64(), v["created"].as_bool()), (Some(ids[0]), Some(false)));
+    assert_eq!(
+        (v["id"].as_i64(), v["created"].as_bool()),
+        (Some(ids[0]), Some(false))
+    );
 
     // Every listing and run as SQLite's (upload times aside).
     let strip = |mut v: Value| {
@@ -328,13 +334,21 @@ fn val_cli_serve_pg_catalog_answers_as_sqlite() {
         }
         v
     };
-    for q in ["", "?test=step", "?axis=nonexistent", "?test=chirp&from=2000-01-01T00:00:00Z"] {
+    for q in [
+        "",
+        "?test=step",
+        "?axis=nonexistent",
+        "?test=chirp&from=2000-01-01T00:00:00Z",
+    ] {
         let pg_list = strip(get_json(&a, &s_pg.url(&format!("/api/v1/runs{q}"))));
         let lite_list = strip(get_json(&a, &s_lite.url(&format!("/api/v1/runs{q}"))));
         assert_eq!(pg_list, lite_list, "runs{q}");
     }
     assert_eq!(
-        get_json(&a, &s_pg.url("/api/v1/runs"))["runs"].as_array().unwrap().len(),
+        get_json(&a, &s_pg.url("/api/v1/runs"))["runs"]
+            .as_array()
+            .unwrap()
+            .len(),
         3
     );
     for (id, lite) in ids.iter().zip(&lite_ids) {
@@ -355,18 +369,30 @@ fn val_cli_serve_pg_catalog_answers_as_sqlite() {
     let lj = wait_job(&s_lite, &a, jl, Duration::from_secs(600));
     assert_eq!(pj["status"], "done", "{pj}");
     assert_eq!(pj["attempts"], 1);
-    assert!(pj["worker"].as_str().is_some_and(|w| w.contains("/worker-0")), "{pj}");
+    assert!(
+        pj["worker"]
+            .as_str()
+            .is_some_and(|w| w.contains("/worker-0")),
+        "{pj}"
+    );
     // The reports name runs by id (run1, ...): equal ids on both.
     assert_eq!(ids, lite_ids);
     assert_close(&pj["result"], &lj["result"], "validate report");
-    let (st, rrd) = super::get(&a, &s_pg.url(&format!("/api/v1/jobs/{j}/recording.rrd")), None);
+    let (st, rrd) = super::get(
+        &a,
+        &s_pg.url(&format!("/api/v1/jobs/{j}/recording.rrd")),
+        None,
+    );
     assert_eq!(st, 200);
     assert!(rrd.len() > 1000, "{} bytes", rrd.len());
 
     // The trend of the table the logs name.
     let run = get_json(&a, &s_pg.url(&format!("/api/v1/runs/{}", ids[0])));
     assert_eq!(run["table"], "fms-pg");
-    let q = format!("/api/v1/trend?table=fms-pg&axis={}", run["axis"].as_str().unwrap());
+    let q = format!(
+        "/api/v1/trend?table=fms-pg&axis={}",
+        run["axis"].as_str().unwrap()
+    );
     let (sp, bp) = super::get(&a, &s_pg.url(&q), None);
     let (sl, bl) = super::get(&a, &s_lite.url(&q), None);
     assert_eq!(sp, sl, "{}", String::from_utf8_lossy(&bp));
@@ -389,14 +415,23 @@ fn inv_cli_serve_pg_two_workers_run_each_job_once() {
     let w = pg_token(work.path(), &url, "write");
     let s = Server::start(
         &work.path().join("srv"),
-        &["--catalog", &url, "--store", store.to_str().unwrap(), "--workers", "0"],
+        &[
+            "--catalog",
+            &url,
+            "--store",
+            store.to_str().unwrap(),
+            "--workers",
+            "0",
+        ],
     );
     let a = agent();
     let (ids, model) = load(&s, &a, &w, &logs[..2]);
     let wa = Worker::start(&work.path().join("wa"), &url, &store, "5");
     let wb = Worker::start(&work.path().join("wb"), &url, &store, "5");
     assert_ne!(wa.name, wb.name);
-    let jobs: Vec<i64> = (0..12).map(|_| submit(&s, &a, &w, "fit", model, &ids)).collect();
+    let jobs: Vec<i64> = (0..12)
+        .map(|_| submit(&s, &a, &w, "fit", model, &ids))
+        .collect();
     let done: Vec<Value> = jobs
         .iter()
         .map(|&j| wait_job(&s, &a, j, Duration::from_secs(900)))
@@ -410,12 +445,20 @@ fn inv_cli_serve_pg_two_workers_run_each_job_once() {
             (false, true) => by_b += 1,
             _ => panic!("job {} run by neither worker: {}", j["id"], j["worker"]),
         }
-        for (x, y) in j["result"].as_array().unwrap().iter().zip(done[0]["result"].as_array().unwrap()) {
+        for (x, y) in j["result"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(done[0]["result"].as_array().unwrap())
+        {
             assert_eq!(x["params"], y["params"], "job {}", j["id"]);
             assert_eq!(x["cost_end"], y["cost_end"], "job {}", j["id"]);
         }
     }
-    assert!(by_a >= 1 && by_b >= 1, "both workers ran jobs: {by_a} and {by_b}");
+    assert!(
+        by_a >= 1 && by_b >= 1,
+        "both workers ran jobs: {by_a} and {by_b}"
+    );
     assert_eq!(by_a + by_b, 12);
     let mut versions: Vec<i64> = get_json(&a, &s.url("/api/v1/models"))["models"]
         .as_array()
@@ -424,8 +467,15 @@ fn inv_cli_serve_pg_two_workers_run_each_job_once() {
         .map(|m| m["version"].as_i64().unwrap())
         .collect();
     versions.sort();
-    assert_eq!(versions, (1..=13).collect::<Vec<_>>(), "one version per fit");
-    let out: Vec<i64> = done.iter().map(|j| j["out_model"].as_i64().unwrap()).collect();
+    assert_eq!(
+        versions,
+        (1..=13).collect::<Vec<_>>(),
+        "one version per fit"
+    );
+    let out: Vec<i64> = done
+        .iter()
+        .map(|j| j["out_model"].as_i64().unwrap())
+        .collect();
     let mut distinct = out.clone();
     distinct.sort();
     distinct.dedup();
@@ -446,7 +496,14 @@ fn inv_cli_serve_pg_killed_workers_job_is_reclaimed_after_its_lease() {
     let w = pg_token(work.path(), &url, "write");
     let s = Server::start(
         &work.path().join("srv"),
-        &["--catalog", &url, "--store", store.to_str().unwrap(), "--workers", "0"],
+        &[
+            "--catalog",
+            &url,
+            "--store",
+            store.to_str().unwrap(),
+            "--workers",
+            "0",
+        ],
     );
     let a = agent();
     let (ids, model) = load(&s, &a, &w, &logs);
@@ -463,7 +520,10 @@ fn inv_cli_serve_pg_killed_workers_job_is_reclaimed_after_its_lease() {
             break;
         }
         assert_eq!(j["status"], "queued", "{j}");
-        assert!(t0.elapsed() < Duration::from_secs(120), "never claimed: {j}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "never claimed: {j}"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     // Another worker starting (or restarting) takes nothing live: for
@@ -472,7 +532,10 @@ fn inv_cli_serve_pg_killed_workers_job_is_reclaimed_after_its_lease() {
     let t1 = Instant::now();
     while t1.elapsed() < 2 * lease {
         let j = get_json(&a, &s.url(&format!("/api/v1/jobs/{job}")));
-        assert_eq!(j["status"], "running", "the diagnosis outlived the check: {j}");
+        assert_eq!(
+            j["status"], "running",
+            "the diagnosis outlived the check: {j}"
+        );
         assert!(wa.owns(&j) && j["attempts"] == 1, "{j}");
         std::thread::sleep(Duration::from_millis(100));
     }
@@ -483,7 +546,10 @@ fn inv_cli_serve_pg_killed_workers_job_is_reclaimed_after_its_lease() {
         if wb.owns(&j) {
             break killed.elapsed();
         }
-        assert!(killed.elapsed() < Duration::from_secs(60), "never reclaimed: {j}");
+        assert!(
+            killed.elapsed() < Duration::from_secs(60),
+            "never reclaimed: {j}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     };
     // The last heartbeat was at most a third of the lease before the
@@ -509,18 +575,29 @@ fn inv_cli_serve_bad_catalog_is_named_without_its_password() {
     let d = dir.to_str().unwrap();
     // Nothing listens on port 1.
     let (code, _, err) = fmscope(&[
-        "serve", "--data-dir", d, "--listen", "127.0.0.1:0",
-        "--catalog", "postgres://lab:hunter2@127.0.0.1:1/fms",
+        "serve",
+        "--data-dir",
+        d,
+        "--listen",
+        "127.0.0.1:0",
+        "--catalog",
+        "postgres://lab:hunter2@127.0.0.1:1/fms",
     ]);
     assert_ne!(code, 0);
     assert!(err.contains("postgres://lab:***@127.0.0.1:1/fms"), "{err}");
     assert!(!err.contains("hunter2"), "{err}");
     let (code, _, err) = fmscope(&["serve", "--data-dir", d, "--catalog", "mysql://x@h/db"]);
     assert_ne!(code, 0);
-    assert!(err.contains("mysql://x@h/db") && err.contains("postgres://"), "{err}");
+    assert!(
+        err.contains("mysql://x@h/db") && err.contains("postgres://"),
+        "{err}"
+    );
     let (code, _, err) = fmscope(&["serve", "--worker", "--data-dir", d]);
     assert_ne!(code, 0);
-    assert!(err.contains("--worker") && err.contains("postgres://"), "{err}");
+    assert!(
+        err.contains("--worker") && err.contains("postgres://"),
+        "{err}"
+    );
     let (code, _, err) = fmscope(&["serve", "--data-dir", d, "--store", "gs://b/p"]);
     assert_ne!(code, 0);
     assert!(err.contains("gs://b/p"), "{err}");

@@ -164,7 +164,6 @@ pub struct Job {
     pub finished_at: Option<String>,
 }
 
-
 /// One attempt at a job: the worker that claimed it and the attempt
 /// number it claimed (`attempts` after the claim). Progress, heartbeats and
 /// the outcome are written only while the row still carries this claim.

@@ -19,9 +19,7 @@ use std::time::Duration;
 
 use postgres::{Client, NoTls, Row};
 
-use super::{
-    Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope,
-};
+use super::{Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope};
 
 /// Now, as the catalog writes times: `2024-05-01T12:00:00Z` (SQLite's form).
 const NOW: &str = r#"to_char(now() AT TIME ZONE 'UTC', 'YYYY-MM-DD"T"HH24:MI:SS"Z"')"#;
@@ -152,7 +150,8 @@ impl PgCatalog {
         let mut c = config
             .connect(NoTls)
             .map_err(|e| anyhow::anyhow!("PostgreSQL catalog {shown}: {e}"))?;
-        migrate(&mut c).map_err(|e| anyhow::anyhow!("migrating PostgreSQL catalog {shown}: {e:#}"))?;
+        migrate(&mut c)
+            .map_err(|e| anyhow::anyhow!("migrating PostgreSQL catalog {shown}: {e:#}"))?;
         Ok(PgCatalog {
             config,
             shown,
@@ -161,7 +160,10 @@ impl PgCatalog {
     }
 
     /// Runs `f` on a pooled connection (a broken one is dropped, not pooled).
-    fn with<R>(&self, f: impl FnOnce(&mut Client) -> Result<R, postgres::Error>) -> anyhow::Result<R> {
+    fn with<R>(
+        &self,
+        f: impl FnOnce(&mut Client) -> Result<R, postgres::Error>,
+    ) -> anyhow::Result<R> {
         let conn = self.pool.lock().expect("pool").pop();
         let mut conn = match conn {
             Some(c) if !c.is_closed() => c,
@@ -503,9 +505,12 @@ impl Catalog for PgCatalog {
 
     fn job(&self, id: i64) -> anyhow::Result<Option<Job>> {
         self.with(|c| {
-            c.query_opt(&format!("SELECT {JOB_COLS} FROM jobs WHERE id = $1"), &[&id])?
-                .map(|r| job_row(&r))
-                .transpose()
+            c.query_opt(
+                &format!("SELECT {JOB_COLS} FROM jobs WHERE id = $1"),
+                &[&id],
+            )?
+            .map(|r| job_row(&r))
+            .transpose()
         })
     }
 
@@ -565,7 +570,13 @@ impl Catalog for PgCatalog {
                 &format!(
                     "UPDATE jobs SET progress = $4, message = $5, heartbeat_at = now() WHERE {MINE}"
                 ),
-                &[&claim.job, &claim.worker, &claim.attempt, &progress, &message],
+                &[
+                    &claim.job,
+                    &claim.worker,
+                    &claim.attempt,
+                    &progress,
+                    &message,
+                ],
             )
         })?;
         Ok(())

@@ -5,11 +5,9 @@
 use std::path::Path;
 use std::sync::Mutex;
 
+use super::{Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope};
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use rusqlite_migration::{M, Migrations};
-use super::{
-    Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope,
-};
 
 /// The schema, one migration per version (`PRAGMA user_version`).
 fn migrations() -> Migrations<'static> {
