@@ -25,7 +25,7 @@ use super::{Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, Run
 const NOW: &str = r#"to_char(now() AT TIME ZONE 'UTC', 'YYYY-MM-DD"T"HH24:MI:SS"Z"')"#;
 
 /// The advisory lock key migrations hold (any constant; "fmscope" in ASCII).
-const MIGRATION_LOCK: i64 = 0x666d_7363_6f70_65;
+const MIGRATION_LOCK: i64 = 0x0066_6d73_636f_7065;
 
 /// The schema, one step per version, the same versions as SQLite's
 /// (`sqlite::migrations`): the version reached is kept in `fmscope_schema`.

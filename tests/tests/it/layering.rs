@@ -161,7 +161,7 @@ fn inv_only_the_cli_depends_on_the_service() {
         "fmscope-analysis",
         "fmscope-viewer",
     ] {
-        for b in ["axum", "rusqlite", "utoipa", "fmscope-service"] {
+        for b in ["axum", "rusqlite", "postgres", "utoipa", "fmscope-service"] {
             assert!(
                 !deps[krate].iter().any(|x| x == b),
                 "{krate} depends on {b}: the service's stack stays in the service"
