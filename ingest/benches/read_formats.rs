@@ -13,7 +13,9 @@
 //! ```
 //! `FMSCOPE_BENCH_MINUTES` shortens the run (default 10);
 //! `FMSCOPE_BENCH_BIG_MCAP_BYTES` sets the large file (default 2 GiB, 0
-//! skips it); `FMSCOPE_BENCH_READERS=fmscope` runs only ours.
+//! skips it); `FMSCOPE_BENCH_READERS=fmscope` runs only ours;
+//! `FMSCOPE_BENCH_FORMATS=parquet,csv` only those formats; `FMSCOPE_BENCH_REPS`
+//! sets the runs per reader (default 3).
 
 #[allow(dead_code)]
 #[path = "../tests/synthetic_mcap.rs"]
@@ -244,32 +246,40 @@ fn main() {
     // profile one reader with `read_formats child fmscope DIR/bench.csv`).
     let keep = std::env::var_os("FMSCOPE_BENCH_KEEP").map(std::path::PathBuf::from);
     let files = keep.clone().unwrap_or_else(|| dir.path().to_path_buf());
+    let reps: usize = std::env::var("FMSCOPE_BENCH_REPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
     println!(
         "fmscope ingest read benchmark: {minutes} min × {rate_hz} Hz = {n} rows, 12 signals + t (table {table_mb:.0} MB as f64)"
     );
     println!(
-        "each read in a child process; s = best of 3 (Python mcap: 1 run); peak = the child's VmHWM (before the read in brackets)"
+        "each read in a child process; s = best of {reps} (Python mcap: 1 run); peak = the child's VmHWM (before the read in brackets)"
     );
     println!();
     println!(
         "| format | file MB | reader | s | MB/s | rows/s | peak RSS MB (before read) | fmscope speed-up |"
     );
     println!("|---|---|---|---|---|---|---|---|");
+    let formats = std::env::var("FMSCOPE_BENCH_FORMATS").unwrap_or("mcap,parquet,csv".into());
     for ext in ["mcap", "parquet", "csv"] {
+        if !formats.split(',').any(|f| f.trim() == ext) {
+            continue;
+        }
         let path = files.join(format!("bench.{ext}"));
         ingest::write(&path, std::slice::from_ref(&log)).unwrap();
         let mb = std::fs::metadata(&path).unwrap().len() as f64 / 1e6;
-        let mut readers = vec![(Reader::Fmscope, "fmscope", 3)];
+        let mut readers = vec![(Reader::Fmscope, "fmscope", reps)];
         if std::env::var("FMSCOPE_BENCH_READERS").as_deref() == Ok("fmscope") {
         } else if ext == "mcap" {
             readers.push((
                 Reader::McapCrate,
                 "mcap crate 0.26 (LinearReader + serde_json)",
-                3,
+                reps,
             ));
             readers.push((Reader::Python, "Python mcap 1.6 → NumPy", 1));
         } else {
-            readers.push((Reader::Python, "Python polars 2.2", 3));
+            readers.push((Reader::Python, "Python polars 2.2", reps));
         }
         let mut ours = None;
         for (reader, label, reps) in readers {

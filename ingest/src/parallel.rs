@@ -34,3 +34,33 @@ pub(crate) fn map<T: Send, R: Send>(items: Vec<T>, f: impl Fn(T) -> R + Sync) ->
     out.sort_by_key(|(i, _)| *i);
     out.into_iter().map(|(_, r)| r).collect()
 }
+
+/// A zeroed column of `n` values for a reader to fill from several
+/// threads. On Linux a large one is given transparent huge pages where the
+/// kernel offers them on request (`madvise` mode, Debian's default): its
+/// first touch then faults once per 2 MiB instead of once per 4 KiB page.
+/// A 10-minute 4 kHz Parquet log of 13 columns is 250 MB of columns: 63 000
+/// faults and 0.17–0.24 s of system time of a 0.55–0.6 s read before, 8 800
+/// and 0.06–0.10 s with huge pages (README, ingest benchmark).
+pub(crate) fn zeroed_column(n: usize) -> Vec<f64> {
+    let v = vec![0.0; n];
+    #[cfg(target_os = "linux")]
+    advise_huge_pages(&v);
+    v
+}
+
+#[cfg(target_os = "linux")]
+fn advise_huge_pages(v: &[f64]) {
+    const HUGE: usize = 2 << 20;
+    let start = v.as_ptr() as usize;
+    let end = start + std::mem::size_of_val(v);
+    let (lo, hi) = (start.next_multiple_of(HUGE), end / HUGE * HUGE);
+    if hi > lo {
+        // SAFETY: [lo, hi) lies inside `v`'s allocation, which outlives
+        // the call; MADV_HUGEPAGE changes only how the kernel backs those
+        // pages, never their contents, and a refusal (no THP) is ignored.
+        unsafe {
+            libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
+        }
+    }
+}

@@ -137,7 +137,9 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
         out: &'o mut [f64],
         slot: (usize, usize),
     }
-    let mut columns: Vec<Vec<f64>> = (0..ncol).map(|_| vec![0.0; rows]).collect();
+    let mut columns: Vec<Vec<f64>> = (0..ncol)
+        .map(|_| crate::parallel::zeroed_column(rows))
+        .collect();
     let mut shares: Vec<Vec<&mut [f64]>> = Vec::with_capacity(ncol);
     for col in columns.iter_mut() {
         let mut rest: &mut [f64] = col;

@@ -97,21 +97,28 @@ pub(crate) fn median_of<I: Iterator<Item = f64>>(n: usize, values: impl Fn() -> 
     let m = n / 2;
     let mut table: Vec<(u64, usize)> = Vec::with_capacity(32);
     let mut few = true;
-    let mut last = 0usize;
+    // Where each value was last found in the table, by a hash of its bits
+    // into 64 slots: a regular clock's intervals (a 4 kHz clock's rounding
+    // gives 21 distinct ones over 10 minutes) then cost one probe each,
+    // not a search of the table; this runs serially after a parallel read.
+    const SLOTS: usize = 64;
+    let slot = |bits: u64| (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 58) as usize;
+    let mut slot_of = [usize::MAX; SLOTS];
     for x in values() {
         let bits = x.to_bits();
-        if table.get(last).is_some_and(|e| e.0 == bits) {
-            table[last].1 += 1;
+        let h = slot(bits);
+        if let Some(e) = table.get_mut(slot_of[h]).filter(|e| e.0 == bits) {
+            e.1 += 1;
             continue;
         }
         match table.iter().position(|e| e.0 == bits) {
             Some(i) => {
                 table[i].1 += 1;
-                last = i;
+                slot_of[h] = i;
             }
             None if table.len() < 32 => {
                 table.push((bits, 1));
-                last = table.len() - 1;
+                slot_of[h] = table.len() - 1;
             }
             None => {
                 few = false;

@@ -14,15 +14,23 @@ fn main() {
         let m = truth
             .with_params(&[
                 ("effects.valve_stiction.static_frac", s0 * (1.0 + ds)),
-                ("effects.valve_stiction.coulomb_frac", c0 * (1.0 + ds) * (1.0 + dr)),
+                (
+                    "effects.valve_stiction.coulomb_frac",
+                    c0 * (1.0 + ds) * (1.0 + dr),
+                ),
             ])
             .unwrap();
         subsystem_cost(&m, Subsystem::Valve, &fit_runs).unwrap()
     };
     let t = std::time::Instant::now();
     let base = cost(0.0, 0.0);
-    println!("truth cost {base:.4e} ({:.3} s per evaluation)", t.elapsed().as_secs_f64());
-    for d in [-0.01, -0.005, -0.002, -0.001, -0.0005, 0.0005, 0.001, 0.002, 0.005, 0.01] {
+    println!(
+        "truth cost {base:.4e} ({:.3} s per evaluation)",
+        t.elapsed().as_secs_f64()
+    );
+    for d in [
+        -0.01, -0.005, -0.002, -0.001, -0.0005, 0.0005, 0.001, 0.002, 0.005, 0.01,
+    ] {
         println!(
             "offset {:+.2} %: level {:.3}x, ratio {:.3}x",
             100.0 * d,

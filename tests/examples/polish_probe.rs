@@ -18,9 +18,15 @@ fn main() {
     let with = add_effect_for_fit(&m, "valve_stiction").unwrap();
     let opts = DiagnoseOptions::default().fit;
     let s = std::time::Instant::now();
-    let (fitted, r) =
-        fit_added_effect(&with, "valve_stiction", Subsystem::Valve, &fit_runs, &opts, &mut |_| {})
-            .unwrap();
+    let (fitted, r) = fit_added_effect(
+        &with,
+        "valve_stiction",
+        Subsystem::Valve,
+        &fit_runs,
+        &opts,
+        &mut |_| {},
+    )
+    .unwrap();
     println!("fitted in {:.1} s", s.elapsed().as_secs_f64());
     for w in &r.warnings {
         println!("  warning: {w}");

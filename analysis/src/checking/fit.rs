@@ -916,8 +916,7 @@ pub fn polish_stiction_levels(model: &Model, runs: &[RunData]) -> Result<(Model,
         return Ok((model.clone(), c));
     };
     let eval = |level: f64, sliding: f64| -> f64 {
-        if !(lb.0..=lb.1).contains(&level) || !(sb.0..=sb.1).contains(&sliding) || sliding > level
-        {
+        if !(lb.0..=lb.1).contains(&level) || !(sb.0..=sb.1).contains(&sliding) || sliding > level {
             return f64::INFINITY;
         }
         model
@@ -957,7 +956,10 @@ pub fn polish_stiction_levels(model: &Model, runs: &[RunData]) -> Result<(Model,
             reason: "the stiction levels cannot be simulated near their fitted values".into(),
         });
     }
-    Ok((model.with_params(&[(LEVEL, level), (SLIDING, sliding)])?, best))
+    Ok((
+        model.with_params(&[(LEVEL, level), (SLIDING, sliding)])?,
+        best,
+    ))
 }
 
 /// [`fit_subsystem`] from the `max_fits` of `starts` (the same model at

@@ -497,7 +497,10 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
     assert_eq!(c, before);
     off.fit.free = vec![free(ls, 0.0, 0.1), free(lc, 0.0, 0.1)];
     let (p, after) = polish_stiction_levels(&off, &fit_runs).unwrap();
-    let (dl, dc) = (p.param(ls).unwrap() / 0.02 - 1.0, p.param(lc).unwrap() / 0.012 - 1.0);
+    let (dl, dc) = (
+        p.param(ls).unwrap() / 0.02 - 1.0,
+        p.param(lc).unwrap() / 0.012 - 1.0,
+    );
     eprintln!(
         "start {:.2}× the table's cost, polished {:.2}×; levels {:+.2} %, {:+.2} %",
         before / own,
