@@ -27,20 +27,28 @@ pub struct Server {
     pub base: String,
 }
 
+/// `cmd` started with its stdout piped, and the first line it prints (the
+/// address a server listens on, the name a worker runs as).
+pub fn spawn_first_line(mut cmd: Command) -> (Child, String) {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("fmscope serve starts");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    (child, line)
+}
+
 impl Server {
     pub fn start(dir: &Path, extra: &[&str]) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_fmscope"))
-            .args(["serve", "--data-dir", dir.to_str().unwrap()])
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_fmscope"));
+        cmd.args(["serve", "--data-dir", dir.to_str().unwrap()])
             .args(["--listen", "127.0.0.1:0"])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("fmscope serve");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
+            .args(extra);
+        let (child, line) = spawn_first_line(cmd);
         let base = line
             .split_whitespace()
             .find(|w| w.starts_with("http://"))

@@ -7,7 +7,6 @@
 //! Without PostgreSQL binaries these tests fail, saying so, unless
 //! `FMSCOPE_SKIP_PG=1` (`scripts/setup` installs them).
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -229,18 +228,11 @@ struct Worker {
 
 impl Worker {
     fn start(scratch: &Path, url: &str, store: &Path, lease_s: &str) -> Worker {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_fmscope"))
-            .args(["serve", "--worker", "--data-dir", scratch.to_str().unwrap()])
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_fmscope"));
+        cmd.args(["serve", "--worker", "--data-dir", scratch.to_str().unwrap()])
             .args(["--catalog", url, "--store", store.to_str().unwrap()])
-            .args(["--lease-s", lease_s])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("fmscope serve --worker");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
+            .args(["--lease-s", lease_s]);
+        let (child, line) = super::spawn_first_line(cmd);
         let name = line
             .split_whitespace()
             .skip_while(|w| *w != "as")
@@ -399,6 +391,26 @@ fn val_cli_serve_pg_catalog_answers_as_sqlite() {
     assert_eq!(bp, bl, "trend");
 }
 
+/// A server on the PostgreSQL catalog that takes jobs but runs none
+/// (`--workers 0`): the catalog's URL, the shared store, a write token.
+fn queue_server(pg: &Pg, work: &Path) -> (String, PathBuf, String, Server) {
+    let url = pg.url();
+    let store = work.join("store");
+    let w = pg_token(work, &url, "write");
+    let s = Server::start(
+        &work.join("srv"),
+        &[
+            "--catalog",
+            &url,
+            "--store",
+            store.to_str().unwrap(),
+            "--workers",
+            "0",
+        ],
+    );
+    (url, store, w, s)
+}
+
 /// Two `--worker` processes drain one queue of 12 fit jobs that a server
 /// without workers took: each job done once (attempts 1), by one of the
 /// two, both working; the fits' model versions 2..=13 are distinct (taken
@@ -410,20 +422,7 @@ fn inv_cli_serve_pg_two_workers_run_each_job_once() {
     let Some(pg) = Pg::start() else { return };
     let work = tempfile::tempdir().unwrap();
     let logs = simulated(work.path());
-    let url = pg.url();
-    let store = work.path().join("store");
-    let w = pg_token(work.path(), &url, "write");
-    let s = Server::start(
-        &work.path().join("srv"),
-        &[
-            "--catalog",
-            &url,
-            "--store",
-            store.to_str().unwrap(),
-            "--workers",
-            "0",
-        ],
-    );
+    let (url, store, w, s) = queue_server(&pg, work.path());
     let a = agent();
     let (ids, model) = load(&s, &a, &w, &logs[..2]);
     let wa = Worker::start(&work.path().join("wa"), &url, &store, "5");
@@ -491,20 +490,7 @@ fn inv_cli_serve_pg_killed_workers_job_is_reclaimed_after_its_lease() {
     let Some(pg) = Pg::start() else { return };
     let work = tempfile::tempdir().unwrap();
     let logs = simulated(work.path());
-    let url = pg.url();
-    let store = work.path().join("store");
-    let w = pg_token(work.path(), &url, "write");
-    let s = Server::start(
-        &work.path().join("srv"),
-        &[
-            "--catalog",
-            &url,
-            "--store",
-            store.to_str().unwrap(),
-            "--workers",
-            "0",
-        ],
-    );
+    let (url, store, w, s) = queue_server(&pg, work.path());
     let a = agent();
     let (ids, model) = load(&s, &a, &w, &logs);
     // Lease 2 s: heartbeats every 0.67 s.

@@ -308,3 +308,80 @@ pub fn open(spec: Option<&str>, data_dir: &Path) -> anyhow::Result<Box<dyn Catal
         }
     }
 }
+
+// ---- rows, shared by the backends
+
+/// A JSON text column, its type's default when it does not parse.
+pub(crate) fn json_col<T: serde::de::DeserializeOwned + Default>(s: String) -> T {
+    serde_json::from_str(&s).unwrap_or_default()
+}
+
+/// The columns [`run_from_row`] reads, in its order.
+pub(crate) const RUN_COLS: &str = "id, name, sha256, format, bytes, tbl, axis, test, started_at, samples, duration_s, uploaded_at";
+/// The columns [`job_from_row`] reads, in its order.
+pub(crate) const JOB_COLS: &str = "id, kind, model, runs, status, progress, message, result, error, out_model, attempts, worker, rrd, created_at, started_at, finished_at";
+/// The columns [`model_from_row`] reads, in its order.
+pub(crate) const MODEL_COLS: &str = "id, name, version, sha256, fitted_on, job, created_at";
+
+/// A [`Run`] from a row of [`RUN_COLS`]; `$get` is the backend's fallible
+/// column getter (rusqlite's `get`, postgres' `try_get`).
+macro_rules! run_from_row {
+    ($r:expr, $get:ident) => {
+        $crate::catalog::Run {
+            id: $r.$get(0)?,
+            name: $r.$get(1)?,
+            sha256: $r.$get(2)?,
+            format: $r.$get(3)?,
+            bytes: $r.$get(4)?,
+            table: $r.$get(5)?,
+            axis: $r.$get(6)?,
+            test: $r.$get(7)?,
+            started_at: $r.$get(8)?,
+            samples: $r.$get(9)?,
+            duration_s: $r.$get(10)?,
+            uploaded_at: $r.$get(11)?,
+        }
+    };
+}
+
+/// A [`Job`] from a row of [`JOB_COLS`] (see [`run_from_row`]).
+macro_rules! job_from_row {
+    ($r:expr, $get:ident) => {
+        $crate::catalog::Job {
+            id: $r.$get(0)?,
+            kind: $r.$get(1)?,
+            model: $r.$get(2)?,
+            runs: $crate::catalog::json_col($r.$get(3)?),
+            status: $r.$get(4)?,
+            progress: $r.$get(5)?,
+            message: $r.$get(6)?,
+            result: $r
+                .$get::<_, Option<String>>(7)?
+                .and_then(|s| serde_json::from_str(&s).ok()),
+            error: $r.$get(8)?,
+            out_model: $r.$get(9)?,
+            attempts: $r.$get(10)?,
+            worker: $r.$get(11)?,
+            rrd: $r.$get(12)?,
+            created_at: $r.$get(13)?,
+            started_at: $r.$get(14)?,
+            finished_at: $r.$get(15)?,
+        }
+    };
+}
+
+/// A [`ModelInfo`] from a row of [`MODEL_COLS`] (see [`run_from_row`]).
+macro_rules! model_from_row {
+    ($r:expr, $get:ident) => {
+        $crate::catalog::ModelInfo {
+            id: $r.$get(0)?,
+            name: $r.$get(1)?,
+            version: $r.$get(2)?,
+            sha256: $r.$get(3)?,
+            fitted_on: $crate::catalog::json_col($r.$get(4)?),
+            job: $r.$get(5)?,
+            created_at: $r.$get(6)?,
+        }
+    };
+}
+pub(crate) use {job_from_row, model_from_row, run_from_row};

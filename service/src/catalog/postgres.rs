@@ -20,6 +20,7 @@ use std::time::Duration;
 use postgres::{Client, NoTls, Row};
 
 use super::{Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope};
+use super::{JOB_COLS, MODEL_COLS, RUN_COLS, job_from_row, json_col, model_from_row, run_from_row};
 
 /// Now, as the catalog writes times: `2024-05-01T12:00:00Z` (SQLite's form).
 const NOW: &str = r#"to_char(now() AT TIME ZONE 'UTC', 'YYYY-MM-DD"T"HH24:MI:SS"Z"')"#;
@@ -210,66 +211,16 @@ fn migrate(c: &mut Client) -> anyhow::Result<()> {
     Ok(tx.commit()?)
 }
 
-fn json_col<T: serde::de::DeserializeOwned + Default>(s: String) -> T {
-    serde_json::from_str(&s).unwrap_or_default()
-}
-
-const RUN_COLS: &str = "id, name, sha256, format, bytes, tbl, axis, test, started_at, samples, duration_s, uploaded_at";
-
 fn run_row(r: &Row) -> Result<Run, postgres::Error> {
-    Ok(Run {
-        id: r.try_get(0)?,
-        name: r.try_get(1)?,
-        sha256: r.try_get(2)?,
-        format: r.try_get(3)?,
-        bytes: r.try_get(4)?,
-        table: r.try_get(5)?,
-        axis: r.try_get(6)?,
-        test: r.try_get(7)?,
-        started_at: r.try_get(8)?,
-        samples: r.try_get(9)?,
-        duration_s: r.try_get(10)?,
-        uploaded_at: r.try_get(11)?,
-    })
+    Ok(run_from_row!(r, try_get))
 }
-
-const JOB_COLS: &str = "id, kind, model, runs, status, progress, message, result, error, out_model, attempts, worker, rrd, created_at, started_at, finished_at";
 
 fn job_row(r: &Row) -> Result<Job, postgres::Error> {
-    Ok(Job {
-        id: r.try_get(0)?,
-        kind: r.try_get(1)?,
-        model: r.try_get(2)?,
-        runs: json_col(r.try_get(3)?),
-        status: r.try_get(4)?,
-        progress: r.try_get(5)?,
-        message: r.try_get(6)?,
-        result: r
-            .try_get::<_, Option<String>>(7)?
-            .and_then(|s| serde_json::from_str(&s).ok()),
-        error: r.try_get(8)?,
-        out_model: r.try_get(9)?,
-        attempts: r.try_get(10)?,
-        worker: r.try_get(11)?,
-        rrd: r.try_get(12)?,
-        created_at: r.try_get(13)?,
-        started_at: r.try_get(14)?,
-        finished_at: r.try_get(15)?,
-    })
+    Ok(job_from_row!(r, try_get))
 }
 
-const MODEL_COLS: &str = "id, name, version, sha256, fitted_on, job, created_at";
-
 fn model_row(r: &Row) -> Result<ModelInfo, postgres::Error> {
-    Ok(ModelInfo {
-        id: r.try_get(0)?,
-        name: r.try_get(1)?,
-        version: r.try_get(2)?,
-        sha256: r.try_get(3)?,
-        fitted_on: json_col(r.try_get(4)?),
-        job: r.try_get(5)?,
-        created_at: r.try_get(6)?,
-    })
+    Ok(model_from_row!(r, try_get))
 }
 
 /// A job still under `claim` ($1 id, $2 worker, $3 attempt).

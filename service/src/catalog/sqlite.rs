@@ -6,6 +6,7 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use super::{Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope};
+use super::{JOB_COLS, MODEL_COLS, RUN_COLS, job_from_row, json_col, model_from_row, run_from_row};
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use rusqlite_migration::{M, Migrations};
 
@@ -99,67 +100,17 @@ fn open_conn(path: &Path) -> rusqlite::Result<Connection> {
     Ok(c)
 }
 
-fn json_col<T: serde::de::DeserializeOwned + Default>(s: String) -> T {
-    serde_json::from_str(&s).unwrap_or_default()
-}
-
-const RUN_COLS: &str = "id, name, sha256, format, bytes, tbl, axis, test, started_at, samples, duration_s, uploaded_at";
-
 fn run_row(r: &rusqlite::Row) -> rusqlite::Result<Run> {
-    Ok(Run {
-        id: r.get(0)?,
-        name: r.get(1)?,
-        sha256: r.get(2)?,
-        format: r.get(3)?,
-        bytes: r.get(4)?,
-        table: r.get(5)?,
-        axis: r.get(6)?,
-        test: r.get(7)?,
-        started_at: r.get(8)?,
-        samples: r.get(9)?,
-        duration_s: r.get(10)?,
-        uploaded_at: r.get(11)?,
-    })
+    Ok(run_from_row!(r, get))
 }
-
-const JOB_COLS: &str = "id, kind, model, runs, status, progress, message, result, error, out_model, attempts, worker, rrd, created_at, started_at, finished_at";
 
 fn job_row(r: &rusqlite::Row) -> rusqlite::Result<Job> {
-    Ok(Job {
-        id: r.get(0)?,
-        kind: r.get(1)?,
-        model: r.get(2)?,
-        runs: json_col(r.get(3)?),
-        status: r.get(4)?,
-        progress: r.get(5)?,
-        message: r.get(6)?,
-        result: r
-            .get::<_, Option<String>>(7)?
-            .and_then(|s| serde_json::from_str(&s).ok()),
-        error: r.get(8)?,
-        out_model: r.get(9)?,
-        attempts: r.get(10)?,
-        worker: r.get(11)?,
-        rrd: r.get(12)?,
-        created_at: r.get(13)?,
-        started_at: r.get(14)?,
-        finished_at: r.get(15)?,
-    })
+    Ok(job_from_row!(r, get))
 }
 
 fn model_row(r: &rusqlite::Row) -> rusqlite::Result<ModelInfo> {
-    Ok(ModelInfo {
-        id: r.get(0)?,
-        name: r.get(1)?,
-        version: r.get(2)?,
-        sha256: r.get(3)?,
-        fitted_on: json_col(r.get(4)?),
-        job: r.get(5)?,
-        created_at: r.get(6)?,
-    })
+    Ok(model_from_row!(r, get))
 }
-
-const MODEL_COLS: &str = "id, name, version, sha256, fitted_on, job, created_at";
 
 impl SqliteCatalog {
     /// Opens (creating, migrating) `DIR/catalog.sqlite`.
