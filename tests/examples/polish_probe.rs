@@ -44,4 +44,43 @@ fn main() {
         subsystem_cost(&fitted, Subsystem::Valve, &fit_runs).unwrap(),
         subsystem_cost(&fitted, Subsystem::Valve, &held).unwrap()
     );
+    if std::env::var_os("WIDE").is_some() {
+        let s = std::time::Instant::now();
+        let (c, l) = wide_scan(&fitted, &fit_runs);
+        println!(
+            "wide scan: least {c:.4e} at breakaway {l:.5e} ({:.1} s)",
+            s.elapsed().as_secs_f64()
+        );
+        let m2 = fitted
+            .with_params(&[("effects.valve_stiction.static_frac", l)])
+            .unwrap();
+        let (m3, c3) = fmscope_analysis::fit::polish_stiction_levels(&m2, &fit_runs).unwrap();
+        println!(
+            "then polished: {c3:.4e} at {:.5e}/{:.5e}; held out {:.4e}",
+            m3.param("effects.valve_stiction.static_frac").unwrap(),
+            m3.param("effects.valve_stiction.coulomb_frac").unwrap(),
+            subsystem_cost(&m3, Subsystem::Valve, &held).unwrap()
+        );
+    }
+}
+
+/// A wide scan of the breakaway level alone, ±20 % in 0.1 % steps around
+/// `m`'s with the sliding level held, on the standard cost of `runs`:
+/// the least cost and where.
+#[allow(dead_code)]
+pub fn wide_scan(m: &fmscope_plant::Model, runs: &[fmscope_analysis::fit::RunData]) -> (f64, f64) {
+    let p = "effects.valve_stiction.static_frac";
+    let l0 = m.param(p).unwrap();
+    let mut best = (f64::INFINITY, l0);
+    for k in -200..=200 {
+        let l = l0 * (1.0 + 0.001 * f64::from(k));
+        if let Ok(mm) = m.with_params(&[(p, l)]) {
+            if let Ok(c) = subsystem_cost(&mm, Subsystem::Valve, runs) {
+                if c < best.0 {
+                    best = (c, l);
+                }
+            }
+        }
+    }
+    best
 }

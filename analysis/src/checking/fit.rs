@@ -900,6 +900,17 @@ pub fn stick_slip_start(
 /// 1 % of it. About 190 simulations of the subsystem at most. Returns the
 /// polished model (the same when nothing gains) and its standard cost.
 pub fn polish_stiction_levels(model: &Model, runs: &[RunData]) -> Result<(Model, f64)> {
+    polish_stiction_levels_within(model, runs, 0.015)
+}
+
+/// [`polish_stiction_levels`] with the first scan of the breakaway level
+/// reaching ±`reach` (a fraction) in the same 0.1 % steps: `0.2` is 401
+/// simulations more, for a fit that may have ended well off the needle.
+pub fn polish_stiction_levels_within(
+    model: &Model,
+    runs: &[RunData],
+    reach: f64,
+) -> Result<(Model, f64)> {
     const LEVEL: &str = "effects.valve_stiction.static_frac";
     const SLIDING: &str = "effects.valve_stiction.coulomb_frac";
     let sub = Subsystem::Valve;
@@ -928,14 +939,19 @@ pub fn polish_stiction_levels(model: &Model, runs: &[RunData]) -> Result<(Model,
     };
     let (mut level, mut sliding) = (model.param(LEVEL)?, model.param(SLIDING)?);
     let mut best = eval(level, sliding);
-    for _ in 0..3 {
+    let wide = (reach / 0.001).round().clamp(15.0, 1000.0) as i32;
+    for round in 0..3 {
         let before = best;
         let (l0, r0) = (level, sliding / level.max(f64::MIN_POSITIVE));
-        for k in -15..=15 {
+        let steps = if round == 0 { wide } else { 15 };
+        for k in -steps..=steps {
             let l = l0 * (1.0 + 0.001 * f64::from(k));
-            let c = eval(l, r0 * l);
+            // The wide scan holds the sliding level (the needle lies along
+            // the breakaway), the fine one the ratio.
+            let sl = if steps > 15 { sliding } else { r0 * l };
+            let c = eval(l, sl);
             if c < best {
-                (best, level, sliding) = (c, l, r0 * l);
+                (best, level, sliding) = (c, l, sl);
             }
         }
         let s0 = sliding;
@@ -1071,8 +1087,9 @@ pub fn at_prior_start(model: &Model, effect: &str, sub: Subsystem) -> Result<Opt
 /// the warnings say which. Before that comparison each stick-slip fit has
 /// its two levels polished onto the standard measure's needle
 /// ([`polish_stiction_levels`]; on the demo's sticky valve this takes the
-/// held-out valve error from 0.109 to 0.036). Its `cost_end` is on the
-/// measure it was fitted on.
+/// held-out valve error from 0.109 to 0.036); a winning standard-restart
+/// fit has its breakaway searched wider and the rest refitted
+/// (`needle_search`). Its `cost_end` is on the measure it was fitted on.
 pub fn fit_added_effect(
     with: &Model,
     effect: &str,
@@ -1225,12 +1242,18 @@ pub fn fit_added_effect_in(
             }
         }
     }
-    let Some((m, mut r, i, _)) = best else {
+    let Some((mut m, mut r, i, c)) = best else {
         return Err(first_err.unwrap_or_else(|| AnalysisError::Fit {
             subsystem: sub.name(),
             reason: "no start to fit from".into(),
         }));
     };
+    if measures.len() > 1 && !starts[i].3 {
+        if let Some(better) = needle_search(&m, c, sub, runs, opts, progress) {
+            note_polish(&m, &better, &mut r);
+            m = better;
+        }
+    }
     let is_prior = starts[i].1;
     r.warnings.push(format!(
         "fitted from {} of {} starts; the best started from the {} values{}{}",
@@ -1262,6 +1285,51 @@ pub fn fit_added_effect_in(
     Ok((m, r))
 }
 
+/// A stiction fitted on the standard restarts that won: its breakaway
+/// searched ±20 % on the standard measure's needle
+/// ([`polish_stiction_levels_within`]), the subsystem's other free
+/// parameters then refitted with the levels held (a fit off the needle has
+/// bent them to absorb the misplaced slips), and the levels polished
+/// again. In the two-effect case (0.007/0.0035) the standard fit ended at
+/// 0.00617/0.00353, cost 0.146 on the fitting runs where the table's own
+/// model costs 0.0033; the wide scan alone found 0.0070072 at 0.033. The
+/// model, when this lowers the standard cost `cost` of `m`.
+fn needle_search(
+    m: &Model,
+    cost: f64,
+    sub: Subsystem,
+    runs: &[RunData],
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Option<Model> {
+    const LEVELS: [&str; 2] = [
+        "effects.valve_stiction.static_frac",
+        "effects.valve_stiction.coulomb_frac",
+    ];
+    let (wide, c1) = polish_stiction_levels_within(m, runs, 0.2).ok()?;
+    if c1 >= cost {
+        return None;
+    }
+    let mut held = wide.clone();
+    held.fit.free.retain(|f| !LEVELS.contains(&f.path.as_str()));
+    let mut best = (wide, c1);
+    if !held.fit.free.is_empty() {
+        let o = FitOptions {
+            stick_slip: false,
+            ..*opts
+        };
+        if let Ok((mut refit, _)) = fit_subsystem(&held, sub, runs, &o, progress) {
+            refit.fit.free = m.fit.free.clone();
+            if let Ok((p, c)) = polish_stiction_levels(&refit, runs) {
+                if c < best.1 {
+                    best = (p, c);
+                }
+            }
+        }
+    }
+    Some(best.0)
+}
+
 /// `r`'s values set to `after`'s where a polish moved them from `before`'s,
 /// with a warning that says by how much.
 fn note_polish(before: &Model, after: &Model, r: &mut FitResult) {
@@ -1277,7 +1345,7 @@ fn note_polish(before: &Model, after: &Model, r: &mut FitResult) {
     }
     if !moved.is_empty() {
         r.warnings.push(format!(
-            "polished on the standard restarts after the stick-slip fit: {}",
+            "polished onto the standard restarts' needle: {}",
             moved.join(", ")
         ));
     }

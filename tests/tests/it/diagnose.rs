@@ -191,18 +191,17 @@ fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
 /// its own subsystem): `diagnose_iterate` adds one per round and reaches
 /// `adequate` with both found, in two rounds and a third that confirms.
 ///
-/// KNOWN FAILURE (measured 2026-12-15): round 1 finds `load_friction`
-/// (0.2008 -> 0.0017, −99.1 %, the load's floor) and round 2
-/// `valve_stiction` (0.8054 -> 0.0783, −90.3 %); round 3 adds nothing (no
-/// candidate counts), but the valve's 0.078 stays above `max_adequate_error`
-/// (0.05), so the verdict is `missing_effect`, not `adequate`: the 50 ms
-/// error measure is a needle in the stick-slip levels. (Before the
-/// stick-slip fit on two measures, stiction stopped at 0.138 and round 3 added a
-/// spurious `valve_null_bias`; before the load subsystem located its
-/// stick-slip events, a `structural_resonance`.) Ignored until the valve's
-/// measure reaches its floor; run it with `--ignored`.
+/// Measured 2026-12-22: round 1 adds `valve_stiction` (0.8054 -> 0.0023,
+/// −99.7 %; the table's own model scores 0.0045 here, `floor_probe`),
+/// round 2 `load_friction` (0.2008 -> 0.0017), round 3 is `adequate`.
+/// Before the standard fit's breakaway was searched on the needle
+/// (`fit::polish_stiction_levels_within`) the valve stopped at 0.078,
+/// above `max_adequate_error` (0.05), and the verdict stayed
+/// `missing_effect` (a known failure, ignored until now). The wide search
+/// was worked out on this case (`polish_probe`), so this test shows it
+/// works here, not that it generalises: the demo's and the independent
+/// generator's stiction cases are the checks it did not see.
 #[test]
-#[ignore = "known failure: the valve stays at 0.078 after stiction is added, above max_adequate_error (see the doc)"]
 fn val_two_hidden_effects_are_found_by_iterating() {
     use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
     let truth = two_hidden_effects_truth();
