@@ -90,7 +90,7 @@ fn main() {
             d.verdict,
             d.ranking[0].effect,
             d.ranking[0].reduction_pct,
-            if s < 120.0 { "< 120 s: met" } else { "MISSED" }
+            if s < 60.0 { "< 60 s: met" } else { "MISSED" }
         );
         if threads == 2 {
             for r in &d.ranking {
