@@ -90,11 +90,15 @@ impl Stribeck {
         let r = v / self.vel_s;
         // δ = 2 keeps the original arithmetic, so its output is bit for bit
         // what it was before δ existed.
-        let drop = if self.exponent == 2.0 {
-            (-r * r).exp()
+        let a = if self.exponent == 2.0 {
+            r * r
         } else {
-            (-r.abs().powf(self.exponent)).exp()
+            r.abs().powf(self.exponent)
         };
+        // e^−745.2 already rounds to 0: the guard changes no bit, and
+        // spares libm's underflow path (errno, a tenth of a stiction
+        // fit's time when the spool slides far above its Stribeck speed).
+        let drop = if a > 745.2 { 0.0 } else { (-a).exp() };
         dir * (self.coulomb + (self.stat - self.coulomb) * drop) + self.viscous * v
     }
 }

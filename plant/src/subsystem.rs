@@ -879,13 +879,29 @@ mod tests {
     }
 
     /// The flow law inverted: every spool position of the stroke comes
-    /// back from its flow to 1e-12 at several load pressures, and a flow
-    /// beyond the open valve's gives the stop.
+    /// back from its flow to 1e-12 at several load pressures (up to within
+    /// 0.1 % of supply, where the orifice's drop is laminar), with and
+    /// without the orifice law, and a flow beyond the open valve's gives
+    /// the stop.
     #[test]
     fn inv_spool_for_flow_inverts_the_flow_law() {
-        let m = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
-        let valve = Plant::from_model(&m).valve;
-        for pl_bar in [-150.0, -20.0, 0.0, 35.0, 150.0] {
+        for effects in [&["orifice_nonlinearity"][..], &[]] {
+            let m = Model::default_with("pressure_rate", effects).unwrap();
+            spool_for_flow_inverts(&Plant::from_model(&m).valve);
+        }
+    }
+
+    fn spool_for_flow_inverts(valve: &crate::valve::ServoValve) {
+        let ps_bar = valve.ps / BAR;
+        for pl_bar in [
+            -0.999 * ps_bar,
+            -150.0,
+            -20.0,
+            0.0,
+            35.0,
+            150.0,
+            0.999 * ps_bar,
+        ] {
             let pl = pl_bar * BAR;
             for i in -20..=20 {
                 let x = i as f64 / 20.0;

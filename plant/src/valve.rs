@@ -81,10 +81,13 @@ impl ServoValve {
     }
 
     /// The spool position `x ∈ [−1, 1]` that passes the load flow `q`
-    /// [m³/s] at load pressure `pl` [Pa]: [`Self::flow`] inverted by
-    /// bisection (it increases with `x` wherever the drop across the metering
-    /// orifice is positive, i.e. for `|pl| < Ps`). A flow beyond what the
-    /// open valve passes gives the stop it lies beyond.
+    /// [m³/s] at load pressure `pl` [Pa]: [`Self::flow`] inverted. On each
+    /// side of the null the flow is linear in `x` (the drop across the
+    /// metering orifice is fixed by the side and `pl`), so where that drop
+    /// is positive (`|pl| < Ps`) the side's line is solved directly;
+    /// elsewhere by bisection (it increases with `x` wherever the drop is
+    /// positive). A flow beyond what the open valve passes gives the stop
+    /// it lies beyond.
     pub fn spool_for_flow(&self, q: f64, pl: f64) -> f64 {
         let (mut lo, mut hi) = (-1.0, 1.0);
         if !q.is_finite() || self.flow(hi, pl) <= q {
@@ -92,6 +95,25 @@ impl ServoValve {
         }
         if self.flow(lo, pl) >= q {
             return lo;
+        }
+        // Flow through the spool at opening x on the side of `target`.
+        let target = q + self.kc * pl;
+        let gain = match self.orifice {
+            None => self.kq,
+            Some(p_lam) => {
+                let drop = self.ps - target.signum() * pl;
+                if drop.abs() >= p_lam {
+                    self.kv * drop.signum() * drop.abs().sqrt()
+                } else {
+                    self.kv * drop / p_lam.sqrt()
+                }
+            }
+        };
+        if gain > 0.0 {
+            let x = target / gain;
+            if x.is_finite() && x.abs() <= 1.0 {
+                return x;
+            }
         }
         // 60 halvings: 2 / 2^60 ≈ 2e-18 of the stroke.
         for _ in 0..60 {

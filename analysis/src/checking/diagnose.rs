@@ -14,6 +14,7 @@
 //! WARNING: each candidate is tried alone on the baseline model. Two
 //! missing effects show as the larger one first; add it and diagnose again.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use fmscope_plant::{EFFECT_NAMES, Model};
@@ -188,7 +189,9 @@ pub struct DiagnoseOptions {
     /// scores 0.002–0.003 on the hidden-effect suite, the EMPS load with
     /// friction 0.008).
     pub max_adequate_error: f64,
-    /// Candidates fitted at once (default: the machine's cores, at most 8).
+    /// Threads the diagnosis runs on: candidates, their forms and each
+    /// cost's runs side by side (default: the machine's cores, at most 8;
+    /// the outcome is the same on any number).
     pub threads: usize,
     /// Settings of each candidate's refit (default 30 iterations, as a fit).
     pub fit: FitOptions,
@@ -488,6 +491,28 @@ pub fn diagnose(
     opts: &DiagnoseOptions,
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<Diagnosis> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.max(1))
+        .thread_name(|i| format!("fmscope-diagnose-{i}"))
+        .build()
+        .map_err(|e| {
+            AnalysisError::Degenerate(format!(
+                "the diagnosis cannot start its {} threads: {e}",
+                opts.threads
+            ))
+        })?;
+    pool.install(|| diagnose_on_pool(model, fit_runs, held_runs, only, opts, progress))
+}
+
+/// [`diagnose`] on the current rayon pool.
+fn diagnose_on_pool(
+    model: &Model,
+    fit_runs: &[RunData],
+    held_runs: &[RunData],
+    only: &[&str],
+    opts: &DiagnoseOptions,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<Diagnosis> {
     if !(opts.min_reduction > 0.0 && opts.min_reduction < 1.0) {
         return Err(AnalysisError::InvalidOption {
             name: "min_reduction",
@@ -651,8 +676,12 @@ pub fn diagnose(
     let try_one = |effect: &'static str| -> std::result::Result<Ranked, String> {
         let mut best: Option<Ranked> = None;
         let mut first_err = None;
-        for form in effect_forms(effect) {
-            match try_form(effect, form) {
+        let forms: Vec<_> = effect_forms(effect)
+            .par_iter()
+            .map(|form| try_form(effect, form))
+            .collect();
+        for r in forms {
+            match r {
                 Ok(r) => {
                     if best
                         .as_ref()
@@ -670,31 +699,16 @@ pub fn diagnose(
         best.ok_or_else(|| first_err.unwrap_or_else(|| "no form to fit".into()))
     };
 
-    // Candidates are independent: fit them on `threads` workers.
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..opts.threads.clamp(1, candidates.len()) {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(&effect) = candidates.get(i) else {
-                        break;
-                    };
-                    let r = try_one(effect);
-                    results
-                        .lock()
-                        .expect("no worker panics")
-                        .push((i, effect, r));
-                }
-            });
-        }
-    });
-    let mut results = results.into_inner().expect("no worker panics");
-    results.sort_by_key(|(i, _, _)| *i);
+    // Candidates are independent: fitted side by side on the pool, each a
+    // task of its own (a stiction's fits take several times the others').
+    let results: Vec<_> = candidates
+        .par_iter()
+        .with_max_len(1)
+        .map(|&effect| (effect, try_one(effect)))
+        .collect();
     let mut ranking = Vec::new();
     let mut skipped = Vec::new();
-    for (_, effect, r) in results {
+    for (effect, r) in results {
         match r {
             Ok(r) => ranking.push(r),
             Err(reason) => skipped.push(Skipped { effect, reason }),

@@ -787,13 +787,21 @@ pub fn subsystem_cost_restarted(
     runs: &[RunData],
     shooting: Shooting,
 ) -> Result<f64> {
-    let usable: Vec<&RunData> = runs
-        .iter()
+    Ok(cost(&residual_restarted(
+        model,
+        sub,
+        &usable_runs(sub, runs),
+        shooting,
+    )?))
+}
+
+/// The runs that can drive `sub`.
+fn usable_runs(sub: Subsystem, runs: &[RunData]) -> Vec<&RunData> {
+    runs.iter()
         .filter(|r| {
             r.missing(sub.required()).is_none() && (sub != Subsystem::Loop || replayable(r))
         })
-        .collect();
-    Ok(cost(&residual_restarted(model, sub, &usable, shooting)?))
+        .collect()
 }
 
 /// The starts for fitting `effect` just added to `model` (by
@@ -841,43 +849,41 @@ pub fn stick_slip_start(
         _ => return Ok(None),
     };
     let base = model.param(breakaway)?;
-    let eval = |level: f64, ratio: f64| -> f64 {
+    let at = |level: f64, ratio: f64| -> Option<Model> {
         model
             .with_params(&[(breakaway, level), (sliding, ratio.clamp(0.0, 1.0) * level)])
             .ok()
-            .and_then(|m| subsystem_cost_restarted(&m, sub, runs, shooting).ok())
-            .filter(|c| c.is_finite())
-            .unwrap_or(f64::INFINITY)
     };
+    // (cost, level, ratio); each scan as a serial `if c < best` loop.
     let mut best = (f64::INFINITY, base, 0.5);
+    let scan = |best: &mut (f64, f64, f64), grid: Vec<(f64, f64)>| {
+        let points: Vec<Option<Model>> = grid.iter().map(|&(l, r)| at(l, r)).collect();
+        if let Some((i, c)) = scan_least(&points, sub, runs, shooting, best.0) {
+            *best = (c, grid[i].0, grid[i].1);
+        }
+    };
+    let mut grid = Vec::new();
     let mut level = 0.1 * base;
     while level <= 4.0 * base {
         for k in 0..4 {
-            let ratio = lo_ratio + (1.0 - lo_ratio) * k as f64 / 3.0;
-            let c = eval(level, ratio);
-            if c < best.0 {
-                best = (c, level, ratio);
-            }
+            grid.push((level, lo_ratio + (1.0 - lo_ratio) * k as f64 / 3.0));
         }
         level *= 1.1;
     }
+    scan(&mut best, grid);
     for _ in 0..2 {
         let (_, l0, r0) = best;
-        for k in -5..=5 {
-            let l = l0 * (1.0 + 0.02 * k as f64);
-            let c = eval(l, r0);
-            if c < best.0 {
-                best = (c, l, r0);
-            }
-        }
+        scan(
+            &mut best,
+            (-5..=5)
+                .map(|k| (l0 * (1.0 + 0.02 * k as f64), r0))
+                .collect(),
+        );
         let (_, l0, r0) = best;
-        for k in -5..=5 {
-            let r = r0 + 0.025 * k as f64;
-            let c = eval(l0, r);
-            if c < best.0 {
-                best = (c, l0, r);
-            }
-        }
+        scan(
+            &mut best,
+            (-5..=5).map(|k| (l0, r0 + 0.025 * k as f64)).collect(),
+        );
     }
     if !best.0.is_finite() {
         return Ok(None);
@@ -926,41 +932,48 @@ pub fn polish_stiction_levels_within(
         let c = subsystem_cost(model, sub, runs)?;
         return Ok((model.clone(), c));
     };
-    let eval = |level: f64, sliding: f64| -> f64 {
+    let at = |level: f64, sliding: f64| -> Option<Model> {
         if !(lb.0..=lb.1).contains(&level) || !(sb.0..=sb.1).contains(&sliding) || sliding > level {
-            return f64::INFINITY;
+            return None;
         }
         model
             .with_params(&[(LEVEL, level), (SLIDING, sliding)])
             .ok()
-            .and_then(|m| subsystem_cost(&m, sub, runs).ok())
-            .filter(|c| c.is_finite())
-            .unwrap_or(f64::INFINITY)
+    };
+    // The level pairs of least standard cost below `best`, as a serial
+    // `if c < best` scan would find them.
+    let scan = |grid: &[(f64, f64)], best: f64| -> Option<(f64, f64, f64)> {
+        let points: Vec<Option<Model>> = grid.iter().map(|&(l, sl)| at(l, sl)).collect();
+        scan_least(&points, sub, runs, Shooting::STANDARD, best)
+            .map(|(i, c)| (c, grid[i].0, grid[i].1))
     };
     let (mut level, mut sliding) = (model.param(LEVEL)?, model.param(SLIDING)?);
-    let mut best = eval(level, sliding);
+    let mut best = at(level, sliding)
+        .and_then(|m| subsystem_cost(&m, sub, runs).ok())
+        .filter(|c| c.is_finite())
+        .unwrap_or(f64::INFINITY);
     let wide = (reach / 0.001).round().clamp(15.0, 1000.0) as i32;
     for round in 0..3 {
         let before = best;
         let (l0, r0) = (level, sliding / level.max(f64::MIN_POSITIVE));
         let steps = if round == 0 { wide } else { 15 };
-        for k in -steps..=steps {
-            let l = l0 * (1.0 + 0.001 * f64::from(k));
-            // The wide scan holds the sliding level (the needle lies along
-            // the breakaway), the fine one the ratio.
-            let sl = if steps > 15 { sliding } else { r0 * l };
-            let c = eval(l, sl);
-            if c < best {
-                (best, level, sliding) = (c, l, sl);
-            }
+        let grid: Vec<(f64, f64)> = (-steps..=steps)
+            .map(|k| {
+                let l = l0 * (1.0 + 0.001 * f64::from(k));
+                // The wide scan holds the sliding level (the needle lies
+                // along the breakaway), the fine one the ratio.
+                (l, if steps > 15 { sliding } else { r0 * l })
+            })
+            .collect();
+        if let Some((c, l, sl)) = scan(&grid, best) {
+            (best, level, sliding) = (c, l, sl);
         }
         let s0 = sliding;
-        for k in -15..=15 {
-            let s = s0 * (1.0 + 0.001 * f64::from(k));
-            let c = eval(level, s);
-            if c < best {
-                (best, sliding) = (c, s);
-            }
+        let grid: Vec<(f64, f64)> = (-15..=15)
+            .map(|k| (level, s0 * (1.0 + 0.001 * f64::from(k))))
+            .collect();
+        if let Some((c, _, s)) = scan(&grid, best) {
+            (best, sliding) = (c, s);
         }
         if best >= before {
             break;
@@ -1248,11 +1261,12 @@ pub fn fit_added_effect_in(
             reason: "no start to fit from".into(),
         }));
     };
-    if measures.len() > 1 && !starts[i].3 {
-        if let Some(better) = needle_search(&m, c, sub, runs, opts, progress) {
-            note_polish(&m, &better, &mut r);
-            m = better;
-        }
+    if measures.len() > 1
+        && !starts[i].3
+        && let Some(better) = needle_search(&m, c, sub, runs, opts, progress)
+    {
+        note_polish(&m, &better, &mut r);
+        m = better;
     }
     let is_prior = starts[i].1;
     r.warnings.push(format!(
@@ -1320,10 +1334,10 @@ fn needle_search(
         };
         if let Ok((mut refit, _)) = fit_subsystem(&held, sub, runs, &o, progress) {
             refit.fit.free = m.fit.free.clone();
-            if let Ok((p, c)) = polish_stiction_levels(&refit, runs) {
-                if c < best.1 {
-                    best = (p, c);
-                }
+            if let Ok((p, c)) = polish_stiction_levels(&refit, runs)
+                && c < best.1
+            {
+                best = (p, c);
             }
         }
     }
@@ -1420,26 +1434,100 @@ pub struct Progress {
     pub cost: f64,
 }
 
-/// Normalised residual of a subsystem over several runs.
+/// A prediction's residual normalised by its measurement's spread and
+/// length, so that runs and signals weigh alike.
+fn normalised_residual(p: &Prediction) -> impl Iterator<Item = f64> + '_ {
+    let n = p.measured.len() as f64;
+    let mean = p.measured.iter().sum::<f64>() / n;
+    let sd = (p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let scale = if sd > 0.0 { 1.0 / sd } else { 1.0 };
+    p.predicted
+        .iter()
+        .zip(&p.measured)
+        .map(move |(yh, y)| (yh - y) * scale / n.sqrt())
+}
+
+/// The first of `points` (models of `sub`; `None`: not a valid point) of
+/// least [`subsystem_cost_restarted`] strictly below `incumbent`, with its
+/// cost: what a serial `if c < best` scan started from `incumbent`
+/// returns, bit for bit. The points are costed side by side; each point's
+/// runs are simulated shortest first and the point is dropped as soon as
+/// their partial cost exceeds the least cost found so far (a sum of
+/// squares only grows; the margin of 1e-9 covers the rounding of a sum in
+/// another order), so a dropped point cannot be the least. A point that
+/// is not dropped is costed in the runs' own order, as the cost is.
+pub fn scan_least(
+    points: &[Option<Model>],
+    sub: Subsystem,
+    runs: &[RunData],
+    shooting: Shooting,
+    incumbent: f64,
+) -> Option<(usize, f64)> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let usable = usable_runs(sub, runs);
+    let mut shortest_first: Vec<usize> = (0..usable.len()).collect();
+    shortest_first.sort_by_key(|&i| usable[i].t.len());
+    // Costs are ≥ 0, whose bit patterns order as their values.
+    let bound = AtomicU64::new(incumbent.max(0.0).to_bits());
+    let costs: Vec<Option<f64>> = points
+        .par_iter()
+        .with_max_len(1)
+        .map(|m| {
+            let m = m.as_ref()?;
+            let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); usable.len()];
+            let mut partial = 0.0;
+            for &i in &shortest_first {
+                for p in predict_restarted(m, sub, usable[i], shooting).ok()? {
+                    residuals[i].extend(normalised_residual(&p));
+                }
+                let mut run_sq = 0.0;
+                for v in &residuals[i] {
+                    if !v.is_finite() {
+                        return None;
+                    }
+                    run_sq += v * v;
+                }
+                partial += run_sq;
+                let least = f64::from_bits(bound.load(Ordering::Relaxed));
+                if 0.5 * partial > least * (1.0 + 1e-9) {
+                    return None;
+                }
+            }
+            let c = cost(&residuals.concat());
+            bound.fetch_min(c.to_bits(), Ordering::Relaxed);
+            Some(c)
+        })
+        .collect();
+    let mut best: Option<(usize, f64)> = None;
+    for (i, c) in costs.iter().enumerate() {
+        if let Some(c) = *c
+            && c < best.map_or(incumbent, |b| b.1)
+        {
+            best = Some((i, c));
+        }
+    }
+    best
+}
+
+/// Normalised residual of a subsystem over several runs, the runs
+/// simulated side by side (on the current rayon pool; the residual is the
+/// same, in run order, whatever the number of threads).
 fn residual_restarted(
     model: &Model,
     sub: Subsystem,
     runs: &[&RunData],
     shooting: Shooting,
 ) -> Result<Vec<f64>> {
+    use rayon::prelude::*;
+    let predictions: Vec<Result<Vec<Prediction>>> = runs
+        .par_iter()
+        .map(|run| predict_restarted(model, sub, run, shooting))
+        .collect();
     let mut r = Vec::new();
-    for run in runs {
-        for p in predict_restarted(model, sub, run, shooting)? {
-            let n = p.measured.len() as f64;
-            let mean = p.measured.iter().sum::<f64>() / n;
-            let sd = (p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n).sqrt();
-            let scale = if sd > 0.0 { 1.0 / sd } else { 1.0 };
-            r.extend(
-                p.predicted
-                    .iter()
-                    .zip(&p.measured)
-                    .map(|(yh, y)| (yh - y) * scale / n.sqrt()),
-            );
+    for run in predictions {
+        for p in run? {
+            r.extend(normalised_residual(&p));
         }
     }
     if let Some(i) = r.iter().position(|v| !v.is_finite()) {

@@ -512,3 +512,64 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
     assert!(after < 1.5 * own, "{after} {own}");
     assert!(dl.abs() < 0.003 && dc.abs() < 0.003, "{dl} {dc}");
 }
+
+/// The parallel, pruned scan of the polish and the stick-slip starts
+/// (`fit::scan_least`) returns what a serial `if c < best` loop over the
+/// same points returns, bit for bit: on breakaway levels across the
+/// standard measure's needle, with an invalid point, a point repeated
+/// (the first of a tie wins), an incumbent between the costs (only
+/// cheaper points count) and one below them all (nothing). Run on the
+/// global pool (two threads on CI), so points really are costed at once
+/// and dropped against each other's costs.
+#[test]
+fn inv_scan_least_is_the_serial_scan() {
+    use fmscope_analysis::fit::{Shooting, scan_least, subsystem_cost_restarted};
+    let ls = "effects.valve_stiction.static_frac";
+    let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
+        .with_params(&[(ls, 0.02), ("effects.valve_stiction.coulomb_frac", 0.012)])
+        .unwrap();
+    let (_, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+    let mut points: Vec<Option<_>> = [0.9, 0.99, 1.003, 1.0, 0.999, 1.0, 1.2]
+        .iter()
+        .map(|f| truth.with_params(&[(ls, 0.02 * f)]).ok())
+        .collect();
+    points.insert(2, None);
+    let costs: Vec<f64> = points
+        .iter()
+        .map(|m| {
+            m.as_ref().map_or(f64::INFINITY, |m| {
+                subsystem_cost_restarted(m, Subsystem::Valve, &fit_runs, Shooting::STANDARD)
+                    .unwrap()
+            })
+        })
+        .collect();
+    let serial = |incumbent: f64| {
+        let mut best: Option<(usize, f64)> = None;
+        for (i, &c) in costs.iter().enumerate() {
+            if c < best.map_or(incumbent, |b| b.1) {
+                best = Some((i, c));
+            }
+        }
+        best
+    };
+    // The table's own level (index 4, repeated at 6) is the least.
+    assert_eq!(serial(f64::INFINITY).map(|b| b.0), Some(4), "{costs:?}");
+    let mut sorted = costs.clone();
+    sorted.sort_by(f64::total_cmp);
+    let between = 0.5 * (sorted[2] + sorted[3]);
+    for incumbent in [f64::INFINITY, between, 0.5 * sorted[0]] {
+        let got = scan_least(
+            &points,
+            Subsystem::Valve,
+            &fit_runs,
+            Shooting::STANDARD,
+            incumbent,
+        );
+        let want = serial(incumbent);
+        assert_eq!(
+            got.map(|(i, c)| (i, c.to_bits())),
+            want.map(|(i, c)| (i, c.to_bits())),
+            "incumbent {incumbent}: {got:?} against {want:?}"
+        );
+    }
+}
