@@ -1,7 +1,7 @@
 //! Benchmark: a diagnosis over the whole catalogue on a 40 s test set
 //! (22 s fitted on, 18 s held out) of the simulated table with a hidden
-//! sticky valve, on one worker and on two; target: under 2 minutes on
-//! 2 cores. Prints a table.
+//! sticky valve, on one thread and on two; target (issue 10): under 60 s
+//! on 2 cores. Prints a table; the ranking must be the same on both.
 //!
 //! `cargo bench -p fmscope-tests --bench diagnose`
 
@@ -70,7 +70,7 @@ fn main() {
         span(&fit_runs),
         span(&held)
     );
-    println!("| workers | wall time [s] | verdict | first | reduction [%] | target |");
+    println!("| threads | wall time [s] | verdict | first | reduction [%] | target |");
     println!("|---|---|---|---|---|---|");
     let workers: Vec<usize> = if std::env::var("ONLY2").is_ok() {
         vec![2]

@@ -878,7 +878,7 @@ pub fn spool_command(drive_v: &[f64], drive_limit_v: f64, fs_hz: f64, dither_hz:
 /// Times \[s\] of the turning points of `x` with hysteresis `h`: an
 /// extreme counts once `x` has come back from it by more than `h`, placed
 /// at the extreme's sample.
-pub(crate) fn turning_times_s(t: &[f64], x: &[f64], h: f64) -> Vec<f64> {
+pub fn turning_times_s(t: &[f64], x: &[f64], h: f64) -> Vec<f64> {
     let mut out = Vec::new();
     if x.is_empty() || h.is_nan() || h <= 0.0 {
         return out;

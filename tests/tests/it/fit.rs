@@ -202,8 +202,18 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 /// item 5): the fits still hold (sticky valve below 0 %, clean above
 /// 80 %), but `other` now holds the most excess residual energy
 /// (+0.059, measured) instead of the spool command's null region
-/// (+0.048 with the shared noise): the regime's lead was within the
-/// noise's reach. Issue 10 keeps it open.
+/// (+0.051; +0.048 with the shared noise): the regime's lead was within
+/// the noise's reach. Where the residual lives
+/// (`cargo run -p fmscope-tests --example regime_probe`): the sticking
+/// valve's loop hunts (42 command turns in the 1 Hz sine's 3 s, against 6
+/// clean), so the ±20 ms command-reversal windows cover 44 % of the time
+/// and hold less residual than that (−0.077), leaving the excess to
+/// `other`. A null region of 10 % of the command would top (+0.066), but
+/// that threshold would be tuned on this case; and on the independent
+/// generator's held-out runs even the control puts +0.55 in `other` (the
+/// baseline valve's misfit at large openings), so no threshold of these
+/// regimes locates its stictions (Choudhury S = 0.025: `other` +0.19).
+/// Issue 10 keeps it open.
 #[test]
 #[ignore = "known failure: `other` tops the valve's regimes with per-test noise (see the doc)"]
 fn val_validation_locates_a_missing_valve_stiction() {

@@ -1,0 +1,85 @@
+//! Probe: where a missing valve effect's Δp residual lives in the valve's
+//! regimes, pooled over the runs as `validate` reports it, for several
+//! regime settings: on the logs of
+//! `val_validation_locates_a_missing_valve_stiction` (a sticky valve, and
+//! the clean table as control, a model without stiction fitted on the
+//! same runs), and on the independent generator's valve cases (the
+//! engineer's baseline on its held-out runs).
+//!
+//! `cargo run -p fmscope-tests --example regime_probe [FORM...]`
+use fmscope_analysis::fit::{RunData, Subsystem};
+use fmscope_analysis::model_check::check_model;
+use fmscope_analysis::validate::ValidateOptions;
+use fmscope_plant::{FreeParam, Model};
+use fmscope_tests::indep::{indep_cases, indep_effect_case};
+use fmscope_tests::*;
+
+fn report(label: &str, m: &Model, runs: &[RunData]) {
+    let mut m = m.clone();
+    m.fit.fitted_on.clear();
+    for (null, window) in [(0.05, 0.02), (0.1, 0.02), (0.05, 0.005), (0.1, 0.005)] {
+        let o = ValidateOptions {
+            null_region_frac: null,
+            reversal_window_s: window,
+            ..ValidateOptions::default()
+        };
+        let c = check_model(&m, runs, &[Subsystem::Valve], &o).unwrap();
+        let s = &c.subsystems[0];
+        let top: Vec<String> = s
+            .worst_regimes
+            .iter()
+            .map(|w| {
+                format!(
+                    "{} {:+.3} ({:.2} of the time)",
+                    w.regime, w.excess_share, w.time_share
+                )
+            })
+            .collect();
+        println!(
+            "{label}: null {null}, window {window}: fit {:.1} %: {}",
+            s.fit_pct.value().copied().unwrap_or(f64::NAN),
+            top.join(", ")
+        );
+    }
+}
+
+fn main() {
+    let only: Vec<String> = std::env::args().skip(1).collect();
+    if only.is_empty() {
+        for effects in [
+            &["orifice_nonlinearity", "valve_stiction"][..],
+            &["orifice_nonlinearity"][..],
+        ] {
+            let truth = model("pressure_rate", effects);
+            let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0)]
+                .iter()
+                .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+                .collect();
+            let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
+            m.fit.free = ["valve.rated_flow_lpm", "load.inertia_kg_m2"]
+                .iter()
+                .zip([(10.0, 100.0), (0.2, 5.0)])
+                .map(|(p, (min, max))| FreeParam {
+                    path: p.to_string(),
+                    min,
+                    max,
+                })
+                .collect();
+            for sub in [Subsystem::Valve, Subsystem::Load] {
+                m = fit(&m, sub, &runs).unwrap().0;
+            }
+            report(&format!("{effects:?}"), &m, &runs);
+        }
+    }
+    for c in indep_cases() {
+        let valve = matches!(
+            c.expected,
+            None | Some("valve_stiction" | "valve_null_bias" | "internal_leakage")
+        );
+        if !valve || !(only.is_empty() || only.iter().any(|o| o == c.form)) {
+            continue;
+        }
+        let (m, _, held) = indep_effect_case(&c);
+        report(&format!("{} {}", c.form, c.label), &m, &held);
+    }
+}
