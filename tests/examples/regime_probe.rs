@@ -10,7 +10,7 @@
 use fmscope_analysis::fit::{RunData, Subsystem};
 use fmscope_analysis::model_check::check_model;
 use fmscope_analysis::validate::ValidateOptions;
-use fmscope_plant::{FreeParam, Model};
+use fmscope_plant::Model;
 use fmscope_tests::indep::{indep_cases, indep_effect_case};
 use fmscope_tests::*;
 
@@ -50,24 +50,7 @@ fn main() {
             &["orifice_nonlinearity", "valve_stiction"][..],
             &["orifice_nonlinearity"][..],
         ] {
-            let truth = model("pressure_rate", effects);
-            let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0)]
-                .iter()
-                .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
-                .collect();
-            let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
-            m.fit.free = ["valve.rated_flow_lpm", "load.inertia_kg_m2"]
-                .iter()
-                .zip([(10.0, 100.0), (0.2, 5.0)])
-                .map(|(p, (min, max))| FreeParam {
-                    path: p.to_string(),
-                    min,
-                    max,
-                })
-                .collect();
-            for sub in [Subsystem::Valve, Subsystem::Load] {
-                m = fit(&m, sub, &runs).unwrap().0;
-            }
+            let (m, runs) = valve_regime_case(effects);
             report(&format!("{effects:?}"), &m, &runs);
         }
     }

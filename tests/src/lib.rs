@@ -125,6 +125,35 @@ pub fn fit(
     fmscope_analysis::fit::fit_subsystem(model, sub, runs, &Default::default(), &mut |_| {})
 }
 
+/// The valve-regime case (`val_validation_locates_a_missing_valve_stiction`
+/// and `regime_probe`): two 3 s sines (1 Hz 5°, 2 Hz 3°) of the table with
+/// `effects`, and a model with the orifice law only, its flow gain and
+/// inertia fitted on them (valve, then load).
+pub fn valve_regime_case(effects: &[&str]) -> (Model, Vec<fmscope_analysis::fit::RunData>) {
+    use fmscope_analysis::fit::Subsystem;
+    let truth = model("pressure_rate", effects);
+    let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0)]
+        .iter()
+        .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
+        .collect();
+    let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
+    m.fit.free = [
+        ("valve.rated_flow_lpm", 10.0, 100.0),
+        ("load.inertia_kg_m2", 0.2, 5.0),
+    ]
+    .iter()
+    .map(|&(path, min, max)| fmscope_plant::FreeParam {
+        path: path.into(),
+        min,
+        max,
+    })
+    .collect();
+    for sub in [Subsystem::Valve, Subsystem::Load] {
+        m = fit(&m, sub, &runs).expect("the valve-regime case fits").0;
+    }
+    (m, runs)
+}
+
 /// A diagnosis case: logs from `truth` (fit runs, held-out runs) and the
 /// engineer's model: `truth` without `hidden` (an effect name, or none), its
 /// flow gain, bulk modulus, inertia and viscous friction 15-25 % off and

@@ -220,19 +220,7 @@ fn val_validation_locates_a_missing_valve_stiction() {
     use fmscope_analysis::model_check::{ModelCheck, check_model};
     use fmscope_analysis::validate::ValidateOptions;
     let check = |effects: &[&str]| -> ModelCheck {
-        let truth = model("pressure_rate", effects);
-        let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0)]
-            .iter()
-            .map(|(t, d)| run_data(t, &run(&truth, t, *d)))
-            .collect();
-        let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
-        m.fit.free = vec![
-            free("valve.rated_flow_lpm", 10.0, 100.0),
-            free("load.inertia_kg_m2", 0.2, 5.0),
-        ];
-        for sub in [Subsystem::Valve, Subsystem::Load] {
-            m = fit(&m, sub, &runs).unwrap().0;
-        }
+        let (m, runs) = valve_regime_case(effects);
         check_model(
             &m,
             &runs,
