@@ -96,7 +96,8 @@ impl ServoValve {
         if self.flow(lo, pl) >= q {
             return lo;
         }
-        // Flow through the spool at opening x on the side of `target`.
+        // The flow through the spool per unit of opening on the side the
+        // flow `target` needs (the orifice's drop is fixed by that side).
         let target = q + self.kc * pl;
         let gain = match self.orifice {
             None => self.kq,

@@ -822,8 +822,9 @@ pub fn effect_starts(model: &Model, effect: &str) -> Result<Vec<Model>> {
 /// breakaway levels from 0.1× to 4× the catalogue's in 10 % steps with
 /// sliding/breakaway ratios 0.25–1 (0.5–1 for the load), then scans around
 /// the best point, the level in 2 % steps (±10 %) and the ratio in steps of
-/// 0.025 (±0.125). `None` for the other effects. About 200 simulations of
-/// the subsystem, each costed with `shooting` (the restarts the start is
+/// 0.025 (±0.125). `None` for the other effects. At most about 200
+/// simulations of the subsystem, fewer as [`scan_least`] drops points,
+/// each costed with `shooting` (the restarts the start is
 /// then fitted with: for a valve stiction [`Shooting::STICK_SLIP`], a bowl
 /// around the table's levels, or the standard ones; the load's friction
 /// always with the standard restarts, where its subsystem restarts the rate
@@ -1494,7 +1495,9 @@ pub fn scan_least(
                     return None;
                 }
             }
-            let c = cost(&residuals.concat());
+            // `cost` of the runs' residuals in their order, without
+            // joining them first.
+            let c = 0.5 * residuals.iter().flatten().map(|v| v * v).sum::<f64>();
             bound.fetch_min(c.to_bits(), Ordering::Relaxed);
             Some(c)
         })
