@@ -178,14 +178,26 @@ fn check_restart(
     }
 }
 
+/// A right-hand side `ẏ = f(t, y)` for [`rk4`]: a closure, or a struct
+/// whose `eval` is inlined into each of the four stages.
+trait Rhs<const M: usize> {
+    fn eval(&self, t: f64, y: &[f64; M]) -> [f64; M];
+}
+
+impl<const M: usize, F: Fn(f64, &[f64; M]) -> [f64; M]> Rhs<M> for F {
+    #[inline(always)]
+    fn eval(&self, t: f64, y: &[f64; M]) -> [f64; M] {
+        self(t, y)
+    }
+}
+
 /// Classical RK4 on a small state with a time-dependent right-hand side.
-#[inline]
-fn rk4<const M: usize>(
-    s: &[f64; M],
-    t: f64,
-    h: f64,
-    f: impl Fn(f64, &[f64; M]) -> [f64; M],
-) -> [f64; M] {
+/// Always inlined, so that the right-hand side can be inlined into its
+/// four stages: the load's closure then is, and its simulation takes 42 %
+/// fewer instructions (callgrind, a 10 s chirp at 4 kHz), the same
+/// arithmetic in the same order, so the same result bit for bit.
+#[inline(always)]
+fn rk4<const M: usize>(s: &[f64; M], t: f64, h: f64, f: &impl Rhs<M>) -> [f64; M] {
     let add = |a: &[f64; M], k: &[f64; M], c: f64| {
         let mut o = *a;
         for i in 0..M {
@@ -193,15 +205,57 @@ fn rk4<const M: usize>(
         }
         o
     };
-    let k1 = f(t, s);
-    let k2 = f(t + 0.5 * h, &add(s, &k1, 0.5 * h));
-    let k3 = f(t + 0.5 * h, &add(s, &k2, 0.5 * h));
-    let k4 = f(t + h, &add(s, &k3, h));
+    let k1 = f.eval(t, s);
+    let k2 = f.eval(t + 0.5 * h, &add(s, &k1, 0.5 * h));
+    let k3 = f.eval(t + 0.5 * h, &add(s, &k2, 0.5 * h));
+    let k4 = f.eval(t + h, &add(s, &k3, h));
     let mut n = *s;
     for i in 0..M {
         n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
     n
+}
+
+/// The valve subsystem's right-hand side over one step of sample `k`:
+/// spool, load pressure and transducer reading, the spool's stick/slip
+/// state and command `u` held over the step, the measured rate
+/// interpolated linearly from sample `k` (`theta`: the share of the
+/// period done when the step starts). A struct whose `eval` is always
+/// inlined, where a closure's body stayed a call from each of the eight
+/// stages of a located step: 17 % fewer instructions per simulation, the
+/// result the same bit for bit.
+struct ValveRhs<'a> {
+    valve: &'a crate::ServoValve,
+    act: &'a crate::Actuator,
+    lag_inv: Option<f64>,
+    slip: StickSlip,
+    u: f64,
+    rate: &'a [f64],
+    k: usize,
+    theta: f64,
+    period: f64,
+}
+
+impl Rhs<4> for ValveRhs<'_> {
+    #[inline(always)]
+    fn eval(&self, tau: f64, y: &[f64; 4]) -> [f64; 4] {
+        let (valve, sp) = (self.valve, &self.slip);
+        let (k, a) = (self.k, self.theta + tau / self.period);
+        let k1 = (k + 1).min(self.rate.len() - 1);
+        let w = (self.rate[k] + a * (self.rate[k1] - self.rate[k])) * DEG;
+        let stuck = valve.stiction.is_some() && sp.stuck;
+        let (dx, dxd) = if stuck {
+            (0.0, 0.0)
+        } else {
+            (y[1], valve.spool_accel(y[0], y[1], self.u, sp))
+        };
+        let dpl = self.act.dpl_dt(valve.flow(y[0], y[2]), w, y[2]);
+        let dmeas = match self.lag_inv {
+            Some(inv) => (y[2] - y[3]) * inv,
+            None => dpl,
+        };
+        [dx, dxd, dpl, dmeas]
+    }
 }
 
 /// Servo valve and actuator pressure in free run: the measured drive moves
@@ -239,10 +293,6 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
         .command_stiction
         .map_or(0.0, |st| st.at_rest(valve.bias));
     let half_window = ((SPOOL_RESTART_HALF_WINDOW_S / period).round() as usize).max(1);
-    let rate = |k: usize, a: f64| -> f64 {
-        let k1 = (k + 1).min(n - 1);
-        (run.rate_deg_s[k] + a * (run.rate_deg_s[k1] - run.rate_deg_s[k])) * DEG
-    };
     check_restart("valve subsystem", "Δp", run.dp_restart, n)?;
     for (k, &t_k) in t.iter().enumerate() {
         if let Some((dp, every)) = run.dp_restart
@@ -316,25 +366,20 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
                             valve.spool_breakaway(),
                         );
                     }
-                    let sp = slip;
-                    let th0 = theta;
-                    let f = |tau: f64, y: &[f64; 4]| -> [f64; 4] {
-                        let w = rate(k, th0 + tau / period);
-                        let stuck = valve.stiction.is_some() && sp.stuck;
-                        let (dx, dxd) = if stuck {
-                            (0.0, 0.0)
-                        } else {
-                            (y[1], valve.spool_accel(y[0], y[1], u, &sp))
-                        };
-                        let dpl = act.dpl_dt(valve.flow(y[0], y[2]), w, y[2]);
-                        let dmeas = match lag_inv {
-                            Some(inv) => (y[2] - y[3]) * inv,
-                            None => dpl,
-                        };
-                        [dx, dxd, dpl, dmeas]
+                    let f = ValveRhs {
+                        valve,
+                        act,
+                        lag_inv,
+                        slip,
+                        u,
+                        rate: run.rate_deg_s,
+                        k,
+                        theta,
+                        period,
                     };
-                    let mut next = rk4(&s, 0.0, left, f);
+                    let mut next = rk4(&s, 0.0, left, &f);
                     let mut step = left;
+                    let sp = slip;
                     let crossing = valve.stiction.is_some()
                         && !sp.stuck
                         && s[1] * sp.dir > 0.0
@@ -347,7 +392,7 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
                     let located = depth > 0 && frac > 1e-3 && frac < 1.0 - 1e-3;
                     if located {
                         step = frac * left;
-                        next = rk4(&s, 0.0, step, f);
+                        next = rk4(&s, 0.0, step, &f);
                         next[1] = 0.0;
                     }
                     if next[0].abs() > 1.0 {
@@ -484,7 +529,7 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
                         [dth_m, dw_m, dth_m, dw_m]
                     }
                 };
-                let mut next = rk4(&s, 0.0, left, f);
+                let mut next = rk4(&s, 0.0, left, &f);
                 let mut step = left;
                 let crossing = load.friction.is_some()
                     && !sp.stuck
@@ -498,7 +543,7 @@ pub fn simulate_load(model: &Model, run: &LoadRun) -> Result<LoadResponse, Plant
                 let located = depth > 0 && frac > 1e-3 && frac < 1.0 - 1e-3;
                 if located {
                     step = frac * left;
-                    next = rk4(&s, 0.0, step, f);
+                    next = rk4(&s, 0.0, step, &f);
                     next[1] = 0.0;
                 }
                 if load.friction.is_some() {
