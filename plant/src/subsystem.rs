@@ -193,7 +193,7 @@ impl<const M: usize, F: Fn(f64, &[f64; M]) -> [f64; M]> Rhs<M> for F {
 
 /// Classical RK4 on a small state with a time-dependent right-hand side.
 /// Always inlined, so that the right-hand side can be inlined into its
-/// four stages: the load's closure then is, and its simulation takes 42 %
+/// four stages: the load's closure then is, and its simulation takes 44 %
 /// fewer instructions (callgrind, a 10 s chirp at 4 kHz), the same
 /// arithmetic in the same order, so the same result bit for bit.
 #[inline(always)]

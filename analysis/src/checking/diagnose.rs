@@ -22,7 +22,7 @@ use fmscope_plant::{EFFECT_NAMES, Model};
 use crate::error::{AnalysisError, Result};
 use crate::fit::{
     FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, effect_already_present,
-    effect_forms, fit_added_effect, fit_added_effect_in, predict, unknown_effect,
+    effect_forms, fit_added_effect, fit_added_effect_in, inverse_spread, predict, unknown_effect,
 };
 use crate::metric::Metric;
 use crate::model_check::check_model;
@@ -408,10 +408,7 @@ fn residuals(model: &Model, sub: Subsystem, runs: &[RunData]) -> Vec<Vec<f64>> {
         .filter_map(|run| predict(model, sub, run).ok())
         .flatten()
         .map(|p| {
-            let n = p.measured.len() as f64;
-            let mean = p.measured.iter().sum::<f64>() / n;
-            let sd = (p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n).sqrt();
-            let k = if sd > 0.0 { 1.0 / sd } else { 1.0 };
+            let k = inverse_spread(&p.measured);
             p.predicted
                 .iter()
                 .zip(&p.measured)

@@ -1435,13 +1435,21 @@ pub struct Progress {
     pub cost: f64,
 }
 
+/// One over the spread (population standard deviation) of a measurement,
+/// 1 when it does not vary: the scale that makes signals of different
+/// units weigh alike.
+pub(crate) fn inverse_spread(y: &[f64]) -> f64 {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let sd = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    if sd > 0.0 { 1.0 / sd } else { 1.0 }
+}
+
 /// A prediction's residual normalised by its measurement's spread and
 /// length, so that runs and signals weigh alike.
 fn normalised_residual(p: &Prediction) -> impl Iterator<Item = f64> + '_ {
     let n = p.measured.len() as f64;
-    let mean = p.measured.iter().sum::<f64>() / n;
-    let sd = (p.measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / n).sqrt();
-    let scale = if sd > 0.0 { 1.0 / sd } else { 1.0 };
+    let scale = inverse_spread(&p.measured);
     p.predicted
         .iter()
         .zip(&p.measured)
