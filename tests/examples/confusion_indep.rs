@@ -72,6 +72,9 @@ fn main() {
             top.join("; "),
             d.reason
         );
+        for s in &d.skipped {
+            println!("    not scored: {}: {}", s.effect, s.reason);
+        }
     }
     print_markdown("hidden (form) \\ diagnosed", &cols, &rows, &matrix);
     println!(
