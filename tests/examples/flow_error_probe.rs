@@ -14,8 +14,7 @@
 use fmscope_analysis::fit::{RunData, SUBSYSTEM_RESTART_S, Subsystem, predict};
 use fmscope_analysis::validate::{spool_command, turning_times_s};
 use fmscope_plant::Model;
-use fmscope_tests::indep::{indep_cases, indep_effect_case};
-use fmscope_tests::valve_regime_case;
+use fmscope_tests::for_each_valve_probe_case;
 
 const REGIMES: [&str; 3] = ["command_reversal", "null_region", "other"];
 
@@ -106,24 +105,5 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
 
 fn main() {
     let only: Vec<String> = std::env::args().skip(1).collect();
-    if only.is_empty() {
-        for effects in [
-            &["orifice_nonlinearity", "valve_stiction"][..],
-            &["orifice_nonlinearity"][..],
-        ] {
-            let (m, runs) = valve_regime_case(effects);
-            report(&format!("{effects:?}"), &m, &runs);
-        }
-    }
-    for c in indep_cases() {
-        let valve = matches!(
-            c.expected,
-            None | Some("valve_stiction" | "valve_null_bias" | "internal_leakage")
-        );
-        if !valve || !(only.is_empty() || only.iter().any(|o| o == c.form)) {
-            continue;
-        }
-        let (m, _, held) = indep_effect_case(&c);
-        report(&format!("{} {}", c.form, c.label), &m, &held);
-    }
+    for_each_valve_probe_case(&only, report);
 }

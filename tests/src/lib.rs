@@ -154,6 +154,38 @@ pub fn valve_regime_case(effects: &[&str]) -> (Model, Vec<fmscope_analysis::fit:
     (m, runs)
 }
 
+/// The valve probes' cases (`regime_probe`, `flow_error_probe`), each
+/// given to `report` with its label, model and runs: without `only`, the
+/// valve-regime case sticky and clean ([`valve_regime_case`], the runs it
+/// was fitted on); then the independent generator's valve cases and
+/// controls whose form is in `only` (all without it), the engineer's
+/// baseline on its held-out runs.
+pub fn for_each_valve_probe_case(
+    only: &[String],
+    mut report: impl FnMut(&str, &Model, &[fmscope_analysis::fit::RunData]),
+) {
+    if only.is_empty() {
+        for effects in [
+            &["orifice_nonlinearity", "valve_stiction"][..],
+            &["orifice_nonlinearity"][..],
+        ] {
+            let (m, runs) = valve_regime_case(effects);
+            report(&format!("{effects:?}"), &m, &runs);
+        }
+    }
+    for c in indep::indep_cases() {
+        let valve = matches!(
+            c.expected,
+            None | Some("valve_stiction" | "valve_null_bias" | "internal_leakage")
+        );
+        if !valve || !(only.is_empty() || only.iter().any(|o| o == c.form)) {
+            continue;
+        }
+        let (m, _, held) = indep::indep_effect_case(&c);
+        report(&format!("{} {}", c.form, c.label), &m, &held);
+    }
+}
+
 /// A diagnosis case: logs from `truth` (fit runs, held-out runs) and the
 /// engineer's model: `truth` without `hidden` (an effect name, or none), its
 /// flow gain, bulk modulus, inertia and viscous friction 15-25 % off and
