@@ -233,12 +233,15 @@ pub fn add_and_fit(
 /// Held-out score of a subsystem: its error beyond the measurement noise,
 /// and the residual energy per regime (normalised units) with the regimes'
 /// excess shares.
+#[derive(Debug, Clone)]
 struct Score {
     error: f64,
     /// (regime, residual energy, excess share, time share).
     regimes: Vec<(&'static str, f64, f64, f64)>,
     /// Total residual energy in the same units.
     total_energy: f64,
+    /// Held-out runs the model could not be scored on, with why.
+    skipped: Vec<(String, String)>,
 }
 
 /// Per held-out run and output signal: (samples, variance, noise variance
@@ -346,7 +349,78 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats)
             })
             .collect(),
         total_energy: total,
+        skipped: s.skipped.clone(),
     })
+}
+
+/// The baseline's and a candidate's held-out scores on the same runs.
+/// [`score`] leaves out a run a model cannot simulate, so when the two
+/// models leave out different runs, each would be scored on a set of its
+/// own: a candidate that cannot simulate the hardest run would drop it
+/// and look better, and one that can simulate a run the baseline cannot
+/// would be charged for it. Then both are scored again on the runs both
+/// can simulate, and the warning names the runs left out and why. `before`
+/// is the baseline's score on all of `held`.
+fn on_common_runs<'a>(
+    model: &Model,
+    with: &Model,
+    sub: Subsystem,
+    held: &[RunData],
+    stats: &MeasuredStats,
+    before: &'a Score,
+) -> Result<(std::borrow::Cow<'a, Score>, Score, Option<String>)> {
+    use std::borrow::Cow;
+    let after = score(with, sub, held, stats)?;
+    let names = |s: &Score| {
+        let mut v: Vec<String> = s.skipped.iter().map(|(r, _)| r.clone()).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    if names(before) == names(&after) {
+        return Ok((Cow::Borrowed(before), after, None));
+    }
+    let why = |who: &str, s: &Score, run: &str| {
+        s.skipped
+            .iter()
+            .find(|(r, _)| r == run)
+            .map(|(_, w)| format!("`{run}` ({who} cannot be scored on it: {w})"))
+    };
+    let left_out: Vec<String> = held
+        .iter()
+        .filter_map(|r| {
+            why("the baseline", before, &r.name).or_else(|| why("the candidate", &after, &r.name))
+        })
+        .collect();
+    let common: Vec<RunData> = held
+        .iter()
+        .filter(|r| {
+            !before.skipped.iter().any(|(n, _)| *n == r.name)
+                && !after.skipped.iter().any(|(n, _)| *n == r.name)
+        })
+        .cloned()
+        .collect();
+    if common.is_empty() {
+        return Err(AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: format!(
+                "no held-out run scores both the baseline and the candidate: {}",
+                left_out.join("; ")
+            ),
+        });
+    }
+    let warning = format!(
+        "the {} subsystem is scored, before and after, on the {} of the {} held-out runs both models can simulate; left out: {}",
+        sub.name(),
+        common.len(),
+        held.len(),
+        left_out.join("; ")
+    );
+    Ok((
+        Cow::Owned(score(model, sub, &common, stats)?),
+        score(with, sub, &common, stats)?,
+        Some(warning),
+    ))
 }
 
 /// A subsystem's baseline: its held-out score, the mean squared normalised
@@ -594,9 +668,7 @@ fn diagnose_on_pool(
         })();
         baseline.push((sub, b.map_err(|e| e.to_string())));
     }
-    let loop_before = score(model, Subsystem::Loop, held_runs, &stats)
-        .ok()
-        .map(|s| s.error);
+    let loop_before = score(model, Subsystem::Loop, held_runs, &stats).ok();
 
     // One candidate in one of its forms.
     let try_form = |effect: &'static str,
@@ -612,7 +684,12 @@ fn diagnose_on_pool(
                 fit_added_effect_in(&w, effect, &[form], sub, fit_runs, &opts.fit, &mut |_| {})
             })
             .map_err(|e| e.to_string())?;
-        let after = score(&with, sub, held_runs, &stats).map_err(|e| e.to_string())?;
+        let (base, after, common_warning) =
+            on_common_runs(model, &with, sub, held_runs, &stats, base)
+                .map_err(|e| e.to_string())?;
+        let base = base.as_ref();
+        let mut warnings = fit.warnings;
+        warnings.extend(common_warning);
         let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
         if !(ms0.is_finite() && ms1.is_finite()) {
             return Err(format!(
@@ -628,15 +705,16 @@ fn diagnose_on_pool(
             error_before: base.error,
             error_after: after.error,
         }];
-        if let (Some(b), Ok(a)) = (
-            loop_before,
-            score(&with, Subsystem::Loop, held_runs, &stats),
-        ) {
+        if let Some(Ok((b, a, w))) = loop_before
+            .as_ref()
+            .map(|b| on_common_runs(model, &with, Subsystem::Loop, held_runs, &stats, b))
+        {
             per_subsystem.push(SubsystemError {
                 subsystem: Subsystem::Loop.name(),
-                error_before: b,
+                error_before: b.error,
                 error_after: a.error,
             });
+            warnings.extend(w);
         }
         let reduction_pct = if base.error > 0.0 {
             100.0 * (base.error - after.error) / base.error
@@ -661,7 +739,7 @@ fn diagnose_on_pool(
                 effective_samples: n_eff,
                 added_params: added,
                 per_subsystem,
-                warnings: fit.warnings,
+                warnings,
             },
             params: fit.params,
             form: with.effect(effect).and_then(|e| e.form_name()),
@@ -1045,6 +1123,7 @@ mod tests {
                 ("other", other, 0.0, 0.9),
             ],
             total_energy: rev + other,
+            skipped: Vec::new(),
         };
         // 0.45 of the 0.5 removed (90 %) in 10 % of the time.
         let (r, pct, _, c) = where_it_helps(&score(0.5, 0.5), &score(0.05, 0.45));
@@ -1062,6 +1141,104 @@ mod tests {
             where_it_helps(&score(0.1, 0.9), &score(0.2, 0.9)).0,
             "other"
         );
+    }
+
+    /// A simulated 1 s sine of the default axis as a log.
+    fn sine_run(model: &Model, name: &str) -> RunData {
+        let p = fmscope_plant::Procedure::parse("sine 1 3").unwrap();
+        let run = fmscope_plant::RunOptions {
+            duration_s: Some(1.0),
+            ..Default::default()
+        };
+        let tr = fmscope_plant::Simulation::new(model, &p, run)
+            .unwrap()
+            .run()
+            .unwrap();
+        let mut signals = std::collections::BTreeMap::new();
+        let mut t = Vec::new();
+        for (s, c) in tr.signals().iter().zip(tr.columns()) {
+            if s.name == "t" {
+                t = c.clone();
+            } else {
+                signals.insert(s.name.to_string(), c.clone());
+            }
+        }
+        RunData {
+            name: name.into(),
+            test: "sine 1 3".into(),
+            t,
+            signals,
+        }
+    }
+
+    /// Held out: a sine both models can simulate, and a run that only the
+    /// leaky candidate can: the table driven at 900 °/s with the valve at
+    /// null (and a measured Δp of ±20 bar at 3 Hz), which a leak-free
+    /// valve subsystem can only answer by compressing the oil past 4×
+    /// supply within one 50 ms restart (4β/Vt·Dm·ω·50 ms is 5.4× supply at
+    /// this axis's defaults), while a leak of 1e-10 m³/(s·Pa) settles near
+    /// Dm·ω/Ctp. The candidate would be charged for the run the baseline
+    /// drops (its residual energy; the error counts only runs the baseline
+    /// predicts); both are scored on the sine alone, with a warning naming
+    /// the run left out.
+    #[test]
+    fn baseline_and_candidate_are_scored_on_the_same_held_out_runs() {
+        let model = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
+        let leaky = add_effect_for_fit(&model, "internal_leakage")
+            .unwrap()
+            .with_params(&[("effects.internal_leakage.ctp_m3_per_s_pa", 1e-10)])
+            .unwrap();
+        let sine = sine_run(&model, "sine");
+        let mut slew = sine.clone();
+        slew.name = "slew".into();
+        let n = slew.t.len();
+        let t = slew.t.clone();
+        slew.signals.insert("drive".into(), vec![0.0; n]);
+        slew.signals.insert(
+            "dp".into(),
+            t.iter()
+                .map(|t| 20.0 * (std::f64::consts::TAU * 3.0 * t).sin())
+                .collect(),
+        );
+        slew.signals
+            .insert("pos".into(), t.iter().map(|t| 900.0 * t).collect());
+        let held = vec![sine.clone(), slew];
+        let subs = [Subsystem::Valve];
+        let stats = measured_stats(&model, &subs, &held);
+        let before = score(&model, Subsystem::Valve, &held, &stats).unwrap();
+        let alone = score(&leaky, Subsystem::Valve, &held, &stats).unwrap();
+        // The case is what it says: only the baseline drops the slew.
+        let dropped = |s: &Score| s.skipped.iter().map(|r| r.0.clone()).collect::<Vec<_>>();
+        assert_eq!(dropped(&before), ["slew"], "{:?}", before.skipped);
+        assert!(alone.skipped.is_empty(), "{:?}", alone.skipped);
+        let (b, a, w) =
+            on_common_runs(&model, &leaky, Subsystem::Valve, &held, &stats, &before).unwrap();
+        let sine_only = [sine];
+        let want_after = score(&leaky, Subsystem::Valve, &sine_only, &stats).unwrap();
+        assert_eq!(a.error, want_after.error);
+        assert_eq!(a.total_energy, want_after.total_energy);
+        assert_eq!(a.regimes, want_after.regimes);
+        assert_eq!(
+            b.error, before.error,
+            "the baseline was on the sine alone already"
+        );
+        assert!(
+            a.total_energy < alone.total_energy,
+            "the slew's energy is left out: {} {}",
+            a.total_energy,
+            alone.total_energy
+        );
+        let w = w.expect("a warning");
+        assert!(
+            w.contains("`slew`")
+                && w.contains("the baseline cannot")
+                && w.contains("1 of the 2 held-out runs"),
+            "{w}"
+        );
+        // The same runs: no rescoring, no warning.
+        let (_, a2, w2) =
+            on_common_runs(&model, &model, Subsystem::Valve, &held, &stats, &before).unwrap();
+        assert!(w2.is_none() && a2.error == before.error);
     }
 
     #[test]
