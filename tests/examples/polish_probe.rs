@@ -74,12 +74,11 @@ pub fn wide_scan(m: &fmscope_plant::Model, runs: &[fmscope_analysis::fit::RunDat
     let mut best = (f64::INFINITY, l0);
     for k in -200..=200 {
         let l = l0 * (1.0 + 0.001 * f64::from(k));
-        if let Ok(mm) = m.with_params(&[(p, l)]) {
-            if let Ok(c) = subsystem_cost(&mm, Subsystem::Valve, runs) {
-                if c < best.0 {
-                    best = (c, l);
-                }
-            }
+        if let Ok(mm) = m.with_params(&[(p, l)])
+            && let Ok(c) = subsystem_cost(&mm, Subsystem::Valve, runs)
+            && c < best.0
+        {
+            best = (c, l);
         }
     }
     best

@@ -337,7 +337,17 @@ pub fn indep_structure(case: &IndepCase) -> Model {
 /// on the fit runs (valve, then load). Returns (baseline, fit runs, held-out
 /// runs).
 pub fn indep_effect_case(case: &IndepCase) -> (Model, Vec<RunData>, Vec<RunData>) {
-    let fit_runs = indep_logs(case, &DIAGNOSIS_FIT_SET);
+    indep_effect_case_without(case, &[])
+}
+
+/// [`indep_effect_case`] with the fitting runs of the tests `leave_out`
+/// left out (what an engineer does with a run the diagnosis names).
+pub fn indep_effect_case_without(
+    case: &IndepCase,
+    leave_out: &[&str],
+) -> (Model, Vec<RunData>, Vec<RunData>) {
+    let mut fit_runs = indep_logs(case, &DIAGNOSIS_FIT_SET);
+    fit_runs.retain(|r| !leave_out.contains(&r.name.as_str()));
     let held = indep_logs(case, &DIAGNOSIS_HELD_SET);
     let truth = indep_structure(case);
     let p = |path: &str| truth.param(path).expect("path");

@@ -128,6 +128,25 @@ pub struct Unexplained {
     pub regime: &'static str,
     /// That regime's energy share minus its time share (−1 … 1).
     pub regime_excess: f64,
+    /// The fitting run that outweighs all the others together in the
+    /// baseline's fit of this subsystem, if one does: the run to look at
+    /// first, since the fitted parameters bent to it.
+    pub dominant_run: Option<DominantRun>,
+}
+
+/// A fitting run whose share of a fit's cost is above one half: it alone
+/// weighs more than every other fitting run together.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DominantRun {
+    pub run: String,
+    /// Its share of the cost: its squared NRMSE over the sum of every
+    /// fitting run's (the fit weighs each run's squared NRMSE alike).
+    pub share: f64,
+    /// Its NRMSE: residual RMS over the measurement's spread (the outputs
+    /// pooled).
+    pub nrmse: f64,
+    /// The largest NRMSE among the other fitting runs.
+    pub others_max_nrmse: f64,
 }
 
 /// The verdict of a diagnosis.
@@ -425,7 +444,54 @@ fn on_common_runs<'a>(
 
 /// A subsystem's baseline: its held-out score, the mean squared normalised
 /// residual on the fitting runs and their effective sample count.
-type Baseline = (Score, f64, f64);
+type Baseline = (Score, f64, f64, Option<DominantRun>);
+
+/// The [`DominantRun`] of `model`'s `sub` on `runs`, if there is one among
+/// at least three runs it can predict (with two, one of them always holds
+/// half).
+fn dominant_run(model: &Model, sub: Subsystem, runs: &[RunData]) -> Option<DominantRun> {
+    let per_run: Vec<(String, f64)> = runs
+        .iter()
+        .filter_map(|run| {
+            let preds = predict(model, sub, run).ok()?;
+            let (mut sq, mut n) = (0.0, 0usize);
+            for p in &preds {
+                let k = inverse_spread(&p.measured);
+                sq += p
+                    .predicted
+                    .iter()
+                    .zip(&p.measured)
+                    .map(|(a, b)| ((a - b) * k).powi(2))
+                    .sum::<f64>();
+                n += p.measured.len();
+            }
+            (n > 0).then(|| (run.name.clone(), sq / n as f64))
+        })
+        .collect();
+    if per_run.len() < 3 {
+        return None;
+    }
+    let total: f64 = per_run.iter().map(|r| r.1).sum();
+    let (i, top) = per_run
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.1.total_cmp(&b.1.1))?;
+    if !(total > 0.0 && top.1 / total > 0.5 && total.is_finite()) {
+        return None;
+    }
+    let others_max = per_run
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != i)
+        .map(|(_, r)| r.1)
+        .fold(0.0, f64::max);
+    Some(DominantRun {
+        run: top.0.clone(),
+        share: top.1 / total,
+        nrmse: top.1.sqrt(),
+        others_max_nrmse: others_max.sqrt(),
+    })
+}
 
 /// Where a candidate's improvement sits: (regime, share of that regime's
 /// residual energy removed [%], the baseline's excess share there, the
@@ -648,7 +714,7 @@ fn diagnose_on_pool(
     // Baseline scores and BIC terms per subsystem, computed once.
     let mut baseline: Vec<(Subsystem, std::result::Result<Baseline, String>)> = Vec::new();
     for sub in [Subsystem::Valve, Subsystem::Load] {
-        let b = (|| -> Result<(Score, f64, f64)> {
+        let b = (|| -> Result<Baseline> {
             let s = score(model, sub, held_runs, &stats)?;
             let r = residuals(model, sub, fit_runs);
             if r.is_empty() {
@@ -664,7 +730,7 @@ fn diagnose_on_pool(
                 .iter()
                 .map(|e| e.len() as f64 / correlation_length(e))
                 .sum();
-            Ok((s, mean_sq(&r), n_eff))
+            Ok((s, mean_sq(&r), n_eff, dominant_run(model, sub, fit_runs)))
         })();
         baseline.push((sub, b.map_err(|e| e.to_string())));
     }
@@ -885,7 +951,9 @@ fn unexplained(
 ) -> Vec<Unexplained> {
     let mut out = Vec::new();
     for (sub, b) in baseline {
-        let Ok((score, _, _)) = b else { continue };
+        let Ok((score, _, _, dominant)) = b else {
+            continue;
+        };
         if score.error <= opts.max_adequate_error {
             continue;
         }
@@ -909,6 +977,7 @@ fn unexplained(
             best_candidate_error: best,
             regime,
             regime_excess,
+            dominant_run: dominant.clone(),
         });
     }
     out
@@ -933,7 +1002,7 @@ fn verdict(
                 .iter()
                 .map(|u| {
                     format!(
-                        "the {} subsystem fails (held-out error beyond noise {:.4} > {}) and no effect of the catalogue fixes it (best {:.4}): its missing effect is not in the catalogue; its residual sits most at {}{}",
+                        "the {} subsystem fails (held-out error beyond noise {:.4} > {}) and no effect of the catalogue fixes it (best {:.4}): its missing effect is not in the catalogue; its residual sits most at {}{}{}",
                         u.subsystem,
                         u.error,
                         opts.max_adequate_error,
@@ -943,7 +1012,14 @@ fn verdict(
                             " (no labelled regime holds more than its share of the time)".to_string()
                         } else {
                             format!(" ({:+.1} %-points of the residual energy beyond its share of the time)", 100.0 * u.regime_excess)
-                        }
+                        },
+                        u.dominant_run.as_ref().map_or(String::new(), |d| format!(
+                            "; the baseline's fit bent to fitting run `{}`, which holds {:.0} % of its cost (NRMSE {:.3}, at most {:.3} on the other runs): look at that run first",
+                            d.run,
+                            100.0 * d.share,
+                            d.nrmse,
+                            d.others_max_nrmse
+                        ))
                     )
                 })
                 .collect::<Vec<_>>()
@@ -1103,11 +1179,33 @@ mod tests {
             best_candidate_error: 0.28,
             regime: "velocity_reversal",
             regime_excess: 0.2,
+            dominant_run: None,
         };
-        let (v, why) = verdict(&[ranked("load_friction", 7.0, false)], &[u], &o);
+        let (v, why) = verdict(
+            &[ranked("load_friction", 7.0, false)],
+            std::slice::from_ref(&u),
+            &o,
+        );
         assert_eq!(v, Verdict::MissingEffect);
         assert!(
-            why.contains("load subsystem fails") && why.contains("not in the catalogue"),
+            why.contains("load subsystem fails")
+                && why.contains("not in the catalogue")
+                && !why.contains("bent to"),
+            "{why}"
+        );
+        // With a fitting run that outweighs the others, the reason names it.
+        let u = Unexplained {
+            dominant_run: Some(DominantRun {
+                run: "step 10".into(),
+                share: 0.97,
+                nrmse: 17.0,
+                others_max_nrmse: 0.5,
+            }),
+            ..u
+        };
+        let (_, why) = verdict(&[], &[u], &o);
+        assert!(
+            why.contains("bent to fitting run `step 10`, which holds 97 % of its cost (NRMSE 17.000, at most 0.500"),
             "{why}"
         );
     }
@@ -1239,6 +1337,37 @@ mod tests {
         let (_, a2, w2) =
             on_common_runs(&model, &model, Subsystem::Valve, &held, &stats, &before).unwrap();
         assert!(w2.is_none() && a2.error == before.error);
+    }
+
+    /// Three runs of the model itself fit it to the noise, and none
+    /// dominates (each holds a third); one whose measured Δp is off by a 50 bar sine (a run the
+    /// model cannot follow) holds nearly all the cost and is named, with
+    /// its NRMSE and the others' largest.
+    #[test]
+    fn a_fitting_run_that_outweighs_the_others_is_named() {
+        let model = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
+        let runs: Vec<RunData> = ["a", "b", "c"]
+            .iter()
+            .map(|n| sine_run(&model, n))
+            .collect();
+        let d = dominant_run(&model, Subsystem::Valve, &runs);
+        assert!(d.is_none(), "{d:?}");
+        let mut bad = runs.clone();
+        let t = bad[1].t.clone();
+        for (dp, t) in bad[1].signals.get_mut("dp").unwrap().iter_mut().zip(&t) {
+            *dp += 50.0 * (std::f64::consts::TAU * 7.0 * t).sin();
+        }
+        let d = dominant_run(&model, Subsystem::Valve, &bad).expect("run b dominates");
+        assert_eq!(d.run, "b");
+        // b's residual is the 50 bar sine, which also makes most of its
+        // spread (NRMSE measured 0.85, share 0.86); the others' 0.25 is
+        // the Δp noise over the 1 s sine's small spread.
+        assert!(
+            d.share > 0.75 && d.nrmse > 3.0 * d.others_max_nrmse,
+            "{d:?}"
+        );
+        // Two runs are too few to say (one always holds at least half).
+        assert!(dominant_run(&model, Subsystem::Valve, &bad[..2]).is_none());
     }
 
     #[test]

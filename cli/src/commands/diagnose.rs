@@ -220,6 +220,16 @@ pub fn print_diagnosis(d: &Diagnosis) {
             "  {:<22} fails beyond the catalogue: error {:.4} (best candidate {:.4}), residual most at {}",
             u.subsystem, u.error, u.best_candidate_error, u.regime
         );
+        if let Some(d) = &u.dominant_run {
+            println!(
+                "  {:<22} its fit bent to run `{}`: {:.0} % of the cost (NRMSE {:.3}; the other runs at most {:.3})",
+                "",
+                d.run,
+                100.0 * d.share,
+                d.nrmse,
+                d.others_max_nrmse
+            );
+        }
     }
     if let Some(best) = d
         .ranking

@@ -430,3 +430,49 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
     assert_eq!(d.ranking[0].effect, "valve_stiction", "{}", d.reason);
     assert!(d.ranking[0].significant);
 }
+
+/// The independent generator's Choudhury stiction at S = 0.033 (above the
+/// dither's peak-to-peak travel, 0.03 of full drive): Choudhury's map
+/// re-anchors at every reversal of its input, so once the loop settles
+/// after the 10° step the dither's reversals hold the valve at one opening
+/// for good (its spool command frozen for 1.35 s of the 1.5 s while the
+/// command reaches 69 % of full drive; `cargo run --release -p
+/// fmscope-tests --example indep_case_probe -- 104`). No catalogue form
+/// holds a valve through 21× its band, so the baseline fit bends to that
+/// run (flow gain and bulk modulus to their lower bounds) and no candidate
+/// recovers: the verdict is `missing_effect` not in the catalogue. What
+/// this test holds: the verdict says so and names `step 10` as the run the
+/// fit bent to (it holds more of the cost than every other fitting run
+/// together; a cut by definition, not a tuned one); and with that run left
+/// out of the baseline's fit and the diagnosis, as an engineer would, the
+/// diagnosis names `valve_stiction` and counts it (measured 2026-12-22:
+/// −42.2 %, 0.1982 → 0.1146, the delay second at −19.5 %). Nothing was
+/// tuned on this case.
+#[test]
+fn val_indep_frozen_choudhury_valve_names_the_run_and_without_it_is_stiction() {
+    use fmscope_analysis::diagnose::Verdict;
+    let case = indep_cases()
+        .into_iter()
+        .find(|c| c.seed == 104)
+        .expect("the Choudhury S = 0.033 case");
+    assert_eq!(case.form, "choudhury_stiction");
+    let (m, fit_runs, held) = indep_effect_case(&case);
+    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
+    eprintln!("all fitting runs: {}", d.reason);
+    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
+    let valve = d
+        .unexplained
+        .iter()
+        .find(|u| u.subsystem == "valve")
+        .unwrap_or_else(|| panic!("the valve is unexplained: {}", d.reason));
+    let dominant = valve.dominant_run.as_ref().expect("a run named");
+    assert_eq!(dominant.run, "step 10", "{dominant:?}");
+    assert!(d.reason.contains("`step 10`"), "{}", d.reason);
+    let (m, fit_runs, held) = indep_effect_case_without(&case, &["step 10"]);
+    assert!(fit_runs.iter().all(|r| r.name != "step 10"));
+    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
+    eprintln!("without step 10: {}", d.reason);
+    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
+    assert_eq!(d.ranking[0].effect, "valve_stiction", "{}", d.reason);
+    assert!(d.ranking[0].significant, "{}", d.reason);
+}
