@@ -5,8 +5,8 @@
 //! nominal parameters; each run's valve Δp residual RMS for the baseline
 //! and for the nominal model (the generator's axis without its hidden
 //! effect); then the diagnosis, from a baseline fitted without the tests
-//! named after the seed (the run a diagnosis names as the one its fit
-//! bent to).
+//! named after the seed, with its first three candidates' fitted
+//! parameters and warnings.
 //!
 //! `cargo run --release -p fmscope-tests --example indep_case_probe -- SEED [TEST...]`
 //! (`-- 104 "step 10"`: the Choudhury S = 0.033 case without its step 10).
@@ -93,8 +93,24 @@ fn main() {
     println!("  -> {}: {}", outcome(&d), d.reason);
     for r in d.ranking.iter().take(3) {
         println!(
-            "     {} {:+.1} % ({:.4} -> {:.4})",
-            r.effect, -r.reduction_pct, r.error_before, r.error_after
+            "     {} {:+.1} % ({:.4} -> {:.4}){}",
+            r.effect,
+            -r.reduction_pct,
+            r.error_before,
+            r.error_after,
+            r.form.map(|f| format!(", {f} form")).unwrap_or_default()
         );
+        for p in &r.params {
+            let truth = nominal
+                .param(&p.path)
+                .map_or("-".to_string(), |v| format!("{v:.4e}"));
+            println!(
+                "       {:<46} {:.4e} (generator's nominal {truth})",
+                p.path, p.value
+            );
+        }
+        for w in &r.evidence.warnings {
+            println!("       warning: {w}");
+        }
     }
 }

@@ -22,7 +22,8 @@ use fmscope_plant::{EFFECT_NAMES, Model};
 use crate::error::{AnalysisError, Result};
 use crate::fit::{
     FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, effect_already_present,
-    effect_forms, fit_added_effect, fit_added_effect_in, inverse_spread, predict, unknown_effect,
+    effect_forms, fit_added_effect, fit_added_effect_in, fit_subsystem, inverse_spread, predict,
+    subsystem_at_prior_start, unknown_effect,
 };
 use crate::metric::Metric;
 use crate::model_check::check_model;
@@ -179,6 +180,21 @@ pub struct Diagnosis {
     /// Runs fitted on and runs scored on.
     pub fit_runs: Vec<String>,
     pub held_out_runs: Vec<String>,
+    /// The fitting run this diagnosis left out, when it did (see
+    /// [`DiagnoseOptions::leave_out_dominant`]); `fit_runs` are then the
+    /// others and the baseline is refitted on them.
+    pub left_out: Option<LeftOut>,
+}
+
+/// A fitting run left out of a diagnosis: the run a failing subsystem's
+/// baseline fit bent to ([`DominantRun`]), which no effect of the
+/// catalogue explained with it in.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LeftOut {
+    pub subsystem: &'static str,
+    pub run: DominantRun,
+    /// The diagnosis with every fitting run, before the run was left out.
+    pub with_it: Box<Diagnosis>,
 }
 
 /// A candidate that could not be scored.
@@ -214,6 +230,13 @@ pub struct DiagnoseOptions {
     pub threads: usize,
     /// Settings of each candidate's refit (default 30 iterations, as a fit).
     pub fit: FitOptions,
+    /// When a subsystem fails, no candidate counts and one fitting run
+    /// outweighs all the others in its baseline fit ([`DominantRun`]):
+    /// leave that run out, refit the subsystem's baseline on the others
+    /// (from the values it started from before its first fit) and diagnose
+    /// again; the second diagnosis is the verdict only when a candidate
+    /// counts in it, and then it says which run it left out (default on).
+    pub leave_out_dominant: bool,
 }
 
 impl Default for DiagnoseOptions {
@@ -230,6 +253,7 @@ impl Default for DiagnoseOptions {
                 max_iterations: 30,
                 ..FitOptions::default()
             },
+            leave_out_dominant: true,
         }
     }
 }
@@ -666,6 +690,7 @@ fn diagnose_on_pool(
         unexplained: Vec::new(),
         fit_runs: names(fit_runs),
         held_out_runs: names(held_runs),
+        left_out: None,
     };
     if fit_runs.is_empty() || held_runs.is_empty() {
         return Ok(undecided(format!(
@@ -858,7 +883,7 @@ fn diagnose_on_pool(
     ranking.sort_by(|a, b| b.reduction_pct.total_cmp(&a.reduction_pct));
     let unexplained = unexplained(&baseline, &ranking, opts);
     let (verdict, reason) = verdict(&ranking, &unexplained, opts);
-    Ok(Diagnosis {
+    let first = Diagnosis {
         verdict,
         reason,
         ranking,
@@ -866,7 +891,92 @@ fn diagnose_on_pool(
         unexplained,
         fit_runs: names(fit_runs),
         held_out_runs: names(held_runs),
-    })
+        left_out: None,
+    };
+    if opts.leave_out_dominant {
+        without_dominant_run(first, model, fit_runs, held_runs, only, opts, progress)
+    } else {
+        Ok(first)
+    }
+}
+
+/// [`DiagnoseOptions::leave_out_dominant`]: `first` (the diagnosis with
+/// every fitting run), or the diagnosis without the run a failing
+/// subsystem's baseline fit bent to when a candidate counts there.
+fn without_dominant_run(
+    mut first: Diagnosis,
+    model: &Model,
+    fit_runs: &[RunData],
+    held_runs: &[RunData],
+    only: &[&str],
+    opts: &DiagnoseOptions,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<Diagnosis> {
+    if first.verdict != Verdict::MissingEffect || first.ranking.iter().any(|r| r.significant) {
+        return Ok(first);
+    }
+    let Some((sub, dominant)) = first.unexplained.iter().find_map(|u| {
+        let sub = [Subsystem::Valve, Subsystem::Load]
+            .into_iter()
+            .find(|s| s.name() == u.subsystem)?;
+        Some((sub, u.dominant_run.clone()?))
+    }) else {
+        return Ok(first);
+    };
+    let others: Vec<RunData> = fit_runs
+        .iter()
+        .filter(|r| r.name != dominant.run)
+        .cloned()
+        .collect();
+    let start = subsystem_at_prior_start(model, sub)?.unwrap_or_else(|| model.clone());
+    let refit = fit_subsystem(&start, sub, &others, &opts.fit, &mut |_| {}).map(|(mut m, _)| {
+        m.fit.fitted_on = others.iter().map(|r| r.name.clone()).collect();
+        m
+    });
+    let second = refit.and_then(|m| {
+        let once = DiagnoseOptions {
+            leave_out_dominant: false,
+            ..*opts
+        };
+        diagnose_on_pool(&m, &others, held_runs, only, &once, progress)
+    });
+    match second {
+        Ok(mut d)
+            if d.verdict == Verdict::MissingEffect
+                && d.ranking.first().is_some_and(|r| r.significant) =>
+        {
+            d.reason = format!(
+                "with fitting run `{run}` left out (the baseline's {sub} fit bent to it, {share:.0} % of its cost, and with it in no effect of the catalogue counts; the {sub} baseline refitted on the other runs): {}; `{run}` itself stays beyond the catalogue",
+                d.reason,
+                run = dominant.run,
+                sub = sub.name(),
+                share = 100.0 * dominant.share
+            );
+            d.left_out = Some(LeftOut {
+                subsystem: sub.name(),
+                run: dominant,
+                with_it: Box::new(first),
+            });
+            Ok(d)
+        }
+        Ok(d) => {
+            first.reason = format!(
+                "{}; with `{}` left out and the {} baseline refitted on the other runs, still no effect counts ({})",
+                first.reason,
+                dominant.run,
+                sub.name(),
+                d.reason
+            );
+            Ok(first)
+        }
+        Err(e) => {
+            first.reason = format!(
+                "{}; the diagnosis without `{}` could not be made: {e}",
+                first.reason, dominant.run
+            );
+            Ok(first)
+        }
+    }
 }
 
 /// The outcome of [`diagnose_iterate`]: effects added one after the other.

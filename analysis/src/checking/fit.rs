@@ -1067,11 +1067,23 @@ pub fn effect_forms(effect: &str) -> &'static [&'static [(&'static str, &'static
 /// would change.
 pub fn at_prior_start(model: &Model, effect: &str, sub: Subsystem) -> Result<Option<Model>> {
     let own = format!("effects.{effect}.");
+    prior_start_where(model, |path| sub.owns(path) && !path.starts_with(&own))
+}
+
+/// `model` with every free parameter of `sub` put back at the value it
+/// started from before its first fit (as [`at_prior_start`]); `None` when
+/// nothing would change.
+pub fn subsystem_at_prior_start(model: &Model, sub: Subsystem) -> Result<Option<Model>> {
+    prior_start_where(model, |path| sub.owns(path))
+}
+
+/// The free parameters whose path passes `keep` back at their prior start.
+fn prior_start_where(model: &Model, keep: impl Fn(&str) -> bool) -> Result<Option<Model>> {
     let back: Vec<(&str, f64)> = model
         .fit
         .free
         .iter()
-        .filter(|f| sub.owns(&f.path) && !f.path.starts_with(&own))
+        .filter(|f| keep(&f.path))
         .filter_map(|f| {
             let v0 = *model.fit.started_from.get(&f.path)?;
             let v = model.param(&f.path).ok()?;

@@ -62,6 +62,13 @@ pub struct Args {
     /// Least held-out error reduction for an effect to count [%].
     #[arg(long, default_value_t = 20.0)]
     pub min_reduction_pct: f64,
+    /// Never leave a fitting run out. By default, when a subsystem fails,
+    /// no effect counts and one fitting run outweighs all the others in
+    /// the baseline's fit, that run is left out, the subsystem's baseline
+    /// refitted on the others and the diagnosis made again; its verdict
+    /// stands only if an effect counts there (`left_out` says which run).
+    #[arg(long)]
+    pub keep_every_run: bool,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -96,6 +103,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             max_iterations: a.max_iterations,
             ..FitOptions::default()
         },
+        leave_out_dominant: !a.keep_every_run,
         ..DiagnoseOptions::default()
     };
     let only: Vec<&str> = a.candidates.iter().map(String::as_str).collect();
@@ -188,6 +196,17 @@ pub fn print_diagnosis(d: &Diagnosis) {
         d.fit_runs.len(),
         d.held_out_runs.len()
     );
+    if let Some(l) = &d.left_out {
+        println!(
+            "left out of the fit: `{}`: the baseline's {} fit bent to it ({:.0} % of its cost, NRMSE {:.3}; the other runs at most {:.3}), and with it in no effect counted ({})",
+            l.run.run,
+            l.subsystem,
+            100.0 * l.run.share,
+            l.run.nrmse,
+            l.run.others_max_nrmse,
+            l.with_it.reason
+        );
+    }
     println!(
         "  {:<22} {:<7} {:>10} {:>10} {:>9}  {:<20} evidence",
         "effect", "subsys", "err before", "err after", "reduction", "regime"

@@ -439,17 +439,17 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
 /// command reaches 69 % of full drive; `cargo run --release -p
 /// fmscope-tests --example indep_case_probe -- 104`). No catalogue form
 /// holds a valve through 21× its band, so the baseline fit bends to that
-/// run (flow gain and bulk modulus to their lower bounds) and no candidate
-/// recovers: the verdict is `missing_effect` not in the catalogue. What
-/// this test holds: the verdict says so and names `step 10` as the run the
-/// fit bent to (it holds more of the cost than every other fitting run
-/// together; a cut by definition, not a tuned one); and with that run left
-/// out of the baseline's fit and the diagnosis, as an engineer would, the
-/// diagnosis names `valve_stiction` and counts it (measured 2026-12-22:
-/// −42.2 %, 0.1982 → 0.1146, the delay second at −19.5 %). Nothing was
-/// tuned on this case.
+/// run (flow gain and bulk modulus to their lower bounds) and with every
+/// fitting run no candidate counts: the valve fails beyond the catalogue,
+/// and `step 10` holds more of the baseline fit's cost than every other
+/// fitting run together (a cut by definition, not a tuned one). The
+/// diagnosis then leaves that run out, refits the valve's baseline on the
+/// others and diagnoses again: `valve_stiction` counts there (measured
+/// 2026-12-22: −42.2 %, 0.1982 → 0.1146, the delay second at −19.5 %), and
+/// the verdict says which run it left out and keeps the diagnosis with it
+/// in. Nothing was tuned on this case.
 #[test]
-fn val_indep_frozen_choudhury_valve_names_the_run_and_without_it_is_stiction() {
+fn val_indep_frozen_choudhury_valve_is_stiction_without_the_run_it_freezes() {
     use fmscope_analysis::diagnose::Verdict;
     let case = indep_cases()
         .into_iter()
@@ -458,21 +458,38 @@ fn val_indep_frozen_choudhury_valve_names_the_run_and_without_it_is_stiction() {
     assert_eq!(case.form, "choudhury_stiction");
     let (m, fit_runs, held) = indep_effect_case(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
-    eprintln!("all fitting runs: {}", d.reason);
-    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
-    let valve = d
-        .unexplained
-        .iter()
-        .find(|u| u.subsystem == "valve")
-        .unwrap_or_else(|| panic!("the valve is unexplained: {}", d.reason));
-    let dominant = valve.dominant_run.as_ref().expect("a run named");
-    assert_eq!(dominant.run, "step 10", "{dominant:?}");
-    assert!(d.reason.contains("`step 10`"), "{}", d.reason);
-    let (m, fit_runs, held) = indep_effect_case_without(&case, &["step 10"]);
-    assert!(fit_runs.iter().all(|r| r.name != "step 10"));
-    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
-    eprintln!("without step 10: {}", d.reason);
+    eprintln!("{}", d.reason);
+    let left = d.left_out.as_ref().expect("a run left out");
+    assert_eq!(
+        (left.subsystem, left.run.run.as_str()),
+        ("valve", "step 10")
+    );
+    assert!(left.run.share > 0.5, "{:?}", left.run);
+    // With every fitting run: the valve fails and nothing counts.
+    let with_it = &left.with_it;
+    assert_eq!(
+        with_it.verdict,
+        Verdict::MissingEffect,
+        "{}",
+        with_it.reason
+    );
+    assert!(with_it.ranking.iter().all(|r| !r.significant));
+    assert!(
+        with_it.unexplained.iter().any(|u| u.subsystem == "valve"
+            && u.dominant_run.as_ref().is_some_and(|r| r.run == "step 10"))
+    );
+    // Without it: stiction, counting, and the verdict says what was done.
+    assert!(
+        !d.fit_runs.iter().any(|r| r == "step 10"),
+        "{:?}",
+        d.fit_runs
+    );
     assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
     assert_eq!(d.ranking[0].effect, "valve_stiction", "{}", d.reason);
     assert!(d.ranking[0].significant, "{}", d.reason);
+    assert!(
+        d.reason.contains("with fitting run `step 10` left out"),
+        "{}",
+        d.reason
+    );
 }
