@@ -249,7 +249,10 @@ pub fn split_runs(
 /// The recording of a diagnosis: the held-out runs (or the fit runs when
 /// none is held out) with the baseline and, when an effect counts, the
 /// model with it added and refitted, side by side; the ranking and the
-/// refit's fit table as documents; the effect's subsystem first.
+/// refit's fit table as documents; the effect's subsystem first. When the
+/// diagnosis left a fitting run out ([`Diagnosis::left_out`]), the
+/// baseline is the one it refitted without that run, and the effect is
+/// refitted without it too, as it was scored.
 pub fn diagnosis_scene<'a>(
     model: &Model,
     fit_runs: &'a [RunData],
@@ -257,6 +260,17 @@ pub fn diagnosis_scene<'a>(
     d: &Diagnosis,
     fit: &FitOptions,
 ) -> anyhow::Result<fmscope_viewer::Scene<'a>> {
+    let (model, fit_on): (&Model, Vec<RunData>) = match &d.left_out {
+        Some(l) => (
+            &l.baseline,
+            fit_runs
+                .iter()
+                .filter(|r| r.name != l.run.run)
+                .cloned()
+                .collect(),
+        ),
+        None => (model, fit_runs.to_vec()),
+    };
     let mut models = vec![fmscope_viewer::ModelInput::new("baseline", model.clone())];
     let mut opts = fmscope_viewer::SceneOptions::default();
     let mut fits = Vec::new();
@@ -266,7 +280,7 @@ pub fn diagnosis_scene<'a>(
         .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
     {
         // Refitted here, so that the recording holds the fit's table.
-        let (fixed, r) = add_and_fit(model, best.effect, fit_runs, fit)?;
+        let (fixed, r) = add_and_fit(model, best.effect, &fit_on, fit)?;
         fits.push(r);
         models.push(fmscope_viewer::ModelInput::new(
             format!("with_{}", best.effect),

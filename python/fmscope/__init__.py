@@ -534,6 +534,7 @@ def diagnose(
     axis: str | None = None,
     save: PathLike | None = None,
     progress: Progress = True,
+    keep_every_run: bool = False,
 ) -> Diagnosis:
     """Which effect of the catalogue is the model missing (``fmscope
     diagnose --json``)? Each candidate is added, refitted on ``logs`` and
@@ -541,12 +542,17 @@ def diagnose(
     model names in ``fit.fitted_on`` are fitted on, else every second log
     is held out). ``iterate`` adds the first-ranked counting effect and
     diagnoses again (two or more effects missing). ``save`` also records
-    the diagnosis for rerun (``--save``)."""
+    the diagnosis for rerun (``--save``). When a subsystem fails with
+    every candidate and one fitting run outweighs all the others in its
+    baseline fit, the diagnosis is made again without that run
+    (``left_out`` in the result); ``keep_every_run`` never leaves one out
+    (``--keep-every-run``)."""
     h = None if held_out is None else _logs_arg(held_out)
     j, how, warnings, m = _native.diagnose(
         model, _logs_arg(logs), h, list(candidates or []), iterate, max_rounds,
         max_iterations, min_reduction_pct, axis,
         None if save is None else os.fspath(save), _progress(progress),
+        keep_every_run,
     )
     _warn(warnings)
     return Diagnosis(json.loads(j), how, m)

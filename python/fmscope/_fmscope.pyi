@@ -104,6 +104,7 @@ def diagnose(
     axis: str | None = None,
     save: str | None = None,
     progress: _Progress = None,
+    keep_every_run: bool = False,
 ) -> tuple[str, str, list[str], Model | None]: ...
 def record(
     logs: _Logs,

@@ -504,7 +504,7 @@ fn fit<'py>(
 /// added effects or None)`. With `save`, the diagnosis is also recorded
 /// for rerun (`--save`).
 #[pyfunction]
-#[pyo3(signature = (model, logs, held_out=None, candidates=Vec::new(), iterate=false, max_rounds=4, max_iterations=30, min_reduction_pct=20.0, axis=None, save=None, progress=None))]
+#[pyo3(signature = (model, logs, held_out=None, candidates=Vec::new(), iterate=false, max_rounds=4, max_iterations=30, min_reduction_pct=20.0, axis=None, save=None, progress=None, keep_every_run=false))]
 #[allow(clippy::too_many_arguments)]
 fn diagnose_<'py>(
     py: Python<'py>,
@@ -519,6 +519,7 @@ fn diagnose_<'py>(
     axis: Option<String>,
     save: Option<PathBuf>,
     progress: Option<Py<PyAny>>,
+    keep_every_run: bool,
 ) -> PyResult<Bound<'py, PyTuple>> {
     if !(min_reduction_pct > 0.0 && min_reduction_pct < 100.0) {
         return glue(
@@ -563,6 +564,7 @@ fn diagnose_<'py>(
                     max_iterations,
                     ..FitOptions::default()
                 },
+                leave_out_dominant: !keep_every_run,
                 ..DiagnoseOptions::default()
             };
             let only: Vec<&str> = candidates.iter().map(String::as_str).collect();

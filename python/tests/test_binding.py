@@ -175,8 +175,12 @@ def test_inv_diagnose_gives_a_verdict_and_a_ranking(logs: dict[str, Path]) -> No
         held_out=[logs["step5"]],
         candidates=["valve_null_bias", "internal_leakage"],
         progress=False,
+        keep_every_run=True,
     )
     assert d.verdict in {"missing_effect", "adequate", "undecided"}
+    # Nothing is left out when asked not to (and two fitting runs are too
+    # few for one to outweigh the others anyway).
+    assert d.to_dict()["left_out"] is None
     assert set(d.ranking["effect"]) | {s["effect"] for s in d.to_dict()["skipped"]} == {
         "valve_null_bias",
         "internal_leakage",

@@ -150,6 +150,20 @@ pub struct DominantRun {
     pub others_max_nrmse: f64,
 }
 
+impl std::fmt::Display for DominantRun {
+    /// `` `step 10` (89 % of the fit's cost, NRMSE 15.129; the other runs at most 4.280) ``
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "`{}` ({:.0} % of the fit's cost, NRMSE {:.3}; the other runs at most {:.3})",
+            self.run,
+            100.0 * self.share,
+            self.nrmse,
+            self.others_max_nrmse
+        )
+    }
+}
+
 /// The verdict of a diagnosis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -193,8 +207,17 @@ pub struct Diagnosis {
 pub struct LeftOut {
     pub subsystem: &'static str,
     pub run: DominantRun,
+    /// Whether the subsystem's baseline was refitted from the values its
+    /// parameters had before their first fit (`fit.started_from`), or,
+    /// the model recording none, from its fitted values.
+    pub refit_from_prior_start: bool,
+    /// Warnings of that refit (bounds reached, no convergence, ...).
+    pub refit_warnings: Vec<String>,
     /// The diagnosis with every fitting run, before the run was left out.
     pub with_it: Box<Diagnosis>,
+    /// The refitted baseline the diagnosis was made from (not serialised).
+    #[serde(skip)]
+    pub baseline: Box<Model>,
 }
 
 /// A candidate that could not be scored.
@@ -233,9 +256,10 @@ pub struct DiagnoseOptions {
     /// When a subsystem fails, no candidate counts and one fitting run
     /// outweighs all the others in its baseline fit ([`DominantRun`]):
     /// leave that run out, refit the subsystem's baseline on the others
-    /// (from the values it started from before its first fit) and diagnose
-    /// again; the second diagnosis is the verdict only when a candidate
-    /// counts in it, and then it says which run it left out (default on).
+    /// (from the values it started from before its first fit, when the
+    /// model records them) and diagnose again; the second diagnosis is the
+    /// verdict only when an effect of that subsystem counts in it, and then
+    /// it says which run it left out (default on).
     pub leave_out_dominant: bool,
 }
 
@@ -470,27 +494,26 @@ fn on_common_runs<'a>(
 /// residual on the fitting runs and their effective sample count.
 type Baseline = (Score, f64, f64, Option<DominantRun>);
 
-/// The [`DominantRun`] of `model`'s `sub` on `runs`, if there is one among
-/// at least three runs it can predict (with two, one of them always holds
-/// half).
-fn dominant_run(model: &Model, sub: Subsystem, runs: &[RunData]) -> Option<DominantRun> {
-    let per_run: Vec<(String, f64)> = runs
-        .iter()
-        .filter_map(|run| {
-            let preds = predict(model, sub, run).ok()?;
-            let (mut sq, mut n) = (0.0, 0usize);
-            for p in &preds {
-                let k = inverse_spread(&p.measured);
-                sq += p
-                    .predicted
-                    .iter()
-                    .zip(&p.measured)
-                    .map(|(a, b)| ((a - b) * k).powi(2))
-                    .sum::<f64>();
-                n += p.measured.len();
+/// The [`DominantRun`] among `residuals` (per run and output, as
+/// [`residuals`] gives them), if there is one among at least three runs
+/// (with two, one of them always holds half).
+fn dominant_run(residuals: &[(String, Vec<f64>)]) -> Option<DominantRun> {
+    // Per run: (name, Σ squared normalised residual, samples), outputs pooled.
+    let mut per_run: Vec<(&str, f64, usize)> = Vec::new();
+    for (run, e) in residuals {
+        let sq: f64 = e.iter().map(|v| v * v).sum();
+        match per_run.iter_mut().find(|r| r.0 == run.as_str()) {
+            Some(r) => {
+                r.1 += sq;
+                r.2 += e.len();
             }
-            (n > 0).then(|| (run.name.clone(), sq / n as f64))
-        })
+            None => per_run.push((run, sq, e.len())),
+        }
+    }
+    let per_run: Vec<(&str, f64)> = per_run
+        .into_iter()
+        .filter(|r| r.2 > 0)
+        .map(|(run, sq, n)| (run, sq / n as f64))
         .collect();
     if per_run.len() < 3 {
         return None;
@@ -500,7 +523,7 @@ fn dominant_run(model: &Model, sub: Subsystem, runs: &[RunData]) -> Option<Domin
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.1.total_cmp(&b.1.1))?;
-    if !(total > 0.0 && top.1 / total > 0.5 && total.is_finite()) {
+    if !(total.is_finite() && total > 0.0 && top.1 / total > 0.5) {
         return None;
     }
     let others_max = per_run
@@ -510,7 +533,7 @@ fn dominant_run(model: &Model, sub: Subsystem, runs: &[RunData]) -> Option<Domin
         .map(|(_, r)| r.1)
         .fold(0.0, f64::max);
     Some(DominantRun {
-        run: top.0.clone(),
+        run: top.0.to_string(),
         share: top.1 / total,
         nrmse: top.1.sqrt(),
         others_max_nrmse: others_max.sqrt(),
@@ -566,18 +589,22 @@ fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64
 }
 
 /// Normalised residual of `sub` on `runs` (each run's output over its
-/// spread), concatenated run after run.
-fn residuals(model: &Model, sub: Subsystem, runs: &[RunData]) -> Vec<Vec<f64>> {
+/// spread), per run and output, with the run's name; runs `model` cannot
+/// be simulated on are left out.
+fn residuals(model: &Model, sub: Subsystem, runs: &[RunData]) -> Vec<(String, Vec<f64>)> {
     runs.iter()
-        .filter_map(|run| predict(model, sub, run).ok())
-        .flatten()
-        .map(|p| {
-            let k = inverse_spread(&p.measured);
-            p.predicted
-                .iter()
-                .zip(&p.measured)
-                .map(|(a, b)| (a - b) * k)
-                .collect()
+        .filter_map(|run| Some((run, predict(model, sub, run).ok()?)))
+        .flat_map(|(run, preds)| {
+            preds.into_iter().map(move |p| {
+                let k = inverse_spread(&p.measured);
+                let e = p
+                    .predicted
+                    .iter()
+                    .zip(&p.measured)
+                    .map(|(a, b)| (a - b) * k)
+                    .collect();
+                (run.name.clone(), e)
+            })
         })
         .collect()
 }
@@ -622,10 +649,10 @@ fn bic(mean_sq: f64, n_eff: f64, k: usize) -> f64 {
     n_eff * mean_sq.max(1e-300).ln() + k as f64 * n_eff.max(1.0).ln()
 }
 
-fn mean_sq(r: &[Vec<f64>]) -> f64 {
+fn mean_sq(r: &[(String, Vec<f64>)]) -> f64 {
     let (s, n) = r
         .iter()
-        .flatten()
+        .flat_map(|(_, e)| e)
         .fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
     if n == 0 { 0.0 } else { s / n as f64 }
 }
@@ -753,9 +780,9 @@ fn diagnose_on_pool(
             }
             let n_eff: f64 = r
                 .iter()
-                .map(|e| e.len() as f64 / correlation_length(e))
+                .map(|(_, e)| e.len() as f64 / correlation_length(e))
                 .sum();
-            Ok((s, mean_sq(&r), n_eff, dominant_run(model, sub, fit_runs)))
+            Ok((s, mean_sq(&r), n_eff, dominant_run(&r)))
         })();
         baseline.push((sub, b.map_err(|e| e.to_string())));
     }
@@ -796,16 +823,23 @@ fn diagnose_on_pool(
             error_before: base.error,
             error_after: after.error,
         }];
-        if let Some(Ok((b, a, w))) = loop_before
+        // The whole loop, where the baseline could be scored on it.
+        match loop_before
             .as_ref()
             .map(|b| on_common_runs(model, &with, Subsystem::Loop, held_runs, &stats, b))
         {
-            per_subsystem.push(SubsystemError {
-                subsystem: Subsystem::Loop.name(),
-                error_before: b.error,
-                error_after: a.error,
-            });
-            warnings.extend(w);
+            Some(Ok((b, a, w))) => {
+                per_subsystem.push(SubsystemError {
+                    subsystem: Subsystem::Loop.name(),
+                    error_before: b.error,
+                    error_after: a.error,
+                });
+                warnings.extend(w);
+            }
+            Some(Err(e)) => warnings.push(format!(
+                "the whole loop's held-out error could not be compared: {e}"
+            )),
+            None => {}
         }
         let reduction_pct = if base.error > 0.0 {
             100.0 * (base.error - after.error) / base.error
@@ -928,42 +962,58 @@ fn without_dominant_run(
         .filter(|r| r.name != dominant.run)
         .cloned()
         .collect();
-    let start = subsystem_at_prior_start(model, sub)?.unwrap_or_else(|| model.clone());
-    let refit = fit_subsystem(&start, sub, &others, &opts.fit, &mut |_| {}).map(|(mut m, _)| {
+    let run = dominant.run.clone();
+    let refit = subsystem_at_prior_start(model, sub).and_then(|prior| {
+        let from_prior = prior.is_some();
+        let start = prior.unwrap_or_else(|| model.clone());
+        let (mut m, r) = fit_subsystem(&start, sub, &others, &opts.fit, &mut |_| {})?;
         m.fit.fitted_on = others.iter().map(|r| r.name.clone()).collect();
-        m
+        // Its warnings already say when it did not converge.
+        Ok((m, from_prior, r.warnings))
     });
-    let second = refit.and_then(|m| {
+    let second = refit.and_then(|(m, from_prior, warnings)| {
         let once = DiagnoseOptions {
             leave_out_dominant: false,
             ..*opts
         };
-        diagnose_on_pool(&m, &others, held_runs, only, &once, progress)
+        let d = diagnose_on_pool(&m, &others, held_runs, only, &once, progress)?;
+        Ok((d, m, from_prior, warnings))
     });
     match second {
-        Ok(mut d)
-            if d.verdict == Verdict::MissingEffect
-                && d.ranking.first().is_some_and(|r| r.significant) =>
+        // Only an effect of the failing subsystem that counts replaces the
+        // first verdict (leaving the run out changes every subsystem's
+        // refits, but the run was the failing subsystem's problem).
+        Ok((mut d, m, from_prior, warnings))
+            if d.ranking
+                .iter()
+                .any(|r| r.significant && r.subsystem == sub.name()) =>
         {
             d.reason = format!(
-                "with fitting run `{run}` left out (the baseline's {sub} fit bent to it, {share:.0} % of its cost, and with it in no effect of the catalogue counts; the {sub} baseline refitted on the other runs): {}; `{run}` itself stays beyond the catalogue",
+                "with fitting run `{run}` left out (the baseline's {sub} fit bent to it, {share:.0} % of its cost, and with it in no effect of the catalogue counts; the {sub} baseline refitted on the other runs from {start}): {}; `{run}` itself stays beyond the catalogue",
                 d.reason,
-                run = dominant.run,
                 sub = sub.name(),
-                share = 100.0 * dominant.share
+                share = 100.0 * dominant.share,
+                start = if from_prior {
+                    "the values it started from before its first fit"
+                } else {
+                    "its fitted values (the model records no earlier ones)"
+                }
             );
             d.left_out = Some(LeftOut {
                 subsystem: sub.name(),
                 run: dominant,
+                refit_from_prior_start: from_prior,
+                refit_warnings: warnings,
                 with_it: Box::new(first),
+                baseline: Box::new(m),
             });
             Ok(d)
         }
-        Ok(d) => {
+        Ok((d, ..)) => {
             first.reason = format!(
-                "{}; with `{}` left out and the {} baseline refitted on the other runs, still no effect counts ({})",
+                "{}; with `{run}` left out and the {} baseline refitted on the other runs, no effect of the {} subsystem counts either ({})",
                 first.reason,
-                dominant.run,
+                sub.name(),
                 sub.name(),
                 d.reason
             );
@@ -971,8 +1021,8 @@ fn without_dominant_run(
         }
         Err(e) => {
             first.reason = format!(
-                "{}; the diagnosis without `{}` could not be made: {e}",
-                first.reason, dominant.run
+                "{}; the diagnosis without `{run}` could not be made: {e}",
+                first.reason
             );
             Ok(first)
         }
@@ -999,7 +1049,10 @@ pub struct Iterated {
 /// Diagnose, add the first-ranked counting effect with its refit, and
 /// diagnose again, until no candidate counts (or `max_rounds` rounds, or
 /// the catalogue is exhausted): for tables with more than one effect
-/// missing, where a single diagnosis names only the largest.
+/// missing, where a single diagnosis names only the largest. A run a
+/// round left out ([`Diagnosis::left_out`]) stays out of the later rounds,
+/// whose models were fitted without it, and they leave no other run out:
+/// one run at most is set aside, however many rounds there are.
 pub fn diagnose_iterate(
     model: &Model,
     fit_runs: &[RunData],
@@ -1011,8 +1064,14 @@ pub fn diagnose_iterate(
     let mut m = model.clone();
     let mut added = Vec::new();
     let mut iterations = Vec::new();
+    let mut fit_now: Vec<RunData> = fit_runs.to_vec();
+    let mut round_opts = *opts;
     let reason = loop {
-        let d = diagnose(&m, fit_runs, held_runs, &[], opts, progress)?;
+        let d = diagnose(&m, &fit_now, held_runs, &[], &round_opts, progress)?;
+        if d.left_out.is_some() {
+            fit_now.retain(|r| d.fit_runs.contains(&r.name));
+            round_opts.leave_out_dominant = false;
+        }
         let next = match (d.verdict, d.ranking.first()) {
             (Verdict::MissingEffect, Some(top)) if top.significant => {
                 top.model.as_deref().cloned().map(|mm| (top.effect, mm))
@@ -1124,11 +1183,7 @@ fn verdict(
                             format!(" ({:+.1} %-points of the residual energy beyond its share of the time)", 100.0 * u.regime_excess)
                         },
                         u.dominant_run.as_ref().map_or(String::new(), |d| format!(
-                            "; the baseline's fit bent to fitting run `{}`, which holds {:.0} % of its cost (NRMSE {:.3}, at most {:.3} on the other runs): look at that run first",
-                            d.run,
-                            100.0 * d.share,
-                            d.nrmse,
-                            d.others_max_nrmse
+                            "; the baseline's fit bent to fitting run {d}: look at that run first"
                         ))
                     )
                 })
@@ -1315,7 +1370,9 @@ mod tests {
         };
         let (_, why) = verdict(&[], &[u], &o);
         assert!(
-            why.contains("bent to fitting run `step 10`, which holds 97 % of its cost (NRMSE 17.000, at most 0.500"),
+            why.contains(
+                "bent to fitting run `step 10` (97 % of the fit's cost, NRMSE 17.000; the other runs at most 0.500)"
+            ),
             "{why}"
         );
     }
@@ -1460,14 +1517,14 @@ mod tests {
             .iter()
             .map(|n| sine_run(&model, n))
             .collect();
-        let d = dominant_run(&model, Subsystem::Valve, &runs);
+        let d = dominant_run(&residuals(&model, Subsystem::Valve, &runs));
         assert!(d.is_none(), "{d:?}");
         let mut bad = runs.clone();
         let t = bad[1].t.clone();
         for (dp, t) in bad[1].signals.get_mut("dp").unwrap().iter_mut().zip(&t) {
             *dp += 50.0 * (std::f64::consts::TAU * 7.0 * t).sin();
         }
-        let d = dominant_run(&model, Subsystem::Valve, &bad).expect("run b dominates");
+        let d = dominant_run(&residuals(&model, Subsystem::Valve, &bad)).expect("run b dominates");
         assert_eq!(d.run, "b");
         // b's residual is the 50 bar sine, which also makes most of its
         // spread (NRMSE measured 0.85, share 0.86); the others' 0.25 is
@@ -1477,7 +1534,7 @@ mod tests {
             "{d:?}"
         );
         // Two runs are too few to say (one always holds at least half).
-        assert!(dominant_run(&model, Subsystem::Valve, &bad[..2]).is_none());
+        assert!(dominant_run(&residuals(&model, Subsystem::Valve, &bad[..2])).is_none());
     }
 
     #[test]

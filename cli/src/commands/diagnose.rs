@@ -198,13 +198,21 @@ pub fn print_diagnosis(d: &Diagnosis) {
     );
     if let Some(l) = &d.left_out {
         println!(
-            "left out of the fit: `{}`: the baseline's {} fit bent to it ({:.0} % of its cost, NRMSE {:.3}; the other runs at most {:.3}), and with it in no effect counted ({})",
-            l.run.run,
+            "left out of the fit: {}: the baseline's {} fit bent to it, and with it in no effect counted ({}); the {} baseline refitted without it from {}{}",
+            l.run,
             l.subsystem,
-            100.0 * l.run.share,
-            l.run.nrmse,
-            l.run.others_max_nrmse,
-            l.with_it.reason
+            l.with_it.reason,
+            l.subsystem,
+            if l.refit_from_prior_start {
+                "its pre-fit values"
+            } else {
+                "its fitted values"
+            },
+            if l.refit_warnings.is_empty() {
+                String::new()
+            } else {
+                format!(" (warnings: {})", l.refit_warnings.join("; "))
+            }
         );
     }
     println!(
@@ -240,14 +248,7 @@ pub fn print_diagnosis(d: &Diagnosis) {
             u.subsystem, u.error, u.best_candidate_error, u.regime
         );
         if let Some(d) = &u.dominant_run {
-            println!(
-                "  {:<22} its fit bent to run `{}`: {:.0} % of the cost (NRMSE {:.3}; the other runs at most {:.3})",
-                "",
-                d.run,
-                100.0 * d.share,
-                d.nrmse,
-                d.others_max_nrmse
-            );
+            println!("  {:<22} its fit bent to run {d}", "");
         }
     }
     if let Some(best) = d
@@ -255,9 +256,14 @@ pub fn print_diagnosis(d: &Diagnosis) {
         .first()
         .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
     {
+        let was = if d.left_out.is_some() {
+            "was: the baseline refitted without the left-out run"
+        } else {
+            "was: the baseline"
+        };
         match best.form {
-            Some(f) => println!("  {} fitted ({f} form):", best.effect),
-            None => println!("  {} fitted:", best.effect),
+            Some(f) => println!("  {} fitted ({f} form; {was}):", best.effect),
+            None => println!("  {} fitted ({was}):", best.effect),
         }
         for p in &best.params {
             println!(

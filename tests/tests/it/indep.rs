@@ -447,7 +447,8 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
 /// others and diagnoses again: `valve_stiction` counts there (measured
 /// 2026-12-22: −42.2 %, 0.1982 → 0.1146, the delay second at −19.5 %), and
 /// the verdict says which run it left out and keeps the diagnosis with it
-/// in. Nothing was tuned on this case.
+/// in; `--iterate`'s next round keeps the run out. Nothing was tuned on
+/// this case.
 #[test]
 fn val_indep_frozen_choudhury_valve_is_stiction_without_the_run_it_freezes() {
     use fmscope_analysis::diagnose::Verdict;
@@ -457,7 +458,17 @@ fn val_indep_frozen_choudhury_valve_is_stiction_without_the_run_it_freezes() {
         .expect("the Choudhury S = 0.033 case");
     assert_eq!(case.form, "choudhury_stiction");
     let (m, fit_runs, held) = indep_effect_case(&case);
-    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
+    // Two rounds of `--iterate`: the first is the diagnosis itself.
+    let it = fmscope_analysis::diagnose::diagnose_iterate(
+        &m,
+        &fit_runs,
+        &held,
+        2,
+        &Default::default(),
+        &|_| {},
+    )
+    .expect("iterated diagnosis");
+    let d = &it.iterations[0];
     eprintln!("{}", d.reason);
     let left = d.left_out.as_ref().expect("a run left out");
     assert_eq!(
@@ -492,4 +503,18 @@ fn val_indep_frozen_choudhury_valve_is_stiction_without_the_run_it_freezes() {
         "{}",
         d.reason
     );
+    // The next round keeps `step 10` out (the stiction model of round 1 was
+    // fitted without it) and leaves no other run out (measured: without it
+    // the valve still fails, at 0.1146, and `sine 2 3` would be the next
+    // run its fit bends to; one run at most is set aside).
+    eprintln!("iterated: {:?} {}", it.added, it.reason);
+    assert_eq!(it.added.first(), Some(&"valve_stiction"));
+    let round2 = it.iterations.get(1).expect("a second round");
+    assert!(
+        !round2.fit_runs.iter().any(|r| r == "step 10"),
+        "{:?}",
+        round2.fit_runs
+    );
+    assert!(round2.left_out.is_none(), "{}", round2.reason);
+    assert!(!round2.reason.contains("left out"), "{}", round2.reason);
 }
