@@ -9,7 +9,7 @@
 
 use std::collections::BTreeMap;
 
-use fmscope_analysis::diagnose::{Diagnosis, Verdict, add_and_fit, effect_subsystem};
+use fmscope_analysis::diagnose::{Diagnosis, add_and_fit, effect_subsystem};
 use fmscope_analysis::fit::{
     FitOptions, FitResult, Progress, RunData, Subsystem, fit_added_effect, fit_subsystem,
 };
@@ -274,11 +274,7 @@ pub fn diagnosis_scene<'a>(
     let mut models = vec![fmscope_viewer::ModelInput::new("baseline", model.clone())];
     let mut opts = fmscope_viewer::SceneOptions::default();
     let mut fits = Vec::new();
-    if let Some(best) = d
-        .ranking
-        .first()
-        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
-    {
+    if let Some(best) = d.found() {
         // Refitted here, so that the recording holds the fit's table.
         let (fixed, r) = add_and_fit(model, best.effect, &fit_on, fit)?;
         fits.push(r);

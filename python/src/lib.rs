@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::diagnose::{DiagnoseOptions, Verdict, diagnose, diagnose_iterate};
+use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose, diagnose_iterate};
 use fmscope_analysis::fit::{FitOptions, RunData, SUBSYSTEMS, Subsystem};
 use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
 use fmscope_analysis::report::{ReportOptions, analyse_run};
@@ -592,11 +592,7 @@ fn diagnose_<'py>(
                 return Ok((json_of(&it), how, warnings, added));
             }
             let d = diagnose(&m, &fit_runs, &held, &only, &opts, &on_progress)?;
-            let added = d
-                .ranking
-                .first()
-                .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
-                .and_then(|r| r.model.as_deref().cloned());
+            let added = d.found().and_then(|r| r.model.as_deref().cloned());
             if let Some(path) = &save {
                 record_diagnosis(
                     &fmscope_viewer::Sink::Save(path.clone()),

@@ -60,13 +60,15 @@ pub fn stiction_pct(metrics: &serde_json::Value) -> Option<f64> {
     metrics["report"]["stiction"]["stiction_index_pct"].as_f64()
 }
 
-/// The subsystems a diagnosis found failing: the first-ranked counting
-/// effect's, and those no effect of the catalogue explains.
+/// The subsystems a diagnosis found failing: the counting effect's that
+/// the verdict names (the first counting one of the ranking), and those no
+/// effect of the catalogue explains.
 pub fn failing_subsystems(diagnosis: &serde_json::Value) -> Vec<String> {
     let mut out = Vec::new();
     if diagnosis["verdict"] == "missing_effect"
-        && let Some(best) = diagnosis["ranking"].get(0)
-        && best["significant"] == true
+        && let Some(best) = diagnosis["ranking"]
+            .as_array()
+            .and_then(|r| r.iter().find(|e| e["significant"] == true))
         && let Some(s) = best["subsystem"].as_str()
     {
         out.push(format!(

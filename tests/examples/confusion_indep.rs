@@ -42,8 +42,8 @@ fn main() {
         let expected = c.expected.unwrap_or("adequate");
         if o == expected {
             right += 1;
-            if c.expected.is_some() {
-                worst_reduction = worst_reduction.min(d.ranking[0].reduction_pct);
+            if let Some(found) = d.found().filter(|_| c.expected.is_some()) {
+                worst_reduction = worst_reduction.min(found.reduction_pct);
             }
         }
         let top: Vec<String> = d

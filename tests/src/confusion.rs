@@ -39,8 +39,8 @@ pub fn print_matrix(
             let j = cols.iter().position(|x| *x == o).expect("known outcome");
             matrix[i][j] += 1;
             let top = &d.ranking[0];
-            if hidden.is_some() && Some(o) == *hidden {
-                worst_reduction = worst_reduction.min(top.reduction_pct);
+            if let Some(found) = d.found().filter(|_| hidden.is_some() && Some(o) == *hidden) {
+                worst_reduction = worst_reduction.min(found.reduction_pct);
             }
             println!(
                 "{:<22} {:<46} -> {:<22} top {} {:.1} % (err {:.4} -> {:.4}), second {} {:.1} %  [{:.1} s]",

@@ -464,16 +464,16 @@ pub fn diagnose_all(
 }
 
 /// What a diagnosis concluded, as one word for a confusion matrix: the
-/// first-ranked effect when the verdict is `missing_effect` with a counting
-/// candidate, `unexplained` when it is `missing_effect` with none (a
+/// effect the verdict names ([`Diagnosis::found`](fmscope_analysis::diagnose::Diagnosis::found)),
+/// `unexplained` when it is `missing_effect` with none counting (a
 /// subsystem fails and no effect of the catalogue fixes it), else the
 /// verdict.
 pub fn outcome(d: &fmscope_analysis::diagnose::Diagnosis) -> &'static str {
     use fmscope_analysis::diagnose::Verdict;
+    if let Some(r) = d.found() {
+        return r.effect;
+    }
     match d.verdict {
-        Verdict::MissingEffect if d.ranking.first().is_some_and(|r| r.significant) => {
-            d.ranking[0].effect
-        }
         Verdict::MissingEffect => "unexplained",
         Verdict::Adequate => "adequate",
         Verdict::Undecided => "undecided",

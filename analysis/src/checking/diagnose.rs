@@ -200,6 +200,19 @@ pub struct Diagnosis {
     pub left_out: Option<LeftOut>,
 }
 
+impl Diagnosis {
+    /// The effect the verdict names: with `missing_effect`, the first
+    /// counting candidate of the ranking (not always its first entry: a
+    /// larger cut that fails the BIC ranks above it); `None` otherwise,
+    /// and with `missing_effect` not in the catalogue.
+    pub fn found(&self) -> Option<&Ranked> {
+        if self.verdict != Verdict::MissingEffect {
+            return None;
+        }
+        self.ranking.iter().find(|r| r.significant)
+    }
+}
+
 /// A fitting run left out of a diagnosis: the run a failing subsystem's
 /// baseline fit bent to ([`DominantRun`]), which no effect of the
 /// catalogue explained with it in.
@@ -1072,17 +1085,13 @@ pub fn diagnose_iterate(
             fit_now.retain(|r| d.fit_runs.contains(&r.name));
             round_opts.leave_out_dominant = false;
         }
-        let next = match (d.verdict, d.ranking.first()) {
-            (Verdict::MissingEffect, Some(top)) if top.significant => {
-                top.model.as_deref().cloned().map(|mm| (top.effect, mm))
-            }
-            _ => None,
-        };
+        let next = d
+            .found()
+            .and_then(|top| top.model.as_deref().cloned().map(|mm| (top.effect, mm)));
         let stop = match &next {
             None => Some(d.reason.clone()),
-            Some(_) if iterations.len() + 1 >= max_rounds => Some(format!(
-                "stopped after {max_rounds} rounds with {} still counting",
-                d.ranking[0].effect
+            Some((effect, _)) if iterations.len() + 1 >= max_rounds => Some(format!(
+                "stopped after {max_rounds} rounds with {effect} still counting"
             )),
             Some(_) => None,
         };
@@ -1535,6 +1544,43 @@ mod tests {
         );
         // Two runs are too few to say (one always holds at least half).
         assert!(dominant_run(&residuals(&model, Subsystem::Valve, &bad[..2])).is_none());
+    }
+
+    /// The effect a diagnosis names is its first counting candidate, as
+    /// the verdict's reason says, even when a larger cut that fails the
+    /// BIC ranks above it; none when nothing counts or the verdict is not
+    /// `missing_effect`.
+    #[test]
+    fn the_found_effect_is_the_first_counting_one_the_verdict_names() {
+        let o = DiagnoseOptions::default();
+        let ranking = vec![
+            ranked("valve_stiction", 60.0, false),
+            ranked("internal_leakage", 40.0, true),
+        ];
+        let (verdict, reason) = verdict(&ranking, &[], &o);
+        let d = Diagnosis {
+            verdict,
+            reason,
+            ranking,
+            skipped: Vec::new(),
+            unexplained: Vec::new(),
+            fit_runs: Vec::new(),
+            held_out_runs: Vec::new(),
+            left_out: None,
+        };
+        assert_eq!(d.verdict, Verdict::MissingEffect);
+        assert_eq!(d.found().map(|r| r.effect), Some("internal_leakage"));
+        assert!(d.reason.contains("internal_leakage"), "{}", d.reason);
+        let none_counts = Diagnosis {
+            ranking: vec![ranked("valve_stiction", 60.0, false)],
+            ..d.clone()
+        };
+        assert!(none_counts.found().is_none());
+        let adequate = Diagnosis {
+            verdict: Verdict::Adequate,
+            ..d
+        };
+        assert!(adequate.found().is_none());
     }
 
     #[test]

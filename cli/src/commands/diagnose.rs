@@ -251,11 +251,7 @@ pub fn print_diagnosis(d: &Diagnosis) {
             println!("  {:<22} its fit bent to run {d}", "");
         }
     }
-    if let Some(best) = d
-        .ranking
-        .first()
-        .filter(|r| d.verdict == Verdict::MissingEffect && r.significant)
-    {
+    if let Some(best) = d.found() {
         let was = if d.left_out.is_some() {
             "was: the baseline refitted without the left-out run"
         } else {
