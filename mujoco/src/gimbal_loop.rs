@@ -230,7 +230,10 @@ pub fn sized_axis_model(base: &Model, inertia_kg_m2: f64) -> Model {
     m.valve.rated_flow_lpm *= s;
     m.valve.kc_m3_per_s_pa *= s;
     for e in &mut m.effects {
-        if let fmscope_plant::Effect::InternalLeakage { ctp_m3_per_s_pa } = e {
+        if let fmscope_plant::Effect::InternalLeakage {
+            ctp_m3_per_s_pa, ..
+        } = e
+        {
             *ctp_m3_per_s_pa *= s;
         }
     }

@@ -408,10 +408,25 @@ pub enum Effect {
         )]
         stribeck_exponent: f64,
     },
-    /// Cross-port leakage across the actuator, Ctp [m³/(s·Pa)].
+    /// Cross-port leakage across the actuator. Laminar by default,
+    /// `Q = Ctp·PL` (a clearance seal, Hagen–Poiseuille); with a flow
+    /// exponent n < 1 the power law of a leak between the laminar and the
+    /// turbulent (orifice, n = ½) regimes,
+    /// `Q = Ctp·PL·((PL² + pt²)/Ps²)^((n−1)/2)` (the leakage law of the
+    /// airtightness and seal-testing literature, `Q = C·Δp^n`, ISO 9972),
+    /// regularised below `pt` = [`LEAKAGE_TRANSITION_FRAC`]·Ps, where a
+    /// clearance flow turns laminar, so that its slope stays finite at null.
+    /// `Ctp` is then the conductance at |PL| = Ps.
     InternalLeakage {
-        /// Default 5e-12.
+        /// Ctp [m³/(s·Pa)]. Default 5e-12.
         ctp_m3_per_s_pa: f64,
+        /// Flow exponent n [-], in [0.5, 1]: 1 laminar, ½ turbulent.
+        /// Default 1 (and then left out of the file).
+        #[serde(
+            default = "default_leakage_exponent",
+            skip_serializing_if = "is_default_leakage_exponent"
+        )]
+        flow_exponent: f64,
     },
     /// Spool null offset: a constant added to the normalised spool command.
     ValveNullBias {
@@ -475,6 +490,32 @@ impl StictionForm {
     }
 }
 
+/// Default flow exponent of `internal_leakage`: the laminar leak.
+pub const DEFAULT_LEAKAGE_EXPONENT: f64 = 1.0;
+
+/// The `internal_leakage` power law's laminar transition `pt` as a share of
+/// the supply pressure: 1 % (2.1 bar at 210 bar), the order at which the
+/// orifice law's own laminar region ends (`orifice_nonlinearity`'s 2 bar).
+pub const LEAKAGE_TRANSITION_FRAC: f64 = 0.01;
+
+fn default_leakage_exponent() -> f64 {
+    DEFAULT_LEAKAGE_EXPONENT
+}
+
+fn is_default_leakage_exponent(v: &f64) -> bool {
+    *v == DEFAULT_LEAKAGE_EXPONENT
+}
+
+/// The `internal_leakage` slope at null over `Ctp`: `(pt/Ps)^(n−1)`
+/// (1 for the laminar leak).
+pub fn leakage_null_slope_factor(flow_exponent: f64) -> f64 {
+    if flow_exponent == DEFAULT_LEAKAGE_EXPONENT {
+        1.0
+    } else {
+        LEAKAGE_TRANSITION_FRAC.powf(flow_exponent - 1.0)
+    }
+}
+
 /// Default Stribeck shape δ of `load_friction`: the Gaussian drop.
 pub const DEFAULT_STRIBECK_EXPONENT: f64 = 2.0;
 
@@ -505,6 +546,7 @@ pub(crate) fn optional_default(effect: &str, key: &str) -> Option<toml::Value> {
         ("load_friction", "stribeck_exponent") => {
             Some(toml::Value::Float(DEFAULT_STRIBECK_EXPONENT))
         }
+        ("internal_leakage", "flow_exponent") => Some(toml::Value::Float(DEFAULT_LEAKAGE_EXPONENT)),
         _ => None,
     }
 }
@@ -524,13 +566,21 @@ pub const EFFECT_NAMES: [&str; 9] = [
 
 impl Effect {
     /// The law of an effect that comes in more than one form
-    /// (`valve_stiction`: `karnopp` or `two_parameter`); `None` for the others.
+    /// (`valve_stiction`: `karnopp` or `two_parameter`; `internal_leakage`:
+    /// `laminar` or `power_law`, by its flow exponent); `None` for the others.
     pub fn form_name(&self) -> Option<&'static str> {
         match self {
             Self::ValveStiction { form, .. } => Some(match form {
                 StictionForm::Karnopp => "karnopp",
                 StictionForm::TwoParameter => "two_parameter",
             }),
+            Self::InternalLeakage { flow_exponent, .. } => {
+                Some(if *flow_exponent == DEFAULT_LEAKAGE_EXPONENT {
+                    "laminar"
+                } else {
+                    "power_law"
+                })
+            }
             _ => None,
         }
     }
@@ -570,6 +620,7 @@ impl Effect {
             },
             "internal_leakage" => Self::InternalLeakage {
                 ctp_m3_per_s_pa: 5e-12,
+                flow_exponent: DEFAULT_LEAKAGE_EXPONENT,
             },
             "valve_null_bias" => Self::ValveNullBias { bias_frac: 0.01 },
             "transport_delay" => Self::TransportDelay { delay_s: 0.5e-3 },
@@ -878,8 +929,12 @@ impl Model {
             }
             _ => 0.0,
         };
+        // The leak's largest slope, at null.
         let ctp = match self.effect("internal_leakage") {
-            Some(Effect::InternalLeakage { ctp_m3_per_s_pa }) => *ctp_m3_per_s_pa,
+            Some(Effect::InternalLeakage {
+                ctp_m3_per_s_pa,
+                flow_exponent,
+            }) => ctp_m3_per_s_pa * leakage_null_slope_factor(*flow_exponent),
             _ => 0.0,
         };
         let lam = c4 * (self.valve.kc_m3_per_s_pa + ctp + orifice_stiffness);
@@ -1102,8 +1157,17 @@ impl Model {
                         4.0,
                     )?;
                 }
-                Effect::InternalLeakage { ctp_m3_per_s_pa } => {
-                    non_negative("effects.internal_leakage.ctp_m3_per_s_pa", *ctp_m3_per_s_pa)?
+                Effect::InternalLeakage {
+                    ctp_m3_per_s_pa,
+                    flow_exponent,
+                } => {
+                    non_negative("effects.internal_leakage.ctp_m3_per_s_pa", *ctp_m3_per_s_pa)?;
+                    check(
+                        "effects.internal_leakage.flow_exponent",
+                        *flow_exponent,
+                        0.5,
+                        1.0,
+                    )?;
                 }
                 Effect::ValveNullBias { bias_frac } => {
                     check("effects.valve_null_bias.bias_frac", *bias_frac, -0.5, 0.5)?

@@ -250,6 +250,43 @@ mod tests {
         assert!(m.param("load.offset").is_err());
     }
 
+    /// The leakage's flow exponent: left out of a default file, read as 1
+    /// (laminar), reached by `--set`, printed when not 1, and refused outside
+    /// [0.5, 1] by name.
+    #[test]
+    fn set_reaches_the_leakage_flow_exponent_and_refuses_its_range() {
+        let text = file_with(&["internal_leakage"]);
+        assert!(!text.contains("flow_exponent"), "{text}");
+        let m = Model::from_toml(&text).unwrap();
+        assert_eq!(
+            m.param("effects.internal_leakage.flow_exponent").unwrap(),
+            1.0
+        );
+        assert_eq!(
+            m.effect("internal_leakage").unwrap().form_name(),
+            Some("laminar")
+        );
+        let set = |raw: &str| {
+            Model::from_toml_with(
+                &text,
+                &[("effects.internal_leakage.flow_exponent".into(), raw.into())],
+                &[],
+            )
+        };
+        let half = set("0.5").unwrap();
+        assert_eq!(
+            half.effect("internal_leakage").unwrap().form_name(),
+            Some("power_law")
+        );
+        let printed = half.to_toml();
+        assert!(printed.contains("flow_exponent = 0.5"), "{printed}");
+        assert_eq!(Model::from_toml(&printed).unwrap(), half);
+        for bad in ["0.45", "1.2"] {
+            let e = set(bad).unwrap_err().to_string();
+            assert!(e.contains("flow_exponent") && e.contains("[0.5, 1]"), "{e}");
+        }
+    }
+
     /// Out of range: δ outside [0.5, 4], fd > fs in either form, an unknown form.
     #[test]
     fn bad_forms_and_exponents_are_refused_with_the_range() {

@@ -126,6 +126,8 @@ impl Plant {
             dm: m.actuator.dm_m3_per_rad,
             four_beta_over_vt: 4.0 * m.actuator.bulk_modulus_pa / m.actuator.volume_m3,
             ctp: 0.0,
+            leak_exponent: crate::model::DEFAULT_LEAKAGE_EXPONENT,
+            ps,
         };
         let mut load = Load {
             jm: j,
@@ -182,7 +184,13 @@ impl Plant {
                         exponent: stribeck_exponent,
                     })
                 }
-                Effect::InternalLeakage { ctp_m3_per_s_pa } => actuator.ctp = ctp_m3_per_s_pa,
+                Effect::InternalLeakage {
+                    ctp_m3_per_s_pa,
+                    flow_exponent,
+                } => {
+                    actuator.ctp = ctp_m3_per_s_pa;
+                    actuator.leak_exponent = flow_exponent;
+                }
                 Effect::ValveNullBias { bias_frac } => valve.bias = bias_frac,
                 Effect::TransportDelay { .. } => {}
                 Effect::StructuralResonance {

@@ -311,7 +311,7 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
                 let pl = dp[k] * BAR;
                 let q = local_slope(dp, k, half_window) * BAR / period / act.four_beta_over_vt
                     + act.dm * run.rate_deg_s[k] * DEG
-                    + act.ctp * pl;
+                    + act.leakage(pl);
                 let x = valve.spool_for_flow(q, pl);
                 if x.is_finite() {
                     s[0] = x;

@@ -21,9 +21,9 @@ use fmscope_plant::{EFFECT_NAMES, Model};
 
 use crate::error::{AnalysisError, Result};
 use crate::fit::{
-    FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit, effect_already_present,
-    effect_forms, fit_added_effect, fit_added_effect_in, fit_subsystem, inverse_spread, predict,
-    subsystem_at_prior_start, unknown_effect,
+    EffectForm, FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit,
+    effect_already_present, effect_forms, fit_added_effect, fit_added_effect_in, fit_subsystem,
+    inverse_spread, predict, subsystem_at_prior_start, unknown_effect,
 };
 use crate::metric::Metric;
 use crate::model_check::check_model;
@@ -803,7 +803,7 @@ fn diagnose_on_pool(
 
     // One candidate in one of its forms.
     let try_form = |effect: &'static str,
-                    form: &[(&str, &str)]|
+                    form: &EffectForm|
      -> std::result::Result<Ranked, String> {
         let sub = effect_subsystem(effect).map_err(|e| e.to_string())?;
         let (base, ms0, n_eff) = match &baseline.iter().find(|(s, _)| *s == sub).expect("both").1 {
@@ -812,7 +812,15 @@ fn diagnose_on_pool(
         };
         let (with, fit) = add_effect_for_fit(model, effect)
             .and_then(|w| {
-                fit_added_effect_in(&w, effect, &[form], sub, fit_runs, &opts.fit, &mut |_| {})
+                fit_added_effect_in(
+                    &w,
+                    effect,
+                    std::slice::from_ref(form),
+                    sub,
+                    fit_runs,
+                    &opts.fit,
+                    &mut |_| {},
+                )
             })
             .map_err(|e| e.to_string())?;
         let (base, after, common_warning) =

@@ -1048,16 +1048,53 @@ pub fn fit_subsystem_from(
     }
 }
 
-/// The forms an effect of the catalogue is fitted in when it is added, as
-/// `--set`-style overrides of its `form` (the first is the catalogue's
-/// default): stiction as Karnopp spool friction and as the two-parameter
-/// stick-band map on the spool command, since a real valve's stiction need
-/// not have the catalogue's form (issue 10: a deadband-and-jump stiction
-/// with dither on read as a delay when only the Karnopp form was tried).
-pub fn effect_forms(effect: &str) -> &'static [&'static [(&'static str, &'static str)]] {
+/// One form an effect is fitted in: `--set`-style overrides of the
+/// effect's law, and the parameters that form adds to the fit (path, lower
+/// and upper bound) beyond those [`add_effect_for_fit`] frees.
+#[derive(Debug, Clone, Copy)]
+pub struct EffectForm {
+    /// Overrides applied to the effect just added.
+    pub set: &'static [(&'static str, &'static str)],
+    /// Parameters freed in this form only.
+    pub free: &'static [(&'static str, f64, f64)],
+}
+
+impl EffectForm {
+    /// The effect as [`add_effect_for_fit`] switched it on.
+    pub const AS_ADDED: EffectForm = EffectForm {
+        set: &[],
+        free: &[],
+    };
+}
+
+/// The forms an effect of the catalogue is fitted in when it is added (the
+/// first is the catalogue's default), since a real axis's effect need not
+/// have the catalogue's form:
+/// - stiction as Karnopp spool friction and as the two-parameter
+///   stick-band map on the spool command (issue 10: a deadband-and-jump
+///   stiction with dither on read as a delay when only the Karnopp form was
+///   tried);
+/// - leakage laminar and as the power law of flow exponent n in
+///   [0.5, 1], started at its midpoint 0.75 (issue 10: a laminar-plus-
+///   turbulent leak, steeper near null than at 50 bar, read as a stiction
+///   deadband when only the laminar form was tried).
+pub fn effect_forms(effect: &str) -> &'static [EffectForm] {
     match effect {
-        "valve_stiction" => &[&[], &[("effects.valve_stiction.form", "two_parameter")]],
-        _ => &[&[]],
+        "valve_stiction" => &[
+            EffectForm::AS_ADDED,
+            EffectForm {
+                set: &[("effects.valve_stiction.form", "two_parameter")],
+                free: &[],
+            },
+        ],
+        "internal_leakage" => &[
+            EffectForm::AS_ADDED,
+            EffectForm {
+                set: &[("effects.internal_leakage.flow_exponent", "0.75")],
+                free: &[("effects.internal_leakage.flow_exponent", 0.5, 1.0)],
+            },
+        ],
+        _ => &[EffectForm::AS_ADDED],
     }
 }
 
@@ -1135,13 +1172,12 @@ pub fn fit_added_effect(
     )
 }
 
-/// [`fit_added_effect`] in the given forms only (`--set`-style overrides,
-/// as [`effect_forms`] lists them; `&[&[]]`: the effect's form as it is in
-/// `with`).
+/// [`fit_added_effect`] in the given forms only (as [`effect_forms`] lists
+/// them; `&[EffectForm::AS_ADDED]`: the effect's form as it is in `with`).
 pub fn fit_added_effect_in(
     with: &Model,
     effect: &str,
-    forms: &[&[(&str, &str)]],
+    forms: &[EffectForm],
     sub: Subsystem,
     runs: &[RunData],
     opts: &FitOptions,
@@ -1165,10 +1201,11 @@ pub fn fit_added_effect_in(
     // (start, whether from the pre-fit values, form, fitted on the stick-slip measure)
     let mut starts: Vec<(Model, bool, usize, bool)> = Vec::new();
     for (fi, form) in forms.iter().enumerate() {
-        let w = if form.is_empty() {
+        let mut w = if form.set.is_empty() {
             with.clone()
         } else {
             let set: Vec<(String, String)> = form
+                .set
                 .iter()
                 .map(|(k, v)| (k.to_string(), v.to_string()))
                 .collect();
@@ -1176,6 +1213,15 @@ pub fn fit_added_effect_in(
             m.fit = with.fit.clone();
             m
         };
+        for &(path, min, max) in form.free {
+            if !w.fit.free.iter().any(|f| f.path == path) {
+                w.fit.free.push(fmscope_plant::FreeParam {
+                    path: path.into(),
+                    min,
+                    max,
+                });
+            }
+        }
         let prior = at_prior_start(&w, effect, sub)?;
         for (base, is_prior) in [(Some(w), false), (prior, true)] {
             let Some(base) = base else { continue };

@@ -183,7 +183,9 @@ fn val_structural_resonance_rings_at_its_frequency() {
 #[test]
 fn val_internal_leakage_decay_time_constant() {
     let mut m = model("pressure_rate", &["internal_leakage"]);
-    let Some(Effect::InternalLeakage { ctp_m3_per_s_pa }) = m.effect("internal_leakage").cloned()
+    let Some(Effect::InternalLeakage {
+        ctp_m3_per_s_pa, ..
+    }) = m.effect("internal_leakage").cloned()
     else {
         panic!()
     };

@@ -431,6 +431,53 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
     assert!(d.ranking[0].significant);
 }
 
+/// The independent generator's laminar-plus-turbulent leak at 3e-12
+/// m³/(s·Pa) at 50 bar (`Cl·PL + Ct·PL/(PL² + p0²)^¼`, halves at 50 bar,
+/// about 3.5× steeper near null than there) is diagnosed `internal_leakage`
+/// in the catalogue's power-law form (one exponent, not the generator's
+/// sum), ahead of the stiction deadband that took the dither out of the
+/// model's spool when the leak could only be laminar (−77.4 % against the
+/// laminar leak's −64.9 %, a miss until this form). The power law's
+/// transition (1 % of Ps) and start (n = 0.75, the range's midpoint) were
+/// set before this case was run. With it, the valve's flow gain and bulk
+/// modulus come back within the 5 % of the generator's.
+#[test]
+fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
+    use fmscope_analysis::diagnose::Verdict;
+    let case = indep_cases()
+        .into_iter()
+        .find(|c| c.seed == 111)
+        .expect("the mixed leakage 3e-12 case");
+    assert_eq!(case.form, "mixed_leakage");
+    let (m, fit_runs, held) = indep_effect_case(&case);
+    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
+    for r in d.ranking.iter().take(3) {
+        eprintln!(
+            "{}: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
+            case.label,
+            r.effect,
+            r.error_before,
+            r.error_after,
+            r.reduction_pct,
+            r.form.map(|f| format!(", {f} form")).unwrap_or_default()
+        );
+    }
+    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
+    let top = d.found().expect("an effect that counts");
+    assert_eq!(top.effect, "internal_leakage", "{}", d.reason);
+    assert_eq!(top.form, Some("power_law"), "{}", d.reason);
+    let fitted = top.model.as_ref().expect("the fitted model");
+    let nominal = indep_model(&case.axis, case.seed);
+    for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
+        let (got, want) = (fitted.param(path).unwrap(), nominal.param(path).unwrap());
+        eprintln!("{path}: {got:.4e} (generator {want:.4e})");
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{path}: {got} against {want}"
+        );
+    }
+}
+
 /// The independent generator's Choudhury stiction at S = 0.033 (above the
 /// dither's peak-to-peak travel, 0.03 of full drive): Choudhury's map
 /// re-anchors at every reversal of its input, so once the loop settles
