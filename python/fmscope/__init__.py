@@ -304,13 +304,15 @@ class Validation:
     @property
     def regimes(self) -> pl.DataFrame:
         """One row per subsystem and regime: residual energy share, time
-        share and their difference, largest first within a subsystem."""
+        share, the share its time in each run explains (expected_share) and
+        the excess over it, largest first within a subsystem."""
         rows = [
             {
                 "subsystem": s["name"],
                 "regime": r["regime"],
                 "energy_share": r["energy_share"],
                 "time_share": r["time_share"],
+                "expected_share": r["expected_share"],
                 "excess_share": r["excess_share"],
                 "intervals": len(r["intervals"]),
             }

@@ -119,6 +119,9 @@ def test_inv_validate_the_true_model_fits(logs: dict[str, Path]) -> None:
                            list(logs.values()), subsystems=["valve"])
     assert off.subsystems["fit_pct"][0] < fit["valve"] - 10, off.subsystems
     assert isinstance(v.regimes, pl.DataFrame)
+    r = v.regimes
+    # The excess is the energy share over the share each run's time explains.
+    assert ((r["energy_share"] - r["expected_share"] - r["excess_share"]).abs() < 1e-12).all()
     assert "valve" in str(v)
 
 

@@ -11,10 +11,13 @@ use fmscope_plant::Model;
 use fmscope_tests::for_each_valve_probe_case;
 
 const OPEN: [f64; 6] = [0.0, 0.05, 0.15, 0.3, 0.5, 1.01];
+const OPEN_ABS: [f64; 6] = [0.0, 0.01, 0.02, 0.035, 0.05, 1.01];
 const TURN_MS: [f64; 5] = [0.0, 20.0, 50.0, 100.0, 1e9];
 
 fn report(label: &str, m: &Model, runs: &[RunData]) {
-    let no = OPEN.len() - 1;
+    let abs = std::env::var("ABS").is_ok_and(|v| v == "1");
+    let open: &[f64] = if abs { &OPEN_ABS } else { &OPEN };
+    let no = open.len() - 1;
     let nt = TURN_MS.len() - 1;
     let mut excess = vec![vec![0.0f64; nt]; no];
     let mut time = vec![vec![0.0f64; nt]; no];
@@ -84,7 +87,13 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
             continue;
         }
         for k in 0..n {
-            let o = cmd[k].abs() / peak;
+            // ABS=1: the opening as a fraction of full drive, not of the
+            // run's largest command.
+            let o = if abs {
+                cmd[k].abs()
+            } else {
+                cmd[k].abs() / peak
+            };
             let bo = OPEN
                 .windows(2)
                 .position(|w| o >= w[0] && o < w[1])
@@ -113,8 +122,8 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
         print!(" {:>17}", format!("{}-{} ms", w[0], w[1].min(999.0)));
     }
     println!(" {:>17}", "all");
-    for (i, w) in OPEN.windows(2).enumerate() {
-        print!("  {:>11}", format!("{:.2}-{:.2}", w[0], w[1].min(1.0)));
+    for (i, w) in open.windows(2).enumerate() {
+        print!("  {:>11}", format!("{:.3}-{:.3}", w[0], w[1].min(1.0)));
         let (mut se, mut st) = (0.0, 0.0);
         for j in 0..nt {
             let (ex, t) = (excess[i][j] / u, time[i][j] / u);

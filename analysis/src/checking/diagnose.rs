@@ -58,16 +58,17 @@ pub struct Evidence {
     /// candidate's improvement concentrates most (`near_zero_velocity`,
     /// `velocity_reversal`, `pressure_near_supply`, `drive_saturation`,
     /// `step_transient`): the largest share of the energy it removes over
-    /// the regime's share of the time, when above 1; else `other` (the
-    /// improvement is spread over the run).
+    /// the regime's expected share (its share of each run's time, weighted
+    /// by the baseline's residual energy in each run), when above 1; else
+    /// `other` (the improvement is spread over the run).
     pub regime: &'static str,
     /// Share of that regime's residual energy the candidate removes [%].
     pub regime_removed_pct: f64,
     /// Share of the baseline's held-out residual energy that sat in that
-    /// regime beyond its share of the time (`excess_share`, −1 … 1).
+    /// regime beyond its expected share (`excess_share`, −1 … 1).
     pub regime_excess_before: f64,
     /// Share of the removed energy that was in that regime over the
-    /// regime's share of the time (1: spread evenly; 0 for `other` when
+    /// regime's expected share (1: spread evenly; 0 for `other` when
     /// nothing was removed).
     pub regime_concentration: f64,
     /// BIC on the fitting runs before and after (lower is better), with the
@@ -124,10 +125,10 @@ pub struct Unexplained {
     pub error: f64,
     /// The lowest error any candidate of this subsystem reached.
     pub best_candidate_error: f64,
-    /// The regime holding the most residual energy beyond its share of the
-    /// time (`other` when none does).
+    /// The regime holding the most residual energy beyond its expected
+    /// share (its time in each run; `other` when none does).
     pub regime: &'static str,
-    /// That regime's energy share minus its time share (−1 … 1).
+    /// That regime's energy share minus its expected share (−1 … 1).
     pub regime_excess: f64,
     /// The fitting run that outweighs all the others together in the
     /// baseline's fit of this subsystem, if one does: the run to look at
@@ -316,7 +317,8 @@ pub fn add_and_fit(
 #[derive(Debug, Clone)]
 struct Score {
     error: f64,
-    /// (regime, residual energy, excess share, time share).
+    /// (regime, residual energy, excess share, expected share: the share of
+    /// the energy its time in each run explains, `PooledRegime::expected_share`).
     regimes: Vec<(&'static str, f64, f64, f64)>,
     /// Total residual energy in the same units.
     total_energy: f64,
@@ -424,7 +426,7 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats)
                     r.regime,
                     r.energy_share * total,
                     r.excess_share,
-                    r.time_share,
+                    r.expected_share,
                 )
             })
             .collect(),
@@ -702,18 +704,39 @@ pub fn diagnose(
                 opts.threads
             ))
         })?;
-    pool.install(|| diagnose_on_pool(model, fit_runs, held_runs, only, opts, progress))
+    pool.install(|| {
+        diagnose_on_pool(&Request {
+            model,
+            fit_runs,
+            held_runs,
+            only,
+            opts,
+            progress,
+        })
+    })
+}
+
+/// What one diagnosis is asked: [`diagnose`]'s arguments, passed on as one.
+#[derive(Clone, Copy)]
+struct Request<'a> {
+    model: &'a Model,
+    fit_runs: &'a [RunData],
+    held_runs: &'a [RunData],
+    only: &'a [&'a str],
+    opts: &'a DiagnoseOptions,
+    progress: &'a (dyn Fn(&str) + Sync),
 }
 
 /// [`diagnose`] on the current rayon pool.
-fn diagnose_on_pool(
-    model: &Model,
-    fit_runs: &[RunData],
-    held_runs: &[RunData],
-    only: &[&str],
-    opts: &DiagnoseOptions,
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<Diagnosis> {
+fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
+    let Request {
+        model,
+        fit_runs,
+        held_runs,
+        only,
+        opts,
+        progress,
+    } = *req;
     if !(opts.min_reduction > 0.0 && opts.min_reduction < 1.0) {
         return Err(AnalysisError::InvalidOption {
             name: "min_reduction",
@@ -949,7 +972,7 @@ fn diagnose_on_pool(
         left_out: None,
     };
     if opts.leave_out_dominant {
-        without_dominant_run(first, model, fit_runs, held_runs, only, opts, progress)
+        without_dominant_run(first, req)
     } else {
         Ok(first)
     }
@@ -958,15 +981,13 @@ fn diagnose_on_pool(
 /// [`DiagnoseOptions::leave_out_dominant`]: `first` (the diagnosis with
 /// every fitting run), or the diagnosis without the run a failing
 /// subsystem's baseline fit bent to when a candidate counts there.
-fn without_dominant_run(
-    mut first: Diagnosis,
-    model: &Model,
-    fit_runs: &[RunData],
-    held_runs: &[RunData],
-    only: &[&str],
-    opts: &DiagnoseOptions,
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<Diagnosis> {
+fn without_dominant_run(mut first: Diagnosis, req: &Request) -> Result<Diagnosis> {
+    let Request {
+        model,
+        fit_runs,
+        opts,
+        ..
+    } = *req;
     if first.verdict != Verdict::MissingEffect || first.ranking.iter().any(|r| r.significant) {
         return Ok(first);
     }
@@ -997,7 +1018,12 @@ fn without_dominant_run(
             leave_out_dominant: false,
             ..*opts
         };
-        let d = diagnose_on_pool(&m, &others, held_runs, only, &once, progress)?;
+        let d = diagnose_on_pool(&Request {
+            model: &m,
+            fit_runs: &others,
+            opts: &once,
+            ..*req
+        })?;
         Ok((d, m, from_prior, warnings))
     });
     match second {
@@ -1195,9 +1221,9 @@ fn verdict(
                         u.best_candidate_error,
                         u.regime,
                         if u.regime == crate::validate::OTHER {
-                            " (no labelled regime holds more than its share of the time)".to_string()
+                            " (no labelled regime holds more than its time explains)".to_string()
                         } else {
-                            format!(" ({:+.1} %-points of the residual energy beyond its share of the time)", 100.0 * u.regime_excess)
+                            format!(" ({:+.1} %-points of the residual energy beyond what its time explains)", 100.0 * u.regime_excess)
                         },
                         u.dominant_run.as_ref().map_or(String::new(), |d| format!(
                             "; the baseline's fit bent to fitting run {d}: look at that run first"
@@ -1395,7 +1421,7 @@ mod tests {
     }
 
     /// The improvement sits where it removes more energy than the regime's
-    /// share of the time explains; spread evenly, it is `other`.
+    /// expected share explains; spread evenly, it is `other`.
     #[test]
     fn evidence_names_the_regime_the_improvement_concentrates_in() {
         let score = |rev: f64, other: f64| Score {

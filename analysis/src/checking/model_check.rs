@@ -36,9 +36,16 @@ pub struct PooledRegime {
     pub energy_share: f64,
     /// Share of the samples in the regime.
     pub time_share: f64,
-    /// `energy_share − time_share`: how much more of the residual sits in
-    /// the regime than its duration explains (the ranking key: a white
-    /// residual spread evenly scores 0 everywhere).
+    /// The energy share the regime would hold if each run's residual were
+    /// spread evenly over that run's time: `Σ_r (E_r/E)·T_{r,g}`, each
+    /// run's share of the time weighted by its share of the residual energy
+    /// (equal to `time_share` when every run holds its samples' share). A
+    /// run with a large residual then does not lend its own layout of
+    /// regimes to the pool.
+    pub expected_share: f64,
+    /// `energy_share − expected_share`: how much more of the residual sits
+    /// in the regime than its duration in each run explains (the ranking
+    /// key: a residual spread evenly in each run scores 0 everywhere).
     pub excess_share: f64,
     /// Where the residual left its band in this regime: run and interval.
     pub intervals: Vec<PooledInterval>,
@@ -200,7 +207,8 @@ pub fn check_model(
         // pos of the loop weigh alike.
         let (mut num, mut den, mut sq, mut n, mut max_abs) = (0.0, 0.0, 0.0, 0usize, 0.0_f64);
         let mut n_all = 0usize;
-        let mut energy: Vec<(&'static str, f64, f64, Vec<PooledInterval>)> = Vec::new();
+        // (regime, energy, samples, energy-weighted time share, intervals)
+        let mut energy: Vec<(&'static str, f64, f64, f64, Vec<PooledInterval>)> = Vec::new();
         let mut total_energy = 0.0;
         let primary = match sub {
             Subsystem::Compensator => "drive",
@@ -239,13 +247,15 @@ pub fn check_model(
                     t_start_s: iv[0],
                     t_end_s: iv[1],
                 });
-                match energy.iter_mut().find(|(name, _, _, _)| *name == r.regime) {
+                let expected = r.time_share * err_norm;
+                match energy.iter_mut().find(|(name, ..)| *name == r.regime) {
                     Some(slot) => {
                         slot.1 += e;
                         slot.2 += samples;
-                        slot.3.extend(ivs);
+                        slot.3 += expected;
+                        slot.4.extend(ivs);
                     }
-                    None => energy.push((r.regime, e, samples, ivs.collect())),
+                    None => energy.push((r.regime, e, samples, expected, ivs.collect())),
                 }
             }
         }
@@ -268,11 +278,11 @@ pub fn check_model(
         };
         let mut worst: Vec<PooledRegime> = energy
             .into_iter()
-            .map(|(regime, e, samples, intervals)| {
-                let energy_share = if total_energy > 0.0 {
-                    e / total_energy
+            .map(|(regime, e, samples, expected, intervals)| {
+                let (energy_share, expected_share) = if total_energy > 0.0 {
+                    (e / total_energy, expected / total_energy)
                 } else {
-                    0.0
+                    (0.0, 0.0)
                 };
                 let time_share = if n_all > 0 {
                     samples / n_all as f64
@@ -283,7 +293,8 @@ pub fn check_model(
                     regime,
                     energy_share,
                     time_share,
-                    excess_share: energy_share - time_share,
+                    expected_share,
+                    excess_share: energy_share - expected_share,
                     intervals,
                 }
             })
@@ -361,9 +372,10 @@ impl std::fmt::Display for ModelCheck {
                     .collect();
                 writeln!(
                     f,
-                    "  {:<22} {:5.1} % of the residual energy in {:5.1} % of the time{}",
+                    "  {:<22} {:5.1} % of the residual energy, {:5.1} % expected from its time in each run ({:5.1} % of all samples){}",
                     r.regime,
                     100.0 * r.energy_share,
+                    100.0 * r.expected_share,
                     100.0 * r.time_share,
                     if first.is_empty() {
                         String::new()

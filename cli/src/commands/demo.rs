@@ -457,7 +457,7 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
         let valve = &c.subsystems[1];
         let w = valve.worst_regimes.first();
         println!(
-            "  {label:<7} {}; the valve's residual is worst at {} ({:+.1} %-points of its energy beyond its share of the time)",
+            "  {label:<7} {}; the valve's residual is worst at {} ({:+.1} %-points of its energy beyond what its time in each run explains)",
             fit_line(&c),
             w.map_or("-", |w| w.regime),
             w.map_or(0.0, |w| 100.0 * w.excess_share)

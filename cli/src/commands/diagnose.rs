@@ -221,7 +221,7 @@ pub fn print_diagnosis(d: &Diagnosis) {
     );
     for r in &d.ranking {
         println!(
-            "  {:<22} {:<7} {:>10.4} {:>10.4} {:>8.1}%  {:<20} {:.1}x its time share, {:.0} % of its residual removed; BIC {:.0} -> {:.0}{}",
+            "  {:<22} {:<7} {:>10.4} {:>10.4} {:>8.1}%  {:<20} {:.1}x its expected share, {:.0} % of its residual removed; BIC {:.0} -> {:.0}{}",
             r.effect,
             r.subsystem,
             r.error_before,

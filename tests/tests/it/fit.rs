@@ -193,29 +193,24 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 
 /// Logs with one effect more than the model (valve stiction in the data,
 /// not in the model): the valve subsystem is the one that fails, and it
-/// fails at the reversals of its spool command, where a sticky spool holds; the
-/// compensator stays exact and the load, driven by the measured Δp, does
-/// not see it. The control: the same fit on clean data leaves a residual
-/// spread evenly over the regimes.
+/// fails at small openings of its spool command (the null region), where
+/// a sticking spool's flow error weighs most in Δp; the compensator stays
+/// exact and the load, driven by the measured Δp, does not see it. The
+/// control: the same fit on clean data leaves a residual spread evenly
+/// over the regimes.
 ///
-/// Known failure since each test draws its own noise stream (issue 11
-/// item 5): the fits still hold (sticky valve below 0 %, clean above
-/// 80 %), but `other` now holds the most excess residual energy
-/// (+0.059, measured) instead of the spool command's null region
-/// (+0.051; +0.048 with the shared noise): the regime's lead was within
-/// the noise's reach. Where the residual lives
-/// (`cargo run -p fmscope-tests --example regime_probe`): the sticking
-/// valve's loop hunts (42 command turns in the 1 Hz sine's 3 s, against 6
-/// clean), so the ±20 ms command-reversal windows cover 44 % of the time
-/// and hold less residual than that (−0.077), leaving the excess to
-/// `other`. A null region of 10 % of the command would top (+0.066), but
-/// that threshold would be tuned on this case; and on the independent
-/// generator's held-out runs even the control puts +0.55 in `other` (the
-/// baseline valve's misfit at large openings), so no threshold of these
-/// regimes locates its stictions (Choudhury S = 0.025: `other` +0.19).
-/// Issue 10 keeps it open.
+/// Each regime's excess is read against what its time explains in each
+/// run (`PooledRegime::expected_share`): pooled over the runs' samples
+/// instead, a run with a large residual lent its own layout of regimes to
+/// the pool, and `other` led (+0.059 against the null region's +0.051,
+/// ignored as a known failure from issue 11 to issue 10's power-law stop).
+/// Measured 2026-12-22: null region +0.049, `other` +0.042; the ±20 ms
+/// command-reversal windows cover 44 % of the time (the sticking valve's
+/// loop hunts: 42 turns in the 1 Hz sine's 3 s, 6 clean) and hold less
+/// than that (−0.057). Clean: `other` +0.008 at most. The 0.04 and 0.02
+/// bars date from before the change (`cargo run --release -p
+/// fmscope-tests --example regime_probe`).
 #[test]
-#[ignore = "known failure: `other` tops the valve's regimes with per-test noise (see the doc)"]
 fn val_validation_locates_a_missing_valve_stiction() {
     use fmscope_analysis::model_check::{ModelCheck, check_model};
     use fmscope_analysis::validate::ValidateOptions;
@@ -241,12 +236,12 @@ fn val_validation_locates_a_missing_valve_stiction() {
         );
         for w in r.subsystems[1].worst_regimes.iter().take(2) {
             eprintln!(
-                "   valve {:22} energy {:.3} time {:.3} excess {:+.3}",
-                w.regime, w.energy_share, w.time_share, w.excess_share
+                "   valve {:22} energy {:.3} expected {:.3} (time {:.3}) excess {:+.3}",
+                w.regime, w.energy_share, w.expected_share, w.time_share, w.excess_share
             );
         }
     }
-    // Measured: sticky 100 / −933 / 99 %, clean 100 / 86 / 99 % (the valve's
+    // Measured: sticky 100 / −760 / 99 %, clean 100 / 85 / 99 % (the valve's
     // clean fit is capped by 0.2 bar of Δp noise on these small dwells).
     assert!(fit(&sticky, 0) > 99.9 && fit(&clean, 0) > 99.9);
     assert!(
@@ -258,8 +253,8 @@ fn val_validation_locates_a_missing_valve_stiction() {
     assert!(fit(&sticky, 2) > 90.0, "load {}", fit(&sticky, 2));
     // Where, in the valve's own terms: the spool command's reversals or its
     // null region, where a sticking spool holds, hold 4 %-points more
-    // residual energy than their share of the time (measured: null region
-    // +0.048); clean, no regime holds more than 2 (measured 0.017).
+    // residual energy than their time explains (measured: null region
+    // +0.049); clean, no regime holds more than 2 (measured 0.008).
     let worst = sticky.subsystems[1]
         .worst_regimes
         .iter()

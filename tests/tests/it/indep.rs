@@ -431,6 +431,58 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
     assert!(d.ranking[0].significant);
 }
 
+/// Where the valve fails, in its own terms, on data fmscope did not write:
+/// the engineer's baseline (no stiction) on the held-out runs of the
+/// generator's Choudhury and Kano stictions at S = 0.025 puts the valve's
+/// residual at the spool command's reversals, where the map holds the
+/// valve, and `other` holds less than its time explains; on the two
+/// controls no regime holds 3 %-points more than its time explains.
+/// Measured 2026-12-22 (`cargo run --release -p fmscope-tests --example
+/// regime_probe`): command reversals +0.268 and +0.335 (half the time),
+/// `other` −0.230 and −0.298; controls at most +0.012. Before the excess
+/// was read against each run's own time (`PooledRegime::expected_share`)
+/// `other` led the Choudhury case (+0.19) and even the control (+0.55): the
+/// multisine's large residual lent its layout of regimes to the pool. Not
+/// located: the Kano S = 0.045 valve hunts, its command within 20 ms of a
+/// turn 98 % of the time, so no regime of the command can hold more than
+/// its time (`other` +0.018 on 0.4 % of the samples leads there).
+#[test]
+fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
+    use fmscope_analysis::fit::Subsystem;
+    use fmscope_analysis::validate::{COMMAND_REVERSAL, OTHER, ValidateOptions};
+    for seed in [103, 105, 121, 122] {
+        let case = indep_cases()
+            .into_iter()
+            .find(|c| c.seed == seed)
+            .expect("the case");
+        let (m, _, held) = indep_effect_case(&case);
+        let c = check_model(&m, &held, &[Subsystem::Valve], &ValidateOptions::default())
+            .expect("the valve is checked");
+        let regimes = &c.subsystems[0].worst_regimes;
+        for r in regimes {
+            eprintln!(
+                "{} {}: {:<22} excess {:+.3} (energy {:.3}, expected {:.3}, time {:.3})",
+                case.form,
+                case.label,
+                r.regime,
+                r.excess_share,
+                r.energy_share,
+                r.expected_share,
+                r.time_share
+            );
+        }
+        let top = &regimes[0];
+        if case.expected.is_some() {
+            assert_eq!(top.regime, COMMAND_REVERSAL, "{}: {regimes:?}", case.label);
+            assert!(top.excess_share > 0.15, "{}: {top:?}", case.label);
+            let other = regimes.iter().find(|r| r.regime == OTHER).expect("other");
+            assert!(other.excess_share < 0.0, "{}: {other:?}", case.label);
+        } else {
+            assert!(top.excess_share < 0.03, "{}: {top:?}", case.label);
+        }
+    }
+}
+
 /// The independent generator's laminar-plus-turbulent leak at 3e-12
 /// m³/(s·Pa) at 50 bar (`Cl·PL + Ct·PL/(PL² + p0²)^¼`, halves at 50 bar,
 /// about 3.5× steeper near null than there) is diagnosed `internal_leakage`
