@@ -12,7 +12,6 @@
 //!
 //! `cargo run --release -p fmscope-tests --example flow_error_probe [FORM...]`
 use fmscope_analysis::fit::{RunData, SUBSYSTEM_RESTART_S, Subsystem, predict};
-use fmscope_analysis::validate::{spool_command, turning_times_s};
 use fmscope_plant::Model;
 use fmscope_tests::for_each_valve_probe_case;
 
@@ -40,23 +39,12 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
         let n = r.t.len();
         let fs = (n - 1) as f64 / (r.t[n - 1] - r.t[0]);
         let every = ((SUBSYSTEM_RESTART_S * fs).round() as usize).max(1);
-        let cmd = spool_command(
-            drive,
-            m.controller.drive_limit_v,
-            fs,
-            m.controller.dither_freq_hz,
-        );
-        let (lo, hi) = cmd
-            .iter()
-            .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
-        let turns = turning_times_s(&r.t, &cmd, 0.05 * (hi - lo));
-        let peak = cmd.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        let e: Vec<f64> = p
-            .predicted
-            .iter()
-            .zip(&p.measured)
-            .map(|(a, b)| a - b)
-            .collect();
+        let fmscope_tests::ValveProbeRun {
+            cmd,
+            turns,
+            peak,
+            e,
+        } = fmscope_tests::valve_probe_run(m, r, drive, p);
         let mut run_energy = [[0.0f64; 3]; 2];
         let mut count = [0usize; 3];
         for k in 1..n {

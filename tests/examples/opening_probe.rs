@@ -6,7 +6,6 @@
 //!
 //! `cargo run --release -p fmscope-tests --example opening_probe [FORM...]`
 use fmscope_analysis::fit::{RunData, Subsystem, predict};
-use fmscope_analysis::validate::{spool_command, turning_times_s};
 use fmscope_plant::Model;
 use fmscope_tests::for_each_valve_probe_case;
 
@@ -28,24 +27,12 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
         };
         let p = &p[0];
         let n = r.t.len();
-        let fs = (n - 1) as f64 / (r.t[n - 1] - r.t[0]);
-        let cmd = spool_command(
-            drive,
-            m.controller.drive_limit_v,
-            fs,
-            m.controller.dither_freq_hz,
-        );
-        let (lo, hi) = cmd
-            .iter()
-            .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
-        let turns = turning_times_s(&r.t, &cmd, 0.05 * (hi - lo));
-        let peak = cmd.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        let e: Vec<f64> = p
-            .predicted
-            .iter()
-            .zip(&p.measured)
-            .map(|(a, b)| a - b)
-            .collect();
+        let fmscope_tests::ValveProbeRun {
+            cmd,
+            turns,
+            peak,
+            e,
+        } = fmscope_tests::valve_probe_run(m, r, drive, p);
         // FLOW=1: the Δp residual as the valve's flow error it implies,
         // Kc(u, PL)·e + (Vt/4β)·ė (ė a central difference over ±L samples);
         // FLOW=2: the static part alone.

@@ -463,6 +463,67 @@ pub fn diagnose_all(
         .expect("diagnosis runs")
 }
 
+/// Prints a diagnosis's first three candidates under `label`: effect,
+/// held-out error before and after, the cut and the form it was fitted in.
+pub fn eprint_top3(label: &str, d: &fmscope_analysis::diagnose::Diagnosis) {
+    for r in d.ranking.iter().take(3) {
+        eprintln!(
+            "{label}: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
+            r.effect,
+            r.error_before,
+            r.error_after,
+            r.reduction_pct,
+            r.form.map(|f| format!(", {f} form")).unwrap_or_default()
+        );
+    }
+}
+
+/// A valve probe's view of one run: the spool command (the drive over its
+/// limit, the dither averaged out), the times it turns by more than 5 % of
+/// its range, its largest |value| and the Δp residual (predicted −
+/// measured), for `flow_error_probe` and `opening_probe`.
+pub struct ValveProbeRun {
+    pub cmd: Vec<f64>,
+    pub turns: Vec<f64>,
+    pub peak: f64,
+    pub e: Vec<f64>,
+}
+
+/// [`ValveProbeRun`] of `r` with the valve prediction `p` under `m`.
+pub fn valve_probe_run(
+    m: &Model,
+    r: &fmscope_analysis::fit::RunData,
+    drive: &[f64],
+    p: &fmscope_analysis::fit::Prediction,
+) -> ValveProbeRun {
+    use fmscope_analysis::validate::{spool_command, turning_times_s};
+    let n = r.t.len();
+    let fs = (n - 1) as f64 / (r.t[n - 1] - r.t[0]);
+    let cmd = spool_command(
+        drive,
+        m.controller.drive_limit_v,
+        fs,
+        m.controller.dither_freq_hz,
+    );
+    let (lo, hi) = cmd
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+    let turns = turning_times_s(&r.t, &cmd, 0.05 * (hi - lo));
+    let peak = cmd.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let e = p
+        .predicted
+        .iter()
+        .zip(&p.measured)
+        .map(|(a, b)| a - b)
+        .collect();
+    ValveProbeRun {
+        cmd,
+        turns,
+        peak,
+        e,
+    }
+}
+
 /// What a diagnosis concluded, as one word for a confusion matrix: the
 /// effect the verdict names ([`Diagnosis::found`](fmscope_analysis::diagnose::Diagnosis::found)),
 /// `unexplained` when it is `missing_effect` with none counting (a

@@ -415,17 +415,7 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
         .expect("a Kano case");
     let (m, fit_runs, held) = indep_effect_case(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
-    for r in d.ranking.iter().take(3) {
-        eprintln!(
-            "{}: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
-            case.label,
-            r.effect,
-            r.error_before,
-            r.error_after,
-            r.reduction_pct,
-            r.form.map(|f| format!(", {f} form")).unwrap_or_default()
-        );
-    }
+    fmscope_tests::eprint_top3(&case.label, &d);
     assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
     assert_eq!(d.ranking[0].effect, "valve_stiction", "{}", d.reason);
     assert!(d.ranking[0].significant);
@@ -445,7 +435,7 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
 /// multisine's large residual lent its layout of regimes to the pool. Not
 /// located: the Kano S = 0.045 valve hunts, its command within 20 ms of a
 /// turn 98 % of the time, so no regime of the command can hold more than
-/// its time (`other` +0.018 on 0.4 % of the samples leads there).
+/// its time (`other` +0.018 on under 0.5 % of the samples leads there).
 #[test]
 fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
     use fmscope_analysis::fit::Subsystem;
@@ -503,17 +493,7 @@ fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
     assert_eq!(case.form, "mixed_leakage");
     let (m, fit_runs, held) = indep_effect_case(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
-    for r in d.ranking.iter().take(3) {
-        eprintln!(
-            "{}: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
-            case.label,
-            r.effect,
-            r.error_before,
-            r.error_after,
-            r.reduction_pct,
-            r.form.map(|f| format!(", {f} form")).unwrap_or_default()
-        );
-    }
+    fmscope_tests::eprint_top3(&case.label, &d);
     assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
     let top = d.found().expect("an effect that counts");
     assert_eq!(top.effect, "internal_leakage", "{}", d.reason);
