@@ -9,7 +9,7 @@
 
 use std::collections::BTreeMap;
 
-use fmscope_analysis::diagnose::{Diagnosis, add_and_fit, effect_subsystem};
+use fmscope_analysis::diagnose::{Diagnosis, add_and_fit_in_form, effect_subsystem};
 use fmscope_analysis::fit::{
     FitOptions, FitResult, Progress, RunData, Subsystem, fit_added_effect, fit_subsystem,
 };
@@ -276,7 +276,8 @@ pub fn diagnosis_scene<'a>(
     let mut fits = Vec::new();
     if let Some(best) = d.found() {
         // Refitted here, so that the recording holds the fit's table.
-        let (fixed, r) = add_and_fit(model, best.effect, &fit_on, fit)?;
+        // In the form the diagnosis scored.
+        let (fixed, r) = add_and_fit_in_form(model, best.effect, best.form, &fit_on, fit)?;
         fits.push(r);
         models.push(fmscope_viewer::ModelInput::new(
             format!("with_{}", best.effect),

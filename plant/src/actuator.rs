@@ -1,9 +1,10 @@
 //! Rotary actuator: the compressibility of the trapped oil.
 //!
-//! `(Vt/4β)·dPL/dt = Q − Dm·ω − Ctp·PL` (Merritt 1967, §6.2), with load
+//! `(Vt/4β)·dPL/dt = Q − Dm·ω − Q_leak(PL)` (Merritt 1967, §6.2), with load
 //! pressure `PL = P1 − P2` [Pa], total trapped volume `Vt` [m³], effective
 //! bulk modulus `β` [Pa], displacement `Dm` [m³/rad] and cross-port leakage
-//! `Ctp` [m³/(s·Pa)] (the `internal_leakage` effect; 0 when off).
+//! `Q_leak = Ctp·PL` [m³/s], `Ctp` [m³/(s·Pa)] (the `internal_leakage`
+//! effect; 0 when off), or its power law ([`Actuator::leakage`]).
 //! A blocked actuator (ω = 0, Ctp = 0) therefore builds pressure at
 //! `(4β/Vt)·Q`.
 //!

@@ -42,7 +42,7 @@ pub struct ValveRun<'a> {
     /// the smallest spool error; a restart keeps the comparison on the flow.
     pub dp_restart: Option<(&'a [f64], usize)>,
     /// With `dp_restart`: how the spool is restarted from the measured
-    /// flow balance, `Q = (Vt/4β)·dΔp/dt + Dm·ω + Ctp·Δp` inverted through
+    /// flow balance, `Q = (Vt/4β)·dΔp/dt + Dm·ω + Q_leak(Δp)` inverted through
     /// the valve's flow law (the slope of the measured Δp fitted over
     /// ±[`SPOOL_RESTART_HALF_WINDOW_S`]); with the `two_parameter` form the
     /// stuck command moves with it. The spool's velocity and its stick/slip

@@ -81,7 +81,7 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
             } else {
                 cmd[k].abs() / peak
             };
-            let bo = OPEN
+            let bo = open
                 .windows(2)
                 .position(|w| o >= w[0] && o < w[1])
                 .unwrap_or(no - 1);

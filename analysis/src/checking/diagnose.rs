@@ -22,8 +22,8 @@ use fmscope_plant::{EFFECT_NAMES, Model};
 use crate::error::{AnalysisError, Result};
 use crate::fit::{
     EffectForm, FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit,
-    effect_already_present, effect_forms, fit_added_effect, fit_added_effect_in, fit_subsystem,
-    inverse_spread, predict, subsystem_at_prior_start, unknown_effect,
+    effect_already_present, effect_forms, fit_added_effect_in, fit_subsystem, inverse_spread,
+    predict, subsystem_at_prior_start, unknown_effect,
 };
 use crate::metric::Metric;
 use crate::model_check::check_model;
@@ -68,8 +68,11 @@ pub struct Evidence {
     /// regime beyond its expected share (`excess_share`, −1 … 1).
     pub regime_excess_before: f64,
     /// Share of the removed energy that was in that regime over the
-    /// regime's expected share (1: spread evenly; 0 for `other` when
-    /// nothing was removed).
+    /// regime's expected share (about 1: spread evenly; 0 for `other` when
+    /// nothing was removed). The expected share weights each run by the
+    /// baseline's residual, not by the energy removed from it: an
+    /// approximation when the candidate helps one run much more than the
+    /// others.
     pub regime_concentration: f64,
     /// BIC on the fitting runs before and after (lower is better), with the
     /// effective sample count below.
@@ -107,7 +110,8 @@ pub struct Ranked {
     /// own and the subsystem's free parameters it was refitted with.
     pub params: Vec<ParamEstimate>,
     /// The form the effect was fitted in, for an effect with several
-    /// (`valve_stiction`: `karnopp` or `two_parameter`).
+    /// (`valve_stiction`: `karnopp` or `two_parameter`; `internal_leakage`:
+    /// `laminar` or `power_law`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub form: Option<&'static str>,
     /// The model with the effect added and refitted (not serialised).
@@ -297,7 +301,7 @@ impl Default for DiagnoseOptions {
 }
 
 /// Add `effect` to `model` and refit it with its subsystem's free
-/// parameters on `runs` ([`fit_added_effect`]): the model with the effect,
+/// parameters on `runs` ([`fit_added_effect`](crate::fit::fit_added_effect)): the model with the effect,
 /// and the fit. Refuses an effect that is
 /// not in the catalogue or already on, listing the valid names.
 pub fn add_and_fit(
@@ -306,9 +310,28 @@ pub fn add_and_fit(
     runs: &[RunData],
     opts: &FitOptions,
 ) -> Result<(Model, crate::fit::FitResult)> {
+    add_and_fit_in_form(model, effect, None, runs, opts)
+}
+
+/// [`add_and_fit`] in the form named `form` only ([`Ranked::form`]: the
+/// one a diagnosis scored); `None`, or a name no form has: every form.
+pub fn add_and_fit_in_form(
+    model: &Model,
+    effect: &str,
+    form: Option<&str>,
+    runs: &[RunData],
+    opts: &FitOptions,
+) -> Result<(Model, crate::fit::FitResult)> {
     let sub = effect_subsystem(effect)?;
     let with = add_effect_for_fit(model, effect)?;
-    fit_added_effect(&with, effect, sub, runs, opts, &mut |_| {})
+    let all = effect_forms(effect);
+    let named: Vec<EffectForm> = all
+        .iter()
+        .copied()
+        .filter(|f| form.is_some() && f.name == form)
+        .collect();
+    let forms = if named.is_empty() { all } else { &named[..] };
+    fit_added_effect_in(&with, effect, forms, sub, runs, opts, &mut |_| {})
 }
 
 /// Held-out score of a subsystem: its error beyond the measurement noise,
@@ -916,7 +939,8 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
         })
     };
     // An effect with several forms is a candidate in each (each scored on
-    // the held-out runs, as any two candidates are); it ranks with its best.
+    // the held-out runs, as any two candidates are); it ranks with its best:
+    // a counting form first, then the larger cut.
     let try_one = |effect: &'static str| -> std::result::Result<Ranked, String> {
         let mut best: Option<Ranked> = None;
         let mut first_err = None;
@@ -927,10 +951,12 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
         for r in forms {
             match r {
                 Ok(r) => {
-                    if best
-                        .as_ref()
-                        .is_none_or(|b| r.reduction_pct > b.reduction_pct)
-                    {
+                    // A form that counts before one that does not (a form
+                    // with an extra parameter may cut more and fail the
+                    // BIC), then the larger held-out cut.
+                    if best.as_ref().is_none_or(|b| {
+                        (r.significant, r.reduction_pct) > (b.significant, b.reduction_pct)
+                    }) {
                         best = Some(r);
                     }
                 }

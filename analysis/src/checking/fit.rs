@@ -1053,6 +1053,9 @@ pub fn fit_subsystem_from(
 /// and upper bound) beyond those [`add_effect_for_fit`] frees.
 #[derive(Debug, Clone, Copy)]
 pub struct EffectForm {
+    /// The form's name as [`fmscope_plant::Effect::form_name`] gives it
+    /// (`None`: an effect of one form).
+    pub name: Option<&'static str>,
     /// Overrides applied to the effect just added.
     pub set: &'static [(&'static str, &'static str)],
     /// Parameters freed in this form only.
@@ -1062,9 +1065,19 @@ pub struct EffectForm {
 impl EffectForm {
     /// The effect as [`add_effect_for_fit`] switched it on.
     pub const AS_ADDED: EffectForm = EffectForm {
+        name: None,
         set: &[],
         free: &[],
     };
+
+    /// The effect's catalogue form, by its name.
+    const fn default_named(name: &'static str) -> EffectForm {
+        EffectForm {
+            name: Some(name),
+            set: &[],
+            free: &[],
+        }
+    }
 }
 
 /// The forms an effect of the catalogue is fitted in when it is added (the
@@ -1079,17 +1092,21 @@ impl EffectForm {
 ///   turbulent leak, steeper near null than at 50 bar, read as a stiction
 ///   deadband when only the laminar form was tried).
 pub fn effect_forms(effect: &str) -> &'static [EffectForm] {
+    const KARNOPP: EffectForm = EffectForm::default_named("karnopp");
+    const LAMINAR: EffectForm = EffectForm::default_named("laminar");
     match effect {
         "valve_stiction" => &[
-            EffectForm::AS_ADDED,
+            KARNOPP,
             EffectForm {
+                name: Some("two_parameter"),
                 set: &[("effects.valve_stiction.form", "two_parameter")],
                 free: &[],
             },
         ],
         "internal_leakage" => &[
-            EffectForm::AS_ADDED,
+            LAMINAR,
             EffectForm {
+                name: Some("power_law"),
                 set: &[("effects.internal_leakage.flow_exponent", "0.75")],
                 free: &[("effects.internal_leakage.flow_exponent", 0.5, 1.0)],
             },
@@ -1141,8 +1158,12 @@ fn prior_start_where(model: &Model, keep: impl Fn(&str) -> bool) -> Result<Optio
 /// the values they had before their first fit ([`at_prior_start`]), since a
 /// fit made without the effect has bent them to absorb it. The two starts
 /// of lowest cost of each form are refined; the fit of lowest final cost
-/// wins, its start and form noted in the warnings. The parameters' `start` is their value
-/// in `with`.
+/// wins, its start and form noted in the warnings (a form with more free
+/// parameters that contains another, as the leak's power law contains the
+/// laminar leak at n = 1, therefore nearly always wins here; the diagnosis
+/// scores each form apart and charges the extra parameter in its BIC). The
+/// parameters' `start` is their value in `with` with the winning form's
+/// overrides.
 ///
 /// A valve stiction is fitted twice, on [`Shooting::STICK_SLIP`] restarts
 /// and on the standard ones, each from its own cheapest starts, and the fit
@@ -1200,6 +1221,8 @@ pub fn fit_added_effect_in(
     };
     // (start, whether from the pre-fit values, form, fitted on the stick-slip measure)
     let mut starts: Vec<(Model, bool, usize, bool)> = Vec::new();
+    // `with` in each form, before any start is taken from it.
+    let mut in_form: Vec<Model> = Vec::new();
     for (fi, form) in forms.iter().enumerate() {
         let mut w = if form.set.is_empty() {
             with.clone()
@@ -1222,6 +1245,7 @@ pub fn fit_added_effect_in(
                 });
             }
         }
+        in_form.push(w.clone());
         let prior = at_prior_start(&w, effect, sub)?;
         for (base, is_prior) in [(Some(w), false), (prior, true)] {
             let Some(base) = base else { continue };
@@ -1353,7 +1377,7 @@ pub fn fit_added_effect_in(
         }
     ));
     for p in r.params.iter_mut() {
-        p.start = with.param(&p.path)?;
+        p.start = in_form[starts[i].2].param(&p.path)?;
     }
     Ok((m, r))
 }

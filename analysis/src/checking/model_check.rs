@@ -59,6 +59,74 @@ pub struct PooledInterval {
     pub t_end_s: f64,
 }
 
+/// One run's part of a pooled regime ranking: its name, its residual
+/// energy in the pool's units (normalised by its output's spread), its
+/// sample count and its own regimes.
+struct PooledRun<'a> {
+    run: &'a str,
+    energy: f64,
+    samples: usize,
+    regimes: &'a [crate::validate::RegimeShare],
+}
+
+/// The regimes of several runs pooled ([`PooledRegime`]): energy shares in
+/// the pool's units, sample shares, and the expected share each regime's
+/// time in each run explains, `Σ_r (E_r/E)·T_{r,g}`; ranked by the excess
+/// over it, largest first (stable: ties keep the first run's order).
+fn pool_regimes(runs: &[PooledRun]) -> Vec<PooledRegime> {
+    // (regime, energy, samples, energy-weighted time share, intervals)
+    let mut acc: Vec<(&'static str, f64, f64, f64, Vec<PooledInterval>)> = Vec::new();
+    let total: f64 = runs.iter().map(|r| r.energy).sum();
+    let n_all: usize = runs.iter().map(|r| r.samples).sum();
+    for run in runs {
+        for r in run.regimes {
+            let ivs = r.intervals.iter().map(|iv| PooledInterval {
+                run: run.run.to_string(),
+                t_start_s: iv[0],
+                t_end_s: iv[1],
+            });
+            let (e, samples, expected) = (
+                r.energy_share * run.energy,
+                r.time_share * run.samples as f64,
+                r.time_share * run.energy,
+            );
+            match acc.iter_mut().find(|(name, ..)| *name == r.regime) {
+                Some(slot) => {
+                    slot.1 += e;
+                    slot.2 += samples;
+                    slot.3 += expected;
+                    slot.4.extend(ivs);
+                }
+                None => acc.push((r.regime, e, samples, expected, ivs.collect())),
+            }
+        }
+    }
+    let mut worst: Vec<PooledRegime> = acc
+        .into_iter()
+        .map(|(regime, e, samples, expected, intervals)| {
+            let (energy_share, expected_share) = if total > 0.0 {
+                (e / total, expected / total)
+            } else {
+                (0.0, 0.0)
+            };
+            PooledRegime {
+                regime,
+                energy_share,
+                time_share: if n_all > 0 {
+                    samples / n_all as f64
+                } else {
+                    0.0
+                },
+                expected_share,
+                excess_share: energy_share - expected_share,
+                intervals,
+            }
+        })
+        .collect();
+    worst.sort_by(|a, b| b.excess_share.total_cmp(&a.excess_share));
+    worst
+}
+
 /// One subsystem over every run that could drive it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SubsystemCheck {
@@ -206,10 +274,7 @@ pub fn check_model(
         // Pooled NRMSE: each output normalised by its own spread, so dp and
         // pos of the loop weigh alike.
         let (mut num, mut den, mut sq, mut n, mut max_abs) = (0.0, 0.0, 0.0, 0usize, 0.0_f64);
-        let mut n_all = 0usize;
-        // (regime, energy, samples, energy-weighted time share, intervals)
-        let mut energy: Vec<(&'static str, f64, f64, f64, Vec<PooledInterval>)> = Vec::new();
-        let mut total_energy = 0.0;
+        let mut pooled_runs: Vec<PooledRun> = Vec::new();
         let primary = match sub {
             Subsystem::Compensator => "drive",
             Subsystem::Valve => "dp",
@@ -229,7 +294,6 @@ pub fn check_model(
                 num += err / spread;
                 den += 1.0;
             }
-            n_all += p.measured.len();
             if p.signal == primary {
                 sq += err;
                 n += p.measured.len();
@@ -237,27 +301,12 @@ pub fn check_model(
             }
             // Energy pooled in each run's own normalised units, so that a
             // run with a large signal does not speak for all.
-            let err_norm = if spread > 0.0 { err / spread } else { 0.0 };
-            total_energy += err_norm;
-            for r in &c.validation.worst_regimes {
-                let e = r.energy_share * err_norm;
-                let samples = r.time_share * p.measured.len() as f64;
-                let ivs = r.intervals.iter().map(|iv| PooledInterval {
-                    run: c.run.clone(),
-                    t_start_s: iv[0],
-                    t_end_s: iv[1],
-                });
-                let expected = r.time_share * err_norm;
-                match energy.iter_mut().find(|(name, ..)| *name == r.regime) {
-                    Some(slot) => {
-                        slot.1 += e;
-                        slot.2 += samples;
-                        slot.3 += expected;
-                        slot.4.extend(ivs);
-                    }
-                    None => energy.push((r.regime, e, samples, expected, ivs.collect())),
-                }
-            }
+            pooled_runs.push(PooledRun {
+                run: &c.run,
+                energy: if spread > 0.0 { err / spread } else { 0.0 },
+                samples: p.measured.len(),
+                regimes: &c.validation.worst_regimes,
+            });
         }
         let fit_pct = if den > 0.0 {
             Metric::Value(100.0 * (1.0 - (num / den).sqrt()))
@@ -276,30 +325,7 @@ pub fn check_model(
                     .join("; ")
             ))
         };
-        let mut worst: Vec<PooledRegime> = energy
-            .into_iter()
-            .map(|(regime, e, samples, expected, intervals)| {
-                let (energy_share, expected_share) = if total_energy > 0.0 {
-                    (e / total_energy, expected / total_energy)
-                } else {
-                    (0.0, 0.0)
-                };
-                let time_share = if n_all > 0 {
-                    samples / n_all as f64
-                } else {
-                    0.0
-                };
-                PooledRegime {
-                    regime,
-                    energy_share,
-                    time_share,
-                    expected_share,
-                    excess_share: energy_share - expected_share,
-                    intervals,
-                }
-            })
-            .collect();
-        worst.sort_by(|a, b| b.excess_share.total_cmp(&a.excess_share));
+        let worst = pool_regimes(&pooled_runs);
         out.push(SubsystemCheck {
             name: sub.name(),
             signal: primary,
@@ -412,5 +438,79 @@ impl std::fmt::Display for ModelCheck {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{PooledRun, pool_regimes};
+    use crate::validate::RegimeShare;
+
+    fn share(regime: &'static str, energy_share: f64, time_share: f64) -> RegimeShare {
+        RegimeShare {
+            regime,
+            energy_share,
+            time_share,
+            intervals: vec![[0.0, 1.0]],
+        }
+    }
+
+    /// A run whose residual is nine times another's: a regime that holds
+    /// its time's share of each run's residual has no excess, though it
+    /// covers 80 % of the big run and 20 % of the small one (against the
+    /// pooled samples, half, it would read +0.24); a regime with twice
+    /// its time's share in the big run shows the excess. One run alone:
+    /// the expected share is its time share.
+    #[test]
+    fn the_excess_is_read_against_each_runs_own_time() {
+        let big = [share("null_region", 0.8, 0.8), share("other", 0.2, 0.2)];
+        let small = [share("null_region", 0.2, 0.2), share("other", 0.8, 0.8)];
+        let runs = [
+            PooledRun {
+                run: "big",
+                energy: 0.9,
+                samples: 1000,
+                regimes: &big,
+            },
+            PooledRun {
+                run: "small",
+                energy: 0.1,
+                samples: 1000,
+                regimes: &small,
+            },
+        ];
+        let p = pool_regimes(&runs);
+        let null = p.iter().find(|r| r.regime == "null_region").unwrap();
+        assert!((null.time_share - 0.5).abs() < 1e-12, "{null:?}");
+        assert!((null.expected_share - 0.74).abs() < 1e-12, "{null:?}");
+        assert!((null.energy_share - 0.74).abs() < 1e-12, "{null:?}");
+        assert!(null.excess_share.abs() < 1e-12, "{null:?}");
+        assert_eq!(null.intervals.len(), 2);
+        assert_eq!(null.intervals[1].run, "small");
+
+        let big = [share("null_region", 0.6, 0.3), share("other", 0.4, 0.7)];
+        let one = [PooledRun {
+            run: "big",
+            energy: 2.0,
+            samples: 400,
+            regimes: &big,
+        }];
+        let p = pool_regimes(&one);
+        assert_eq!(p[0].regime, "null_region");
+        assert!((p[0].expected_share - 0.3).abs() < 1e-12);
+        assert!((p[0].excess_share - 0.3).abs() < 1e-12);
+        assert!((p[1].excess_share + 0.3).abs() < 1e-12);
+        // No residual: every share 0, nothing divided by zero.
+        let zero = [PooledRun {
+            run: "z",
+            energy: 0.0,
+            samples: 10,
+            regimes: &big,
+        }];
+        assert!(
+            pool_regimes(&zero)
+                .iter()
+                .all(|r| r.energy_share == 0.0 && r.expected_share == 0.0 && r.excess_share == 0.0)
+        );
     }
 }

@@ -42,6 +42,15 @@ fn hidden_ranks_first(hidden: &'static str) {
         // falls by at least half.
         assert!(top.reduction_pct >= 50.0, "{}: {top:?}", c.label);
         assert!(top.error_after < 0.5 * top.error_before);
+        // A laminar leak is not read as curved: in either form the
+        // exponent stays near 1 (the power law contains the laminar leak).
+        if let Some(n) = top
+            .params
+            .iter()
+            .find(|p| p.path == "effects.internal_leakage.flow_exponent")
+        {
+            assert!(n.value > 0.95, "{}: {n:?}", c.label);
+        }
         // Its fitted parameters are finite and inside their bounds.
         for p in &top.params {
             assert!(

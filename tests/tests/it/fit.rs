@@ -209,7 +209,12 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 /// loop hunts: 42 turns in the 1 Hz sine's 3 s, 6 clean) and hold less
 /// than that (−0.057). Clean: `other` +0.008 at most. The 0.04 and 0.02
 /// bars date from before the change (`cargo run --release -p
-/// fmscope-tests --example regime_probe`).
+/// fmscope-tests --example regime_probe`). The null region's lead over
+/// `other` (0.007) is the size of the shift that once flipped them with
+/// another noise stream: this case locates the stiction only just; the
+/// independent generator's stictions, at the command reversals by +0.27
+/// and +0.34, are the firmer check
+/// (`val_indep_valve_regimes_locate_the_stictions_and_not_the_controls`).
 #[test]
 fn val_validation_locates_a_missing_valve_stiction() {
     use fmscope_analysis::model_check::{ModelCheck, check_model};
