@@ -396,6 +396,64 @@ fn inv_noisy_velocity_reverses_once_per_sign_change_thanks_to_hysteresis() {
     assert_eq!(rev.intervals.len(), 9);
 }
 
+/// Reversals closer than the ±20 ms window (a 25 Hz velocity reverses
+/// every 20 ms) do not merge into the whole run: each side of a window
+/// is at most a quarter of the gap, 5 ms, so the regime holds half the
+/// time (±5 ms of 20 ms) and an error at the reversals shows; with the
+/// cap at half the gap the windows tile the run and nothing can.
+#[test]
+fn inv_close_reversals_cover_half_their_time_not_all_of_it() {
+    let fs = 1000.0;
+    let n = 2000;
+    let t = time_grid(n, fs);
+    let vel: Vec<f64> = t.iter().map(|t| 100.0 * (TWO_PI * 25.0 * t).sin()).collect();
+    let noise = Noise::new(5).vec(n, 0.01);
+    // The error where |vel| < 70 % of its peak: within ±4.9 ms of a reversal.
+    let p: Vec<f64> = (0..n)
+        .map(|i| vel[i] - noise[i] - if vel[i].abs() < 70.0 { 0.5 } else { 0.0 })
+        .collect();
+    let rev = |gap_frac: f64| {
+        let opts = ValidateOptions {
+            reversal_window_gap_frac: gap_frac,
+            ..Default::default()
+        };
+        let regimes = RegimeSignals {
+            vel_deg_s: Some(&vel),
+            ..RegimeSignals::none()
+        };
+        let out = validate(&input(&t, &vel, &p, &vel, regimes), &opts).unwrap();
+        let r = out
+            .worst_regimes
+            .iter()
+            .find(|s| s.regime == VELOCITY_REVERSAL)
+            .unwrap()
+            .clone();
+        (r.time_share, r.energy_share - r.time_share)
+    };
+    let (time, excess) = rev(0.25);
+    // 11 samples of each 20 (±5 ms about a crossing on the 1 ms grid).
+    assert!((time - 0.5).abs() < 0.06, "{time}");
+    assert!(excess > 0.3, "the reversals' error shows: {excess}");
+    let (time, excess) = rev(0.5);
+    assert!(time > 0.99, "{time}");
+    assert!(excess.abs() < 0.01, "{excess}");
+    let bad = ValidateOptions {
+        reversal_window_gap_frac: 0.6,
+        ..Default::default()
+    };
+    let regimes = RegimeSignals {
+        vel_deg_s: Some(&vel),
+        ..RegimeSignals::none()
+    };
+    assert!(matches!(
+        validate(&input(&t, &vel, &p, &vel, regimes), &bad),
+        Err(AnalysisError::InvalidOption {
+            name: "reversal_window_gap_frac",
+            ..
+        })
+    ));
+}
+
 #[test]
 fn val_analytic_error_while_drive_saturated_ranks_drive_saturation_first() {
     // 12 V demanded, clipped at 10 V: |drive| ≥ 9.8 V where |cos(πt)| ≥
@@ -626,6 +684,48 @@ fn inv_axis_at_rest_is_near_zero_velocity_everywhere_without_reversals() {
     assert_eq!(share(OTHER).energy_share, 0.0);
 }
 
+/// The load's speeds are the axis's: with a velocity limit given, a slow
+/// sine (peak 10 deg/s on an axis of 500 deg/s) is low speed throughout
+/// (below 5 % = 25 deg/s), never high speed; without one, its own peak is
+/// the reference and the same run is high speed above 5 deg/s.
+#[test]
+fn inv_load_speeds_are_fractions_of_the_axis_velocity_limit() {
+    use fmscope_analysis::validate::{HIGH_SPEED, LOW_SPEED, RegimeSet};
+    let fs = 1000.0;
+    let n = 4000;
+    let t = time_grid(n, fs);
+    let vel: Vec<f64> = t.iter().map(|t| 10.0 * (TWO_PI * 1.0 * t).sin()).collect();
+    let noise = Noise::new(11).vec(n, 0.01);
+    // The error sits at the sine's peaks (|vel| > 9 deg/s).
+    let p: Vec<f64> = (0..n)
+        .map(|i| vel[i] - noise[i] - if vel[i].abs() > 9.0 { 0.5 } else { 0.0 })
+        .collect();
+    let share = |limit: f64| {
+        let regimes = RegimeSignals {
+            vel_deg_s: Some(&vel),
+            set: RegimeSet::Load,
+            vel_limit_deg_s: limit,
+            ..RegimeSignals::none()
+        };
+        let out = validate(&input(&t, &vel, &p, &vel, regimes), &ValidateOptions::default())
+            .unwrap();
+        let get = |name: &str| {
+            let r = out.worst_regimes.iter().find(|s| s.regime == name).unwrap();
+            (r.time_share, r.energy_share)
+        };
+        (get(LOW_SPEED), get(HIGH_SPEED), out.worst_regimes[0].regime)
+    };
+    let (low, high, _) = share(500.0);
+    assert_eq!(low, (1.0, 1.0), "every sample below 25 deg/s");
+    assert_eq!(high.0, 0.0);
+    let (low, high, top) = share(0.0);
+    // |sin| > 1/2 for two thirds of the period; |sin| < 0.05 for 3.2 %.
+    assert!((high.0 - 2.0 / 3.0).abs() < 0.01, "{high:?}");
+    assert!(high.1 > 0.99, "the peaks' error is high speed: {high:?}");
+    assert!((low.0 - 0.032).abs() < 0.005, "{low:?}");
+    assert_eq!(top, HIGH_SPEED);
+}
+
 #[test]
 fn inv_report_json_names_regimes_and_orders_them_by_share() {
     // The serialised report keeps the struct's names, the exact regime
@@ -806,6 +906,18 @@ fn inv_bad_input_is_an_error_never_a_panic() {
         validate(&input(&t, &y, &y, &y, bad_ps), &opts),
         Err(AnalysisError::InvalidOption {
             name: "supply_pressure_bar",
+            ..
+        })
+    ));
+    let bad_vel_limit = RegimeSignals {
+        vel_deg_s: Some(&y),
+        vel_limit_deg_s: -1.0,
+        ..none
+    };
+    assert!(matches!(
+        validate(&input(&t, &y, &y, &y, bad_vel_limit), &opts),
+        Err(AnalysisError::InvalidOption {
+            name: "vel_limit_deg_s",
             ..
         })
     ));

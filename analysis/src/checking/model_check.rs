@@ -167,8 +167,8 @@ pub struct ModelCheck {
 /// ([`predict`]: the simulation from the run's measured inputs) with its
 /// validation, or why that output could not be validated. The regimes are
 /// labelled from the run's measured rate (the zero-phase derivative of `pos`),
-/// `dp`, `drive` and `demand_pos`, with the model's supply pressure and drive
-/// limit. This is the per-run part of [`check_model`], for callers that need
+/// `dp`, `drive` and `demand_pos`, with the model's supply pressure, drive
+/// limit and velocity limit. This is the per-run part of [`check_model`], for callers that need
 /// the simulated traces themselves (plots, a viewer).
 ///
 /// Errors: those of [`predict`] (a missing signal names it; a run the
@@ -204,6 +204,7 @@ pub fn check_run(
         },
         supply_pressure_bar: model.actuator.supply_pressure_bar,
         drive_limit_v: model.controller.drive_limit_v,
+        vel_limit_deg_s: model.limiter.vel_limit_deg_s,
     };
     Ok(preds
         .into_iter()

@@ -81,7 +81,8 @@ pub const MAD_TO_SIGMA: f64 = 1.4826;
 /// of the run's largest |velocity| (every sample of a run at rest).
 pub const NEAR_ZERO_VELOCITY: &str = "near_zero_velocity";
 /// Regime name: within ±[`ValidateOptions::reversal_window_s`] of a velocity
-/// reversal (sign change with hysteresis).
+/// reversal (sign change with hysteresis), each side at most
+/// [`ValidateOptions::reversal_window_gap_frac`] of the gap to the next.
 pub const VELOCITY_REVERSAL: &str = "velocity_reversal";
 /// Regime name: |Δp| above [`ValidateOptions::pressure_near_supply_frac`] of
 /// the supply pressure.
@@ -94,18 +95,20 @@ pub const DRIVE_SATURATION: &str = "drive_saturation";
 pub const STEP_TRANSIENT: &str = "step_transient";
 /// Regime name (valve): within ±[`ValidateOptions::reversal_window_s`] of a
 /// reversal of the spool command (the drive averaged over one dither
-/// period, so the dither's own reversals do not count), where a sticking
-/// spool holds and jumps.
+/// period, so the dither's own reversals do not count), each side at most
+/// [`ValidateOptions::reversal_window_gap_frac`] of the gap to the next:
+/// where a sticking spool holds and jumps.
 pub const COMMAND_REVERSAL: &str = "command_reversal";
 /// Regime name (valve): |spool command| below
 /// [`ValidateOptions::null_region_frac`] of its largest value, where the
 /// spool crosses the null (null bias, overlap, the stick band).
 pub const NULL_REGION: &str = "null_region";
 /// Regime name (load): |velocity| below [`ValidateOptions::low_speed_frac`]
-/// of its largest value (Stribeck and Coulomb friction).
+/// of the axis's velocity limit ([`RegimeSignals::vel_limit_deg_s`])
+/// (Stribeck and Coulomb friction).
 pub const LOW_SPEED: &str = "low_speed";
 /// Regime name (load): |velocity| above [`ValidateOptions::high_speed_frac`]
-/// of its largest value (viscous friction, inertia at speed).
+/// of the axis's velocity limit (viscous friction, inertia at speed).
 pub const HIGH_SPEED: &str = "high_speed";
 /// Regime name: samples in none of the labelled regimes.
 pub const OTHER: &str = "other";
@@ -188,6 +191,13 @@ pub struct RegimeSignals<'a> {
     /// Drive limit \[V\] (e.g. 10); must be finite and > 0 when `drive_v` is
     /// given.
     pub drive_limit_v: f64,
+    /// The axis's velocity limit \[deg/s\] (its command limiter's, e.g.
+    /// 500): the load's [`LOW_SPEED`] and [`HIGH_SPEED`] are fractions of
+    /// it, so that they are the same speeds in every run (a friction's
+    /// Stribeck band is a property of the axis, not of the test: a slow
+    /// sine's whole run is slow). 0: the run's own largest |velocity|.
+    /// Must be finite and ≥ 0 when `vel_deg_s` is given.
+    pub vel_limit_deg_s: f64,
 }
 
 impl RegimeSignals<'_> {
@@ -203,6 +213,7 @@ impl RegimeSignals<'_> {
             set: RegimeSet::General,
             supply_pressure_bar: 210.0,
             drive_limit_v: 10.0,
+            vel_limit_deg_s: 0.0,
         }
     }
 }
@@ -264,9 +275,16 @@ pub struct ValidateOptions {
     /// max |vel| (default 0.02); a reversal is a change of that state, placed
     /// at the last zero crossing before it (linear interpolation).
     pub reversal_hysteresis_frac: f64,
-    /// Velocity reversal: samples within ± this \[s\] of a reversal
-    /// (default 0.02 s).
+    /// Velocity and command reversal: samples within ± this \[s\] of a
+    /// reversal (default 0.02 s).
     pub reversal_window_s: f64,
+    /// Velocity and command reversal: each side of a reversal's window is
+    /// at most this fraction of the gap to the neighbouring reversal
+    /// (default 0.25, in (0, 0.5]), so that a regime of close reversals
+    /// covers at most half of their time (a 1–60 Hz multisine's velocity
+    /// reversals merged into 99 % of the run at ±20 ms, a hunting valve's
+    /// command turns into 98 %).
+    pub reversal_window_gap_frac: f64,
     /// Pressure near supply: |Δp| > this fraction of Ps (default 0.8).
     pub pressure_near_supply_frac: f64,
     /// Null region: |spool command| < this fraction of its largest value
@@ -276,9 +294,11 @@ pub struct ValidateOptions {
     /// fraction of its range (default 0.05), so a sticking valve's hunting
     /// does not count as the test's reversals.
     pub command_reversal_frac: f64,
-    /// Low speed: |vel| < this fraction of max |vel| (default 0.05).
+    /// Low speed: |vel| < this fraction of the axis's velocity limit
+    /// (default 0.05).
     pub low_speed_frac: f64,
-    /// High speed: |vel| > this fraction of max |vel| (default 0.5).
+    /// High speed: |vel| > this fraction of the axis's velocity limit
+    /// (default 0.5).
     pub high_speed_frac: f64,
     /// Drive saturation: |drive| ≥ this fraction of the drive limit
     /// (default 0.98).
@@ -326,6 +346,7 @@ impl Default for ValidateOptions {
             near_zero_velocity_frac: 0.02,
             reversal_hysteresis_frac: 0.02,
             reversal_window_s: 0.02,
+            reversal_window_gap_frac: 0.25,
             pressure_near_supply_frac: 0.8,
             null_region_frac: 0.05,
             command_reversal_frac: 0.05,
@@ -517,6 +538,16 @@ fn check_options(o: &ValidateOptions) -> Result<()> {
     )?;
     check_frac("reversal_window_s", o.reversal_window_s, 0.0, 1e9)?;
     check_frac(
+        "reversal_window_gap_frac",
+        o.reversal_window_gap_frac,
+        0.0,
+        0.5,
+    )?;
+    check_frac("null_region_frac", o.null_region_frac, 0.0, 1.0)?;
+    check_frac("command_reversal_frac", o.command_reversal_frac, 0.0, 1.0)?;
+    check_frac("low_speed_frac", o.low_speed_frac, 0.0, 10.0)?;
+    check_frac("high_speed_frac", o.high_speed_frac, 0.0, 10.0)?;
+    check_frac(
         "pressure_near_supply_frac",
         o.pressure_near_supply_frac,
         0.0,
@@ -575,6 +606,13 @@ pub fn validate(v: &ValidationInput, opts: &ValidateOptions) -> Result<Subsystem
     }
     if r.drive_v.is_some() {
         check_frac("drive_limit_v", r.drive_limit_v, 0.0, 1e6)?;
+    }
+    if r.vel_deg_s.is_some() && !(r.vel_limit_deg_s.is_finite() && r.vel_limit_deg_s >= 0.0) {
+        return Err(AnalysisError::InvalidOption {
+            name: "vel_limit_deg_s",
+            value: r.vel_limit_deg_s,
+            expected: "finite and >= 0 (0: the run's largest |velocity|)",
+        });
     }
     if n <= 2 * opts.max_lag {
         return Err(AnalysisError::TooShort {
@@ -760,9 +798,16 @@ fn regime_masks(
         // A signal at zero throughout is below every level.
         x.iter().map(|y| y.abs() < frac * m || m == 0.0).collect()
     };
+    let speed_ref = |x: &[f64]| -> f64 {
+        if r.vel_limit_deg_s > 0.0 {
+            r.vel_limit_deg_s
+        } else {
+            vmax(x)
+        }
+    };
     let reversals = |x: &[f64]| -> Vec<bool> {
         let rev = reversal_times_s(t, x, o.reversal_hysteresis_frac * vmax(x));
-        windows_mask(t, &rev, o.reversal_window_s, o.reversal_window_s)
+        reversal_windows_mask(t, &rev, o)
     };
     let masks = r
         .set
@@ -787,10 +832,14 @@ fn regime_masks(
             };
             let m = match name {
                 NEAR_ZERO_VELOCITY => below(x, o.near_zero_velocity_frac),
-                LOW_SPEED => below(x, o.low_speed_frac),
+                // Speeds of the axis: fractions of its velocity limit.
+                LOW_SPEED => {
+                    let thr = o.low_speed_frac * speed_ref(x);
+                    x.iter().map(|y| y.abs() < thr || thr == 0.0).collect()
+                }
                 HIGH_SPEED => {
-                    let m = vmax(x);
-                    x.iter().map(|y| y.abs() > o.high_speed_frac * m).collect()
+                    let thr = o.high_speed_frac * speed_ref(x);
+                    x.iter().map(|y| y.abs() > thr && thr > 0.0).collect()
                 }
                 VELOCITY_REVERSAL => reversals(x),
                 // The command turns back by more than a share of its range
@@ -801,7 +850,7 @@ fn regime_masks(
                         .iter()
                         .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
                     let turns = turning_times_s(t, x, o.command_reversal_frac * (hi - lo));
-                    windows_mask(t, &turns, o.reversal_window_s, o.reversal_window_s)
+                    reversal_windows_mask(t, &turns, o)
                 }
                 NULL_REGION => below(x, o.null_region_frac),
                 PRESSURE_NEAR_SUPPLY => {
@@ -962,6 +1011,32 @@ fn reversal_times_s(t: &[f64], vel: &[f64], h: f64) -> Vec<f64> {
 
 /// Samples with `tc − before ≤ t ≤ tc + after` for some centre `tc`
 /// (`centres` sorted).
+/// The samples within ±[`ValidateOptions::reversal_window_s`] of each
+/// reversal (`centres`, increasing), each side cut to
+/// [`ValidateOptions::reversal_window_gap_frac`] of the gap to the
+/// neighbouring reversal: reversals closer than the window (a multisine's
+/// velocity, a hunting valve's command) then leave part of the time between
+/// them out of the regime instead of merging into all of it, where no
+/// residual could sit more than the regime's time explains.
+fn reversal_windows_mask(t: &[f64], centres: &[f64], o: &ValidateOptions) -> Vec<bool> {
+    let (half_s, frac) = (o.reversal_window_s, o.reversal_window_gap_frac);
+    let mut m = vec![false; t.len()];
+    for (i, &c) in centres.iter().enumerate() {
+        let before = i
+            .checked_sub(1)
+            .map_or(half_s, |j| half_s.min(frac * (c - centres[j])));
+        let after = centres
+            .get(i + 1)
+            .map_or(half_s, |&d| half_s.min(frac * (d - c)));
+        let lo = t.partition_point(|&x| x < c - before);
+        let hi = t.partition_point(|&x| x <= c + after);
+        for b in &mut m[lo..hi] {
+            *b = true;
+        }
+    }
+    m
+}
+
 fn windows_mask(t: &[f64], centres: &[f64], before_s: f64, after_s: f64) -> Vec<bool> {
     let mut m = vec![false; t.len()];
     for &c in centres {

@@ -204,16 +204,17 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 /// instead, a run with a large residual lent its own layout of regimes to
 /// the pool, and `other` led (+0.059 against the null region's +0.051,
 /// ignored as a known failure from issue 11 to issue 10's power-law stop).
-/// Measured 2026-12-22: null region +0.049, `other` +0.042; the ±20 ms
-/// command-reversal windows cover 44 % of the time (the sticking valve's
-/// loop hunts: 42 turns in the 1 Hz sine's 3 s, 6 clean) and hold less
-/// than that (−0.057). Clean: `other` +0.008 at most. The 0.04 and 0.02
-/// bars date from before the change (`cargo run --release -p
-/// fmscope-tests --example regime_probe`). The null region's lead over
-/// `other` (0.007) is the size of the shift that once flipped them with
-/// another noise stream: this case locates the stiction only just; the
-/// independent generator's stictions, at the command reversals by +0.27
-/// and +0.34, are the firmer check
+/// Measured 2026-12-23 (`cargo run --release -p fmscope-tests --example
+/// regime_probe`): null region +0.049, `other` +0.003. The sticking
+/// valve's loop hunts (42 turns in the 1 Hz sine's 3 s, 6 clean); the
+/// ±20 ms command-reversal windows, each side now at most a quarter of the
+/// gap to the next turn (`ValidateOptions::reversal_window_gap_frac`),
+/// cover 34 % of the time and hold less than that (−0.023). Before that
+/// cap the windows covered 55 % and `other` came within 0.007 of the null
+/// region (+0.042), the size of the shift that once flipped them with
+/// another noise stream; now it trails by 0.046. Clean: `other` +0.008 at
+/// most. The 0.04 and 0.02 bars date from before either change. The
+/// independent generator's stictions are the firmer check
 /// (`val_indep_valve_regimes_locate_the_stictions_and_not_the_controls`).
 #[test]
 fn val_validation_locates_a_missing_valve_stiction() {

@@ -421,55 +421,119 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
     assert!(d.ranking[0].significant);
 }
 
+/// The pooled regimes of `sub` on the held-out runs of the independent
+/// case `seed`, the engineer's baseline (fitted without the effect).
+fn indep_regimes(
+    seed: u64,
+    sub: fmscope_analysis::fit::Subsystem,
+) -> (IndepCase, Vec<fmscope_analysis::model_check::PooledRegime>) {
+    use fmscope_analysis::validate::ValidateOptions;
+    let case = indep_cases()
+        .into_iter()
+        .find(|c| c.seed == seed)
+        .expect("the case");
+    let (m, _, held) = indep_effect_case(&case);
+    let c = check_model(&m, &held, &[sub], &ValidateOptions::default())
+        .expect("the subsystem is checked");
+    let regimes = c.subsystems[0].worst_regimes.clone();
+    for r in &regimes {
+        eprintln!(
+            "{} {}: {:<22} excess {:+.3} (energy {:.3}, expected {:.3}, time {:.3})",
+            case.form,
+            case.label,
+            r.regime,
+            r.excess_share,
+            r.energy_share,
+            r.expected_share,
+            r.time_share
+        );
+    }
+    (case, regimes)
+}
+
 /// Where the valve fails, in its own terms, on data fmscope did not write:
-/// the engineer's baseline (no stiction) on the held-out runs of the
-/// generator's Choudhury and Kano stictions at S = 0.025 puts the valve's
-/// residual at the spool command's reversals, where the map holds the
-/// valve, and `other` holds less than its time explains; on the two
+/// the engineer's baseline (no stiction) on the held-out runs of each of
+/// the generator's four stictions puts the valve's residual in a
+/// stiction's regime (the spool command's reversals, where the map holds
+/// the valve, or the null region, its stick band), never in `other`; at
+/// S = 0.025 and on the hunting Kano valve (S = 0.045) at the command
+/// reversals, 4 %-points beyond what their time explains; on the two
 /// controls no regime holds 3 %-points more than its time explains.
-/// Measured 2026-12-22 (`cargo run --release -p fmscope-tests --example
-/// regime_probe`): command reversals +0.268 and +0.335 (half the time),
-/// `other` −0.230 and −0.298; controls at most +0.012. Before the excess
-/// was read against each run's own time (`PooledRegime::expected_share`)
-/// `other` led the Choudhury case (+0.19) and even the control (+0.55): the
-/// multisine's large residual lent its layout of regimes to the pool. Not
-/// located: the Kano S = 0.045 valve hunts, its command within 20 ms of a
-/// turn 98 % of the time, so no regime of the command can hold more than
-/// its time (`other` +0.018 on under 0.5 % of the samples leads there).
+///
+/// Measured 2026-12-23 (`cargo run --release -p fmscope-tests --example
+/// regime_probe`): command reversals +0.134 (Choudhury 0.025), +0.205
+/// (Kano 0.025), +0.056 (Kano 0.045); Choudhury 0.033 null region +0.018
+/// with `other` +0.000 next (a thin lead, not asserted beyond its
+/// ranking); controls at most +0.012. The hunting valves were not located
+/// while the ±20 ms reversal windows merged across their turns (the Kano
+/// 0.045 command within 20 ms of a turn 98 % of the time, `other` +0.018
+/// on under 0.5 % of the samples led); each side of a window is now at
+/// most a quarter of the gap to the next turn
+/// (`ValidateOptions::reversal_window_gap_frac`), which also took the
+/// S = 0.025 leads from +0.268 and +0.335 to the figures above (their
+/// windows were half the time, now 28 %). Before the excess was read
+/// against each run's own time (`PooledRegime::expected_share`) `other`
+/// led the Choudhury case (+0.19) and even the control (+0.55).
 #[test]
 fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
     use fmscope_analysis::fit::Subsystem;
-    use fmscope_analysis::validate::{COMMAND_REVERSAL, OTHER, ValidateOptions};
-    for seed in [103, 105, 121, 122] {
-        let case = indep_cases()
-            .into_iter()
-            .find(|c| c.seed == seed)
-            .expect("the case");
-        let (m, _, held) = indep_effect_case(&case);
-        let c = check_model(&m, &held, &[Subsystem::Valve], &ValidateOptions::default())
-            .expect("the valve is checked");
-        let regimes = &c.subsystems[0].worst_regimes;
-        for r in regimes {
-            eprintln!(
-                "{} {}: {:<22} excess {:+.3} (energy {:.3}, expected {:.3}, time {:.3})",
-                case.form,
-                case.label,
-                r.regime,
-                r.excess_share,
-                r.energy_share,
-                r.expected_share,
-                r.time_share
-            );
-        }
+    use fmscope_analysis::validate::{COMMAND_REVERSAL, NULL_REGION, OTHER};
+    for seed in [103, 104, 105, 106, 121, 122] {
+        let (case, regimes) = indep_regimes(seed, Subsystem::Valve);
         let top = &regimes[0];
-        if case.expected.is_some() {
-            assert_eq!(top.regime, COMMAND_REVERSAL, "{}: {regimes:?}", case.label);
-            assert!(top.excess_share > 0.15, "{}: {top:?}", case.label);
-            let other = regimes.iter().find(|r| r.regime == OTHER).expect("other");
-            assert!(other.excess_share < 0.0, "{}: {other:?}", case.label);
-        } else {
+        if case.expected.is_none() {
             assert!(top.excess_share < 0.03, "{}: {top:?}", case.label);
+            continue;
         }
+        assert!(
+            [COMMAND_REVERSAL, NULL_REGION].contains(&top.regime),
+            "{}: {regimes:?}",
+            case.label
+        );
+        assert_ne!(top.regime, OTHER);
+        if seed != 104 {
+            assert_eq!(top.regime, COMMAND_REVERSAL, "{}: {regimes:?}", case.label);
+            assert!(top.excess_share > 0.04, "{}: {top:?}", case.label);
+        }
+    }
+}
+
+/// Where the load fails, in its own terms, on data fmscope did not write:
+/// the engineer's baseline (no friction: its viscous coefficient and
+/// inertia bent to absorb the generator's tanh and LuGre frictions, at
+/// two levels each) on the held-out runs puts the load's rate residual at
+/// high speed, where the bent viscous term is furthest from the truth
+/// (the step's slew at the velocity limit), 9 %-points beyond what its
+/// time explains, and never in `other`; on the two controls no regime
+/// holds 3 %-points more than its time explains.
+///
+/// The speeds are the axis's, fractions of its velocity limit
+/// (`RegimeSignals::vel_limit_deg_s`, 450 deg/s here). Measured 2026-12-23
+/// (`cargo run --release -p fmscope-tests --example load_regime_probe`):
+/// high speed +0.186, +0.264 (tanh), +0.187, +0.265 (LuGre) on 1 % of the
+/// samples; controls at most +0.009. Before, the speeds were fractions of
+/// each run's own largest |velocity|, and the 1 Hz sine's residual (at
+/// 1–10 deg/s, the generator's Stribeck band, but 5–50 % of that slow
+/// run's peak) put `other` first for the tanh friction (+0.153, +0.130).
+/// The resonances (95 and 160 Hz) are not asserted: their locus is the
+/// residual's frequency band, not a speed (high speed +0.111 and `other`
+/// +0.062 lead).
+#[test]
+fn val_indep_load_regimes_locate_the_frictions_and_not_the_controls() {
+    use fmscope_analysis::fit::Subsystem;
+    use fmscope_analysis::validate::{HIGH_SPEED, OTHER};
+    for seed in [107, 108, 109, 110, 121, 122] {
+        let (case, regimes) = indep_regimes(seed, Subsystem::Load);
+        let top = &regimes[0];
+        if case.expected.is_none() {
+            assert!(top.excess_share < 0.03, "{}: {top:?}", case.label);
+            continue;
+        }
+        assert_eq!(case.expected, Some("load_friction"));
+        assert_eq!(top.regime, HIGH_SPEED, "{}: {regimes:?}", case.label);
+        assert!(top.excess_share > 0.09, "{}: {top:?}", case.label);
+        let other = regimes.iter().find(|r| r.regime == OTHER).expect("other");
+        assert!(other.excess_share < 0.02, "{}: {other:?}", case.label);
     }
 }
 
