@@ -1195,10 +1195,15 @@ fn unexplained(
         if score.error <= opts.max_adequate_error {
             continue;
         }
+        // A candidate scored with the baseline on fewer runs than the
+        // baseline's own score (`on_common_runs`: one of them could not be
+        // simulated on a run) is read by its cut on those runs, applied to
+        // the baseline's error on all of them: its error on the common runs
+        // alone would compare two different sets.
         let best = ranking
             .iter()
             .filter(|r| r.subsystem == sub.name())
-            .map(|r| r.error_after)
+            .map(|r| on_the_baselines_runs(r, score.error))
             .fold(score.error, f64::min);
         if best <= opts.max_adequate_error {
             continue;
@@ -1219,6 +1224,18 @@ fn unexplained(
         });
     }
     out
+}
+
+/// A candidate's held-out error after, on the runs the baseline's
+/// `baseline_error` was scored on: `error_after` when the candidate was
+/// scored against that very score, else its relative cut applied to it.
+fn on_the_baselines_runs(r: &Ranked, baseline_error: f64) -> f64 {
+    let same = (r.error_before - baseline_error).abs() <= 1e-12 * baseline_error.abs();
+    if same || r.error_before <= 0.0 {
+        r.error_after
+    } else {
+        r.error_after * baseline_error / r.error_before
+    }
 }
 
 fn verdict(
@@ -1444,6 +1461,33 @@ mod tests {
             ),
             "{why}"
         );
+    }
+
+    /// A candidate scored on the common runs only (the baseline on all of
+    /// them at 0.30, both on the common ones at 0.10 → 0.04: a 60 % cut)
+    /// does not fix the subsystem by its 0.04 on fewer runs: read on the
+    /// baseline's runs it reaches 0.12, above the 0.05 bar. The same
+    /// candidate scored on the baseline's own runs reaches its own 0.04.
+    #[test]
+    fn a_candidate_on_fewer_runs_is_read_on_the_baselines_runs() {
+        let o = DiagnoseOptions::default();
+        let baseline_score = Score {
+            error: 0.3,
+            regimes: vec![("null_region", 0.1, 0.2, 0.1)],
+            total_energy: 1.0,
+            skipped: Vec::new(),
+        };
+        let baseline = vec![(Subsystem::Valve, Ok((baseline_score, 0.0, 0.0, None)))];
+        let mut r = ranked("valve_stiction", 60.0, false);
+        r.error_before = 0.10;
+        r.error_after = 0.04;
+        assert!((on_the_baselines_runs(&r, 0.3) - 0.12).abs() < 1e-12);
+        let u = unexplained(&baseline, std::slice::from_ref(&r), &o);
+        assert_eq!(u.len(), 1, "{u:?}");
+        assert!((u[0].best_candidate_error - 0.12).abs() < 1e-12, "{u:?}");
+        assert_eq!(u[0].regime, "null_region");
+        r.error_before = 0.3;
+        assert!(unexplained(&baseline, &[r], &o).is_empty());
     }
 
     /// The improvement sits where it removes more energy than the regime's
