@@ -406,7 +406,12 @@ fn inv_close_reversals_cover_half_their_time_not_all_of_it() {
     let fs = 1000.0;
     let n = 2000;
     let t = time_grid(n, fs);
-    let vel: Vec<f64> = t.iter().map(|t| 100.0 * (TWO_PI * 25.0 * t).sin()).collect();
+    // Half a sample late, so that every zero crossing, and every window's
+    // edge, falls midway between two samples.
+    let vel: Vec<f64> = t
+        .iter()
+        .map(|t| 100.0 * (TWO_PI * 25.0 * (t + 0.5 / fs)).sin())
+        .collect();
     let noise = Noise::new(5).vec(n, 0.01);
     // The error where |vel| < 70 % of its peak: within ±4.9 ms of a reversal.
     let p: Vec<f64> = (0..n)
@@ -431,8 +436,10 @@ fn inv_close_reversals_cover_half_their_time_not_all_of_it() {
         (r.time_share, r.energy_share - r.time_share)
     };
     let (time, excess) = rev(0.25);
-    // 11 samples of each 20 (±5 ms about a crossing on the 1 ms grid).
-    assert!((time - 0.5).abs() < 0.06, "{time}");
+    // 10 samples of each 20 (±5 ms about a crossing midway between two
+    // samples); the first and last windows keep their whole 20 ms outer
+    // side (about 30 samples more of 2000).
+    assert!((time - 0.5).abs() < 0.025, "{time}");
     assert!(excess > 0.3, "the reversals' error shows: {excess}");
     let (time, excess) = rev(0.5);
     assert!(time > 0.99, "{time}");

@@ -4,7 +4,7 @@ use fmscope_analysis::AnalysisError;
 use fmscope_analysis::fit::{RunData, SUBSYSTEMS, Subsystem};
 use fmscope_analysis::frf::SpecInputs;
 use fmscope_analysis::metric::Metric;
-use fmscope_analysis::model_check::check_run;
+use fmscope_analysis::model_check::{axis_speed_deg_s, check_run_at_speed};
 use fmscope_analysis::report::{ReportOptions, RunReport, RunSignals, analyse_run};
 use fmscope_analysis::validate::{OTHER, REGIMES, SubsystemValidation, ValidateOptions};
 use fmscope_plant::Model;
@@ -211,12 +211,14 @@ fn simulate(
     runs: &[RunData],
     opts: &SceneOptions,
 ) -> ModelResults {
+    // The load's speeds labelled alike in every run, as `check_model` does.
+    let speed = axis_speed_deg_s(model, runs);
     runs.iter()
         .map(|run| {
             opts.subsystems
                 .iter()
                 .map(|&sub| {
-                    let checked = check_run(model, sub, run, &opts.validate).map_err(|e| {
+                    let checked = check_run_at_speed(model, sub, run, speed, &opts.validate).map_err(|e| {
                         match e {
                             // Say what the subsystem needs when a signal is missing.
                             AnalysisError::MissingChannel { .. } => format!(

@@ -127,7 +127,10 @@ pub struct Unexplained {
     pub subsystem: &'static str,
     /// The baseline's held-out error beyond the noise (module doc).
     pub error: f64,
-    /// The lowest error any candidate of this subsystem reached.
+    /// The lowest error any candidate of this subsystem reached, on the
+    /// baseline's runs: a candidate scored with the baseline on fewer runs
+    /// (one of them could not be simulated on the others) counts by its cut
+    /// there, applied to the baseline's error.
     pub best_candidate_error: f64,
     /// The regime holding the most residual energy beyond its expected
     /// share (its time in each run; `other` when none does).
@@ -1229,10 +1232,14 @@ fn unexplained(
 /// A candidate's held-out error after, on the runs the baseline's
 /// `baseline_error` was scored on: `error_after` when the candidate was
 /// scored against that very score, else its relative cut applied to it.
+/// A baseline without error on the common runs failed only on a run left
+/// out there: the candidate's cut says nothing of it, and the baseline's
+/// error stands.
 fn on_the_baselines_runs(r: &Ranked, baseline_error: f64) -> f64 {
-    let same = (r.error_before - baseline_error).abs() <= 1e-12 * baseline_error.abs();
-    if same || r.error_before <= 0.0 {
+    if r.error_before == baseline_error {
         r.error_after
+    } else if r.error_before <= 0.0 {
+        baseline_error
     } else {
         r.error_after * baseline_error / r.error_before
     }
@@ -1486,7 +1493,12 @@ mod tests {
         assert_eq!(u.len(), 1, "{u:?}");
         assert!((u[0].best_candidate_error - 0.12).abs() < 1e-12, "{u:?}");
         assert_eq!(u[0].regime, "null_region");
+        // A baseline exact on the common runs failed on the run left out.
+        r.error_before = 0.0;
+        r.error_after = 0.0;
+        assert_eq!(on_the_baselines_runs(&r, 0.3), 0.3);
         r.error_before = 0.3;
+        r.error_after = 0.04;
         assert!(unexplained(&baseline, &[r], &o).is_empty());
     }
 

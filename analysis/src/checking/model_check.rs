@@ -163,13 +163,50 @@ pub struct ModelCheck {
     pub subsystems: Vec<SubsystemCheck>,
 }
 
+/// The axis's speed [deg/s] that the load's `low_speed` and `high_speed`
+/// regimes are fractions of ([`RegimeSignals::vel_limit_deg_s`]): the
+/// model's velocity limit (its command limiter's, when enabled), or the
+/// largest |rate| that `runs` reach (the zero-phase derivative of `pos`)
+/// when that is lower: a limiter left at its default on a slow axis (EMPS
+/// peaks at 8 deg/s against the default 500) or switched off says nothing
+/// of the axis's speeds, and the runs together are then its envelope.
+/// 0 when no run has `pos` (each run's own peak is then used).
+pub fn axis_speed_deg_s(model: &Model, runs: &[RunData]) -> f64 {
+    let peak = runs
+        .iter()
+        .filter_map(|run| {
+            let pos = run.get("pos")?;
+            let n = run.t.len();
+            let span = run.t.last()? - run.t.first()?;
+            if n < 2 || span.is_nan() || span <= 0.0 {
+                return None;
+            }
+            let fs = (n - 1) as f64 / span;
+            Some(
+                zero_phase_rate(pos, fs)
+                    .iter()
+                    .fold(0.0f64, |m, v| if v.is_finite() { m.max(v.abs()) } else { m }),
+            )
+        })
+        .fold(0.0f64, f64::max);
+    let limit = model.limiter.vel_limit_deg_s;
+    if model.limiter.enabled && limit.is_finite() && limit > 0.0 {
+        limit.min(peak)
+    } else {
+        peak
+    }
+}
+
 /// One subsystem on one run: each output the subsystem predicts
 /// ([`predict`]: the simulation from the run's measured inputs) with its
 /// validation, or why that output could not be validated. The regimes are
 /// labelled from the run's measured rate (the zero-phase derivative of `pos`),
-/// `dp`, `drive` and `demand_pos`, with the model's supply pressure, drive
-/// limit and velocity limit. This is the per-run part of [`check_model`], for callers that need
-/// the simulated traces themselves (plots, a viewer).
+/// `dp`, `drive` and `demand_pos`, with the model's supply pressure and
+/// drive limit, and the load's speeds as fractions of
+/// [`axis_speed_deg_s`] of this run alone. This is the per-run part of
+/// [`check_model`], for callers that need the simulated traces themselves
+/// (plots, a viewer); [`check_run_at_speed`] labels the speeds of several
+/// runs alike, as [`check_model`] does.
 ///
 /// Errors: those of [`predict`] (a missing signal names it; a run the
 /// subsystem cannot be driven by says why).
@@ -177,6 +214,19 @@ pub fn check_run(
     model: &Model,
     sub: Subsystem,
     run: &RunData,
+    opts: &ValidateOptions,
+) -> Result<Vec<(Prediction, Result<SubsystemValidation>)>> {
+    let speed = axis_speed_deg_s(model, std::slice::from_ref(run));
+    check_run_at_speed(model, sub, run, speed, opts)
+}
+
+/// [`check_run`] with the load's speeds as fractions of `axis_speed_deg_s`
+/// (of the whole set of runs: [`axis_speed_deg_s`]; 0 = this run's peak).
+pub fn check_run_at_speed(
+    model: &Model,
+    sub: Subsystem,
+    run: &RunData,
+    axis_speed_deg_s: f64,
     opts: &ValidateOptions,
 ) -> Result<Vec<(Prediction, Result<SubsystemValidation>)>> {
     let preds = predict(model, sub, run)?;
@@ -204,7 +254,7 @@ pub fn check_run(
         },
         supply_pressure_bar: model.actuator.supply_pressure_bar,
         drive_limit_v: model.controller.drive_limit_v,
-        vel_limit_deg_s: model.limiter.vel_limit_deg_s,
+        vel_limit_deg_s: axis_speed_deg_s,
     };
     Ok(preds
         .into_iter()
@@ -225,7 +275,9 @@ pub fn check_run(
         .collect())
 }
 
-/// Check `model` on `runs` for the given subsystems (all four when empty).
+/// Check `model` on `runs` for the given subsystems (all four when empty),
+/// the load's speeds labelled alike in every run ([`axis_speed_deg_s`] of
+/// all of them).
 pub fn check_model(
     model: &Model,
     runs: &[RunData],
@@ -238,12 +290,14 @@ pub fn check_model(
         subsystems.to_vec()
     };
     let fitted = &model.fit.fitted_on;
+    // One speed scale for every run: a slow sine is slow on this axis.
+    let speed = axis_speed_deg_s(model, runs);
     let mut out = Vec::new();
     for sub in subs {
         let mut checks = Vec::new();
         let mut skipped = Vec::new();
         for run in runs {
-            let checked = match check_run(model, sub, run, opts) {
+            let checked = match check_run_at_speed(model, sub, run, speed, opts) {
                 Ok(c) => c,
                 Err(e) => {
                     skipped.push((run.name.clone(), e.to_string()));
@@ -444,7 +498,8 @@ impl std::fmt::Display for ModelCheck {
 
 #[cfg(test)]
 mod tests {
-    use super::{PooledRun, pool_regimes};
+    use super::{PooledRun, RunData, axis_speed_deg_s, pool_regimes};
+    use fmscope_plant::Model;
     use crate::validate::RegimeShare;
 
     fn share(regime: &'static str, energy_share: f64, time_share: f64) -> RegimeShare {
@@ -462,6 +517,39 @@ mod tests {
     /// pooled samples, half, it would read +0.24); a regime with twice
     /// its time's share in the big run shows the excess. One run alone:
     /// the expected share is its time share.
+    /// The axis's speed: the limiter's velocity limit when the runs reach
+    /// it, the runs' largest rate when they stay below it (a default limit
+    /// on a slow axis) or when the limiter is off; one run's slowness does
+    /// not lower it while another run is fast.
+    #[test]
+    fn the_axis_speed_is_the_limit_or_the_runs_envelope() {
+        let sine = |name: &str, peak_deg_s: f64| {
+            let fs = 1000.0;
+            let t: Vec<f64> = (0..2000).map(|i| i as f64 / fs).collect();
+            let w = 2.0 * std::f64::consts::PI;
+            let pos = t.iter().map(|t| peak_deg_s / w * (w * t).sin()).collect();
+            RunData {
+                name: name.into(),
+                test: String::new(),
+                t,
+                signals: [("pos".to_string(), pos)].into_iter().collect(),
+            }
+        };
+        let mut m = Model::default_with("pressure_rate", &[]).expect("the default model");
+        m.limiter.vel_limit_deg_s = 500.0;
+        let slow = [sine("slow", 8.0)];
+        let both = [sine("slow", 8.0), sine("fast", 650.0)];
+        let v = axis_speed_deg_s(&m, &slow);
+        // The zero-phase rate of a 1 Hz sine: its peak within 1.25 %
+        // (measured +0.7 %, at the run's ends).
+        assert!((v - 8.0).abs() < 0.1, "{v}");
+        assert_eq!(axis_speed_deg_s(&m, &both), 500.0);
+        m.limiter.enabled = false;
+        let v = axis_speed_deg_s(&m, &both);
+        assert!((v - 650.0).abs() < 650.0 * 0.0125, "{v}");
+        assert_eq!(axis_speed_deg_s(&m, &[]), 0.0);
+    }
+
     #[test]
     fn the_excess_is_read_against_each_runs_own_time() {
         let big = [share("null_region", 0.8, 0.8), share("other", 0.2, 0.2)];

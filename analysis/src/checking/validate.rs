@@ -172,7 +172,8 @@ impl RegimeSet {
 /// reason).
 #[derive(Debug, Clone, Copy)]
 pub struct RegimeSignals<'a> {
-    /// Measured rate \[deg/s\]: near-zero velocity and velocity reversal.
+    /// Measured rate \[deg/s\]: near-zero velocity, velocity reversal, and
+    /// the load's low and high speed.
     pub vel_deg_s: Option<&'a [f64]>,
     /// Measured differential pressure \[bar\]: pressure near supply.
     pub dp_bar: Option<&'a [f64]>,
@@ -201,8 +202,9 @@ pub struct RegimeSignals<'a> {
 }
 
 impl RegimeSignals<'_> {
-    /// No regime signal (every sample counts as [`OTHER`]); Ps = 210 bar and
-    /// a 10 V drive limit, unused until a signal is set.
+    /// No regime signal (every sample counts as [`OTHER`]); Ps = 210 bar, a
+    /// 10 V drive limit and no velocity limit (0: each run's own peak),
+    /// unused until a signal is set.
     pub fn none() -> Self {
         RegimeSignals {
             vel_deg_s: None,
@@ -547,6 +549,13 @@ fn check_options(o: &ValidateOptions) -> Result<()> {
     check_frac("command_reversal_frac", o.command_reversal_frac, 0.0, 1.0)?;
     check_frac("low_speed_frac", o.low_speed_frac, 0.0, 10.0)?;
     check_frac("high_speed_frac", o.high_speed_frac, 0.0, 10.0)?;
+    if o.low_speed_frac >= o.high_speed_frac {
+        return Err(AnalysisError::InvalidOption {
+            name: "low_speed_frac",
+            value: o.low_speed_frac,
+            expected: "below high_speed_frac",
+        });
+    }
     check_frac(
         "pressure_near_supply_frac",
         o.pressure_near_supply_frac,
@@ -574,8 +583,10 @@ fn check_options(o: &ValidateOptions) -> Result<()> {
 ///
 /// Errors: any slice empty, of another length than `t`, non-finite or beyond
 /// ±1e12; `t` not strictly increasing or not uniform; no more than
-/// `2 · max_lag` samples; an option out of range; Ps or the drive limit not
-/// finite and positive while its signal is given.
+/// `2 · max_lag` samples; an option out of range (or `low_speed_frac` not
+/// below `high_speed_frac`); Ps or the drive limit not finite and positive
+/// while its signal is given; the velocity limit not finite and ≥ 0 while
+/// the velocity is given.
 pub fn validate(v: &ValidationInput, opts: &ValidateOptions) -> Result<SubsystemValidation> {
     check_options(opts)?;
     let fs_hz = sample_rate_hz(v.t)?;
@@ -1009,8 +1020,6 @@ fn reversal_times_s(t: &[f64], vel: &[f64], h: f64) -> Vec<f64> {
     out
 }
 
-/// Samples with `tc − before ≤ t ≤ tc + after` for some centre `tc`
-/// (`centres` sorted).
 /// The samples within ±[`ValidateOptions::reversal_window_s`] of each
 /// reversal (`centres`, increasing), each side cut to
 /// [`ValidateOptions::reversal_window_gap_frac`] of the gap to the
@@ -1028,25 +1037,28 @@ fn reversal_windows_mask(t: &[f64], centres: &[f64], o: &ValidateOptions) -> Vec
         let after = centres
             .get(i + 1)
             .map_or(half_s, |&d| half_s.min(frac * (d - c)));
-        let lo = t.partition_point(|&x| x < c - before);
-        let hi = t.partition_point(|&x| x <= c + after);
-        for b in &mut m[lo..hi] {
-            *b = true;
-        }
+        mark(&mut m, t, c - before, c + after);
     }
     m
 }
 
+/// Samples with `tc − before ≤ t ≤ tc + after` for some centre `tc`
+/// (`centres` sorted).
 fn windows_mask(t: &[f64], centres: &[f64], before_s: f64, after_s: f64) -> Vec<bool> {
     let mut m = vec![false; t.len()];
     for &c in centres {
-        let lo = t.partition_point(|&x| x < c - before_s);
-        let hi = t.partition_point(|&x| x <= c + after_s);
-        for b in &mut m[lo..hi] {
-            *b = true;
-        }
+        mark(&mut m, t, c - before_s, c + after_s);
     }
     m
+}
+
+/// Sets the samples of `t` (increasing) in `[from, to]`.
+fn mark(m: &mut [bool], t: &[f64], from: f64, to: f64) {
+    let lo = t.partition_point(|&x| x < from);
+    let hi = t.partition_point(|&x| x <= to);
+    for b in &mut m[lo..hi.max(lo)] {
+        *b = true;
+    }
 }
 
 fn regime_shares(

@@ -210,7 +210,7 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 /// ±20 ms command-reversal windows, each side now at most a quarter of the
 /// gap to the next turn (`ValidateOptions::reversal_window_gap_frac`),
 /// cover 34 % of the time and hold less than that (−0.023). Before that
-/// cap the windows covered 55 % and `other` came within 0.007 of the null
+/// cap the windows covered 44 % and `other` came within 0.007 of the null
 /// region (+0.042), the size of the shift that once flipped them with
 /// another noise stream; now it trails by 0.046. Clean: `other` +0.008 at
 /// most. The 0.04 and 0.02 bars date from before either change. The

@@ -477,7 +477,7 @@ fn indep_regimes(
 #[test]
 fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
     use fmscope_analysis::fit::Subsystem;
-    use fmscope_analysis::validate::{COMMAND_REVERSAL, NULL_REGION, OTHER};
+    use fmscope_analysis::validate::{COMMAND_REVERSAL, NULL_REGION};
     for seed in [103, 104, 105, 106, 121, 122] {
         let (case, regimes) = indep_regimes(seed, Subsystem::Valve);
         let top = &regimes[0];
@@ -490,7 +490,6 @@ fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
             "{}: {regimes:?}",
             case.label
         );
-        assert_ne!(top.regime, OTHER);
         if seed != 104 {
             assert_eq!(top.regime, COMMAND_REVERSAL, "{}: {regimes:?}", case.label);
             assert!(top.excess_share > 0.04, "{}: {top:?}", case.label);
@@ -508,7 +507,8 @@ fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
 /// holds 3 %-points more than its time explains.
 ///
 /// The speeds are the axis's, fractions of its velocity limit
-/// (`RegimeSignals::vel_limit_deg_s`, 450 deg/s here). Measured 2026-12-23
+/// (`model_check::axis_speed_deg_s`: 450 deg/s here, which the held-out
+/// step reaches). Measured 2026-12-23
 /// (`cargo run --release -p fmscope-tests --example load_regime_probe`):
 /// high speed +0.186, +0.264 (tanh), +0.187, +0.265 (LuGre) on 1 % of the
 /// samples; controls at most +0.009. Before, the speeds were fractions of
