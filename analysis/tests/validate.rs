@@ -714,8 +714,11 @@ fn inv_load_speeds_are_fractions_of_the_axis_velocity_limit() {
             vel_limit_deg_s: limit,
             ..RegimeSignals::none()
         };
-        let out = validate(&input(&t, &vel, &p, &vel, regimes), &ValidateOptions::default())
-            .unwrap();
+        let out = validate(
+            &input(&t, &vel, &p, &vel, regimes),
+            &ValidateOptions::default(),
+        )
+        .unwrap();
         let get = |name: &str| {
             let r = out.worst_regimes.iter().find(|s| s.regime == name).unwrap();
             (r.time_share, r.energy_share)

@@ -218,17 +218,18 @@ fn simulate(
             opts.subsystems
                 .iter()
                 .map(|&sub| {
-                    let checked = check_run_at_speed(model, sub, run, speed, &opts.validate).map_err(|e| {
-                        match e {
-                            // Say what the subsystem needs when a signal is missing.
-                            AnalysisError::MissingChannel { .. } => format!(
-                                "{e} (the {} subsystem needs {})",
-                                sub.name(),
-                                sub.required().join(", ")
-                            ),
-                            e => e.to_string(),
-                        }
-                    })?;
+                    let checked = check_run_at_speed(model, sub, run, speed, &opts.validate)
+                        .map_err(|e| {
+                            match e {
+                                // Say what the subsystem needs when a signal is missing.
+                                AnalysisError::MissingChannel { .. } => format!(
+                                    "{e} (the {} subsystem needs {})",
+                                    sub.name(),
+                                    sub.required().join(", ")
+                                ),
+                                e => e.to_string(),
+                            }
+                        })?;
                     Ok(checked
                         .into_iter()
                         .map(|(p, v)| {

@@ -182,11 +182,9 @@ pub fn axis_speed_deg_s(model: &Model, runs: &[RunData]) -> f64 {
                 return None;
             }
             let fs = (n - 1) as f64 / span;
-            Some(
-                zero_phase_rate(pos, fs)
-                    .iter()
-                    .fold(0.0f64, |m, v| if v.is_finite() { m.max(v.abs()) } else { m }),
-            )
+            Some(zero_phase_rate(pos, fs).iter().fold(0.0f64, |m, v| {
+                if v.is_finite() { m.max(v.abs()) } else { m }
+            }))
         })
         .fold(0.0f64, f64::max);
     let limit = model.limiter.vel_limit_deg_s;
@@ -499,8 +497,8 @@ impl std::fmt::Display for ModelCheck {
 #[cfg(test)]
 mod tests {
     use super::{PooledRun, RunData, axis_speed_deg_s, pool_regimes};
-    use fmscope_plant::Model;
     use crate::validate::RegimeShare;
+    use fmscope_plant::Model;
 
     fn share(regime: &'static str, energy_share: f64, time_share: f64) -> RegimeShare {
         RegimeShare {

@@ -521,34 +521,58 @@ fn check_options(o: &ValidateOptions) -> Result<()> {
             expected: ">= 1 sample",
         });
     }
-    check_frac("max_outside_frac", o.max_outside_frac, -1e-300, 1.0)?;
-    check_frac("family_alpha", o.family_alpha, 0.0, 1.0)?;
-    check_frac("band_k", o.band_k, 0.0, 1e6)?;
-    check_frac("merge_gap_s", o.merge_gap_s, -1e-300, 1e9)?;
-    check_frac("min_interval_s", o.min_interval_s, -1e-300, 1e9)?;
-    check_frac(
-        "near_zero_velocity_frac",
-        o.near_zero_velocity_frac,
-        0.0,
-        1.0,
-    )?;
-    check_frac(
-        "reversal_hysteresis_frac",
-        o.reversal_hysteresis_frac,
-        0.0,
-        1.0,
-    )?;
-    check_frac("reversal_window_s", o.reversal_window_s, 0.0, 1e9)?;
-    check_frac(
-        "reversal_window_gap_frac",
-        o.reversal_window_gap_frac,
-        0.0,
-        0.5,
-    )?;
-    check_frac("null_region_frac", o.null_region_frac, 0.0, 1.0)?;
-    check_frac("command_reversal_frac", o.command_reversal_frac, 0.0, 1.0)?;
-    check_frac("low_speed_frac", o.low_speed_frac, 0.0, 10.0)?;
-    check_frac("high_speed_frac", o.high_speed_frac, 0.0, 10.0)?;
+    // (name, value, open lower bound, upper bound)
+    for (name, v, lo_open, hi) in [
+        ("max_outside_frac", o.max_outside_frac, -1e-300, 1.0),
+        ("family_alpha", o.family_alpha, 0.0, 1.0),
+        ("band_k", o.band_k, 0.0, 1e6),
+        ("merge_gap_s", o.merge_gap_s, -1e-300, 1e9),
+        ("min_interval_s", o.min_interval_s, -1e-300, 1e9),
+        (
+            "near_zero_velocity_frac",
+            o.near_zero_velocity_frac,
+            0.0,
+            1.0,
+        ),
+        (
+            "reversal_hysteresis_frac",
+            o.reversal_hysteresis_frac,
+            0.0,
+            1.0,
+        ),
+        ("reversal_window_s", o.reversal_window_s, 0.0, 1e9),
+        (
+            "reversal_window_gap_frac",
+            o.reversal_window_gap_frac,
+            0.0,
+            0.5,
+        ),
+        ("null_region_frac", o.null_region_frac, 0.0, 1.0),
+        ("command_reversal_frac", o.command_reversal_frac, 0.0, 1.0),
+        ("low_speed_frac", o.low_speed_frac, 0.0, 10.0),
+        ("high_speed_frac", o.high_speed_frac, 0.0, 10.0),
+        (
+            "pressure_near_supply_frac",
+            o.pressure_near_supply_frac,
+            0.0,
+            10.0,
+        ),
+        ("drive_saturation_frac", o.drive_saturation_frac, 0.0, 10.0),
+        ("step_min_jump_deg", o.step_min_jump_deg, 0.0, 1e9),
+        ("step_transient_s", o.step_transient_s, 0.0, 1e9),
+        ("welch_segment_s", o.welch_segment_s, 0.0, 1e9),
+        (
+            "noise_floor_from_nyquist_frac",
+            o.noise_floor_from_nyquist_frac,
+            -1e-300,
+            0.99,
+        ),
+        ("band_energy_frac", o.band_energy_frac, 0.0, 1.0),
+        ("band_significance_sd", o.band_significance_sd, -1e-300, 1e6),
+        ("band_min_excess_frac", o.band_min_excess_frac, -1e-300, 1.0),
+    ] {
+        check_frac(name, v, lo_open, hi)?;
+    }
     if o.low_speed_frac >= o.high_speed_frac {
         return Err(AnalysisError::InvalidOption {
             name: "low_speed_frac",
@@ -556,25 +580,6 @@ fn check_options(o: &ValidateOptions) -> Result<()> {
             expected: "below high_speed_frac",
         });
     }
-    check_frac(
-        "pressure_near_supply_frac",
-        o.pressure_near_supply_frac,
-        0.0,
-        10.0,
-    )?;
-    check_frac("drive_saturation_frac", o.drive_saturation_frac, 0.0, 10.0)?;
-    check_frac("step_min_jump_deg", o.step_min_jump_deg, 0.0, 1e9)?;
-    check_frac("step_transient_s", o.step_transient_s, 0.0, 1e9)?;
-    check_frac("welch_segment_s", o.welch_segment_s, 0.0, 1e9)?;
-    check_frac(
-        "noise_floor_from_nyquist_frac",
-        o.noise_floor_from_nyquist_frac,
-        -1e-300,
-        0.99,
-    )?;
-    check_frac("band_energy_frac", o.band_energy_frac, 0.0, 1.0)?;
-    check_frac("band_significance_sd", o.band_significance_sd, -1e-300, 1e6)?;
-    check_frac("band_min_excess_frac", o.band_min_excess_frac, -1e-300, 1.0)?;
     Ok(())
 }
 
