@@ -1,9 +1,9 @@
-//! `model_check::check_run`, the per-run part of `check_model` that the
-//! viewer draws from: the same validations, and traces whose residual is
-//! the one validated.
+//! `model_check::check_run_at_speed`, the per-run part of `check_model`
+//! that the viewer draws from: at the set's axis speed, the same
+//! validations, and traces whose residual is the one validated.
 
 use fmscope_analysis::fit::Subsystem;
-use fmscope_analysis::model_check::{check_model, check_run};
+use fmscope_analysis::model_check::{axis_speed_deg_s, check_model, check_run, check_run_at_speed};
 use fmscope_analysis::validate::ValidateOptions;
 
 #[test]
@@ -17,7 +17,10 @@ fn regress_check_run_gives_check_model_its_validations_and_the_traces() {
     let model = fmscope_tests::model("displacement_pressure", &["orifice_nonlinearity"]);
     let opts = ValidateOptions::default();
     let report = check_model(&model, &runs, &[], &opts).unwrap();
+    // The load's speeds are labelled alike in every run of the set.
+    let speed = axis_speed_deg_s(&model, &runs);
     let mut compared = 0;
+    let mut speeds_differ = false;
     for sub in [
         Subsystem::Compensator,
         Subsystem::Valve,
@@ -30,8 +33,16 @@ fn regress_check_run_gives_check_model_its_validations_and_the_traces() {
             .find(|s| s.name == sub.name())
             .unwrap();
         for run in &runs {
-            for (p, v) in check_run(&model, sub, run, &opts).unwrap() {
+            let alone = check_run(&model, sub, run, &opts).unwrap();
+            for ((p, v), (_, v_alone)) in check_run_at_speed(&model, sub, run, speed, &opts)
+                .unwrap()
+                .into_iter()
+                .zip(alone)
+            {
                 let v = v.unwrap();
+                // Alone, a run's speeds are its own: the 1 Hz 3° sine's
+                // high speed (above half its 19 deg/s) is not the 10° step's.
+                speeds_differ |= v_alone.unwrap().worst_regimes != v.worst_regimes;
                 let rc = pooled
                     .runs
                     .iter()
@@ -59,4 +70,5 @@ fn regress_check_run_gives_check_model_its_validations_and_the_traces() {
     }
     // compensator: dp_demand and drive; valve dp; load rate; loop pos and dp.
     assert_eq!(compared, 2 * 6);
+    assert!(speeds_differ, "the sine alone has a speed scale of its own");
 }
