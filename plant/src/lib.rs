@@ -51,6 +51,8 @@ pub use procedure::{
     DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, Demand, Procedure, STANDARD_TEST_SET, SampledDemand,
 };
 pub use sim::{RunOptions, Simulation, load_of};
-pub use stiction::TwoParameterStiction;
+pub use stiction::{
+    AnchorLaw, AnchoredStiction, CommandStiction, CommandStictionState, TwoParameterStiction,
+};
 pub use trace::{SIGNALS, Signal, Trace};
 pub use valve::ServoValve;

@@ -366,22 +366,27 @@ pub enum Effect {
         /// infinite slope of the square root at zero drop) [bar]. Default 2.
         laminar_drop_bar: f64,
     },
-    /// Stick-slip of the spool (seed 2.1.1), in one of two forms
+    /// Stick-slip of the spool (seed 2.1.1), in one of four forms
     /// ([`StictionForm`]): by default Karnopp static + Coulomb friction
-    /// between spool and sleeve, in fractions of the full-drive force; or the
-    /// data-driven two-parameter model of He et al. (2007) on the spool
-    /// command. The two parameters mean, per form:
+    /// between spool and sleeve, in fractions of the full-drive force; or
+    /// one of three data-driven maps on the spool command, He et al.'s
+    /// (2007) anchored on the valve's output, Kano et al.'s (2004) and
+    /// Choudhury et al.'s (2005) anchored on its input. The two parameters
+    /// mean, per form:
     /// - `karnopp`: `static_frac` = breakaway force / full-drive force,
     ///   `coulomb_frac` = sliding force / full-drive force;
     /// - `two_parameter`: `static_frac` = fs, the stick band of the
     ///   normalised spool command, `coulomb_frac` = fd, the lag the command
-    ///   keeps behind its input after a slip (the jump is fs − fd).
+    ///   keeps behind its input after a slip (the jump is fs − fd);
+    /// - `kano`, `choudhury`: `static_frac` = S, the dead band plus stick
+    ///   band the command must come back after a turn, `coulomb_frac` = J,
+    ///   the slip jump (a moving valve lags by (S − J)/2).
     ValveStiction {
-        /// Breakaway level (`karnopp`) or stick band fs (`two_parameter`) [-].
-        /// Default 0.014.
+        /// Breakaway level (`karnopp`), stick band fs (`two_parameter`) or
+        /// band S (`kano`, `choudhury`) [-]. Default 0.014.
         static_frac: f64,
-        /// Sliding level (`karnopp`) or slip lag fd (`two_parameter`) [-],
-        /// ≤ `static_frac`. Default 0.007.
+        /// Sliding level (`karnopp`), slip lag fd (`two_parameter`) or slip
+        /// jump J (`kano`, `choudhury`) [-], ≤ `static_frac`. Default 0.007.
         coulomb_frac: f64,
         /// Which law. Default `karnopp` (and then left out of the file).
         #[serde(default, skip_serializing_if = "StictionForm::is_default")]
@@ -481,6 +486,13 @@ pub enum StictionForm {
     /// the normalised spool command, once per controller sample, before the
     /// plain second-order spool (see [`crate::TwoParameterStiction`]).
     TwoParameter,
+    /// Kano, Maruta, Kugemoto & Shimizu (2004): a band S back and a jump J
+    /// on, anchored where the spool command stopped (see
+    /// [`crate::AnchoredStiction`]), once per controller sample.
+    Kano,
+    /// Choudhury, Thornhill & Shah (2005): as `kano`, but every halt or
+    /// turn of the spool command re-anchors the valve.
+    Choudhury,
 }
 
 impl StictionForm {
@@ -566,13 +578,15 @@ pub const EFFECT_NAMES: [&str; 9] = [
 
 impl Effect {
     /// The law of an effect that comes in more than one form
-    /// (`valve_stiction`: `karnopp` or `two_parameter`; `internal_leakage`:
+    /// (`valve_stiction`: `karnopp`, `two_parameter`, `kano` or `choudhury`; `internal_leakage`:
     /// `laminar` or `power_law`, by its flow exponent); `None` for the others.
     pub fn form_name(&self) -> Option<&'static str> {
         match self {
             Self::ValveStiction { form, .. } => Some(match form {
                 StictionForm::Karnopp => "karnopp",
                 StictionForm::TwoParameter => "two_parameter",
+                StictionForm::Kano => "kano",
+                StictionForm::Choudhury => "choudhury",
             }),
             Self::InternalLeakage { flow_exponent, .. } => {
                 Some(if *flow_exponent == DEFAULT_LEAKAGE_EXPONENT {

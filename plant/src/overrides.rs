@@ -304,7 +304,23 @@ mod tests {
         let e = set("effects.load_friction.stribeck_exponent", "4.5");
         assert!(e.contains("[0.5, 4]"), "{e}");
         let e = set("effects.valve_stiction.form", "lugre");
-        assert!(e.contains("two_parameter"), "{e}");
+        assert!(
+            ["karnopp", "two_parameter", "kano", "choudhury"]
+                .iter()
+                .all(|f| e.contains(f)),
+            "the refusal lists every form: {e}"
+        );
+        // Each form named in the refusal is taken, and printed back.
+        for form in ["kano", "choudhury"] {
+            let m = Model::from_toml_with(
+                &text,
+                &[("effects.valve_stiction.form".into(), form.into())],
+                &[],
+            )
+            .unwrap();
+            assert_eq!(m.effect("valve_stiction").and_then(|e| e.form_name()), Some(form));
+            assert!(m.to_toml().contains(&format!("form = \"{form}\"")));
+        }
         let e = Model::from_toml_with(
             &text,
             &[

@@ -24,7 +24,9 @@ use crate::load::{Load, Resonance};
 use crate::mechanics::{LoadMechanics, LoadState};
 use crate::model::{Effect, Model, StictionForm};
 use crate::procedure::{Generator, Procedure, SampledDemand};
-use crate::stiction::TwoParameterStiction;
+use crate::stiction::{
+    AnchorLaw, AnchoredStiction, CommandStiction, CommandStictionState, TwoParameterStiction,
+};
 use crate::trace::{SIGNALS, Signal, Trace};
 use crate::valve::ServoValve;
 
@@ -162,11 +164,23 @@ impl Plant {
                 Effect::ValveStiction {
                     static_frac,
                     coulomb_frac,
-                    form: StictionForm::TwoParameter,
+                    form,
                 } => {
-                    valve.command_stiction = Some(TwoParameterStiction {
-                        fs: static_frac,
-                        fd: coulomb_frac,
+                    let law = match form {
+                        StictionForm::Kano => Some(AnchorLaw::Kano),
+                        StictionForm::Choudhury => Some(AnchorLaw::Choudhury),
+                        _ => None,
+                    };
+                    valve.command_stiction = Some(match law {
+                        None => CommandStiction::TwoParameter(TwoParameterStiction {
+                            fs: static_frac,
+                            fd: coulomb_frac,
+                        }),
+                        Some(law) => CommandStiction::Anchored(AnchoredStiction {
+                            law,
+                            s: static_frac,
+                            j: coulomb_frac,
+                        }),
                     })
                 }
                 Effect::LoadFriction {
@@ -357,10 +371,11 @@ pub struct Simulation {
     /// Delay of the drive path [s] and the history of drives (ring buffer).
     delay_s: f64,
     drive_hist: Vec<f64>,
-    /// `two_parameter` stiction: the stuck spool command of the last
-    /// controller sample, and its history (ring buffer beside `drive_hist`;
-    /// empty when the form is off).
-    stuck_cmd: f64,
+    /// Stiction of the spool command (`two_parameter`, `kano`,
+    /// `choudhury`): the map's state after the last controller sample, and
+    /// the history of its output (ring buffer beside `drive_hist`; empty
+    /// when no such form is on).
+    stuck_cmd: Option<CommandStictionState>,
     stuck_cmd_hist: Vec<f64>,
     has_dp_demand: bool,
     meta: Vec<(String, String)>,
@@ -431,8 +446,8 @@ impl Simulation {
         let delay_s = model.transport_delay_s();
         let hist_len = (delay_s * fs_hz).ceil() as usize + 2;
         let (stuck_cmd, stuck_cmd_hist) = match plant.valve.command_stiction {
-            Some(st) => (st.at_rest(plant.valve.bias), vec![0.0; hist_len]),
-            None => (0.0, Vec::new()),
+            Some(st) => (Some(st.at_rest(plant.valve.bias)), vec![0.0; hist_len]),
+            None => (None, Vec::new()),
         };
         let limiter = (model.limiter.enabled && !test.bypasses_limiter())
             .then(|| CommandLimiter::new(&model.limiter, period));
@@ -709,9 +724,9 @@ impl Simulation {
         }
         let n_hist = self.drive_hist.len();
         self.drive_hist[self.k % n_hist] = out.drive_v;
-        if let Some(st) = self.plant.valve.command_stiction {
-            self.stuck_cmd = st.update(self.stuck_cmd, self.valve_command(out.drive_v));
-            self.stuck_cmd_hist[self.k % n_hist] = self.stuck_cmd;
+        let u = self.valve_command(out.drive_v);
+        if let (Some(st), Some(state)) = (self.plant.valve.command_stiction, &mut self.stuck_cmd) {
+            self.stuck_cmd_hist[self.k % n_hist] = st.update(state, u);
         }
         let q = self.plant.valve.flow(s[X], s[PL]);
         *row = [
@@ -778,14 +793,14 @@ impl Simulation {
 
     /// The spool command the valve sees from controller sample `m` (a whole
     /// number; negative: before the run, drive 0): the valve command of that
-    /// sample's drive, or its stuck command in the `two_parameter` form.
+    /// sample's drive, or its stuck command in a form on the command.
     #[inline]
     fn spool_command(&self, m: f64) -> f64 {
         let n = self.drive_hist.len();
         match self.plant.valve.command_stiction {
             None if m < 0.0 => self.valve_command(0.0),
             None => self.valve_command(self.drive_hist[m as usize % n]),
-            Some(st) if m < 0.0 => st.at_rest(self.plant.valve.bias),
+            Some(st) if m < 0.0 => st.at_rest(self.plant.valve.bias).output(),
             Some(_) => self.stuck_cmd_hist[m as usize % n],
         }
     }

@@ -8,9 +8,10 @@
 //!
 //! Inputs are sampled at the controller rate; between samples the drive is
 //! held (zero-order, delayed by `transport_delay` exactly) and the measured
-//! rate or Δp is interpolated linearly. The `two_parameter` form of
-//! `valve_stiction` acts on the drive samples exactly as in the whole-axis
-//! run (once per sample, before the delay and the spool).
+//! rate or Δp is interpolated linearly. The forms of `valve_stiction` on
+//! the command (`two_parameter`, `kano`, `choudhury`) act on the drive
+//! samples exactly as in the whole-axis run (once per sample, before the
+//! delay and the spool).
 
 use std::f64::consts::PI;
 
@@ -44,8 +45,8 @@ pub struct ValveRun<'a> {
     /// With `dp_restart`: how the spool is restarted from the measured
     /// flow balance, `Q = (Vt/4β)·dΔp/dt + Dm·ω + Q_leak(Δp)` inverted through
     /// the valve's flow law (the slope of the measured Δp fitted over
-    /// ±[`SPOOL_RESTART_HALF_WINDOW_S`]); with the `two_parameter` form the
-    /// stuck command moves with it. The spool's velocity and its stick/slip
+    /// ±[`SPOOL_RESTART_HALF_WINDOW_S`]); with a form on the command the
+    /// map's output moves with it. The spool's velocity and its stick/slip
     /// state run on. Without it a spool that sticks a little longer or
     /// shorter than the measured one stays off by its whole jump until the
     /// next slip, and a stiction parameter's cost is a needle.
@@ -261,7 +262,7 @@ impl Rhs<4> for ValveRhs<'_> {
 /// Servo valve and actuator pressure in free run: the measured drive moves
 /// the spool, the measured rate takes its flow, Δp integrates the rest.
 /// State: spool x, ẋ, load pressure PL [Pa], transducer reading [Pa]; with
-/// the `two_parameter` stiction form, the stuck spool command of each sample.
+/// a stiction form on the command, the map's output at each sample.
 pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, PlantError> {
     model.validate()?;
     let t = run.t_s;
@@ -283,15 +284,13 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
         dp_bar: Vec::with_capacity(n),
         spool: Vec::with_capacity(n),
     };
-    // The spool command of each drive sample, through the `two_parameter`
-    // stiction map when that form is on (the same map, start and order as
+    // The spool command of each drive sample, through the stiction map on
+    // the command when such a form is on (the same map, start and order as
     // `Simulation`), updated sample by sample so that a spool restart can
     // move the stuck command.
     let command = |drive: f64| drive / drive_limit + valve.bias;
     let mut stuck: Vec<f64> = Vec::with_capacity(n);
-    let mut x_s = valve
-        .command_stiction
-        .map_or(0.0, |st| st.at_rest(valve.bias));
+    let mut map_state = valve.command_stiction.map(|st| st.at_rest(valve.bias));
     let half_window = ((SPOOL_RESTART_HALF_WINDOW_S / period).round() as usize).max(1);
     check_restart("valve subsystem", "Δp", run.dp_restart, n)?;
     for (k, &t_k) in t.iter().enumerate() {
@@ -315,15 +314,16 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
                 let x = valve.spool_for_flow(q, pl);
                 if x.is_finite() {
                     s[0] = x;
-                    // The frictionless spool of the `two_parameter` form
-                    // settles on the stuck command: it is where the spool is.
-                    x_s = x;
+                    // The frictionless spool of a form on the command
+                    // settles on the map's output: it is where the spool is.
+                    if let Some(ms) = map_state.as_mut() {
+                        ms.put_output(x);
+                    }
                 }
             }
         }
-        if let Some(st) = valve.command_stiction {
-            x_s = st.update(x_s, command(run.drive_v[k]));
-            stuck.push(x_s);
+        if let (Some(st), Some(ms)) = (valve.command_stiction, map_state.as_mut()) {
+            stuck.push(st.update(ms, command(run.drive_v[k])));
         }
         out.dp_bar.push(s[3] / BAR);
         out.spool.push(s[0]);
@@ -347,7 +347,7 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
             let u = match valve.command_stiction {
                 None if m < 0.0 => command(0.0),
                 None => command(run.drive_v[m as usize]),
-                Some(st) if m < 0.0 => st.at_rest(valve.bias),
+                Some(st) if m < 0.0 => st.at_rest(valve.bias).output(),
                 Some(_) => stuck[m as usize],
             };
             let steps = (frac * period / max_step).ceil().max(1.0) as usize;
@@ -578,6 +578,12 @@ mod tests {
     /// transducer lag; the load held by a breakaway torque it never reaches,
     /// so the valve subsystem's measured rate (0) is exact.
     fn held_load_model() -> Model {
+        held_load_model_in(StictionForm::TwoParameter)
+    }
+
+    /// [`held_load_model`] with its stiction in `form` (the levels 0.02 and
+    /// 0.01: fs and fd, or S and J).
+    fn held_load_model_in(form_in: StictionForm) -> Model {
         let mut m = Model::default_with(
             "pressure_rate",
             &[
@@ -596,9 +602,7 @@ mod tests {
                     static_frac,
                     coulomb_frac,
                     form,
-                } => {
-                    (*static_frac, *coulomb_frac, *form) = (0.02, 0.01, StictionForm::TwoParameter)
-                }
+                } => (*static_frac, *coulomb_frac, *form) = (0.02, 0.01, form_in),
                 Effect::TransportDelay { delay_s } => *delay_s = 0.3e-3,
                 Effect::LoadFriction { static_n_m, .. } => *static_n_m = 1e6,
                 _ => {}
@@ -636,12 +640,12 @@ mod tests {
         .unwrap()
     }
 
-    /// `simulate_valve` with the `two_parameter` form reproduces the whole
-    /// axis' valve (same drive, open loop, load held): spool to 1e-12 and
-    /// Δp reading to 1e-9 bar over 0.5 s (measured: 0, bit for bit).
+    /// `simulate_valve` with a stiction form on the command
+    /// (`two_parameter`, `kano`, `choudhury`) reproduces the whole axis'
+    /// valve (same drive, open loop, load held): spool to 1e-12 and Δp
+    /// reading to 1e-9 bar over 0.5 s (measured: 0, bit for bit).
     #[test]
-    fn val_simulation_two_parameter_valve_subsystem_matches_the_whole_axis() {
-        let m = held_load_model();
+    fn val_simulation_command_stiction_valve_subsystem_matches_the_whole_axis() {
         let n = 2000;
         let drive = drive_profile(n);
         let opts = RunOptions {
@@ -649,32 +653,50 @@ mod tests {
             open_loop_drive_profile_v: Some(drive.clone()),
             ..Default::default()
         };
-        let axis = Simulation::new(&m, &Procedure::parse("step 1").unwrap(), opts)
-            .unwrap()
-            .run()
-            .unwrap();
-        assert_eq!(axis.len(), n);
-        assert!(axis.column("true_vel").unwrap().iter().all(|&v| v == 0.0));
-        let alone = valve_alone(&m, &drive);
-        let max_diff = |a: &[f64], b: &[f64]| {
-            a.iter()
-                .zip(b)
-                .map(|(x, y)| (x - y).abs())
-                .fold(0.0, f64::max)
-        };
-        let d_spool = max_diff(&alone.spool, axis.column("spool_pos").unwrap());
-        let d_dp = max_diff(&alone.dp_bar, axis.column("dp").unwrap());
-        eprintln!("two_parameter valve: subsystem vs axis: spool {d_spool:.1e}, dp {d_dp:.1e} bar");
-        assert!(d_spool < 1e-12 && d_dp < 1e-9, "{d_spool} {d_dp}");
-        // And the stiction does act: the spool lags the clean valve's by
-        // more than the slip lag fd = 0.01 somewhere, and never by more than
-        // fs + one sample of command motion (2.3e-3), times the spool's 4.6 %
-        // step overshoot (ζ = 0.7): 0.0234.
-        let mut clean = m.clone();
-        clean.effects.retain(|e| e.name() != "valve_stiction");
-        let lag = max_diff(&alone.spool, &valve_alone(&clean, &drive).spool);
-        eprintln!("two_parameter valve: largest spool lag behind the clean valve {lag:.4}");
-        assert!(lag > 0.01 && lag < 0.0234, "{lag}");
+        for form in [
+            StictionForm::TwoParameter,
+            StictionForm::Kano,
+            StictionForm::Choudhury,
+        ] {
+            let m = held_load_model_in(form);
+            let axis = Simulation::new(&m, &Procedure::parse("step 1").unwrap(), opts.clone())
+                .unwrap()
+                .run()
+                .unwrap();
+            assert_eq!(axis.len(), n);
+            assert!(axis.column("true_vel").unwrap().iter().all(|&v| v == 0.0));
+            let alone = valve_alone(&m, &drive);
+            let max_diff = |a: &[f64], b: &[f64]| {
+                a.iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max)
+            };
+            let d_spool = max_diff(&alone.spool, axis.column("spool_pos").unwrap());
+            let d_dp = max_diff(&alone.dp_bar, axis.column("dp").unwrap());
+            eprintln!("{form:?} valve: subsystem vs axis: spool {d_spool:.1e}, dp {d_dp:.1e} bar");
+            assert!(d_spool < 1e-12 && d_dp < 1e-9, "{form:?}: {d_spool} {d_dp}");
+            // And the stiction does act. He's map lags the command by more
+            // than its slip lag fd = 0.01 somewhere and never by more than
+            // fs plus one sample of command motion (2.3e-3 on the 2 Hz
+            // sine's travel). Kano's and Choudhury's lag a moving command by
+            // (S − J)/2 = 0.005; a stuck Kano valve holds while the command
+            // stays within S back and J on of its anchor, a lag of at most
+            // (S + J)/2 = 0.015, while Choudhury's re-anchors at each of the
+            // 37 Hz sine's turns inside the band and can lag by S + (S − J)/2
+            // = 0.025; each plus a sample's motion (3.3e-3 on both sines).
+            // The spool adds at most its 4.6 % step overshoot (ζ = 0.7).
+            let (lo, hi) = match form {
+                StictionForm::TwoParameter => (0.01, 0.0234),
+                StictionForm::Kano => (0.005, 0.0192),
+                _ => (0.005, 0.0296),
+            };
+            let mut clean = m.clone();
+            clean.effects.retain(|e| e.name() != "valve_stiction");
+            let lag = max_diff(&alone.spool, &valve_alone(&clean, &drive).spool);
+            eprintln!("{form:?} valve: largest spool lag behind the clean valve {lag:.4}");
+            assert!(lag > lo && lag < hi, "{form:?}: {lag}");
+        }
     }
 
     /// fs = fd = 0: the `two_parameter` valve subsystem is the clean one,

@@ -6,10 +6,10 @@
 //! Systems*, 1967, §5; Jelali & Kroll, *Hydraulic Servo-systems*, 2003, §3.3),
 //! where `f_spool` is the spool friction of the `valve_stiction` effect in
 //! its default `karnopp` form (Karnopp static + Coulomb, in units of the
-//! full-drive force ωv²). In its `two_parameter` form the spool is
-//! frictionless (`f_spool = 0`) and `u` is replaced by the stuck command
-//! `x_s` of [`crate::TwoParameterStiction`], updated once per controller
-//! sample.
+//! full-drive force ωv²). In its forms on the command (`two_parameter`,
+//! `kano`, `choudhury`) the spool is frictionless (`f_spool = 0`) and `u` is
+//! replaced by the map's output ([`crate::CommandStiction`]), updated once
+//! per controller sample.
 //!
 //! Load flow of a critically-centred 4-way valve [m³/s]:
 //! - `orifice_nonlinearity` on (turbulent orifices):
@@ -24,7 +24,7 @@
 //! stops; flow forces on the spool and overlap/underlap are not modelled.
 
 use crate::friction::{StickSlip, Stribeck};
-use crate::stiction::TwoParameterStiction;
+use crate::stiction::CommandStiction;
 
 /// Servo valve with its parameters in SI.
 #[derive(Debug, Clone)]
@@ -46,9 +46,10 @@ pub struct ServoValve {
     /// Spool friction (valve_stiction, `karnopp` form), in units of ωv²
     /// (force per full drive).
     pub stiction: Option<Stribeck>,
-    /// Stiction of the spool command (valve_stiction, `two_parameter`
-    /// form), applied once per controller sample before the spool.
-    pub command_stiction: Option<TwoParameterStiction>,
+    /// Stiction of the spool command (valve_stiction, `two_parameter`,
+    /// `kano` or `choudhury` form), applied once per controller sample
+    /// before the spool.
+    pub command_stiction: Option<CommandStiction>,
     /// Null bias added to the normalised command [-].
     pub bias: f64,
 }

@@ -1,5 +1,5 @@
 //! Benchmark: generating the logs of the whole independent suite
-//! (`indep_cases()`: 22 cases × the 20 s diagnosis set at 4 kHz) with the
+//! (`indep_cases()`: 24 cases × the 20 s diagnosis set at 4 kHz) with the
 //! independent generator, against fmscope's own plant running the same
 //! tests on the generator's nominal axis (`indep_model`), in the same run.
 //! Prints a table.

@@ -10,9 +10,12 @@
 //!
 //! `cargo run --release -p fmscope-tests --example indep_case_probe -- SEED [TEST...]`
 //! (`-- 104 "step 10"`: the Choudhury S = 0.033 case without its step 10).
+use fmscope_analysis::diagnose::held_out_error;
 use fmscope_analysis::fit::{Subsystem, predict};
 use fmscope_plant::{DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET};
-use fmscope_tests::indep::{indep_cases, indep_effect_case_without, indep_structure};
+use fmscope_tests::indep::{
+    indep_cases, indep_effect_case_without, indep_own_model, indep_structure,
+};
 use fmscope_tests::{diagnose_all, outcome};
 
 fn main() {
@@ -87,6 +90,12 @@ fn main() {
             r.name,
             rms(&m),
             rms(&nominal)
+        );
+    }
+    if let Some(own) = indep_own_model(&c) {
+        let e = held_out_error(&own, Subsystem::Valve, &held).expect("scored");
+        println!(
+            "  the generator's own model (its stiction in fmscope's form): held-out valve error {e:.4}"
         );
     }
     let d = diagnose_all(&m, &fit_runs, &held);

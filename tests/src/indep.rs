@@ -103,7 +103,8 @@ const DEG: f64 = std::f64::consts::PI / 180.0;
 /// The suite's cases: each of the eight effects at two magnitudes, in the
 /// generator's forms (stiction as Choudhury's and as Kano's map, friction
 /// as tanh and as LuGre: four cases each), plus two controls with nothing
-/// hidden; every case with its own seed. Magnitudes are chosen to be
+/// hidden, then stiction as LuGre spool friction (two cases, a form the
+/// catalogue does not have); every case with its own seed. Magnitudes are chosen to be
 /// clearly visible in the subsystem where the effect acts
 /// (`val_indep_each_effect_shows_in_its_subsystem`) and none is a value
 /// fmscope's catalogue uses by default.
@@ -290,6 +291,32 @@ pub fn indep_cases() -> Vec<IndepCase> {
             vec![],
         );
     }
+    // A third stiction, in no form of the catalogue (added after the
+    // catalogue took Kano's and Choudhury's maps, so that one form stays
+    // for acceptance only; last, so every earlier case keeps its seed):
+    // LuGre friction on the spool, a force with bristles and a Stribeck
+    // fall, not a map of the command. Breakaway Fs about half the maps' S
+    // (a spring must swing from +Fs to −Fs to turn a stuck spool: a dead
+    // band of 2·Fs); Fc 60 % of Fs; the fall over vs = 0.05 stroke/s, a
+    // two-hundredth of the dither's spool speed (about 9 stroke/s); σ0 =
+    // 300 per stroke (a breakaway travel Fs/σ0 under 1e-4 stroke), σ1 =
+    // √(1 + σ0)/ωv (the bristle mode at a damping ratio of about 0.5).
+    let wv = 2.0 * std::f64::consts::PI * nominal.spool_freq_hz;
+    for fs in [0.013, 0.022] {
+        push(
+            Some("valve_stiction"),
+            "lugre_spool_stiction",
+            format!("Fs = {fs}, Fc = {:.4}", 0.6 * fs),
+            nominal.clone(),
+            vec![Effect::LuGreSpoolStiction {
+                static_frac: fs,
+                coulomb_frac: 0.6 * fs,
+                stribeck_stroke_per_s: 0.05,
+                sigma0_per_stroke: 300.0,
+                sigma1_s: 301f64.sqrt() / wv,
+            }],
+        );
+    }
     cases
 }
 
@@ -329,6 +356,31 @@ pub fn indep_structure(case: &IndepCase) -> Model {
     }
 }
 
+/// The generator's own model of `case` in fmscope's terms, when the
+/// catalogue has the hidden effect's form: the nominal axis
+/// ([`indep_structure`]) with the effect at the generator's numbers. Only
+/// the stictions have one (`kano`, `choudhury`: the same maps, written
+/// apart); `None` for the other cases. Its held-out error is the floor an
+/// added effect should reach (issue 10: within 1.5×).
+pub fn indep_own_model(case: &IndepCase) -> Option<Model> {
+    let (form, s, j) = case.effects.iter().find_map(|e| match *e {
+        Effect::KanoStiction { s_frac, j_frac } => Some(("kano", s_frac, j_frac)),
+        Effect::ChoudhuryStiction { s_frac, j_frac } => Some(("choudhury", s_frac, j_frac)),
+        _ => None,
+    })?;
+    let mut m = indep_structure(case);
+    m.add_effect("valve_stiction").expect("in the catalogue");
+    let set = [
+        ("effects.valve_stiction.form", form.to_string()),
+        ("effects.valve_stiction.static_frac", s.to_string()),
+        ("effects.valve_stiction.coulomb_frac", j.to_string()),
+    ]
+    .map(|(k, v)| (k.to_string(), v));
+    let mut own = Model::from_toml_with(&m.to_toml(), &set, &[]).expect("a valid model");
+    own.fit = m.fit.clone();
+    Some(own)
+}
+
 /// A diagnosis case on the generator, built exactly like
 /// [`crate::hidden_effect_case`]: the generator's logs of
 /// [`DIAGNOSIS_FIT_SET`] and [`DIAGNOSIS_HELD_SET`], and the engineer's
@@ -349,6 +401,15 @@ pub fn indep_effect_case_without(
     let mut fit_runs = indep_logs(case, &DIAGNOSIS_FIT_SET);
     fit_runs.retain(|r| !leave_out.contains(&r.name.as_str()));
     let held = indep_logs(case, &DIAGNOSIS_HELD_SET);
+    let m = indep_baseline(case, &fit_runs);
+    (m, fit_runs, held)
+}
+
+/// The engineer's baseline of `case` fitted on `fit_runs`: the
+/// generator's axis without the hidden effect, its flow gain, bulk
+/// modulus, inertia and viscous friction 15–25 % off and fitted back
+/// (valve, then load).
+pub fn indep_baseline(case: &IndepCase, fit_runs: &[RunData]) -> Model {
     let truth = indep_structure(case);
     let p = |path: &str| truth.param(path).expect("path");
     let mut m = truth
@@ -377,8 +438,8 @@ pub fn indep_effect_case_without(
         free("load.viscous_n_m_s_per_rad", 0.0, 300.0),
     ];
     for sub in [Subsystem::Valve, Subsystem::Load] {
-        m = crate::fit(&m, sub, &fit_runs).expect("baseline fit").0;
+        m = crate::fit(&m, sub, fit_runs).expect("baseline fit").0;
     }
     m.fit.fitted_on = fit_runs.iter().map(|r| r.name.clone()).collect();
-    (m, fit_runs, held)
+    m
 }

@@ -461,6 +461,15 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats)
     })
 }
 
+/// `model`'s held-out error beyond the noise on `sub`, the measure the
+/// diagnosis scores every candidate with (`error_before`, `error_after`):
+/// for a reference such as the generator's own model of a test case, the
+/// floor an added effect should reach.
+pub fn held_out_error(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<f64> {
+    let stats = measured_stats(model, &[sub], held);
+    Ok(score(model, sub, held, &stats)?.error)
+}
+
 /// The baseline's and a candidate's held-out scores on the same runs.
 /// [`score`] leaves out a run a model cannot simulate, so when the two
 /// models leave out different runs, each would be scored on a set of its

@@ -898,13 +898,17 @@ pub fn stick_slip_start(
 /// A valve stiction's two levels polished on the standard restarts: the
 /// breakaway level (stick band) and then the sliding/breakaway ratio
 /// scanned ±1.5 % in 0.1 % steps around `model`'s, the other held, the
-/// level of least [`Shooting::STANDARD`] cost kept, up to three rounds
-/// while one still gains. On the table's own stick-slip that cost is a
+/// level of least [`Shooting::STANDARD`] cost kept, up to ten rounds
+/// while one still gains (each moves a level at most 1.5 %: three left
+/// the independent generator's hunting Kano valve with its slip jump 2.8 %
+/// off and its held-out error at 3.7× its own model's, ten bring both
+/// home). On the table's own stick-slip that cost is a
 /// needle about 0.1 % wide (0.1 % off costs 1.3–6× the table's levels,
 /// 1 % off 23–72×: `cargo run -p fmscope-tests --example needle_probe`),
 /// narrower than a least-squares step can land on, while the stick-slip
 /// restarts' bowl ([`Shooting::STICK_SLIP`]) puts its least within about
-/// 1 % of it. About 190 simulations of the subsystem at most. Returns the
+/// 1 % of it. About 620 simulations of the subsystem at most, 62 a round.
+/// Returns the
 /// polished model (the same when nothing gains) and its standard cost.
 pub fn polish_stiction_levels(model: &Model, runs: &[RunData]) -> Result<(Model, f64)> {
     polish_stiction_levels_within(model, runs, 0.015)
@@ -954,7 +958,7 @@ pub fn polish_stiction_levels_within(
         .filter(|c| c.is_finite())
         .unwrap_or(f64::INFINITY);
     let wide = (reach / 0.001).round().clamp(15.0, 1000.0) as i32;
-    for round in 0..3 {
+    for round in 0..10 {
         let before = best;
         let (l0, r0) = (level, sliding / level.max(f64::MIN_POSITIVE));
         let steps = if round == 0 { wide } else { 15 };
@@ -1083,10 +1087,14 @@ impl EffectForm {
 /// The forms an effect of the catalogue is fitted in when it is added (the
 /// first is the catalogue's default), since a real axis's effect need not
 /// have the catalogue's form:
-/// - stiction as Karnopp spool friction and as the two-parameter
-///   stick-band map on the spool command (issue 10: a deadband-and-jump
-///   stiction with dither on read as a delay when only the Karnopp form was
-///   tried);
+/// - stiction as Karnopp spool friction, as the two-parameter stick-band
+///   map on the spool command (issue 10: a deadband-and-jump stiction with
+///   dither on read as a delay when only the Karnopp form was tried), and
+///   as Kano's and Choudhury's deadband-and-jump maps anchored on the
+///   command (issue 10: with only the first two, a stiction of those forms
+///   was found but its refit stopped at 12–21× the noise floor, the bulk
+///   modulus up to 8.7 % off, and a Choudhury valve frozen by the dither's
+///   turns could not be explained at all);
 /// - leakage laminar and as the power law of flow exponent n in
 ///   [0.5, 1], started at its midpoint 0.75 (issue 10: a laminar-plus-
 ///   turbulent leak, steeper near null than at 50 bar, read as a stiction
@@ -1100,6 +1108,16 @@ pub fn effect_forms(effect: &str) -> &'static [EffectForm] {
             EffectForm {
                 name: Some("two_parameter"),
                 set: &[("effects.valve_stiction.form", "two_parameter")],
+                free: &[],
+            },
+            EffectForm {
+                name: Some("kano"),
+                set: &[("effects.valve_stiction.form", "kano")],
+                free: &[],
+            },
+            EffectForm {
+                name: Some("choudhury"),
+                set: &[("effects.valve_stiction.form", "choudhury")],
                 free: &[],
             },
         ],

@@ -209,6 +209,22 @@ pub enum Effect {
     ChoudhuryStiction { s_frac: f64, j_frac: f64 },
     /// Valve stiction as Kano et al.'s (2004) map ([`crate::stiction::Kano`]).
     KanoStiction { s_frac: f64, j_frac: f64 },
+    /// Valve stiction as LuGre friction between spool and sleeve (Canudas
+    /// de Wit et al., 1995), a force on the spool, not a map of its
+    /// command: with `v = ẋ` [stroke/s] and the bristle deflection `z`
+    /// [stroke], `ż = v − σ0·|v|·z/g(v)`, `g(v) = Fc + (Fs − Fc)·exp(−(v/vs)²)`,
+    /// `F = σ0·z + σ1·exp(−(v/vs)²)·ż`, all forces in fractions of the
+    /// full-drive force, so the spool is `ẍ = ωv²(u − x − F) − 2ζv·ωv·ẋ`.
+    /// Unlike the catalogue's Karnopp spool friction it has no stuck state:
+    /// the spool creeps on its bristles below breakaway, the friction falls
+    /// smoothly from Fs to Fc over vs, and the bristles damp.
+    LuGreSpoolStiction {
+        static_frac: f64,
+        coulomb_frac: f64,
+        stribeck_stroke_per_s: f64,
+        sigma0_per_stroke: f64,
+        sigma1_s: f64,
+    },
     /// Smooth load friction, no stick state:
     /// `T = (Tc + (Ts − Tc)·exp(−(ω/ωs)²))·tanh(ω/ωt) + Bv·ω`.
     TanhFriction {
@@ -270,6 +286,7 @@ impl Effect {
         match self {
             Self::ChoudhuryStiction { .. } => "choudhury_stiction",
             Self::KanoStiction { .. } => "kano_stiction",
+            Self::LuGreSpoolStiction { .. } => "lugre_spool_stiction",
             Self::TanhFriction { .. } => "tanh_friction",
             Self::LuGreFriction { .. } => "lugre_friction",
             Self::PadeDelay { .. } => "pade_delay",
@@ -283,7 +300,9 @@ impl Effect {
     /// Which slot it occupies: two effects of one slot cannot be combined.
     pub(crate) fn slot(&self) -> u8 {
         match self {
-            Self::ChoudhuryStiction { .. } | Self::KanoStiction { .. } => 0,
+            Self::ChoudhuryStiction { .. }
+            | Self::KanoStiction { .. }
+            | Self::LuGreSpoolStiction { .. } => 0,
             Self::TanhFriction { .. } | Self::LuGreFriction { .. } => 1,
             Self::PadeDelay { .. } => 2,
             Self::SensorLag2 { .. } => 3,
@@ -313,6 +332,39 @@ impl Effect {
                     j_frac,
                     "in [0, s_frac]",
                 )?;
+            }
+            Self::LuGreSpoolStiction {
+                static_frac,
+                coulomb_frac,
+                stribeck_stroke_per_s,
+                sigma0_per_stroke,
+                sigma1_s,
+            } => {
+                need(
+                    coulomb_frac > 0.0 && coulomb_frac < 1.0,
+                    "coulomb_frac",
+                    coulomb_frac,
+                    "in (0, 1)",
+                )?;
+                need(
+                    static_frac >= coulomb_frac && static_frac < 1.0,
+                    "static_frac",
+                    static_frac,
+                    "in [coulomb_frac, 1)",
+                )?;
+                need(
+                    stribeck_stroke_per_s > 0.0,
+                    "stribeck_stroke_per_s",
+                    stribeck_stroke_per_s,
+                    "> 0",
+                )?;
+                need(
+                    sigma0_per_stroke > 0.0,
+                    "sigma0_per_stroke",
+                    sigma0_per_stroke,
+                    "> 0",
+                )?;
+                need(sigma1_s >= 0.0, "sigma1_s", sigma1_s, "≥ 0")?;
             }
             Self::TanhFriction {
                 coulomb_n_m,

@@ -4,13 +4,15 @@
 //!
 //! State (SI): spool `x` [-] and `ẋ/ωv` [-]; load pressure `PL` [Pa];
 //! actuator side `θm` [rad], `ωm` [rad/s]; table side `θt`, `ωt` (two
-//! inertias only); LuGre bristle deflection `z` [rad]; transducer lag
+//! inertias only); LuGre bristle deflection `z` [rad] (load) and `z_v`
+//! [stroke] (spool, [`Effect::LuGreSpoolStiction`]); transducer lag
 //! output `p_s` [Pa] and `ṗ_s/ωn` [Pa]; Padé states `w`, `ρ` [-] (scaled
 //! so every state is of the order of its physical range).
 //!
 //! Equations (Merritt, *Hydraulic Control Systems*, 1967, §5–6; Jelali &
 //! Kroll, *Hydraulic Servo-systems*, 2003, §3):
-//! - spool: `ẍ = ωv²(u − x) − 2ζv·ωv·ẋ`, stroke ±1 (a state event stops it
+//! - spool: `ẍ = ωv²(u − x − F_v) − 2ζv·ωv·ẋ` (`F_v` the LuGre spool
+//!   friction when on, else 0), stroke ±1 (a state event stops it
 //!   at an end; it leaves when `u` points back inside);
 //! - valve: `Q = Kv·x'·r(Ps − sgn(x')·PL) − Kc·PL`, `x' = x + offset`
 //!   ([`crate::FlowLaw`]);
@@ -37,6 +39,7 @@ pub const PS1: usize = 8;
 pub const PS2: usize = 9;
 pub const PW: usize = 10;
 pub const PR: usize = 11;
+pub const ZV: usize = 12;
 
 /// How far past the null [-] the null event may be located.
 const NULL_BAND: f64 = 1e-12;
@@ -84,6 +87,8 @@ pub struct Plant {
     lag: Option<(f64, f64)>,
     /// Padé: (a1 = 6/τ, a0/a1 = 2/τ).
     pade: Option<(f64, f64)>,
+    /// LuGre spool friction: (Fs, Fc, vs, σ0, σ1).
+    spool_lugre: Option<(f64, f64, f64, f64, f64)>,
     /// Spool command of this sample (after any stiction map) [-].
     pub u: f64,
     /// At a stroke end: +1, −1, or 0 when free.
@@ -117,6 +122,7 @@ impl Plant {
             friction: Friction::None,
             lag: None,
             pade: None,
+            spool_lugre: None,
             u: 0.0,
             stop: 0,
             side: 1.0,
@@ -188,6 +194,21 @@ impl Plant {
                     ))
                 }
                 Effect::PortOffset { offset_frac } => p.offset = offset_frac,
+                Effect::LuGreSpoolStiction {
+                    static_frac,
+                    coulomb_frac,
+                    stribeck_stroke_per_s,
+                    sigma0_per_stroke,
+                    sigma1_s,
+                } => {
+                    p.spool_lugre = Some((
+                        static_frac,
+                        coulomb_frac,
+                        stribeck_stroke_per_s,
+                        sigma0_per_stroke,
+                        sigma1_s,
+                    ))
+                }
                 Effect::ChoudhuryStiction { .. } | Effect::KanoStiction { .. } => {}
             }
         }
@@ -212,6 +233,7 @@ impl Plant {
         s[PS2] = a.supply_pa;
         s[PW] = 1.0;
         s[PR] = 1.0;
+        s[ZV] = self.spool_lugre.map_or(1.0, |(_, fc, _, s0, _)| fc / s0);
         s
     }
 
@@ -297,11 +319,24 @@ impl System for Plant {
     fn deriv(&self, y: &State, dy: &mut State) {
         let u = self.spool_input(y);
         if self.stop == 0 {
+            // The spool friction and the bristles' rate (LuGre only).
+            let (f, zd) = match self.spool_lugre {
+                Some((fs, fc, vs, s0, s1)) => {
+                    let v = self.wv * y[XD];
+                    let e = (-(v / vs).powi(2)).exp();
+                    let g = fc + (fs - fc) * e;
+                    let zd = v - s0 * v.abs() * y[ZV] / g;
+                    (s0 * y[ZV] + s1 * e * zd, zd)
+                }
+                None => (0.0, 0.0),
+            };
             dy[X] = self.wv * y[XD];
-            dy[XD] = self.wv * (u - y[X]) - 2.0 * self.zv * self.wv * y[XD];
+            dy[XD] = self.wv * (u - y[X] - f) - 2.0 * self.zv * self.wv * y[XD];
+            dy[ZV] = zd;
         } else {
             dy[X] = 0.0;
             dy[XD] = 0.0;
+            dy[ZV] = 0.0;
         }
         let pl = y[PL];
         let mut leak = 0.0;
@@ -418,6 +453,83 @@ mod tests {
         let rate = y[PL] / 1e-6;
         let expect = 4.0 * a.bulk_modulus_pa / a.volume_m3 * q0;
         assert!((rate / expect - 1.0).abs() < 1e-3, "{rate} vs {expect}");
+    }
+
+    /// LuGre spool friction (Fs = 0.02, Fc = 0.012, vs = 0.05 stroke/s,
+    /// σ0 = 300 per stroke) under a command ramped from rest at 0.05 per
+    /// second, the spool's own spring the only other force:
+    /// - on its bristles at first: `x = u/(1 + σ0)` within 10 % below
+    ///   0.1·Fs (measured 5 %; the bristles' slow slip is LuGre's
+    ///   pre-sliding creep, 2.5× at 0.9·Fs);
+    /// - held: under 1 % of the command's travel below 0.9·Fs (0.8 %);
+    /// - it breaks away between 0.9 and 1.05·Fs and leaps at least
+    ///   0.9·(Fs − Fc) (the friction falls to Fc as it slides);
+    /// - then sticks and slips: the command leads the spool by between
+    ///   0.5·Fc and 1.1·Fs to the end.
+    #[test]
+    fn lugre_spool_holds_on_its_bristles_then_breaks_away() {
+        let a = Axis::nominal();
+        let (fs, fc, s0) = (0.02, 0.012, 300.0);
+        let wv = 2.0 * std::f64::consts::PI * a.spool_freq_hz;
+        let e = Effect::LuGreSpoolStiction {
+            static_frac: fs,
+            coulomb_frac: fc,
+            stribeck_stroke_per_s: 0.05,
+            sigma0_per_stroke: s0,
+            sigma1_s: (1.0 + s0).sqrt() / wv,
+        };
+        // The load held (a huge inertia): only the spool matters here.
+        let mut a = a;
+        a.inertia_kg_m2 = 1e12;
+        let mut p = Plant::new(&a, &[e]);
+        let mut y: State = [0.0; N];
+        let dt = 2.5e-4;
+        let mut s = Dopri5::new(1e-8, &p.scales(&a), dt);
+        let mut broke_at = None;
+        for k in 0..4000 {
+            let t = k as f64 * dt;
+            let u = 0.05 * t;
+            p.u = u;
+            s.invalidate();
+            s.advance(&mut p, t, dt, &mut y).unwrap();
+            // The spool after a step at command u (the bristle mode, at
+            // 3.6 kHz, settles well inside one).
+            if u > 0.01 * fs && u < 0.1 * fs {
+                let r = y[X] * (1.0 + s0) / u;
+                assert!(
+                    (r - 1.0).abs() < 0.1,
+                    "bristle stiffness off by {r} at u = {u}"
+                );
+            }
+            if u > 0.0 && u < 0.9 * fs {
+                assert!(y[X] < 0.01 * u, "crept {} at u = {u}", y[X]);
+            }
+            match broke_at {
+                None if y[X] > 0.1 * u => {
+                    broke_at = Some(u);
+                    // The leap: within 20 ms of breaking away.
+                    let mut y2 = y;
+                    let mut p2 = p.clone();
+                    let mut s2 = Dopri5::new(1e-8, &p.scales(&a), dt);
+                    for j in 1..=80 {
+                        p2.u = u + 0.05 * j as f64 * dt;
+                        s2.invalidate();
+                        s2.advance(&mut p2, t + j as f64 * dt, dt, &mut y2).unwrap();
+                    }
+                    assert!(y2[X] > 0.9 * (fs - fc), "leapt only to {}", y2[X]);
+                }
+                Some(_) => {
+                    let lead = u - y[X];
+                    assert!(lead > 0.5 * fc && lead < 1.1 * fs, "lead {lead} at u = {u}");
+                }
+                None => {}
+            }
+        }
+        let u_break = broke_at.expect("broke away");
+        assert!(
+            u_break > 0.9 * fs && u_break < 1.05 * fs,
+            "broke away at u = {u_break}"
+        );
     }
 
     /// The Padé delay's steady state passes the command unchanged, and its

@@ -28,7 +28,7 @@
 //! cannot see a discontinuity hidden inside the right-hand side.
 
 /// Number of continuous states (unused ones stay at zero).
-pub const N: usize = 12;
+pub const N: usize = 13;
 
 /// A continuous state vector.
 pub type State = [f64; N];

@@ -344,9 +344,11 @@ fn val_indep_each_effect_shows_in_its_subsystem() {
         u.windows(2).filter(|w| w[1] == w[0]).count() as f64 / (u.len() - 1) as f64
     };
     assert!(still(control) < 0.01);
+    // (The LuGre spool stiction is a force on the spool, not a map of its
+    // command, which it leaves moving.)
     for c in cases
         .iter()
-        .filter(|c| c.expected == Some("valve_stiction"))
+        .filter(|c| matches!(c.form, "choudhury_stiction" | "kano_stiction"))
     {
         let f = still(c);
         eprintln!(
@@ -398,16 +400,60 @@ fn bad_indep_input_is_refused_by_name() {
     assert!(e.to_string().contains("j_frac"), "{e}");
 }
 
+/// Checks that a diagnosis found `valve_stiction` in `form`, counting, and
+/// that its refit came down to the generator's own model: the held-out
+/// valve error within 1.5× of what that model (the nominal axis with the
+/// generator's S and J in fmscope's form, [`indep_own_model`]) reaches on
+/// the same runs, and the flow gain and bulk modulus within 5 % of the
+/// generator's (issue 10's two bars).
+fn assert_stiction_fitted_to_its_own_model(
+    case: &IndepCase,
+    d: &fmscope_analysis::diagnose::Diagnosis,
+    held: &[RunData],
+    form: &str,
+) {
+    use fmscope_analysis::diagnose::{Verdict, held_out_error};
+    use fmscope_analysis::fit::Subsystem;
+    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
+    let top = &d.ranking[0];
+    assert_eq!(top.effect, "valve_stiction", "{}", d.reason);
+    assert!(top.significant, "{}", d.reason);
+    assert_eq!(top.form, Some(form), "{}", d.reason);
+    let own = indep_own_model(case).expect("a stiction case");
+    let floor = held_out_error(&own, Subsystem::Valve, held).expect("scored");
+    eprintln!(
+        "{}: error after {:.4}, the generator's own model {floor:.4}",
+        case.label, top.error_after
+    );
+    assert!(
+        top.error_after <= 1.5 * floor,
+        "error after {} against the own model's {floor}",
+        top.error_after
+    );
+    let fitted = top.model.as_ref().expect("the fitted model");
+    let nominal = indep_model(&case.axis, case.seed);
+    for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
+        let (got, want) = (fitted.param(path).unwrap(), nominal.param(path).unwrap());
+        eprintln!("{path}: {got:.4e} (generator {want:.4e})");
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{path}: {got} against {want}"
+        );
+    }
+}
+
 /// Acceptance on data fmscope did not write (issue 10): Kano's
 /// deadband-and-jump stiction (S = 0.045, J = 0.018 of full drive) with the
-/// generator's dither on is diagnosed `valve_stiction`, ahead of the delay
-/// and the lag that read like it, and the verdict counts it. Nothing in the
-/// diagnosis was tuned on this case; before the catalogue's stiction was
-/// also fitted in its two-parameter form the verdict was `undecided`
-/// (−50.1 % against the delay's −45.6 %).
+/// generator's dither on, the valve hunting, is diagnosed `valve_stiction`
+/// in the catalogue's `kano` form, ahead of the delay and the lag that read
+/// like it, and adding it brings the held-out valve error down to the
+/// generator's own model's with the flow gain and bulk modulus within 5 %.
+/// Before the catalogue had the input-anchored forms the verdict was right
+/// but the error stopped at 12× the control's, the bulk modulus −0.5 %;
+/// before the two-parameter form it was `undecided`. The `kano` map was
+/// written in `plant/` from Kano et al. (2004), apart from the generator's.
 #[test]
-fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
-    use fmscope_analysis::diagnose::Verdict;
+fn val_indep_kano_stiction_is_fitted_in_its_form_down_to_its_own_model() {
     let case = indep_cases()
         .into_iter()
         .filter(|c| c.form == "kano_stiction")
@@ -416,9 +462,7 @@ fn val_indep_kano_stiction_is_diagnosed_as_valve_stiction() {
     let (m, fit_runs, held) = indep_effect_case(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
     fmscope_tests::eprint_top3(&case.label, &d);
-    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
-    assert_eq!(d.ranking[0].effect, "valve_stiction", "{}", d.reason);
-    assert!(d.ranking[0].significant);
+    assert_stiction_fitted_to_its_own_model(&case, &d, &held, "kano");
 }
 
 /// The pooled regimes of `sub` on the held-out runs of the independent
@@ -580,27 +624,69 @@ fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
 /// after the 10° step the dither's reversals hold the valve at one opening
 /// for good (its spool command frozen for 1.35 s of the 1.5 s while the
 /// command reaches 69 % of full drive; `cargo run --release -p
-/// fmscope-tests --example indep_case_probe -- 104`). No catalogue form
-/// holds a valve through 21× its band, so the baseline fit bends to that
-/// run (flow gain and bulk modulus to their lower bounds) and with every
-/// fitting run no candidate counts: the valve fails beyond the catalogue,
-/// and `step 10` holds more of the baseline fit's cost than every other
-/// fitting run together (a cut by definition, not a tuned one). The
-/// diagnosis then leaves that run out, refits the valve's baseline on the
-/// others and diagnoses again: `valve_stiction` counts there (measured
-/// 2026-12-22: −42.2 %, 0.1982 → 0.1146, the delay second at −19.5 %), and
-/// the verdict says which run it left out and keeps the diagnosis with it
-/// in; `--iterate`'s next round keeps the run out. Nothing was tuned on
-/// this case.
+/// fmscope-tests --example indep_case_probe -- 104`). The baseline bends to
+/// that run (flow gain and bulk modulus to their lower bounds); the
+/// catalogue's `choudhury` form holds the valve as the generator does, so
+/// with every fitting run `valve_stiction` counts in that form and no run
+/// is left out, and its refit comes down to the generator's own model.
+/// Before the form, no catalogue stiction could hold a valve through 21×
+/// its band, nothing counted with every run, and the diagnosis had to leave
+/// `step 10` out (then −42.2 %, the error stopping at 0.1146).
 #[test]
-fn val_indep_frozen_choudhury_valve_is_stiction_without_the_run_it_freezes() {
-    use fmscope_analysis::diagnose::Verdict;
+fn val_indep_frozen_choudhury_valve_is_fitted_in_its_form_with_every_run() {
     let case = indep_cases()
         .into_iter()
         .find(|c| c.seed == 104)
         .expect("the Choudhury S = 0.033 case");
     assert_eq!(case.form, "choudhury_stiction");
     let (m, fit_runs, held) = indep_effect_case(&case);
+    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
+    fmscope_tests::eprint_top3(&case.label, &d);
+    assert!(d.left_out.is_none(), "{}", d.reason);
+    assert!(
+        d.fit_runs.iter().any(|r| r == "step 10"),
+        "{:?}",
+        d.fit_runs
+    );
+    assert_stiction_fitted_to_its_own_model(&case, &d, &held, "choudhury");
+}
+
+/// A valve that seized in one fitting run: the fitting runs of the
+/// generator's Kano S = 0.025 case with its `step 10` replaced by the same
+/// test on the Choudhury S = 0.033 valve, which freezes for good after the
+/// step (the case above). No one valve is both, so with every fitting run
+/// the baseline bends to the seized run, which holds more of its cost than
+/// every other fitting run together, and no candidate counts: the valve
+/// fails beyond the catalogue. The diagnosis then leaves that run out,
+/// refits the valve's baseline on the others and diagnoses again:
+/// `valve_stiction` counts there, and the verdict says which run it left
+/// out and keeps the diagnosis with it in; `--iterate`'s next round keeps
+/// the run out and leaves no other out. Nothing was tuned on this case.
+#[test]
+fn val_indep_run_of_a_seized_valve_is_left_out_and_stiction_found_without_it() {
+    use fmscope_analysis::diagnose::Verdict;
+    let cases = indep_cases();
+    let kano = cases
+        .iter()
+        .find(|c| c.seed == 105)
+        .expect("Kano S = 0.025");
+    let frozen = cases
+        .iter()
+        .find(|c| c.seed == 104)
+        .expect("Choudhury S = 0.033");
+    assert_eq!(
+        (kano.form, frozen.form),
+        ("kano_stiction", "choudhury_stiction")
+    );
+    let mut fit_runs = indep_logs(kano, &DIAGNOSIS_FIT_SET);
+    let seized = indep_logs(frozen, &[("step 10", 1.5)]).remove(0);
+    let slot = fit_runs
+        .iter()
+        .position(|r| r.name == "step 10")
+        .expect("a step 10 run");
+    fit_runs[slot] = seized;
+    let held = indep_logs(kano, &DIAGNOSIS_HELD_SET);
+    let m = indep_baseline(kano, &fit_runs);
     // Two rounds of `--iterate`: the first is the diagnosis itself.
     let it = fmscope_analysis::diagnose::diagnose_iterate(
         &m,
@@ -646,10 +732,6 @@ fn val_indep_frozen_choudhury_valve_is_stiction_without_the_run_it_freezes() {
         "{}",
         d.reason
     );
-    // The next round keeps `step 10` out (the stiction model of round 1 was
-    // fitted without it) and leaves no other run out (measured: without it
-    // the valve still fails, at 0.1146, and `sine 2 3` would be the next
-    // run its fit bends to; one run at most is set aside).
     eprintln!("iterated: {:?} {}", it.added, it.reason);
     assert_eq!(it.added.first(), Some(&"valve_stiction"));
     let round2 = it.iterations.get(1).expect("a second round");
@@ -659,5 +741,4 @@ fn val_indep_frozen_choudhury_valve_is_stiction_without_the_run_it_freezes() {
         round2.fit_runs
     );
     assert!(round2.left_out.is_none(), "{}", round2.reason);
-    assert!(!round2.reason.contains("left out"), "{}", round2.reason);
 }
