@@ -1,17 +1,19 @@
 //! The hidden-effect suite's confusion matrix on data fmscope did not
 //! write: every case of `indep_cases()` (the independent generator,
-//! `fmscope-indep`, with each effect in a form other than the catalogue's,
-//! at two magnitudes, plus two controls) diagnosed from the engineer's
+//! `fmscope-indep`, each effect at two magnitudes in forms written apart
+//! from the catalogue's, plus two controls) diagnosed from the engineer's
 //! baseline fit, as `hidden_effect_case` builds it. Prints one line per
-//! case with its top three candidates, then the matrix as Markdown, one row
-//! per form.
+//! case with its top three candidates and, for the effect found, its
+//! held-out error after (against the generator's own model where the
+//! catalogue has its form), then the matrix as Markdown, one row per form.
 //!
 //! `cargo run --release -p fmscope-tests --example confusion_indep [FORM...]`
 //! (forms as in the rows: `kano_stiction`, `nothing`, ...; none: all).
 
 use fmscope_plant::EFFECT_NAMES;
 use fmscope_tests::confusion::print_markdown;
-use fmscope_tests::indep::{indep_cases, indep_effect_case};
+use fmscope_analysis::diagnose::{effect_subsystem, held_out_error};
+use fmscope_tests::indep::{indep_cases, indep_effect_case, indep_own_model};
 use fmscope_tests::{diagnose_all, outcome};
 
 fn main() {
@@ -74,6 +76,23 @@ fn main() {
         );
         for s in &d.skipped {
             println!("    not scored: {}: {}", s.effect, s.reason);
+        }
+        // How far the added effect brought the error down: against the
+        // generator's own model where the catalogue has its form.
+        if let Some(found) = d.found().filter(|_| c.expected.is_some()) {
+            let sub = effect_subsystem(found.effect).expect("catalogue effect");
+            let own = indep_own_model(c)
+                .and_then(|own| held_out_error(&own, sub, &held).ok())
+                .map_or(String::new(), |e| {
+                    format!("; the generator's own model {e:.4} ({:.2}×)", found.error_after / e)
+                });
+            println!(
+                "    added: {}{}, held-out {} error {:.4}{own}",
+                found.effect,
+                found.form.map(|f| format!(" ({f} form)")).unwrap_or_default(),
+                sub.name(),
+                found.error_after
+            );
         }
     }
     print_markdown("hidden (form) \\ diagnosed", &cols, &rows, &matrix);

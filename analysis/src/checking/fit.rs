@@ -1064,6 +1064,14 @@ pub struct EffectForm {
     pub set: &'static [(&'static str, &'static str)],
     /// Parameters freed in this form only.
     pub free: &'static [(&'static str, f64, f64)],
+    /// A valve stiction's form fitted on the stick-slip restarts as well
+    /// as on the standard ones ([`fit_added_effect`]): the forms whose slips
+    /// hang on the simulated spool (Karnopp's friction, He's map anchored
+    /// on the valve's output), where the standard measure is a needle. The
+    /// maps anchored on the command (Kano's, Choudhury's) slip where the
+    /// logged drive says, whatever the spool did, and are fitted on the
+    /// standard restarts only (half the cost).
+    pub stick_slip_restarts: bool,
 }
 
 impl EffectForm {
@@ -1072,6 +1080,7 @@ impl EffectForm {
         name: None,
         set: &[],
         free: &[],
+        stick_slip_restarts: true,
     };
 
     /// The effect's catalogue form, by its name.
@@ -1080,6 +1089,7 @@ impl EffectForm {
             name: Some(name),
             set: &[],
             free: &[],
+            stick_slip_restarts: true,
         }
     }
 }
@@ -1109,16 +1119,19 @@ pub fn effect_forms(effect: &str) -> &'static [EffectForm] {
                 name: Some("two_parameter"),
                 set: &[("effects.valve_stiction.form", "two_parameter")],
                 free: &[],
+                stick_slip_restarts: true,
             },
             EffectForm {
                 name: Some("kano"),
                 set: &[("effects.valve_stiction.form", "kano")],
                 free: &[],
+                stick_slip_restarts: false,
             },
             EffectForm {
                 name: Some("choudhury"),
                 set: &[("effects.valve_stiction.form", "choudhury")],
                 free: &[],
+                stick_slip_restarts: false,
             },
         ],
         "internal_leakage" => &[
@@ -1127,6 +1140,7 @@ pub fn effect_forms(effect: &str) -> &'static [EffectForm] {
                 name: Some("power_law"),
                 set: &[("effects.internal_leakage.flow_exponent", "0.75")],
                 free: &[("effects.internal_leakage.flow_exponent", 0.5, 1.0)],
+                stick_slip_restarts: true,
             },
         ],
         _ => &[EffectForm::AS_ADDED],
@@ -1184,7 +1198,9 @@ fn prior_start_where(model: &Model, keep: impl Fn(&str) -> bool) -> Result<Optio
 /// overrides.
 ///
 /// A valve stiction is fitted twice, on [`Shooting::STICK_SLIP`] restarts
-/// and on the standard ones, each from its own cheapest starts, and the fit
+/// and on the standard ones (Kano's and Choudhury's maps on the standard
+/// ones only, [`EffectForm::stick_slip_restarts`]),
+/// each from its own cheapest starts, and the fit
 /// of lower standard cost wins (the measure the diagnosis scores);
 /// the warnings say which. Before that comparison each stick-slip fit has
 /// its two levels polished onto the standard measure's needle
@@ -1269,6 +1285,9 @@ pub fn fit_added_effect_in(
             let Some(base) = base else { continue };
             let fixed = effect_starts(&base, effect)?;
             for &stick_slip in measures {
+                if stick_slip && measures.len() > 1 && !form.stick_slip_restarts {
+                    continue;
+                }
                 for m in &fixed {
                     starts.push((m.clone(), is_prior, fi, stick_slip));
                 }

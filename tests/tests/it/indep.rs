@@ -742,3 +742,40 @@ fn val_indep_run_of_a_seized_valve_is_left_out_and_stiction_found_without_it() {
     );
     assert!(round2.left_out.is_none(), "{}", round2.reason);
 }
+
+/// Acceptance only (nothing in the diagnosis was tuned on it, and it was
+/// added after the catalogue took Kano's and Choudhury's maps, so that a
+/// stiction in no catalogue form stays in the suite): LuGre friction
+/// between spool and sleeve (Fs = 0.013, Fc = 0.0078 of the full-drive
+/// force, a smooth Stribeck fall over 0.05 stroke/s, bristles of σ0 = 300
+/// per stroke), a force on the spool with pre-sliding creep and no stuck
+/// state, is diagnosed `valve_stiction`, counting, and its refit in the
+/// catalogue's nearest form leaves the flow gain and bulk modulus within
+/// the 5 % of the generator's. The catalogue has no model of the
+/// bristles, so no own-model floor exists here; the error left is printed
+/// against the control's (measured 2026-12-23: 0.0090, Karnopp form).
+#[test]
+fn val_indep_lugre_spool_stiction_is_valve_stiction() {
+    use fmscope_analysis::diagnose::Verdict;
+    let case = indep_cases()
+        .into_iter()
+        .find(|c| c.form == "lugre_spool_stiction")
+        .expect("a LuGre spool case");
+    let (m, fit_runs, held) = indep_effect_case(&case);
+    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
+    fmscope_tests::eprint_top3(&case.label, &d);
+    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
+    let top = &d.ranking[0];
+    assert_eq!(top.effect, "valve_stiction", "{}", d.reason);
+    assert!(top.significant, "{}", d.reason);
+    let fitted = top.model.as_ref().expect("the fitted model");
+    let nominal = indep_model(&case.axis, case.seed);
+    for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
+        let (got, want) = (fitted.param(path).unwrap(), nominal.param(path).unwrap());
+        eprintln!("{path}: {got:.4e} (generator {want:.4e})");
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{path}: {got} against {want}"
+        );
+    }
+}
