@@ -418,6 +418,15 @@ impl System for Plant {
     fn after_step(&mut self, y: &mut State) -> bool {
         self.release(y)
     }
+
+    /// Every state but the spool's bristles when the LuGre spool friction
+    /// is off: they came last (state 13), and counting the zero they stay
+    /// at would have widened every other case's steps and changed its logs
+    /// (measured: the LuGre load friction at Tc = 15 N·m then read as
+    /// beyond the catalogue, its cut 23.6 % before).
+    fn norm_states(&self) -> usize {
+        if self.spool_lugre.is_some() { N } else { N - 1 }
+    }
 }
 
 impl Plant {

@@ -44,6 +44,12 @@ pub trait System {
     }
     /// Apply the jump of an event located at `y`.
     fn on_event(&mut self, _y: &mut State) {}
+    /// How many states the error norm's root mean square is taken over
+    /// (the unused ones stay at zero and add nothing to its sum). Default:
+    /// all of them.
+    fn norm_states(&self) -> usize {
+        N
+    }
     /// After each accepted step: discrete checks (leaving a stop, ...).
     /// Return true when the right-hand side changed.
     fn after_step(&mut self, _y: &mut State) -> bool {
@@ -196,7 +202,7 @@ impl Dopri5 {
             let sc = self.atol[i] + self.rtol * y[i].abs().max(y1[i].abs());
             sum += (e / sc).powi(2);
         }
-        (y1, k7, (sum / N as f64).sqrt())
+        (y1, k7, (sum / sys.norm_states() as f64).sqrt())
     }
 
     /// Integrate `y` over a span of `span_s` seconds.
