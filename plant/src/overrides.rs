@@ -318,7 +318,10 @@ mod tests {
                 &[],
             )
             .unwrap();
-            assert_eq!(m.effect("valve_stiction").and_then(|e| e.form_name()), Some(form));
+            assert_eq!(
+                m.effect("valve_stiction").and_then(|e| e.form_name()),
+                Some(form)
+            );
             assert!(m.to_toml().contains(&format!("form = \"{form}\"")));
         }
         let e = Model::from_toml_with(

@@ -10,9 +10,9 @@
 //! `cargo run --release -p fmscope-tests --example confusion_indep [FORM...]`
 //! (forms as in the rows: `kano_stiction`, `nothing`, ...; none: all).
 
+use fmscope_analysis::diagnose::{effect_subsystem, held_out_error};
 use fmscope_plant::EFFECT_NAMES;
 use fmscope_tests::confusion::print_markdown;
-use fmscope_analysis::diagnose::{effect_subsystem, held_out_error};
 use fmscope_tests::indep::{indep_cases, indep_effect_case, indep_own_model};
 use fmscope_tests::{diagnose_all, outcome};
 
@@ -84,12 +84,18 @@ fn main() {
             let own = indep_own_model(c)
                 .and_then(|own| held_out_error(&own, sub, &held).ok())
                 .map_or(String::new(), |e| {
-                    format!("; the generator's own model {e:.4} ({:.2}×)", found.error_after / e)
+                    format!(
+                        "; the generator's own model {e:.4} ({:.2}×)",
+                        found.error_after / e
+                    )
                 });
             println!(
                 "    added: {}{}, held-out {} error {:.4}{own}",
                 found.effect,
-                found.form.map(|f| format!(" ({f} form)")).unwrap_or_default(),
+                found
+                    .form
+                    .map(|f| format!(" ({f} form)"))
+                    .unwrap_or_default(),
                 sub.name(),
                 found.error_after
             );

@@ -400,6 +400,21 @@ fn bad_indep_input_is_refused_by_name() {
     assert!(e.to_string().contains("j_frac"), "{e}");
 }
 
+/// The refit's flow gain and bulk modulus within issue 10's 5 % of the
+/// generator's.
+fn assert_valve_within_5_pct(case: &IndepCase, top: &fmscope_analysis::diagnose::Ranked) {
+    let fitted = top.model.as_ref().expect("the fitted model");
+    let nominal = indep_model(&case.axis, case.seed);
+    for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
+        let (got, want) = (fitted.param(path).unwrap(), nominal.param(path).unwrap());
+        eprintln!("{path}: {got:.4e} (generator {want:.4e})");
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{path}: {got} against {want}"
+        );
+    }
+}
+
 /// Checks that a diagnosis found `valve_stiction` in `form`, counting, and
 /// that its refit came down to the generator's own model: the held-out
 /// valve error within 1.5× of what that model (the nominal axis with the
@@ -430,16 +445,7 @@ fn assert_stiction_fitted_to_its_own_model(
         "error after {} against the own model's {floor}",
         top.error_after
     );
-    let fitted = top.model.as_ref().expect("the fitted model");
-    let nominal = indep_model(&case.axis, case.seed);
-    for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
-        let (got, want) = (fitted.param(path).unwrap(), nominal.param(path).unwrap());
-        eprintln!("{path}: {got:.4e} (generator {want:.4e})");
-        assert!(
-            (got / want - 1.0).abs() < 0.05,
-            "{path}: {got} against {want}"
-        );
-    }
+    assert_valve_within_5_pct(case, top);
 }
 
 /// Acceptance on data fmscope did not write (issue 10): Kano's
@@ -606,16 +612,7 @@ fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
     let top = d.found().expect("an effect that counts");
     assert_eq!(top.effect, "internal_leakage", "{}", d.reason);
     assert_eq!(top.form, Some("power_law"), "{}", d.reason);
-    let fitted = top.model.as_ref().expect("the fitted model");
-    let nominal = indep_model(&case.axis, case.seed);
-    for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
-        let (got, want) = (fitted.param(path).unwrap(), nominal.param(path).unwrap());
-        eprintln!("{path}: {got:.4e} (generator {want:.4e})");
-        assert!(
-            (got / want - 1.0).abs() < 0.05,
-            "{path}: {got} against {want}"
-        );
-    }
+    assert_valve_within_5_pct(&case, top);
 }
 
 /// The independent generator's Choudhury stiction at S = 0.033 (above the
@@ -768,14 +765,5 @@ fn val_indep_lugre_spool_stiction_is_valve_stiction() {
     let top = &d.ranking[0];
     assert_eq!(top.effect, "valve_stiction", "{}", d.reason);
     assert!(top.significant, "{}", d.reason);
-    let fitted = top.model.as_ref().expect("the fitted model");
-    let nominal = indep_model(&case.axis, case.seed);
-    for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
-        let (got, want) = (fitted.param(path).unwrap(), nominal.param(path).unwrap());
-        eprintln!("{path}: {got:.4e} (generator {want:.4e})");
-        assert!(
-            (got / want - 1.0).abs() < 0.05,
-            "{path}: {got} against {want}"
-        );
-    }
+    assert_valve_within_5_pct(&case, top);
 }
