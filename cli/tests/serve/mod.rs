@@ -164,7 +164,13 @@ pub fn submit(s: &Server, a: &ureq::Agent, tok: &str, kind: &str, model: i64, ru
     let body = serde_json::json!({"kind": kind, "model": model, "runs": runs}).to_string();
     let (st, v) = post(a, &s.url("/api/v1/jobs"), Some(tok), body.as_bytes());
     assert_eq!(st, 202, "{v}");
-    assert_eq!(v["status"], "queued");
+    // The answer reads the job back after inserting it, and a worker
+    // polling the queue may claim it in between (seen on 2 busy cores with
+    // the PostgreSQL queue): queued or already running, never anything else.
+    assert!(
+        matches!(v["status"].as_str(), Some("queued" | "running")),
+        "{v}"
+    );
     v["id"].as_i64().unwrap()
 }
 
