@@ -129,8 +129,9 @@ pub enum CommandStiction {
 }
 
 /// The state a [`CommandStiction`] carries from one controller sample to
-/// the next (every field is used by the anchored laws; He's map keeps only
-/// its output).
+/// the next: He's map keeps only its output; Kano's uses the anchor, the
+/// direction of motion and whether it is stuck; Choudhury's also the sign
+/// of the command's last step and whether it has turned.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandStictionState {
     /// The valve's output: the spool command the spool sees [-].
@@ -158,8 +159,9 @@ impl CommandStictionState {
 
     /// Put the valve's output at `y` (a spool restart from the measured
     /// flow): He's map re-anchors its band there; a stuck anchored valve
-    /// holds `y` until the command slips it, a moving one follows its
-    /// command at the next sample whatever `y` was.
+    /// holds `y` until the command slips it; a moving one, if its command
+    /// keeps on at the next sample, follows it whatever `y` was, and if the
+    /// command halts or turns there, sticks at `y`.
     #[inline]
     pub fn put_output(&mut self, y: f64) {
         self.y = y;

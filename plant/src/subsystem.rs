@@ -46,7 +46,9 @@ pub struct ValveRun<'a> {
     /// flow balance, `Q = (Vt/4β)·dΔp/dt + Dm·ω + Q_leak(Δp)` inverted through
     /// the valve's flow law (the slope of the measured Δp fitted over
     /// ±[`SPOOL_RESTART_HALF_WINDOW_S`]); with a form on the command the
-    /// map's output moves with it. The spool's velocity and its stick/slip
+    /// map's output is put there too (He's map re-anchors on it; an
+    /// anchored valve keeps it only while stuck,
+    /// [`crate::CommandStictionState::put_output`]). The spool's velocity and its stick/slip
     /// state run on. Without it a spool that sticks a little longer or
     /// shorter than the measured one stays off by its whole jump until the
     /// next slip, and a stiction parameter's cost is a needle.
@@ -676,16 +678,19 @@ mod tests {
             let d_dp = max_diff(&alone.dp_bar, axis.column("dp").unwrap());
             eprintln!("{form:?} valve: subsystem vs axis: spool {d_spool:.1e}, dp {d_dp:.1e} bar");
             assert!(d_spool < 1e-12 && d_dp < 1e-9, "{form:?}: {d_spool} {d_dp}");
-            // And the stiction does act. He's map lags the command by more
-            // than its slip lag fd = 0.01 somewhere and never by more than
-            // fs plus one sample of command motion (2.3e-3 on the 2 Hz
-            // sine's travel). Kano's and Choudhury's lag a moving command by
-            // (S − J)/2 = 0.005; a stuck Kano valve holds while the command
-            // stays within S back and J on of its anchor, a lag of at most
-            // (S + J)/2 = 0.015, while Choudhury's re-anchors at each of the
-            // 37 Hz sine's turns inside the band and can lag by S + (S − J)/2
-            // = 0.025; each plus a sample's motion (3.3e-3 on both sines).
-            // The spool adds at most its 4.6 % step overshoot (ζ = 0.7).
+            // And the stiction does act, on the order of its band. He's map
+            // lags the command by more than its slip lag fd = 0.01
+            // somewhere, Kano's and Choudhury's by more than their moving
+            // lag (S − J)/2 = 0.005. Above: He's fs plus the 37 Hz sine's
+            // motion in one sample (2.3e-3), times the spool's 4.6 % step
+            // overshoot at ζ = 0.7 (a margin, not a bound on its response to
+            // any input): 0.0234, as before; Kano's (S + J)/2 = 0.015, the
+            // most a stuck Kano valve lags (the command within S back and J
+            // on of its anchor), plus both sines' motion in a sample
+            // (3.3e-3), times the same: 0.0192. Choudhury's re-anchoring at
+            // every turn bounds nothing; its 0.0296 (S + (S − J)/2 = 0.025
+            // plus a sample's motion, times the same) checks only that it
+            // stays of the band's order on this drive (measured 0.0181).
             let (lo, hi) = match form {
                 StictionForm::TwoParameter => (0.01, 0.0234),
                 StictionForm::Kano => (0.005, 0.0192),

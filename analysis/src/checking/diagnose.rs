@@ -110,8 +110,8 @@ pub struct Ranked {
     /// own and the subsystem's free parameters it was refitted with.
     pub params: Vec<ParamEstimate>,
     /// The form the effect was fitted in, for an effect with several
-    /// (`valve_stiction`: `karnopp` or `two_parameter`; `internal_leakage`:
-    /// `laminar` or `power_law`).
+    /// (`valve_stiction`: `karnopp`, `two_parameter`, `kano` or
+    /// `choudhury`; `internal_leakage`: `laminar` or `power_law`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub form: Option<&'static str>,
     /// The model with the effect added and refitted (not serialised).
@@ -464,7 +464,9 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats)
 /// `model`'s held-out error beyond the noise on `sub`, the measure the
 /// diagnosis scores every candidate with (`error_before`, `error_after`):
 /// for a reference such as the generator's own model of a test case, the
-/// floor an added effect should reach.
+/// floor an added effect should reach. Scored on the held-out runs
+/// `model` can simulate (a run it leaves the physical envelope on is left
+/// out, as the diagnosis leaves it out of a candidate's own score).
 pub fn held_out_error(model: &Model, sub: Subsystem, held: &[RunData]) -> Result<f64> {
     let stats = measured_stats(model, &[sub], held);
     Ok(score(model, sub, held, &stats)?.error)

@@ -502,7 +502,7 @@ mod tests {
             s.invalidate();
             s.advance(&mut p, t, dt, &mut y).unwrap();
             // The spool after a step at command u (the bristle mode, at
-            // 3.6 kHz, settles well inside one).
+            // about 3.1 kHz = 180 Hz·√301, settles well inside one).
             if u > 0.01 * fs && u < 0.1 * fs {
                 let r = y[X] * (1.0 + s0) / u;
                 assert!(

@@ -457,7 +457,10 @@ fn assert_stiction_fitted_to_its_own_model(
 /// Before the catalogue had the input-anchored forms the verdict was right
 /// but the error stopped at 12× the control's, the bulk modulus −0.5 %;
 /// before the two-parameter form it was `undecided`. The `kano` map was
-/// written in `plant/` from Kano et al. (2004), apart from the generator's.
+/// written in `plant/` from Kano et al. (2004), apart from the generator's
+/// (a matched form, read from the same paper). No longer acceptance-only:
+/// with the forms in, this case stopped at 3.7× its own model's error, and
+/// the polish's rounds were raised from three to ten for it.
 #[test]
 fn val_indep_kano_stiction_is_fitted_in_its_form_down_to_its_own_model() {
     let case = indep_cases()
@@ -749,8 +752,9 @@ fn val_indep_run_of_a_seized_valve_is_left_out_and_stiction_found_without_it() {
 /// state, is diagnosed `valve_stiction`, counting, and its refit in the
 /// catalogue's nearest form leaves the flow gain and bulk modulus within
 /// the 5 % of the generator's. The catalogue has no model of the
-/// bristles, so no own-model floor exists here; the error left is printed
-/// against the control's (measured 2026-12-23: 0.0090, Karnopp form).
+/// bristles, so no own-model floor exists here; the error left (measured
+/// 2026-12-23: 0.0090, Karnopp form) is 1.45–1.67× the two controls'
+/// (0.0054 and 0.0062, `confusion_indep lugre_spool_stiction nothing`).
 #[test]
 fn val_indep_lugre_spool_stiction_is_valve_stiction() {
     use fmscope_analysis::diagnose::Verdict;
