@@ -148,40 +148,41 @@ impl Plant {
                 Effect::ValveStiction {
                     static_frac,
                     coulomb_frac,
-                    form: StictionForm::Karnopp,
-                } => {
-                    let w2 = valve.wv * valve.wv;
-                    valve.stiction = Some(Stribeck {
-                        coulomb: coulomb_frac * w2,
-                        stat: static_frac * w2,
-                        // A sharp Stribeck drop: the data-driven stick-slip
-                        // models jump straight from static to sliding.
-                        vel_s: 1e-3,
-                        viscous: 0.0,
-                        exponent: 2.0,
-                    });
-                }
-                Effect::ValveStiction {
-                    static_frac,
-                    coulomb_frac,
                     form,
                 } => {
-                    let law = match form {
-                        StictionForm::Kano => Some(AnchorLaw::Kano),
-                        StictionForm::Choudhury => Some(AnchorLaw::Choudhury),
-                        _ => None,
-                    };
-                    valve.command_stiction = Some(match law {
-                        None => CommandStiction::TwoParameter(TwoParameterStiction {
-                            fs: static_frac,
-                            fd: coulomb_frac,
-                        }),
-                        Some(law) => CommandStiction::Anchored(AnchoredStiction {
+                    let anchored = |law| {
+                        Some(CommandStiction::Anchored(AnchoredStiction {
                             law,
                             s: static_frac,
                             j: coulomb_frac,
-                        }),
-                    })
+                        }))
+                    };
+                    match form {
+                        StictionForm::Karnopp => {
+                            let w2 = valve.wv * valve.wv;
+                            valve.stiction = Some(Stribeck {
+                                coulomb: coulomb_frac * w2,
+                                stat: static_frac * w2,
+                                // A sharp Stribeck drop: the data-driven
+                                // stick-slip models jump straight from
+                                // static to sliding.
+                                vel_s: 1e-3,
+                                viscous: 0.0,
+                                exponent: 2.0,
+                            });
+                        }
+                        StictionForm::TwoParameter => {
+                            valve.command_stiction =
+                                Some(CommandStiction::TwoParameter(TwoParameterStiction {
+                                    fs: static_frac,
+                                    fd: coulomb_frac,
+                                }))
+                        }
+                        StictionForm::Kano => valve.command_stiction = anchored(AnchorLaw::Kano),
+                        StictionForm::Choudhury => {
+                            valve.command_stiction = anchored(AnchorLaw::Choudhury)
+                        }
+                    }
                 }
                 Effect::LoadFriction {
                     coulomb_n_m,

@@ -694,7 +694,8 @@ mod tests {
             let (lo, hi) = match form {
                 StictionForm::TwoParameter => (0.01, 0.0234),
                 StictionForm::Kano => (0.005, 0.0192),
-                _ => (0.005, 0.0296),
+                StictionForm::Choudhury => (0.005, 0.0296),
+                StictionForm::Karnopp => unreachable!("a form on the command"),
             };
             let mut clean = m.clone();
             clean.effects.retain(|e| e.name() != "valve_stiction");

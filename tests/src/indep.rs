@@ -313,7 +313,7 @@ pub fn indep_cases() -> Vec<IndepCase> {
                 coulomb_frac: 0.6 * fs,
                 stribeck_stroke_per_s: 0.05,
                 sigma0_per_stroke: 300.0,
-                sigma1_s: 301f64.sqrt() / wv,
+                sigma1_s_per_stroke: 301f64.sqrt() / wv,
             }],
         );
     }

@@ -1228,7 +1228,10 @@ pub fn fit_added_effect(
 }
 
 /// [`fit_added_effect`] in the given forms only (as [`effect_forms`] lists
-/// them; `&[EffectForm::AS_ADDED]`: the effect's form as it is in `with`).
+/// them; `&[EffectForm::AS_ADDED]`: the effect's form as it is in `with`,
+/// which for a valve stiction is fitted on both restarts whatever its form:
+/// pass its [`effect_forms`] entry to fit a map on the command on the
+/// standard ones only).
 pub fn fit_added_effect_in(
     with: &Model,
     effect: &str,

@@ -223,7 +223,7 @@ pub enum Effect {
         coulomb_frac: f64,
         stribeck_stroke_per_s: f64,
         sigma0_per_stroke: f64,
-        sigma1_s: f64,
+        sigma1_s_per_stroke: f64,
     },
     /// Smooth load friction, no stick state:
     /// `T = (Tc + (Ts − Tc)·exp(−(ω/ωs)²))·tanh(ω/ωt) + Bv·ω`.
@@ -338,7 +338,7 @@ impl Effect {
                 coulomb_frac,
                 stribeck_stroke_per_s,
                 sigma0_per_stroke,
-                sigma1_s,
+                sigma1_s_per_stroke,
             } => {
                 need(
                     coulomb_frac > 0.0 && coulomb_frac < 1.0,
@@ -364,7 +364,12 @@ impl Effect {
                     sigma0_per_stroke,
                     "> 0",
                 )?;
-                need(sigma1_s >= 0.0, "sigma1_s", sigma1_s, "≥ 0")?;
+                need(
+                    sigma1_s_per_stroke >= 0.0,
+                    "sigma1_s_per_stroke",
+                    sigma1_s_per_stroke,
+                    "≥ 0",
+                )?;
             }
             Self::TanhFriction {
                 coulomb_n_m,

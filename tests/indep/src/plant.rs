@@ -199,14 +199,14 @@ impl Plant {
                     coulomb_frac,
                     stribeck_stroke_per_s,
                     sigma0_per_stroke,
-                    sigma1_s,
+                    sigma1_s_per_stroke,
                 } => {
                     p.spool_lugre = Some((
                         static_frac,
                         coulomb_frac,
                         stribeck_stroke_per_s,
                         sigma0_per_stroke,
-                        sigma1_s,
+                        sigma1_s_per_stroke,
                     ))
                 }
                 Effect::ChoudhuryStiction { .. } | Effect::KanoStiction { .. } => {}
@@ -485,7 +485,7 @@ mod tests {
             coulomb_frac: fc,
             stribeck_stroke_per_s: 0.05,
             sigma0_per_stroke: s0,
-            sigma1_s: (1.0 + s0).sqrt() / wv,
+            sigma1_s_per_stroke: (1.0 + s0).sqrt() / wv,
         };
         // The load held (a huge inertia): only the spool matters here.
         let mut a = a;
