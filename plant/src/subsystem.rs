@@ -266,6 +266,21 @@ impl Rhs<4> for ValveRhs<'_> {
 /// State: spool x, ẋ, load pressure PL [Pa], transducer reading [Pa]; with
 /// a stiction form on the command, the map's output at each sample.
 pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, PlantError> {
+    simulate_valve_while(model, run, &mut |_, _| true)
+        .map(|r| r.expect("a simulation that is never stopped runs to its end"))
+}
+
+/// [`simulate_valve`], handing each sample's reading as it is recorded
+/// (sample index, Δp [bar]) to `keep`, and stopped, with `None`, as soon
+/// as `keep` returns false: a caller that only needs to know whether a
+/// model's error stays under a bound (a scan over parameter values) stops
+/// at the sample where it no longer does. The samples handed over are
+/// those [`simulate_valve`] returns, bit for bit.
+pub fn simulate_valve_while(
+    model: &Model,
+    run: &ValveRun,
+    keep: &mut dyn FnMut(usize, f64) -> bool,
+) -> Result<Option<ValveResponse>, PlantError> {
     model.validate()?;
     let t = run.t_s;
     let period = check_inputs(
@@ -329,6 +344,9 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
         }
         out.dp_bar.push(s[3] / BAR);
         out.spool.push(s[0]);
+        if !keep(k, s[3] / BAR) {
+            return Ok(None);
+        }
         if !s.iter().all(|v| v.is_finite()) || s[2].abs() > 4.0 * valve.ps {
             return Err(PlantError::Diverged {
                 t_s: t_k,
@@ -416,7 +434,7 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
             }
         }
     }
-    Ok(out)
+    Ok(Some(out))
 }
 
 /// Actuator and load in free run: the measured Δp drives the inertia(s)
@@ -1064,5 +1082,51 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(err.contains("restart Δp has 10 samples"), "{err}");
+    }
+
+    /// `simulate_valve_while` hands over every sample in order, exactly
+    /// what `simulate_valve` returns, and stops at the first refusal: a
+    /// scan that stops a model mid-run has seen its true outputs.
+    #[test]
+    fn a_valve_run_stopped_by_its_caller_hands_over_the_samples_of_the_whole_run() {
+        let m = Model::default_with("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
+            .unwrap();
+        let n = 800;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / 4000.0).collect();
+        let drive: Vec<f64> = t.iter().map(|t| 0.4 * (2.0 * PI * 9.0 * t).sin()).collect();
+        let rate: Vec<f64> = t.iter().map(|t| 5.0 * (2.0 * PI * 9.0 * t).cos()).collect();
+        let meas: Vec<f64> = t
+            .iter()
+            .map(|t| 20.0 * (2.0 * PI * 9.0 * t).sin())
+            .collect();
+        let run = ValveRun {
+            t_s: &t,
+            drive_v: &drive,
+            rate_deg_s: &rate,
+            initial_dp_bar: 0.0,
+            dp_restart: Some((&meas, 10)),
+            spool_restart: SpoolRestart::AtRestarts,
+        };
+        let whole = simulate_valve(&m, &run).unwrap();
+        let mut seen = Vec::new();
+        let all = simulate_valve_while(&m, &run, &mut |k, dp| {
+            assert_eq!(k, seen.len(), "samples in order");
+            seen.push(dp);
+            true
+        })
+        .unwrap()
+        .expect("never stopped");
+        assert_eq!(all.dp_bar, whole.dp_bar);
+        assert_eq!(seen, whole.dp_bar);
+        let stop_at = 333;
+        let mut calls = 0;
+        let stopped = simulate_valve_while(&m, &run, &mut |k, dp| {
+            assert_eq!(dp.to_bits(), whole.dp_bar[k].to_bits(), "sample {k}");
+            calls += 1;
+            k < stop_at
+        })
+        .unwrap();
+        assert!(stopped.is_none());
+        assert_eq!(calls, stop_at + 1, "nothing is simulated past the refusal");
     }
 }

@@ -95,7 +95,7 @@ fn main() {
         if threads == 2 {
             for r in &d.ranking {
                 eprintln!(
-                    "  {:<22} {:+.1} % (err {:.4} -> {:.4})",
+                    "  {:<22} {:+.1} % (err {:.9} -> {:.9})",
                     r.effect, r.reduction_pct, r.error_before, r.error_after
                 );
             }

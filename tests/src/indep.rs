@@ -392,6 +392,23 @@ pub fn indep_effect_case(case: &IndepCase) -> (Model, Vec<RunData>, Vec<RunData>
     indep_effect_case_without(case, &[])
 }
 
+/// [`indep_effect_case`], made once per case (by seed) in this process and
+/// cloned: several tests of the suite start from the same case (the
+/// regime tests and the diagnosis tests), and its logs and baseline fit do
+/// not depend on who asks first.
+pub fn indep_effect_case_shared(case: &IndepCase) -> (Model, Vec<RunData>, Vec<RunData>) {
+    type Made = std::sync::Arc<std::sync::OnceLock<(Model, Vec<RunData>, Vec<RunData>)>>;
+    static MADE: std::sync::LazyLock<std::sync::Mutex<std::collections::HashMap<u64, Made>>> =
+        std::sync::LazyLock::new(Default::default);
+    let cell = MADE
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .entry(case.seed)
+        .or_default()
+        .clone();
+    cell.get_or_init(|| indep_effect_case(case)).clone()
+}
+
 /// [`indep_effect_case`] with the fitting runs of the tests `leave_out`
 /// left out (what an engineer does with a run the diagnosis names).
 pub fn indep_effect_case_without(

@@ -24,7 +24,7 @@
 use std::collections::BTreeMap;
 
 pub use fmscope_plant::subsystem::SpoolRestart;
-use fmscope_plant::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve};
+use fmscope_plant::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve_while};
 use fmscope_plant::{Biquad, Model, Procedure, RunOptions, SampledDemand, Simulation, Structure};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -325,6 +325,47 @@ pub fn predict(model: &Model, sub: Subsystem, run: &RunData) -> Result<Vec<Predi
     predict_restarted(model, sub, run, Shooting::STANDARD)
 }
 
+/// The valve subsystem's Δp prediction on `run` under `shooting`
+/// ([`predict_restarted`]), each predicted sample handed to `keep`
+/// (sample index, Δp [bar]) as it is simulated; `None` once `keep`
+/// returns false ([`simulate_valve_while`]).
+fn valve_prediction_while(
+    model: &Model,
+    run: &RunData,
+    rate: &[f64],
+    shooting: Shooting,
+    keep: &mut dyn FnMut(usize, f64) -> bool,
+) -> Result<Option<Vec<f64>>> {
+    let fs = run.fs_hz()?;
+    let dp = run.need("dp")?;
+    let r = simulate_valve_while(
+        model,
+        &ValveRun {
+            t_s: &run.t,
+            drive_v: run.need("drive")?,
+            rate_deg_s: rate,
+            initial_dp_bar: dp[0],
+            dp_restart: Some((dp, restart_samples(shooting.horizon_s, fs))),
+            spool_restart: shooting.spool,
+        },
+        keep,
+    )?;
+    Ok(r.map(|r| r.dp_bar))
+}
+
+/// The measured rate the valve and load subsystems take from a run
+/// ([`zero_phase_rate`] of `pos`): the same for every model, so a fit or
+/// a scan simulating a run many times filters it once. `None` for the
+/// other subsystems, or without `pos`.
+fn measured_rate(sub: Subsystem, run: &RunData) -> Result<Option<Vec<f64>>> {
+    match (sub, run.get("pos")) {
+        (Subsystem::Valve | Subsystem::Load, Some(pos)) => {
+            Ok(Some(zero_phase_rate(pos, run.fs_hz()?)))
+        }
+        _ => Ok(None),
+    }
+}
+
 /// [`predict`] with the valve and load restarted from the measurement as
 /// `shooting` says instead of [`Shooting::STANDARD`].
 pub fn predict_restarted(
@@ -333,11 +374,32 @@ pub fn predict_restarted(
     run: &RunData,
     shooting: Shooting,
 ) -> Result<Vec<Prediction>> {
+    predict_restarted_at(model, sub, run, None, shooting)
+}
+
+/// [`predict_restarted`] with the run's [`measured_rate`] when the caller
+/// has it (`None`: filtered here).
+fn predict_restarted_at(
+    model: &Model,
+    sub: Subsystem,
+    run: &RunData,
+    rate: Option<&[f64]>,
+    shooting: Shooting,
+) -> Result<Vec<Prediction>> {
     let restart_s = shooting.horizon_s;
     if let Some(name) = run.missing(sub.required()) {
         return Err(AnalysisError::MissingChannel { name });
     }
     let fs = run.fs_hz()?;
+    let filtered;
+    let rate = match (rate, sub) {
+        (Some(r), _) => r,
+        (None, Subsystem::Valve | Subsystem::Load) => {
+            filtered = zero_phase_rate(run.need("pos")?, fs);
+            &filtered[..]
+        }
+        (None, _) => &[][..],
+    };
     match sub {
         Subsystem::Compensator => {
             let (pd, drive) = compensator_output(model, run, !replayable(run))?;
@@ -358,32 +420,16 @@ pub fn predict_restarted(
             });
             Ok(out)
         }
-        Subsystem::Valve => {
-            let dp = run.need("dp")?;
-            let rate = zero_phase_rate(run.need("pos")?, fs);
-            let drive = run.need("drive")?;
-            let r = simulate_valve(
-                model,
-                &ValveRun {
-                    t_s: &run.t,
-                    drive_v: drive,
-                    rate_deg_s: &rate,
-                    initial_dp_bar: dp[0],
-                    dp_restart: Some((dp, restart_samples(restart_s, fs))),
-                    spool_restart: shooting.spool,
-                },
-            )?;
-            Ok(vec![Prediction {
-                signal: "dp",
-                measured: dp.to_vec(),
-                predicted: r.dp_bar,
-                input: drive.to_vec(),
-            }])
-        }
+        Subsystem::Valve => Ok(vec![Prediction {
+            signal: "dp",
+            measured: run.need("dp")?.to_vec(),
+            predicted: valve_prediction_while(model, run, rate, shooting, &mut |_, _| true)?
+                .expect("a prediction that is never stopped runs to its end"),
+            input: run.need("drive")?.to_vec(),
+        }]),
         Subsystem::Load => {
             let dp = run.need("dp")?;
             let pos = run.need("pos")?;
-            let rate = zero_phase_rate(pos, fs);
             let r = simulate_load(
                 model,
                 &LoadRun {
@@ -391,12 +437,12 @@ pub fn predict_restarted(
                     dp_bar: dp,
                     initial_pos_deg: pos[0],
                     initial_rate_deg_s: rate[0],
-                    rate_restart: Some((&rate, restart_samples(restart_s, fs))),
+                    rate_restart: Some((rate, restart_samples(restart_s, fs))),
                 },
             )?;
             Ok(vec![Prediction {
                 signal: "rate",
-                measured: rate,
+                measured: rate.to_vec(),
                 predicted: r.rate_deg_s,
                 input: dp.to_vec(),
             }])
@@ -1350,16 +1396,32 @@ pub fn fit_added_effect_in(
         };
         match fit_subsystem(&starts[i].0, sub, runs, &o, progress) {
             Ok((mut m, mut r)) => {
+                let standard = |m: &Model| {
+                    subsystem_cost_restarted(m, sub, runs, Shooting::STANDARD)
+                        .ok()
+                        .filter(|c| c.is_finite())
+                        .unwrap_or(f64::INFINITY)
+                };
                 let c = if measures.len() > 1 && starts[i].3 {
                     // Near the table's levels: polished onto the standard
-                    // measure's needle.
-                    match polish_stiction_levels(&m, runs) {
-                        Ok((polished, c)) => {
-                            note_polish(&m, &polished, &mut r);
-                            m = polished;
-                            c
-                        }
-                        Err(_) => f64::INFINITY,
+                    // measure's needle, unless it stands more than
+                    // `HOPELESS` times the cost of a fit already polished
+                    // (a polish moves each level at most 1.5 % a round;
+                    // the most one gained on the suites was 8.6×, the
+                    // in-house 0.025/0.015 stiction's winner), when it
+                    // cannot be the one kept.
+                    const HOPELESS: f64 = 20.0;
+                    let unpolished = best.as_ref().map(|b| (b.3, standard(&m)));
+                    match unpolished {
+                        Some((least, c)) if c > HOPELESS * least => c,
+                        _ => match polish_stiction_levels(&m, runs) {
+                            Ok((polished, c)) => {
+                                note_polish(&m, &polished, &mut r);
+                                m = polished;
+                                c
+                            }
+                            Err(_) => f64::INFINITY,
+                        },
                     }
                 } else if measures.len() > 1 {
                     subsystem_cost_restarted(&m, sub, runs, Shooting::STANDARD)
@@ -1384,9 +1446,19 @@ pub fn fit_added_effect_in(
             reason: "no start to fit from".into(),
         }));
     };
+    // The wide search is for the needle of a stiction whose slips hang on
+    // the simulated spool; a map on the command slips where the logged
+    // drive says (`EffectForm::stick_slip_restarts`), and its least lies
+    // within the polish's reach of its fit: on the independent suite's
+    // four map stictions the wide scan moved no level by more than 0.5 %.
+    let reach = if forms[starts[i].2].stick_slip_restarts {
+        0.2
+    } else {
+        0.015
+    };
     if measures.len() > 1
         && !starts[i].3
-        && let Some(better) = needle_search(&m, c, sub, runs, opts, progress)
+        && let Some(better) = needle_search(&m, c, reach, sub, runs, opts, progress)
     {
         note_polish(&m, &better, &mut r);
         m = better;
@@ -1423,7 +1495,8 @@ pub fn fit_added_effect_in(
 }
 
 /// A stiction fitted on the standard restarts that won: its breakaway
-/// searched ±20 % on the standard measure's needle
+/// searched ±`reach` (a fraction: 0.2 where the slips hang on the
+/// simulated spool) on the standard measure's needle
 /// ([`polish_stiction_levels_within`]), the subsystem's other free
 /// parameters then refitted with the levels held (a fit off the needle has
 /// bent them to absorb the misplaced slips), and the levels polished
@@ -1434,6 +1507,7 @@ pub fn fit_added_effect_in(
 fn needle_search(
     m: &Model,
     cost: f64,
+    reach: f64,
     sub: Subsystem,
     runs: &[RunData],
     opts: &FitOptions,
@@ -1443,7 +1517,7 @@ fn needle_search(
         "effects.valve_stiction.static_frac",
         "effects.valve_stiction.coulomb_frac",
     ];
-    let (wide, c1) = polish_stiction_levels_within(m, runs, 0.2).ok()?;
+    let (wide, c1) = polish_stiction_levels_within(m, runs, reach).ok()?;
     if c1 >= cost {
         return None;
     }
@@ -1585,8 +1659,11 @@ fn normalised_residual(p: &Prediction) -> impl Iterator<Item = f64> + '_ {
 /// runs are simulated shortest first and the point is dropped as soon as
 /// their partial cost exceeds the least cost found so far (a sum of
 /// squares only grows; the margin of 1e-9 covers the rounding of a sum in
-/// another order), so a dropped point cannot be the least. A point that
-/// is not dropped is costed in the runs' own order, as the cost is.
+/// another order), so a dropped point cannot be the least: for the valve
+/// at the very sample where it does ([`simulate_valve_while`]), for the
+/// load at the end of a run. A point that is not dropped is costed in the
+/// runs' own order, as the cost is. The measured rate each run needs is
+/// filtered once for all points.
 pub fn scan_least(
     points: &[Option<Model>],
     sub: Subsystem,
@@ -1601,37 +1678,92 @@ pub fn scan_least(
     shortest_first.sort_by_key(|&i| usable[i].t.len());
     // Costs are ≥ 0, whose bit patterns order as their values.
     let bound = AtomicU64::new(incumbent.max(0.0).to_bits());
-    let costs: Vec<Option<f64>> = points
-        .par_iter()
-        .with_max_len(1)
-        .map(|m| {
-            let m = m.as_ref()?;
-            let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); usable.len()];
-            let mut partial = 0.0;
-            for &i in &shortest_first {
-                for p in predict_restarted(m, sub, usable[i], shooting).ok()? {
+    let Ok(rates) = measured_rates(sub, &usable) else {
+        return None;
+    };
+    let cost_of = |m: &Option<Model>| -> Option<f64> {
+        let m = m.as_ref()?;
+        let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); usable.len()];
+        let mut partial = 0.0;
+        let over =
+            |sq: f64| 0.5 * sq > f64::from_bits(bound.load(Ordering::Relaxed)) * (1.0 + 1e-9);
+        for &i in &shortest_first {
+            let run = usable[i];
+            let mut run_sq = 0.0;
+            if sub == Subsystem::Valve {
+                // The one signal's residual summed as it is simulated, the
+                // run stopped at the sample where the sum passes the bound
+                // (a point dropped mid-run would be dropped at its end).
+                let measured = run.need("dp").ok()?;
+                let (scale, root_n) = (inverse_spread(measured), (measured.len() as f64).sqrt());
+                let r = &mut residuals[i];
+                let mut finite = true;
+                let rate = rates[i].as_deref()?;
+                let stopped = valve_prediction_while(m, run, rate, shooting, &mut |k, yh| {
+                    let v = (yh - measured[k]) * scale / root_n;
+                    finite = v.is_finite();
+                    run_sq += v * v;
+                    r.push(v);
+                    finite && !over(partial + run_sq)
+                })
+                .ok()?
+                .is_none();
+                if !finite {
+                    return None;
+                }
+                if stopped {
+                    return None;
+                }
+            } else {
+                for p in predict_restarted_at(m, sub, run, rates[i].as_deref(), shooting).ok()? {
                     residuals[i].extend(normalised_residual(&p));
                 }
-                let mut run_sq = 0.0;
                 for v in &residuals[i] {
                     if !v.is_finite() {
                         return None;
                     }
                     run_sq += v * v;
                 }
-                partial += run_sq;
-                let least = f64::from_bits(bound.load(Ordering::Relaxed));
-                if 0.5 * partial > least * (1.0 + 1e-9) {
-                    return None;
-                }
             }
-            // `cost` of the runs' residuals in their order, without
-            // joining them first.
-            let c = 0.5 * residuals.iter().flatten().map(|v| v * v).sum::<f64>();
-            bound.fetch_min(c.to_bits(), Ordering::Relaxed);
-            Some(c)
-        })
-        .collect();
+            partial += run_sq;
+            if over(partial) {
+                return None;
+            }
+        }
+        // `cost` of the runs' residuals in their order, without
+        // joining them first.
+        let c = 0.5 * residuals.iter().flatten().map(|v| v * v).sum::<f64>();
+        bound.fetch_min(c.to_bits(), Ordering::Relaxed);
+        Some(c)
+    };
+    // The order of costing decides only how soon points are dropped, never
+    // which is least. A grid's cost falls towards its least point, so in
+    // the grid's own order nearly every point until the least one beats
+    // the points before it and is costed in full. Every `COARSE`-th point
+    // first, then the others nearest the coarse points' least first: the
+    // bound is near the least early and most points stop at their
+    // shortest run.
+    const COARSE: usize = 8;
+    let costed = |idx: &[usize]| -> Vec<(usize, Option<f64>)> {
+        idx.par_iter()
+            .with_max_len(1)
+            .map(|&i| (i, cost_of(&points[i])))
+            .collect()
+    };
+    let mut costs: Vec<Option<f64>> = vec![None; points.len()];
+    let (coarse, mut rest): (Vec<usize>, Vec<usize>) =
+        (0..points.len()).partition(|i| i % COARSE == 0);
+    for (i, c) in costed(&coarse) {
+        costs[i] = c;
+    }
+    let centre = (0..points.len())
+        .filter_map(|i| costs[i].map(|c| (i, c)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0, |(i, _)| i);
+    rest.sort_by_key(|&i| i.abs_diff(centre));
+    for (i, c) in costed(&rest) {
+        costs[i] = c;
+    }
     let mut best: Option<(usize, f64)> = None;
     for (i, c) in costs.iter().enumerate() {
         if let Some(c) = *c
@@ -1652,10 +1784,27 @@ fn residual_restarted(
     runs: &[&RunData],
     shooting: Shooting,
 ) -> Result<Vec<f64>> {
+    residual_restarted_at(model, sub, runs, &measured_rates(sub, runs)?, shooting)
+}
+
+/// [`measured_rate`] of each run.
+fn measured_rates(sub: Subsystem, runs: &[&RunData]) -> Result<Vec<Option<Vec<f64>>>> {
+    runs.iter().map(|r| measured_rate(sub, r)).collect()
+}
+
+/// [`residual_restarted`] with each run's [`measured_rate`] given.
+fn residual_restarted_at(
+    model: &Model,
+    sub: Subsystem,
+    runs: &[&RunData],
+    rates: &[Option<Vec<f64>>],
+    shooting: Shooting,
+) -> Result<Vec<f64>> {
     use rayon::prelude::*;
     let predictions: Vec<Result<Vec<Prediction>>> = runs
         .par_iter()
-        .map(|run| predict_restarted(model, sub, run, shooting))
+        .zip(rates)
+        .map(|(run, rate)| predict_restarted_at(model, sub, run, rate.as_deref(), shooting))
         .collect();
     let mut r = Vec::new();
     for run in predictions {
@@ -1771,11 +1920,12 @@ fn fit_nonlinear(
         .filter(|f| sub.owns(&f.path))
         .cloned()
         .collect();
+    let rates = measured_rates(sub, runs)?;
     least_squares(
         model,
         &free,
         sub,
-        &|m: &Model| residual_restarted(m, sub, runs, fit_shooting(model, sub, opts)),
+        &|m: &Model| residual_restarted_at(m, sub, runs, &rates, fit_shooting(model, sub, opts)),
         opts,
         progress,
     )

@@ -1,9 +1,27 @@
 //! Issue 5: the model fitted subsystem by subsystem to logs of the
 //! simulated axis comes back to the parameters that made the logs.
 
-use fmscope_analysis::fit::{Subsystem, predict};
+use fmscope_analysis::fit::{RunData, Subsystem, predict};
 use fmscope_plant::FreeParam;
 use fmscope_tests::*;
+
+/// The table with a 0.02/0.012 Karnopp stiction and the suite's fitting
+/// runs of it (`hidden_effect_case`), made once for the three tests of its
+/// costs below.
+fn sticky_valve_fit_runs() -> (fmscope_plant::Model, Vec<RunData>) {
+    static MADE: std::sync::LazyLock<(fmscope_plant::Model, Vec<RunData>)> =
+        std::sync::LazyLock::new(|| {
+            let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
+                .with_params(&[
+                    ("effects.valve_stiction.static_frac", 0.02),
+                    ("effects.valve_stiction.coulomb_frac", 0.012),
+                ])
+                .unwrap();
+            let (_, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+            (truth, fit_runs)
+        });
+    MADE.clone()
+}
 
 fn free(path: &str, min: f64, max: f64) -> FreeParam {
     FreeParam {
@@ -436,10 +454,7 @@ fn val_compensator_pressure_law_from_inner_loop_tests_alone() {
 fn val_the_stick_slip_cost_is_a_bowl_around_the_tables_levels() {
     use fmscope_analysis::fit::{Shooting, subsystem_cost_restarted};
     let path = "effects.valve_stiction.static_frac";
-    let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
-        .with_params(&[(path, 0.02), ("effects.valve_stiction.coulomb_frac", 0.012)])
-        .unwrap();
-    let (_, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+    let (truth, fit_runs) = sticky_valve_fit_runs();
     let cost = |k: i32, s: Shooting| {
         let m = truth
             .with_params(&[(path, 0.02 * (1.0 + 0.01 * k as f64))])
@@ -481,10 +496,7 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
         "effects.valve_stiction.static_frac",
         "effects.valve_stiction.coulomb_frac",
     );
-    let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
-        .with_params(&[(ls, 0.02), (lc, 0.012)])
-        .unwrap();
-    let (_, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+    let (truth, fit_runs) = sticky_valve_fit_runs();
     let own = subsystem_cost(&truth, Subsystem::Valve, &fit_runs).unwrap();
     let mut off = truth
         .with_params(&[(ls, 0.02 * 1.008), (lc, 0.012 * 0.994)])
@@ -524,10 +536,7 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
 fn inv_scan_least_is_the_serial_scan() {
     use fmscope_analysis::fit::{Shooting, scan_least, subsystem_cost_restarted};
     let ls = "effects.valve_stiction.static_frac";
-    let truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"])
-        .with_params(&[(ls, 0.02), ("effects.valve_stiction.coulomb_frac", 0.012)])
-        .unwrap();
-    let (_, fit_runs, _) = hidden_effect_case(&truth, Some("valve_stiction"));
+    let (truth, fit_runs) = sticky_valve_fit_runs();
     let mut points: Vec<Option<_>> = [0.9, 0.99, 1.003, 1.0, 0.999, 1.0, 1.2]
         .iter()
         .map(|f| truth.with_params(&[(ls, 0.02 * f)]).ok())

@@ -468,7 +468,7 @@ fn val_indep_kano_stiction_is_fitted_in_its_form_down_to_its_own_model() {
         .filter(|c| c.form == "kano_stiction")
         .max_by(|a, b| a.seed.cmp(&b.seed))
         .expect("a Kano case");
-    let (m, fit_runs, held) = indep_effect_case(&case);
+    let (m, fit_runs, held) = indep_effect_case_shared(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
     fmscope_tests::eprint_top3(&case.label, &d);
     assert_stiction_fitted_to_its_own_model(&case, &d, &held, "kano");
@@ -485,7 +485,7 @@ fn indep_regimes(
         .into_iter()
         .find(|c| c.seed == seed)
         .expect("the case");
-    let (m, _, held) = indep_effect_case(&case);
+    let (m, _, held) = indep_effect_case_shared(&case);
     let c = check_model(&m, &held, &[sub], &ValidateOptions::default())
         .expect("the subsystem is checked");
     let regimes = c.subsystems[0].worst_regimes.clone();
@@ -608,7 +608,7 @@ fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
         .find(|c| c.seed == 111)
         .expect("the mixed leakage 3e-12 case");
     assert_eq!(case.form, "mixed_leakage");
-    let (m, fit_runs, held) = indep_effect_case(&case);
+    let (m, fit_runs, held) = indep_effect_case_shared(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
     fmscope_tests::eprint_top3(&case.label, &d);
     assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
@@ -639,7 +639,7 @@ fn val_indep_frozen_choudhury_valve_is_fitted_in_its_form_with_every_run() {
         .find(|c| c.seed == 104)
         .expect("the Choudhury S = 0.033 case");
     assert_eq!(case.form, "choudhury_stiction");
-    let (m, fit_runs, held) = indep_effect_case(&case);
+    let (m, fit_runs, held) = indep_effect_case_shared(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
     fmscope_tests::eprint_top3(&case.label, &d);
     assert!(d.left_out.is_none(), "{}", d.reason);
@@ -762,7 +762,7 @@ fn val_indep_lugre_spool_stiction_is_valve_stiction() {
         .into_iter()
         .find(|c| c.form == "lugre_spool_stiction")
         .expect("a LuGre spool case");
-    let (m, fit_runs, held) = indep_effect_case(&case);
+    let (m, fit_runs, held) = indep_effect_case_shared(&case);
     let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
     fmscope_tests::eprint_top3(&case.label, &d);
     assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
