@@ -275,7 +275,9 @@ pub fn simulate_valve(model: &Model, run: &ValveRun) -> Result<ValveResponse, Pl
 /// as `keep` returns false: a caller that only needs to know whether a
 /// model's error stays under a bound (a scan over parameter values) stops
 /// at the sample where it no longer does. The samples handed over are
-/// those [`simulate_valve`] returns, bit for bit.
+/// those [`simulate_valve`] returns, bit for bit; on a run that leaves the
+/// physical envelope, `keep` is handed the sample the divergence is found
+/// at (it may not be finite) before the error is returned.
 pub fn simulate_valve_while(
     model: &Model,
     run: &ValveRun,

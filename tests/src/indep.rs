@@ -395,7 +395,9 @@ pub fn indep_effect_case(case: &IndepCase) -> (Model, Vec<RunData>, Vec<RunData>
 /// [`indep_effect_case`], made once per case (by seed) in this process and
 /// cloned: several tests of the suite start from the same case (the
 /// regime tests and the diagnosis tests), and its logs and baseline fit do
-/// not depend on who asks first.
+/// not depend on who asks first. Keyed by the seed alone, which is unique
+/// among [`indep_cases`]: a case built otherwise with a seed of theirs
+/// would get theirs.
 pub fn indep_effect_case_shared(case: &IndepCase) -> (Model, Vec<RunData>, Vec<RunData>) {
     type Made = std::sync::Arc<std::sync::OnceLock<(Model, Vec<RunData>, Vec<RunData>)>>;
     static MADE: std::sync::LazyLock<std::sync::Mutex<std::collections::HashMap<u64, Made>>> =

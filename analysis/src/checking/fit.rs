@@ -1251,9 +1251,12 @@ fn prior_start_where(model: &Model, keep: impl Fn(&str) -> bool) -> Result<Optio
 /// the warnings say which. Before that comparison each stick-slip fit has
 /// its two levels polished onto the standard measure's needle
 /// ([`polish_stiction_levels`]; on the demo's sticky valve this takes the
-/// held-out valve error from 0.109 to 0.036); a winning standard-restart
-/// fit has its breakaway searched wider and the rest refitted
-/// (`needle_search`). Its `cost_end` is on the measure it was fitted on.
+/// held-out valve error from 0.109 to 0.036), unless it stands more than
+/// 20× the standard cost of a fit already polished; a winning
+/// standard-restart fit has its breakaway searched (±20 % for the forms
+/// whose slips hang on the simulated spool, the polish's ±1.5 % for the
+/// maps on the command) and the rest refitted (`needle_search`). Its
+/// `cost_end` is on the measure it was fitted on.
 pub fn fit_added_effect(
     with: &Model,
     effect: &str,
@@ -1405,11 +1408,15 @@ pub fn fit_added_effect_in(
                 let c = if measures.len() > 1 && starts[i].3 {
                     // Near the table's levels: polished onto the standard
                     // measure's needle, unless it stands more than
-                    // `HOPELESS` times the cost of a fit already polished
-                    // (a polish moves each level at most 1.5 % a round;
-                    // the most one gained on the suites was 8.6×, the
-                    // in-house 0.025/0.015 stiction's winner), when it
-                    // cannot be the one kept.
+                    // `HOPELESS` times the cost of a fit already polished.
+                    // A search heuristic, not a bound: on the needle 1 %
+                    // off costs 23–72× the table's levels, so such a fit
+                    // could gain more than 20×, but it would then have to
+                    // end below a fit already polished, near another,
+                    // deeper least. The most a polish gained on the
+                    // suites was 8.6× (the in-house 0.025/0.015
+                    // stiction's winner); skipped, the fit keeps its own
+                    // standard cost and cannot be the one kept.
                     const HOPELESS: f64 = 20.0;
                     let unpolished = best.as_ref().map(|b| (b.3, standard(&m)));
                     match unpolished {
@@ -1663,7 +1670,9 @@ fn normalised_residual(p: &Prediction) -> impl Iterator<Item = f64> + '_ {
 /// at the very sample where it does ([`simulate_valve_while`]), for the
 /// load at the end of a run. A point that is not dropped is costed in the
 /// runs' own order, as the cost is. The measured rate each run needs is
-/// filtered once for all points.
+/// filtered once for all points. Every eighth point is costed first, then
+/// the others nearest the least of those: the order decides only how soon
+/// points are dropped.
 pub fn scan_least(
     points: &[Option<Model>],
     sub: Subsystem,
@@ -1737,7 +1746,9 @@ pub fn scan_least(
         Some(c)
     };
     // The order of costing decides only how soon points are dropped, never
-    // which is least. A grid's cost falls towards its least point, so in
+    // which is least (a speed choice: on the stick-slip start's grid,
+    // whose ratio varies fastest, the coarse points are all at its first
+    // ratio, and index distance is not distance on that grid). A grid's cost falls towards its least point, so in
     // the grid's own order nearly every point until the least one beats
     // the points before it and is costed in full. Every `COARSE`-th point
     // first, then the others nearest the coarse points' least first: the
