@@ -1454,7 +1454,8 @@ mod viewer_commands {
             String::from_utf8(o.stdout).unwrap().trim().to_string()
         };
         let serve = |port: u16, file: &str| {
-            let child = Command::new(&rerun)
+            let mut child = Command::new(&rerun);
+            child
                 .args([
                     "--save",
                     file,
@@ -1467,9 +1468,18 @@ mod viewer_commands {
                 .env("RERUN_ANALYTICS", "0")
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
-                .process_group(0)
-                .spawn()
-                .unwrap();
+                .process_group(0);
+            // SAFETY: only async-signal-safe calls between fork and exec.
+            // A test run started in the background of a non-interactive
+            // shell inherits SIGINT ignored, and `stop`'s SIGINT would
+            // then never end the server (the test hung 17 min that way).
+            unsafe {
+                child.pre_exec(|| {
+                    libc::signal(libc::SIGINT, libc::SIG_DFL);
+                    Ok(())
+                });
+            }
+            let child = child.spawn().unwrap();
             let t0 = Instant::now();
             while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
                 assert!(
