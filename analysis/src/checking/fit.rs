@@ -1431,10 +1431,7 @@ pub fn fit_added_effect_in(
                         },
                     }
                 } else if measures.len() > 1 {
-                    subsystem_cost_restarted(&m, sub, runs, Shooting::STANDARD)
-                        .ok()
-                        .filter(|c| c.is_finite())
-                        .unwrap_or(f64::INFINITY)
+                    standard(&m)
                 } else {
                     r.cost_end
                 };
@@ -1717,10 +1714,7 @@ pub fn scan_least(
                 })
                 .ok()?
                 .is_none();
-                if !finite {
-                    return None;
-                }
-                if stopped {
+                if stopped || !finite {
                     return None;
                 }
             } else {
@@ -1746,14 +1740,13 @@ pub fn scan_least(
         Some(c)
     };
     // The order of costing decides only how soon points are dropped, never
-    // which is least (a speed choice: on the stick-slip start's grid,
-    // whose ratio varies fastest, the coarse points are all at its first
-    // ratio, and index distance is not distance on that grid). A grid's cost falls towards its least point, so in
-    // the grid's own order nearly every point until the least one beats
-    // the points before it and is costed in full. Every `COARSE`-th point
-    // first, then the others nearest the coarse points' least first: the
-    // bound is near the least early and most points stop at their
-    // shortest run.
+    // which is least. In the grid's own order a cost that falls towards its
+    // least makes nearly every point before the least beat those before it
+    // and be costed in full. Every `COARSE`-th point first, then the others
+    // nearest the coarse points' least: the bound is near the least early.
+    // (On the stick-slip start's grid, whose ratio varies fastest, the
+    // coarse points are all at its first ratio, and index distance is not
+    // distance on that grid: a speed choice only.)
     const COARSE: usize = 8;
     let costed = |idx: &[usize]| -> Vec<(usize, Option<f64>)> {
         idx.par_iter()
