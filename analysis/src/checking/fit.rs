@@ -901,11 +901,19 @@ pub fn stick_slip_start(
             .with_params(&[(breakaway, level), (sliding, ratio.clamp(0.0, 1.0) * level)])
             .ok()
     };
-    // (cost, level, ratio); each scan as a serial `if c < best` loop.
+    // (cost, level, ratio); each scan as a serial `if c < best` loop. A
+    // point that is the incumbent itself (a refining scan's centre) is not
+    // simulated again: its cost is the incumbent's, never strictly below.
     let mut best = (f64::INFINITY, base, 0.5);
-    let scan = |best: &mut (f64, f64, f64), grid: Vec<(f64, f64)>| {
-        let points: Vec<Option<Model>> = grid.iter().map(|&(l, r)| at(l, r)).collect();
-        if let Some((i, c)) = scan_least(&points, sub, runs, shooting, best.0) {
+    let scan = |best: &mut (f64, f64, f64), grid: Vec<(f64, f64)>, first: Option<usize>| {
+        let points: Vec<Option<Model>> = grid
+            .iter()
+            .map(|&(l, r)| {
+                let incumbent = best.0.is_finite() && (l, r) == (best.1, best.2);
+                if incumbent { None } else { at(l, r) }
+            })
+            .collect();
+        if let Some((i, c)) = scan_least(&points, sub, runs, shooting, best.0, first) {
             *best = (c, grid[i].0, grid[i].1);
         }
     };
@@ -917,7 +925,18 @@ pub fn stick_slip_start(
         }
         level *= 1.1;
     }
-    scan(&mut best, grid);
+    // Costed first: the grid point nearest the model's own levels, which
+    // a fitted model has near the least, so the other points are dropped
+    // early against it.
+    let ratio_now = model.param(sliding)? / base.max(f64::MIN_POSITIVE);
+    let nearest = (0..grid.len()).min_by(|&a, &b| {
+        let d = |i: usize| {
+            let (l, r) = grid[i];
+            (l / base).ln().powi(2) + (r - ratio_now).powi(2)
+        };
+        d(a).total_cmp(&d(b))
+    });
+    scan(&mut best, grid, nearest);
     for _ in 0..2 {
         let (_, l0, r0) = best;
         scan(
@@ -925,11 +944,13 @@ pub fn stick_slip_start(
             (-5..=5)
                 .map(|k| (l0 * (1.0 + 0.02 * k as f64), r0))
                 .collect(),
+            None,
         );
         let (_, l0, r0) = best;
         scan(
             &mut best,
             (-5..=5).map(|k| (l0, r0 + 0.025 * k as f64)).collect(),
+            None,
         );
     }
     if !best.0.is_finite() {
@@ -992,10 +1013,20 @@ pub fn polish_stiction_levels_within(
             .ok()
     };
     // The level pairs of least standard cost below `best`, as a serial
-    // `if c < best` scan would find them.
-    let scan = |grid: &[(f64, f64)], best: f64| -> Option<(f64, f64, f64)> {
-        let points: Vec<Option<Model>> = grid.iter().map(|&(l, sl)| at(l, sl)).collect();
-        scan_least(&points, sub, runs, Shooting::STANDARD, best)
+    // `if c < best` scan would find them; the pair `at_best` (whose cost
+    // `best` is, when finite) is not simulated again.
+    let scan = |grid: &[(f64, f64)], best: f64, at_best: (f64, f64)| -> Option<(f64, f64, f64)> {
+        let points: Vec<Option<Model>> = grid
+            .iter()
+            .map(|&p| {
+                if best.is_finite() && p == at_best {
+                    None
+                } else {
+                    at(p.0, p.1)
+                }
+            })
+            .collect();
+        scan_least(&points, sub, runs, Shooting::STANDARD, best, None)
             .map(|(i, c)| (c, grid[i].0, grid[i].1))
     };
     let (mut level, mut sliding) = (model.param(LEVEL)?, model.param(SLIDING)?);
@@ -1016,14 +1047,14 @@ pub fn polish_stiction_levels_within(
                 (l, if steps > 15 { sliding } else { r0 * l })
             })
             .collect();
-        if let Some((c, l, sl)) = scan(&grid, best) {
+        if let Some((c, l, sl)) = scan(&grid, best, (level, sliding)) {
             (best, level, sliding) = (c, l, sl);
         }
         let s0 = sliding;
         let grid: Vec<(f64, f64)> = (-15..=15)
             .map(|k| (level, s0 * (1.0 + 0.001 * f64::from(k))))
             .collect();
-        if let Some((c, _, s)) = scan(&grid, best) {
+        if let Some((c, _, s)) = scan(&grid, best, (level, sliding)) {
             (best, sliding) = (c, s);
         }
         if best >= before {
@@ -1667,8 +1698,9 @@ fn normalised_residual(p: &Prediction) -> impl Iterator<Item = f64> + '_ {
 /// at the very sample where it does ([`simulate_valve_while`]), for the
 /// load at the end of a run. A point that is not dropped is costed in the
 /// runs' own order, as the cost is. The measured rate each run needs is
-/// filtered once for all points. Every eighth point is costed first, then
-/// the others nearest the least of those: the order decides only how soon
+/// filtered once for all points. The point `first` (a caller's guess at
+/// the least) is costed alone first, then every eighth point, then the
+/// others nearest the least of those: the order decides only how soon
 /// points are dropped.
 pub fn scan_least(
     points: &[Option<Model>],
@@ -1676,6 +1708,7 @@ pub fn scan_least(
     runs: &[RunData],
     shooting: Shooting,
     incumbent: f64,
+    first: Option<usize>,
 ) -> Option<(usize, f64)> {
     use rayon::prelude::*;
     use std::sync::atomic::{AtomicU64, Ordering};
@@ -1755,8 +1788,13 @@ pub fn scan_least(
             .collect()
     };
     let mut costs: Vec<Option<f64>> = vec![None; points.len()];
-    let (coarse, mut rest): (Vec<usize>, Vec<usize>) =
-        (0..points.len()).partition(|i| i % COARSE == 0);
+    let first = first.filter(|&f| f < points.len());
+    if let Some(f) = first {
+        costs[f] = cost_of(&points[f]);
+    }
+    let (coarse, mut rest): (Vec<usize>, Vec<usize>) = (0..points.len())
+        .filter(|&i| Some(i) != first)
+        .partition(|i| i % COARSE == 0);
     for (i, c) in costed(&coarse) {
         costs[i] = c;
     }

@@ -529,7 +529,8 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
 /// same points returns, bit for bit: on breakaway levels across the
 /// standard measure's needle, with an invalid point, a point repeated
 /// (the first of a tie wins), an incumbent between the costs (only
-/// cheaper points count) and one below them all (nothing). Run on the
+/// cheaper points count) and one below them all (nothing), whichever
+/// point the caller has costed first. Run on the
 /// global pool (two threads on CI), so points really are costed at once
 /// and dropped against each other's costs.
 #[test]
@@ -565,19 +566,24 @@ fn inv_scan_least_is_the_serial_scan() {
     let mut sorted = costs.clone();
     sorted.sort_by(f64::total_cmp);
     let between = 0.5 * (sorted[2] + sorted[3]);
-    for incumbent in [f64::INFINITY, between, 0.5 * sorted[0]] {
-        let got = scan_least(
-            &points,
-            Subsystem::Valve,
-            &fit_runs,
-            Shooting::STANDARD,
-            incumbent,
-        );
-        let want = serial(incumbent);
-        assert_eq!(
-            got.map(|(i, c)| (i, c.to_bits())),
-            want.map(|(i, c)| (i, c.to_bits())),
-            "incumbent {incumbent}: {got:?} against {want:?}"
-        );
+    // Whichever point is costed first (none, the least, the invalid one,
+    // the repeat of the least, the dearest, one past the end).
+    for first in [None, Some(4), Some(2), Some(6), Some(0), Some(99)] {
+        for incumbent in [f64::INFINITY, between, 0.5 * sorted[0]] {
+            let got = scan_least(
+                &points,
+                Subsystem::Valve,
+                &fit_runs,
+                Shooting::STANDARD,
+                incumbent,
+                first,
+            );
+            let want = serial(incumbent);
+            assert_eq!(
+                got.map(|(i, c)| (i, c.to_bits())),
+                want.map(|(i, c)| (i, c.to_bits())),
+                "first {first:?}, incumbent {incumbent}: {got:?} against {want:?}"
+            );
+        }
     }
 }
