@@ -869,7 +869,8 @@ pub fn effect_starts(model: &Model, effect: &str) -> Result<Vec<Model>> {
 /// sliding/breakaway ratios 0.25–1 (0.5–1 for the load), then scans around
 /// the best point, the level in 2 % steps (±10 %) and the ratio in steps of
 /// 0.025 (±0.125). `None` for the other effects. At most about 200
-/// simulations of the subsystem, fewer as [`scan_least`] drops points,
+/// simulations of the subsystem, fewer as [`scan_least`] drops points
+/// (the grid is costed from its point nearest the model's own levels),
 /// each costed with `shooting` (the restarts the start is
 /// then fitted with: for a valve stiction [`Shooting::STICK_SLIP`], a bowl
 /// around the table's levels, or the standard ones; the load's friction
