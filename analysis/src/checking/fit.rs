@@ -903,14 +903,16 @@ pub fn stick_slip_start(
             .ok()
     };
     // (cost, level, ratio); each scan as a serial `if c < best` loop. A
-    // point that is the incumbent itself (a refining scan's centre) is not
-    // simulated again: its cost is the incumbent's, never strictly below.
+    // point that is the incumbent's model (a refining scan's centre, or a
+    // ratio clamped back onto it) is not simulated again: its cost is the
+    // incumbent's, never strictly below.
     let mut best = (f64::INFINITY, base, 0.5);
     let scan = |best: &mut (f64, f64, f64), grid: Vec<(f64, f64)>, first: Option<usize>| {
         let points: Vec<Option<Model>> = grid
             .iter()
             .map(|&(l, r)| {
-                let incumbent = best.0.is_finite() && (l, r) == (best.1, best.2);
+                let incumbent = best.0.is_finite()
+                    && (l, r.clamp(0.0, 1.0)) == (best.1, best.2.clamp(0.0, 1.0));
                 if incumbent { None } else { at(l, r) }
             })
             .collect();
@@ -1776,8 +1778,9 @@ pub fn scan_least(
     // The order of costing decides only how soon points are dropped, never
     // which is least. In the grid's own order a cost that falls towards its
     // least makes nearly every point before the least beat those before it
-    // and be costed in full. Every `COARSE`-th point first, then the others
-    // nearest the coarse points' least: the bound is near the least early.
+    // and be costed in full. The caller's `first`, then every `COARSE`-th
+    // point, then the others nearest the least of those: the bound is near
+    // the least early.
     // (On the stick-slip start's grid, whose ratio varies fastest, the
     // coarse points are all at its first ratio, and index distance is not
     // distance on that grid: a speed choice only.)

@@ -567,7 +567,7 @@ fn inv_scan_least_is_the_serial_scan() {
     sorted.sort_by(f64::total_cmp);
     let between = 0.5 * (sorted[2] + sorted[3]);
     // Whichever point is costed first (none, the least, the invalid one,
-    // the repeat of the least, the dearest, one past the end).
+    // the repeat of the least, the 0.9× level, one past the end).
     for first in [None, Some(4), Some(2), Some(6), Some(0), Some(99)] {
         for incumbent in [f64::INFINITY, between, 0.5 * sorted[0]] {
             let got = scan_least(
