@@ -61,11 +61,29 @@ fn main() {
     );
     println!("| models | one after the other [ms] | side by side [ms] | ratio |");
     println!("|---|---|---|---|");
-    for (name, spool_restart, m) in [
-        ("no stiction", SpoolRestart::Off, &base),
-        ("karnopp stiction", SpoolRestart::Off, &sticky),
+    let with = |effects: &[&str], params: &[(&str, f64)]| {
+        let mut all = vec!["orifice_nonlinearity"];
+        all.extend_from_slice(effects);
+        Model::default_with("pressure_rate", &all)
+            .unwrap()
+            .with_params(params)
+            .unwrap()
+    };
+    let lag = with(&["pressure_sensor_lag"], &[]);
+    let delay = with(&["transport_delay"], &[]);
+    let leak = with(
+        &["internal_leakage"],
+        &[("effects.internal_leakage.flow_exponent", 0.5)],
+    );
+    for (name, every, spool_restart, m) in [
+        ("no stiction", 200, SpoolRestart::Off, &base),
+        ("sensor lag", 200, SpoolRestart::Off, &lag),
+        ("transport delay", 200, SpoolRestart::Off, &delay),
+        ("power-law leak", 200, SpoolRestart::Off, &leak),
+        ("karnopp stiction", 200, SpoolRestart::Off, &sticky),
         (
-            "karnopp stiction, spool restarts",
+            "karnopp, stick-slip restarts",
+            10,
             SpoolRestart::AtRestarts,
             &sticky,
         ),
@@ -75,7 +93,7 @@ fn main() {
             drive_v: &drive,
             rate_deg_s: &rate,
             initial_dp_bar: dp[0],
-            dp_restart: Some((&dp, 200)),
+            dp_restart: Some((&dp, every)),
             spool_restart,
         };
         let other = nudged(m);

@@ -199,9 +199,26 @@ impl<const M: usize, F: Fn(f64, &[f64; M]) -> [f64; M]> Rhs<M> for F {
 /// four stages: the load's closure then is, and its simulation takes 44 %
 /// fewer instructions (callgrind, a 10 s chirp at 4 kHz), the same
 /// arithmetic in the same order, so the same result bit for bit.
+/// (Written out for one lane rather than as [`rk4_lanes`] of one: through
+/// the lanes' loops the load's closure stayed a call from each stage, and
+/// its simulation took 30 % longer.)
 #[inline(always)]
 fn rk4<const M: usize>(s: &[f64; M], t: f64, h: f64, f: &impl Rhs<M>) -> [f64; M] {
-    let [n] = rk4_lanes([s], t, [h], [f]);
+    let add = |a: &[f64; M], k: &[f64; M], c: f64| {
+        let mut o = *a;
+        for i in 0..M {
+            o[i] += c * k[i];
+        }
+        o
+    };
+    let k1 = f.eval(t, s);
+    let k2 = f.eval(t + 0.5 * h, &add(s, &k1, 0.5 * h));
+    let k3 = f.eval(t + 0.5 * h, &add(s, &k2, 0.5 * h));
+    let k4 = f.eval(t + h, &add(s, &k3, h));
+    let mut n = *s;
+    for i in 0..M {
+        n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
     n
 }
 

@@ -24,7 +24,9 @@
 use std::collections::BTreeMap;
 
 pub use fmscope_plant::subsystem::SpoolRestart;
-use fmscope_plant::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve_while};
+use fmscope_plant::subsystem::{
+    LoadRun, ValveRun, simulate_load, simulate_valve_pair_while, simulate_valve_while,
+};
 use fmscope_plant::{Biquad, Model, Procedure, RunOptions, SampledDemand, Simulation, Structure};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -336,21 +338,40 @@ fn valve_prediction_while(
     shooting: Shooting,
     keep: &mut dyn FnMut(usize, f64) -> bool,
 ) -> Result<Option<Vec<f64>>> {
+    let r = simulate_valve_while(model, &valve_run(run, rate, shooting)?, keep)?;
+    Ok(r.map(|r| r.dp_bar))
+}
+
+/// [`valve_prediction_while`] of two models side by side
+/// ([`simulate_valve_pair_while`]): each result is the model's alone,
+/// bit for bit.
+fn valve_prediction_pair_while(
+    models: [&Model; 2],
+    run: &RunData,
+    rate: &[f64],
+    shooting: Shooting,
+    keep: [&mut dyn FnMut(usize, f64) -> bool; 2],
+) -> [Result<Option<Vec<f64>>>; 2] {
+    match valve_run(run, rate, shooting) {
+        Ok(v) => simulate_valve_pair_while(models, &v, keep)
+            .map(|r| r.map(|r| r.map(|r| r.dp_bar)).map_err(AnalysisError::from)),
+        Err(e) => [Err(e.clone()), Err(e)],
+    }
+}
+
+/// The valve subsystem's inputs from `run`, Δp restarted as `shooting`
+/// says.
+fn valve_run<'a>(run: &'a RunData, rate: &'a [f64], shooting: Shooting) -> Result<ValveRun<'a>> {
     let fs = run.fs_hz()?;
     let dp = run.need("dp")?;
-    let r = simulate_valve_while(
-        model,
-        &ValveRun {
-            t_s: &run.t,
-            drive_v: run.need("drive")?,
-            rate_deg_s: rate,
-            initial_dp_bar: dp[0],
-            dp_restart: Some((dp, restart_samples(shooting.horizon_s, fs))),
-            spool_restart: shooting.spool,
-        },
-        keep,
-    )?;
-    Ok(r.map(|r| r.dp_bar))
+    Ok(ValveRun {
+        t_s: &run.t,
+        drive_v: run.need("drive")?,
+        rate_deg_s: rate,
+        initial_dp_bar: dp[0],
+        dp_restart: Some((dp, restart_samples(shooting.horizon_s, fs))),
+        spool_restart: shooting.spool,
+    })
 }
 
 /// The measured rate the valve and load subsystems take from a run
@@ -1690,6 +1711,46 @@ fn normalised_residual(p: &Prediction) -> impl Iterator<Item = f64> + '_ {
         .map(move |(yh, y)| (yh - y) * scale / n.sqrt())
 }
 
+/// A valve run's normalised residual summed as it is simulated, for a
+/// scan that stops the run at the sample where the sum passes its bound
+/// ([`scan_least`]; a point dropped mid-run would be dropped at its end).
+struct ValveTally<'a> {
+    measured: &'a [f64],
+    scale: f64,
+    root_n: f64,
+    /// The squared residual of the runs before this one.
+    partial: f64,
+    run_sq: f64,
+    finite: bool,
+    r: Vec<f64>,
+    over: &'a dyn Fn(f64) -> bool,
+}
+
+impl<'a> ValveTally<'a> {
+    fn new(run: &'a RunData, partial: f64, over: &'a dyn Fn(f64) -> bool) -> Option<Self> {
+        let measured = run.need("dp").ok()?;
+        Some(Self {
+            measured,
+            scale: inverse_spread(measured),
+            root_n: (measured.len() as f64).sqrt(),
+            partial,
+            run_sq: 0.0,
+            finite: true,
+            r: Vec::with_capacity(measured.len()),
+            over,
+        })
+    }
+
+    /// Sample `k` predicted at `yh` [bar]: whether to go on.
+    fn keep(&mut self, k: usize, yh: f64) -> bool {
+        let v = (yh - self.measured[k]) * self.scale / self.root_n;
+        self.finite = v.is_finite();
+        self.run_sq += v * v;
+        self.r.push(v);
+        self.finite && !(self.over)(self.partial + self.run_sq)
+    }
+}
+
 /// The first of `points` (models of `sub`; `None`: not a valid point) of
 /// least [`subsystem_cost_restarted`] strictly below `incumbent`, with its
 /// cost: what a serial `if c < best` scan started from `incumbent`
@@ -1723,57 +1784,107 @@ pub fn scan_least(
     let Ok(rates) = measured_rates(sub, &usable) else {
         return None;
     };
+    let over = |sq: f64| 0.5 * sq > f64::from_bits(bound.load(Ordering::Relaxed)) * (1.0 + 1e-9);
+    // One run's squared residual of `m` (its residual in `r`), `None` when
+    // the point is dropped in it; `partial`: the runs' before.
+    let run_sq_of = |m: &Model, i: usize, partial: f64, r: &mut Vec<f64>| -> Option<f64> {
+        let run = usable[i];
+        if sub == Subsystem::Valve {
+            let mut t = ValveTally::new(run, partial, &over)?;
+            let stopped =
+                valve_prediction_while(m, run, rates[i].as_deref()?, shooting, &mut |k, yh| {
+                    t.keep(k, yh)
+                })
+                .ok()?
+                .is_none();
+            *r = t.r;
+            (!stopped && t.finite).then_some(t.run_sq)
+        } else {
+            let mut run_sq = 0.0;
+            for p in predict_restarted_at(m, sub, run, rates[i].as_deref(), shooting).ok()? {
+                r.extend(normalised_residual(&p));
+            }
+            for v in r.iter() {
+                if !v.is_finite() {
+                    return None;
+                }
+                run_sq += v * v;
+            }
+            Some(run_sq)
+        }
+    };
+    // `cost` of the runs' residuals in their order, without joining them
+    // first; the bound lowered to it.
+    let costed_in_full = |residuals: &[Vec<f64>]| -> f64 {
+        let c = 0.5 * residuals.iter().flatten().map(|v| v * v).sum::<f64>();
+        bound.fetch_min(c.to_bits(), Ordering::Relaxed);
+        c
+    };
     let cost_of = |m: &Option<Model>| -> Option<f64> {
         let m = m.as_ref()?;
         let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); usable.len()];
         let mut partial = 0.0;
-        let over =
-            |sq: f64| 0.5 * sq > f64::from_bits(bound.load(Ordering::Relaxed)) * (1.0 + 1e-9);
         for &i in &shortest_first {
-            let run = usable[i];
-            let mut run_sq = 0.0;
-            if sub == Subsystem::Valve {
-                // The one signal's residual summed as it is simulated, the
-                // run stopped at the sample where the sum passes the bound
-                // (a point dropped mid-run would be dropped at its end).
-                let measured = run.need("dp").ok()?;
-                let (scale, root_n) = (inverse_spread(measured), (measured.len() as f64).sqrt());
-                let r = &mut residuals[i];
-                let mut finite = true;
-                let rate = rates[i].as_deref()?;
-                let stopped = valve_prediction_while(m, run, rate, shooting, &mut |k, yh| {
-                    let v = (yh - measured[k]) * scale / root_n;
-                    finite = v.is_finite();
-                    run_sq += v * v;
-                    r.push(v);
-                    finite && !over(partial + run_sq)
-                })
-                .ok()?
-                .is_none();
-                if stopped || !finite {
-                    return None;
-                }
-            } else {
-                for p in predict_restarted_at(m, sub, run, rates[i].as_deref(), shooting).ok()? {
-                    residuals[i].extend(normalised_residual(&p));
-                }
-                for v in &residuals[i] {
-                    if !v.is_finite() {
-                        return None;
-                    }
-                    run_sq += v * v;
-                }
-            }
-            partial += run_sq;
+            partial += run_sq_of(m, i, partial, &mut residuals[i])?;
             if over(partial) {
                 return None;
             }
         }
-        // `cost` of the runs' residuals in their order, without
-        // joining them first.
-        let c = 0.5 * residuals.iter().flatten().map(|v| v * v).sum::<f64>();
-        bound.fetch_min(c.to_bits(), Ordering::Relaxed);
-        Some(c)
+        Some(costed_in_full(&residuals))
+    };
+    // Two points of the valve: each run simulated for both side by side
+    // ([`valve_prediction_pair_while`]) while neither is dropped, each
+    // point's cost what `cost_of` gives it.
+    let cost_two = |a: &Option<Model>, b: &Option<Model>| -> [Option<f64>; 2] {
+        let (Some(ma), Some(mb), Subsystem::Valve) = (a, b, sub) else {
+            return [cost_of(a), cost_of(b)];
+        };
+        let mut residuals: [Vec<Vec<f64>>; 2] =
+            std::array::from_fn(|_| vec![Vec::new(); usable.len()]);
+        let mut partial = [0.0; 2];
+        let mut alive = [true; 2];
+        for &i in &shortest_first {
+            let sq: [Option<f64>; 2] = match alive {
+                [true, true] => {
+                    let run = usable[i];
+                    let (Some(rate), Some(mut ta), Some(mut tb)) = (
+                        rates[i].as_deref(),
+                        ValveTally::new(run, partial[0], &over),
+                        ValveTally::new(run, partial[1], &over),
+                    ) else {
+                        return [None, None];
+                    };
+                    let ends = valve_prediction_pair_while(
+                        [ma, mb],
+                        run,
+                        rate,
+                        shooting,
+                        [&mut |k, yh| ta.keep(k, yh), &mut |k, yh| tb.keep(k, yh)],
+                    );
+                    let mut sq = [None; 2];
+                    for (l, (end, t)) in ends.into_iter().zip([ta, tb]).enumerate() {
+                        if matches!(end, Ok(Some(_))) && t.finite {
+                            sq[l] = Some(t.run_sq);
+                            residuals[l][i] = t.r;
+                        }
+                    }
+                    sq
+                }
+                [true, false] => [run_sq_of(ma, i, partial[0], &mut residuals[0][i]), None],
+                [false, true] => [None, run_sq_of(mb, i, partial[1], &mut residuals[1][i])],
+                [false, false] => break,
+            };
+            for l in 0..2 {
+                match sq[l] {
+                    Some(v) if alive[l] => {
+                        partial[l] += v;
+                        alive[l] = !over(partial[l]);
+                    }
+                    _ => alive[l] = false,
+                }
+            }
+        }
+        [0, 1].map(|l| alive[l].then(|| costed_in_full(&residuals[l])))
     };
     // The order of costing decides only how soon points are dropped, never
     // which is least. In the grid's own order a cost that falls towards its
@@ -1786,9 +1897,15 @@ pub fn scan_least(
     // distance on that grid: a speed choice only.)
     const COARSE: usize = 8;
     let costed = |idx: &[usize]| -> Vec<(usize, Option<f64>)> {
-        idx.par_iter()
+        idx.par_chunks(2)
             .with_max_len(1)
-            .map(|&i| (i, cost_of(&points[i])))
+            .flat_map_iter(|pair| match *pair {
+                [a, b] => {
+                    let [ca, cb] = cost_two(&points[a], &points[b]);
+                    vec![(a, ca), (b, cb)]
+                }
+                _ => pair.iter().map(|&i| (i, cost_of(&points[i]))).collect(),
+            })
             .collect()
     };
     let mut costs: Vec<Option<f64>> = vec![None; points.len()];
@@ -1833,6 +1950,19 @@ fn residual_restarted(
     residual_restarted_at(model, sub, runs, &measured_rates(sub, runs)?, shooting)
 }
 
+/// The normalised residual a fit of `sub` minimises on `runs` (those with
+/// the subsystem's signals), restarted as `shooting` says: each run's
+/// residual divided by its output's spread and the root of its length, the
+/// runs in order; its half sum of squares is [`subsystem_cost_restarted`].
+pub fn subsystem_residual(
+    model: &Model,
+    sub: Subsystem,
+    runs: &[RunData],
+    shooting: Shooting,
+) -> Result<Vec<f64>> {
+    residual_restarted(model, sub, &usable_runs(sub, runs), shooting)
+}
+
 /// [`measured_rate`] of each run.
 fn measured_rates(sub: Subsystem, runs: &[&RunData]) -> Result<Vec<Option<Vec<f64>>>> {
     runs.iter().map(|r| measured_rate(sub, r)).collect()
@@ -1852,6 +1982,64 @@ fn residual_restarted_at(
         .zip(rates)
         .map(|(run, rate)| predict_restarted_at(model, sub, run, rate.as_deref(), shooting))
         .collect();
+    joined_residual(sub, predictions)
+}
+
+/// [`residual_restarted_at`] of two models, each what it is alone bit
+/// for bit: for the valve each run's two simulations are taken side by
+/// side ([`simulate_valve_pair_while`]), in 0.7–0.8 of the time of two.
+fn residual_restarted_pair_at(
+    models: [&Model; 2],
+    sub: Subsystem,
+    runs: &[&RunData],
+    rates: &[Option<Vec<f64>>],
+    shooting: Shooting,
+) -> [Result<Vec<f64>>; 2] {
+    use rayon::prelude::*;
+    if sub != Subsystem::Valve {
+        return models.map(|m| residual_restarted_at(m, sub, runs, rates, shooting));
+    }
+    let pairs: Vec<[Result<Vec<Prediction>>; 2]> = runs
+        .par_iter()
+        .zip(rates)
+        .map(|(run, rate)| {
+            let predicted = match (run.missing(sub.required()), rate.as_deref()) {
+                (Some(name), _) => {
+                    let e = AnalysisError::MissingChannel { name };
+                    [Err(e.clone()), Err(e)]
+                }
+                (None, Some(rate)) => valve_prediction_pair_while(
+                    models,
+                    run,
+                    rate,
+                    shooting,
+                    [&mut |_, _| true, &mut |_, _| true],
+                ),
+                (None, None) => {
+                    return models.map(|m| predict_restarted_at(m, sub, run, None, shooting));
+                }
+            };
+            predicted.map(|p| {
+                Ok(vec![Prediction {
+                    signal: "dp",
+                    measured: run.need("dp")?.to_vec(),
+                    predicted: p?.expect("a prediction that is never stopped runs to its end"),
+                    input: run.need("drive")?.to_vec(),
+                }])
+            })
+        })
+        .collect();
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for [pa, pb] in pairs {
+        a.push(pa);
+        b.push(pb);
+    }
+    [joined_residual(sub, a), joined_residual(sub, b)]
+}
+
+/// The runs' predictions joined into one normalised residual, in run
+/// order; the first run's error, or a non-finite output, is an error.
+fn joined_residual(sub: Subsystem, predictions: Vec<Result<Vec<Prediction>>>) -> Result<Vec<f64>> {
     let mut r = Vec::new();
     for run in predictions {
         for p in run? {
@@ -1967,11 +2155,13 @@ fn fit_nonlinear(
         .cloned()
         .collect();
     let rates = measured_rates(sub, runs)?;
-    least_squares(
+    let shooting = fit_shooting(model, sub, opts);
+    least_squares_paired(
         model,
         &free,
         sub,
-        &|m: &Model| residual_restarted_at(m, sub, runs, &rates, fit_shooting(model, sub, opts)),
+        &|m: &Model| residual_restarted_at(m, sub, runs, &rates, shooting),
+        &|a: &Model, b: &Model| residual_restarted_pair_at([a, b], sub, runs, &rates, shooting),
         opts,
         progress,
     )
@@ -1986,6 +2176,25 @@ pub fn least_squares(
     free: &[fmscope_plant::FreeParam],
     sub: Subsystem,
     residual: &dyn Fn(&Model) -> Result<Vec<f64>>,
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Fitted> {
+    let pair = |a: &Model, b: &Model| [residual(a), residual(b)];
+    least_squares_paired(model, free, sub, residual, &pair, opts, progress)
+}
+
+/// The residuals of two models at once.
+type PairResidual<'a> = dyn Fn(&Model, &Model) -> [Result<Vec<f64>>; 2] + 'a;
+
+/// [`least_squares`] with `pair`, the residuals of two models at once
+/// (`[residual(a), residual(b)]` bit for bit, however computed): the
+/// Jacobian's columns are costed two at a time.
+fn least_squares_paired(
+    model: &Model,
+    free: &[fmscope_plant::FreeParam],
+    sub: Subsystem,
+    residual: &dyn Fn(&Model) -> Result<Vec<f64>>,
+    pair: &PairResidual,
     opts: &FitOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Fitted> {
@@ -2017,23 +2226,57 @@ pub fn least_squares(
     let mut stalled = false;
     // A probe that leaves the model's valid region (e.g. a Coulomb level
     // above the breakaway level) is tried on the other side, then shorter.
+    // Each column's first probe is costed two columns at a time (`pair`);
+    // a column whose first probe fails goes on alone, so the Jacobian is
+    // the one probing column by column gives.
     let jacobian = |z: &DVector<f64>, r: &DVector<f64>| -> Result<DMatrix<f64>> {
         let mut j = DMatrix::zeros(r.len(), p);
-        for k in 0..p {
+        // The probes of column k in order: moved up, down, then shorter (at
+        // a corner of the valid region, Coulomb at 0 under a breakaway at
+        // its lower bound, only a short step stays inside); one that the
+        // bounds leave where it is is skipped.
+        let probes = |k: usize| {
             let first = if z[k] + 1e-4 <= 1.0 { 1e-4 } else { -1e-4 };
+            [first, -first, 1e-2 * first, -1e-2 * first, 1e-4 * first]
+                .into_iter()
+                .filter_map(move |h0| {
+                    let mut zk = z.clone();
+                    zk[k] = (zk[k] + h0).clamp(0.0, 1.0);
+                    let h = zk[k] - z[k];
+                    (h != 0.0).then(|| (to_model(&zk), h))
+                })
+        };
+        let mut firsts: Vec<Option<(Result<Vec<f64>>, f64)>> = Vec::with_capacity(p);
+        let mut waiting: Option<(usize, Model, f64)> = None;
+        for k in 0..p {
+            firsts.push(None);
+            let Some((m, h)) = probes(k).next() else {
+                continue;
+            };
+            match (m, waiting.take()) {
+                (Err(e), w) => {
+                    firsts[k] = Some((Err(e), h));
+                    waiting = w;
+                }
+                (Ok(m), None) => waiting = Some((k, m, h)),
+                (Ok(m), Some((a, ma, ha))) => {
+                    let [ra, rk] = pair(&ma, &m);
+                    firsts[a] = Some((ra, ha));
+                    firsts[k] = Some((rk, h));
+                }
+            }
+        }
+        if let Some((a, ma, ha)) = waiting {
+            firsts[a] = Some((residual(&ma), ha));
+        }
+        for (k, first) in firsts.into_iter().enumerate() {
             let mut last_err = None;
             let mut done = false;
-            // Then shorter probes: at a corner of the valid region (Coulomb
-            // at 0 under a breakaway at its lower bound) only a short step
-            // stays inside.
-            for h0 in [first, -first, 1e-2 * first, -1e-2 * first, 1e-4 * first] {
-                let mut zk = z.clone();
-                zk[k] = (zk[k] + h0).clamp(0.0, 1.0);
-                let h = zk[k] - z[k];
-                if h == 0.0 {
-                    continue;
-                }
-                match to_model(&zk).and_then(|m| residual(&m)) {
+            let rest = probes(k)
+                .skip(1)
+                .map(|(m, h)| (m.and_then(|m| residual(&m)), h));
+            for (rk, h) in first.into_iter().chain(rest) {
+                match rk {
                     Ok(rk) => {
                         for i in 0..r.len() {
                             j[(i, k)] = (rk[i] - r[i]) / h;

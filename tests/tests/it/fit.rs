@@ -533,6 +533,67 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
 /// point the caller has costed first. Run on the
 /// global pool (two threads on CI), so points really are costed at once
 /// and dropped against each other's costs.
+/// The fit's Jacobian, whose columns are costed two at a time (the valve
+/// simulations of each pair side by side), is the one costed column by
+/// column: a valve fit of four parameters (two pairs) and one of three
+/// (a pair and one alone) end on the same parameters and cost, bit for
+/// bit, as `least_squares` on the plain residual.
+#[test]
+fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
+    use fmscope_analysis::fit::{
+        FitOptions, Shooting, fit_subsystem, least_squares, subsystem_residual,
+    };
+    let (truth, fit_runs) = sticky_valve_fit_runs();
+    let mut start = truth
+        .with_params(&[
+            ("valve.rated_flow_lpm", 36.0),
+            ("actuator.bulk_modulus_pa", 1.4e9),
+            ("effects.valve_stiction.static_frac", 0.015),
+            ("effects.valve_stiction.coulomb_frac", 0.01),
+        ])
+        .unwrap();
+    let all = [
+        free("valve.rated_flow_lpm", 10.0, 100.0),
+        free("actuator.bulk_modulus_pa", 0.3e9, 3e9),
+        free("effects.valve_stiction.static_frac", 0.0, 0.1),
+        free("effects.valve_stiction.coulomb_frac", 0.0, 0.1),
+    ];
+    for n_free in [4, 3] {
+        start.fit.free = all[..n_free].to_vec();
+        let opts = FitOptions {
+            max_iterations: 4,
+            ..Default::default()
+        };
+        let (_, paired) =
+            fit_subsystem(&start, Subsystem::Valve, &fit_runs, &opts, &mut |_| {}).unwrap();
+        let residual = |m: &fmscope_plant::Model| {
+            subsystem_residual(m, Subsystem::Valve, &fit_runs, Shooting::STANDARD)
+        };
+        let (_, serial, _, c1, iterations, _, _) = least_squares(
+            &start,
+            &start.fit.free,
+            Subsystem::Valve,
+            &residual,
+            &opts,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert!(iterations >= 2, "{iterations}");
+        assert_eq!(paired.cost_end.to_bits(), c1.to_bits(), "{n_free} free");
+        for (a, b) in paired.params.iter().zip(&serial) {
+            assert_eq!(
+                a.value.to_bits(),
+                b.value.to_bits(),
+                "{}: {} against {}",
+                a.path,
+                a.value,
+                b.value
+            );
+        }
+        assert!(paired.cost_end < 0.5 * paired.cost_start, "{paired:?}");
+    }
+}
+
 #[test]
 fn inv_scan_least_is_the_serial_scan() {
     use fmscope_analysis::fit::{Shooting, scan_least, subsystem_cost_restarted};
