@@ -227,8 +227,9 @@ fn rk4<const M: usize>(s: &[f64; M], t: f64, h: f64, f: &impl Rhs<M>) -> [f64; M
 /// in the same order, so each lane's result is [`rk4`]'s bit for bit,
 /// and the lanes' dependency chains (a square root and a dozen products
 /// per stage of the valve) run side by side in the processor. Two lanes
-/// of the valve subsystem take 0.6 of the time of two single runs (see
-/// [`simulate_valve_pair_while`]).
+/// of the valve subsystem take 0.81–0.91 of the time of two single runs
+/// (`cargo bench -p fmscope-plant --bench valve_pair`); more lanes would
+/// be bound by the instructions, not the chains.
 #[inline(always)]
 fn rk4_lanes<const M: usize, const L: usize, R: Rhs<M>>(
     s: [&[f64; M]; L],
@@ -340,10 +341,12 @@ pub fn simulate_valve_while(
 
 /// [`simulate_valve_while`] of two models on the same run, side by side:
 /// each result (and each sample handed to its `keep`) is what
-/// [`simulate_valve_while`] gives that model alone, bit for bit, in about
-/// 0.6 of the time of the two run one after the other (the RK4 steps of
-/// both are taken together, [`rk4_lanes`]). A model stopped by its `keep`,
-/// or failed, leaves the other to run on alone.
+/// [`simulate_valve_while`] gives that model alone, bit for bit. The RK4
+/// steps of both are taken together ([`rk4_lanes`]): 0.81–0.91 of the
+/// time of the two run one after the other (`valve_pair` bench), though
+/// 1.06–1.15 in a phase when this virtual machine ran slow for everything.
+/// A model stopped by its `keep`, or failed, leaves the other to run on
+/// alone.
 pub fn simulate_valve_pair_while(
     models: [&Model; 2],
     run: &ValveRun,
