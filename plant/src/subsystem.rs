@@ -228,8 +228,7 @@ fn rk4<const M: usize>(s: &[f64; M], t: f64, h: f64, f: &impl Rhs<M>) -> [f64; M
 /// and the lanes' dependency chains (a square root and a dozen products
 /// per stage of the valve) run side by side in the processor. Two lanes
 /// of the valve subsystem take 0.81–0.91 of the time of two single runs
-/// (`cargo bench -p fmscope-plant --bench valve_pair`); more lanes would
-/// be bound by the instructions, not the chains.
+/// (`cargo bench -p fmscope-plant --bench valve_pair`).
 #[inline(always)]
 fn rk4_lanes<const M: usize, const L: usize, R: Rhs<M>>(
     s: [&[f64; M]; L],
@@ -334,19 +333,17 @@ pub fn simulate_valve_while(
     run: &ValveRun,
     keep: &mut dyn FnMut(usize, f64) -> bool,
 ) -> Result<Option<ValveResponse>, PlantError> {
-    let fx = ValveFixed::checked(model, run)?;
-    let mut st = fx.start(run);
-    fx.run_from(&mut st, run, 0, keep)
+    ValveFixed::checked(model, run).and_then(|fx| fx.run_alone(run, keep))
 }
 
 /// [`simulate_valve_while`] of two models on the same run, side by side:
 /// each result (and each sample handed to its `keep`) is what
 /// [`simulate_valve_while`] gives that model alone, bit for bit. The RK4
-/// steps of both are taken together ([`rk4_lanes`]): 0.81–0.91 of the
-/// time of the two run one after the other (`valve_pair` bench), though
-/// 1.06–1.15 in a phase when this virtual machine ran slow for everything.
-/// A model stopped by its `keep`, or failed, leaves the other to run on
-/// alone.
+/// steps of both are taken together ([`rk4_lanes`]), in 0.81–0.91 of the
+/// time of the two runs one after the other (`valve_pair` bench), but
+/// 1.06–1.15 of it in phases when the machine measured was slow for all
+/// code. A model stopped by its `keep`, or failed, leaves the other to
+/// run on alone.
 pub fn simulate_valve_pair_while(
     models: [&Model; 2],
     run: &ValveRun,
@@ -355,13 +352,10 @@ pub fn simulate_valve_pair_while(
     let [ka, kb] = keep;
     match models.map(|m| ValveFixed::checked(m, run)) {
         [Ok(fa), Ok(fb)] => ValveFixed::run_pair([&fa, &fb], run, [ka, kb]),
-        [a, b] => {
-            let alone = |fx: Result<ValveFixed, PlantError>,
-                         keep: &mut dyn FnMut(usize, f64) -> bool| {
-                fx.and_then(|fx| fx.run_from(&mut fx.start(run), run, 0, keep))
-            };
-            [alone(a, ka), alone(b, kb)]
-        }
+        [a, b] => [
+            a.and_then(|fx| fx.run_alone(run, ka)),
+            b.and_then(|fx| fx.run_alone(run, kb)),
+        ],
     }
 }
 
@@ -656,9 +650,16 @@ impl ValveFixed {
     fn step_rest(&self, st: &mut ValveState, rate: &[f64], k: usize, u: f64, left: f64) {
         self.step(st, rate, k, u, left, 1);
     }
-}
 
-impl ValveFixed {
+    /// A whole simulation, alone.
+    fn run_alone(
+        &self,
+        run: &ValveRun,
+        keep: &mut dyn FnMut(usize, f64) -> bool,
+    ) -> Result<Option<ValveResponse>, PlantError> {
+        self.run_from(&mut self.start(run), run, 0, keep)
+    }
+
     /// The samples from `k0` on of a simulation at its state before sample
     /// `k0`, alone.
     fn run_from(
@@ -671,11 +672,16 @@ impl ValveFixed {
         for k in k0.. {
             match self.sample(st, run, k, keep)? {
                 SampleEnd::Go => self.steps_alone(st, run, k, 0),
-                SampleEnd::Stopped => return Ok(None),
-                SampleEnd::Done => return Ok(Some(std::mem::take(&mut st.out))),
+                end => return Ok(Self::ended(st, end)),
             }
         }
         unreachable!("the last sample ends the run")
+    }
+
+    /// What a simulation that ended gives: its response when it ran to
+    /// its last sample, `None` when its caller stopped it.
+    fn ended(st: &mut ValveState, end: SampleEnd) -> Option<ValveResponse> {
+        matches!(end, SampleEnd::Done).then(|| std::mem::take(&mut st.out))
     }
 
     /// Sample `k`'s steps from the `from`-th on, alone.
@@ -728,8 +734,7 @@ impl ValveFixed {
                     fx.steps_alone(st, run, k, 0);
                     fx.run_from(st, run, k + 1, keep)
                 }
-                SampleEnd::Stopped => Ok(None),
-                SampleEnd::Done => Ok(Some(std::mem::take(&mut st.out))),
+                end => Ok(Self::ended(st, end)),
             };
             return [rest(fa, &mut sa, ea, ka), rest(fb, &mut sb, eb, kb)];
         }
@@ -1534,6 +1539,37 @@ mod tests {
             };
             assert_eq!(seen0, bits(&whole[0], 334));
             assert_eq!(seen1, bits(&whole[1], n));
+        }
+        // A motor of a hundred times the displacement takes more flow than
+        // the valve passes at any drop: its load pressure runs out of the
+        // envelope mid-run (no restart pulls it back), the same error as
+        // alone, and the model beside it runs on to its own end.
+        let mut huge = models[0].clone();
+        huge.actuator.dm_m3_per_rad *= 100.0;
+        let free_run = ValveRun {
+            t_s: &t,
+            drive_v: &drive,
+            rate_deg_s: &rate,
+            initial_dp_bar: 0.0,
+            dp_restart: None,
+            spool_restart: SpoolRestart::Off,
+        };
+        let err = simulate_valve(&huge, &free_run).unwrap_err();
+        let PlantError::Diverged { t_s, .. } = err else {
+            panic!("{err}");
+        };
+        assert!(t_s > 0.0 && t_s < t[n - 1], "{t_s}");
+        let other = simulate_valve(&models[3], &free_run).unwrap();
+        for pair in [[&huge, &models[3]], [&models[3], &huge]] {
+            let both =
+                simulate_valve_pair_while(pair, &free_run, [&mut |_, _| true, &mut |_, _| true]);
+            let (e, o) = if std::ptr::eq(pair[0], &huge) {
+                (&both[0], &both[1])
+            } else {
+                (&both[1], &both[0])
+            };
+            assert_eq!(e.as_ref().unwrap_err(), &err);
+            assert_eq!(o.as_ref().unwrap().as_ref(), Some(&other));
         }
     }
 }

@@ -1987,7 +1987,8 @@ fn residual_restarted_at(
 
 /// [`residual_restarted_at`] of two models, each what it is alone bit
 /// for bit: for the valve each run's two simulations are taken side by
-/// side ([`simulate_valve_pair_while`]), in 0.81–0.91 of the time of two.
+/// side ([`simulate_valve_pair_while`], whose simulations take 0.81–0.91
+/// of the time of two).
 fn residual_restarted_pair_at(
     models: [&Model; 2],
     sub: Subsystem,

@@ -524,20 +524,13 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
     assert!(dl.abs() < 0.003 && dc.abs() < 0.003, "{dl} {dc}");
 }
 
-/// The parallel, pruned scan of the polish and the stick-slip starts
-/// (`fit::scan_least`) returns what a serial `if c < best` loop over the
-/// same points returns, bit for bit: on breakaway levels across the
-/// standard measure's needle, with an invalid point, a point repeated
-/// (the first of a tie wins), an incumbent between the costs (only
-/// cheaper points count) and one below them all (nothing), whichever
-/// point the caller has costed first. Run on the
-/// global pool (two threads on CI), so points really are costed at once
-/// and dropped against each other's costs.
 /// The fit's Jacobian, whose columns are costed two at a time (the valve
 /// simulations of each pair side by side), is the one costed column by
 /// column: a valve fit of four parameters (two pairs) and one of three
 /// (a pair and one alone) end on the same parameters and cost, bit for
-/// bit, as `least_squares` on the plain residual.
+/// bit, as `least_squares` on the plain residual; in the second round the
+/// Coulomb level starts at the breakaway level, so its first probe (up)
+/// is an invalid model and the column goes on alone to the probe down.
 #[test]
 fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
     use fmscope_analysis::fit::{
@@ -558,8 +551,16 @@ fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
         free("effects.valve_stiction.static_frac", 0.0, 0.1),
         free("effects.valve_stiction.coulomb_frac", 0.0, 0.1),
     ];
-    for n_free in [4, 3] {
+    for (n_free, coulomb) in [(4, 0.01), (3, 0.01), (4, 0.015)] {
+        start = start
+            .with_params(&[("effects.valve_stiction.coulomb_frac", coulomb)])
+            .unwrap();
         start.fit.free = all[..n_free].to_vec();
+        // At the breakaway level, the Coulomb level's probe up (1e-4 of
+        // its span) is an invalid model.
+        let probe_up =
+            start.with_params(&[("effects.valve_stiction.coulomb_frac", coulomb + 1e-5)]);
+        assert_eq!(probe_up.is_err(), coulomb == 0.015, "{coulomb}");
         let opts = FitOptions {
             max_iterations: 4,
             ..Default::default()
@@ -579,7 +580,11 @@ fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
         )
         .unwrap();
         assert!(iterations >= 2, "{iterations}");
-        assert_eq!(paired.cost_end.to_bits(), c1.to_bits(), "{n_free} free");
+        assert_eq!(
+            paired.cost_end.to_bits(),
+            c1.to_bits(),
+            "{n_free} free, {coulomb}"
+        );
         for (a, b) in paired.params.iter().zip(&serial) {
             assert_eq!(
                 a.value.to_bits(),
@@ -594,6 +599,15 @@ fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
     }
 }
 
+/// The parallel, pruned scan of the polish and the stick-slip starts
+/// (`fit::scan_least`) returns what a serial `if c < best` loop over the
+/// same points returns, bit for bit: on breakaway levels across the
+/// standard measure's needle, with an invalid point, a point repeated
+/// (the first of a tie wins), an incumbent between the costs (only
+/// cheaper points count) and one below them all (nothing), whichever
+/// point the caller has costed first. Run on the
+/// global pool (two threads on CI), so points really are costed at once
+/// and dropped against each other's costs.
 #[test]
 fn inv_scan_least_is_the_serial_scan() {
     use fmscope_analysis::fit::{Shooting, scan_least, subsystem_cost_restarted};
