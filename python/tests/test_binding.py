@@ -3,6 +3,7 @@ validate, fit, diagnose, recordings, progress and the GIL."""
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from pathlib import Path
@@ -145,30 +146,54 @@ def test_inv_fit_recovers_a_shifted_inertia(logs: dict[str, Path]) -> None:
 
 
 def test_inv_long_calls_release_the_gil(logs: dict[str, Path]) -> None:
-    # While a fit runs in a thread, this thread keeps running Python.
+    # Proved by a condition, not by counting time slices: this thread runs
+    # Python while the worker's innermost Python frame is fmscope.fit, i.e.
+    # while the worker is inside the native call. The switch interval is
+    # raised past the fit's length so the interpreter never takes the GIL
+    # from a thread by itself; this thread can then only run while the
+    # worker has given the GIL up, and fmscope.fit's own Python (argument
+    # conversion, no I/O) gives it up nowhere but in the native call.
     flow = fmscope.Model.default().get("valve.rated_flow_lpm")
     m = fmscope.Model.default().set("valve.rated_flow_lpm", 1.2 * flow)
     m.set_free("valve.rated_flow_lpm", 0.5 * flow, 2 * flow)
+    started = threading.Event()
     done = threading.Event()
     failed: list[BaseException] = []
-    ticks = 0
 
     def work() -> None:
         try:
+            started.set()
             fmscope.fit(m, list(logs.values()), subsystems=["valve"], progress=False)
         except BaseException as e:  # noqa: BLE001 (re-raised below)
             failed.append(e)
         finally:
             done.set()
 
-    th = threading.Thread(target=work)
-    th.start()
-    while not done.is_set():
-        ticks += 1
-        time.sleep(0.001)
-    th.join()
+    def in_native_fit(ident: int) -> bool:
+        frame = sys._current_frames().get(ident)
+        return (
+            frame is not None
+            and frame.f_code.co_name == "fit"
+            and Path(frame.f_code.co_filename) == Path(fmscope.__file__)
+        )
+
+    seen_inside = False
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1000.0)
+    try:
+        th = threading.Thread(target=work)
+        th.start()
+        started.wait()
+        while not done.is_set():
+            assert th.ident is not None
+            if in_native_fit(th.ident) and not done.is_set():
+                seen_inside = True
+            time.sleep(0.001)
+        th.join()
+    finally:
+        sys.setswitchinterval(interval)
     assert not failed, failed
-    assert ticks > 50, ticks
+    assert seen_inside, "this thread never ran while the fit was inside the native call"
 
 
 def test_inv_diagnose_gives_a_verdict_and_a_ranking(logs: dict[str, Path]) -> None:
