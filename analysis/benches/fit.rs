@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use fmscope_analysis::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
+use fmscope_analysis::checking::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
 use fmscope_plant::{FreeParam, Model, Procedure, RunOptions, STANDARD_TEST_SET, Simulation};
 
 fn main() {

@@ -19,9 +19,9 @@ use std::io::Write;
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-use fmscope_analysis::frf::{self, Estimator, FrequencyResponse, ResponsePoint};
-use fmscope_analysis::lpm::LocalOptions;
-use fmscope_analysis::report::{ReportOptions, sweep_points};
+use fmscope_analysis::measures::frf::{self, Estimator, FrequencyResponse, ResponsePoint};
+use fmscope_analysis::measures::lpm::LocalOptions;
+use fmscope_analysis::measures::report::{ReportOptions, sweep_points};
 use serde_json::json;
 use support::{
     Noise, TWO_PI, log_chirp, second_order_frf, second_order_peak, simulate_second_order, time_grid,

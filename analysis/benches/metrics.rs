@@ -11,8 +11,8 @@ mod support;
 
 use std::time::Instant;
 
-use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run, sweep_points};
-use fmscope_analysis::welch::{WelchOptions, cross_spectra};
+use fmscope_analysis::measures::report::{ReportOptions, RunSignals, analyse_run, sweep_points};
+use fmscope_analysis::measures::welch::{WelchOptions, cross_spectra};
 use serde_json::json;
 use support::{Block, Programme, TWO_PI, simulate_run};
 
@@ -114,7 +114,7 @@ fn main() {
     let chirp = rep
         .segments
         .iter()
-        .filter(|s| matches!(s.kind, fmscope_analysis::segment::SegmentKind::Sweep { .. }))
+        .filter(|s| matches!(s.kind, fmscope_analysis::measures::segment::SegmentKind::Sweep { .. }))
         .max_by_key(|s| s.end - s.start)
         .expect("the chirp is found as a sweep");
     let (x, y) = (

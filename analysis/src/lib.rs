@@ -12,10 +12,10 @@
 //!
 //! Beside them, over many runs: [`stiction_estimate`] (a run's valve
 //! stiction from the fit) and [`trend`] (its growth over months). Each
-//! room's modules are re-exported at the root (`fmscope_analysis::fit`).
+//! room's modules are re-exported at the root (`fmscope_analysis::checking::fit`).
 //!
 //! ```
-//! use fmscope_analysis::sine::dwell_response;
+//! use fmscope_analysis::measures::sine::dwell_response;
 //! let fs = 1000.0;
 //! let t: Vec<f64> = (0..2000).map(|i| i as f64 / fs).collect();
 //! let u: Vec<f64> = t.iter().map(|t| (2.0 * std::f64::consts::PI * 5.0 * t).sin()).collect();
@@ -34,7 +34,7 @@ pub mod signal;
 pub mod stiction_estimate;
 pub mod trend;
 
-// The rooms' modules at the crate's root too: `fmscope_analysis::fit` is
+// The rooms' modules at the crate's root too: `fmscope_analysis::checking::fit` is
 // `fmscope_analysis::checking::fit`.
 pub use checking::{diagnose, fit, model_check, validate};
 pub use measures::{band, frf, lpm, rate, report, segment, sine, step, stiction, welch};

@@ -7,7 +7,7 @@
 //! Why the valve subsystem and not the position: the seed's dither (Fig. 29)
 //! breaks the spool loose at every dither reversal, so small stiction hardly
 //! shows in the position (the stuck-time signature of
-//! [`crate::stiction`] reads 0 % with dither on), while the spool's response
+//! [`crate::measures::stiction`] reads 0 % with dither on), while the spool's response
 //! to the drive, dither included, still carries it: the flow, and so Δp,
 //! lags the drive by the stick band at every reversal of the spool command.
 //! The subsystem replays exactly that from the logged drive, so the
@@ -17,7 +17,7 @@
 //! 1. Usable? The run needs `drive`, `dp` and `pos`, [`EstimateOptions::min_duration_s`]
 //!    of data and [`EstimateOptions::min_reversals`] reversals of the spool command
 //!    (the drive over its limit with the dither averaged out,
-//!    [`crate::validate::spool_command`]): a run that does not reverse the
+//!    [`crate::checking::validate::spool_command`]): a run that does not reverse the
 //!    valve cannot show a stick band. Otherwise it is reported with the
 //!    reason and left out.
 //! 2. [`EstimateOptions::windows`] windows of at most [`EstimateOptions::window_s`]
@@ -25,7 +25,7 @@
 //!    geometric in steps of 1.2 from [`EstimateOptions::min_level`] to
 //!    [`EstimateOptions::max_level`], then in steps of 3.7 % around the two
 //!    lowest minima) the valve subsystem's cost on each
-//!    window (multiple shooting, as the fit: [`crate::fit::subsystem_cost`]),
+//!    window (multiple shooting, as the fit: [`crate::checking::fit::subsystem_cost`]),
 //!    the sliding level held at [`EstimateOptions::coulomb_ratio`] of the
 //!    breakaway level.
 //! 3. The estimate minimises the summed cost (parabolic in log-level between
@@ -51,8 +51,8 @@ use fmscope_plant::Model;
 use serde::Serialize;
 
 use crate::error::{AnalysisError, Result};
-use crate::fit::{RunData, Subsystem, subsystem_cost};
-use crate::report::{ReportOptions, RunSignals, analyse_run};
+use crate::checking::fit::{RunData, Subsystem, subsystem_cost};
+use crate::measures::report::{ReportOptions, RunSignals, analyse_run};
 
 /// Model paths of the breakaway (static) and sliding (Coulomb) levels.
 pub const STATIC_PATH: &str = "effects.valve_stiction.static_frac";
@@ -106,7 +106,7 @@ pub struct RunEstimate {
     /// dither frequency), if the run has a drive.
     pub dither_amp_v: Option<f64>,
     /// The model-free stuck-time signature [%] where the run has a
-    /// low-amplitude dwell ([`crate::stiction::STICTION_INDEX_DEFINITION`]).
+    /// low-amplitude dwell ([`crate::measures::stiction::STICTION_INDEX_DEFINITION`]).
     pub stuck_time_pct: Option<f64>,
 }
 
@@ -376,12 +376,12 @@ pub fn estimate_stiction(
     }
     let c = &reference.controller;
     out.dither_amp_v = Some(tone_amplitude(drive, fs, c.dither_freq_hz));
-    let u = crate::validate::spool_command(drive, c.drive_limit_v, fs, c.dither_freq_hz);
+    let u = crate::checking::validate::spool_command(drive, c.drive_limit_v, fs, c.dither_freq_hz);
     let (lo, hi) = u
         .iter()
         .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
     let h = (opts.reversal_frac * (hi - lo)).max(opts.reversal_min);
-    out.reversals = crate::validate::turning_times_s(&run.t, &u, h).len();
+    out.reversals = crate::checking::validate::turning_times_s(&run.t, &u, h).len();
     if out.reversals < opts.min_reversals {
         out.reason = Some(format!(
             "the test does not move the valve through reversals: {} reversals of the spool command by more than {h:.4} of its span (needs {})",

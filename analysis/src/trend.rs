@@ -489,7 +489,7 @@ pub fn trend(
 pub fn trend_of_runs(
     table: &str,
     axis: &str,
-    runs: &[(crate::fit::RunData, String)],
+    runs: &[(crate::checking::fit::RunData, String)],
     reference: &fmscope_plant::Model,
     estimate: &crate::stiction_estimate::EstimateOptions,
     opts: &TrendOptions,

@@ -2,12 +2,12 @@
 //! sizing and the Fig. 24 specification.
 
 use fmscope_analysis::Metric;
-use fmscope_analysis::frf::{
+use fmscope_analysis::measures::frf::{
     ResponsePoint, SpecInputs, UutEnvelope, closed_loop_spec, eq2_max_bandwidth_hz, h1_points,
     sizing_check, summarise, unwrap_phase_deg,
 };
-use fmscope_analysis::sine::dwell_response;
-use fmscope_analysis::welch::{WelchOptions, cross_spectra};
+use fmscope_analysis::measures::sine::dwell_response;
+use fmscope_analysis::measures::welch::{WelchOptions, cross_spectra};
 
 use crate::support::{Noise, TWO_PI, second_order_frf, simulate_second_order, time_grid};
 
@@ -254,7 +254,7 @@ fn inv_closed_loop_spec_finds_the_worst_frequency() {
 
 #[test]
 fn inv_resonance_refinement_never_invents_a_peak_on_a_lopsided_grid() {
-    use fmscope_analysis::frf::resonance;
+    use fmscope_analysis::measures::frf::resonance;
     // A parabola through (1, 1.0), (2, 1.5), (10, 1.49) peaks at 2.39 near
     // 6 Hz, far above every point: the refinement must decline.
     assert_eq!(

@@ -1,10 +1,10 @@
 //! The local (rational / polynomial) frequency response of chirps against
 //! closed forms, the sweep band, and bad input.
 
-use fmscope_analysis::band::{period_samples, sweep_band_hz};
-use fmscope_analysis::frf::{Estimator, FrequencyResponse};
-use fmscope_analysis::lpm::{LocalOptions, local_frf};
-use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run};
+use fmscope_analysis::measures::band::{period_samples, sweep_band_hz};
+use fmscope_analysis::measures::frf::{Estimator, FrequencyResponse};
+use fmscope_analysis::measures::lpm::{LocalOptions, local_frf};
+use fmscope_analysis::measures::report::{ReportOptions, RunSignals, analyse_run};
 use fmscope_analysis::{AnalysisError, Metric};
 use fmscope_plant::{Model, Procedure, RunOptions, Simulation};
 

@@ -1,6 +1,6 @@
 //! Peak rate and acceleration (seed 2.2.1).
 
-use fmscope_analysis::rate::{PEAK_RATE_RESAMPLE_HZ, peak_rate_and_acc};
+use fmscope_analysis::measures::rate::{PEAK_RATE_RESAMPLE_HZ, peak_rate_and_acc};
 
 use crate::support::time_grid;
 

@@ -1,9 +1,9 @@
 //! The whole-run report: one simulated run through every code path.
 
 use fmscope_analysis::Metric;
-use fmscope_analysis::frf::{Estimator, SpecInputs, UutEnvelope};
-use fmscope_analysis::rate::{PEAK_RATE_RESAMPLE_HZ, peak_rate_and_acc};
-use fmscope_analysis::report::{ReportOptions, RunReport, RunSignals, analyse_run};
+use fmscope_analysis::measures::frf::{Estimator, SpecInputs, UutEnvelope};
+use fmscope_analysis::measures::rate::{PEAK_RATE_RESAMPLE_HZ, peak_rate_and_acc};
+use fmscope_analysis::measures::report::{ReportOptions, RunReport, RunSignals, analyse_run};
 
 use crate::support::{
     Block, Programme, SimRun, TWO_PI, second_order_frf, second_order_step, simulate_run,
@@ -507,7 +507,7 @@ fn inv_a_step_too_short_for_its_metrics_is_listed_with_the_reason() {
         })
         .collect();
     let o = ReportOptions {
-        segment: fmscope_analysis::segment::SegmentOptions {
+        segment: fmscope_analysis::measures::segment::SegmentOptions {
             min_hold_s: 0.005,
             ..Default::default()
         },
@@ -548,7 +548,7 @@ fn val_scipy_report_sweep_frf_matches_scipy_h1() {
     let seg = rep
         .segments
         .iter()
-        .find(|s| matches!(s.kind, fmscope_analysis::segment::SegmentKind::Sweep { .. }))
+        .find(|s| matches!(s.kind, fmscope_analysis::measures::segment::SegmentKind::Sweep { .. }))
         .expect("chirp found as a sweep");
     let resp = &rep
         .amplitude_dependence

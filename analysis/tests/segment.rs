@@ -1,6 +1,6 @@
 //! Segmentation of a run from its demand.
 
-use fmscope_analysis::segment::{
+use fmscope_analysis::measures::segment::{
     SegmentKind, SegmentOptions, TimeWindow, WindowKind, detect_segments, segments_from_windows,
 };
 

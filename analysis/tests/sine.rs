@@ -1,6 +1,6 @@
 //! Sine-dwell least-squares fit (seed 2.1.2, 2.2.3, Eq. 1).
 
-use fmscope_analysis::sine::{dwell_response, estimate_frequency_hz, fit_sine};
+use fmscope_analysis::measures::sine::{dwell_response, estimate_frequency_hz, fit_sine};
 use serde_json::json;
 
 use crate::support::{

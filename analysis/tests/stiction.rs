@@ -1,6 +1,6 @@
 //! Stiction signatures (seed 2.1.1).
 
-use fmscope_analysis::stiction::{
+use fmscope_analysis::measures::stiction::{
     StictionOptions, coherence_at, dwell_stiction, stiction_index_pct,
 };
 

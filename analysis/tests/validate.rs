@@ -3,7 +3,7 @@
 //! a known injected error, and bad input.
 
 use fmscope_analysis::AnalysisError;
-use fmscope_analysis::validate::{
+use fmscope_analysis::checking::validate::{
     CrossCorrelation, DRIVE_SATURATION, OTHER, PRESSURE_NEAR_SUPPLY, REGIMES, RegimeSignals,
     SubsystemValidation, VELOCITY_REVERSAL, ValidateOptions, ValidationInput, Whiteness, family_z,
     validate,
@@ -697,7 +697,7 @@ fn inv_axis_at_rest_is_near_zero_velocity_everywhere_without_reversals() {
 /// the reference and the same run is high speed above 5 deg/s.
 #[test]
 fn inv_load_speeds_are_fractions_of_the_axis_velocity_limit() {
-    use fmscope_analysis::validate::{HIGH_SPEED, LOW_SPEED, RegimeSet};
+    use fmscope_analysis::checking::validate::{HIGH_SPEED, LOW_SPEED, RegimeSet};
     let fs = 1000.0;
     let n = 4000;
     let t = time_grid(n, fs);
@@ -965,7 +965,7 @@ fn inv_short_run_leaves_band_unavailable_with_reason() {
 /// 8 % of the time, not all of it).
 #[test]
 fn val_analytic_error_at_spool_command_reversals_ranks_command_reversal_first() {
-    use fmscope_analysis::validate::{COMMAND_REVERSAL, RegimeSet, VALVE_REGIMES, spool_command};
+    use fmscope_analysis::checking::validate::{COMMAND_REVERSAL, RegimeSet, VALVE_REGIMES, spool_command};
     let fs = 4000.0;
     let t = time_grid(8000, fs);
     let drive: Vec<f64> = t

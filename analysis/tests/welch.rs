@@ -1,6 +1,6 @@
 //! Welch spectra, coherence and H1/H2 against scipy.signal and closed forms.
 
-use fmscope_analysis::welch::{WelchOptions, cross_spectra, psd};
+use fmscope_analysis::measures::welch::{WelchOptions, cross_spectra, psd};
 use rustfft::num_complex::Complex64;
 use serde_json::json;
 

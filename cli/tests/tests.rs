@@ -59,10 +59,10 @@ mod ingest_commands {
         Command::new(env!("CARGO_BIN_EXE_fmscope"))
     }
 
-    fn small_log(n: usize) -> ingest::RunLog {
+    fn small_log(n: usize) -> fmscope_ingest::RunLog {
         let t: Vec<f64> = (0..n).map(|i| i as f64 / 4000.0).collect();
         let d: Vec<f64> = t.iter().map(|t| (10.0 * t).sin()).collect();
-        ingest::RunLog::from_columns(
+        fmscope_ingest::RunLog::from_columns(
             "inner",
             BTreeMap::from([("table".to_string(), "fms-2".to_string())]),
             vec![
@@ -79,7 +79,7 @@ mod ingest_commands {
     fn inv_inspect_json_reports_signals_units_counts_rate_span_meta_warnings() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("run.csv");
-        ingest::write(&p, &[small_log(4001)]).unwrap();
+        fmscope_ingest::write(&p, &[small_log(4001)]).unwrap();
         // A duplicated last row: one warning.
         let mut text = std::fs::read_to_string(&p).unwrap();
         let last = text.lines().last().unwrap().to_string();
@@ -120,7 +120,7 @@ mod ingest_commands {
     fn inv_inspect_names_the_missing_axis_and_fails() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("run.mcap");
-        ingest::write(&p, &[small_log(10)]).unwrap();
+        fmscope_ingest::write(&p, &[small_log(10)]).unwrap();
         let out = bin()
             .args(["inspect", p.to_str().unwrap(), "--axis", "outer"])
             .output()
@@ -140,19 +140,19 @@ mod ingest_commands {
         let addr = super::free_udp_addr();
         let child = super::spawn_logger(&addr, &out_path, &["--meta", "test=cli"]);
         let log = small_log(4000);
-        let opts = ingest::live::SenderOptions {
-            pace: ingest::live::Pace::SamplesPerSec(100_000.0),
+        let opts = fmscope_ingest::live::SenderOptions {
+            pace: fmscope_ingest::live::Pace::SamplesPerSec(100_000.0),
             ..Default::default()
         };
         let mut s =
-            ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &log.signals(), opts)
+            fmscope_ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &log.signals(), opts)
                 .unwrap();
         s.send_log(&log).unwrap();
         assert_eq!(s.finish().unwrap(), 4000);
         let out = child.wait_with_output().unwrap();
         assert!(out.status.success());
         let text = String::from_utf8_lossy(&out.stdout);
-        let back = ingest::read(&out_path, None).unwrap();
+        let back = fmscope_ingest::read(&out_path, None).unwrap();
         // Exactly what arrived is in the file, and the command says so.
         assert!(
             text.contains(&format!(
@@ -234,7 +234,7 @@ mod commands {
             args.extend(["--out", path.to_str().unwrap()]);
             let (code, _, err) = fmscope(&args);
             assert_eq!(code, 0, "{err}");
-            let log = ingest::read(&path, None).unwrap();
+            let log = fmscope_ingest::read(&path, None).unwrap();
             assert_eq!(
                 log.meta
                     .get("load_mechanics")
@@ -280,7 +280,7 @@ mod commands {
             "{err}"
         );
         for axis in ["outer", "middle", "inner"] {
-            let log = ingest::read(&out, Some(axis)).unwrap();
+            let log = fmscope_ingest::read(&out, Some(axis)).unwrap();
             assert_eq!(log.len(), 4001, "{axis}");
             assert!(log.meta["test"].contains("hwil"), "{:?}", log.meta);
             assert!(log.meta["load_mechanics"].contains(axis), "{:?}", log.meta);
@@ -330,7 +330,7 @@ mod commands {
                 assert!((got - want).abs() < 1e-6, "{got} vs {want}");
             }
         }
-        let e = ingest::read(&out, None).unwrap_err().to_string();
+        let e = fmscope_ingest::read(&out, None).unwrap_err().to_string();
         assert!(e.contains("middle"), "{e}");
     }
 
@@ -390,7 +390,7 @@ mod commands {
                 p,
             ]);
             assert_eq!(code, 0, "{err}");
-            logs.push(ingest::read(&path, None).unwrap());
+            logs.push(fmscope_ingest::read(&path, None).unwrap());
         }
         let n = logs[0].len();
         assert_eq!(n, 2001); // 0.5 s at 4 kHz, both ends
@@ -421,8 +421,8 @@ mod commands {
         let (code, _, err) = fmscope(&["simulate", "--test", &test, "--out", b.to_str().unwrap()]);
         assert_eq!(code, 0, "{err}");
         let (x, y) = (
-            ingest::read(&a, None).unwrap(),
-            ingest::read(&b, None).unwrap(),
+            fmscope_ingest::read(&a, None).unwrap(),
+            fmscope_ingest::read(&b, None).unwrap(),
         );
         assert_eq!(x.len(), y.len());
         // Same demand at the same sample instants: the interpolation of a
@@ -816,8 +816,8 @@ mod commands {
         assert!(out.status.success());
         let report = String::from_utf8_lossy(&out.stdout);
         let (got, want) = (
-            ingest::read(&live, None).unwrap(),
-            ingest::read(&local, None).unwrap(),
+            fmscope_ingest::read(&live, None).unwrap(),
+            fmscope_ingest::read(&local, None).unwrap(),
         );
         assert!(
             report.contains(&format!(
@@ -1242,12 +1242,12 @@ mod commands {
             .iter()
             .map(|s| s.to_string())
             .collect();
-        let opts = ingest::live::SenderOptions {
-            pace: ingest::live::Pace::SamplesPerSec(100_000.0),
+        let opts = fmscope_ingest::live::SenderOptions {
+            pace: fmscope_ingest::live::Pace::SamplesPerSec(100_000.0),
             ..Default::default()
         };
         let mut s =
-            ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &names, opts).unwrap();
+            fmscope_ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &names, opts).unwrap();
         for k in 0..2000 {
             let t = k as f64 / 4000.0;
             s.send_row(&[t, t.sin(), t.sin()]).unwrap();
@@ -1262,7 +1262,7 @@ mod commands {
         assert!(o.status.success(), "{:?}", o.status);
         let text = String::from_utf8_lossy(&o.stdout);
         assert!(text.contains("Ctrl-C"), "{text}");
-        let back = ingest::read(&out, None).unwrap();
+        let back = fmscope_ingest::read(&out, None).unwrap();
         assert!(back.len() > 1900, "{} of 2000 samples", back.len());
         assert!(
             back.warnings.is_empty(),
@@ -1538,12 +1538,12 @@ mod viewer_commands {
             .iter()
             .map(|s| s.to_string())
             .collect();
-        let opts = ingest::live::SenderOptions {
-            pace: ingest::live::Pace::SamplesPerSec(20_000.0),
+        let opts = fmscope_ingest::live::SenderOptions {
+            pace: fmscope_ingest::live::Pace::SamplesPerSec(20_000.0),
             ..Default::default()
         };
         let mut s =
-            ingest::live::Sender::connect(udp.parse().unwrap(), "inner", &names, opts).unwrap();
+            fmscope_ingest::live::Sender::connect(udp.parse().unwrap(), "inner", &names, opts).unwrap();
         for k in 0..4000 {
             let t = k as f64 / 4000.0;
             s.send_row(&[t, t.sin(), t.sin()]).unwrap();
@@ -1552,7 +1552,7 @@ mod viewer_commands {
         let o = logger.wait_with_output().unwrap();
         let text = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{text}");
-        let written: u64 = ingest::read(&dir.path().join("live.mcap"), None)
+        let written: u64 = fmscope_ingest::read(&dir.path().join("live.mcap"), None)
             .unwrap()
             .len() as u64;
         assert!(

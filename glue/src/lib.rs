@@ -9,13 +9,13 @@
 
 use std::collections::BTreeMap;
 
-use fmscope_analysis::diagnose::{Diagnosis, add_and_fit_in_form, effect_subsystem};
-use fmscope_analysis::fit::{
+use fmscope_analysis::checking::diagnose::{Diagnosis, add_and_fit_in_form, effect_subsystem};
+use fmscope_analysis::checking::fit::{
     FitOptions, FitResult, Progress, RunData, Subsystem, fit_added_effect, fit_subsystem,
 };
-use fmscope_analysis::model_check::{ModelCheck, check_model};
-use fmscope_analysis::report::{ReportOptions, RunSignals, analyse_run};
-use fmscope_analysis::validate::ValidateOptions;
+use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
+use fmscope_analysis::measures::report::{ReportOptions, RunSignals, analyse_run};
+use fmscope_analysis::checking::validate::ValidateOptions;
 use fmscope_plant::Model;
 
 /// The refusals the glue itself makes (before or after it calls the
@@ -41,7 +41,7 @@ impl std::fmt::Display for GlueError {
 impl std::error::Error for GlueError {}
 
 /// The analysis inputs of a log: its columns by their log-format names.
-pub fn signals_of(log: &ingest::RunLog) -> RunSignals<'_> {
+pub fn signals_of(log: &fmscope_ingest::RunLog) -> RunSignals<'_> {
     RunSignals {
         t: Some(log.t_s()),
         demand_pos: log.column("demand_pos"),
@@ -84,7 +84,7 @@ pub fn validate_runs(
 }
 
 /// A log as the fit sees it: every signal by name, and its `test` metadata.
-pub fn run_data_of(log: &ingest::RunLog, name: &str) -> RunData {
+pub fn run_data_of(log: &fmscope_ingest::RunLog, name: &str) -> RunData {
     let mut signals = BTreeMap::new();
     for s in log.signals() {
         if s != "t"
@@ -103,7 +103,7 @@ pub fn run_data_of(log: &ingest::RunLog, name: &str) -> RunData {
 
 /// One entry of `fmscope metrics --json`: `{"log", "axis", "report"}`,
 /// the seed's performance measures of `log`, labelled `label`.
-pub fn metrics_entry(log: &ingest::RunLog, label: &str, opts: &ReportOptions) -> serde_json::Value {
+pub fn metrics_entry(log: &fmscope_ingest::RunLog, label: &str, opts: &ReportOptions) -> serde_json::Value {
     let report = analyse_run(&signals_of(log), opts);
     serde_json::json!({
         "log": label,
@@ -153,7 +153,7 @@ pub fn fit_model(
         if subsystems.iter().any(|s| s.owns(&f.path)) {
             continue;
         }
-        let owner = fmscope_analysis::fit::SUBSYSTEMS
+        let owner = fmscope_analysis::checking::fit::SUBSYSTEMS
             .iter()
             .find(|s| s.owns(&f.path));
         return Err(refuse(match owner {

@@ -183,7 +183,7 @@ fn child(reader: &str, path: &Path) {
     let before = status_kb("VmRSS");
     let s = Instant::now();
     let rows = match reader {
-        "fmscope" => ingest::read(path, None).unwrap().len(),
+        "fmscope" => fmscope_ingest::read(path, None).unwrap().len(),
         "mcap-crate" => mcap_crate_read(path),
         other => panic!("unknown reader {other}"),
     };
@@ -233,7 +233,7 @@ fn main() {
             .collect();
         cols.push((name.to_string(), v));
     }
-    let log = ingest::RunLog::from_columns(
+    let log = fmscope_ingest::RunLog::from_columns(
         "inner",
         BTreeMap::from([("table".into(), "bench".into())]),
         cols,
@@ -267,7 +267,7 @@ fn main() {
             continue;
         }
         let path = files.join(format!("bench.{ext}"));
-        ingest::write(&path, std::slice::from_ref(&log)).unwrap();
+        fmscope_ingest::write(&path, std::slice::from_ref(&log)).unwrap();
         let mb = std::fs::metadata(&path).unwrap().len() as f64 / 1e6;
         let mut readers = vec![(Reader::Fmscope, "fmscope", reps)];
         if std::env::var("FMSCOPE_BENCH_READERS").as_deref() == Ok("fmscope") {

@@ -21,6 +21,8 @@ pub enum IngestError {
     },
     #[error("{file}: unsupported file extension (expected .mcap, .parquet or .csv)")]
     UnsupportedFormat { file: String },
+    #[error("{file}: {why}")]
+    UnrecognisedContent { file: String, why: String },
     #[error("{file}: {format} holds one axis, {count} given")]
     OneAxisOnly {
         file: String,

@@ -8,18 +8,18 @@
 //! use std::collections::BTreeMap;
 //! let t: Vec<f64> = (0..400).map(|i| i as f64 / 4000.0).collect();
 //! let demand: Vec<f64> = t.iter().map(|t| (6.0 * t).sin()).collect();
-//! let log = ingest::RunLog::from_columns(
+//! let log = fmscope_ingest::RunLog::from_columns(
 //!     "inner",
 //!     BTreeMap::from([("table".to_string(), "fms-2".to_string())]),
 //!     vec![("t".into(), t), ("demand_pos".into(), demand.clone()), ("pos".into(), demand)],
 //! )?;
 //! let dir = tempfile::tempdir().unwrap();
 //! let path = dir.path().join("run.mcap");
-//! ingest::write(&path, &[log])?;
-//! let back = ingest::read(&path, Some("inner"))?;
+//! fmscope_ingest::write(&path, &[log])?;
+//! let back = fmscope_ingest::read(&path, Some("inner"))?;
 //! assert_eq!(back.len(), 400);
 //! assert_eq!(back.meta["table"], "fms-2");
-//! # Ok::<(), ingest::IngestError>(())
+//! # Ok::<(), fmscope_ingest::IngestError>(())
 //! ```
 
 pub mod csv;
@@ -31,6 +31,7 @@ pub mod mcap;
 mod parallel;
 pub mod parquet;
 mod parquet_fast;
+mod parquet_footer;
 mod runlog;
 mod thrift_pages;
 
@@ -63,6 +64,55 @@ impl Format {
             }),
         }
     }
+
+    /// The container of a file from its first bytes, whatever its name:
+    /// MCAP and Parquet by their magic, text as CSV; anything else is
+    /// refused with what was looked for.
+    pub fn sniff(head: &[u8]) -> Result<Format, String> {
+        if head.starts_with(b"\x89MCAP") {
+            return Ok(Format::Mcap);
+        }
+        if head.starts_with(b"PAR1") {
+            return Ok(Format::Parquet);
+        }
+        let probe = &head[..head.len().min(4096)];
+        let text = match std::str::from_utf8(probe) {
+            Ok(_) => true,
+            // A multi-byte character cut by the probe's end is still text.
+            Err(e) => e.error_len().is_none() && e.valid_up_to() + 4 > probe.len(),
+        };
+        if text && !probe.is_empty() && !probe.contains(&0) {
+            return Ok(Format::Csv);
+        }
+        Err("the content is not MCAP (no \\x89MCAP magic), Parquet (no PAR1 magic) or CSV text".into())
+    }
+
+    /// The format's name as stored and shown: `mcap`, `parquet` or `csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Mcap => "mcap",
+            Format::Parquet => "parquet",
+            Format::Csv => "csv",
+        }
+    }
+
+    /// The format of a [`Format::name`].
+    pub fn named(name: &str) -> Option<Format> {
+        [Format::Mcap, Format::Parquet, Format::Csv]
+            .into_iter()
+            .find(|f| f.name() == name)
+    }
+}
+
+/// [`read_bytes`] in the format the bytes themselves show
+/// ([`Format::sniff`]), for content whose name says nothing reliable (an
+/// upload): `name` only names it in messages.
+pub fn read_any(name: &str, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, IngestError> {
+    let format = Format::sniff(bytes).map_err(|why| IngestError::UnrecognisedContent {
+        file: name.to_string(),
+        why,
+    })?;
+    read_bytes(format, Path::new(name), bytes, axis)
 }
 
 /// Reads one axis of a log. `axis: None` takes the file's only axis (an
@@ -173,5 +223,37 @@ pub fn write(path: &Path, logs: &[RunLog]) -> Result<(), IngestError> {
             let _ = std::fs::remove_file(&tmp);
             Err(e)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inv_format_is_detected_from_the_content_not_the_name() {
+        assert_eq!(
+            Format::sniff(b"\x89MCAP0\r\n...").unwrap(),
+            Format::Mcap
+        );
+        assert_eq!(
+            Format::sniff(b"PAR1\x15\x04").unwrap(),
+            Format::Parquet
+        );
+        assert_eq!(Format::sniff(b"t,pos\n0,1\n").unwrap(), Format::Csv);
+        // A UTF-8 character cut at the end of the 4 kB probe is still text.
+        let mut text = "a".repeat(4095).into_bytes();
+        text.extend("é".as_bytes());
+        assert_eq!(Format::sniff(&text).unwrap(), Format::Csv);
+        assert!(Format::sniff(&[0, 1, 2, 0xff]).is_err());
+        assert!(Format::sniff(b"").is_err());
+    }
+
+    #[test]
+    fn inv_a_format_is_named_back_by_its_name() {
+        for f in [Format::Mcap, Format::Parquet, Format::Csv] {
+            assert_eq!(Format::named(f.name()), Some(f));
+        }
+        assert_eq!(Format::named("hdf5"), None);
     }
 }

@@ -8,7 +8,7 @@
 //! and then the columns are copied once more to be contiguous.
 //!
 //! It makes every check the polars path makes before polars decodes
-//! (`parquet::implausible`) and more, and on anything it does not handle
+//! (`parquet::implausible`, through `parquet_footer`) and more, and on anything it does not handle
 //! or does not like (another type or codec, a dictionary page, a size that
 //! does not add up) it returns `None`: the caller then reads the file the
 //! polars way, which refuses a bad file with exactly the message it always
@@ -97,7 +97,7 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
     })
     .ok()??;
     let md: &FileMetadata = &md;
-    if crate::parquet::rows_problem(md).is_some() || crate::parquet::sum_problem(md).is_some() {
+    if crate::parquet_footer::rows_problem(md).is_some() || crate::parquet_footer::sum_problem(md).is_some() {
         return None;
     }
     // Every column a flat DOUBLE, as Arrow Float64 under the same name.
@@ -159,7 +159,7 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
             return None;
         }
         for (c, col) in rg.parquet_columns().iter().enumerate() {
-            let range = crate::parquet::chunk_range(g, c, col, rg.num_rows(), len).ok()?;
+            let range = crate::parquet_footer::chunk_range(g, c, col, rg.num_rows(), len).ok()?;
             let zstd = match col.compression() {
                 Compression::Uncompressed => false,
                 Compression::Zstd => true,

@@ -3,11 +3,11 @@
 
 use std::collections::BTreeMap;
 
-use ingest::mcap::McapSink;
+use fmscope_ingest::mcap::McapSink;
 
 use crate::common::{make_log, tmp};
 
-fn warnings(log: &ingest::RunLog) -> String {
+fn warnings(log: &fmscope_ingest::RunLog) -> String {
     log.warnings
         .iter()
         .map(|w| w.to_string())
@@ -20,14 +20,14 @@ fn inv_truncated_mcap_reads_a_prefix_at_every_cut() {
     let dir = tmp();
     let full = dir.path().join("full.mcap");
     let log = make_log("inner", 20_000);
-    ingest::write(&full, std::slice::from_ref(&log)).unwrap();
+    fmscope_ingest::write(&full, std::slice::from_ref(&log)).unwrap();
     let bytes = std::fs::read(&full).unwrap();
     let cut_path = dir.path().join("cut.mcap");
     let mut some_ok = 0;
     let mut last_len = 0;
     for k in 1..40 {
         let cut = bytes.len() * k / 40;
-        match ingest::read_bytes(ingest::Format::Mcap, &cut_path, &bytes[..cut], None) {
+        match fmscope_ingest::read_bytes(fmscope_ingest::Format::Mcap, &cut_path, &bytes[..cut], None) {
             Ok(back) => {
                 some_ok += 1;
                 assert!(back.len() < log.len(), "cut {cut}");
@@ -69,14 +69,14 @@ fn inv_wrong_magic_is_an_error_with_offset() {
     let dir = tmp();
     let p = dir.path().join("bad.mcap");
     std::fs::write(&p, b"PK\x03\x04 definitely not an mcap file").unwrap();
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("bad.mcap") && e.contains("wrong magic at byte offset 0"),
         "{e}"
     );
     let p = dir.path().join("bad.parquet");
     std::fs::write(&p, b"not parquet at all").unwrap();
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("bad.parquet") && e.contains("wrong magic at byte offset 0"),
         "{e}"
@@ -123,7 +123,7 @@ fn inv_bad_chunk_crc_drops_that_chunk_only() {
             .unwrap();
     bytes[at] = if bytes[at] == b'1' { b'2' } else { b'1' };
     std::fs::write(&p, &bytes).unwrap();
-    let back = ingest::read(&p, None).unwrap();
+    let back = fmscope_ingest::read(&p, None).unwrap();
     let w = warnings(&back);
     assert!(
         w.contains("CRC mismatch") && w.contains("dropped this chunk"),
@@ -141,12 +141,12 @@ fn inv_missing_required_signal_names_it() {
     let dir = tmp();
     let p = dir.path().join("nopos.csv");
     std::fs::write(&p, "# axis: inner\nt,demand_pos,vel\n0,1,2\n0.1,1,2\n").unwrap();
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("nopos.csv") && e.contains("`pos`") && e.contains("t, demand_pos, vel"),
         "{e}"
     );
-    let e = ingest::RunLog::from_columns("x", BTreeMap::new(), vec![("t".into(), vec![0.0])])
+    let e = fmscope_ingest::RunLog::from_columns("x", BTreeMap::new(), vec![("t".into(), vec![0.0])])
         .unwrap_err()
         .to_string();
     assert!(e.contains("`demand_pos`"), "{e}");
@@ -161,7 +161,7 @@ fn inv_non_monotonic_and_duplicate_times_are_dropped_with_rows_named() {
         "t,demand_pos,pos\n0,0,0\n1,1,1\n1,9,9\n0.5,9,9\n2,2,2\n",
     )
     .unwrap();
-    let log = ingest::read(&p, None).unwrap();
+    let log = fmscope_ingest::read(&p, None).unwrap();
     assert_eq!(log.t_s(), &[0.0, 1.0, 2.0]);
     assert_eq!(log.column("pos").unwrap(), &[0.0, 1.0, 2.0]);
     let w = warnings(&log);
@@ -170,7 +170,7 @@ fn inv_non_monotonic_and_duplicate_times_are_dropped_with_rows_named() {
             && w.contains("line 5"),
         "{w}"
     );
-    let e = ingest::RunLog::from_columns(
+    let e = fmscope_ingest::RunLog::from_columns(
         "x",
         BTreeMap::new(),
         vec![
@@ -193,7 +193,7 @@ fn inv_nan_and_inf_never_reach_the_table() {
         "t,demand_pos,pos,vel\n0,0,0,1\n1,1,NaN,1\n2,2,2,inf\ninf,3,3,3\n4,4,4,4\n",
     )
     .unwrap();
-    let log = ingest::read(&p, None).unwrap();
+    let log = fmscope_ingest::read(&p, None).unwrap();
     assert_eq!(log.t_s(), &[0.0, 2.0, 4.0]);
     assert_eq!(
         log.column_with_gaps("vel").unwrap(),
@@ -212,7 +212,7 @@ fn inv_nan_and_inf_never_reach_the_table() {
         w.contains("column t: dropped 1 rows whose time is missing or not finite: line 5"),
         "{w}"
     );
-    let e = ingest::RunLog::from_columns(
+    let e = fmscope_ingest::RunLog::from_columns(
         "x",
         BTreeMap::new(),
         vec![
@@ -252,7 +252,7 @@ fn inv_unknown_encoding_is_named() {
     }
     w.finish().unwrap();
     drop(w);
-    let e = ingest::read(&p, Some("inner")).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, Some("inner")).unwrap_err().to_string();
     assert!(
         e.contains("enc.mcap") && e.contains("/fms/inner/measured") && e.contains("`protobuf`"),
         "{e}"
@@ -301,11 +301,11 @@ fn inv_unknown_encoding_beside_a_sound_channel_is_a_warning() {
     }
     w.finish().unwrap();
     drop(w);
-    let log = ingest::read(&p2, None).unwrap();
+    let log = fmscope_ingest::read(&p2, None).unwrap();
     assert_eq!(log.len(), 100);
     let w = warnings(&log);
     assert!(w.contains("channel /fms/inner/extra: message encoding `cbor` is not `json`: dropped its 100 messages"), "{w}");
-    assert_eq!(ingest::read(&p, None).unwrap().len(), 100);
+    assert_eq!(fmscope_ingest::read(&p, None).unwrap().len(), 100);
 }
 
 #[test]
@@ -313,8 +313,8 @@ fn inv_axis_not_in_file_lists_the_axes() {
     let dir = tmp();
     for ext in ["mcap", "csv", "parquet"] {
         let p = dir.path().join(format!("axes.{ext}"));
-        ingest::write(&p, &[make_log("inner", 10)]).unwrap();
-        let e = ingest::read(&p, Some("outer")).unwrap_err().to_string();
+        fmscope_ingest::write(&p, &[make_log("inner", 10)]).unwrap();
+        let e = fmscope_ingest::read(&p, Some("outer")).unwrap_err().to_string();
         assert!(
             e.contains(&format!("axes.{ext}"))
                 && e.contains("axis `outer` is not in the file")
@@ -329,11 +329,11 @@ fn inv_truncated_csv_and_parquet() {
     let dir = tmp();
     let log = make_log("inner", 1000);
     let p = dir.path().join("t.csv");
-    ingest::write(&p, std::slice::from_ref(&log)).unwrap();
+    fmscope_ingest::write(&p, std::slice::from_ref(&log)).unwrap();
     let bytes = std::fs::read(&p).unwrap();
     // Cut inside the last line's last number but one field short.
     let cut = &bytes[..bytes.len() - 30];
-    let back = ingest::read_bytes(ingest::Format::Csv, &p, cut, None).unwrap();
+    let back = fmscope_ingest::read_bytes(fmscope_ingest::Format::Csv, &p, cut, None).unwrap();
     assert_eq!(back.len(), 999);
     assert!(
         warnings(&back).contains("the file is truncated; dropped this line"),
@@ -341,9 +341,9 @@ fn inv_truncated_csv_and_parquet() {
         warnings(&back)
     );
     let p = dir.path().join("t.parquet");
-    ingest::write(&p, std::slice::from_ref(&log)).unwrap();
+    fmscope_ingest::write(&p, std::slice::from_ref(&log)).unwrap();
     let bytes = std::fs::read(&p).unwrap();
-    let e = ingest::read_bytes(ingest::Format::Parquet, &p, &bytes[..bytes.len() / 2], None)
+    let e = fmscope_ingest::read_bytes(fmscope_ingest::Format::Parquet, &p, &bytes[..bytes.len() / 2], None)
         .unwrap_err()
         .to_string();
     assert!(
@@ -357,7 +357,7 @@ fn inv_csv_bad_number_names_line_and_column() {
     let dir = tmp();
     let p = dir.path().join("num.csv");
     std::fs::write(&p, "t,demand_pos,pos\n0,0,0\n1,1,1.2.3\n2,2,2\n").unwrap();
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("num.csv") && e.contains("line 3 column `pos`") && e.contains("`1.2.3`"),
         "{e}"
@@ -373,7 +373,7 @@ fn regress_polars_parquet_decoder_panic_becomes_an_error() {
     // The mutation typed Statistics.is_max_value_exact (a bool) as a list,
     // on which polars' `expect("thrift bool field")` panics; the footer walk
     // now refuses it before polars reads it.
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("regress_polars_thrift_panic.parquet")
             && e.contains("the footer is malformed")
@@ -430,7 +430,7 @@ fn regress_mcap_lz4_zstd_uncompressed_chunked_or_not_read_alike() {
             )
         })
         .collect();
-    let mut reference: Option<ingest::RunLog> = None;
+    let mut reference: Option<fmscope_ingest::RunLog> = None;
     for (k, (comp, chunked)) in [
         (Some(mcap::Compression::Lz4), true),
         (Some(mcap::Compression::Zstd), true),
@@ -442,7 +442,7 @@ fn regress_mcap_lz4_zstd_uncompressed_chunked_or_not_read_alike() {
     {
         let p = dir.path().join(format!("c{k}.mcap"));
         raw_mcap(&p, comp, chunked, &msgs);
-        let log = ingest::read(&p, None).unwrap();
+        let log = fmscope_ingest::read(&p, None).unwrap();
         assert_eq!(log.len(), 500, "{comp:?} chunked={chunked}");
         assert_eq!(log.column("demand_pos").unwrap()[7], 0.7000000000000001); // 7 × 0.1 as written
         assert_eq!(log.column("x_unknown").unwrap()[499], -499.0);
@@ -476,7 +476,7 @@ fn inv_mcap_out_of_order_and_duplicate_log_times() {
             m(3_000_000, 3.0),
         ],
     );
-    let log = ingest::read(&p, None).unwrap();
+    let log = fmscope_ingest::read(&p, None).unwrap();
     assert_eq!(log.t_s(), &[0.0, 0.001, 0.002, 0.003]);
     assert_eq!(log.column("pos").unwrap(), &[0.0, 1.0, 2.0, 3.0]);
     // 1e999 overflows f64: missing, never inf.
@@ -496,7 +496,7 @@ fn regress_parquet_footer_claiming_more_values_than_rows_is_refused() {
     // the file still tests the value count.)
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data/regress_polars_oom_value_count.parquet");
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("regress_polars_oom_value_count.parquet")
             && e.contains("row group 0 column chunk 0: value count (for 19 rows) 20 is impossible"),
@@ -510,7 +510,7 @@ fn regress_parquet_page_header_with_negative_count_is_refused() {
     // values made polars-parquet 0.55.2 abort on a 2^61-byte allocation.
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data/regress_polars_oom_page_values.parquet");
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("row group 0 column chunk 6: page header at chunk offset 0: -20 values"),
         "{e}"
@@ -526,7 +526,7 @@ fn regress_parquet_footer_list_longer_than_the_footer_is_refused() {
     // panic). The footer is now walked as polars reads it, first.
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data/regress_polars_oom_footer_list.parquet");
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains("regress_polars_oom_footer_list.parquet")
             && e.contains("the footer is malformed")
@@ -583,7 +583,7 @@ fn inv_csv_in_pieces_reads_like_line_by_line() {
     let dir = tmp();
     let p = dir.path().join("pieces.csv");
     std::fs::write(&p, &text).unwrap();
-    let back = ingest::read(&p, None).unwrap();
+    let back = fmscope_ingest::read(&p, None).unwrap();
     assert_eq!(back.len(), rows);
     let got = back.column_with_gaps("dp").unwrap();
     for (i, (g, want)) in got.iter().zip(&dps).enumerate() {
@@ -625,7 +625,7 @@ fn inv_csv_in_pieces_names_the_first_bad_line() {
     rows[at(bad_row)] = &bad;
     rows[at(short_row)] = &short;
     std::fs::write(&p, rows.concat()).unwrap();
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains(&format!("line {} column `pos`", lines[bad_row])) && e.contains("`x7`"),
         "{e}"
@@ -634,7 +634,7 @@ fn inv_csv_in_pieces_names_the_first_bad_line() {
     rows[at(bad_row)] = &short;
     rows[at(short_row)] = &bad;
     std::fs::write(&p, rows.concat()).unwrap();
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains(&format!(
             "line {}: expected 4 fields, found 2",
@@ -646,7 +646,7 @@ fn inv_csv_in_pieces_names_the_first_bad_line() {
     let both = "1.5,x7,3\n".to_string();
     rows[at(bad_row)] = &both;
     std::fs::write(&p, rows.concat()).unwrap();
-    let e = ingest::read(&p, None).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, None).unwrap_err().to_string();
     assert!(
         e.contains(&format!(
             "line {}: expected 4 fields, found 3",
@@ -664,7 +664,7 @@ fn inv_mcap_pipelined_walk_matches_inline_walk() {
     // stops both alike.
     let dir = tmp();
     let full = dir.path().join("big.mcap");
-    ingest::write(&full, &[make_log("inner", 120_000)]).unwrap();
+    fmscope_ingest::write(&full, &[make_log("inner", 120_000)]).unwrap();
     let mut bytes = std::fs::read(&full).unwrap();
     // A byte inside the compressed records of the first chunk past the
     // middle: that chunk fails to decompress (or its CRC) and is dropped.
@@ -680,10 +680,10 @@ fn inv_mcap_pipelined_walk_matches_inline_walk() {
     bytes.truncate(bytes.len() * 9 / 10);
     let p = dir.path().join("damaged.mcap");
     type Seen = Vec<(u64, Option<u64>, u8, Vec<u8>)>;
-    let walk = |pipeline: bool, stop_after: usize| -> (Seen, Vec<ingest::Warning>, String) {
+    let walk = |pipeline: bool, stop_after: usize| -> (Seen, Vec<fmscope_ingest::Warning>, String) {
         let mut seen = Vec::new();
         let mut warnings = Vec::new();
-        let end = ingest::mcap::walk_records_with(
+        let end = fmscope_ingest::mcap::walk_records_with(
             &p,
             std::io::Cursor::new(&bytes),
             &mut warnings,

@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use ingest::RunLog;
+use fmscope_ingest::RunLog;
 
 /// `n` samples at 4 kHz of every contract signal plus plant internals, with
 /// values that exercise float formatting (tiny, huge, negative, irrational).

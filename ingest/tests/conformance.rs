@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use ingest::mcap::{WalkEnd, walk_records};
+use fmscope_ingest::mcap::{WalkEnd, walk_records};
 use mcap::records::{Record, op};
 use serde_json::{Value, json};
 
@@ -163,7 +163,7 @@ fn streamed(path: &Path) -> Result<Vec<Value>, String> {
         |_| true,
         |r| {
             let rec =
-                mcap::parse_record(r.opcode, r.body).map_err(|e| ingest::IngestError::Mcap {
+                mcap::parse_record(r.opcode, r.body).map_err(|e| fmscope_ingest::IngestError::Mcap {
                     file: path.display().to_string(),
                     offset: r.offset,
                     source: e,
@@ -179,7 +179,7 @@ fn streamed(path: &Path) -> Result<Vec<Value>, String> {
     if end != WalkEnd::Footer || !warnings.is_empty() {
         return Err(format!("ended {end:?} with warnings {warnings:?}"));
     }
-    if !bytes.ends_with(ingest::mcap::MAGIC) {
+    if !bytes.ends_with(fmscope_ingest::mcap::MAGIC) {
         return Err("no end magic".into());
     }
     Ok(out)
@@ -224,7 +224,7 @@ fn val_mcap_conformance_messages_reach_the_table_reader() {
     // Every suite file with messages on a non-/fms topic reads as "no axis",
     // with a warning naming the channel, never a panic.
     let f = suite_dir().join("TenMessages/TenMessages-ch-chx-mx-st-sum.mcap");
-    let err = ingest::read(&f, None).unwrap_err().to_string();
+    let err = fmscope_ingest::read(&f, None).unwrap_err().to_string();
     assert!(
         err.contains("TenMessages-ch-chx-mx-st-sum.mcap") && err.contains("no axis"),
         "{err}"

@@ -1,4 +1,4 @@
-//! The fuzz harness (`ingest::fuzzing`, also behind the cargo-fuzz
+//! The fuzz harness (`fmscope_ingest::fuzzing`, also behind the cargo-fuzz
 //! targets) over the committed corpus plus deterministic random mutations,
 //! bounded in count and time, as part of the normal test suite.
 
@@ -87,22 +87,22 @@ fn run_target(name: &str, f: fn(&[u8]), mutations_per_seed: usize) {
 
 #[test]
 fn inv_fuzz_harness_mcap_corpus_and_mutations() {
-    run_target("mcap", ingest::fuzzing::mcap, 300);
+    run_target("mcap", fmscope_ingest::fuzzing::mcap, 300);
 }
 
 #[test]
 fn inv_fuzz_harness_csv_corpus_and_mutations() {
-    run_target("csv", ingest::fuzzing::csv, 300);
+    run_target("csv", fmscope_ingest::fuzzing::csv, 300);
 }
 
 #[test]
 fn inv_fuzz_harness_parquet_corpus_and_mutations() {
-    run_target("parquet", ingest::fuzzing::parquet, 300);
+    run_target("parquet", fmscope_ingest::fuzzing::parquet, 300);
 }
 
 #[test]
 fn inv_fuzz_harness_packet_corpus_and_mutations() {
-    run_target("packet", ingest::fuzzing::packet, 2000);
+    run_target("packet", fmscope_ingest::fuzzing::packet, 2000);
 }
 
 /// Regenerates the committed seeds:
@@ -114,17 +114,17 @@ fn helper_write_fuzz_seeds() {
     let small = make_log("inner", 40);
     let mut other = make_log("outer", 25);
     other.meta.insert("notes".into(), "second axis".into());
-    ingest::write(&c.join("mcap/one_axis.mcap"), std::slice::from_ref(&small)).unwrap();
-    ingest::write(&c.join("mcap/two_axes.mcap"), &[small.clone(), other]).unwrap();
+    fmscope_ingest::write(&c.join("mcap/one_axis.mcap"), std::slice::from_ref(&small)).unwrap();
+    fmscope_ingest::write(&c.join("mcap/two_axes.mcap"), &[small.clone(), other]).unwrap();
     let full = std::fs::read(c.join("mcap/one_axis.mcap")).unwrap();
     std::fs::write(c.join("mcap/truncated.mcap"), &full[..full.len() * 2 / 3]).unwrap();
-    ingest::write(&c.join("csv/one_axis.csv"), std::slice::from_ref(&small)).unwrap();
+    fmscope_ingest::write(&c.join("csv/one_axis.csv"), std::slice::from_ref(&small)).unwrap();
     std::fs::write(
         c.join("csv/damaged.csv"),
         "# axis: inner\n# test: step\nt,demand_pos,pos,vel\n0,0,0,\n0.1,1,NaN,2\n0.1,1,1,1\n0.05,2,2,inf\n0.3,3,3,3\n0.4,4,",
     )
     .unwrap();
-    ingest::write(
+    fmscope_ingest::write(
         &c.join("parquet/one_axis.parquet"),
         std::slice::from_ref(&make_log("inner", 20)),
     )
@@ -132,7 +132,7 @@ fn helper_write_fuzz_seeds() {
     let pq = std::fs::read(c.join("parquet/one_axis.parquet")).unwrap();
     std::fs::write(c.join("parquet/truncated.parquet"), &pq[..pq.len() - 10]).unwrap();
     let mut b = Vec::new();
-    use ingest::live::{Packet, encode};
+    use fmscope_ingest::live::{Packet, encode};
     encode(
         &Packet::Announce {
             sequence: 0,

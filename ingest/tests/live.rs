@@ -4,7 +4,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use ingest::live::{
+use fmscope_ingest::live::{
     Logger, LoggerOptions, LoggerReport, Pace, Packet, Sender, SenderOptions, Tapped, decode,
     encode,
 };
@@ -41,8 +41,8 @@ fn start_logger(
 }
 
 /// Every row in the file is exactly the row sent with that time.
-fn check_rows_exact(path: &Path) -> ingest::RunLog {
-    let log = ingest::read(path, Some("inner")).unwrap();
+fn check_rows_exact(path: &Path) -> fmscope_ingest::RunLog {
+    let log = fmscope_ingest::read(path, Some("inner")).unwrap();
     let names = signals();
     for (c, name) in names.iter().enumerate() {
         let col = log.column(name).unwrap();

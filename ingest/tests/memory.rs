@@ -24,7 +24,7 @@ fn child_reads_mcap_and_reports_peak_rss() {
         return;
     };
     let before_kb = status_kb("VmRSS");
-    let log = ingest::read(Path::new(&path), None).expect("the synthetic file reads");
+    let log = fmscope_ingest::read(Path::new(&path), None).expect("the synthetic file reads");
     let peak_kb = status_kb("VmHWM");
     let t = log.t_s();
     assert!(t.windows(2).all(|w| w[1] > w[0]));

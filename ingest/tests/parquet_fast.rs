@@ -1,12 +1,12 @@
 //! The fast Parquet path (`ingest/src/parquet_fast.rs`) against polars'
-//! own decoder, on what `ingest::write` makes and on pyarrow's page layouts
+//! own decoder, on what `fmscope_ingest::write` makes and on pyarrow's page layouts
 //! (`tests/data/parquet-pages`): the same table, bit for bit, the same
 //! gaps, metadata and warnings; and files it does not handle go to polars.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use ingest::RunLog;
+use fmscope_ingest::RunLog;
 use polars::prelude::{IntoColumn, NamedFrom, Series};
 
 use crate::common::{make_log, tmp};
@@ -33,15 +33,15 @@ fn assert_same(a: &RunLog, b: &RunLog, what: &str) {
 
 fn both_ways(path: &Path, bytes: &[u8], fast: bool, what: &str) {
     assert_eq!(
-        ingest::parquet::fast_path_reads(bytes),
+        fmscope_ingest::parquet::fast_path_reads(bytes),
         fast,
         "{what}: fast path taken"
     );
-    let polars = ingest::parquet::read_bytes_polars(path, bytes, None).unwrap();
-    let mem = ingest::parquet::read_bytes(path, bytes, None).unwrap();
+    let polars = fmscope_ingest::parquet::read_bytes_polars(path, bytes, None).unwrap();
+    let mem = fmscope_ingest::parquet::read_bytes(path, bytes, None).unwrap();
     assert_same(&mem, &polars, what);
     // From the file too (chunks read one by one).
-    let file = ingest::read(path, None).unwrap();
+    let file = fmscope_ingest::read(path, None).unwrap();
     assert_same(&file, &polars, what);
 }
 
@@ -51,12 +51,12 @@ fn val_parquet_fast_path_matches_polars_on_ingest_files() {
     // Complete columns: tiny, huge, negative and irrational values.
     let p = dir.path().join("full.parquet");
     let log = make_log("inner", 300_000);
-    ingest::write(&p, std::slice::from_ref(&log)).unwrap();
+    fmscope_ingest::write(&p, std::slice::from_ref(&log)).unwrap();
     both_ways(
         &p,
         &std::fs::read(&p).unwrap(),
         true,
-        "ingest::write, complete",
+        "fmscope_ingest::write, complete",
     );
     // A column with gaps (nulls), as a multi-rate MCAP read back gives.
     let n = 50_000;
@@ -79,8 +79,8 @@ fn val_parquet_fast_path_matches_polars_on_ingest_files() {
         .with_column(Series::new("dp".into(), dp).into_column())
         .unwrap();
     let p = dir.path().join("gaps.parquet");
-    ingest::write(&p, std::slice::from_ref(&log)).unwrap();
-    both_ways(&p, &std::fs::read(&p).unwrap(), true, "ingest::write, gaps");
+    fmscope_ingest::write(&p, std::slice::from_ref(&log)).unwrap();
+    both_ways(&p, &std::fs::read(&p).unwrap(), true, "fmscope_ingest::write, gaps");
 }
 
 #[test]
@@ -95,7 +95,7 @@ fn val_parquet_fast_path_matches_polars_on_pyarrow_page_layouts() {
         let p = pages(name);
         let bytes = std::fs::read(&p).unwrap();
         both_ways(&p, &bytes, fast, name);
-        let log = ingest::read(&p, None).unwrap();
+        let log = fmscope_ingest::read(&p, None).unwrap();
         assert_eq!(log.len(), 3000, "{name}");
         let dp = log.column_with_gaps("dp").unwrap();
         // make.py: dp missing at every 7th row (from row 3) and in 1000..1200.
@@ -116,7 +116,7 @@ fn val_a_pyarrow_footer_with_every_field_polars_reads_passes_the_footer_walk() {
     // and none of them (a zoned timestamp, an int8, which this polars build
     // cannot hold) costs the file.
     let p = pages("footer_rich.parquet");
-    let log = ingest::read(&p, None).unwrap();
+    let log = fmscope_ingest::read(&p, None).unwrap();
     assert_eq!(log.len(), 3000);
     let signals = log.signals();
     for s in ["t", "demand_pos", "pos", "dp", "vel", "ok"] {
@@ -166,8 +166,8 @@ fn inv_parquet_damage_reads_as_before_whichever_path() {
         cases.push(b);
     }
     for b in &cases {
-        let fast = ingest::parquet::read_bytes(p, b, None);
-        let polars = ingest::parquet::read_bytes_polars(p, b, None);
+        let fast = fmscope_ingest::parquet::read_bytes(p, b, None);
+        let polars = fmscope_ingest::parquet::read_bytes_polars(p, b, None);
         match (fast, polars) {
             (Ok(a), Ok(b)) => assert_same(&a, &b, "damaged"),
             (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),

@@ -3,8 +3,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use ingest::RunLog;
-use ingest::mcap::McapSink;
+use fmscope_ingest::RunLog;
+use fmscope_ingest::mcap::McapSink;
 
 use crate::common::{make_log, tmp};
 
@@ -37,8 +37,8 @@ fn roundtrip(ext: &str, t_tol_s: f64) {
     let dir = tmp();
     let path = dir.path().join(format!("run.{ext}"));
     let log = make_log("inner", 5000);
-    ingest::write(&path, std::slice::from_ref(&log)).unwrap();
-    let back = ingest::read(&path, Some("inner")).unwrap();
+    fmscope_ingest::write(&path, std::slice::from_ref(&log)).unwrap();
+    let back = fmscope_ingest::read(&path, Some("inner")).unwrap();
     assert_same(&log, &back, t_tol_s);
     assert_eq!(back.meta, log.meta);
     assert!(back.warnings.is_empty(), "{:?}", back.warnings);
@@ -70,8 +70,8 @@ fn regress_roundtrip_mcap_two_axes() {
     outer
         .meta
         .insert("notes".into(), "outer axis, shorter".into());
-    ingest::write(&path, &[outer.clone(), inner.clone()]).unwrap();
-    let all = ingest::read_all(&path).unwrap();
+    fmscope_ingest::write(&path, &[outer.clone(), inner.clone()]).unwrap();
+    let all = fmscope_ingest::read_all(&path).unwrap();
     assert_eq!(all.len(), 2);
     assert_eq!(all[0].axis, "inner");
     assert_eq!(all[1].axis, "outer");
@@ -79,16 +79,16 @@ fn regress_roundtrip_mcap_two_axes() {
     assert_same(&outer, &all[1], 0.5e-9);
     assert_eq!(all[1].meta["notes"], "outer axis, shorter");
     assert!(!all[0].meta.contains_key("notes"));
-    let one = ingest::read(&path, Some("outer")).unwrap();
+    let one = fmscope_ingest::read(&path, Some("outer")).unwrap();
     assert_eq!(one.len(), 2000);
-    let err = ingest::read(&path, None).unwrap_err().to_string();
+    let err = fmscope_ingest::read(&path, None).unwrap_err().to_string();
     assert!(
         err.contains("two.mcap") && err.contains("inner, outer"),
         "{err}"
     );
     for ext in ["csv", "parquet"] {
         let p = dir.path().join(format!("two.{ext}"));
-        let e = ingest::write(&p, &[inner.clone(), outer.clone()])
+        let e = fmscope_ingest::write(&p, &[inner.clone(), outer.clone()])
             .unwrap_err()
             .to_string();
         assert!(e.contains("holds one axis, 2 given"), "{e}");
@@ -146,7 +146,7 @@ fn inv_multirate_alignment_interpolates_within_rate_and_keeps_gaps() {
     let dir = tmp();
     let path = dir.path().join("multi.mcap");
     multirate_file(&path, None);
-    let log = ingest::read(&path, None).unwrap();
+    let log = fmscope_ingest::read(&path, None).unwrap();
     // Demand's last sample is at 3996 × 250 µs; the 3 measured rows after
     // it have no demand (no extrapolation) and are dropped.
     assert_eq!(log.len(), 3997);
@@ -183,8 +183,8 @@ fn inv_multirate_alignment_interpolates_within_rate_and_keeps_gaps() {
     assert_eq!(log.meta["table"], "fms-1");
     // And the aligned table round-trips through the writer.
     let again = dir.path().join("again.mcap");
-    ingest::write(&again, std::slice::from_ref(&log)).unwrap();
-    let back = ingest::read(&again, None).unwrap();
+    fmscope_ingest::write(&again, std::slice::from_ref(&log)).unwrap();
+    let back = fmscope_ingest::read(&again, None).unwrap();
     assert_same(&log, &back, 0.5e-9);
 }
 
@@ -194,7 +194,7 @@ fn inv_multirate_gap_in_required_channel_drops_exactly_the_gap_rows() {
     let path = dir.path().join("gap.mcap");
     // Demand messages strictly inside (0.2 s, 0.3 s) are missing.
     multirate_file(&path, Some((200_000_000, 300_000_000)));
-    let log = ingest::read(&path, None).unwrap();
+    let log = fmscope_ingest::read(&path, None).unwrap();
     // Rows strictly inside the 0.2→0.3 s demand gap: 399, plus 3 at the end.
     assert_eq!(log.len(), 4000 - 399 - 3);
     let t = log.t_s();
@@ -214,8 +214,8 @@ fn regress_unknown_columns_survive_every_format() {
     let log = make_log("inner", 100);
     for ext in ["csv", "parquet", "mcap"] {
         let p = dir.path().join(format!("u.{ext}"));
-        ingest::write(&p, std::slice::from_ref(&log)).unwrap();
-        let back = ingest::read(&p, None).unwrap();
+        fmscope_ingest::write(&p, std::slice::from_ref(&log)).unwrap();
+        let back = fmscope_ingest::read(&p, None).unwrap();
         for name in ["spool_pos", "flow_lpm", "true_pos"] {
             assert_eq!(
                 back.column(name).unwrap(),
@@ -224,4 +224,28 @@ fn regress_unknown_columns_survive_every_format() {
             );
         }
     }
+}
+
+/// `read_any` reads each container by its content, whatever the name says,
+/// and refuses bytes of none with the name it was given.
+#[test]
+fn inv_read_any_reads_by_the_content_not_the_name() {
+    let dir = tmp();
+    let log = make_log("inner", 2000);
+    for ext in ["csv", "parquet", "mcap"] {
+        let path = dir.path().join(format!("run.{ext}"));
+        fmscope_ingest::write(&path, std::slice::from_ref(&log)).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        // Named as another format: the name must not decide.
+        let back = fmscope_ingest::read_any("upload.bin", &bytes, Some("inner")).unwrap();
+        // MCAP stores t in integer ns (as in `regress_roundtrip_mcap`).
+        assert_same(&log, &back, if ext == "mcap" { 0.5e-9 } else { 0.0 });
+    }
+    let err = fmscope_ingest::read_any("upload.bin", &[0, 1, 2, 0xff], None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("upload.bin: ") && err.contains("not MCAP"),
+        "{err}"
+    );
 }

@@ -26,7 +26,7 @@ fn record(out: &mut Vec<u8>, op: u8, body: &[u8]) {
 }
 
 /// Writes a synthetic 4 kHz run of axis `inner` as MCAP with uncompressed
-/// chunks of 1000 rows, the layout `ingest::write` and the logger use: a
+/// chunks of 1000 rows, the layout `fmscope_ingest::write` and the logger use: a
 /// `demand` channel (`demand_pos`) and a `measured` channel (`pos`, `dp`),
 /// one message each per row at the same log_time. Stops once the file
 /// holds at least `target_bytes`; returns the rows written. Hand-rolled
@@ -35,7 +35,7 @@ pub fn write_synthetic_mcap(path: &Path, target_bytes: u64) -> usize {
     let f = std::fs::File::create(path).expect("create");
     let mut w = std::io::BufWriter::with_capacity(4 << 20, f);
     let mut out = Vec::new();
-    out.extend_from_slice(ingest::mcap::MAGIC);
+    out.extend_from_slice(fmscope_ingest::mcap::MAGIC);
     let mut body = Vec::new();
     put_str(&mut body, "");
     put_str(&mut body, "fmscope memory test");
@@ -118,7 +118,7 @@ pub fn write_synthetic_mcap(path: &Path, target_bytes: u64) -> usize {
     out.clear();
     record(&mut out, 0x0F, &0u32.to_le_bytes());
     record(&mut out, 0x02, &[0u8; 20]);
-    out.extend_from_slice(ingest::mcap::MAGIC);
+    out.extend_from_slice(fmscope_ingest::mcap::MAGIC);
     w.write_all(&out).expect("write");
     w.flush().expect("flush");
     row

@@ -22,6 +22,7 @@
 
 mod actuator;
 mod controller;
+mod defaults;
 mod error;
 mod friction;
 mod limiter;

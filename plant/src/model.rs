@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::defaults::{DEFAULT_LEAKAGE_EXPONENT, DEFAULT_STRIBECK_EXPONENT};
 use crate::PlantError;
 
 /// One simulated axis: controller, servo amplifier, servo valve, actuator,
@@ -502,9 +503,6 @@ impl StictionForm {
     }
 }
 
-/// Default flow exponent of `internal_leakage`: the laminar leak.
-pub const DEFAULT_LEAKAGE_EXPONENT: f64 = 1.0;
-
 /// The `internal_leakage` power law's laminar transition `pt` as a share of
 /// the supply pressure: 1 % (2.1 bar at 210 bar), the order at which the
 /// orifice law's own laminar region ends (`orifice_nonlinearity`'s 2 bar).
@@ -528,39 +526,12 @@ pub fn leakage_null_slope_factor(flow_exponent: f64) -> f64 {
     }
 }
 
-/// Default Stribeck shape δ of `load_friction`: the Gaussian drop.
-pub const DEFAULT_STRIBECK_EXPONENT: f64 = 2.0;
-
 fn default_stribeck_exponent() -> f64 {
     DEFAULT_STRIBECK_EXPONENT
 }
 
 fn is_default_stribeck_exponent(v: &f64) -> bool {
     *v == DEFAULT_STRIBECK_EXPONENT
-}
-
-/// The value an optional parameter of a plain table (`load.offset_n_m`)
-/// takes when the file leaves it out (so that `--set`, [`Model::param`] and
-/// `fit.free` can address it all the same).
-pub(crate) fn optional_table_default(table: &str, key: &str) -> Option<toml::Value> {
-    match (table, key) {
-        ("load", "offset_n_m") => Some(toml::Value::Float(0.0)),
-        ("controller", "dither_phase_rad") => Some(toml::Value::Float(0.0)),
-        _ => None,
-    }
-}
-
-/// The value an optional effect parameter takes when the file leaves it out
-/// (so that `--set` and [`Model::param`] can address it all the same).
-pub(crate) fn optional_default(effect: &str, key: &str) -> Option<toml::Value> {
-    match (effect, key) {
-        ("valve_stiction", "form") => Some(toml::Value::String("karnopp".into())),
-        ("load_friction", "stribeck_exponent") => {
-            Some(toml::Value::Float(DEFAULT_STRIBECK_EXPONENT))
-        }
-        ("internal_leakage", "flow_exponent") => Some(toml::Value::Float(DEFAULT_LEAKAGE_EXPONENT)),
-        _ => None,
-    }
 }
 
 /// Names of the effects of the catalogue, in a fixed order.

@@ -6,7 +6,7 @@
 use fmscope_analysis::AnalysisError;
 use fmscope_plant::PlantError;
 use fmscope_viewer::ViewerError;
-use ingest::IngestError;
+use fmscope_ingest::IngestError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -43,7 +43,9 @@ fn ingest_kind(e: &IngestError) -> (&'static str, Attrs) {
     let f = |file: &String| vec![("file", file.clone())];
     match e {
         E::Io { file, .. } => ("LogFileError", f(file)),
-        E::UnsupportedFormat { file } => ("UnsupportedFormatError", f(file)),
+        E::UnsupportedFormat { file } | E::UnrecognisedContent { file, .. } => {
+            ("UnsupportedFormatError", f(file))
+        }
         E::OneAxisOnly { file, .. } | E::Unwritable { file, .. } => ("LogWriteError", f(file)),
         E::MissingSignal {
             file, axis, signal, ..

@@ -16,10 +16,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose, diagnose_iterate};
-use fmscope_analysis::fit::{FitOptions, RunData, SUBSYSTEMS, Subsystem};
-use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
-use fmscope_analysis::report::{ReportOptions, analyse_run};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose, diagnose_iterate};
+use fmscope_analysis::checking::fit::{FitOptions, RunData, SUBSYSTEMS, Subsystem};
+use fmscope_analysis::measures::frf::{SpecInputs, UutEnvelope};
+use fmscope_analysis::measures::report::{ReportOptions, analyse_run};
 use fmscope_glue::run_data_of;
 use fmscope_plant::{Procedure, RunOptions, SampledDemand, Simulation};
 use polars::prelude::{Column, DataFrame};
@@ -100,7 +100,7 @@ fn run_data_of_columns(
 ) -> anyhow::Result<RunData> {
     let cols = cols
         .into_iter()
-        .filter(|c| c.missing == 0 || ingest::REQUIRED.contains(&c.name.as_str()))
+        .filter(|c| c.missing == 0 || fmscope_ingest::REQUIRED.contains(&c.name.as_str()))
         .map(|c| (c.name, c.values))
         .collect();
     let mut meta = BTreeMap::new();
@@ -108,7 +108,7 @@ fn run_data_of_columns(
         meta.insert("test".to_string(), test.to_string());
     }
     let log =
-        ingest::RunLog::from_columns("inner", meta, cols).with_context(|| format!("log {name}"))?;
+        fmscope_ingest::RunLog::from_columns("inner", meta, cols).with_context(|| format!("log {name}"))?;
     Ok(run_data_of(&log, name))
 }
 
@@ -136,7 +136,7 @@ fn read_runs_meta(
             LogIn::Run(r, meta) => Ok((r, meta)),
             LogIn::Path(p) => {
                 let log =
-                    ingest::read(&p, axis).with_context(|| format!("reading {}", p.display()))?;
+                    fmscope_ingest::read(&p, axis).with_context(|| format!("reading {}", p.display()))?;
                 warnings.extend(log.warnings.iter().map(|w| w.to_string()));
                 Ok((
                     run_data_of(&log, &p.display().to_string()),
@@ -189,7 +189,7 @@ fn read_log<'py>(
 ) -> PyResult<Bound<'py, PyTuple>> {
     let log = py
         .detach(|| {
-            ingest::read(&path, axis.as_deref())
+            fmscope_ingest::read(&path, axis.as_deref())
                 .with_context(|| format!("reading {}", path.display()))
         })
         .py_err()?;
@@ -236,9 +236,9 @@ fn write_log(
         .map(|c| (c.name, c.values))
         .collect();
     py.detach(|| -> anyhow::Result<()> {
-        let log = ingest::RunLog::from_columns(axis, meta, cols)
+        let log = fmscope_ingest::RunLog::from_columns(axis, meta, cols)
             .with_context(|| format!("writing {}", path.display()))?;
-        ingest::write(&path, &[log]).with_context(|| format!("writing {}", path.display()))?;
+        fmscope_ingest::write(&path, &[log]).with_context(|| format!("writing {}", path.display()))?;
         Ok(())
     })
     .py_err()
@@ -269,7 +269,7 @@ fn simulate<'py>(
     let progress = Progress(progress);
     let test = test.to_string();
     let log = py
-        .detach(|| -> anyhow::Result<ingest::RunLog> {
+        .detach(|| -> anyhow::Result<fmscope_ingest::RunLog> {
             let procedure = Procedure::parse(&test)?;
             let replay = match &procedure {
                 Procedure::Replay { path } => Some(read_demand(std::path::Path::new(path))?),
@@ -296,7 +296,7 @@ fn simulate<'py>(
                 .zip(columns)
                 .map(|(s, c)| (s.name.to_string(), c))
                 .collect();
-            Ok(ingest::RunLog::from_columns(axis, meta, columns)?)
+            Ok(fmscope_ingest::RunLog::from_columns(axis, meta, columns)?)
         })
         .py_err()?;
     let meta = dict_of(py, &log.meta)?;
@@ -306,7 +306,7 @@ fn simulate<'py>(
 
 /// The demand columns of a log, for `replay FILE`.
 fn read_demand(path: &std::path::Path) -> anyhow::Result<SampledDemand> {
-    let log = ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
+    let log = fmscope_ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
     let get = |name: &str| log.column(name).map(<[f64]>::to_vec);
     Ok(SampledDemand {
         t_s: log.t_s().to_vec(),
@@ -405,7 +405,7 @@ fn validate<'py>(
                 &m,
                 &runs,
                 &subs,
-                &fmscope_analysis::validate::ValidateOptions::default(),
+                &fmscope_analysis::checking::validate::ValidateOptions::default(),
             )?;
             Ok((json_of(&report), report.to_string(), warnings))
         })
@@ -443,7 +443,7 @@ fn fit<'py>(
         .detach(|| -> anyhow::Result<_> {
             let mut model = start;
             for effect in &add {
-                model = fmscope_analysis::fit::add_effect_for_fit(&model, effect)?;
+                model = fmscope_analysis::checking::fit::add_effect_for_fit(&model, effect)?;
             }
             let mut warnings = Vec::new();
             let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
@@ -463,7 +463,7 @@ fn fit<'py>(
                 &subsystems,
                 &add,
                 &opts,
-                &mut |_, p: fmscope_analysis::fit::Progress| {
+                &mut |_, p: fmscope_analysis::checking::fit::Progress| {
                     progress.emit(
                         p.subsystem.name(),
                         p.iteration,
@@ -635,7 +635,7 @@ fn record_diagnosis(
     model: &fmscope_plant::Model,
     fit_runs: &[RunData],
     held: &[RunData],
-    d: &fmscope_analysis::diagnose::Diagnosis,
+    d: &fmscope_analysis::checking::diagnose::Diagnosis,
     fit: &FitOptions,
 ) -> anyhow::Result<()> {
     let scene = fmscope_glue::diagnosis_scene(model, fit_runs, held, d, fit)?;
@@ -761,7 +761,7 @@ fn predict<'py>(
         .detach(|| -> anyhow::Result<DataFrame> {
             let mut warnings = Vec::new();
             let run = read_runs(logs, axis.as_deref(), &mut warnings)?.remove(0);
-            let preds = fmscope_analysis::fit::predict(&m, sub, &run)
+            let preds = fmscope_analysis::checking::fit::predict(&m, sub, &run)
                 .with_context(|| format!("the {} subsystem on {}", sub.name(), run.name))?;
             let mut cols = vec![Column::new("t".into(), run.t.clone())];
             for p in preds {

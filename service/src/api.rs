@@ -173,46 +173,6 @@ impl Limiter {
     }
 }
 
-// ---- formats
-
-/// The container of a file, from its first bytes: MCAP and Parquet by
-/// their magic, text as CSV; anything else is refused.
-pub fn detect_format(head: &[u8]) -> Result<ingest::Format, String> {
-    if head.starts_with(b"\x89MCAP") {
-        return Ok(ingest::Format::Mcap);
-    }
-    if head.starts_with(b"PAR1") {
-        return Ok(ingest::Format::Parquet);
-    }
-    let probe = &head[..head.len().min(4096)];
-    let text = match std::str::from_utf8(probe) {
-        Ok(_) => true,
-        // A multi-byte character cut by the probe's end is still text.
-        Err(e) => e.error_len().is_none() && e.valid_up_to() + 4 > probe.len(),
-    };
-    if text && !probe.is_empty() && !probe.contains(&0) {
-        return Ok(ingest::Format::Csv);
-    }
-    Err("the content is not MCAP (no \\x89MCAP magic), Parquet (no PAR1 magic) or CSV text".into())
-}
-
-pub fn format_name(f: ingest::Format) -> &'static str {
-    match f {
-        ingest::Format::Mcap => "mcap",
-        ingest::Format::Parquet => "parquet",
-        ingest::Format::Csv => "csv",
-    }
-}
-
-pub fn format_named(s: &str) -> anyhow::Result<ingest::Format> {
-    Ok(match s {
-        "mcap" => ingest::Format::Mcap,
-        "parquet" => ingest::Format::Parquet,
-        "csv" => ingest::Format::Csv,
-        _ => anyhow::bail!("unknown stored format `{s}`"),
-    })
-}
-
 /// A file name as given by a client: a bare name of printable characters,
 /// no path. It is kept as metadata and used in messages; it never names a
 /// file on the server.
@@ -271,7 +231,7 @@ pub struct UploadQuery {
 /// A reader's warning that the file itself is incomplete (cut short or
 /// without its footer), not a gap in one channel: ingest names the
 /// location `file`, or drops the rest of the file.
-fn incomplete_file(w: &ingest::Warning) -> bool {
+fn incomplete_file(w: &fmscope_ingest::Warning) -> bool {
     w.location == "file" || w.message.contains("bytes of the file")
 }
 
@@ -366,13 +326,13 @@ pub async fn upload(
     let app2 = app.clone();
     let (id, created, warnings) = blocking(move || {
         let bytes = std::fs::read(&pending.path).map_err(anyhow::Error::from)?;
-        let format = detect_format(&bytes).map_err(|e| {
+        let format = fmscope_ingest::Format::sniff(&bytes).map_err(|e| {
             bad(
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,
                 format!("{}: {e}", q.name),
             )
         })?;
-        let log = ingest::read_bytes(format, Path::new(&q.name), &bytes, q.axis.as_deref())
+        let log = fmscope_ingest::read_bytes(format, Path::new(&q.name), &bytes, q.axis.as_deref())
             .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
         match q.partial.as_deref() {
             None | Some("accept") => {}
@@ -418,7 +378,7 @@ pub async fn upload(
             sha256: String::new(),
             axis: log.axis.clone(),
             name: q.name.clone(),
-            format: format_name(format).into(),
+            format: format.name().into(),
             bytes: pending.bytes as i64,
             table,
             test,
@@ -856,25 +816,6 @@ pub async fn openapi_json() -> Response {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn inv_format_is_detected_from_the_content_not_the_name() {
-        assert_eq!(
-            detect_format(b"\x89MCAP0\r\n...").unwrap(),
-            ingest::Format::Mcap
-        );
-        assert_eq!(
-            detect_format(b"PAR1\x15\x04").unwrap(),
-            ingest::Format::Parquet
-        );
-        assert_eq!(detect_format(b"t,pos\n0,1\n").unwrap(), ingest::Format::Csv);
-        // A UTF-8 character cut at the end of the 4 kB probe is still text.
-        let mut text = "a".repeat(4095).into_bytes();
-        text.extend("é".as_bytes());
-        assert_eq!(detect_format(&text).unwrap(), ingest::Format::Csv);
-        assert!(detect_format(&[0, 1, 2, 0xff]).is_err());
-        assert!(detect_format(b"").is_err());
-    }
 
     #[test]
     fn inv_no_uploaded_name_can_name_a_path() {

@@ -14,9 +14,9 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose};
-use fmscope_analysis::fit::{FitOptions, RunData};
-use fmscope_analysis::validate::ValidateOptions;
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose};
+use fmscope_analysis::checking::fit::{FitOptions, RunData};
+use fmscope_analysis::checking::validate::ValidateOptions;
 use fmscope_plant::Model;
 
 use crate::catalog::{Catalog, Claim, Job};
@@ -183,8 +183,9 @@ pub fn load_run(catalog: &dyn Catalog, store: &Store, id: i64) -> anyhow::Result
         .run(id)?
         .ok_or_else(|| anyhow::anyhow!("run {id} does not exist"))?;
     let bytes = store.read(&r.run.sha256)?;
-    let format = crate::api::format_named(&r.run.format)?;
-    let log = ingest::read_bytes(format, Path::new(&r.run.name), &bytes, Some(&r.run.axis))?;
+    let format = fmscope_ingest::Format::named(&r.run.format)
+        .ok_or_else(|| anyhow::anyhow!("unknown stored format `{}`", r.run.format))?;
+    let log = fmscope_ingest::read_bytes(format, Path::new(&r.run.name), &bytes, Some(&r.run.axis))?;
     Ok(glue::run_data_of(&log, &run_label(id)))
 }
 

@@ -21,7 +21,7 @@ use crate::App;
 use crate::api::{ApiError, ErrorBody};
 
 /// The stiction estimate of a log just read (JSON of a `RunEstimate`).
-pub fn estimate(log: &ingest::RunLog, started_at: &str) -> anyhow::Result<Value> {
+pub fn estimate(log: &fmscope_ingest::RunLog, started_at: &str) -> anyhow::Result<Value> {
     // Named as the run will be once stored is not known yet: the file's
     // name goes in, the trend names runs by `run<ID>` (set when read back).
     let data = fmscope_glue::run_data_of(log, "");

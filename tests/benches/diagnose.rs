@@ -7,8 +7,8 @@
 
 use std::time::Instant;
 
-use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose};
-use fmscope_analysis::fit::{RunData, Subsystem};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose};
+use fmscope_analysis::checking::fit::{RunData, Subsystem};
 use fmscope_plant::FreeParam;
 use fmscope_tests::{fit, model, run, run_data};
 

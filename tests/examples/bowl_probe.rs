@@ -1,6 +1,6 @@
 //! Probe: the short-horizon, spool-restarted valve cost around a hidden
 //! stiction, from the truth's other parameters and from the baseline fit's.
-use fmscope_analysis::fit::{
+use fmscope_analysis::checking::fit::{
     Shooting, SpoolRestart, Subsystem, add_effect_for_fit, subsystem_cost_restarted,
 };
 use fmscope_plant::Model;

@@ -10,7 +10,7 @@
 //! `cargo run --release -p fmscope-tests --example confusion_indep [FORM...]`
 //! (forms as in the rows: `kano_stiction`, `nothing`, ...; none: all).
 
-use fmscope_analysis::diagnose::{effect_subsystem, held_out_error};
+use fmscope_analysis::checking::diagnose::{effect_subsystem, held_out_error};
 use fmscope_plant::EFFECT_NAMES;
 use fmscope_tests::confusion::print_markdown;
 use fmscope_tests::indep::{indep_cases, indep_effect_case, indep_own_model};

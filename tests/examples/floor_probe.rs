@@ -2,7 +2,7 @@
 //! (valve stiction and load friction in, at the table's values), of the
 //! same model with its breakaway levels 1 % off, and of the iteration's
 //! round-2 model: how far from the table's own floor the valve stops.
-use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose};
 use fmscope_tests::*;
 
 fn main() {

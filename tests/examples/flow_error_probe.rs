@@ -11,7 +11,7 @@
 //! with why). Same cases as `regime_probe`.
 //!
 //! `cargo run --release -p fmscope-tests --example flow_error_probe [FORM...]`
-use fmscope_analysis::fit::{RunData, SUBSYSTEM_RESTART_S, Subsystem, predict};
+use fmscope_analysis::checking::fit::{RunData, SUBSYSTEM_RESTART_S, Subsystem, predict};
 use fmscope_plant::Model;
 use fmscope_tests::for_each_valve_probe_case;
 

@@ -3,7 +3,7 @@
 //! Prints, per case and measure, the held-out cost of the baseline, of
 //! the table's model, and of the table's model with its stick-slip levels
 //! 1 % and 3 % off (a fit's accuracy).
-use fmscope_analysis::fit::{Shooting, Subsystem, subsystem_cost_restarted};
+use fmscope_analysis::checking::fit::{Shooting, Subsystem, subsystem_cost_restarted};
 use fmscope_tests::*;
 
 fn main() {
@@ -13,14 +13,14 @@ fn main() {
             "50 ms+spool",
             Shooting {
                 horizon_s: 0.05,
-                spool: fmscope_analysis::fit::SpoolRestart::AtRestarts,
+                spool: fmscope_analysis::checking::fit::SpoolRestart::AtRestarts,
             },
         ),
         (
             "10 ms+spool",
             Shooting {
                 horizon_s: 0.01,
-                spool: fmscope_analysis::fit::SpoolRestart::AtRestarts,
+                spool: fmscope_analysis::checking::fit::SpoolRestart::AtRestarts,
             },
         ),
         ("2.5 ms+spool", Shooting::STICK_SLIP),

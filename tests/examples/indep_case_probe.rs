@@ -10,8 +10,8 @@
 //!
 //! `cargo run --release -p fmscope-tests --example indep_case_probe -- SEED [TEST...]`
 //! (`-- 104 "step 10"`: the Choudhury S = 0.033 case without its step 10).
-use fmscope_analysis::diagnose::held_out_error;
-use fmscope_analysis::fit::{Subsystem, predict};
+use fmscope_analysis::checking::diagnose::held_out_error;
+use fmscope_analysis::checking::fit::{Subsystem, predict};
 use fmscope_plant::{DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET};
 use fmscope_tests::indep::{
     indep_cases, indep_effect_case_without, indep_own_model, indep_structure,

@@ -1,7 +1,7 @@
 //! Probe: the two-effect iteration of `val_two_hidden_effects_are_found_by_iterating`,
 //! printing each round's model (the load's parameters and the added
 //! effects') so that a spurious third round can be traced to what moved.
-use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose_iterate};
 use fmscope_tests::*;
 
 fn main() {

@@ -1,7 +1,7 @@
 //! Probe: the load subsystem's held-out error of the true model (load
 //! friction and valve stiction in, at the table's values) in the
 //! two-effect case, and what a structural resonance adds to it.
-use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose};
 use fmscope_tests::*;
 
 fn main() {

@@ -7,9 +7,9 @@
 //! each run explains), that expected share and its share of the samples.
 //!
 //! `cargo run --release -p fmscope-tests --example load_regime_probe`
-use fmscope_analysis::fit::Subsystem;
-use fmscope_analysis::model_check::check_model;
-use fmscope_analysis::validate::ValidateOptions;
+use fmscope_analysis::checking::fit::Subsystem;
+use fmscope_analysis::checking::model_check::check_model;
+use fmscope_analysis::checking::validate::ValidateOptions;
 use fmscope_tests::indep::{indep_cases, indep_effect_case};
 
 fn main() {

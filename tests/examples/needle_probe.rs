@@ -2,7 +2,7 @@
 //! stiction levels in the two-effect case: the valve's cost on the fitting
 //! runs with the breakaway level and the sliding/breakaway ratio off by
 //! small amounts, everything else at the truth.
-use fmscope_analysis::fit::{Subsystem, subsystem_cost};
+use fmscope_analysis::checking::fit::{Subsystem, subsystem_cost};
 use fmscope_tests::*;
 
 fn main() {

@@ -5,7 +5,7 @@
 //! run's time, averaged over the runs. Same cases as `regime_probe`.
 //!
 //! `cargo run --release -p fmscope-tests --example opening_probe [FORM...]`
-use fmscope_analysis::fit::{RunData, Subsystem, predict};
+use fmscope_analysis::checking::fit::{RunData, Subsystem, predict};
 use fmscope_plant::Model;
 use fmscope_tests::for_each_valve_probe_case;
 
@@ -57,7 +57,7 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
                     let (a, b) = (k.saturating_sub(l), (k + l).min(n - 1));
                     // The prediction jumps back to the measurement at each
                     // restart: no derivative across one.
-                    let every = ((fmscope_analysis::fit::SUBSYSTEM_RESTART_S / (r.t[1] - r.t[0]))
+                    let every = ((fmscope_analysis::checking::fit::SUBSYSTEM_RESTART_S / (r.t[1] - r.t[0]))
                         .round() as usize)
                         .max(1);
                     let de = if b > a && a / every == b / every {

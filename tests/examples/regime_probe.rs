@@ -7,9 +7,9 @@
 //! engineer's baseline on its held-out runs).
 //!
 //! `cargo run -p fmscope-tests --example regime_probe [FORM...]`
-use fmscope_analysis::fit::{RunData, Subsystem};
-use fmscope_analysis::model_check::check_model;
-use fmscope_analysis::validate::ValidateOptions;
+use fmscope_analysis::checking::fit::{RunData, Subsystem};
+use fmscope_analysis::checking::model_check::check_model;
+use fmscope_analysis::checking::validate::ValidateOptions;
 use fmscope_plant::Model;
 use fmscope_tests::for_each_valve_probe_case;
 

@@ -1,7 +1,7 @@
 //! Probe: the cost of the valve subsystem around a hidden stiction, and the
 //! diagnosis with only `valve_stiction` as candidate.
-use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose};
-use fmscope_analysis::fit::{Subsystem, subsystem_cost};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose};
+use fmscope_analysis::checking::fit::{Subsystem, subsystem_cost};
 use fmscope_tests::*;
 
 fn main() {
@@ -26,20 +26,20 @@ fn main() {
             .with_params(&[("effects.valve_stiction.static_frac", l)])
             .unwrap();
         let c = subsystem_cost(&mm, Subsystem::Valve, &fit_runs).unwrap();
-        let c2 = fmscope_analysis::fit::subsystem_cost_restarted(
+        let c2 = fmscope_analysis::checking::fit::subsystem_cost_restarted(
             &mm,
             Subsystem::Valve,
             &fit_runs,
-            fmscope_analysis::fit::Shooting::STICK_SLIP,
+            fmscope_analysis::checking::fit::Shooting::STICK_SLIP,
         )
         .unwrap();
-        let c3 = fmscope_analysis::fit::subsystem_cost_restarted(
+        let c3 = fmscope_analysis::checking::fit::subsystem_cost_restarted(
             &mm,
             Subsystem::Valve,
             &fit_runs,
-            fmscope_analysis::fit::Shooting {
+            fmscope_analysis::checking::fit::Shooting {
                 horizon_s: 0.01,
-                spool: fmscope_analysis::fit::SpoolRestart::AtRestarts,
+                spool: fmscope_analysis::checking::fit::SpoolRestart::AtRestarts,
             },
         )
         .unwrap();

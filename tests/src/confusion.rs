@@ -2,7 +2,7 @@
 //! and the matrix as Markdown (the `confusion` examples of fmscope-tests
 //! and fmscope-mujoco).
 
-use fmscope_analysis::diagnose::Diagnosis;
+use fmscope_analysis::checking::diagnose::Diagnosis;
 use fmscope_plant::EFFECT_NAMES;
 
 use crate::{HiddenCase, hidden_cases, outcome};

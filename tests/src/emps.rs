@@ -36,7 +36,7 @@
 //! [`simulate_loop`]: the benchmark's 1 kHz controller (README "The loop")
 //! around the rigid plant, driven by the measured reference `qg`.
 
-use fmscope_analysis::fit::RunData;
+use fmscope_analysis::checking::fit::RunData;
 use fmscope_plant::StickSlip;
 
 /// The data folder.
@@ -324,7 +324,7 @@ pub fn rel_err_pct(y: &[f64], yhat: &[f64]) -> f64 {
 
 /// The published estimator, IDIM-LS (inverse dynamic model, least
 /// squares): position and force through the same zero-phase low-pass at
-/// `fc_hz` ([`fmscope_analysis::fit::zero_phase_lowpass`]), velocity and
+/// `fc_hz` ([`fmscope_analysis::checking::fit::zero_phase_lowpass`]), velocity and
 /// acceleration by central differences, then
 /// `F = M·q̈ + Fv·q̇ + Fc·sign(q̇) + offset` solved on the samples whose
 /// filtered speed satisfies `keep`
@@ -332,7 +332,7 @@ pub fn rel_err_pct(y: &[f64], yhat: &[f64]) -> f64 {
 /// measure of how the symmetric model's parameters depend on which speeds
 /// weigh.
 pub fn idim_ls(run: &EmpsRun, c: &Constants, fc_hz: f64, keep: impl Fn(f64) -> bool) -> Rigid {
-    use fmscope_analysis::fit::zero_phase_lowpass;
+    use fmscope_analysis::checking::fit::zero_phase_lowpass;
     let n = run.t_s.len();
     let ts = (run.t_s[n - 1] - run.t_s[0]) / (n - 1) as f64;
     let fs = 1.0 / ts;
@@ -393,7 +393,7 @@ impl Asymmetric {
 /// the model's force `F̂(q, q̇, q̈)` against the measured one on the same
 /// samples as [`idim_ls`] (100 cut at each end).
 pub fn inverse_model_error_pct(run: &EmpsRun, c: &Constants, fc_hz: f64, p: &Asymmetric) -> f64 {
-    use fmscope_analysis::fit::zero_phase_lowpass;
+    use fmscope_analysis::checking::fit::zero_phase_lowpass;
     let n = run.t_s.len();
     let ts = (run.t_s[n - 1] - run.t_s[0]) / (n - 1) as f64;
     let fs = 1.0 / ts;

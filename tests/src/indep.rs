@@ -5,7 +5,7 @@
 //! [`indep_effect_case`]), the counterpart of [`crate::hidden_cases`] and
 //! [`crate::hidden_effect_case`] on data fmscope did not write.
 
-use fmscope_analysis::fit::{RunData, Subsystem};
+use fmscope_analysis::checking::fit::{RunData, Subsystem};
 use fmscope_indep::{Axis, Effect, FlowLaw, Run, RunOptions, simulate};
 use fmscope_plant::{DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, FreeParam, Model};
 

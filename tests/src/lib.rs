@@ -6,7 +6,7 @@ pub mod emps;
 pub mod indep;
 pub mod trend;
 
-use fmscope_analysis::step::{StepOptions, step_metrics};
+use fmscope_analysis::measures::step::{StepOptions, step_metrics};
 use fmscope_plant::{Model, Procedure, RunOptions, Simulation, Trace};
 
 /// Run `test` for `duration_s` on `model`.
@@ -86,7 +86,7 @@ pub fn rms_diff(a: &[f64], b: &[f64], from: usize) -> f64 {
 }
 
 /// A simulated run as the fit sees a log: every signal by name.
-pub fn run_data(name: &str, tr: &Trace) -> fmscope_analysis::fit::RunData {
+pub fn run_data(name: &str, tr: &Trace) -> fmscope_analysis::checking::fit::RunData {
     let mut signals = std::collections::BTreeMap::new();
     for (s, c) in tr.signals().iter().zip(tr.columns()) {
         if s.name != "t" {
@@ -99,7 +99,7 @@ pub fn run_data(name: &str, tr: &Trace) -> fmscope_analysis::fit::RunData {
         .find(|(k, _)| k == "test")
         .map(|(_, v)| v.clone())
         .unwrap_or_default();
-    fmscope_analysis::fit::RunData {
+    fmscope_analysis::checking::fit::RunData {
         name: name.into(),
         test,
         t: col(tr, "t").to_vec(),
@@ -108,7 +108,7 @@ pub fn run_data(name: &str, tr: &Trace) -> fmscope_analysis::fit::RunData {
 }
 
 /// The seed's standard test set on `model`, as fit runs.
-pub fn standard_runs(model: &Model) -> Vec<fmscope_analysis::fit::RunData> {
+pub fn standard_runs(model: &Model) -> Vec<fmscope_analysis::checking::fit::RunData> {
     fmscope_plant::STANDARD_TEST_SET
         .iter()
         .filter(|(t, _)| model.controller.structure.has_pressure_loop() || !t.starts_with("inner"))
@@ -119,18 +119,18 @@ pub fn standard_runs(model: &Model) -> Vec<fmscope_analysis::fit::RunData> {
 /// Fit `sub` of `model` on `runs` with the default options, quietly.
 pub fn fit(
     model: &Model,
-    sub: fmscope_analysis::fit::Subsystem,
-    runs: &[fmscope_analysis::fit::RunData],
-) -> fmscope_analysis::Result<(Model, fmscope_analysis::fit::FitResult)> {
-    fmscope_analysis::fit::fit_subsystem(model, sub, runs, &Default::default(), &mut |_| {})
+    sub: fmscope_analysis::checking::fit::Subsystem,
+    runs: &[fmscope_analysis::checking::fit::RunData],
+) -> fmscope_analysis::Result<(Model, fmscope_analysis::checking::fit::FitResult)> {
+    fmscope_analysis::checking::fit::fit_subsystem(model, sub, runs, &Default::default(), &mut |_| {})
 }
 
 /// The valve-regime case (`val_validation_locates_a_missing_valve_stiction`
 /// and `regime_probe`): two 3 s sines (1 Hz 5°, 2 Hz 3°) of the table with
 /// `effects`, and a model with the orifice law only, its flow gain and
 /// inertia fitted on them (valve, then load).
-pub fn valve_regime_case(effects: &[&str]) -> (Model, Vec<fmscope_analysis::fit::RunData>) {
-    use fmscope_analysis::fit::Subsystem;
+pub fn valve_regime_case(effects: &[&str]) -> (Model, Vec<fmscope_analysis::checking::fit::RunData>) {
+    use fmscope_analysis::checking::fit::Subsystem;
     let truth = model("pressure_rate", effects);
     let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0)]
         .iter()
@@ -162,7 +162,7 @@ pub fn valve_regime_case(effects: &[&str]) -> (Model, Vec<fmscope_analysis::fit:
 /// baseline on its held-out runs.
 pub fn for_each_valve_probe_case(
     only: &[String],
-    mut report: impl FnMut(&str, &Model, &[fmscope_analysis::fit::RunData]),
+    mut report: impl FnMut(&str, &Model, &[fmscope_analysis::checking::fit::RunData]),
 ) {
     if only.is_empty() {
         for effects in [
@@ -196,15 +196,15 @@ pub fn hidden_effect_case(
     hidden: Option<&str>,
 ) -> (
     Model,
-    Vec<fmscope_analysis::fit::RunData>,
-    Vec<fmscope_analysis::fit::RunData>,
+    Vec<fmscope_analysis::checking::fit::RunData>,
+    Vec<fmscope_analysis::checking::fit::RunData>,
 ) {
     hidden_effects_case(truth, hidden.as_slice())
 }
 
 /// One line per round of an iterated diagnosis: its verdict and its top
 /// candidate's error before and after (`round` counts from 1).
-pub fn round_line(round: usize, d: &fmscope_analysis::diagnose::Diagnosis) -> String {
+pub fn round_line(round: usize, d: &fmscope_analysis::checking::diagnose::Diagnosis) -> String {
     match d.ranking.first() {
         Some(top) => format!(
             "round {round}: {:?}, top {} {:.4} -> {:.4} ({:+.1} %)",
@@ -239,8 +239,8 @@ pub fn hidden_effects_case(
     hidden: &[&str],
 ) -> (
     Model,
-    Vec<fmscope_analysis::fit::RunData>,
-    Vec<fmscope_analysis::fit::RunData>,
+    Vec<fmscope_analysis::checking::fit::RunData>,
+    Vec<fmscope_analysis::checking::fit::RunData>,
 ) {
     hidden_effects_case_with(truth, hidden, &run)
 }
@@ -255,12 +255,12 @@ pub fn hidden_effects_case_with(
     generate: &dyn Fn(&Model, &str, f64) -> Trace,
 ) -> (
     Model,
-    Vec<fmscope_analysis::fit::RunData>,
-    Vec<fmscope_analysis::fit::RunData>,
+    Vec<fmscope_analysis::checking::fit::RunData>,
+    Vec<fmscope_analysis::checking::fit::RunData>,
 ) {
-    use fmscope_analysis::fit::Subsystem;
+    use fmscope_analysis::checking::fit::Subsystem;
     use fmscope_plant::FreeParam;
-    let logs = |tests: &[(&str, f64)]| -> Vec<fmscope_analysis::fit::RunData> {
+    let logs = |tests: &[(&str, f64)]| -> Vec<fmscope_analysis::checking::fit::RunData> {
         tests
             .iter()
             .map(|(t, d)| run_data(t, &generate(truth, t, *d)))
@@ -437,7 +437,7 @@ pub fn hidden_cases(hidden: Option<&'static str>) -> Vec<HiddenCase> {
 
 /// Diagnose one case: the table's logs, the engineer's baseline fitted
 /// on them ([`hidden_effect_case`]), then every candidate.
-pub fn diagnose_case(c: &HiddenCase) -> fmscope_analysis::diagnose::Diagnosis {
+pub fn diagnose_case(c: &HiddenCase) -> fmscope_analysis::checking::diagnose::Diagnosis {
     let (m, fit_runs, held) = hidden_effect_case(&c.truth, c.hidden);
     diagnose_all(&m, &fit_runs, &held)
 }
@@ -447,7 +447,7 @@ pub fn diagnose_case(c: &HiddenCase) -> fmscope_analysis::diagnose::Diagnosis {
 pub fn diagnose_case_with(
     c: &HiddenCase,
     generate: &dyn Fn(&Model, &str, f64) -> Trace,
-) -> fmscope_analysis::diagnose::Diagnosis {
+) -> fmscope_analysis::checking::diagnose::Diagnosis {
     let (m, fit_runs, held) = hidden_effects_case_with(&c.truth, c.hidden.as_slice(), generate);
     diagnose_all(&m, &fit_runs, &held)
 }
@@ -456,16 +456,16 @@ pub fn diagnose_case_with(
 /// options, quietly.
 pub fn diagnose_all(
     model: &Model,
-    fit_runs: &[fmscope_analysis::fit::RunData],
-    held: &[fmscope_analysis::fit::RunData],
-) -> fmscope_analysis::diagnose::Diagnosis {
-    fmscope_analysis::diagnose::diagnose(model, fit_runs, held, &[], &Default::default(), &|_| {})
+    fit_runs: &[fmscope_analysis::checking::fit::RunData],
+    held: &[fmscope_analysis::checking::fit::RunData],
+) -> fmscope_analysis::checking::diagnose::Diagnosis {
+    fmscope_analysis::checking::diagnose::diagnose(model, fit_runs, held, &[], &Default::default(), &|_| {})
         .expect("diagnosis runs")
 }
 
 /// Prints a diagnosis's first three candidates under `label`: effect,
 /// held-out error before and after, the cut and the form it was fitted in.
-pub fn eprint_top3(label: &str, d: &fmscope_analysis::diagnose::Diagnosis) {
+pub fn eprint_top3(label: &str, d: &fmscope_analysis::checking::diagnose::Diagnosis) {
     for r in d.ranking.iter().take(3) {
         eprintln!(
             "{label}: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
@@ -492,11 +492,11 @@ pub struct ValveProbeRun {
 /// [`ValveProbeRun`] of `r` with the valve prediction `p` under `m`.
 pub fn valve_probe_run(
     m: &Model,
-    r: &fmscope_analysis::fit::RunData,
+    r: &fmscope_analysis::checking::fit::RunData,
     drive: &[f64],
-    p: &fmscope_analysis::fit::Prediction,
+    p: &fmscope_analysis::checking::fit::Prediction,
 ) -> ValveProbeRun {
-    use fmscope_analysis::validate::{spool_command, turning_times_s};
+    use fmscope_analysis::checking::validate::{spool_command, turning_times_s};
     let n = r.t.len();
     let fs = (n - 1) as f64 / (r.t[n - 1] - r.t[0]);
     let cmd = spool_command(
@@ -525,12 +525,12 @@ pub fn valve_probe_run(
 }
 
 /// What a diagnosis concluded, as one word for a confusion matrix: the
-/// effect the verdict names ([`Diagnosis::found`](fmscope_analysis::diagnose::Diagnosis::found)),
+/// effect the verdict names ([`Diagnosis::found`](fmscope_analysis::checking::diagnose::Diagnosis::found)),
 /// `unexplained` when it is `missing_effect` with none counting (a
 /// subsystem fails and no effect of the catalogue fixes it), else the
 /// verdict.
-pub fn outcome(d: &fmscope_analysis::diagnose::Diagnosis) -> &'static str {
-    use fmscope_analysis::diagnose::Verdict;
+pub fn outcome(d: &fmscope_analysis::checking::diagnose::Diagnosis) -> &'static str {
+    use fmscope_analysis::checking::diagnose::Verdict;
     if let Some(r) = d.found() {
         return r.effect;
     }

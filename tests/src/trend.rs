@@ -10,7 +10,7 @@
 //! run its own noise seed. The valve's breakaway level (Karnopp, sliding
 //! at half of it) is a function of the day given by the caller.
 
-use fmscope_analysis::fit::RunData;
+use fmscope_analysis::checking::fit::RunData;
 use fmscope_plant::Model;
 
 use crate::{model, run, run_data};

@@ -11,7 +11,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use fmscope_analysis::fit::RunData;
+use fmscope_analysis::checking::fit::RunData;
 use fmscope_plant::{Model, Procedure, RunOptions, Simulation};
 use fmscope_viewer::{Measured, ModelInput, Scene, SceneOptions, Sink};
 

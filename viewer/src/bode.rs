@@ -10,7 +10,7 @@
 //! its own grid and tick labels. Everything is static.
 
 use fmscope_analysis::metric::Metric;
-use fmscope_analysis::report::RunReport;
+use fmscope_analysis::measures::report::RunReport;
 use rerun::{Color, LineStrips2D, Points2D, RecordingStream};
 
 use crate::error::Result;
@@ -178,7 +178,7 @@ pub(crate) fn record(
     rep: &RunReport,
 ) -> Result<()> {
     let rs = responses(rep);
-    let trusted = |fr: &fmscope_analysis::frf::FrequencyResponse| -> Vec<(f64, f64, f64)> {
+    let trusted = |fr: &fmscope_analysis::measures::frf::FrequencyResponse| -> Vec<(f64, f64, f64)> {
         fr.points
             .iter()
             .filter_map(|p| match (p.gain.get(), p.phase_deg.get()) {

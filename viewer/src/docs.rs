@@ -2,8 +2,8 @@
 //! model, the fit table and the diagnosis ranking. Pure functions of the
 //! analysis results (tested without rerun).
 
-use fmscope_analysis::diagnose::{Diagnosis, Verdict};
-use fmscope_analysis::fit::{FitResult, RunData};
+use fmscope_analysis::checking::diagnose::{Diagnosis, Verdict};
+use fmscope_analysis::checking::fit::{FitResult, RunData};
 use fmscope_analysis::metric::Metric;
 
 use crate::scene::{Measured, ModelInput, SubsystemScene, fmt_metric};

@@ -13,7 +13,7 @@
 //!
 //! ```
 //! use std::collections::BTreeMap;
-//! use fmscope_analysis::fit::RunData;
+//! use fmscope_analysis::checking::fit::RunData;
 //! use fmscope_viewer::{ModelInput, Scene, SceneOptions, Sink};
 //!
 //! // Half a second of a log: a 2 Hz sine the axis follows exactly.

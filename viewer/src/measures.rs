@@ -4,9 +4,9 @@
 //! stiction), a log line at each step on the time axis, and the Bode plot
 //! ([`crate::bode`]).
 
-use fmscope_analysis::frf::{FrequencyResponse, eq2_max_bandwidth_hz};
+use fmscope_analysis::measures::frf::{FrequencyResponse, eq2_max_bandwidth_hz};
 use fmscope_analysis::metric::Metric;
-use fmscope_analysis::report::RunReport;
+use fmscope_analysis::measures::report::RunReport;
 use rerun::{RecordingStream, TextDocument, TextLog, TextLogLevel, TimeColumn};
 
 use crate::TIMELINE;

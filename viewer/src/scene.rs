@@ -1,12 +1,12 @@
 //! [`Scene`]: what a recording shows, computed without rerun, then written.
 
 use fmscope_analysis::AnalysisError;
-use fmscope_analysis::fit::{RunData, SUBSYSTEMS, Subsystem};
-use fmscope_analysis::frf::SpecInputs;
+use fmscope_analysis::checking::fit::{RunData, SUBSYSTEMS, Subsystem};
+use fmscope_analysis::measures::frf::SpecInputs;
 use fmscope_analysis::metric::Metric;
-use fmscope_analysis::model_check::{axis_speed_deg_s, check_run_at_speed};
-use fmscope_analysis::report::{ReportOptions, RunReport, RunSignals, analyse_run};
-use fmscope_analysis::validate::{OTHER, REGIMES, SubsystemValidation, ValidateOptions};
+use fmscope_analysis::checking::model_check::{axis_speed_deg_s, check_run_at_speed};
+use fmscope_analysis::measures::report::{ReportOptions, RunReport, RunSignals, analyse_run};
+use fmscope_analysis::checking::validate::{OTHER, REGIMES, SubsystemValidation, ValidateOptions};
 use fmscope_plant::Model;
 use rerun::{RecordingStream, TextDocument, TextLog, TimeColumn};
 

@@ -1,6 +1,6 @@
 //! What the viewer writes, read back by the official rerun SDK.
 
-use fmscope_analysis::fit::RunData;
+use fmscope_analysis::checking::fit::RunData;
 use fmscope_plant::Model;
 use fmscope_viewer::{Measured, ModelInput, Scene, SceneOptions, Sink};
 

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use fmscope_analysis::fit::RunData;
+use fmscope_analysis::checking::fit::RunData;
 use fmscope_plant::{Model, Procedure, RunOptions, Simulation};
 
 /// `test` run for `duration_s` on `model`, as the analysis sees a log.

@@ -20,14 +20,14 @@ use serde::Serialize;
 use fmscope_plant::{EFFECT_NAMES, Model};
 
 use crate::error::{AnalysisError, Result};
-use crate::fit::{
+use crate::checking::fit::{
     EffectForm, FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit,
     effect_already_present, effect_forms, fit_added_effect_in, fit_subsystem, inverse_spread,
     predict, subsystem_at_prior_start, unknown_effect,
 };
 use crate::metric::Metric;
-use crate::model_check::check_model;
-use crate::validate::ValidateOptions;
+use crate::checking::model_check::check_model;
+use crate::checking::validate::ValidateOptions;
 
 /// The subsystem whose physics an effect of the catalogue belongs to (where
 /// a diagnosis fits and scores it).
@@ -304,7 +304,7 @@ impl Default for DiagnoseOptions {
 }
 
 /// Add `effect` to `model` and refit it with its subsystem's free
-/// parameters on `runs` ([`fit_added_effect`](crate::fit::fit_added_effect)): the model with the effect,
+/// parameters on `runs` ([`fit_added_effect`](crate::checking::fit::fit_added_effect)): the model with the effect,
 /// and the fit. Refuses an effect that is
 /// not in the catalogue or already on, listing the valid names.
 pub fn add_and_fit(
@@ -312,7 +312,7 @@ pub fn add_and_fit(
     effect: &str,
     runs: &[RunData],
     opts: &FitOptions,
-) -> Result<(Model, crate::fit::FitResult)> {
+) -> Result<(Model, crate::checking::fit::FitResult)> {
     add_and_fit_in_form(model, effect, None, runs, opts)
 }
 
@@ -324,7 +324,7 @@ pub fn add_and_fit_in_form(
     form: Option<&str>,
     runs: &[RunData],
     opts: &FitOptions,
-) -> Result<(Model, crate::fit::FitResult)> {
+) -> Result<(Model, crate::checking::fit::FitResult)> {
     let sub = effect_subsystem(effect)?;
     let with = add_effect_for_fit(model, effect)?;
     let all = effect_forms(effect);
@@ -615,7 +615,7 @@ fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64
         let best = before
             .regimes
             .iter()
-            .filter(|r| r.0 != crate::validate::OTHER && r.3 > 0.0)
+            .filter(|r| r.0 != crate::checking::validate::OTHER && r.3 > 0.0)
             .map(|r| (r, (r.1 - energy_after(r.0)) / removed_total / r.3))
             .filter(|(_, c)| *c > 1.0)
             .max_by(|a, b| a.1.total_cmp(&b.1));
@@ -626,7 +626,7 @@ fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64
     match before
         .regimes
         .iter()
-        .find(|r| r.0 == crate::validate::OTHER)
+        .find(|r| r.0 == crate::checking::validate::OTHER)
     {
         Some(r) if removed_total > 0.0 => {
             let c = if r.3 > 0.0 {
@@ -636,7 +636,7 @@ fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64
             };
             (r.0, removed_pct(r.1, r.0), r.2, c)
         }
-        _ => (crate::validate::OTHER, 0.0, 0.0, 0.0),
+        _ => (crate::checking::validate::OTHER, 0.0, 0.0, 0.0),
     }
 }
 
@@ -1225,9 +1225,9 @@ fn unexplained(
         let (regime, regime_excess) = score
             .regimes
             .iter()
-            .filter(|r| r.0 != crate::validate::OTHER && r.2 > 0.0)
+            .filter(|r| r.0 != crate::checking::validate::OTHER && r.2 > 0.0)
             .max_by(|a, b| a.2.total_cmp(&b.2))
-            .map_or((crate::validate::OTHER, 0.0), |r| (r.0, r.2));
+            .map_or((crate::checking::validate::OTHER, 0.0), |r| (r.0, r.2));
         out.push(Unexplained {
             subsystem: sub.name(),
             error: score.error,
@@ -1281,7 +1281,7 @@ fn verdict(
                         opts.max_adequate_error,
                         u.best_candidate_error,
                         u.regime,
-                        if u.regime == crate::validate::OTHER {
+                        if u.regime == crate::checking::validate::OTHER {
                             " (no labelled regime holds more than its time explains)".to_string()
                         } else {
                             format!(" ({:+.1} %-points of the residual energy beyond what its time explains)", 100.0 * u.regime_excess)

@@ -143,11 +143,11 @@ impl RunData {
     }
 
     /// The inputs of the seed's performance measures
-    /// ([`crate::report::analyse_run`]): the run's columns by their
+    /// ([`crate::measures::report::analyse_run`]): the run's columns by their
     /// log-format names (the viewer, the CLI, the service and the Python
     /// binding all take them this way).
-    pub fn report_signals(&self) -> crate::report::RunSignals<'_> {
-        crate::report::RunSignals {
+    pub fn report_signals(&self) -> crate::measures::report::RunSignals<'_> {
+        crate::measures::report::RunSignals {
             t: Some(&self.t),
             demand_pos: self.get("demand_pos"),
             pos: self.get("pos"),

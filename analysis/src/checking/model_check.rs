@@ -1,6 +1,6 @@
 //! Validate a model on logs, subsystem by subsystem: each subsystem is
-//! driven by its own measured inputs ([`crate::fit::predict`]) and its
-//! free-run output compared with the measurement ([`crate::validate`]).
+//! driven by its own measured inputs ([`crate::checking::fit::predict`]) and its
+//! free-run output compared with the measurement ([`crate::checking::validate`]).
 //! Runs the model was fitted on are marked, so a report says which runs are
 //! held out.
 
@@ -9,9 +9,9 @@ use serde::Serialize;
 use fmscope_plant::Model;
 
 use crate::error::Result;
-use crate::fit::{Prediction, RunData, SUBSYSTEMS, Subsystem, predict, zero_phase_rate};
+use crate::checking::fit::{Prediction, RunData, SUBSYSTEMS, Subsystem, predict, zero_phase_rate};
 use crate::metric::Metric;
-use crate::validate::{
+use crate::checking::validate::{
     RegimeSet, RegimeSignals, SubsystemValidation, ValidateOptions, spool_command, validate,
 };
 
@@ -66,7 +66,7 @@ struct PooledRun<'a> {
     run: &'a str,
     energy: f64,
     samples: usize,
-    regimes: &'a [crate::validate::RegimeShare],
+    regimes: &'a [crate::checking::validate::RegimeShare],
 }
 
 /// The regimes of several runs pooled ([`PooledRegime`]): energy shares in
@@ -258,7 +258,7 @@ pub fn check_run_at_speed(
         .into_iter()
         .map(|p| {
             let v = validate(
-                &crate::validate::ValidationInput {
+                &crate::checking::validate::ValidationInput {
                     name: sub.name(),
                     t: &run.t,
                     measured: &p.measured,
@@ -497,7 +497,7 @@ impl std::fmt::Display for ModelCheck {
 #[cfg(test)]
 mod tests {
     use super::{PooledRun, RunData, axis_speed_deg_s, pool_regimes};
-    use crate::validate::RegimeShare;
+    use crate::checking::validate::RegimeShare;
     use fmscope_plant::Model;
 
     fn share(regime: &'static str, energy_share: f64, time_share: f64) -> RegimeShare {

@@ -13,7 +13,7 @@
 //! The residual is `e = measured − predicted`, in the signal's unit.
 //!
 //! ```
-//! use fmscope_analysis::validate::{validate, RegimeSignals, ValidateOptions, ValidationInput};
+//! use fmscope_analysis::checking::validate::{validate, RegimeSignals, ValidateOptions, ValidationInput};
 //! let fs_hz = 1000.0;
 //! let t: Vec<f64> = (0..4000).map(|i| i as f64 / fs_hz).collect();
 //! let y: Vec<f64> = t.iter().map(|t| (2.0 * std::f64::consts::PI * t).sin()).collect();
@@ -37,7 +37,7 @@ use serde::Serialize;
 use crate::error::{AnalysisError, Result};
 use crate::metric::Metric;
 use crate::signal::{check_finite, check_same_len, mean, sample_rate_hz};
-use crate::welch::{WelchOptions, psd};
+use crate::measures::welch::{WelchOptions, psd};
 
 /// Two-sided 99 % quantile of the standard normal distribution: the band of
 /// a normalised correlation of white noise is ±`Z_99 / √N`.

@@ -147,7 +147,7 @@ const PERIOD_EXACT_TOL: f64 = 1e-12;
 /// a period `P` that fits at least twice: the smallest such `P`. Found from
 /// the autocorrelation (FFT) and checked sample by sample. A periodic
 /// demand analysed on whole periods has empty DFT bins between its lines,
-/// where the transient can be measured ([`crate::lpm::local_frf`]).
+/// where the transient can be measured ([`crate::measures::lpm::local_frf`]).
 pub fn period_samples(d: &[f64]) -> Option<usize> {
     use rustfft::{FftPlanner, num_complex::Complex64};
     let n = d.len();

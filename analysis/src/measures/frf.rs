@@ -6,10 +6,10 @@
 use serde::Serialize;
 
 use crate::error::{AnalysisError, Result};
-use crate::lpm::{LocalEstimate, LocalOptions};
+use crate::measures::lpm::{LocalEstimate, LocalOptions};
 use crate::metric::Metric;
-use crate::sine::{delay_from_phase_s, wrap_deg};
-use crate::welch::CrossSpectra;
+use crate::measures::sine::{delay_from_phase_s, wrap_deg};
+use crate::measures::welch::CrossSpectra;
 
 /// Gain at which the bandwidth is read: 0.707 (seed 2.2.3, −3 dB).
 pub const BANDWIDTH_GAIN: f64 = 0.707;
@@ -229,7 +229,7 @@ pub fn resonance(f: &[f64], g: &[f64]) -> Result<(f64, f64)> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Estimator {
-    /// Local modelling of the full-record DFT ([`crate::lpm`]): the
+    /// Local modelling of the full-record DFT ([`crate::measures::lpm`]): the
     /// transient and leakage are estimated and removed, so a chirp's
     /// response has no bin-to-bin ripple. The default, as the local rational
     /// method ([`LocalOptions::default`]).
@@ -304,7 +304,7 @@ pub fn welch_points(
 /// the chirp, whose content the transient absorbs).
 pub const MIN_TRANSIENT_FREE_SHARE: f64 = 0.8;
 
-/// Raw points of local estimates ([`crate::lpm::local_frf`]) at the bins
+/// Raw points of local estimates ([`crate::measures::lpm::local_frf`]) at the bins
 /// where the demand carries excitation: `|U(k)|²` at least
 /// [`MIN_EXCITATION_REL`] of its peak over the estimates, and at least
 /// [`MIN_TRANSIENT_FREE_SHARE`] of the demand over the window told apart

@@ -32,7 +32,7 @@
 //! the denominator as 1 over the window.
 //!
 //! ```
-//! use fmscope_analysis::lpm::{LocalOptions, local_frf};
+//! use fmscope_analysis::measures::lpm::{LocalOptions, local_frf};
 //! // A 2-sample delay of a linear chirp 1 → 21 Hz over 4 s: G = exp(-j 2π f 2/fs),
 //! // estimated well inside the sweep.
 //! let fs = 1000.0;

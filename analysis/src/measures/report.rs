@@ -6,20 +6,20 @@ use std::fmt;
 
 use serde::Serialize;
 
-use crate::band;
+use crate::measures::band;
 use crate::error::AnalysisError;
-use crate::frf::{
+use crate::measures::frf::{
     self, FrequencyResponse, ResponsePoint, SizingCheck, SpecCheck, SpecInputs, UutEnvelope,
 };
-use crate::lpm;
+use crate::measures::lpm;
 use crate::metric::Metric;
-use crate::rate::{self, PEAK_RATE_RESAMPLE_HZ};
-use crate::segment::{self, Segment, SegmentKind, SegmentOptions, TimeWindow};
+use crate::measures::rate::{self, PEAK_RATE_RESAMPLE_HZ};
+use crate::measures::segment::{self, Segment, SegmentKind, SegmentOptions, TimeWindow};
 use crate::signal::{check_finite, check_same_len, derivative, mean, sample_rate_hz};
-use crate::sine;
-use crate::step::{self, StepMetrics, StepOptions};
-use crate::stiction::{self, DwellStiction, StictionOptions};
-use crate::welch::WelchOptions;
+use crate::measures::sine;
+use crate::measures::step::{self, StepMetrics, StepOptions};
+use crate::measures::stiction::{self, DwellStiction, StictionOptions};
+use crate::measures::welch::WelchOptions;
 
 /// The channels of one run (names and units of `log-format.md`), borrowed;
 /// `None` where the log lacks the channel. All present slices must have the
@@ -369,7 +369,7 @@ pub fn sweep_points(
                     got: format!("{len} samples"),
                 });
             }
-            let s = crate::welch::cross_spectra(u, y, fs, &WelchOptions::half_overlap(nperseg))?;
+            let s = crate::measures::welch::cross_spectra(u, y, fs, &WelchOptions::half_overlap(nperseg))?;
             Ok(SweepPoints {
                 estimator: est.name(),
                 points: frf::welch_points(&s, f_lo.max(fs / nperseg as f64), f_hi, est),

@@ -404,7 +404,7 @@ pub fn segments_from_windows(
                     t_end_s: t[e - 1],
                 });
             }
-            WindowKind::SineDwell => match crate::sine::estimate_frequency_hz(&t[s..e], seg) {
+            WindowKind::SineDwell => match crate::measures::sine::estimate_frequency_hz(&t[s..e], seg) {
                 Ok(freq_hz) => out.push(Segment {
                     kind: SegmentKind::SineDwell {
                         freq_hz,

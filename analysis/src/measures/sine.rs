@@ -250,7 +250,7 @@ pub struct DwellPoint {
     pub gain: f64,
     /// Phase of the measured relative to the demanded fundamental \[deg\],
     /// wrapped into (-180, 180] (a set of dwells is unwrapped across
-    /// frequency by [`crate::frf::unwrap_phase_deg`]).
+    /// frequency by [`crate::measures::frf::unwrap_phase_deg`]).
     pub phase_deg: f64,
     /// Seed Eq. 1 delay of this single dwell from the wrapped phase \[s\].
     pub delay_s: f64,

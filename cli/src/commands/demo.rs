@@ -10,13 +10,13 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fmscope_analysis::diagnose::{DiagnoseOptions, Verdict, diagnose};
-use fmscope_analysis::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
-use fmscope_analysis::frf::eq2_max_bandwidth_hz;
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, Verdict, diagnose};
+use fmscope_analysis::checking::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
+use fmscope_analysis::measures::frf::eq2_max_bandwidth_hz;
 use fmscope_analysis::metric::Metric;
-use fmscope_analysis::model_check::{ModelCheck, check_model};
-use fmscope_analysis::report::{ReportOptions, RunReport, analyse_run};
-use fmscope_analysis::validate::ValidateOptions;
+use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
+use fmscope_analysis::measures::report::{ReportOptions, RunReport, analyse_run};
+use fmscope_analysis::checking::validate::ValidateOptions;
 use fmscope_plant::{
     DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, FreeParam, Model, Procedure, RunOptions,
     STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation,
@@ -62,9 +62,9 @@ fn run_and_analyse(
         })
         .collect();
     let path = dir.join(format!("{name}.mcap"));
-    ingest::write(&path, &[to_runlog(trace)?])?;
+    fmscope_ingest::write(&path, &[to_runlog(trace)?])?;
     let log =
-        ingest::read(&path, None).with_context(|| format!("reading back {}", path.display()))?;
+        fmscope_ingest::read(&path, None).with_context(|| format!("reading back {}", path.display()))?;
     let signals = super::signals_of(&log);
     Ok(analyse_run(&signals, &ReportOptions::default()))
 }
@@ -289,8 +289,8 @@ fn trend_story(dir: &Path) -> anyhow::Result<()> {
         };
         let trace = Simulation::new(&m, &p, opts)?.run()?;
         let path = dir.join(format!("trend-{k:02}.mcap"));
-        ingest::write(&path, &[to_runlog(trace)?])?;
-        let log = ingest::read(&path, None)?;
+        fmscope_ingest::write(&path, &[to_runlog(trace)?])?;
+        let log = fmscope_ingest::read(&path, None)?;
         let started_at = log.meta.get("started_at").cloned().unwrap_or_default();
         inputs.push((super::run_data_of(&log, test), started_at));
     }
@@ -339,8 +339,8 @@ fn table_logs(
             };
             let trace = Simulation::new(table, &p, opts)?.run()?;
             let path = dir.join(format!("{tag}-{}.mcap", test.replace(' ', "_")));
-            ingest::write(&path, &[to_runlog(trace)?])?;
-            let log = ingest::read(&path, None)?;
+            fmscope_ingest::write(&path, &[to_runlog(trace)?])?;
+            let log = fmscope_ingest::read(&path, None)?;
             Ok(super::run_data_of(&log, test))
         })
         .collect()
@@ -518,7 +518,7 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
     );
     // The added effect's refit is the diagnosis's own (its parameters are in
     // the diagnosis document).
-    let first = fmscope_analysis::diagnose::effect_subsystem(best.effect)?;
+    let first = fmscope_analysis::checking::diagnose::effect_subsystem(best.effect)?;
     let models = [
         fmscope_viewer::ModelInput::new("fitted", model),
         fmscope_viewer::ModelInput::new(format!("with_{}", best.effect), fixed),
@@ -533,8 +533,8 @@ fn record(
     rrd: &Path,
     runs: &[RunData],
     models: &[fmscope_viewer::ModelInput],
-    fits: &[fmscope_analysis::fit::FitResult],
-    d: &fmscope_analysis::diagnose::Diagnosis,
+    fits: &[fmscope_analysis::checking::fit::FitResult],
+    d: &fmscope_analysis::checking::diagnose::Diagnosis,
     first: Option<Subsystem>,
 ) -> anyhow::Result<()> {
     let opts = fmscope_viewer::SceneOptions {

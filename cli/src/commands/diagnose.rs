@@ -1,14 +1,14 @@
 //! `fmscope diagnose --model M.toml LOG... [--json]`: which effect of the
 //! catalogue is the model missing? Each candidate is added, refitted on the
 //! runs the model was fitted on and scored on the others (see
-//! `fmscope_analysis::diagnose`).
+//! `fmscope_analysis::checking::diagnose`).
 
 use std::path::PathBuf;
 
-use fmscope_analysis::diagnose::{
+use fmscope_analysis::checking::diagnose::{
     DiagnoseOptions, Diagnosis, Iterated, Verdict, diagnose, diagnose_iterate,
 };
-use fmscope_analysis::fit::{FitOptions, RunData};
+use fmscope_analysis::checking::fit::{FitOptions, RunData};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{ModelArgs, read_runs};

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::fit::{FitOptions, FitResult, SUBSYSTEMS, Subsystem};
+use fmscope_analysis::checking::fit::{FitOptions, FitResult, SUBSYSTEMS, Subsystem};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{ModelArgs, read_runs};
@@ -53,7 +53,7 @@ pub fn parse_subsystem(s: &str) -> Result<Subsystem, String> {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let mut model = a.model.load()?;
     for effect in &a.add {
-        model = fmscope_analysis::fit::add_effect_for_fit(&model, effect)?;
+        model = fmscope_analysis::checking::fit::add_effect_for_fit(&model, effect)?;
     }
     if model.fit.free.is_empty() {
         anyhow::bail!(
@@ -83,7 +83,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &subsystems,
         &a.add,
         &opts,
-        &mut |_, p: fmscope_analysis::fit::Progress| {
+        &mut |_, p: fmscope_analysis::checking::fit::Progress| {
             bar.set_prefix(p.subsystem.name());
             bar.set_position(p.iteration as u64);
             bar.set_message(format!("cost {:.4e}", p.cost));

@@ -17,7 +17,7 @@ pub struct Args {
     pub json: bool,
 }
 
-fn describe(log: &ingest::RunLog) -> Value {
+fn describe(log: &fmscope_ingest::RunLog) -> Value {
     let t = log.t_s();
     let signals: Vec<Value> = log
         .signals()
@@ -27,7 +27,7 @@ fn describe(log: &ingest::RunLog) -> Value {
             let present = col.iter().filter(|v| v.is_some()).count();
             json!({
                 "name": name,
-                "unit": ingest::unit_of(name),
+                "unit": fmscope_ingest::unit_of(name),
                 "samples": present,
                 "missing": col.len() - present,
             })
@@ -60,8 +60,8 @@ fn describe(log: &ingest::RunLog) -> Value {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let logs = match &args.axis {
-        Some(a) => vec![ingest::read(&args.log, Some(a))?],
-        None => ingest::read_all(&args.log)?,
+        Some(a) => vec![fmscope_ingest::read(&args.log, Some(a))?],
+        None => fmscope_ingest::read_all(&args.log)?,
     };
     let axes: Vec<Value> = logs.iter().map(describe).collect();
     if args.json {

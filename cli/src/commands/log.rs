@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use ingest::live::{EndReason, Logger, LoggerOptions};
+use fmscope_ingest::live::{EndReason, Logger, LoggerOptions};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -47,10 +47,10 @@ pub struct Args {
 /// ends (the channel closes). Viewer errors end the view, not the capture.
 fn live_view(
     url: String,
-    rx: std::sync::mpsc::Receiver<ingest::live::Tapped>,
+    rx: std::sync::mpsc::Receiver<fmscope_ingest::live::Tapped>,
 ) -> std::thread::JoinHandle<anyhow::Result<u64>> {
     std::thread::spawn(move || {
-        use ingest::live::Tapped;
+        use fmscope_ingest::live::Tapped;
         let sink = fmscope_viewer::Sink::Connect(url);
         let mut state: Option<(
             fmscope_viewer::RecordingStream,

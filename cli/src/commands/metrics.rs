@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::frf::{SpecInputs, UutEnvelope};
-use fmscope_analysis::report::{ReportOptions, analyse_run};
+use fmscope_analysis::measures::frf::{SpecInputs, UutEnvelope};
+use fmscope_analysis::measures::report::{ReportOptions, analyse_run};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -52,7 +52,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let mut reports = Vec::new();
     for path in &a.logs {
-        let log = ingest::read(path, a.axis.as_deref())
+        let log = fmscope_ingest::read(path, a.axis.as_deref())
             .with_context(|| format!("reading {}", path.display()))?;
         if a.json {
             // The function the service's `/api/v1/runs/{id}/metrics` calls.

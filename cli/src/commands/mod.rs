@@ -28,11 +28,11 @@ pub use fmscope_glue::{run_data_of, signals_of};
 pub fn read_runs(
     paths: &[PathBuf],
     axis: Option<&str>,
-) -> anyhow::Result<Vec<fmscope_analysis::fit::RunData>> {
+) -> anyhow::Result<Vec<fmscope_analysis::checking::fit::RunData>> {
     paths
         .iter()
         .map(|p| {
-            let log = ingest::read(p, axis).with_context(|| format!("reading {}", p.display()))?;
+            let log = fmscope_ingest::read(p, axis).with_context(|| format!("reading {}", p.display()))?;
             for w in &log.warnings {
                 eprintln!("warning: {}: {w}", p.display());
             }

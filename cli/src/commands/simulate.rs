@@ -86,7 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .expect("clap requires --out without --stream");
     let trace = sim.run()?;
     let log = to_runlog(trace)?;
-    ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
+    fmscope_ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
     eprintln!(
         "wrote {} samples ({:.3} s at {} Hz) to {}",
         n,
@@ -210,9 +210,9 @@ fn gimbal(file: &Path, test: &str, duration_s: Option<f64>, out: &Path) -> anyho
         // The one-axis twin's true position: the run without the coupling.
         let one_axis = twin.column("true_pos").map(<[f64]>::to_vec);
         cols.push(("true_pos_one_axis".into(), one_axis.unwrap_or_default()));
-        logs.push(ingest::RunLog::from_columns(axis, meta, cols)?);
+        logs.push(fmscope_ingest::RunLog::from_columns(axis, meta, cols)?);
     }
-    ingest::write(out, &logs).with_context(|| format!("writing {}", out.display()))?;
+    fmscope_ingest::write(out, &logs).with_context(|| format!("writing {}", out.display()))?;
     eprintln!(
         "wrote 3 axes × {n} samples ({:.3} s at {} Hz) to {}",
         (n - 1) as f64 / models[0].controller.rate_hz,
@@ -238,7 +238,7 @@ fn stream(
     axis: &str,
     out: Option<&Path>,
 ) -> anyhow::Result<()> {
-    use ingest::live::{Pace, Sender, SenderOptions};
+    use fmscope_ingest::live::{Pace, Sender, SenderOptions};
     let names: Vec<String> = sim.signals().iter().map(|s| s.name.to_string()).collect();
     let opts = SenderOptions {
         pace: if realtime {
@@ -264,15 +264,15 @@ fn stream(
     if let Some(out) = out {
         let meta: BTreeMap<String, String> = meta.into_iter().collect();
         let log =
-            ingest::RunLog::from_columns(axis, meta, names.into_iter().zip(columns).collect())?;
-        ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
+            fmscope_ingest::RunLog::from_columns(axis, meta, names.into_iter().zip(columns).collect())?;
+        fmscope_ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
         eprintln!("wrote the same {sent} samples to {}", out.display());
     }
     Ok(())
 }
 
 /// A simulated run as a log table (the log's names and units already).
-pub fn to_runlog(trace: Trace) -> anyhow::Result<ingest::RunLog> {
+pub fn to_runlog(trace: Trace) -> anyhow::Result<fmscope_ingest::RunLog> {
     let (signals, columns, meta) = trace.into_parts();
     let meta: BTreeMap<String, String> = meta.into_iter().collect();
     let axis = meta.get("axis").cloned().unwrap_or_else(|| "inner".into());
@@ -281,12 +281,12 @@ pub fn to_runlog(trace: Trace) -> anyhow::Result<ingest::RunLog> {
         .zip(columns)
         .map(|(s, c)| (s.name.to_string(), c))
         .collect();
-    Ok(ingest::RunLog::from_columns(axis, meta, columns)?)
+    Ok(fmscope_ingest::RunLog::from_columns(axis, meta, columns)?)
 }
 
 /// The demand columns of a log, for `replay FILE`.
 fn read_demand(path: &Path) -> anyhow::Result<SampledDemand> {
-    let log = ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
+    let log = fmscope_ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
     let get = |name: &str| log.column(name).map(<[f64]>::to_vec);
     Ok(SampledDemand {
         t_s: log.t_s().to_vec(),

@@ -200,10 +200,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut axes = std::collections::BTreeSet::new();
     for path in &a.logs {
         let name = path.display().to_string();
-        let log = match ingest::read(path, a.axis.as_deref()) {
+        let log = match fmscope_ingest::read(path, a.axis.as_deref()) {
             Ok(l) => l,
             Err(e) => {
-                let empty = fmscope_analysis::fit::RunData {
+                let empty = fmscope_analysis::checking::fit::RunData {
                     name: name.clone(),
                     test: String::new(),
                     t: Vec::new(),

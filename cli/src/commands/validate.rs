@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 
-use fmscope_analysis::fit::Subsystem;
-use fmscope_analysis::validate::ValidateOptions;
+use fmscope_analysis::checking::fit::Subsystem;
+use fmscope_analysis::checking::validate::ValidateOptions;
 
 use super::{ModelArgs, read_runs};
 

@@ -6,8 +6,8 @@
 
 use std::path::PathBuf;
 
-use fmscope_analysis::fit::Subsystem;
-use fmscope_analysis::frf::SpecInputs;
+use fmscope_analysis::checking::fit::Subsystem;
+use fmscope_analysis::measures::frf::SpecInputs;
 use fmscope_viewer::{Scene, SceneOptions, Tab};
 
 use super::{SinkArgs, default_rrd, model_input, read_runs, record_scene};

@@ -898,7 +898,7 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
         assert_eq!(v["run"]["started_at"], started.as_str());
         ids.push(id);
         // What the analysis says of the same file.
-        let log = ingest::read(f, None).unwrap();
+        let log = fmscope_ingest::read(f, None).unwrap();
         let rd = fmscope_glue::run_data_of(&log, &format!("run{id}"));
         expected.push(
             estimate_stiction(
@@ -913,7 +913,7 @@ fn val_cli_serve_trend_and_page_follow_the_uploaded_runs() {
         let tr = get_json(&a, &s.url("/api/v1/trend?table=fms-2&axis=inner"));
         assert_eq!(tr["runs"].as_array().unwrap().len(), k + 1, "{tr}");
     }
-    let axis = ingest::read(&files[0], None).unwrap().axis;
+    let axis = fmscope_ingest::read(&files[0], None).unwrap().axis;
     assert_eq!(axis, "inner");
     let want =
         fmscope_analysis::trend::trend("fms-2", "inner", &expected, &Default::default()).unwrap();

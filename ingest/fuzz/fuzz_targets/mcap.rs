@@ -1,4 +1,4 @@
 #![no_main]
-//! Fuzz target: see `ingest::fuzzing::mcap` for what must hold.
+//! Fuzz target: see `fmscope_ingest::fuzzing::mcap` for what must hold.
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| ingest::fuzzing::mcap(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| fmscope_ingest::fuzzing::mcap(data));

@@ -1,9 +1,9 @@
 #![no_main]
-//! Fuzz target: see `ingest::fuzzing::parquet` for what must hold.
+//! Fuzz target: see `fmscope_ingest::fuzzing::parquet` for what must hold.
 //!
 //! polars-parquet 0.55.2 panics on some malformed footers (an `expect` in
 //! its thrift decoder, `file_metadata_thrift.rs:350`, found by this target).
-//! `ingest::parquet` contains such a panic with `catch_unwind` and returns
+//! `fmscope_ingest::parquet` contains such a panic with `catch_unwind` and returns
 //! `IngestError::Parquet`. libFuzzer's panic hook aborts before an unwind can
 //! reach that guard, so this target installs a quiet hook instead; a panic
 //! that escapes `ingest` still aborts the run (`fuzz_target!` catches the
@@ -13,5 +13,5 @@ static QUIET_HOOK: std::sync::Once = std::sync::Once::new();
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     QUIET_HOOK.call_once(|| std::panic::set_hook(Box::new(|_| {})));
-    ingest::fuzzing::parquet(data)
+    fmscope_ingest::fuzzing::parquet(data)
 });

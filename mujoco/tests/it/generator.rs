@@ -4,7 +4,7 @@
 //! whole load-side matrix over the whole catalogue is
 //! `examples/confusion_mujoco`, about an hour, documented in the README).
 
-use fmscope_analysis::diagnose::{Diagnosis, diagnose};
+use fmscope_analysis::checking::diagnose::{Diagnosis, diagnose};
 use fmscope_plant::{Model, Procedure, RunOptions, Trace};
 use fmscope_tests::{HiddenCase, hidden_cases, hidden_effects_case_with, outcome};
 

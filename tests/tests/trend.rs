@@ -27,7 +27,7 @@ fn opts() -> TrendOptions {
     }
 }
 
-fn inputs(year: &[YearRun]) -> Vec<(fmscope_analysis::fit::RunData, String)> {
+fn inputs(year: &[YearRun]) -> Vec<(fmscope_analysis::checking::fit::RunData, String)> {
     year.iter()
         .map(|r| (r.data.clone(), r.started_at.clone()))
         .collect()
@@ -271,7 +271,7 @@ fn val_indep_kano_stiction_estimate_rank_correlates() {
     let reference = fmscope_tests::indep::indep_model(&axis, 1);
     let levels = [0.0, 0.005, 0.01, 0.015, 0.02, 0.025, 0.03, 0.04];
     let runs_of = |test: &str, levels: &[f64]| -> Vec<RunEstimate> {
-        let inputs: Vec<(fmscope_analysis::fit::RunData, String)> = levels
+        let inputs: Vec<(fmscope_analysis::checking::fit::RunData, String)> = levels
             .iter()
             .enumerate()
             .map(|(k, &s)| {

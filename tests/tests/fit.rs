@@ -1,7 +1,7 @@
 //! Issue 5: the model fitted subsystem by subsystem to logs of the
 //! simulated axis comes back to the parameters that made the logs.
 
-use fmscope_analysis::fit::{RunData, Subsystem, predict};
+use fmscope_analysis::checking::fit::{RunData, Subsystem, predict};
 use fmscope_plant::FreeParam;
 use fmscope_tests::*;
 
@@ -163,8 +163,8 @@ fn fit_skips_runs_without_the_signals_and_names_them() {
 /// only ~88 % for the valve.
 #[test]
 fn val_fit_validates_at_95_percent_on_held_out_runs() {
-    use fmscope_analysis::model_check::check_model;
-    use fmscope_analysis::validate::ValidateOptions;
+    use fmscope_analysis::checking::model_check::check_model;
+    use fmscope_analysis::checking::validate::ValidateOptions;
     let truth = model("pressure_rate", &["orifice_nonlinearity"]);
     let fit_runs: Vec<_> = [
         ("step 1", 1.5),
@@ -236,8 +236,8 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 /// (`val_indep_valve_regimes_locate_the_stictions_and_not_the_controls`).
 #[test]
 fn val_validation_locates_a_missing_valve_stiction() {
-    use fmscope_analysis::model_check::{ModelCheck, check_model};
-    use fmscope_analysis::validate::ValidateOptions;
+    use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
+    use fmscope_analysis::checking::validate::ValidateOptions;
     let check = |effects: &[&str]| -> ModelCheck {
         let (m, runs) = valve_regime_case(effects);
         check_model(
@@ -452,7 +452,7 @@ fn val_compensator_pressure_law_from_inner_loop_tests_alone() {
 ///   1350×), the reason a fit on it stopped wherever it started.
 #[test]
 fn val_the_stick_slip_cost_is_a_bowl_around_the_tables_levels() {
-    use fmscope_analysis::fit::{Shooting, subsystem_cost_restarted};
+    use fmscope_analysis::checking::fit::{Shooting, subsystem_cost_restarted};
     let path = "effects.valve_stiction.static_frac";
     let (truth, fit_runs) = sticky_valve_fit_runs();
     let cost = |k: i32, s: Shooting| {
@@ -491,7 +491,7 @@ fn val_the_stick_slip_cost_is_a_bowl_around_the_tables_levels() {
 /// stiction levels not free it changes nothing.
 #[test]
 fn val_stiction_levels_are_polished_onto_the_standard_needle() {
-    use fmscope_analysis::fit::{polish_stiction_levels, subsystem_cost};
+    use fmscope_analysis::checking::fit::{polish_stiction_levels, subsystem_cost};
     let (ls, lc) = (
         "effects.valve_stiction.static_frac",
         "effects.valve_stiction.coulomb_frac",
@@ -533,7 +533,7 @@ fn val_stiction_levels_are_polished_onto_the_standard_needle() {
 /// is an invalid model and the column goes on alone to the probe down.
 #[test]
 fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
-    use fmscope_analysis::fit::{
+    use fmscope_analysis::checking::fit::{
         FitOptions, Shooting, fit_subsystem, least_squares, subsystem_residual,
     };
     let (truth, fit_runs) = sticky_valve_fit_runs();
@@ -610,7 +610,7 @@ fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
 /// and dropped against each other's costs.
 #[test]
 fn inv_scan_least_is_the_serial_scan() {
-    use fmscope_analysis::fit::{Shooting, scan_least, subsystem_cost_restarted};
+    use fmscope_analysis::checking::fit::{Shooting, scan_least, subsystem_cost_restarted};
     let ls = "effects.valve_stiction.static_frac";
     let (truth, fit_runs) = sticky_valve_fit_runs();
     let mut points: Vec<Option<_>> = [0.9, 0.99, 1.003, 1.0, 0.999, 1.0, 1.2]

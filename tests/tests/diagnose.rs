@@ -11,7 +11,7 @@
 //! The confusion matrix over the whole suite:
 //! `cargo run --release -p fmscope-tests --example confusion`.
 
-use fmscope_analysis::diagnose::{DiagnoseOptions, Verdict, diagnose};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, Verdict, diagnose};
 use fmscope_tests::*;
 
 /// Every case of `hidden`: it ranks first, counts, and halves the error.
@@ -256,7 +256,7 @@ fn val_power_law_leak_is_diagnosed_in_its_form_with_its_exponent() {
 /// generator's stiction cases are the checks it did not see.
 #[test]
 fn val_two_hidden_effects_are_found_by_iterating() {
-    use fmscope_analysis::diagnose::{DiagnoseOptions, diagnose_iterate};
+    use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose_iterate};
     let truth = two_hidden_effects_truth();
     let (m, fit_runs, held) = hidden_effects_case(&truth, &["valve_stiction", "load_friction"]);
     let it = diagnose_iterate(

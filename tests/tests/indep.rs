@@ -9,9 +9,9 @@
 //! The diagnosis on it: `cargo run --release -p fmscope-tests --example
 //! confusion_indep`.
 
-use fmscope_analysis::diagnose::effect_subsystem;
-use fmscope_analysis::fit::RunData;
-use fmscope_analysis::model_check::{ModelCheck, check_model};
+use fmscope_analysis::checking::diagnose::effect_subsystem;
+use fmscope_analysis::checking::fit::RunData;
+use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
 use fmscope_indep::{Axis, Effect, RunOptions, simulate};
 use fmscope_plant::{DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, Model};
 use fmscope_tests::indep::*;
@@ -285,7 +285,7 @@ fn inv_indep_noise_is_coloured_and_quantised() {
     // fmscope's white-noise estimate from second differences reads the
     // coloured noise low (it assumes a flat spectrum): printed for the
     // diagnosis' noise floors.
-    let sd = fmscope_analysis::diagnose::noise_variance(&r.signals["dp"]).sqrt();
+    let sd = fmscope_analysis::checking::diagnose::noise_variance(&r.signals["dp"]).sqrt();
     eprintln!(
         "dp noise σ {:.3} bar, fmscope's second-difference estimate {sd:.3} bar",
         s.dp_noise_pa / 1e5
@@ -402,7 +402,7 @@ fn bad_indep_input_is_refused_by_name() {
 
 /// The refit's flow gain and bulk modulus within issue 10's 5 % of the
 /// generator's.
-fn assert_valve_within_5_pct(case: &IndepCase, top: &fmscope_analysis::diagnose::Ranked) {
+fn assert_valve_within_5_pct(case: &IndepCase, top: &fmscope_analysis::checking::diagnose::Ranked) {
     let fitted = top.model.as_ref().expect("the fitted model");
     let nominal = indep_model(&case.axis, case.seed);
     for path in ["valve.rated_flow_lpm", "actuator.bulk_modulus_pa"] {
@@ -423,12 +423,12 @@ fn assert_valve_within_5_pct(case: &IndepCase, top: &fmscope_analysis::diagnose:
 /// generator's (issue 10's two bars).
 fn assert_stiction_fitted_to_its_own_model(
     case: &IndepCase,
-    d: &fmscope_analysis::diagnose::Diagnosis,
+    d: &fmscope_analysis::checking::diagnose::Diagnosis,
     held: &[RunData],
     form: &str,
 ) {
-    use fmscope_analysis::diagnose::{Verdict, held_out_error};
-    use fmscope_analysis::fit::Subsystem;
+    use fmscope_analysis::checking::diagnose::{Verdict, held_out_error};
+    use fmscope_analysis::checking::fit::Subsystem;
     assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
     let top = &d.ranking[0];
     assert_eq!(top.effect, "valve_stiction", "{}", d.reason);
@@ -478,9 +478,9 @@ fn val_indep_kano_stiction_is_fitted_in_its_form_down_to_its_own_model() {
 /// case `seed`, the engineer's baseline (fitted without the effect).
 fn indep_regimes(
     seed: u64,
-    sub: fmscope_analysis::fit::Subsystem,
-) -> (IndepCase, Vec<fmscope_analysis::model_check::PooledRegime>) {
-    use fmscope_analysis::validate::ValidateOptions;
+    sub: fmscope_analysis::checking::fit::Subsystem,
+) -> (IndepCase, Vec<fmscope_analysis::checking::model_check::PooledRegime>) {
+    use fmscope_analysis::checking::validate::ValidateOptions;
     let case = indep_cases()
         .into_iter()
         .find(|c| c.seed == seed)
@@ -529,8 +529,8 @@ fn indep_regimes(
 /// led the Choudhury case (+0.19) and even the control (+0.55).
 #[test]
 fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
-    use fmscope_analysis::fit::Subsystem;
-    use fmscope_analysis::validate::{COMMAND_REVERSAL, NULL_REGION};
+    use fmscope_analysis::checking::fit::Subsystem;
+    use fmscope_analysis::checking::validate::{COMMAND_REVERSAL, NULL_REGION};
     for seed in [103, 104, 105, 106, 121, 122] {
         let (case, regimes) = indep_regimes(seed, Subsystem::Valve);
         let top = &regimes[0];
@@ -573,8 +573,8 @@ fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
 /// +0.062 lead).
 #[test]
 fn val_indep_load_regimes_locate_the_frictions_and_not_the_controls() {
-    use fmscope_analysis::fit::Subsystem;
-    use fmscope_analysis::validate::{HIGH_SPEED, OTHER};
+    use fmscope_analysis::checking::fit::Subsystem;
+    use fmscope_analysis::checking::validate::{HIGH_SPEED, OTHER};
     for seed in [107, 108, 109, 110, 121, 122] {
         let (case, regimes) = indep_regimes(seed, Subsystem::Load);
         let top = &regimes[0];
@@ -602,7 +602,7 @@ fn val_indep_load_regimes_locate_the_frictions_and_not_the_controls() {
 /// modulus come back within the issue's 5 % of the generator's.
 #[test]
 fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
-    use fmscope_analysis::diagnose::Verdict;
+    use fmscope_analysis::checking::diagnose::Verdict;
     let case = indep_cases()
         .into_iter()
         .find(|c| c.seed == 111)
@@ -664,7 +664,7 @@ fn val_indep_frozen_choudhury_valve_is_fitted_in_its_form_with_every_run() {
 /// the run out and leaves no other out. Nothing was tuned on this case.
 #[test]
 fn val_indep_run_of_a_seized_valve_is_left_out_and_stiction_found_without_it() {
-    use fmscope_analysis::diagnose::Verdict;
+    use fmscope_analysis::checking::diagnose::Verdict;
     let cases = indep_cases();
     let kano = cases
         .iter()
@@ -688,7 +688,7 @@ fn val_indep_run_of_a_seized_valve_is_left_out_and_stiction_found_without_it() {
     let held = indep_logs(kano, &DIAGNOSIS_HELD_SET);
     let m = indep_baseline(kano, &fit_runs);
     // Two rounds of `--iterate`: the first is the diagnosis itself.
-    let it = fmscope_analysis::diagnose::diagnose_iterate(
+    let it = fmscope_analysis::checking::diagnose::diagnose_iterate(
         &m,
         &fit_runs,
         &held,
@@ -757,7 +757,7 @@ fn val_indep_run_of_a_seized_valve_is_left_out_and_stiction_found_without_it() {
 /// (0.0054 and 0.0062, `confusion_indep lugre_spool_stiction nothing`).
 #[test]
 fn val_indep_lugre_spool_stiction_is_valve_stiction() {
-    use fmscope_analysis::diagnose::Verdict;
+    use fmscope_analysis::checking::diagnose::Verdict;
     let case = indep_cases()
         .into_iter()
         .find(|c| c.form == "lugre_spool_stiction")

@@ -20,7 +20,7 @@ fn deps_of_kind(all: bool) -> BTreeMap<String, Vec<String>> {
             "--no-deps",
             "--offline",
         ])
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
         .output()
         .expect("cargo metadata");
     assert!(
@@ -49,7 +49,7 @@ fn deps_of_kind(all: bool) -> BTreeMap<String, Vec<String>> {
 #[test]
 fn inv_dependencies_point_down() {
     let deps = workspace_deps();
-    let forbidden: [(&str, &[&str]); 3] = [
+    let forbidden: [(&str, &[&str]); 4] = [
         (
             "fmscope-plant",
             &[
@@ -63,13 +63,34 @@ fn inv_dependencies_point_down() {
                 "pyo3",
             ],
         ),
+        // The formats know nothing of the physics: a log is signals and
+        // metadata, whatever made it.
         (
             "fmscope-ingest",
-            &["fmscope-analysis", "fmscope-viewer", "rerun", "pyo3"],
+            &[
+                "fmscope-plant",
+                "fmscope-analysis",
+                "fmscope-viewer",
+                "rerun",
+                "pyo3",
+            ],
         ),
+        // The numerics take vectors, not tables: polars stays in ingest
+        // and the leaves.
         (
             "fmscope-analysis",
-            &["fmscope-ingest", "fmscope-viewer", "rerun", "tokio", "pyo3"],
+            &[
+                "fmscope-ingest",
+                "fmscope-viewer",
+                "polars",
+                "rerun",
+                "tokio",
+                "pyo3",
+            ],
+        ),
+        (
+            "fmscope-viewer",
+            &["fmscope-glue", "fmscope-service", "fmscope-cli", "fmscope-ingest"],
         ),
     ];
     for (krate, banned) in forbidden {
@@ -301,7 +322,7 @@ fn features_of(args: &[&str]) -> BTreeMap<String, String> {
     let out = Command::new(env!("CARGO"))
         .args(["tree", "--offline", "--prefix", "none", "-f", "{p}|{f}"])
         .args(args)
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
         .output()
         .expect("cargo tree");
     assert!(
@@ -348,4 +369,29 @@ fn inv_the_binding_builds_with_the_workspace_features() {
         differ.is_empty(),
         "fmscope-py alone resolves other features than the workspace (maturin would recompile them): add the workspace's features to python/Cargo.toml: {differ:#?}"
     );
+}
+
+/// Argument parsing and HTTP are the leaves' business: no crate below the
+/// CLI, the service and the binding depends on clap or axum (or on tokio,
+/// which would bring a runtime into the libraries).
+#[test]
+fn inv_nothing_below_the_leaves_parses_arguments_or_serves_http() {
+    let leaves = ["fmscope-cli", "fmscope-service", "fmscope-py"];
+    let deps = workspace_deps();
+    assert!(
+        deps.keys().filter(|k| !leaves.contains(&k.as_str())).count() >= 8,
+        "the workspace's libraries are not all seen: {:?}",
+        deps.keys().collect::<Vec<_>>()
+    );
+    for (krate, d) in &deps {
+        if leaves.contains(&krate.as_str()) {
+            continue;
+        }
+        for b in ["clap", "axum", "tokio"] {
+            assert!(
+                !d.iter().any(|x| x == b),
+                "{krate} depends on {b}: only the leaves ({leaves:?}) may"
+            );
+        }
+    }
 }

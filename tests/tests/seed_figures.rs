@@ -13,13 +13,13 @@ fn stick_slip(m: &Model) -> (f64, usize, f64) {
     let tr = run(m, "sine 1 0.25", 5.0);
     let t = col(&tr, "t");
     let from = t.partition_point(|&x| x < 1.0);
-    let s = fmscope_analysis::stiction::dwell_stiction(
+    let s = fmscope_analysis::measures::stiction::dwell_stiction(
         &t[from..],
         &col(&tr, "demand_pos")[from..],
         &col(&tr, "pos")[from..],
         1.0,
         0.25,
-        &fmscope_analysis::stiction::StictionOptions::default(),
+        &fmscope_analysis::measures::stiction::StictionOptions::default(),
     )
     .expect("stiction signatures");
     let v = s
@@ -98,7 +98,7 @@ fn val_seed_fig03_04_inner_loop_coherence_low_at_0v1_high_at_0v3() {
     );
     let coh = |amp: &str| {
         let tr = run(&m, &format!("inner-stiction 2 {amp}"), 8.0);
-        fmscope_analysis::stiction::coherence_at(col(&tr, "dp_demand"), col(&tr, "dp"), FS, 2.0)
+        fmscope_analysis::measures::stiction::coherence_at(col(&tr, "dp_demand"), col(&tr, "dp"), FS, 2.0)
             .expect("coherence")
     };
     let (low, high) = (coh("0.1"), coh("0.3"));
@@ -226,7 +226,7 @@ fn val_seed_fig11_orifice_makes_response_amplitude_dependent() {
         let tr = run(m, &format!("sine 8 {amp}"), 1.5);
         let t = col(&tr, "t");
         let i = t.partition_point(|&x| x < 0.5);
-        let p = fmscope_analysis::sine::dwell_response(
+        let p = fmscope_analysis::measures::sine::dwell_response(
             &t[i..],
             &col(&tr, "demand_pos")[i..],
             &col(&tr, "pos")[i..],
@@ -259,8 +259,8 @@ fn val_seed_fig11_orifice_makes_response_amplitude_dependent() {
 /// rate resampled at 450 Hz as the seed does.
 #[test]
 fn val_seed_eq2_bandwidth_falls_with_amplitude_when_acceleration_limited() {
-    use fmscope_analysis::frf::{bandwidth_hz, eq2_max_bandwidth_hz};
-    use fmscope_analysis::rate::peak_rate_and_acc;
+    use fmscope_analysis::measures::frf::{bandwidth_hz, eq2_max_bandwidth_hz};
+    use fmscope_analysis::measures::rate::peak_rate_and_acc;
     let mut m = model("pressure_rate", &["orifice_nonlinearity"]);
     m.limiter.acc_limit_deg_s2 = 20_000.0;
     let step = run(&m, "step 90", 1.5);
@@ -279,7 +279,7 @@ fn val_seed_eq2_bandwidth_falls_with_amplitude_when_acceleration_limited() {
                 let tr = run(&m, &format!("sine {f} {amp}"), settle + 8.0 / f);
                 let t = col(&tr, "t");
                 let i = t.partition_point(|&x| x < settle);
-                fmscope_analysis::sine::dwell_response(
+                fmscope_analysis::measures::sine::dwell_response(
                     &t[i..],
                     &col(&tr, "demand_pos")[i..],
                     &col(&tr, "pos")[i..],

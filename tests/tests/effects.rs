@@ -98,7 +98,7 @@ fn val_pressure_sensor_lag_phase_is_first_order() {
     let tr = run(&m, "sine 20 2", 1.0);
     let t = col(&tr, "t");
     let i = t.partition_point(|&x| x < 0.5);
-    let p = fmscope_analysis::sine::dwell_response(
+    let p = fmscope_analysis::measures::sine::dwell_response(
         &t[i..],
         &col(&tr, "true_dp")[i..],
         &col(&tr, "dp")[i..],

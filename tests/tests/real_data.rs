@@ -8,7 +8,7 @@
 //! friction, against the published parameters and forward-simulation
 //! errors.
 
-use fmscope_analysis::fit::{FitOptions, Subsystem, least_squares};
+use fmscope_analysis::checking::fit::{FitOptions, Subsystem, least_squares};
 use fmscope_plant::{FreeParam, Model, Procedure, RunOptions, Simulation};
 use nalgebra::{DMatrix, DVector};
 
@@ -187,8 +187,8 @@ fn val_hydraulic_actuator_valve_to_pressure_against_arx() {
 mod emps {
     use std::sync::OnceLock;
 
-    use fmscope_analysis::diagnose::{Diagnosis, Verdict, add_and_fit};
-    use fmscope_analysis::fit::{FitOptions, FitResult, RunData, Subsystem, fit_subsystem};
+    use fmscope_analysis::checking::diagnose::{Diagnosis, Verdict, add_and_fit};
+    use fmscope_analysis::checking::fit::{FitOptions, FitResult, RunData, Subsystem, fit_subsystem};
     use fmscope_plant::{Effect, FreeParam, Model};
     use fmscope_tests::diagnose_all;
     use fmscope_tests::emps::{

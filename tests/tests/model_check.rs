@@ -2,9 +2,9 @@
 //! that the viewer draws from: at the set's axis speed, the same
 //! validations, and traces whose residual is the one validated.
 
-use fmscope_analysis::fit::Subsystem;
-use fmscope_analysis::model_check::{axis_speed_deg_s, check_model, check_run, check_run_at_speed};
-use fmscope_analysis::validate::ValidateOptions;
+use fmscope_analysis::checking::fit::Subsystem;
+use fmscope_analysis::checking::model_check::{axis_speed_deg_s, check_model, check_run, check_run_at_speed};
+use fmscope_analysis::checking::validate::ValidateOptions;
 
 #[test]
 fn regress_check_run_gives_check_model_its_validations_and_the_traces() {
