@@ -6,30 +6,30 @@ use fmscope_analysis::checking::diagnose::{Diagnosis, Verdict};
 use fmscope_analysis::checking::fit::{FitResult, RunData};
 use fmscope_analysis::metric::Metric;
 
-use crate::scene::{Measured, ModelInput, SubsystemScene, fmt_metric};
+use crate::scene::{Measured, ModelSummary, SubsystemScene, fmt_metric};
 
 /// The models side by side: label, structure, effects, fitted on.
-pub fn models(models: &[ModelInput], labels: &[String]) -> String {
+pub fn models(models: &[ModelSummary]) -> String {
     let mut s = String::from("# Models\n\n");
     if models.is_empty() {
         s.push_str("No model given: the recording shows the measured signals and the seed's measures only (add `--model M.toml`).\n");
         return s;
     }
     s.push_str("| label | structure | effects | fitted on |\n|---|---|---|---|\n");
-    for (m, l) in models.iter().zip(labels) {
-        let effects: Vec<&str> = m.model.effects.iter().map(|e| e.name()).collect();
+    for m in models {
         s.push_str(&format!(
-            "| {l} | {} | {} | {} |\n",
-            m.model.controller.structure.name(),
-            if effects.is_empty() {
+            "| {} | {} | {} | {} |\n",
+            m.label,
+            m.structure,
+            if m.effects.is_empty() {
                 "none".to_string()
             } else {
-                effects.join(", ")
+                m.effects.join(", ")
             },
-            if m.model.fit.fitted_on.is_empty() {
+            if m.fitted_on.is_empty() {
                 "(not recorded)".to_string()
             } else {
-                m.model.fit.fitted_on.join(", ")
+                m.fitted_on.join(", ")
             }
         ));
     }

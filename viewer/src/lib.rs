@@ -46,6 +46,7 @@ mod error;
 mod layout;
 mod measures;
 mod paths;
+mod record;
 mod scene;
 mod sink;
 pub mod stream;
@@ -55,7 +56,8 @@ pub use error::{Result, ViewerError};
 pub use paths::entity_key;
 pub use rerun::RecordingStream;
 pub use scene::{
-    Documents, Measured, ModelInput, ModelTrace, OutputScene, RunScene, Scene, SceneOptions,
+    Documents, Measured, ModelInput, ModelSummary, ModelTrace, OutputScene, RunScene, Scene,
+    SceneOptions,
     SubsystemScene, Tab,
 };
 pub use sink::{DEFAULT_URL, Sink, finish, normalise_url, open, probe};

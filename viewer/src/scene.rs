@@ -6,13 +6,9 @@ use fmscope_analysis::measures::frf::SpecInputs;
 use fmscope_analysis::metric::Metric;
 use fmscope_analysis::checking::model_check::{axis_speed_deg_s, check_run_at_speed};
 use fmscope_analysis::measures::report::{ReportOptions, RunReport, RunSignals, analyse_run};
-use fmscope_analysis::checking::validate::{OTHER, REGIMES, SubsystemValidation, ValidateOptions};
+use fmscope_analysis::checking::validate::{SubsystemValidation, ValidateOptions};
 use fmscope_plant::Model;
-use rerun::{RecordingStream, TextDocument, TextLog, TimeColumn};
 
-use crate::TIMELINE;
-use crate::columns::{self, Style};
-use crate::error::Result;
 use crate::paths;
 
 /// A model to compare with the runs, under the label the recording shows.
@@ -153,14 +149,36 @@ pub struct Documents {
     pub diagnosis: Option<String>,
 }
 
+/// What the recording says of a model: its label, controller structure,
+/// effects and the runs it was fitted on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelSummary {
+    pub label: String,
+    pub structure: String,
+    pub effects: Vec<String>,
+    pub fitted_on: Vec<String>,
+}
+
+impl ModelSummary {
+    pub fn of(label: &str, model: &Model) -> Self {
+        ModelSummary {
+            label: label.to_string(),
+            structure: model.controller.structure.name().to_string(),
+            effects: model.effects.iter().map(|e| e.name().to_string()).collect(),
+            fitted_on: model.fit.fitted_on.clone(),
+        }
+    }
+}
+
 /// Everything a recording shows.
 #[derive(Debug, Clone)]
 pub struct Scene<'a> {
     pub runs: Vec<RunScene<'a>>,
     /// Model labels, in the order given (made unique).
     pub models: Vec<String>,
-    /// Each model's effects and the runs it was fitted on (markdown).
-    pub models_doc: String,
+    /// Each model's structure, effects and the runs it was fitted on, by
+    /// label, in the order of `models`.
+    pub model_summaries: Vec<ModelSummary>,
     pub documents: Documents,
     /// Peak acceleration Amax over all runs [deg/s²] and the run it came
     /// from, for the Eq. 2 limit of runs without their own peak-rate step.
@@ -357,11 +375,15 @@ impl<'a> Scene<'a> {
                     .map(|a| (a, r.data.name.clone()))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0));
-        let models_doc = crate::docs::models(models, &labels);
+        let model_summaries = models
+            .iter()
+            .zip(&labels)
+            .map(|(m, l)| ModelSummary::of(l, &m.model))
+            .collect();
         Scene {
             runs: scenes,
             models: labels,
-            models_doc,
+            model_summaries,
             documents: Documents::default(),
             peak_acc,
             options: opts.clone(),
@@ -373,275 +395,6 @@ impl<'a> Scene<'a> {
     pub fn with_documents(mut self, documents: Documents) -> Self {
         self.documents = documents;
         self
-    }
-
-    /// The layout: a tab per subsystem (demand; measurement and models
-    /// overlaid; residuals; the failure lane; the fit per model), the
-    /// measured signals, the seed's measures and the documents.
-    pub fn blueprint(&self) -> rerun::blueprint::Blueprint {
-        crate::layout::blueprint(self)
-    }
-
-    /// Writes the scene to `rec`: time series in columns, documents and
-    /// the frequency response statically.
-    pub fn record(&self, rec: &RecordingStream) -> Result<()> {
-        self.record_static(rec)?;
-        for r in &self.runs {
-            self.record_series(rec, r, 0, r.data.t.len())?;
-        }
-        Ok(())
-    }
-
-    /// Everything that does not move with time: documents, styles, the
-    /// measures and the frequency response, the failure lanes and events.
-    pub fn record_static(&self, rec: &RecordingStream) -> Result<()> {
-        rec.log_static(
-            "documents/models",
-            &TextDocument::from_markdown(self.models_doc.clone()),
-        )?;
-        if let Some(f) = &self.documents.fit {
-            rec.log_static("documents/fit", &TextDocument::from_markdown(f.clone()))?;
-        }
-        if let Some(d) = &self.documents.diagnosis {
-            rec.log_static(
-                "documents/diagnosis",
-                &TextDocument::from_markdown(d.clone()),
-            )?;
-        }
-        if !self.warnings.is_empty() {
-            let md = format!(
-                "# What this recording cannot show\n\n{}\n",
-                self.warnings
-                    .iter()
-                    .map(|w| format!("- {w}"))
-                    .collect::<Vec<_>>()
-                    .join("\n")
-            );
-            rec.log_static("documents/warnings", &TextDocument::from_markdown(md))?;
-        }
-        for r in &self.runs {
-            self.record_run_static(rec, r)?;
-        }
-        Ok(())
-    }
-
-    fn record_run_static(&self, rec: &RecordingStream, r: &RunScene) -> Result<()> {
-        let k = &r.key;
-        for name in r.data.signals.keys() {
-            columns::style(rec, &paths::signal(k, name), signal_style(name))?;
-        }
-        if !r.missing_signals.is_empty() {
-            let md = format!(
-                "**{}** has no {}: the views that draw them are empty.",
-                r.data.name,
-                r.missing_signals
-                    .iter()
-                    .map(|s| format!("`{s}`"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
-            rec.log_static(
-                format!("{}/signals/missing", paths::run_root(k)),
-                &TextDocument::from_markdown(md),
-            )?;
-        }
-        for ss in &r.subsystems {
-            let sub = ss.sub.name();
-            for o in &ss.outputs {
-                let base = paths::output(k, sub, o.signal);
-                if let Measured::Derived(_) = o.measured {
-                    columns::style(
-                        rec,
-                        &format!("{base}/measured"),
-                        Style {
-                            width: 1.5,
-                            ..Style::line("measured", MEASURED)
-                        },
-                    )?;
-                }
-                let names: Vec<String> = o.models.iter().map(|m| m.label.clone()).collect();
-                let resid: Vec<String> = names.iter().map(|l| format!("{l} residual")).collect();
-                fn styles<'n>(o: &OutputScene, names: &'n [String]) -> Vec<Style<'n>> {
-                    o.models
-                        .iter()
-                        .zip(names)
-                        .map(|(m, n)| Style::line(n, model_color(m.model_index)))
-                        .collect()
-                }
-                columns::style_many(rec, &format!("{base}/model"), &styles(o, &names))?;
-                columns::style_many(rec, &format!("{base}/residual"), &styles(o, &resid))?;
-            }
-            self.record_failures(rec, r, ss)?;
-            rec.log_static(
-                format!("{}/summary", paths::subsystem(k, sub)),
-                &TextDocument::from_markdown(crate::docs::subsystem_summary(r.data, ss)),
-            )?;
-        }
-        if let Some(rep) = &r.report {
-            crate::measures::record(rec, self, r, rep)?;
-        }
-        Ok(())
-    }
-
-    /// The residual band, the failure lanes and a log line per interval.
-    fn record_failures(
-        &self,
-        rec: &RecordingStream,
-        r: &RunScene,
-        ss: &SubsystemScene,
-    ) -> Result<()> {
-        let t = &r.data.t;
-        let (t0, t1) = (t[0], t[t.len() - 1]);
-        let sub = ss.sub.name();
-        let mut lane = 0usize;
-        let mut events: Vec<(f64, String, bool)> = Vec::new();
-        for o in &ss.outputs {
-            let base = paths::output(&r.key, sub, o.signal);
-            for m in &o.models {
-                let Ok(v) = &m.validation else { continue };
-                let c = dim(model_color(m.model_index));
-                let band = format!("{base}/band/{}", m.label);
-                let h = v.band_half_width;
-                rec.log_static(
-                    band.as_str(),
-                    &rerun::SeriesLines::new()
-                        .with_names([format!("{} +band", m.label), format!("{} −band", m.label)])
-                        .with_colors([c, c])
-                        .with_widths([0.75, 0.75]),
-                )?;
-                rec.send_columns(
-                    band.as_str(),
-                    [TimeColumn::new_duration_secs(TIMELINE, [t0, t1])],
-                    rerun::Scalars::new([h, -h, h, -h]).columns([2usize, 2])?,
-                )?;
-                for regime in REGIMES.iter().chain([&OTHER]) {
-                    let Some(share) = v.worst_regimes.iter().find(|s| s.regime == *regime) else {
-                        continue;
-                    };
-                    if share.intervals.is_empty() {
-                        continue;
-                    }
-                    let level = lane as f64;
-                    lane += 1;
-                    let entity = format!(
-                        "{}/failing/{}/{}/{}",
-                        paths::subsystem(&r.key, sub),
-                        m.label,
-                        o.signal,
-                        regime
-                    );
-                    columns::style(
-                        rec,
-                        &entity,
-                        Style {
-                            name: &format!("{} · {} · {}", m.label, o.signal, regime),
-                            color: model_color(m.model_index),
-                            width: 2.0,
-                            step: true,
-                        },
-                    )?;
-                    let mut ts = vec![t0];
-                    let mut vs = vec![level];
-                    for iv in &share.intervals {
-                        ts.extend([iv[0], iv[1]]);
-                        vs.extend([level + LANE_HIGH, level]);
-                        events.push((
-                            iv[0],
-                            format!(
-                                "{}: {} out of band {:.4}–{:.4} s ({}; band ±{:.4})",
-                                m.label, o.signal, iv[0], iv[1], regime, h
-                            ),
-                            true,
-                        ));
-                    }
-                    ts.push(t1);
-                    vs.push(level);
-                    columns::send(rec, &entity, &ts, &vs)?;
-                }
-            }
-        }
-        if events.is_empty() {
-            let why = if ss.outputs.is_empty() {
-                "nothing simulated".to_string()
-            } else {
-                "no model leaves its residual band anywhere on this run".to_string()
-            };
-            events.push((t0, why, false));
-        }
-        events.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let entity = format!("{}/events", paths::subsystem(&r.key, sub));
-        for chunk in events.chunks(columns::SLICE_ROWS) {
-            rec.send_columns(
-                entity.as_str(),
-                [TimeColumn::new_duration_secs(
-                    TIMELINE,
-                    chunk.iter().map(|e| e.0),
-                )],
-                TextLog::update_fields()
-                    .with_many_text(chunk.iter().map(|e| e.1.clone()))
-                    .with_many_level(chunk.iter().map(|e| {
-                        if e.2 {
-                            rerun::TextLogLevel::WARN
-                        } else {
-                            rerun::TextLogLevel::INFO
-                        }
-                    }))
-                    .columns_of_unit_batches()?,
-            )?;
-        }
-        Ok(())
-    }
-
-    /// The time series of run `r` over samples `from..to`: its signals,
-    /// each model's simulation and residual. [`Self::record`] sends all of
-    /// them; a replay sends them slice by slice at the recorded pace.
-    pub fn record_series(
-        &self,
-        rec: &RecordingStream,
-        r: &RunScene,
-        from: usize,
-        to: usize,
-    ) -> Result<()> {
-        let t = &r.data.t[from..to];
-        for (name, col) in &r.data.signals {
-            columns::send(rec, &paths::signal(&r.key, name), t, &col[from..to])?;
-        }
-        for ss in &r.subsystems {
-            for o in &ss.outputs {
-                let base = paths::output(&r.key, ss.sub.name(), o.signal);
-                if let Measured::Derived(m) = &o.measured {
-                    columns::send(rec, &format!("{base}/measured"), t, &m[from..to])?;
-                }
-                let pred: Vec<&[f64]> = o.models.iter().map(|m| &m.predicted[from..to]).collect();
-                let resid: Vec<&[f64]> = o.models.iter().map(|m| &m.residual[from..to]).collect();
-                columns::send_many(rec, &format!("{base}/model"), t, &pred)?;
-                columns::send_many(rec, &format!("{base}/residual"), t, &resid)?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Time series entities [`Self::record`] writes, with their rows and
-    /// instances per row (for tests and the benchmark).
-    pub fn series_entities(&self) -> Vec<(String, usize, usize)> {
-        let mut out = Vec::new();
-        for r in &self.runs {
-            let n = r.data.t.len();
-            for name in r.data.signals.keys() {
-                out.push((paths::signal(&r.key, name), n, 1));
-            }
-            for ss in &r.subsystems {
-                for o in &ss.outputs {
-                    let base = paths::output(&r.key, ss.sub.name(), o.signal);
-                    if let Measured::Derived(_) = o.measured {
-                        out.push((format!("{base}/measured"), n, 1));
-                    }
-                    out.push((format!("{base}/model"), n, o.models.len()));
-                    out.push((format!("{base}/residual"), n, o.models.len()));
-                }
-            }
-        }
-        out
     }
 }
 
@@ -663,24 +416,6 @@ pub(crate) const MODEL_COLORS: [[u8; 3]; 5] = [
 
 pub(crate) fn model_color(i: usize) -> [u8; 3] {
     MODEL_COLORS[i % MODEL_COLORS.len()]
-}
-
-fn dim(c: [u8; 3]) -> [u8; 3] {
-    c.map(|v| (v as u16 * 3 / 5) as u8)
-}
-
-fn signal_style(name: &str) -> Style<'_> {
-    let color = match name {
-        "demand_pos" | "demand_vel" | "demand_acc" => [160, 160, 160],
-        "command_pos" | "command_vel" | "command_acc" => [190, 120, 230],
-        "pos" | "vel" | "dp" | "drive" => MEASURED,
-        "dp_demand" => [120, 200, 220],
-        _ => [200, 180, 90],
-    };
-    Style {
-        width: if color == MEASURED { 1.5 } else { 1.0 },
-        ..Style::line(name, color)
-    }
 }
 
 /// Rows of a metric for a document: the value formatted, or "n/a (why)".
