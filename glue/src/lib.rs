@@ -40,6 +40,15 @@ impl std::fmt::Display for GlueError {
 
 impl std::error::Error for GlueError {}
 
+/// A simulated run as a log table: its columns by the log's names and
+/// units, its metadata, on the axis the metadata names (`inner` when it
+/// names none), as `fmscope simulate`, the demo and the binding write it.
+pub fn runlog_of(trace: fmscope_plant::Trace) -> Result<fmscope_ingest::RunLog, fmscope_ingest::IngestError> {
+    let (columns, meta) = trace.into_named_columns();
+    let axis = meta.get("axis").cloned().unwrap_or_else(|| "inner".into());
+    fmscope_ingest::RunLog::from_columns(axis, meta, columns)
+}
+
 /// The analysis inputs of a log: its columns by their log-format names.
 pub fn signals_of(log: &fmscope_ingest::RunLog) -> RunSignals<'_> {
     RunSignals {

@@ -98,4 +98,21 @@ impl Trace {
     pub fn into_parts(self) -> TraceParts {
         (self.signals, self.columns, self.meta)
     }
+
+    /// Consume into the columns by the log's names, in the trace's order
+    /// (`t` first), and the metadata by key: what a log table is made of.
+    pub fn into_named_columns(
+        self,
+    ) -> (
+        Vec<(String, Vec<f64>)>,
+        std::collections::BTreeMap<String, String>,
+    ) {
+        let columns = self
+            .signals
+            .iter()
+            .zip(self.columns)
+            .map(|(s, c)| (s.name.to_string(), c))
+            .collect();
+        (columns, self.meta.into_iter().collect())
+    }
 }

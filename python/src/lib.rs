@@ -286,17 +286,10 @@ fn simulate<'py>(
             )?;
             progress.emit("simulate", 0, sim.len(), &test);
             let n = sim.len();
-            // `Simulation::run` and the CLI's `to_runlog`, as `fmscope simulate`.
-            let (signals, columns, meta) = sim.run()?.into_parts();
+            // The log `fmscope simulate` writes.
+            let trace = sim.run()?;
             progress.emit("simulate", n, n, &test);
-            let meta: BTreeMap<String, String> = meta.into_iter().collect();
-            let axis = meta.get("axis").cloned().unwrap_or_else(|| "inner".into());
-            let columns = signals
-                .iter()
-                .zip(columns)
-                .map(|(s, c)| (s.name.to_string(), c))
-                .collect();
-            Ok(fmscope_ingest::RunLog::from_columns(axis, meta, columns)?)
+            Ok(fmscope_glue::runlog_of(trace)?)
         })
         .py_err()?;
     let meta = dict_of(py, &log.meta)?;
@@ -784,7 +777,7 @@ fn predict<'py>(
     Bound::new(py, ArrowTable::new(frame))
 }
 
-/// The valve's stiction over runs (issue 14, `fmscope_analysis::trend`):
+/// The valve's stiction over runs (`fmscope_analysis::trend`):
 /// each run's estimate on the reference `model` (`valve_stiction` added
 /// if it lacks it), then the robust trend of one table and axis ordered by
 /// `started_at`, its change points, alert and forecast. Runs of another

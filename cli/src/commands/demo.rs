@@ -22,7 +22,6 @@ use fmscope_plant::{
     STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation,
 };
 
-use super::simulate::to_runlog;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -62,7 +61,7 @@ fn run_and_analyse(
         })
         .collect();
     let path = dir.join(format!("{name}.mcap"));
-    fmscope_ingest::write(&path, &[to_runlog(trace)?])?;
+    fmscope_ingest::write(&path, &[fmscope_glue::runlog_of(trace)?])?;
     let log =
         fmscope_ingest::read(&path, None).with_context(|| format!("reading back {}", path.display()))?;
     let signals = super::signals_of(&log);
@@ -289,7 +288,7 @@ fn trend_story(dir: &Path) -> anyhow::Result<()> {
         };
         let trace = Simulation::new(&m, &p, opts)?.run()?;
         let path = dir.join(format!("trend-{k:02}.mcap"));
-        fmscope_ingest::write(&path, &[to_runlog(trace)?])?;
+        fmscope_ingest::write(&path, &[fmscope_glue::runlog_of(trace)?])?;
         let log = fmscope_ingest::read(&path, None)?;
         let started_at = log.meta.get("started_at").cloned().unwrap_or_default();
         inputs.push((super::run_data_of(&log, test), started_at));
@@ -339,7 +338,7 @@ fn table_logs(
             };
             let trace = Simulation::new(table, &p, opts)?.run()?;
             let path = dir.join(format!("{tag}-{}.mcap", test.replace(' ', "_")));
-            fmscope_ingest::write(&path, &[to_runlog(trace)?])?;
+            fmscope_ingest::write(&path, &[fmscope_glue::runlog_of(trace)?])?;
             let log = fmscope_ingest::read(&path, None)?;
             Ok(super::run_data_of(&log, test))
         })

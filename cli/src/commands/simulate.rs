@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fmscope_plant::{Procedure, RunOptions, SampledDemand, Simulation, Trace};
+use fmscope_plant::{Procedure, RunOptions, SampledDemand, Simulation};
 
 use super::ModelArgs;
 
@@ -85,7 +85,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .as_ref()
         .expect("clap requires --out without --stream");
     let trace = sim.run()?;
-    let log = to_runlog(trace)?;
+    let log = fmscope_glue::runlog_of(trace)?;
     fmscope_ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
     eprintln!(
         "wrote {} samples ({:.3} s at {} Hz) to {}",
@@ -196,15 +196,9 @@ fn gimbal(file: &Path, test: &str, duration_s: Option<f64>, out: &Path) -> anyho
         .zip(coupling_n_m)
         .zip(&alone)
     {
-        let (signals, columns, meta) = trace.into_parts();
-        let mut meta: BTreeMap<String, String> = meta.into_iter().collect();
+        let (mut cols, mut meta) = trace.into_named_columns();
         meta.insert("gimbal".into(), file.display().to_string());
         let axis = meta.get("axis").cloned().unwrap_or_default();
-        let mut cols: Vec<(String, Vec<f64>)> = signals
-            .iter()
-            .zip(columns)
-            .map(|(s, c)| (s.name.to_string(), c))
-            .collect();
         cols.push(("actuator_torque_n_m".into(), torque));
         cols.push(("coupling_torque_n_m".into(), coupling));
         // The one-axis twin's true position: the run without the coupling.
@@ -269,19 +263,6 @@ fn stream(
         eprintln!("wrote the same {sent} samples to {}", out.display());
     }
     Ok(())
-}
-
-/// A simulated run as a log table (the log's names and units already).
-pub fn to_runlog(trace: Trace) -> anyhow::Result<fmscope_ingest::RunLog> {
-    let (signals, columns, meta) = trace.into_parts();
-    let meta: BTreeMap<String, String> = meta.into_iter().collect();
-    let axis = meta.get("axis").cloned().unwrap_or_else(|| "inner".into());
-    let columns = signals
-        .iter()
-        .zip(columns)
-        .map(|(s, c)| (s.name.to_string(), c))
-        .collect();
-    Ok(fmscope_ingest::RunLog::from_columns(axis, meta, columns)?)
 }
 
 /// The demand columns of a log, for `replay FILE`.
