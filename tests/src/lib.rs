@@ -540,3 +540,69 @@ pub fn outcome(d: &fmscope_analysis::checking::diagnose::Diagnosis) -> &'static 
         Verdict::Undecided => "undecided",
     }
 }
+
+/// Every case of `hidden`: it ranks first, counts, and halves the error.
+pub fn hidden_ranks_first(hidden: &'static str) {
+    for c in hidden_cases(Some(hidden)) {
+        let d = diagnose_case(&c);
+        for r in &d.ranking {
+            eprintln!(
+                "{hidden} [{}]: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
+                c.label,
+                r.effect,
+                r.error_before,
+                r.error_after,
+                r.reduction_pct,
+                if r.significant { "" } else { " n.s." }
+            );
+        }
+        assert_eq!(
+            d.verdict,
+            fmscope_analysis::checking::diagnose::Verdict::MissingEffect,
+            "{}: {}",
+            c.label,
+            d.reason
+        );
+        let top = &d.ranking[0];
+        assert_eq!(top.effect, hidden, "{}: {}", c.label, d.reason);
+        // The acceptance bar: the held-out error of the subsystem where it acts
+        // falls by at least half.
+        assert!(top.reduction_pct >= 50.0, "{}: {top:?}", c.label);
+        assert!(top.error_after < 0.5 * top.error_before);
+        // A laminar leak is not read as curved: in either form the
+        // exponent stays near 1 (the power law contains the laminar leak).
+        if let Some(n) = top
+            .params
+            .iter()
+            .find(|p| p.path == "effects.internal_leakage.flow_exponent")
+        {
+            assert!(n.value > 0.95, "{}: {n:?}", c.label);
+        }
+        // Its fitted parameters are finite and inside their bounds.
+        for p in &top.params {
+            assert!(
+                p.value.is_finite() && p.value >= p.min && p.value <= p.max,
+                "{p:?}"
+            );
+        }
+    }
+}
+
+/// A diagnosis of a table whose effect has another form than the
+/// catalogue's: the catalogue's form must still rank first.
+pub fn mismatch_ranks(truth: &fmscope_plant::Model, hidden: &'static str, expect: &str) {
+    let (m, fit_runs, held) = hidden_effect_case(truth, Some(hidden));
+    let d = diagnose_all(&m, &fit_runs, &held);
+    for r in d.ranking.iter().take(3) {
+        eprintln!(
+            "{expect}: {:<22} {:.4} -> {:.4} ({:+.1} %)",
+            r.effect, r.error_before, r.error_after, r.reduction_pct
+        );
+    }
+    assert_eq!(d.verdict, fmscope_analysis::checking::diagnose::Verdict::MissingEffect, "{}", d.reason);
+    assert_eq!(d.ranking[0].effect, hidden, "{expect}: {}", d.reason);
+    // The catalogue's form need not fit another form as well as its own:
+    // the bar is the diagnosis (first, and counting), not halving the error
+    // (the cuts: docs/measurements.md).
+    assert!(d.ranking[0].significant, "{expect}: {:?}", d.ranking[0]);
+}

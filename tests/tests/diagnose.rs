@@ -6,7 +6,10 @@
 //! effect must rank first and cut the held-out error of its subsystem by at
 //! least half; with nothing hidden the verdict is `adequate`. Then the same
 //! with data made by *other forms* of the effects than the catalogue's
-//! (`val_mismatch_*`), and the refusals (`bad_*`).
+//! (`val_mismatch_*`), and the refusals (`bad_*`). The suite is spread
+//! over `diagnose_valve`, `diagnose_signal`, `diagnose_load` and
+//! `diagnose_leak`, a binary each so that none runs long; this one holds
+//! the table with nothing hidden, two effects at once and the refusals.
 //!
 //! The confusion matrix over the whole suite:
 //! `cargo run --release -p fmscope-tests --example confusion`.
@@ -14,100 +17,8 @@
 use fmscope_analysis::checking::diagnose::{DiagnoseOptions, Verdict, diagnose};
 use fmscope_tests::*;
 
-/// Every case of `hidden`: it ranks first, counts, and halves the error.
-fn hidden_ranks_first(hidden: &'static str) {
-    for c in hidden_cases(Some(hidden)) {
-        let d = diagnose_case(&c);
-        for r in &d.ranking {
-            eprintln!(
-                "{hidden} [{}]: {:<22} {:.4} -> {:.4} ({:+.1} %){}",
-                c.label,
-                r.effect,
-                r.error_before,
-                r.error_after,
-                r.reduction_pct,
-                if r.significant { "" } else { " n.s." }
-            );
-        }
-        assert_eq!(
-            d.verdict,
-            Verdict::MissingEffect,
-            "{}: {}",
-            c.label,
-            d.reason
-        );
-        let top = &d.ranking[0];
-        assert_eq!(top.effect, hidden, "{}: {}", c.label, d.reason);
-        // The bar: the held-out error of the subsystem where it acts
-        // falls by at least half.
-        assert!(top.reduction_pct >= 50.0, "{}: {top:?}", c.label);
-        assert!(top.error_after < 0.5 * top.error_before);
-        // A laminar leak is not read as curved: in either form the
-        // exponent stays near 1 (the power law contains the laminar leak).
-        if let Some(n) = top
-            .params
-            .iter()
-            .find(|p| p.path == "effects.internal_leakage.flow_exponent")
-        {
-            assert!(n.value > 0.95, "{}: {n:?}", c.label);
-        }
-        // Its fitted parameters are finite and inside their bounds.
-        for p in &top.params {
-            assert!(
-                p.value.is_finite() && p.value >= p.min && p.value <= p.max,
-                "{p:?}"
-            );
-        }
-    }
-}
-
-#[test]
-fn val_hidden_orifice_nonlinearity_ranks_first() {
-    hidden_ranks_first("orifice_nonlinearity");
-}
-
-#[test]
-fn val_hidden_valve_stiction_ranks_first() {
-    hidden_ranks_first("valve_stiction");
-}
-
-#[test]
-fn val_hidden_load_friction_ranks_first() {
-    hidden_ranks_first("load_friction");
-}
-
-#[test]
-fn val_hidden_internal_leakage_ranks_first() {
-    hidden_ranks_first("internal_leakage");
-}
-
-#[test]
-fn val_hidden_valve_null_bias_ranks_first() {
-    hidden_ranks_first("valve_null_bias");
-}
-
-#[test]
-fn val_hidden_transport_delay_ranks_first() {
-    hidden_ranks_first("transport_delay");
-}
-
-#[test]
-fn val_hidden_structural_resonance_ranks_first() {
-    hidden_ranks_first("structural_resonance");
-}
-
-#[test]
-fn val_hidden_pressure_sensor_lag_ranks_first() {
-    hidden_ranks_first("pressure_sensor_lag");
-}
-
-#[test]
-fn val_hidden_friction_asymmetry_ranks_first() {
-    hidden_ranks_first("friction_asymmetry");
-}
-
 /// Nothing hidden: no candidate cuts the held-out error by the 20 %
-/// threshold; the best spurious one stays under 5 % (measured ≤ 1 %).
+/// threshold; the best spurious one stays under 5 %.
 #[test]
 fn val_hidden_nothing_is_adequate() {
     for c in hidden_cases(None) {
@@ -125,132 +36,17 @@ fn val_hidden_nothing_is_adequate() {
     }
 }
 
-/// A diagnosis of a table whose effect has another form than the
-/// catalogue's: the catalogue's form must still rank first.
-fn mismatch_ranks(truth: &fmscope_plant::Model, hidden: &'static str, expect: &str) {
-    let (m, fit_runs, held) = hidden_effect_case(truth, Some(hidden));
-    let d = diagnose_all(&m, &fit_runs, &held);
-    for r in d.ranking.iter().take(3) {
-        eprintln!(
-            "{expect}: {:<22} {:.4} -> {:.4} ({:+.1} %)",
-            r.effect, r.error_before, r.error_after, r.reduction_pct
-        );
-    }
-    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
-    assert_eq!(d.ranking[0].effect, hidden, "{expect}: {}", d.reason);
-    // The catalogue's form need not fit another form as well as its own:
-    // the bar is the diagnosis (first, and counting), not halving the error.
-    // Measured: two-parameter stiction 28.7 %, exponential Stribeck 86.4 %,
-    // 1.48-sample delay 99.3 %.
-    assert!(d.ranking[0].significant, "{expect}: {:?}", d.ranking[0]);
-}
-
-/// The data-driven two-parameter stiction of He et al. (2007) acting on the
-/// spool command, not the catalogue's Karnopp friction on the spool.
-#[test]
-fn val_mismatch_two_parameter_stiction_is_diagnosed_as_valve_stiction() {
-    let mut truth = model("pressure_rate", &["orifice_nonlinearity", "valve_stiction"]);
-    truth = fmscope_plant::Model::from_toml_with(
-        &truth.to_toml(),
-        &[
-            ("effects.valve_stiction.form".into(), "two_parameter".into()),
-            ("effects.valve_stiction.static_frac".into(), "0.01".into()),
-            ("effects.valve_stiction.coulomb_frac".into(), "0.005".into()),
-        ],
-        &[],
-    )
-    .unwrap();
-    truth.sensors.seed = 31;
-    mismatch_ranks(&truth, "valve_stiction", "two-parameter stiction");
-}
-
-/// A Stribeck curve of another shape: `exp(−|v/vs|)` (exponent 1) instead
-/// of the catalogue's Gaussian, with a wider Stribeck velocity.
-#[test]
-fn val_mismatch_exponential_stribeck_is_diagnosed_as_load_friction() {
-    let mut truth = model("pressure_rate", &["orifice_nonlinearity", "load_friction"]);
-    truth = truth
-        .with_params(&[
-            ("effects.load_friction.stribeck_exponent", 1.0),
-            ("effects.load_friction.stribeck_vel_deg_s", 5.0),
-            ("effects.load_friction.coulomb_n_m", 15.0),
-            ("effects.load_friction.static_n_m", 35.0),
-        ])
-        .unwrap();
-    truth.sensors.seed = 32;
-    mismatch_ranks(&truth, "load_friction", "exponential Stribeck");
-}
-
-/// A delay of 1.48 controller periods (0.37 ms at 4 kHz): not a whole
-/// number of samples.
-#[test]
-fn val_mismatch_fractional_delay_is_diagnosed_as_transport_delay() {
-    let mut truth = model(
-        "pressure_rate",
-        &["orifice_nonlinearity", "transport_delay"],
-    );
-    truth = truth
-        .with_param("effects.transport_delay.delay_s", 0.37e-3)
-        .unwrap();
-    truth.sensors.seed = 33;
-    mismatch_ranks(&truth, "transport_delay", "1.48-sample delay");
-}
-
-/// A leak between the laminar and the turbulent regimes (the catalogue's
-/// power-law form, flow exponent 0.6): `internal_leakage` ranks first and
-/// counts, in the `power_law` form, with the exponent and the conductance
-/// fitted back, and the flow gain and bulk modulus within the 5 %.
-#[test]
-fn val_power_law_leak_is_diagnosed_in_its_form_with_its_exponent() {
-    let mut truth = model(
-        "pressure_rate",
-        &["orifice_nonlinearity", "internal_leakage"],
-    );
-    truth = truth
-        .with_params(&[
-            ("effects.internal_leakage.ctp_m3_per_s_pa", 3e-12),
-            ("effects.internal_leakage.flow_exponent", 0.6),
-        ])
-        .unwrap();
-    truth.sensors.seed = 34;
-    let (m, fit_runs, held) = hidden_effect_case(&truth, Some("internal_leakage"));
-    let d = diagnose_all(&m, &fit_runs, &held);
-    eprintln!("{}", d.reason);
-    assert_eq!(d.verdict, Verdict::MissingEffect, "{}", d.reason);
-    let top = d.found().expect("an effect that counts");
-    assert_eq!(top.effect, "internal_leakage", "{}", d.reason);
-    assert_eq!(top.form, Some("power_law"), "{}", d.reason);
-    let fitted = top.model.as_ref().expect("the fitted model");
-    // Measured 2026-12-22: n 0.5990, Ctp 2.998e-12, flow gain +0.02 %, bulk
-    // modulus +0.71 %. Relative bounds: the exponent and the other two to
-    // 5 %, Ctp to 15 % (the conductance at Ps extrapolates the law past the
-    // pressures the runs reach, so it trades with n).
-    for (path, tol) in [
-        ("effects.internal_leakage.flow_exponent", 0.05),
-        ("effects.internal_leakage.ctp_m3_per_s_pa", 0.15),
-        ("valve.rated_flow_lpm", 0.05),
-        ("actuator.bulk_modulus_pa", 0.05),
-    ] {
-        let (got, want) = (fitted.param(path).unwrap(), truth.param(path).unwrap());
-        eprintln!("{path}: {got:.4e} (table {want:.4e})");
-        assert!(
-            (got / want - 1.0).abs() < tol,
-            "{path}: {got} against {want}"
-        );
-    }
-}
-
 /// Two effects missing at once (valve stiction and load friction, each in
 /// its own subsystem): `diagnose_iterate` adds one per round and reaches
 /// `adequate` with both found, in two rounds and a third that confirms.
 ///
-/// Measured 2026-12-22: round 1 adds `valve_stiction` (0.8054 -> 0.0023,
-/// −99.7 %; the table's own model scores 0.0045 here, `floor_probe`),
-/// round 2 `load_friction` (0.2008 -> 0.0017), round 3 is `adequate`.
-/// Before the standard fit's breakaway was searched on the needle
-/// (`fit::polish_stiction_levels_within`) the valve stopped at 0.078,
-/// above `max_adequate_error` (0.05), and the verdict stayed
-/// `missing_effect` (a known failure, ignored until now). The wide search
+/// Round 1 adds `valve_stiction` (down below the table's own model's error
+/// on these runs, `floor_probe`), round 2 `load_friction`, round 3 is
+/// `adequate` (the figures: docs/measurements.md). Before the standard
+/// fit's breakaway was searched on the needle
+/// (`fit::polish_stiction_levels_within`) the valve stopped above
+/// `max_adequate_error` (0.05), and the verdict stayed `missing_effect` (a
+/// known failure, ignored until now). The wide search
 /// was worked out on this case (`polish_probe`), so this test shows it
 /// works here, not that it generalises: the demo's and the independent
 /// generator's stiction cases are the checks it did not see.
