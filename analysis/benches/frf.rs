@@ -3,7 +3,7 @@
 //! scipy.signal's Welch H1 on the same samples, in the same run.
 //!
 //! `scripts/setup && cargo bench -p fmscope-analysis --bench frf` prints a
-//! table. The data: the 30 s logarithmic chirp 0.5 → 40 Hz at 1°,
+//! table. The data: a 30 s logarithmic chirp 0.5 → 40 Hz at 1°,
 //! sampled at 4 kHz, through three analytic systems (RK4 with 8 substeps
 //! per sample, exact to < 1e-8 of the response), plus 1e-4° of white noise
 //! on the response. Errors are the largest over the 1–30 Hz points each

@@ -162,7 +162,7 @@ pub struct EstimateOptions {
     pub floor_abs: f64,
     /// Narrowest half-interval, relative to the estimate (default 0.1: this
     /// estimate scans the standard 50 ms cost, a needle in the level, whose
-    /// least lands within 10–20 % of the table's breakaway).
+    /// least lands only near the table's breakaway: docs/measurements.md).
     pub floor_rel: f64,
     /// An interval wider than this cannot tell (default 0.01 of the span).
     pub max_width: f64,

@@ -14,13 +14,13 @@ use crate::support::{
 
 /// fmscope's default logging rate \[Hz\].
 const FS: f64 = 4000.0;
-/// The issue's chirp: logarithmic, 0.5 → 40 Hz in 30 s, 1°.
+/// The acceptance chirp: logarithmic, 0.5 → 40 Hz in 30 s, 1°.
 const F0: f64 = 0.5;
 const F1: f64 = 40.0;
 const DUR: f64 = 30.0;
-/// Sensor noise on the response \[deg\] (the issue's 1e-4°).
+/// Sensor noise on the response \[deg\] (the acceptance 1e-4°).
 const NOISE_DEG: f64 = 1e-4;
-/// The issue's acceptance bounds between 1 and 30 Hz.
+/// The acceptance bounds between 1 and 30 Hz.
 const GAIN_TOL: f64 = 5e-3;
 const PHASE_TOL_DEG: f64 = 0.5;
 
@@ -113,7 +113,7 @@ fn check_second_order(fn_hz: f64, zeta: f64, seed: u64) -> (f64, f64) {
         ep
     );
     assert!(eg < GAIN_TOL && ep < PHASE_TOL_DEG, "{eg} {ep}");
-    // The issue's bound on the resonance frequency: 2 %. Its height is a
+    // The acceptance bound on the resonance frequency: 2 %. Its height is a
     // gain, within the gain bound.
     assert!(
         (got_f / f_r - 1.0).abs() < 0.02,
@@ -144,7 +144,7 @@ fn check_second_order(fn_hz: f64, zeta: f64, seed: u64) -> (f64, f64) {
 
 #[test]
 fn val_analytic_log_chirp_through_a_second_order_axis() {
-    // The issue's case: ζ 0.5 at 8 Hz (resonance 1.1547 at 5.657 Hz).
+    // The acceptance case: ζ 0.5 at 8 Hz (resonance 1.1547 at 5.657 Hz).
     check_second_order(8.0, 0.5, 1);
 }
 
@@ -244,9 +244,9 @@ fn val_analytic_local_polynomial_option_on_the_second_order_axis() {
 fn inv_no_response_outside_the_chirp_on_the_default_axis() {
     // The demo's sweep: `chirp 0.5 60 1 15` on the default simulated axis.
     // The leakage of the chirp's abrupt start puts demand power below
-    // 0.5 Hz, and the report used to find a "resonance peak 1.015 at
-    // 0.3 Hz" there. No point (and so no resonance, bandwidth or spec
-    // check) may lie outside the chirp's 0.5–60 Hz.
+    // 0.5 Hz, and the report used to find a resonance peak there, below
+    // the chirp. No point (and so no resonance, bandwidth or spec check)
+    // may lie outside the chirp's 0.5–60 Hz.
     let p = Procedure::parse("chirp 0.5 60 1 15").unwrap();
     let opts = RunOptions {
         duration_s: Some(15.0),
@@ -444,7 +444,7 @@ fn inv_local_frf_rejects_bad_input_with_the_reason() {
 fn inv_coherence_of_local_estimates_follows_the_noise() {
     // The 8 Hz, ζ 0.5 axis with 1e-4° noise: every 1–30 Hz point has a
     // coherence above 0.999 (a relative std below 3 %; the errors there are
-    // below 0.03 %); with 0.3° noise the top of the band (gain 0.07 at
+    // far smaller); with 0.3° noise the top of the band (gain 0.07 at
     // 30 Hz, |U|² 18 dB below the start) falls under 0.9 and is withheld
     // with the reason.
     let wn = TWO_PI * 8.0;

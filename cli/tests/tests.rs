@@ -221,7 +221,7 @@ mod commands {
     /// `simulate --mujoco` in a build with MuJoCo (`--features mujoco`):
     /// the load stepped by MuJoCo, named in the log's metadata, and a 1°
     /// step that tracks as the plant's own run (within 1 % of the step:
-    /// the two mechanics agree to 0.1 % of the amplitude, loop_mode.rs).
+    /// the two mechanics agree far closer, loop_mode.rs).
     #[cfg(feature = "mujoco")]
     #[test]
     fn simulate_mujoco_steps_the_load_with_mujoco() {
@@ -255,8 +255,8 @@ mod commands {
     /// coupling table. The first second is the boost's roll oscillation
     /// (30°/s at 2 Hz, inner axis) and the pitch-over's first 60°/s: each
     /// axis tracks within 0.5° RMS (the pressure_rate axis lags its rate
-    /// demand: measured 0.035 / 0.14 / 0.12°), and up to 0.6 s the inner
-    /// axis' demand is the integral of the profile's roll rate.
+    /// demand; docs/measurements.md), and up to 0.6 s the inner axis'
+    /// demand is the integral of the profile's roll rate.
     #[cfg(feature = "mujoco")]
     #[test]
     fn simulate_gimbal_hwil_writes_three_axes() {
@@ -437,8 +437,8 @@ mod commands {
         assert!(worst < 1e-9, "{worst}");
         // The same model then gives the same response but for the noise:
         // the replay is a test of its own and draws its own noise stream
-        // from the seed (issue 11 item 5), so the loop reacts to other
-        // noise. Measured: 8.2e-4 deg at most; a demand replayed wrong by
+        // from the seed, so the loop reacts to other noise (its largest
+        // difference: docs/measurements.md); a demand replayed wrong by
         // one sample would differ by the sine's slope times 0.25 ms, more
         // than 5e-3 deg at its zero crossings.
         let worst = x
@@ -613,10 +613,10 @@ mod commands {
             .unwrap_or_else(|| panic!("{falls}"));
         assert!(pct > 50.0, "{falls}");
         // Refitted with the effect, the valve's flow gain and bulk modulus
-        // stay within 5 % of the table's (issue 10; measured 2026-12-15:
-        // 0.00 % and 2.3 %): no bulk modulus dragged to absorb the
-        // stiction. The stick-slip levels are not compared: the fit that
-        // wins is the two-parameter form, the table's is Karnopp's.
+        // stay within 5 % of the table's (docs/measurements.md): no bulk
+        // modulus dragged to absorb the stiction. The stick-slip levels are
+        // not compared: the fit that wins is the two-parameter form, the
+        // table's is Karnopp's.
         let refit: Vec<(&str, f64, f64)> = out
             .lines()
             .filter(|l| l.contains("(the table: "))
@@ -646,8 +646,8 @@ mod commands {
         // a rank correlation a flat trend reaches by chance with p < 1e-6 over
         // 15 runs) and the alert fires, no earlier than the run before the
         // table's true crossing and at most three runs (42 days) after it: the
-        // estimate reads 10-15 % low under dither (README, Stiction over
-        // months), which delays the alert by about one run.
+        // estimate reads low under dither (docs/measurements.md, Stiction
+        // over months), which delays the alert by about one run.
         let line = |start: &str| -> &str {
             out.lines()
                 .find(|l| l.trim_start().starts_with(start))
@@ -701,7 +701,7 @@ mod commands {
             (s["amplitude_deg"].as_f64().unwrap() - 10.0).abs() < 1e-9,
             "{s}"
         );
-        // The default axis: rise 20 ms on a 10° step (README), no overshoot.
+        // The default axis: rise within 15-30 ms on a 10° step, no overshoot.
         let rise = s["rise_time_s"].as_f64().unwrap();
         assert!((0.015..0.03).contains(&rise), "{rise}");
         assert!(s["overshoot_pct"].as_f64().unwrap() < 1.0);
@@ -1172,9 +1172,10 @@ mod commands {
                 .as_f64()
                 .unwrap()
         };
-        // Least squares on the logged controller signals: measured 2.6e-6 V
-        // off (the drive law is exact but for the saturated samples left
-        // out and the rate filter's start); the bar 1e-4 V, 0.05 %.
+        // Least squares on the logged controller signals: all but exact
+        // (the drive law is exact but for the saturated samples left out
+        // and the rate filter's start; docs/measurements.md); the bar
+        // 1e-4 V, 0.05 %.
         let amp = param("controller.dither_amp_v");
         assert!((amp - 0.2).abs() < 1e-4, "{amp}");
         let phase = param("controller.dither_phase_rad");
@@ -1472,7 +1473,7 @@ mod viewer_commands {
             // SAFETY: only async-signal-safe calls between fork and exec.
             // A test run started in the background of a non-interactive
             // shell inherits SIGINT ignored, and `stop`'s SIGINT would
-            // then never end the server (the test hung 17 min that way).
+            // then never end the server (the test once hung that way).
             unsafe {
                 child.pre_exec(|| {
                     libc::signal(libc::SIGINT, libc::SIG_DFL);
@@ -1572,7 +1573,7 @@ mod viewer_commands {
 /// `fmscope serve`: the service over HTTP (`serve/mod.rs`).
 mod serve;
 
-/// `fmscope trend` (issue 14) on logs written by `fmscope simulate`.
+/// `fmscope trend` on logs written by `fmscope simulate`.
 mod trend_command {
     use std::process::Command;
 
@@ -1627,11 +1628,11 @@ mod trend_command {
 
     /// Six monthly multisines with the stiction growing 0.004 → 0.024,
     /// written in shuffled order, and a step (no reversals): the JSON has
-    /// the issue's keys, the runs in `started_at` order, the step left out
+    /// the documented keys, the runs in `started_at` order, the step left out
     /// with its reason, the estimates rising (each within 0.004 of the
     /// truth: the interval floor is 10 % and the year's test reads the
-    /// multisine within 12 %), the alert on a run over the threshold
-    /// 0.015, and the text and the recording are written.
+    /// multisine closely, docs/measurements.md), the alert on a run over
+    /// the threshold 0.015, and the text and the recording are written.
     #[test]
     fn trend_orders_estimates_alerts_and_records() {
         let dir = tempfile::tempdir().unwrap();

@@ -39,9 +39,9 @@ pub(crate) fn map<T: Send, R: Send>(items: Vec<T>, f: impl Fn(T) -> R + Sync) ->
 /// threads. On Linux a large one is given transparent huge pages where the
 /// kernel offers them on request (`madvise` mode, Debian's default): its
 /// first touch then faults once per 2 MiB instead of once per 4 KiB page.
-/// A 10-minute 4 kHz Parquet log of 13 columns is 250 MB of columns: 63 000
-/// faults and 0.17–0.24 s of system time of a 0.55–0.6 s read before, 8 800
-/// and 0.06–0.10 s with huge pages (README, ingest benchmark).
+/// A 10-minute 4 kHz Parquet log of 13 columns is 250 MB of columns, whose
+/// page faults took a large share of the read's time before huge pages
+/// (the ingest benchmark's figures: docs/measurements.md).
 pub(crate) fn zeroed_column(n: usize) -> Vec<f64> {
     let v = vec![0.0; n];
     #[cfg(target_os = "linux")]

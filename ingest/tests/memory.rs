@@ -13,8 +13,9 @@ use crate::synthetic_mcap::{peak_bound, status_kb, write_synthetic_mcap};
 const CHILD_ENV: &str = "FMSCOPE_MEMORY_CHILD_MCAP";
 
 /// MCAP file size to write (bytes); `FMSCOPE_MEMORY_TEST_BYTES` overrides.
-/// 256 MiB here (writing 2 GB takes about a minute on a shared disk); the
-/// benchmark `read_formats` reads a 2 GiB file against the same bound.
+/// 256 MiB here (writing 2 GB is slow on a shared disk:
+/// docs/measurements.md); the benchmark `read_formats` reads a 2 GiB file
+/// against the same bound.
 const DEFAULT_FILE_BYTES: u64 = 256 << 20;
 
 #[test]

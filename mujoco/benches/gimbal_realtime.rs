@@ -5,8 +5,8 @@
 //! median of 5.
 //!
 //! `cargo bench -p fmscope-mujoco --bench gimbal_realtime` (or, as the
-//! README's figures were taken, `cargo test -p fmscope-mujoco --release
-//! --bench gimbal_realtime`)
+//! figures in docs/measurements.md were taken, `cargo test -p
+//! fmscope-mujoco --release --bench gimbal_realtime`)
 
 use std::time::Instant;
 

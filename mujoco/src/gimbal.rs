@@ -1,4 +1,4 @@
-//! A first part of the three-axis gimbal (issue 17): the cross-axis
+//! A first part of the three-axis gimbal: the cross-axis
 //! torques that the seed's one-axis-at-a-time model neglects, from
 //! MuJoCo's inverse dynamics of the three nested frames.
 //!

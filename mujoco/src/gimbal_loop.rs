@@ -1,4 +1,4 @@
-//! The three-axis gimbal in closed loop (issue 17): each axis with its own
+//! The three-axis gimbal in closed loop: each axis with its own
 //! fmscope controller, servo valve and actuator (the plant's
 //! [`Simulation`], unchanged), the three nested frames stepped together by
 //! MuJoCo's forward dynamics inside the loop.

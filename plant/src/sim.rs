@@ -1180,7 +1180,7 @@ mod tests {
         assert_eq!(fnv(&[l.pos_deg, l.rate_deg_s]), 0x9a48_50a5_fa21_6076);
     }
 
-    /// Two tests of one seed draw independent noise (issue 11, item 5):
+    /// Two tests of one seed draw independent noise:
     /// before the step (t < 0.1 s) `step 1` and `step 2` are the same motion,
     /// so their measurement errors `pos − true_pos` (noise + quantisation)
     /// differ only by the noise stream. Their correlation over the 400

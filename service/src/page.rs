@@ -268,7 +268,7 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}t
         runs.len()
     );
     match trend {
-        // The trend of issue 14: each used run's estimate, the threshold, the alert.
+        // The trend: each used run's estimate, the threshold, the alert.
         Some(tr) => {
             let points: Vec<(String, f64)> = tr
                 .runs

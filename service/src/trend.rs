@@ -1,4 +1,4 @@
-//! The stiction trend of a table and axis (`analysis::trend`, issue 14):
+//! The stiction trend of a table and axis (`analysis::trend`):
 //! each run's valve-stiction estimate is made when it is uploaded (on the
 //! default axis as the reference model: the nominal table) and stored; the
 //! trend, its alert and forecast are computed from the stored estimates on
@@ -95,8 +95,8 @@ pub fn compute(
 }
 
 /// The valve-stiction trend of a table and axis: every run's estimate, the
-/// Theil–Sen fit, change points, the alert and the forecast (issue 14's
-/// shape, `analysis::trend::Trend`).
+/// Theil–Sen fit, change points, the alert and the forecast (the shape of
+/// `analysis::trend::Trend`).
 #[utoipa::path(get, path = "/api/v1/trend", params(TrendQuery),
     responses((status = 200, body = Object), (status = 400, body = ErrorBody)))]
 pub async fn get_trend(

@@ -1,6 +1,6 @@
 //! Benchmark: a diagnosis over the whole catalogue on a 40 s test set
 //! (22 s fitted on, 18 s held out) of the simulated table with a hidden
-//! sticky valve, on one thread and on two; target (issue 10): under 60 s
+//! sticky valve, on one thread and on two; target: under 60 s
 //! on 2 cores. Prints a table; the ranking must be the same on both.
 //!
 //! `cargo bench -p fmscope-tests --bench diagnose`

@@ -1,4 +1,4 @@
-//! Benchmark (issue 14): the stiction trend over 52 weekly runs of 20 s
+//! Benchmark: the stiction trend over 52 weekly runs of 20 s
 //! each at 4 kHz (a year of the simulated table, its valve clogging from
 //! none to 0.05 of the spool span), target under 30 s on 2 cores; the same
 //! on one thread beside it, in the same run. Simulating the runs is not

@@ -1,4 +1,4 @@
-//! The trend's false-alarm rate (issue 14): 20 flat years (26 runs a
+//! The trend's false-alarm rate: 20 flat years (26 runs a
 //! fortnight apart, 4 s each, the routine variation of
 //! `fmscope_tests::trend::simulate_year`), each at a constant stiction
 //! drawn from 0–0.012 of the spool span (below the default threshold of

@@ -361,7 +361,7 @@ pub fn indep_structure(case: &IndepCase) -> Model {
 /// ([`indep_structure`]) with the effect at the generator's numbers. Only
 /// the stictions have one (`kano`, `choudhury`: the same maps, written
 /// apart); `None` for the other cases. Its held-out error is the floor an
-/// added effect should reach (issue 10: within 1.5×).
+/// added effect should reach (within 1.5×).
 pub fn indep_own_model(case: &IndepCase) -> Option<Model> {
     let (form, s, j) = case.effects.iter().find_map(|e| match *e {
         Effect::KanoStiction { s_frac, j_frac } => Some(("kano", s_frac, j_frac)),

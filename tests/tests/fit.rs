@@ -1,4 +1,4 @@
-//! Issue 5: the model fitted subsystem by subsystem to logs of the
+//! The model fitted subsystem by subsystem to logs of the
 //! simulated axis comes back to the parameters that made the logs.
 
 use fmscope_analysis::checking::fit::{RunData, Subsystem, predict};
@@ -220,19 +220,18 @@ fn val_fit_validates_at_95_percent_on_held_out_runs() {
 /// Each regime's excess is read against what its time explains in each
 /// run (`PooledRegime::expected_share`): pooled over the runs' samples
 /// instead, a run with a large residual lent its own layout of regimes to
-/// the pool, and `other` led (+0.059 against the null region's +0.051,
-/// ignored as a known failure from issue 11 to issue 10's power-law stop).
-/// Measured 2026-12-23 (`cargo run --release -p fmscope-tests --example
-/// regime_probe`): null region +0.049, `other` +0.003. The sticking
-/// valve's loop hunts (42 turns in the 1 Hz sine's 3 s, 6 clean); the
+/// the pool, and `other` led, narrowly (for a while ignored as a known
+/// failure). The figures: `cargo run --release -p fmscope-tests --example
+/// regime_probe` (docs/measurements.md). The sticking valve's loop hunts
+/// (it turns far more often in the 1 Hz sine than the clean valve's); the
 /// ±20 ms command-reversal windows, each side now at most a quarter of the
 /// gap to the next turn (`ValidateOptions::reversal_window_gap_frac`),
-/// cover 34 % of the time and hold less than that (−0.023). Before that
-/// cap the windows covered 44 % and `other` came within 0.007 of the null
-/// region (+0.042), the size of the shift that once flipped them with
-/// another noise stream; now it trails by 0.046. Clean: `other` +0.008 at
-/// most. The 0.04 and 0.02 bars date from before either change. The
-/// independent generator's stictions are the firmer check
+/// cover part of the time and hold less than their share. Before that cap
+/// the windows covered more and `other` came within a hair of the null
+/// region, the size of the shift that once flipped them with another noise
+/// stream; now it trails well behind. Clean: `other` stays small. The 0.04
+/// and 0.02 bars date from before either change. The independent
+/// generator's stictions are the firmer check
 /// (`val_indep_valve_regimes_locate_the_stictions_and_not_the_controls`).
 #[test]
 fn val_validation_locates_a_missing_valve_stiction() {
@@ -265,8 +264,8 @@ fn val_validation_locates_a_missing_valve_stiction() {
             );
         }
     }
-    // Measured: sticky 100 / −760 / 99 %, clean 100 / 85 / 99 % (the valve's
-    // clean fit is capped by 0.2 bar of Δp noise on these small dwells).
+    // The valve's clean fit is capped by 0.2 bar of Δp noise on these
+    // small dwells (the fits: docs/measurements.md).
     assert!(fit(&sticky, 0) > 99.9 && fit(&clean, 0) > 99.9);
     assert!(
         fit(&sticky, 1) < 0.0 && fit(&clean, 1) > 80.0,
@@ -277,8 +276,8 @@ fn val_validation_locates_a_missing_valve_stiction() {
     assert!(fit(&sticky, 2) > 90.0, "load {}", fit(&sticky, 2));
     // Where, in the valve's own terms: the spool command's reversals or its
     // null region, where a sticking spool holds, hold 4 %-points more
-    // residual energy than their time explains (measured: null region
-    // +0.049); clean, no regime holds more than 2 (measured 0.008).
+    // residual energy than their time explains; clean, no regime holds
+    // more than 2.
     let worst = sticky.subsystems[1]
         .worst_regimes
         .iter()
@@ -445,11 +444,11 @@ fn val_compensator_pressure_law_from_inner_loop_tests_alone() {
 /// is a needle. Logs of the hidden-effect suite's table with a 0.02/0.012
 /// Karnopp stiction (its fitting runs), every other parameter the table's:
 /// - STICK_SLIP: the breakaway 1 % off either way costs within 1.5× the
-///   table's own (measured 0.95× and 1.11×), and the least cost of a scan
-///   from −10 % to +10 % in 1 % steps lies within 2 % of the table's
-///   breakaway (measured: −1 %);
-/// - the 50 ms cost: +1 % costs over 100× the table's own (measured
-///   1350×), the reason a fit on it stopped wherever it started.
+///   table's own, and the least cost of a scan from −10 % to +10 % in 1 %
+///   steps lies within 2 % of the table's breakaway;
+/// - the 50 ms cost: +1 % costs over 100× the table's own, the reason a
+///   fit on it stopped wherever it started (the figures:
+///   docs/measurements.md).
 #[test]
 fn val_the_stick_slip_cost_is_a_bowl_around_the_tables_levels() {
     use fmscope_analysis::checking::fit::{Shooting, subsystem_cost_restarted};

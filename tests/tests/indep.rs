@@ -64,15 +64,13 @@ fn quiet(mut a: Axis) -> Axis {
 /// true numbers, beside fmscope's own plant running that same model
 /// (the peer), on the diagnosis test set (20 s).
 ///
-/// Measured (seed 5): compensator 100.0 / 100.0 % (the same control law);
-/// valve 83.7 / 82.5 % (RMS 0.279 / 0.286 bar, both at the 0.25 bar
-/// transducer noise); load 98.5 / 99.1 % (RMS 0.40 / 0.23 °/s: the
-/// generator's coloured encoder noise puts more noise into the zero-phase
-/// rate the load is compared on). Noise-free: valve 99.3 / 99.3 % (RMS
-/// 0.100 / 0.100 bar), load 99.8 / 99.8 % (RMS 0.058 / 0.061 °/s): the two
-/// simulators' valves and loads agree to a tenth of a bar and a twentieth
-/// of a degree per second, the remainder the same for both (the fit's own
-/// zero-phase rate and multiple-shooting restarts).
+/// The compensator fits both alike (the same control law); the valve's
+/// residual sits at the 0.25 bar transducer noise in both; the load's is
+/// larger on the generator's logs (its coloured encoder noise puts more
+/// noise into the zero-phase rate the load is compared on). Noise-free,
+/// the two simulators' valves and loads agree closely, the remainder the
+/// same for both (the fit's own zero-phase rate and multiple-shooting
+/// restarts). The figures (seed 5): docs/measurements.md.
 #[test]
 fn val_indep_nominal_model_matches_each_subsystem() {
     for noisy in [true, false] {
@@ -97,17 +95,16 @@ fn val_indep_nominal_model_matches_each_subsystem() {
             );
         }
         // The compensator is the same law on the logged inputs: exact but
-        // for rounding (measured 100.00 %).
+        // for rounding.
         assert!(sub(&ours, "compensator").0 > 99.99);
         let (valve, valve_rms) = sub(&ours, "valve");
         let (load, load_rms) = sub(&ours, "load");
         let (valve_p, valve_rms_p) = sub(&theirs, "valve");
         let (load_p, load_rms_p) = sub(&theirs, "load");
         if noisy {
-            // Noise-limited: within 3 %-points of the peer's own fit
-            // (measured +1.2 valve, −0.6 load), and the valve's residual
-            // within 10 % of the transducer's 0.25 bar noise plus the
-            // peer's own model error (measured 0.279 against 0.286).
+            // Noise-limited: within 3 %-points of the peer's own fit, and
+            // the valve's residual within 10 % of the transducer's 0.25 bar
+            // noise plus the peer's own model error.
             assert!((valve - valve_p).abs() < 3.0, "{valve} vs {valve_p}");
             assert!((load - load_p).abs() < 3.0, "{load} vs {load_p}");
             assert!(
@@ -116,8 +113,7 @@ fn val_indep_nominal_model_matches_each_subsystem() {
             );
         } else {
             // Without noise the fits expose the simulators' difference:
-            // within 0.5 %-points and 1.25× the peer's RMS (measured 0.0
-            // and 1.00× for the valve, 0.0 and 0.96× for the load).
+            // within 0.5 %-points and 1.25× the peer's RMS.
             assert!(
                 valve > 98.5 && (valve - valve_p).abs() < 0.5,
                 "{valve} vs {valve_p}"
@@ -150,7 +146,8 @@ fn max_diff(a: &[f64], b: &[f64]) -> f64 {
 /// same stream at every tolerance): a quantiser is a discontinuous map, so
 /// in closed loop an integration error far below a quantum can flip one
 /// reading and move the run by up to a quantum (2.1e-5°), whatever the
-/// tolerance (measured: 1.1e-5° at 1e-7 and at 5e-8 alike, with them on).
+/// tolerance (with them on, the error at 1e-7 and at 5e-8 was the same:
+/// docs/measurements.md).
 #[test]
 fn val_indep_integrator_converges() {
     let effects: Vec<Vec<Effect>> = vec![
@@ -299,8 +296,8 @@ fn inv_indep_noise_is_coloured_and_quantised() {
 /// Every hidden effect of the suite shows in the subsystem fmscope assigns
 /// it to: validated by the model the engineer starts from (the true
 /// numbers, the effect absent), that subsystem's residual RMS is at least
-/// 3× the control's (measured 6.9× to 171×: the weakest the 160 Hz
-/// resonance and the 0.3 ms transducer lag), while the compensator stays
+/// 3× the control's (the weakest: the 160 Hz resonance and the 0.3 ms
+/// transducer lag; docs/measurements.md), while the compensator stays
 /// exact. The stiction maps hold the spool command still for part of the
 /// run (the clean valve's command never stands still: the dither moves it).
 #[test]
@@ -400,8 +397,7 @@ fn bad_indep_input_is_refused_by_name() {
     assert!(e.to_string().contains("j_frac"), "{e}");
 }
 
-/// The refit's flow gain and bulk modulus within issue 10's 5 % of the
-/// generator's.
+/// The refit's flow gain and bulk modulus within 5 % of the generator's.
 fn assert_valve_within_5_pct(case: &IndepCase, top: &fmscope_analysis::checking::diagnose::Ranked) {
     let fitted = top.model.as_ref().expect("the fitted model");
     let nominal = indep_model(&case.axis, case.seed);
@@ -420,7 +416,7 @@ fn assert_valve_within_5_pct(case: &IndepCase, top: &fmscope_analysis::checking:
 /// valve error within 1.5× of what that model (the nominal axis with the
 /// generator's S and J in fmscope's form, [`indep_own_model`]) reaches on
 /// the same runs, and the flow gain and bulk modulus within 5 % of the
-/// generator's (issue 10's two bars).
+/// generator's (the two bars).
 fn assert_stiction_fitted_to_its_own_model(
     case: &IndepCase,
     d: &fmscope_analysis::checking::diagnose::Diagnosis,
@@ -448,19 +444,19 @@ fn assert_stiction_fitted_to_its_own_model(
     assert_valve_within_5_pct(case, top);
 }
 
-/// Acceptance on data fmscope did not write (issue 10): Kano's
+/// Acceptance on data fmscope did not write: Kano's
 /// deadband-and-jump stiction (S = 0.045, J = 0.018 of full drive) with the
 /// generator's dither on, the valve hunting, is diagnosed `valve_stiction`
 /// in the catalogue's `kano` form, ahead of the delay and the lag that read
 /// like it, and adding it brings the held-out valve error down to the
 /// generator's own model's with the flow gain and bulk modulus within 5 %.
 /// Before the catalogue had the input-anchored forms the verdict was right
-/// but the error stopped at 12× the control's, the bulk modulus −0.5 %;
-/// before the two-parameter form it was `undecided`. The `kano` map was
+/// but the error stopped far above the control's; before the two-parameter
+/// form it was `undecided` (docs/measurements.md). The `kano` map was
 /// written in `plant/` from Kano et al. (2004), apart from the generator's
 /// (a matched form, read from the same paper). No longer acceptance-only:
-/// with the forms in, this case stopped at 3.7× its own model's error, and
-/// the polish's rounds were raised from three to ten for it.
+/// with the forms in, this case's error stopped far above its own
+/// model's, and the polish's rounds were raised from three to ten for it.
 #[test]
 fn val_indep_kano_stiction_is_fitted_in_its_form_down_to_its_own_model() {
     let case = indep_cases()
@@ -513,20 +509,18 @@ fn indep_regimes(
 /// reversals, 4 %-points beyond what their time explains; on the two
 /// controls no regime holds 3 %-points more than its time explains.
 ///
-/// Measured 2026-12-23 (`cargo run --release -p fmscope-tests --example
-/// regime_probe`): command reversals +0.134 (Choudhury 0.025), +0.205
-/// (Kano 0.025), +0.056 (Kano 0.045); Choudhury 0.033 null region +0.018
-/// with `other` +0.000 next (a thin lead, not asserted beyond its
-/// ranking); controls at most +0.012. The hunting valves were not located
-/// while the ±20 ms reversal windows merged across their turns (the Kano
-/// 0.045 command within 20 ms of a turn 98 % of the time, `other` +0.018
-/// on under 0.5 % of the samples led); each side of a window is now at
-/// most a quarter of the gap to the next turn
-/// (`ValidateOptions::reversal_window_gap_frac`), which also took the
-/// S = 0.025 leads from +0.268 and +0.335 to the figures above (their
-/// windows were half the time, now 28 %). Before the excess was read
-/// against each run's own time (`PooledRegime::expected_share`) `other`
-/// led the Choudhury case (+0.19) and even the control (+0.55).
+/// The figures: `cargo run --release -p fmscope-tests --example
+/// regime_probe` (docs/measurements.md). Choudhury 0.033 leads in its null
+/// region by a thin margin over `other`, so it is not asserted beyond its
+/// ranking. The hunting valves were not located while the ±20 ms reversal
+/// windows merged across their turns (the hunting Kano command is within
+/// 20 ms of a turn nearly all the time, and `other` led on a sliver of the
+/// samples); each side of a window is now at most a quarter of the gap to
+/// the next turn (`ValidateOptions::reversal_window_gap_frac`), which also
+/// shrank the S = 0.025 leads (their windows had covered far more of the
+/// time). Before the excess was read against each run's own time
+/// (`PooledRegime::expected_share`) `other` led the Choudhury case and even
+/// the control.
 #[test]
 fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
     use fmscope_analysis::checking::fit::Subsystem;
@@ -561,16 +555,15 @@ fn val_indep_valve_regimes_locate_the_stictions_and_not_the_controls() {
 ///
 /// The speeds are the axis's, fractions of its velocity limit
 /// (`model_check::axis_speed_deg_s`: 450 deg/s here, which the held-out
-/// step reaches). Measured 2026-12-23
-/// (`cargo run --release -p fmscope-tests --example load_regime_probe`):
-/// high speed +0.186, +0.264 (tanh), +0.187, +0.265 (LuGre) on 1 % of the
-/// samples; controls at most +0.009. Before, the speeds were fractions of
-/// each run's own largest |velocity|, and the 1 Hz sine's residual (at
-/// 1–10 deg/s, the generator's Stribeck band, but 5–50 % of that slow
-/// run's peak) put `other` first for the tanh friction (+0.153, +0.130).
+/// step reaches). The figures: `cargo run --release -p fmscope-tests
+/// --example load_regime_probe` (docs/measurements.md); the high-speed
+/// regime is a small share of the samples. Before, the speeds were
+/// fractions of each run's own largest |velocity|, and the 1 Hz sine's
+/// residual (at 1–10 deg/s, the generator's Stribeck band, but a middling
+/// share of that slow run's peak) put `other` first for the tanh friction.
 /// The resonances (95 and 160 Hz) are not asserted: their locus is the
-/// residual's frequency band, not a speed (high speed +0.111 and `other`
-/// +0.062 lead).
+/// residual's frequency band, not a speed (high speed leads for one,
+/// `other` for the other).
 #[test]
 fn val_indep_load_regimes_locate_the_frictions_and_not_the_controls() {
     use fmscope_analysis::checking::fit::Subsystem;
@@ -595,11 +588,12 @@ fn val_indep_load_regimes_locate_the_frictions_and_not_the_controls() {
 /// about 3.5× steeper near null than there) is diagnosed `internal_leakage`
 /// in the catalogue's power-law form (one exponent, not the generator's
 /// sum), ahead of the stiction deadband that took the dither out of the
-/// model's spool when the leak could only be laminar (−77.4 % against the
-/// laminar leak's −64.9 %, a miss until this form). The power law's
-/// transition (1 % of Ps) and start (n = 0.75, the range's midpoint) were
-/// set before this case was run. With it, the valve's flow gain and bulk
-/// modulus come back within the issue's 5 % of the generator's.
+/// model's spool when the leak could only be laminar (it cut the error
+/// more than the laminar leak did, a miss until this form;
+/// docs/measurements.md). The power law's transition (1 % of Ps) and start
+/// (n = 0.75, the range's midpoint) were set before this case was run. With
+/// it, the valve's flow gain and bulk modulus come back within
+/// 5 % of the generator's.
 #[test]
 fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
     use fmscope_analysis::checking::diagnose::Verdict;
@@ -622,16 +616,18 @@ fn val_indep_mixed_leak_is_internal_leakage_in_the_power_law_form() {
 /// dither's peak-to-peak travel, 0.03 of full drive): Choudhury's map
 /// re-anchors at every reversal of its input, so once the loop settles
 /// after the 10° step the dither's reversals hold the valve at one opening
-/// for good (its spool command frozen for 1.35 s of the 1.5 s while the
-/// command reaches 69 % of full drive; `cargo run --release -p
-/// fmscope-tests --example indep_case_probe -- 104`). The baseline bends to
-/// that run (flow gain and bulk modulus to their lower bounds); the
-/// catalogue's `choudhury` form holds the valve as the generator does, so
-/// with every fitting run `valve_stiction` counts in that form and no run
-/// is left out, and its refit comes down to the generator's own model.
-/// Before the form, no catalogue stiction could hold a valve through 21×
-/// its band, nothing counted with every run, and the diagnosis had to leave
-/// `step 10` out (then −42.2 %, the error stopping at 0.1146).
+/// for good (its spool command frozen for most of the run while the
+/// command climbs far past the band; `cargo run --release -p
+/// fmscope-tests --example indep_case_probe -- 104`, docs/measurements.md).
+/// The baseline bends to that run (flow gain and bulk modulus to their
+/// lower bounds); the catalogue's `choudhury` form holds the valve as the
+/// generator does, so with every fitting run `valve_stiction` counts in
+/// that form and no run is left out, and its refit comes down to the
+/// generator's own model.
+/// Before the form, no catalogue stiction could hold a valve through that
+/// many times its band, nothing counted with every run, and the diagnosis
+/// had to leave `step 10` out (and even then the error stopped far above
+/// the floor).
 #[test]
 fn val_indep_frozen_choudhury_valve_is_fitted_in_its_form_with_every_run() {
     let case = indep_cases()
@@ -751,10 +747,10 @@ fn val_indep_run_of_a_seized_valve_is_left_out_and_stiction_found_without_it() {
 /// per stroke), a force on the spool with pre-sliding creep and no stuck
 /// state, is diagnosed `valve_stiction`, counting, and its refit in the
 /// catalogue's nearest form leaves the flow gain and bulk modulus within
-/// the issue's 5 % of the generator's. The catalogue has no model of the
-/// bristles, so no own-model floor exists here; the error left (measured
-/// 2026-12-23: 0.0090, Karnopp form) is 1.45–1.67× the two controls'
-/// (0.0054 and 0.0062, `confusion_indep lugre_spool_stiction nothing`).
+/// 5 % of the generator's. The catalogue has no model of the
+/// bristles, so no own-model floor exists here; the error left (Karnopp
+/// form) is somewhat above the two controls' (docs/measurements.md;
+/// `confusion_indep lugre_spool_stiction nothing`).
 #[test]
 fn val_indep_lugre_spool_stiction_is_valve_stiction() {
     use fmscope_analysis::checking::diagnose::Verdict;

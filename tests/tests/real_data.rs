@@ -165,9 +165,9 @@ fn val_hydraulic_actuator_valve_to_pressure_against_arx() {
     eprintln!(
         "test-half free-run RMSE: fmscope chain {r_ours:.3}, ARX(4,4) {r_arx:.3}, zero model {r_zero:.3}"
     );
-    // Measured: chain 0.966, ARX(4,4) 1.048 (README of the data: ARX ≈ 1.0),
-    // zero model 1.594. The physical chain beats the linear model in free
-    // run on data it was not fitted on.
+    // The physical chain beats the linear model in free run on data it was
+    // not fitted on (the RMSEs: docs/measurements.md; the data's README
+    // gives ARX ≈ 1.0).
     assert!(c1 < 0.5 * c0, "{c1} vs {c0}");
     assert!(
         r_ours < r_arx && r_ours < 0.7 * r_zero,
@@ -278,12 +278,12 @@ mod emps {
     /// static levels free with the Stribeck drop at its default 2 deg/s
     /// (≡ 0.035 m/s) and the effect's own viscous term at its default 10
     /// (not freed; Fv is B + that term, both act on the same speed). The
-    /// static level comes out within 1 % of the Coulomb one, so the fitted
-    /// law is the published Coulomb + viscous one with a negligible
-    /// Stribeck hump. (Also tried: the published form exactly, the
-    /// effect's viscous moved into B and the drop made negligible, vs =
-    /// 1e-3 deg/s, refitted from there: M −1.1 %, Fv −4.3 %, Fc +5.0 %,
-    /// offset −14.7 %, no closer, and the free breakaway level ran to 65 N.)
+    /// static level comes out close to the Coulomb one, so the fitted law
+    /// is the published Coulomb + viscous one with a negligible Stribeck
+    /// hump. (Also tried: the published form exactly, the effect's viscous
+    /// moved into B and the drop made negligible, vs = 1e-3 deg/s, refitted
+    /// from there: no closer, and the free breakaway level ran away; the
+    /// figures: docs/measurements.md.)
     fn fits() -> &'static Fits {
         static F: OnceLock<Fits> = OnceLock::new();
         F.get_or_init(|| {
@@ -366,10 +366,10 @@ mod emps {
         }
     }
 
-    /// Measured (dev profile, 2 cores): base fit 0.3 s; diagnosis 10.2 s:
-    /// load_friction cuts the held-out load error 0.0285 → 0.0076 (73.2 %,
-    /// BIC −659 → −938), structural_resonance 0.7 % (BIC worse), the six
-    /// valve effects skipped for want of `drive`.
+    /// The diagnosis on PULSES: load_friction cuts the held-out load error
+    /// most (BIC better), structural_resonance hardly (BIC worse), the six
+    /// valve effects skipped for want of `drive`. The figures and times:
+    /// docs/measurements.md.
     #[test]
     fn val_emps_diagnosis_ranks_coulomb_friction_first() {
         let f = fits();
@@ -398,23 +398,22 @@ mod emps {
     }
 
     /// The same data through the published estimator (IDIM-LS, zero-phase
-    /// low-pass at 50 Hz) gives the published values to 1 % (measured:
-    /// M −0.01 %, Fv +0.74 %, Fc −0.73 %, offset −0.25 %): the reading of the
-    /// files, the force input (gtau·vir, pulses already in vir) and the
-    /// sign of the offset are right.
+    /// low-pass at 50 Hz) gives the published values (within 3 %, asserted;
+    /// the figures: docs/measurements.md): the reading of the files, the
+    /// force input (gtau·vir, pulses already in vir) and the sign of the
+    /// offset are right.
     ///
     /// Our fit of the load subsystem (rate simulated from the measured
     /// force, restarted from the measured rate every 50 ms:
     /// `fit::SUBSYSTEM_RESTART_S`) with load_friction added brings M, Fv,
     /// Fc and the offset within 3 % of the published values (measured in
-    /// the doc of `SUBSYSTEM_RESTART_S`). In a free run it did not (Fv
-    /// −4.3 %, Fc +4.9 %, offset −12.2 %): the axis's friction is
-    /// asymmetric (README: Fv+ 166.7, Fv− 240.4), so the symmetric
-    /// parameters depend on which speeds weigh, and a free-run rate error
-    /// weighs the fast samples (IDIM-LS on the samples above 0.05 m/s gives
-    /// Fv −5.8 %, Fc +6.0 %, offset −28.7 %; below it Fv +40 %, Fc −14 %,
-    /// offset +50 %). Fv + the effect's own viscous term is compared with
-    /// Fv, the Coulomb level with Fc.
+    /// the doc of `SUBSYSTEM_RESTART_S`). In a free run it did not: the
+    /// axis's friction is asymmetric (README: Fv+ 166.7, Fv− 240.4), so the
+    /// symmetric parameters depend on which speeds weigh, and a free-run
+    /// rate error weighs the fast samples (IDIM-LS on the samples above
+    /// 0.05 m/s gives Fv low, Fc high and the offset more negative; below it
+    /// the other way; the figures: docs/measurements.md). Fv + the effect's
+    /// own viscous term is compared with Fv, the Coulomb level with Fc.
     #[test]
     fn val_emps_friction_parameters_against_published_idim_ls() {
         let r = runs();
@@ -472,16 +471,15 @@ mod emps {
 
     /// The fitted rigid model in the benchmark's loop, driven by the
     /// measured reference (the force applied one sample late, as the
-    /// README's loop has it). Measured, ours / published:
-    /// DATA_EMPS 0.0016 / 0.0138, 0.230 / 0.229, 7.9 / 8.6, 7.1 / 5.8 %;
-    /// PULSES 0.0023 / 0.0080, 0.392 / 0.479, 14.2 / 19.8, 9.3 / 8.9 %.
-    /// Bound: 3× the published error for position and velocity, 2× for
-    /// acceleration and force — the same rigid model in the same loop, our
-    /// parameters a few % off theirs; the acceleration is a second central
-    /// difference of the raw positions on both sides. Our position error
-    /// is several times below the published one; why (their sensor model,
-    /// their treatment of sign(q̇) or of the first sample) we cannot tell
-    /// from the README, so only an upper bound is asserted.
+    /// README's loop has it); ours against the published errors:
+    /// docs/measurements.md. Bound: 3× the published error for position
+    /// and velocity, 2× for acceleration and force — the same rigid model
+    /// in the same loop, our parameters a few % off theirs; the
+    /// acceleration is a second central difference of the raw positions on
+    /// both sides. Our position error is several times below the published
+    /// one; why (their sensor model, their treatment of sign(q̇) or of the
+    /// first sample) we cannot tell from the README, so only an upper bound
+    /// is asserted.
     #[test]
     fn val_emps_forward_simulation_in_the_known_loop() {
         let r = runs();
@@ -523,14 +521,14 @@ mod emps {
     /// logs can score is structural_resonance (the flexibility the authors
     /// blame for their larger acceleration error there). Scored two ways:
     /// fitted on DATA_EMPS and held out on PULSES, and within PULSES (first
-    /// half fitted, second held out). Measured: `adequate` both ways
-    /// (structural_resonance cuts the held-out error by 0.1 % and 2.1 %, BIC
-    /// worse both times). The rigid model with Coulomb friction leaves
-    /// 0.0076 of the PULSES rate's spread beyond the noise, and no effect of
-    /// the catalogue explains it. With the load compared in free run instead,
-    /// the within-PULSES split had found a 33 Hz mode cutting 28 %. Under
-    /// 50 ms restarts it does not, so that mode was fitting slow drift, not
-    /// a flexibility.
+    /// half fitted, second held out). The verdict: `adequate` both ways
+    /// (structural_resonance cuts the held-out error hardly at all, BIC
+    /// worse both times). The rigid model with Coulomb friction leaves a
+    /// small part of the PULSES rate's spread beyond the noise, and no
+    /// effect of the catalogue explains it. With the load compared in free
+    /// run instead, the within-PULSES split had found a mode cutting a large
+    /// share (docs/measurements.md). Under 50 ms restarts it does not, so
+    /// that mode was fitting slow drift, not a flexibility.
     #[test]
     fn val_emps_pulses_remaining_error() {
         let r = runs();
@@ -574,7 +572,7 @@ mod emps {
         }
     }
 
-    /// The friction's asymmetry (issue 10): `friction_asymmetry` added to
+    /// The friction's asymmetry: `friction_asymmetry` added to
     /// the catalogue friction model and refitted on DATA_EMPS
     /// (`add_and_fit`), then the inverse-model error on DATA_EMPS, computed
     /// the way the benchmark computes its IDIM-LS errors

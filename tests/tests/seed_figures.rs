@@ -67,11 +67,11 @@ fn val_seed_fig05_08_stiction_sticks_at_quarter_degree_not_at_30_deg() {
         100.0 * frac,
         100.0 * frac0
     );
-    // Measured: 8.9 % and 2.25 episodes against 0 % and none (17.6 % and
-    // 4 when every test of a seed shared one noise sequence: the stuck
-    // time depends on where the spool froze, hence on the noise). The
-    // seed: no motion below about ±1 deg/s of demanded velocity. The bar
-    // is 5 % stuck, against the clean valve's 2 %.
+    // The stuck time depends on where the spool froze, hence on the noise
+    // (it changed when each test of a seed got its own noise sequence; the
+    // figures: docs/measurements.md). The seed: no motion below about
+    // ±1 deg/s of demanded velocity. The bar is 5 % stuck, against the
+    // clean valve's 2 %.
     assert!(frac > 0.05 && frac0 < 0.02, "stuck {frac} vs {frac0}");
     assert!(n >= 2.0 && n0 == 0.0, "{n} vs {n0} episodes");
     assert!(
@@ -303,8 +303,9 @@ fn val_seed_eq2_bandwidth_falls_with_amplitude_when_acceleration_limited() {
         assert!(fb > 0.9 * bound && fb < 1.34 * bound, "{fb} vs {bound}");
         measured.push(fb / bound);
     }
-    // "As Eq. 2 predicts": fb ∝ a^(−1/2). Measured exponent over 1–4°:
-    // −0.43 (the axis' own dynamics cost a little gain at 1°, less at 4°).
+    // "As Eq. 2 predicts": fb ∝ a^(−1/2). The exponent over 1–4° comes out
+    // a little flatter (the axis' own dynamics cost a little gain at 1°,
+    // less at 4°; docs/measurements.md).
     let exponent = ((measured[2] * eq2_max_bandwidth_hz(amax, 4.0).unwrap())
         / (measured[0] * eq2_max_bandwidth_hz(amax, 1.0).unwrap()))
     .ln()

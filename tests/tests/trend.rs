@@ -1,4 +1,4 @@
-//! Valve stiction over a year of routine runs (issue 14): the per-run
+//! Valve stiction over a year of routine runs: the per-run
 //! estimate against the simulated table's true stiction, the trend's alert
 //! and forecast, a flat year, shuffled uploads and runs without `drive`.
 //!
@@ -80,7 +80,7 @@ fn year_trend(est: &[RunEstimate]) -> Trend {
     trend("fms-2", "inner", est, &opts()).expect("valid options")
 }
 
-/// The estimate rank-correlates with the true stiction (the issue's
+/// The estimate rank-correlates with the true stiction (the acceptance
 /// Spearman ≥ 0.9) over the used runs, and the routine variation (test
 /// type, dither, load, bulk modulus, noise) moves it by no more than its
 /// stated uncertainty: the true level lies in the interval of at least
@@ -121,7 +121,7 @@ fn val_trend_estimate_rank_correlates_with_true_stiction() {
 }
 
 /// The alert fires on the first run whose true stiction is over the
-/// threshold, ± 1 run (the issue's tolerance), and it is the threshold's.
+/// threshold, ± 1 run (the acceptance tolerance), and it is the threshold's.
 #[test]
 fn val_trend_alert_fires_on_the_first_run_over_the_threshold() {
     let (year, est) = growing_year();
@@ -167,7 +167,7 @@ fn val_trend_forecast_at_halftime_lands_within_its_interval() {
     );
     assert!(lo <= truth && truth <= hi, "{lo} {truth} {hi}");
     // And it is a forecast, not a shrug: the interval is narrower than the
-    // half year that is left (measured: 148 days from 8 recent runs).
+    // half year that is left (docs/measurements.md).
     assert!(hi - lo < 182.0, "{lo}–{hi}");
 }
 
@@ -232,7 +232,7 @@ fn val_trend_runs_without_drive_are_reported_and_left_out() {
 /// A flat year (the valve at 0.01 all year, no growth): no alert, no change
 /// point, a slope whose interval holds 0. The false-alarm rate over 20
 /// seeds is measured by `cargo run --release -p fmscope-tests --example
-/// trend_false_alarms` (README).
+/// trend_false_alarms` (docs/measurements.md).
 #[test]
 fn val_trend_flat_year_raises_no_alert() {
     let year = simulate_year(26, 14.0, 4.0, 2, &|_| 0.01);
@@ -259,7 +259,7 @@ fn val_trend_flat_year_raises_no_alert() {
 /// reference model holds the generator's nominal numbers (`indep_model`).
 /// On a multisine (fast reversals of the spool command) the estimate (the
 /// Karnopp breakaway level) rank-correlates with Kano's S (Spearman ≥ 0.9,
-/// the issue's bar). The same levels on a 1 Hz 5° sine dwell are printed,
+/// the acceptance bar). The same levels on a 1 Hz 5° sine dwell are printed,
 /// not asserted: under dither a slow reversal lets the dither carry the
 /// spool through its stick band, and the estimate reads low (a known
 /// limit, README). The ratio to (S + J)/2, the breakaway level of the same

@@ -115,10 +115,10 @@ fn drawn(areas: &[(usize, usize, Vec<usize>)], min: usize) -> usize {
 
 /// Writes `scene`, serves it with the rerun web viewer on 127.0.0.1 and
 /// screenshots it in headless Chromium every 2 s until `done` accepts
-/// three screenshots in a row or 4 minutes have passed (the software rasteriser on two
-/// busy cores takes 10–60 s). Returns whether `done` accepted it; the last
-/// screenshot is in `shot`, and in `docs/img/<name>` with
-/// `FMSCOPE_UPDATE_SCREENSHOT`.
+/// three screenshots in a row or 4 minutes have passed (the software
+/// rasteriser on two busy cores is slow: docs/measurements.md). Returns
+/// whether `done` accepted it; the last screenshot is in `shot`, and in
+/// `docs/img/<name>` with `FMSCOPE_UPDATE_SCREENSHOT`.
 fn capture(scene: &Scene, shot: &Path, name: &str, done: impl Fn(&Path) -> bool) -> bool {
     let chromium = ["chromium", "chromium-browser"]
         .into_iter()

@@ -236,8 +236,8 @@ pub enum Estimator {
     Local(LocalOptions),
     /// Welch `H1 = Pxy / Pxx`: unbiased by noise on the output (the measured
     /// position), biased low by noise on the input; leaks a chirp's
-    /// non-stationary power across its segments (gain ripple of ~2 % on a
-    /// 30 s log chirp).
+    /// non-stationary power across its segments (a gain ripple on a 30 s
+    /// log chirp: docs/measurements.md).
     H1,
     /// Welch `H2 = Pyy / Pyx`: unbiased by noise on the input, biased high by
     /// noise on the output.
@@ -299,9 +299,9 @@ pub fn welch_points(
 /// Smallest share of the demand's energy over a local window that the
 /// transient term cannot represent for the bin to count as excited
 /// ([`LocalEstimate::transient_free_share`]): 0.8. On log chirps of 15 and
-/// 30 s through second-order axes, bins above 0.85 were within 0.5 % of
-/// the truth and those below 0.5 off by 3 % to 1000 % (the last 0.5 s of
-/// the chirp, whose content the transient absorbs).
+/// 30 s through second-order axes, bins above 0.85 were close to the truth
+/// and those below 0.5 far off (the chirp's last moments, whose content
+/// the transient absorbs; docs/measurements.md).
 pub const MIN_TRANSIENT_FREE_SHARE: f64 = 0.8;
 
 /// Raw points of local estimates ([`crate::measures::lpm::local_frf`]) at the bins

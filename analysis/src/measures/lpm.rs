@@ -304,7 +304,8 @@ pub fn local_frf(
 /// Degree of the transient polynomial between the lines of a periodic
 /// demand (2: the transient's curvature over ±n bins matters once G is not
 /// modelled across them; on a 4 s Schroeder multisine through 8 Hz axes
-/// (ζ 0.5, 0.05), degree 1 gave 0.39 % worst, 2 and 3 gave 0.11 % / 0.30 %).
+/// (ζ 0.5, 0.05), degree 2 gave the smallest worst-case error of degrees
+/// 1 to 3: docs/measurements.md).
 pub const PERIODIC_TRANSIENT_DEGREE: usize = 2;
 
 /// A bin whose demand power is at most this share of the band's peak holds

@@ -184,7 +184,7 @@ pub struct PeakRateTest {
     pub resample_hz: f64,
 }
 
-/// Everything measured on one run. JSON keys are the issue's; each item is a
+/// Everything measured on one run. JSON keys are the documented ones (docs/measures.md); each item is a
 /// value or `{"status":"unavailable","reason":...}`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {

@@ -729,9 +729,10 @@ fn inv_cli_serve_survives_kill_9_during_upload_and_job() {
     let t0 = Instant::now();
     loop {
         let j = get_json(&a, &s.url(&format!("/api/v1/jobs/{job}")));
-        // Killed as soon as it runs: on a quiet machine the fit takes about
-        // a second, and its progress moves only between subsystems, so
-        // waiting for progress > 0 at a 50 ms poll let it finish first.
+        // Killed as soon as it runs: on a quiet machine the fit is short
+        // (docs/measurements.md), and its progress moves only between
+        // subsystems, so waiting for progress > 0 at a 50 ms poll let it
+        // finish first.
         if j["status"] == "running" {
             break;
         }

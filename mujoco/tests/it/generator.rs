@@ -1,8 +1,8 @@
 //! MuJoCo as the independent generator of the hidden-effect suite, lean
 //! enough for CI: two cases, each diagnosed over the few candidates that
-//! decide it (every candidate fit costs a minute of the shared cores; the
-//! whole load-side matrix over the whole catalogue is
-//! `examples/confusion_mujoco`, about an hour, documented in the README).
+//! decide it (every candidate fit is slow on the shared cores; the whole
+//! load-side matrix over the whole catalogue is `examples/confusion_mujoco`,
+//! far slower, documented in the README; its times: docs/measurements.md).
 
 use fmscope_analysis::checking::diagnose::{Diagnosis, diagnose};
 use fmscope_plant::{Model, Procedure, RunOptions, Trace};
@@ -40,8 +40,8 @@ fn diagnose_only(c: &HiddenCase, only: &[&str], substeps: usize) -> Diagnosis {
 
 /// Nothing hidden, on MuJoCo's logs: no timing effect may count. Before
 /// the angles were read at the rates' instant (engine.rs, the half-step
-/// lead), `pressure_sensor_lag` cut this case's held-out load error by
-/// 36.7 % and was diagnosed (the full matrix's false alarm); with the
+/// lead), `pressure_sensor_lag` cut this case's held-out load error past
+/// the bar and was diagnosed (the full matrix's false alarm); with the
 /// lead booked it must stay below the diagnosis' 20 % bar, and so must
 /// the other pure time shift of the catalogue, `transport_delay`.
 #[test]
@@ -57,8 +57,9 @@ fn regress_mujoco_generator_nothing_hidden_is_adequate() {
 /// gain, bulk modulus, inertia and viscous friction fitted from 15–25 %
 /// off) is diagnosed as missing `load_friction` among its load-side rivals
 /// and the sensor lag that was everyone's runner-up before the half-step
-/// lead was booked; it cuts the held-out load error by more than half (on
-/// the plant's own logs the suite's smallest cut is 65.9 %).
+/// lead was booked; it cuts the held-out load error by more than half (as
+/// on the plant's own logs, where the suite's smallest cut is well above
+/// that: docs/measurements.md).
 #[test]
 fn val_mujoco_generator_hidden_load_friction_is_diagnosed() {
     let case = &hidden_cases(Some("load_friction"))[0];

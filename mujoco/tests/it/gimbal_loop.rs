@@ -54,14 +54,14 @@ fn spin(rate_deg_s: f64, duration_s: f64) -> AxisDemand {
 /// Only the outer axis moves (a 2 Hz, 10° sine): every frame turns about
 /// z, a principal axis of each, so nothing couples into the middle and
 /// inner axes. Their tracking error is their noise floor (the sensors'
-/// noise through the loop, 1.8e-4 deg RMS), the same with the MuJoCo frames
-/// as with the one-axis plant: the runs differ by under 5 % of it
-/// (measured 0.8 and 1.2 %: the two integrators on the noise-driven motion,
-/// MuJoCo's semi-implicit step against RK4). Their coupling torque is the
-/// product of their noise-floor rates with the outer's: under 1 % of
-/// their own noise-driven actuator torque (measured 0.012 and 0.23 %). The
-/// outer axis tracks as the one-axis plant does, to 1e-4 deg RMS (1e-5 of
-/// the amplitude; measured 2.2e-5 deg, the integrators again).
+/// noise through the loop), the same with the MuJoCo frames as with the
+/// one-axis plant: the runs differ by under 5 % of it (what is left: the
+/// two integrators on the noise-driven motion, MuJoCo's semi-implicit step
+/// against RK4). Their coupling torque is the product of their noise-floor
+/// rates with the outer's: under 1 % of their own noise-driven actuator
+/// torque. The outer axis tracks as the one-axis plant does, to 1e-4 deg
+/// RMS (1e-5 of the amplitude; the integrators again). The figures:
+/// docs/measurements.md.
 #[test]
 fn inv_gimbal_loop_one_axis_moving_leaves_the_others_at_their_noise_floor() {
     let g = gimbal();
@@ -105,10 +105,9 @@ fn inv_gimbal_loop_one_axis_moving_leaves_the_others_at_their_noise_floor() {
 /// N·m). The one-axis plant feels the same torque as a load offset; its
 /// middle-axis error must match. Over the second half of the run (the
 /// limiter's acceleration ramps are long over): the mean coupling torque
-/// is Ix·ω·Ω within 1 % (measured 0.00 %), the middle axis' mean error
-/// the offset twin's within 2 % (measured 0.03 %: the integrators and the
-/// noise), and it stands out of the noise floor: its RMS error more than
-/// doubles (measured 4.3e-4 against 1.8e-4 deg).
+/// is Ix·ω·Ω within 1 %, the middle axis' mean error the offset twin's
+/// within 2 % (the integrators and the noise), and it stands out of the
+/// noise floor: its RMS error more than doubles (docs/measurements.md).
 #[test]
 fn val_gimbal_loop_gyroscopic_torque_moves_the_middle_axis_as_an_offset_would() {
     let g = gimbal();

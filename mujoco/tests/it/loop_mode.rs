@@ -70,7 +70,8 @@ impl LoadMechanics for Rk4Rigid {
 /// The coupling alone: the default axis (rigid, linear valve... with the
 /// orifice law) through the seam with an RK4 rigid load follows the
 /// plant's own run of a 10° step and a 5 Hz 1° sine to 1e-3° and 0.2 bar
-/// (the sensors' noise: 1e-5° and 0.2 bar 1σ; measured: see the printout).
+/// (the sensors' noise: 1e-5° and 0.2 bar 1σ; what it reaches: see the
+/// printout).
 #[test]
 fn inv_the_seam_with_the_plants_own_load_reproduces_the_plant() {
     let m = Model::default_with("pressure_rate", &["orifice_nonlinearity"]).unwrap();
@@ -98,7 +99,7 @@ fn inv_the_seam_with_the_plants_own_load_reproduces_the_plant() {
 /// The closed loop with MuJoCo's load against the plant's own, on the
 /// load effects the suite hides: a 10° step and a 2 Hz 5° sine track alike
 /// to 0.5 % of the amplitude (MuJoCo's first-order step and the soft dry
-/// friction; measured 0.05–0.12 %), and the 10° step's final value within
+/// friction; docs/measurements.md), and the 10° step's final value within
 /// 0.01°.
 #[test]
 fn val_mujoco_closed_loop_tracks_as_the_plant() {
@@ -132,14 +133,14 @@ fn val_mujoco_closed_loop_tracks_as_the_plant() {
 }
 
 /// The default two-inertia load (120 Hz, ζ = 0.05) in the `pressure_rate`
-/// loop does not settle after a 10° step: it keeps ringing, ±0.14° at the
+/// loop does not settle after a 10° step: it keeps ringing at the
 /// free-free mode, in the plant and with MuJoCo alike. Sample by sample the
-/// two drift apart in phase (MuJoCo's mode rings 0.6 % slow), so what is
+/// two drift apart in phase (MuJoCo's mode rings slightly slow), so what is
 /// compared is the ringing: peak-to-peak over the last 0.1 s within 5 %
-/// (measured 2.2 %; a limit cycle's amplitude also moves with the sensor
-/// noise's draw: 0.8 % when the plant's noise streams changed)
-/// and its mean within 0.005°; and halving MuJoCo's and the plant's step
-/// twice brings MuJoCo's early response onto the plant's (first order).
+/// (a limit cycle's amplitude also moves with the sensor noise's draw;
+/// docs/measurements.md) and its mean within 0.005°; and halving MuJoCo's
+/// and the plant's step twice brings MuJoCo's early response onto the
+/// plant's (first order).
 #[test]
 fn val_mujoco_closed_loop_rings_as_the_plant_with_the_resonance() {
     let tail = |t: &Trace| {

@@ -150,8 +150,8 @@ const H_S: f64 = 125e-6;
 
 /// Steps of 10° on the rigid load with Coulomb + Stribeck + viscous
 /// friction. Rate within 0.5 % of its peak: MuJoCo's first-order rate
-/// error O(h·ω̇) at the step's torque transients (measured 0.17 %);
-/// position measured 0.26 h·peak (MuJoCo's own angle: 0.33).
+/// error O(h·ω̇) at the step's torque transients; position within h·peak
+/// (what each reaches, and MuJoCo's own angle: docs/measurements.md).
 #[test]
 fn val_mujoco_step() {
     let m = model(&["orifice_nonlinearity", "load_friction"]);
@@ -161,10 +161,10 @@ fn val_mujoco_step() {
 }
 
 /// A 2 Hz 5° sine through velocity reversals (the friction's sign changes
-/// at each): the same tolerances (measured 0.60 h·peak, 0.22 %; MuJoCo's
-/// own angle 0.33 h·peak: viscous and dry friction dominate this motion,
-/// and the first-order lag of MuJoCo's implicit damping, presumably, is
-/// what the raw angle's lead partly cancelled; not separated here).
+/// at each): the same tolerances (MuJoCo's own angle does better here:
+/// viscous and dry friction dominate this motion, and the first-order lag
+/// of MuJoCo's implicit damping, presumably, is what the raw angle's lead
+/// partly cancelled; not separated here).
 #[test]
 fn val_mujoco_sine() {
     let m = model(&["orifice_nonlinearity", "load_friction"]);
@@ -176,9 +176,9 @@ fn val_mujoco_sine() {
 /// A chirp 5 → 250 Hz through the two-inertia resonance (table side
 /// 120 Hz with the actuator held, 190 Hz free): the twist rings in both.
 /// No dry friction, so the motion is inertia and spring: the angle's
-/// half-step lead is all MuJoCo's position error had (0.50 h·peak read raw),
-/// and with it booked the position agrees to a tenth of h·peak (measured
-/// 0.03 h·peak); rate 0.5 % (measured 0.16 %).
+/// half-step lead is all MuJoCo's position error had (read raw), and with
+/// it booked the position agrees to a tenth of h·peak; rate 0.5 %
+/// (docs/measurements.md).
 #[test]
 fn val_mujoco_chirp_through_the_resonance() {
     let m = model(&["orifice_nonlinearity", "structural_resonance"]);
@@ -206,9 +206,9 @@ fn inv_mujoco_substeps_shrink_the_rate_error() {
 /// A 0.2 Hz 0.05° sine: peak demanded rate 0.063 °/s, so dry friction
 /// (Ts = 30 N·m) dominates and the load sticks and slips. The soft
 /// constraint's slip starts within a step of Karnopp's and its rate is
-/// sharp, so the rate's tolerance is 1 % of its peak (measured 0.47 %);
-/// position within 0.2 % of the travel (measured 0.12 %: nothing moves
-/// while stuck, so no lead accumulates).
+/// sharp, so the rate's tolerance is 1 % of its peak; position within
+/// 0.2 % of the travel (nothing moves while stuck, so no lead
+/// accumulates; docs/measurements.md).
 #[test]
 fn val_mujoco_low_rate_dry_friction() {
     let m = model(&["orifice_nonlinearity", "load_friction"]);
@@ -284,10 +284,10 @@ fn val_mujoco_travel_stop_holds_the_load() {
 /// actuator side; the plant's RK4 rings at it to 1e-4, see
 /// fmscope-tests), read from the twist by Prony's method (see [`ring`]).
 /// MuJoCo's `implicitfast` step is first order: at the plant's 125 µs step
-/// (ω·h = 0.15 for the 190 Hz free-free mode) it rings 0.62 % slow and
-/// decays 1.5 % slow (measured; tolerances 1 % and 3 %), at a quarter of
-/// the step 0.17 % and 0.38 %; a step four times shorter must cut both
-/// errors at least three-fold.
+/// (ω·h = 0.15 for the 190 Hz free-free mode) it rings and decays
+/// slightly slow (tolerances 1 % and 3 %; docs/measurements.md), less at
+/// a quarter of the step; a step four times shorter must cut both errors
+/// at least three-fold.
 #[test]
 fn val_mujoco_resonance_matches_the_linearised_model() {
     use nalgebra::Matrix4;

@@ -388,8 +388,8 @@ impl System for Plant {
     /// Two events: the spool reaching a stroke end, and (orifice law only)
     /// the opening crossing the null, where `∂Q/∂x` jumps from
     /// `Kv·r(Ps − PL)` to `Kv·r(Ps + PL)`: a step across that kink would
-    /// lose the method's order (measured: the error at rtol 1e-9 only 2.4×
-    /// below that at 1e-7 without it).
+    /// lose the method's order (without the event, a hundredfold tighter
+    /// tolerance bought little: docs/measurements.md).
     fn event(&self, y: &State) -> f64 {
         if self.stop != 0 {
             return 1.0;
@@ -422,8 +422,8 @@ impl System for Plant {
     /// Every state but the spool's bristles when the LuGre spool friction
     /// is off: they came last (state 13), and counting the zero they stay
     /// at would have widened every other case's steps and changed its logs
-    /// (measured: the LuGre load friction at Tc = 15 N·m then read as
-    /// beyond the catalogue, its cut 23.6 % before).
+    /// (the LuGre load friction at Tc = 15 N·m then read as beyond the
+    /// catalogue; docs/measurements.md).
     fn norm_states(&self) -> usize {
         if self.spool_lugre.is_some() { N } else { N - 1 }
     }
@@ -468,9 +468,9 @@ mod tests {
     /// σ0 = 300 per stroke) under a command ramped from rest at 0.05 per
     /// second, the spool's own spring the only other force:
     /// - on its bristles at first: `x = u/(1 + σ0)` within 10 % below
-    ///   0.1·Fs (measured 5 %; the bristles' slow slip is LuGre's
-    ///   pre-sliding creep, 2.5× at 0.9·Fs);
-    /// - held: under 1 % of the command's travel below 0.9·Fs (0.8 %);
+    ///   0.1·Fs (the bristles' slow slip is LuGre's pre-sliding creep,
+    ///   which grows towards the breakaway; docs/measurements.md);
+    /// - held: under 1 % of the command's travel below 0.9·Fs;
     /// - it breaks away between 0.9 and 1.05·Fs and leaps at least
     ///   0.9·(Fs − Fc) (the friction falls to Fc as it slides);
     /// - then sticks and slips: the command leads the spool by between
