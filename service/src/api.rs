@@ -744,6 +744,40 @@ pub async fn get_job(
         .map(Json)
 }
 
+/// Cancel a queued or running job: it is `cancelled` at once, and a
+/// running one stops at its next progress report, storing nothing.
+#[utoipa::path(delete, path = "/api/v1/jobs/{id}", params(("id" = i64, Path)),
+    responses(
+        (status = 200, description = "cancelled", body = Job),
+        (status = 401, description = "no token", body = ErrorBody),
+        (status = 403, description = "a read token", body = ErrorBody),
+        (status = 404, description = "no such job", body = ErrorBody),
+        (status = 409, description = "the job has ended already", body = ErrorBody)),
+    security(("bearer" = [])))]
+pub async fn cancel_job(
+    State(app): State<Arc<App>>,
+    headers: HeaderMap,
+    UrlPath(id): UrlPath<i64>,
+) -> ApiResult<Json<Job>> {
+    require(&app, &headers, Scope::Write).await?;
+    let cat = app.catalog.clone();
+    blocking(move || {
+        let j = cat.cancel_job(id)?.ok_or_else(|| not_found("job", id))?;
+        if j.status != "cancelled" {
+            return Err(bad(
+                StatusCode::CONFLICT,
+                format!(
+                    "job {id} is {} already: only a queued or running job can be cancelled",
+                    j.status
+                ),
+            ));
+        }
+        Ok(j)
+    })
+    .await
+    .map(Json)
+}
+
 /// A finished job's recording (.rrd): the runs with the model(s), the fit
 /// table or the diagnosis.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/recording.rrd", params(("id" = i64, Path)),
@@ -798,7 +832,7 @@ impl utoipa::Modify for Security {
     info(title = "fmscope service", description = "Upload test-run logs of hydraulic flight motion simulators; validate, diagnose and view them."),
     paths(upload, list_runs, get_run, run_metrics, run_rrd, run_view,
           upload_model, list_models, get_model, get_model_toml,
-          create_job, list_jobs, get_job, job_rrd, job_view, crate::trend::get_trend),
+          create_job, list_jobs, get_job, cancel_job, job_rrd, job_view, crate::trend::get_trend),
     modifiers(&Security)
 )]
 pub struct ApiDoc;

@@ -16,6 +16,7 @@
 pub mod api;
 pub mod catalog;
 pub mod jobs;
+pub mod lock;
 pub mod page;
 pub mod store;
 pub mod trend;
@@ -28,6 +29,29 @@ use axum::Router;
 use axum::routing::get;
 
 pub use catalog::{Catalog, Scope};
+
+/// Asks a running server or `--worker` process to stop (the CLI sets it
+/// on SIGINT and SIGTERM): it answers no new request, its workers take no
+/// new job, the jobs they run stop at their next progress report and go
+/// back in the queue, and `serve` / `work` return.
+#[derive(Debug, Clone, Default)]
+pub struct Shutdown(Arc<std::sync::atomic::AtomicBool>);
+
+impl Shutdown {
+    pub fn request(&self) {
+        self.0.store(true, std::sync::atomic::Ordering::Release);
+    }
+    pub fn requested(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Acquire)
+    }
+    /// Resolves once a stop is requested (polled: a signal handler cannot
+    /// wake a future).
+    async fn wait(self) {
+        while !self.requested() {
+            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        }
+    }
+}
 
 /// How long a running job's lease lasts without a heartbeat (default).
 pub const DEFAULT_LEASE: std::time::Duration = std::time::Duration::from_secs(30);
@@ -63,6 +87,10 @@ pub struct Config {
     /// This server's address as the web viewer reaches it (default
     /// `http://` + the address it listens on).
     pub public_url: Option<String>,
+    /// Each job kind's time limit and the attempts a job gets.
+    pub limits: jobs::Limits,
+    /// Set to stop the process gracefully.
+    pub shutdown: Shutdown,
 }
 
 impl Config {
@@ -79,6 +107,8 @@ impl Config {
             private: false,
             web_viewer: "http://127.0.0.1:9090".into(),
             public_url: None,
+            limits: jobs::Limits::default(),
+            shutdown: Shutdown::default(),
         }
     }
 }
@@ -123,7 +153,10 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/v1/models/{id}", get(api::get_model))
         .route("/api/v1/models/{id}/toml", get(api::get_model_toml))
         .route("/api/v1/jobs", post(api::create_job).get(api::list_jobs))
-        .route("/api/v1/jobs/{id}", get(api::get_job))
+        .route(
+            "/api/v1/jobs/{id}",
+            get(api::get_job).delete(api::cancel_job),
+        )
         .route("/api/v1/jobs/{id}/recording.rrd", get(api::job_rrd))
         .route("/api/v1/jobs/{id}/view", get(api::job_view))
         .route("/api/v1/trend", get(trend::get_trend))
@@ -144,6 +177,7 @@ pub fn create_token(
     catalog: Option<&str>,
     scope: Scope,
 ) -> anyhow::Result<String> {
+    let _lock = lock::DataDirLock::acquire(data_dir, "fmscope serve token create")?;
     catalog::open(catalog, data_dir)?.create_token(scope)
 }
 
@@ -167,11 +201,16 @@ fn open_data(
     Ok((catalog, store))
 }
 
-/// Runs the server until the process ends: opens the catalog and store,
-/// queues again the jobs a stopped server left running (one machine's
-/// catalog; a shared one relies on leases), starts the workers, and
-/// answers. `ready` hears the address it listens on.
+/// Runs the server until `config.shutdown` is requested: opens the
+/// catalog and store, queues again the jobs a stopped server left running
+/// (one machine's catalog; a shared one relies on leases), starts the
+/// workers, and answers; once stopped, its workers put their running jobs
+/// back in the queue, and it returns. `ready` hears the address it
+/// listens on.
 pub fn serve(config: Config, ready: impl FnOnce(SocketAddr)) -> anyhow::Result<()> {
+    // Before anything under the directory is touched: emptying tmp/ and
+    // requeueing are recovery only when no other process uses it.
+    let _lock = lock::DataDirLock::acquire(&config.data_dir, "fmscope serve")?;
     let rt = runtime()?;
     let (catalog, store) = open_data(&config, &rt)?;
     if !catalog.shared() {
@@ -205,8 +244,11 @@ pub fn serve(config: Config, ready: impl FnOnce(SocketAddr)) -> anyhow::Result<(
             store: store.clone(),
             bell: bell.clone(),
             lease: config.lease,
+            limits: config.limits.clone(),
+            shutdown: config.shutdown.clone(),
         });
-        jobs::spawn_workers(ctx, &jobs::process_name(), config.workers);
+        let workers = jobs::spawn_workers(ctx, &jobs::process_name(), config.workers);
+        let shutdown = config.shutdown.clone();
         let app = Arc::new(App {
             limiter: api::Limiter::new(config.rate_per_s),
             config,
@@ -220,7 +262,18 @@ pub fn serve(config: Config, ready: impl FnOnce(SocketAddr)) -> anyhow::Result<(
             listener,
             router(app).into_make_service_with_connect_info::<SocketAddr>(),
         )
+        .with_graceful_shutdown(shutdown.clone().wait())
         .await?;
+        // Stopped: the workers end their jobs (each back in the queue at
+        // its next progress report) and return.
+        shutdown.request();
+        let joined = tokio::task::spawn_blocking(move || {
+            workers.into_iter().map(|t| t.join().is_ok()).all(|ok| ok)
+        })
+        .await?;
+        if !joined {
+            anyhow::bail!("a worker thread panicked while stopping");
+        }
         anyhow::Ok(())
     });
     drop(rt);
@@ -230,8 +283,9 @@ pub fn serve(config: Config, ready: impl FnOnce(SocketAddr)) -> anyhow::Result<(
 
 /// `fmscope serve --worker`: no HTTP listener; `config.workers` threads
 /// claim jobs from the shared catalog and run them until the process
-/// ends. `ready` hears this process's worker name (`host:pid`).
+/// ends or `config.shutdown` is requested. `ready` hears this process's worker name (`host:pid`).
 pub fn work(config: Config, ready: impl FnOnce(&str, &str, &str)) -> anyhow::Result<()> {
+    let _lock = lock::DataDirLock::acquire(&config.data_dir, "fmscope serve --worker")?;
     let rt = runtime()?;
     let (catalog, store) = open_data(&config, &rt)?;
     if !catalog.shared() {
@@ -247,6 +301,8 @@ pub fn work(config: Config, ready: impl FnOnce(&str, &str, &str)) -> anyhow::Res
         store,
         bell: Arc::new(jobs::Bell::default()),
         lease: config.lease,
+        limits: config.limits.clone(),
+        shutdown: config.shutdown.clone(),
     });
     for t in jobs::spawn_workers(ctx, &name, config.workers.max(1)) {
         if t.join().is_err() {

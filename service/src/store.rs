@@ -237,8 +237,12 @@ impl Store {
             })
             .map_err(|e| io_err(format!("storing {sha} in {}: {e}", self.shown)))?;
         if let Some(path) = self.path_of(sha) {
+            // The file, its directory `blobs/aa` (the new name) and
+            // `blobs/` (the directory `aa` itself when the put made it).
             std::fs::File::open(&path)?.sync_all()?;
-            std::fs::File::open(path.parent().expect("blobs/aa"))?.sync_all()?;
+            let aa = path.parent().expect("blobs/aa");
+            std::fs::File::open(aa)?.sync_all()?;
+            std::fs::File::open(aa.parent().expect("blobs"))?.sync_all()?;
         }
         Ok(())
     }
@@ -265,7 +269,25 @@ impl Store {
         self.tmp.join(format!("{}.{ext}", random_hex(16)))
     }
 
+    /// The bytes of blob `sha`, hashed again on the way: bytes that no
+    /// longer hash to their address (a disk or a copy went bad) are an
+    /// error, never returned, so nothing corrupt is served or analysed.
     pub fn read(&self, sha: &str) -> std::io::Result<Vec<u8>> {
+        let bytes = self.read_unchecked(sha)?;
+        let got = sha256_hex(&bytes);
+        if got != sha {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!(
+                    "stored file {sha} is corrupt: its {} bytes hash to {got}; it is not served (restore it from a backup of the store)",
+                    bytes.len()
+                ),
+            ));
+        }
+        Ok(bytes)
+    }
+
+    fn read_unchecked(&self, sha: &str) -> std::io::Result<Vec<u8>> {
         if !is_address(sha) {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidInput,
@@ -343,6 +365,24 @@ mod tests {
             .enable_all()
             .build()
             .unwrap()
+    }
+
+    /// A blob whose bytes changed on the disk is refused with its address,
+    /// not returned; the intact one beside it still reads.
+    #[test]
+    fn inv_a_corrupt_blob_is_refused_never_served() {
+        let rt = rt();
+        let d = tempfile::tempdir().unwrap();
+        let loc = Location::parse(None, d.path()).unwrap();
+        let s = Store::open(d.path(), &loc, rt.handle().clone()).unwrap();
+        let good = s.put(b"a run that stays whole").unwrap();
+        let bad = s.put(b"a run whose disk goes bad").unwrap();
+        std::fs::write(s.path_of(&bad).unwrap(), b"a run whose disk goes BAD").unwrap();
+        let e = s.read(&bad).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        let msg = e.to_string();
+        assert!(msg.contains(&bad) && msg.contains("corrupt"), "{msg}");
+        assert_eq!(s.read(&good).unwrap(), b"a run that stays whole");
     }
 
     #[test]

@@ -9,13 +9,20 @@
 //! (`val_mismatch_*`), and the refusals (`bad_*`). The suite is spread
 //! over `diagnose_valve`, `diagnose_signal`, `diagnose_load` and
 //! `diagnose_leak`, a binary each so that none runs long; this one holds
-//! the table with nothing hidden, two effects at once and the refusals.
+//! the valve's null bias, the table with nothing hidden, two effects at
+//! once and the refusals.
 //!
 //! The confusion matrix over the whole suite:
 //! `cargo run --release -p fmscope-tests --example confusion`.
 
 use fmscope_analysis::checking::diagnose::{DiagnoseOptions, Verdict, diagnose};
 use fmscope_tests::*;
+
+/// The valve's null bias: a hidden case of the suite (`hidden_ranks_first`).
+#[test]
+fn val_hidden_valve_null_bias_ranks_first() {
+    hidden_ranks_first("valve_null_bias");
+}
 
 /// Nothing hidden: no candidate cuts the held-out error by the 20 %
 /// threshold; the best spurious one stays under 5 %.

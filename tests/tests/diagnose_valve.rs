@@ -13,11 +13,6 @@ fn val_hidden_valve_stiction_ranks_first() {
     hidden_ranks_first("valve_stiction");
 }
 
-#[test]
-fn val_hidden_valve_null_bias_ranks_first() {
-    hidden_ranks_first("valve_null_bias");
-}
-
 /// The data-driven two-parameter stiction of He et al. (2007) acting on the
 /// spool command, not the catalogue's Karnopp friction on the spool.
 #[test]

@@ -58,6 +58,45 @@ pub struct Args {
     /// This server's address as browsers reach it (default: http:// + --listen).
     #[arg(long, value_name = "URL")]
     pub public_url: Option<String>,
+    /// A job kind's time limit, `KIND=SECONDS` (repeat for each kind; the
+    /// defaults: fit=3600, validate=900, diagnose=7200). A job past it
+    /// stops at its next progress report and is marked failed.
+    #[arg(long, value_name = "KIND=S")]
+    pub job_timeout_s: Vec<String>,
+    /// Attempts a job gets: one whose earlier attempts all ended with their
+    /// process (killed, out of memory) is marked failed instead of run again.
+    #[arg(long, value_name = "N", default_value_t = 3)]
+    pub max_attempts: i64,
+}
+
+/// The job limits of the arguments, each refused by name when it is off.
+fn limits(a: &Args) -> anyhow::Result<fmscope_service::jobs::Limits> {
+    let mut limits = fmscope_service::jobs::Limits::default();
+    if a.max_attempts < 1 {
+        anyhow::bail!("--max-attempts {}: expected at least 1", a.max_attempts);
+    }
+    limits.max_attempts = a.max_attempts;
+    for spec in &a.job_timeout_s {
+        let parsed = spec.split_once('=').and_then(|(k, v)| {
+            let s: f64 = v.trim().parse().ok()?;
+            (s.is_finite() && s > 0.0).then(|| (k.trim(), s))
+        });
+        let Some((kind, seconds)) = parsed else {
+            anyhow::bail!(
+                "--job-timeout-s {spec}: expected KIND=SECONDS, a job kind and a positive number (e.g. diagnose=7200)"
+            );
+        };
+        if !fmscope_service::jobs::KINDS.contains(&kind) {
+            anyhow::bail!(
+                "--job-timeout-s {spec}: unknown job kind `{kind}`: expected one of {}",
+                fmscope_service::jobs::KINDS.join(", ")
+            );
+        }
+        limits
+            .timeouts
+            .insert(kind.to_string(), std::time::Duration::from_secs_f64(seconds));
+    }
+    Ok(limits)
 }
 
 #[derive(clap::Subcommand, Debug)]
@@ -106,6 +145,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.lease_s
         );
     }
+    let limits = limits(&a)?;
+    let shutdown = fmscope_service::Shutdown::default();
+    // SIGINT and SIGTERM stop the process gracefully: no new request or
+    // job, the running jobs back in the queue, exit 0.
+    let on_signal = shutdown.clone();
+    ctrlc::set_handler(move || {
+        eprintln!("fmscope serve: stopping (running jobs go back in the queue)");
+        on_signal.request();
+    })
+    .map_err(|e| anyhow::anyhow!("installing the SIGINT/SIGTERM handler: {e}"))?;
     let config = fmscope_service::Config {
         data_dir: a.data_dir,
         catalog: a.catalog,
@@ -118,6 +167,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         private: a.private,
         web_viewer: a.web_viewer,
         public_url: a.public_url,
+        limits,
+        shutdown,
     };
     if a.worker {
         let n = config.workers.max(1);

@@ -137,6 +137,21 @@ pub fn post(a: &ureq::Agent, url: &str, token: Option<&str>, body: &[u8]) -> (u1
     )
 }
 
+/// DELETE: (status, JSON answer).
+pub fn delete(a: &ureq::Agent, url: &str, token: Option<&str>) -> (u16, Value) {
+    let mut r = a.delete(url);
+    if let Some(t) = token {
+        r = r.header("Authorization", &format!("Bearer {t}"));
+    }
+    let resp = r.call().unwrap();
+    let status = resp.status().as_u16();
+    let text = resp.into_body().read_to_string().unwrap();
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+    )
+}
+
 pub fn upload(s: &Server, a: &ureq::Agent, tok: &str, file: &Path) -> (u16, Value) {
     let name = file.file_name().unwrap().to_str().unwrap();
     post(
@@ -660,6 +675,94 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
         .collect();
     let limited = codes.iter().filter(|&&c| c == 429).count();
     assert!(limited >= 20 && codes[0] == 200, "{codes:?}");
+}
+
+/// One process per data directory: while a server holds it, a second
+/// server, a `--worker` and the token command refuse, naming the holder's
+/// pid, and touch nothing (the scratch directory keeps what is in it);
+/// once the holder is killed (`kill -9`: its lock file stays behind) the
+/// next server starts and recovers as usual.
+#[test]
+fn inv_cli_serve_one_process_per_data_dir() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let d = data.to_str().unwrap();
+    token(&data, "write");
+    let s = Server::start(&data, &[]);
+    let holder = format!("pid {} (fmscope serve)", s.child.id());
+    let marker = data.join("tmp").join("in-flight");
+    std::fs::write(&marker, b"an upload being written").unwrap();
+    for args in [
+        vec!["serve", "--data-dir", d, "--listen", "127.0.0.1:0"],
+        vec!["serve", "--worker", "--data-dir", d],
+        vec!["serve", "token", "create", "--data-dir", d, "--scope", "read"],
+    ] {
+        let (code, out, err) = fmscope(&args);
+        assert_ne!(code, 0, "{args:?} started beside the server: {out}");
+        assert!(
+            err.contains(&holder) && err.contains("one process per data directory"),
+            "{args:?}: {err}"
+        );
+        assert!(marker.exists(), "{args:?} emptied the server's tmp/");
+    }
+    s.kill9();
+    assert!(data.join("fmscope.lock").exists());
+    let s = Server::start(&data, &[]);
+    assert!(!marker.exists(), "the new holder's start empties tmp/");
+    let (st, _) = get(&agent(), &s.url("/api/v1/runs"), None);
+    assert_eq!(st, 200);
+}
+
+/// `DELETE /api/v1/jobs/{id}` cancels a queued job (a write token only;
+/// a job that is not there is 404), and SIGTERM stops the server
+/// gracefully: exit 0, and the next start finds the job as it was left.
+/// (A running job's cancel and a shutdown's requeue are proved on the
+/// worker itself, `service/src/jobs.rs`.)
+#[test]
+fn inv_cli_serve_cancels_a_job_and_stops_on_sigterm() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let logs = simulated(work.path());
+    let w = token(&data, "write");
+    let r = token(&data, "read");
+    let a = agent();
+    // No worker: the job stays queued until it is cancelled.
+    let mut s = Server::start(&data, &["--workers", "0"]);
+    let (st, v) = upload(&s, &a, &w, &logs[0]);
+    assert_eq!(st, 201, "{v}");
+    let run = v["id"].as_i64().unwrap();
+    let (st, m) = post(
+        &a,
+        &s.url("/api/v1/models?name=axis1"),
+        Some(w.as_str()),
+        mistuned_model().as_bytes(),
+    );
+    assert_eq!(st, 201, "{m}");
+    let id = submit(&s, &a, &w, "validate", m["id"].as_i64().unwrap(), &[run]);
+    let url = s.url(&format!("/api/v1/jobs/{id}"));
+    assert_eq!(delete(&a, &url, Some(&r)).0, 403);
+    assert_eq!(delete(&a, &url, None).0, 401);
+    let (st, v) = delete(&a, &url, Some(&w));
+    assert_eq!((st, v["status"].as_str()), (200, Some("cancelled")), "{v}");
+    assert_eq!(get_json(&a, &url)["status"], "cancelled");
+    let (st, v) = delete(&a, &s.url("/api/v1/jobs/999"), Some(&w));
+    assert_eq!(st, 404, "{v}");
+    // SIGTERM: a clean stop, exit 0.
+    let pid = s.child.id() as i32;
+    // SAFETY: kill(2) on the server this test started.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = s.child.try_wait().unwrap() {
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "the server did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(status.code(), Some(0), "{status:?}");
+    let s = Server::start(&data, &["--workers", "0"]);
+    let j = get_json(&a, &s.url(&format!("/api/v1/jobs/{id}")));
+    assert_eq!((j["status"].as_str(), j["attempts"].as_i64()), (Some("cancelled"), Some(0)), "{j}");
 }
 
 /// `kill -9` in the middle of an upload and of a job: after a restart no

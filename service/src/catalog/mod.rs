@@ -140,7 +140,7 @@ pub struct Job {
     pub kind: String,
     pub model: i64,
     pub runs: Vec<i64>,
-    /// `queued`, `running`, `done` or `failed`.
+    /// `queued`, `running`, `done`, `failed` or `cancelled`.
     pub status: String,
     /// 0 to 1.
     pub progress: f64,
@@ -282,6 +282,16 @@ pub trait Catalog: Send + Sync {
     /// Stores a job's outcome, if the job is still `claim`'s; false if
     /// it is not (the outcome is dropped: another attempt owns the job).
     fn finish_job(&self, claim: &Claim, outcome: &Outcome) -> anyhow::Result<bool>;
+
+    /// Cancels job `id` if it is queued or running: it becomes `cancelled`
+    /// at once, so its worker's claim is gone (its heartbeat says so, the
+    /// worker stops it and drops its outcome). The job as it is now, or
+    /// `None` when there is no such job.
+    fn cancel_job(&self, id: i64) -> anyhow::Result<Option<Job>>;
+
+    /// Puts a job this claim is running back in the queue (a worker that
+    /// stops before the job ends); false if the job is no longer its.
+    fn requeue_claim(&self, claim: &Claim, why: &str) -> anyhow::Result<bool>;
 
     /// Counts of runs, models and jobs, for tests and the page.
     fn counts(&self) -> anyhow::Result<(i64, i64, i64)>;

@@ -560,6 +560,29 @@ impl Catalog for PgCatalog {
         Ok(n == 1)
     }
 
+    fn cancel_job(&self, id: i64) -> anyhow::Result<Option<Job>> {
+        self.with(|c| {
+            c.execute(
+                &format!(
+                    "UPDATE jobs SET status = 'cancelled', message = 'cancelled', finished_at = {NOW}
+                     WHERE id = $1 AND status IN ('queued', 'running')"
+                ),
+                &[&id],
+            )
+        })?;
+        self.job(id)
+    }
+
+    fn requeue_claim(&self, claim: &Claim, why: &str) -> anyhow::Result<bool> {
+        let n = self.with(|c| {
+            c.execute(
+                &format!("UPDATE jobs SET status = 'queued', progress = 0, message = $4 WHERE {MINE}"),
+                &[&claim.job, &claim.worker, &claim.attempt, &why],
+            )
+        })?;
+        Ok(n == 1)
+    }
+
     fn counts(&self) -> anyhow::Result<(i64, i64, i64)> {
         self.with(|c| {
             let r = c.query_one(

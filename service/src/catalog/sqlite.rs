@@ -95,7 +95,10 @@ fn open_conn(path: &Path) -> rusqlite::Result<Connection> {
     let c = Connection::open(path)?;
     c.busy_timeout(std::time::Duration::from_secs(30))?;
     c.pragma_update(None, "journal_mode", "WAL")?;
-    c.pragma_update(None, "synchronous", "NORMAL")?;
+    // FULL: a commit is on the disk when it returns, so a power loss
+    // keeps every run the server answered for (NORMAL in WAL mode may lose
+    // the last commits, and a run's answer then names a row that is gone).
+    c.pragma_update(None, "synchronous", "FULL")?;
     c.pragma_update(None, "foreign_keys", "ON")?;
     Ok(c)
 }
@@ -464,6 +467,30 @@ impl Catalog for SqliteCatalog {
         Ok(n == 1)
     }
 
+    fn cancel_job(&self, id: i64) -> anyhow::Result<Option<Job>> {
+        self.with(|c| {
+            c.execute(
+                &format!(
+                    "UPDATE jobs SET status = 'cancelled', message = 'cancelled', finished_at = {NOW}
+                     WHERE id = ?1 AND status IN ('queued', 'running')"
+                ),
+                [id],
+            )
+        })?;
+        self.job(id)
+    }
+
+    fn requeue_claim(&self, claim: &Claim, why: &str) -> anyhow::Result<bool> {
+        let n = self.with(|c| {
+            c.execute(
+                "UPDATE jobs SET status = 'queued', progress = 0, message = ?4
+                 WHERE id = ?1 AND worker = ?2 AND attempts = ?3 AND status = 'running'",
+                params![claim.job, claim.worker, claim.attempt, why],
+            )
+        })?;
+        Ok(n == 1)
+    }
+
     fn counts(&self) -> anyhow::Result<(i64, i64, i64)> {
         self.with(|c| {
             c.query_row(
@@ -472,5 +499,25 @@ impl Catalog for SqliteCatalog {
                 |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
             )
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every connection of the pool commits durably: WAL with
+    /// `synchronous = FULL` (2), foreign keys on.
+    #[test]
+    fn inv_every_connection_commits_durably() {
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join("catalog.sqlite");
+        for _ in 0..2 {
+            let c = open_conn(&path).unwrap();
+            let sync: i64 = c.pragma_query_value(None, "synchronous", |r| r.get(0)).unwrap();
+            let journal: String = c.pragma_query_value(None, "journal_mode", |r| r.get(0)).unwrap();
+            let fk: i64 = c.pragma_query_value(None, "foreign_keys", |r| r.get(0)).unwrap();
+            assert_eq!((sync, journal.as_str(), fk), (2, "wal", 1));
+        }
     }
 }
