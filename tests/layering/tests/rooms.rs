@@ -26,7 +26,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
     ("plant/src/subsystem.rs", 894),
     ("python/src/lib.rs", 884),
     ("ingest/src/live.rs", 878),
-    ("service/src/api.rs", 815),
     ("ingest/src/csv.rs", 814),
 ];
 
@@ -49,7 +48,7 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/checking/fit.rs", "scan_least", 171),
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
-    ("service/src/api.rs", "upload", 166),
+    ("service/src/api/runs.rs", "upload", 166),
     ("plant/src/sim.rs", "new", 163),
     ("ingest/src/csv.rs", "read_src", 158),
     ("viewer/src/bode.rs", "record", 152),
