@@ -159,7 +159,7 @@ pub fn router(app: Arc<App>) -> Router {
         )
         .route("/api/v1/jobs/{id}/recording.rrd", get(api::job_rrd))
         .route("/api/v1/jobs/{id}/view", get(api::job_view))
-        .route("/api/v1/trend", get(trend::get_trend))
+        .route("/api/v1/trend", get(api::get_trend))
         .layer(axum::middleware::from_fn_with_state(
             app.clone(),
             api::guard,

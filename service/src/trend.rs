@@ -2,23 +2,16 @@
 //! each run's valve-stiction estimate is made when it is uploaded (on the
 //! default axis as the reference model: the nominal table) and stored; the
 //! trend, its alert and forecast are computed from the stored estimates on
-//! each request, so they follow the runs as they arrive.
+//! each request, so they follow the runs as they arrive. Its route is
+//! `api::trend`.
 
-use std::sync::Arc;
-
-use axum::Json;
-use axum::extract::{Query, State};
-use axum::http::StatusCode;
 use fmscope_analysis::stiction_estimate::{
     EstimateOptions, EstimateSource, RunEstimate, estimate_stiction,
 };
 use fmscope_analysis::trend::{Trend, TrendOptions, trend};
-use serde::Deserialize;
 use serde_json::Value;
-use utoipa::IntoParams;
 
 use crate::App;
-use crate::api::{ApiError, ErrorBody};
 
 /// The stiction estimate of a log just read (JSON of a `RunEstimate`).
 pub fn estimate(log: &fmscope_ingest::RunLog, started_at: &str) -> anyhow::Result<Value> {
@@ -65,16 +58,6 @@ pub fn from_json(v: &Value, run: String) -> RunEstimate {
     }
 }
 
-/// Query of the trend.
-#[derive(Deserialize, IntoParams)]
-#[into_params(parameter_in = Query)]
-pub struct TrendQuery {
-    pub table: Option<String>,
-    pub axis: Option<String>,
-    /// Alert and forecast threshold [fraction of the spool span] (default 0.02).
-    pub threshold: Option<f64>,
-}
-
 /// The trend of a table and axis, from the stored runs.
 pub fn compute(
     app: &App,
@@ -92,27 +75,4 @@ pub fn compute(
         ..TrendOptions::default()
     };
     Ok(trend(table, axis, &est, &opts)?)
-}
-
-/// The valve-stiction trend of a table and axis: every run's estimate, the
-/// Theil–Sen fit, change points, the alert and the forecast (the shape of
-/// `analysis::trend::Trend`).
-#[utoipa::path(get, path = "/api/v1/trend", params(TrendQuery),
-    responses((status = 200, body = Object), (status = 400, body = ErrorBody)))]
-pub async fn get_trend(
-    State(app): State<Arc<App>>,
-    Query(q): Query<TrendQuery>,
-) -> Result<Json<Value>, ApiError> {
-    let (Some(table), Some(axis)) = (q.table, q.axis) else {
-        return Err(ApiError(
-            StatusCode::BAD_REQUEST,
-            "trend: give both table= and axis=".into(),
-        ));
-    };
-    let threshold = q.threshold;
-    let t = tokio::task::spawn_blocking(move || compute(&app, &table, &axis, threshold))
-        .await
-        .map_err(|e| ApiError(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
-        .map_err(|e| ApiError(StatusCode::BAD_REQUEST, format!("trend: {e:#}")))?;
-    Ok(Json(serde_json::to_value(&t).map_err(anyhow::Error::from)?))
 }

@@ -2,7 +2,7 @@
 //! page at `/` ([`crate::page`]). This module holds what every route
 //! shares (errors, tokens, the guard, the rate limit, names) and the
 //! OpenAPI document; the routes are by resource: [`runs`], [`models`],
-//! [`jobs`].
+//! [`jobs`], [`trend`].
 
 use std::net::IpAddr;
 use std::path::Path;
@@ -23,10 +23,12 @@ use crate::App;
 mod jobs;
 mod models;
 mod runs;
+mod trend;
 
 pub use jobs::*;
 pub use models::*;
 pub use runs::*;
+pub use trend::*;
 use crate::catalog::{Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
 
 /// An error answer: a status and `{"error": message}`.
@@ -227,7 +229,7 @@ impl utoipa::Modify for Security {
     info(title = "fmscope service", description = "Upload test-run logs of hydraulic flight motion simulators; validate, diagnose and view them."),
     paths(upload, list_runs, get_run, run_metrics, run_rrd, run_view,
           upload_model, list_models, get_model, get_model_toml,
-          create_job, list_jobs, get_job, cancel_job, job_rrd, job_view, crate::trend::get_trend),
+          create_job, list_jobs, get_job, cancel_job, job_rrd, job_view, get_trend),
     modifiers(&Security)
 )]
 pub struct ApiDoc;
