@@ -248,7 +248,7 @@ fn run_claimed(ctx: &Ctx, me: &str, job: &Job, run: &Runner<'_>) {
     let attempt = format!("attempt {} of at most {}", job.attempts, ctx.limits.max_attempts);
     if job.attempts > ctx.limits.max_attempts {
         let why = format!(
-            "not run again ({attempt}, --max-attempts): the earlier attempts ended without an outcome, each with the process that ran it"
+            "not run again ({attempt}, --max-attempts): the earlier attempts ended without an outcome (the process running each died or stopped)"
         );
         finish(ctx, me, &claim, &Err(why));
         return;

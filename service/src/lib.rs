@@ -140,6 +140,8 @@ pub fn router(app: Arc<App>) -> Router {
     use axum::routing::post;
     Router::new()
         .route("/", get(page::index))
+        .route("/healthz", get(api::healthz))
+        .route("/readyz", get(api::readyz))
         .route("/openapi.json", get(api::openapi_json))
         .route("/api/v1/runs", post(api::upload).get(api::list_runs))
         .route("/api/v1/runs/{id}", get(api::get_run))

@@ -139,6 +139,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!("{token}");
         return Ok(());
     }
+    if !(a.rate_limit.is_finite() && a.rate_limit > 0.0) {
+        anyhow::bail!(
+            "--rate-limit {}: expected a positive number of requests per second from one address (there is no \"off\": give a large one)",
+            a.rate_limit
+        );
+    }
     if !(a.lease_s.is_finite() && a.lease_s >= 0.3) {
         anyhow::bail!(
             "--lease-s {}: expected a number of seconds of at least 0.3",

@@ -765,6 +765,37 @@ fn inv_cli_serve_cancels_a_job_and_stops_on_sigterm() {
     assert_eq!((j["status"].as_str(), j["attempts"].as_i64()), (Some("cancelled"), Some(0)), "{j}");
 }
 
+/// Options a server cannot honour are refused by name before anything is
+/// touched, and the probes answer without a token even on a private
+/// server (whose API still wants one).
+#[test]
+fn inv_cli_serve_refuses_bad_options_and_answers_its_probes() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let d = data.to_str().unwrap();
+    for (args, says) in [
+        (["--rate-limit", "0"], "--rate-limit 0: expected a positive number"),
+        (["--max-attempts", "0"], "--max-attempts 0: expected at least 1"),
+        (["--job-timeout-s", "fit=soon"], "--job-timeout-s fit=soon: expected KIND=SECONDS"),
+        (["--job-timeout-s", "cook=60"], "unknown job kind `cook`"),
+    ] {
+        let mut all = vec!["serve", "--data-dir", d, "--listen", "127.0.0.1:0"];
+        all.extend(args);
+        let (code, _, err) = fmscope(&all);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!data.exists(), "{args:?} touched the data directory");
+    }
+    let s = Server::start(
+        &data,
+        &["--private", "--job-timeout-s", "diagnose=60", "--max-attempts", "2"],
+    );
+    let a = agent();
+    assert_eq!(get(&a, &s.url("/healthz"), None), (200, b"ok\n".to_vec()));
+    assert_eq!(get(&a, &s.url("/readyz"), None), (200, b"ready\n".to_vec()));
+    assert_eq!(get(&a, &s.url("/api/v1/runs"), None).0, 401);
+}
+
 /// `kill -9` in the middle of an upload and of a job: after a restart no
 /// partial run or file, the job runs again to the result of an
 /// uninterrupted run, and nothing stored before is lost.

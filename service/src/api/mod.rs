@@ -22,9 +22,11 @@ use crate::App;
 
 mod jobs;
 mod models;
+mod health;
 mod runs;
 mod trend;
 
+pub use health::*;
 pub use jobs::*;
 pub use models::*;
 pub use runs::*;
@@ -120,6 +122,11 @@ pub async fn guard(
     req: Request,
     next: Next,
 ) -> Response {
+    // A load balancer's probes: no token, no rate limit (they tell
+    // nothing but that the process and its catalog answer).
+    if matches!(req.uri().path(), "/healthz" | "/readyz") {
+        return next.run(req).await;
+    }
     if !app.limiter.allow(addr.ip()) {
         let mut r = bad(
             StatusCode::TOO_MANY_REQUESTS,
@@ -157,23 +164,44 @@ pub async fn guard(
 }
 
 /// A token bucket per client address: `rate` requests a second, bursts of
-/// twice that.
+/// twice that. A bucket that has filled up again is the same as none, so
+/// such buckets are dropped whenever the map has grown past
+/// [`Limiter::PRUNE_AT`] addresses: the map holds the addresses seen in
+/// the last two seconds, not every address ever seen.
 pub struct Limiter {
     rate: f64,
     buckets: std::sync::Mutex<std::collections::HashMap<IpAddr, (f64, std::time::Instant)>>,
 }
 
 impl Limiter {
+    /// Addresses held before the full buckets are dropped.
+    pub const PRUNE_AT: usize = 1024;
+
+    /// `rate` must be positive and finite (the CLI refuses anything else).
     pub fn new(rate: f64) -> Limiter {
         Limiter {
             rate,
             buckets: Default::default(),
         }
     }
+
+    /// Addresses with a bucket now.
+    pub fn len(&self) -> usize {
+        self.buckets.lock().expect("limiter").len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     pub fn allow(&self, ip: IpAddr) -> bool {
         let cap = 2.0 * self.rate;
         let now = std::time::Instant::now();
         let mut b = self.buckets.lock().expect("limiter");
+        if b.len() >= Self::PRUNE_AT && !b.contains_key(&ip) {
+            let rate = self.rate;
+            b.retain(|_, (tokens, t)| *tokens + now.duration_since(*t).as_secs_f64() * rate < cap);
+        }
         let e = b.entry(ip).or_insert((cap, now));
         e.0 = (e.0 + now.duration_since(e.1).as_secs_f64() * self.rate).min(cap);
         e.1 = now;
@@ -229,7 +257,7 @@ impl utoipa::Modify for Security {
     info(title = "fmscope service", description = "Upload test-run logs of hydraulic flight motion simulators; validate, diagnose and view them."),
     paths(upload, list_runs, get_run, run_metrics, run_rrd, run_view,
           upload_model, list_models, get_model, get_model_toml,
-          create_job, list_jobs, get_job, cancel_job, job_rrd, job_view, get_trend),
+          create_job, list_jobs, get_job, cancel_job, job_rrd, job_view, get_trend, healthz, readyz),
     modifiers(&Security)
 )]
 pub struct ApiDoc;
@@ -266,6 +294,36 @@ mod tests {
         for good in ["run 1.mcap", "fms-2_inner.parquet", "ä.csv"] {
             assert!(check_name(good).is_ok(), "{good:?} refused");
         }
+    }
+
+    /// Past `PRUNE_AT` addresses, the buckets that have filled up again
+    /// are dropped, so the map does not keep every address ever seen; a
+    /// bucket not yet full again (an address still limited) is kept.
+    #[test]
+    fn inv_rate_limiter_forgets_only_the_addresses_whose_bucket_is_full() {
+        let addr = |i: u32| IpAddr::from(i.to_be_bytes());
+        let newcomer: IpAddr = "192.0.2.1".parse().unwrap();
+        // At 1000 a second, a bucket one request down refills in 1 ms.
+        let fast = Limiter::new(1000.0);
+        for i in 0..Limiter::PRUNE_AT as u32 {
+            assert!(fast.allow(addr(i)));
+        }
+        assert_eq!(fast.len(), Limiter::PRUNE_AT);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        assert!(fast.allow(newcomer));
+        assert_eq!(fast.len(), 1, "only the newcomer's bucket is left");
+        // At 10 a second nothing refills in 20 ms: nothing is dropped, and
+        // the drained address stays refused.
+        let slow = Limiter::new(10.0);
+        let busy = addr(u32::MAX);
+        while slow.allow(busy) {}
+        for i in 0..Limiter::PRUNE_AT as u32 - 1 {
+            assert!(slow.allow(addr(i)));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        assert!(slow.allow(newcomer));
+        assert_eq!(slow.len(), Limiter::PRUNE_AT + 1);
+        assert!(!slow.allow(busy));
     }
 
     #[test]
