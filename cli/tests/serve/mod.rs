@@ -796,6 +796,52 @@ fn inv_cli_serve_refuses_bad_options_and_answers_its_probes() {
     assert_eq!(get(&a, &s.url("/api/v1/runs"), None).0, 401);
 }
 
+/// A stored file that went bad on the disk is never served: its recording
+/// is a server error whose answer carries a request id (in the body and
+/// the `X-Request-Id` header) and none of the server's internals (no path,
+/// no hash), while a client's mistake still says what was wrong.
+#[test]
+fn inv_cli_serve_a_corrupt_file_is_a_server_error_without_internals() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let logs = simulated(work.path());
+    let w = token(&data, "write");
+    let a = agent();
+    let s = Server::start(&data, &[]);
+    let (st, v) = upload(&s, &a, &w, &logs[0]);
+    assert_eq!(st, 201, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    let sha = v["run"]["sha256"].as_str().unwrap().to_string();
+    let blob = data.join("blobs").join(&sha[..2]).join(&sha);
+    let mut bytes = std::fs::read(&blob).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x20;
+    std::fs::write(&blob, &bytes).unwrap();
+    let resp = a
+        .get(&s.url(&format!("/api/v1/runs/{id}/recording.rrd")))
+        .call()
+        .unwrap();
+    assert_eq!(resp.status().as_u16(), 500);
+    let header = resp.headers()["x-request-id"].to_str().unwrap().to_string();
+    let body: Value = serde_json::from_str(&resp.into_body().read_to_string().unwrap()).unwrap();
+    assert_eq!(body["request_id"], header.as_str());
+    let e = body["error"].as_str().unwrap();
+    assert!(e.contains("internal error") && e.contains(&header), "{e}");
+    for internal in [data.to_str().unwrap(), sha.as_str(), "corrupt"] {
+        assert!(!e.contains(internal), "the answer shows `{internal}`: {e}");
+    }
+    // A client's own mistake is told as it is, with its id.
+    let (st, v) = get_job_404(&a, &s);
+    assert_eq!(st, 404);
+    assert!(v["error"].as_str().unwrap().contains("job 999 does not exist"), "{v}");
+    assert_eq!(v["request_id"].as_str().map(str::len), Some(16), "{v}");
+}
+
+fn get_job_404(a: &ureq::Agent, s: &Server) -> (u16, Value) {
+    let (st, b) = get(a, &s.url("/api/v1/jobs/999"), None);
+    (st, serde_json::from_slice(&b).unwrap())
+}
+
 /// `kill -9` in the middle of an upload and of a job: after a restart no
 /// partial run or file, the job runs again to the result of an
 /// uninterrupted run, and nothing stored before is lost.

@@ -33,20 +33,46 @@ pub use runs::*;
 pub use trend::*;
 use crate::catalog::{Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
 
-/// An error answer: a status and `{"error": message}`.
+/// An error answer: a status and `{"error": message, "request_id": id}`.
 #[derive(Debug)]
 pub struct ApiError(pub StatusCode, pub String);
 
 /// The body of every error answer.
 #[derive(Serialize, ToSchema)]
 pub struct ErrorBody {
-    /// What was wrong, naming the file, field or signal.
+    /// What was wrong, naming the file, field or signal; for a server
+    /// error (5xx), only that there was one: the details (paths, the
+    /// catalog's address) go to the server's log under `request_id`.
     pub error: String,
+    /// This answer's id, also in its `X-Request-Id` header and, for a
+    /// server error, in the server's log beside the details.
+    pub request_id: String,
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (self.0, Json(ErrorBody { error: self.1 })).into_response()
+        let id = crate::store::random_hex(8);
+        let error = if self.0.is_server_error() {
+            eprintln!("fmscope serve: request {id}: {} {}", self.0, self.1);
+            format!(
+                "internal error ({}): the server's log has the details under request {id}",
+                self.0
+            )
+        } else {
+            self.1
+        };
+        let mut r = (
+            self.0,
+            Json(ErrorBody {
+                error,
+                request_id: id.clone(),
+            }),
+        )
+            .into_response();
+        if let Ok(v) = HeaderValue::from_str(&id) {
+            r.headers_mut().insert("x-request-id", v);
+        }
+        r
     }
 }
 
