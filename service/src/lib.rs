@@ -145,6 +145,7 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/openapi.json", get(api::openapi_json))
         .route("/api/v1/runs", post(api::upload).get(api::list_runs))
         .route("/api/v1/runs/{id}", get(api::get_run))
+        .route("/api/v1/runs/{id}/file", get(api::run_file))
         .route("/api/v1/runs/{id}/metrics", get(api::run_metrics))
         .route("/api/v1/runs/{id}/recording.rrd", get(api::run_rrd))
         .route("/api/v1/runs/{id}/view", get(api::run_view))

@@ -842,6 +842,45 @@ fn get_job_404(a: &ureq::Agent, s: &Server) -> (u16, Value) {
     (st, serde_json::from_slice(&b).unwrap())
 }
 
+/// A run's file comes back byte for byte, named as uploaded; on a private
+/// server a HEAD needs a read token as a GET does (it tells whether a run
+/// is there).
+#[test]
+fn inv_cli_serve_gives_back_the_uploaded_bytes_and_private_heads_need_a_token() {
+    let work = tempfile::tempdir().unwrap();
+    let data = work.path().join("data");
+    let logs = simulated(work.path());
+    let w = token(&data, "write");
+    let r = token(&data, "read");
+    let a = agent();
+    let s = Server::start(&data, &["--private"]);
+    let (st, v) = upload(&s, &a, &w, &logs[0]);
+    assert_eq!(st, 201, "{v}");
+    let url = s.url(&format!("/api/v1/runs/{}/file", v["id"]));
+    let resp = a
+        .get(&url)
+        .header("Authorization", &format!("Bearer {r}"))
+        .call()
+        .unwrap();
+    assert_eq!(resp.status().as_u16(), 200);
+    let name = logs[0].file_name().unwrap().to_str().unwrap();
+    let disposition = resp.headers()["content-disposition"].to_str().unwrap().to_string();
+    assert_eq!(disposition, format!("attachment; filename=\"{name}\""));
+    let mut got = Vec::new();
+    resp.into_body().into_reader().read_to_end(&mut got).unwrap();
+    assert!(got == std::fs::read(&logs[0]).unwrap(), "the bytes differ");
+    assert_eq!(get(&a, &s.url("/api/v1/runs/999/file"), Some(&r)).0, 404);
+    let head = |token: Option<&str>| {
+        let mut q = a.head(&s.url("/api/v1/runs"));
+        if let Some(t) = token {
+            q = q.header("Authorization", &format!("Bearer {t}"));
+        }
+        q.call().unwrap().status().as_u16()
+    };
+    assert_eq!(head(None), 401);
+    assert_eq!(head(Some(&r)), 200);
+}
+
 /// `kill -9` in the middle of an upload and of a job: after a restart no
 /// partial run or file, the job runs again to the result of an
 /// uninterrupted run, and nothing stored before is lost.

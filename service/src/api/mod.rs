@@ -166,7 +166,10 @@ pub async fn guard(
             .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
         return r;
     }
-    if app.config.private && req.method() == axum::http::Method::GET {
+    // A HEAD is a GET without its body: it reads as much (it tells whether
+    // a run, a model or a job is there), so it needs the same token.
+    let reads = matches!(*req.method(), axum::http::Method::GET | axum::http::Method::HEAD);
+    if app.config.private && reads {
         let token = token_of(req.headers(), req.uri().query());
         let ok = match token {
             Some(t) => {
@@ -281,7 +284,7 @@ impl utoipa::Modify for Security {
 #[derive(OpenApi)]
 #[openapi(
     info(title = "fmscope service", description = "Upload test-run logs of hydraulic flight motion simulators; validate, diagnose and view them."),
-    paths(upload, list_runs, get_run, run_metrics, run_rrd, run_view,
+    paths(upload, list_runs, get_run, run_file, run_metrics, run_rrd, run_view,
           upload_model, list_models, get_model, get_model_toml,
           create_job, list_jobs, get_job, cancel_job, job_rrd, job_view, get_trend, healthz, readyz),
     modifiers(&Security)

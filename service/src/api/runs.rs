@@ -268,6 +268,40 @@ pub async fn get_run(
         .map(Json)
 }
 
+/// A run's file as it was uploaded, byte for byte (hashed again on the
+/// way out: a file that no longer matches its hash is a server error,
+/// never sent).
+#[utoipa::path(get, path = "/api/v1/runs/{id}/file", params(("id" = i64, Path)),
+    responses(
+        (status = 200, description = "the uploaded bytes; Content-Disposition names the file", content_type = "application/octet-stream", body = Vec<u8>),
+        (status = 404, description = "no such run", body = ErrorBody),
+        (status = 500, description = "the stored file is damaged", body = ErrorBody)))]
+pub async fn run_file(
+    State(app): State<Arc<App>>,
+    UrlPath(id): UrlPath<i64>,
+) -> ApiResult<Response> {
+    let app2 = app.clone();
+    let (name, bytes) = blocking(move || {
+        let r = app2.catalog.run(id)?.ok_or_else(|| not_found("run", id))?;
+        let bytes = app2.store.read(&r.run.sha256).map_err(anyhow::Error::from)?;
+        Ok((r.run.name, bytes))
+    })
+    .await?;
+    // The name was checked at upload (printable, no path); quotes and
+    // backslashes are all that could break the header's quoted string.
+    let quoted = name.replace(['"', '\\'], "_");
+    let disposition = HeaderValue::from_str(&format!("attachment; filename=\"{quoted}\""))
+        .unwrap_or_else(|_| HeaderValue::from_static("attachment"));
+    Ok((
+        [
+            (header::CONTENT_TYPE, HeaderValue::from_static("application/octet-stream")),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
 /// A run's metrics: exactly one entry of `fmscope metrics --json`
 /// (`{"log", "axis", "report"}`), computed when it was uploaded.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/metrics", params(("id" = i64, Path)),
