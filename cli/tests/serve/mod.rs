@@ -1017,9 +1017,32 @@ fn inv_cli_serve_openapi_documents_the_interface() {
         assert!(paths.contains_key(p), "{p} missing: {:?}", paths.keys());
     }
     assert!(paths["/api/v1/runs"]["post"]["responses"]["422"].is_object());
+    assert!(paths["/api/v1/jobs/{id}"]["delete"]["responses"]["409"].is_object());
+    for p in ["/api/v1/runs/{id}/file", "/healthz", "/readyz"] {
+        assert!(paths.contains_key(p), "{p} missing");
+    }
     assert_eq!(
         doc["components"]["securitySchemes"]["bearer"]["scheme"],
         "bearer"
+    );
+    // Valid for an independent reader: openapi-spec-validator
+    // (requirements-test.txt), as a generated client would need it.
+    let file = work.path().join("openapi.json");
+    std::fs::write(&file, doc.to_string()).unwrap();
+    let out = Command::new("python3")
+        .args([
+            "-c",
+            "import sys; from openapi_spec_validator import validate; \
+             from openapi_spec_validator.readers import read_from_filename; \
+             validate(read_from_filename(sys.argv[1])[0])",
+        ])
+        .arg(&file)
+        .output()
+        .expect("python3 runs (scripts/setup installs openapi-spec-validator)");
+    assert!(
+        out.status.success(),
+        "openapi-spec-validator refuses /openapi.json: {}",
+        String::from_utf8_lossy(&out.stderr)
     );
 }
 

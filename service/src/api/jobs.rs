@@ -16,7 +16,7 @@ pub struct NewJob {
 
 /// Queue a fit, validation or diagnosis; poll `GET /api/v1/jobs/{id}`.
 #[utoipa::path(post, path = "/api/v1/jobs", request_body = NewJob,
-    responses((status = 202, body = Job), (status = 400, body = ErrorBody), (status = 401, body = ErrorBody), (status = 404, body = ErrorBody)),
+    responses((status = 202, description = "queued", body = Job), (status = 400, description = "bad request: the reason names the field", body = ErrorBody), (status = 401, description = "no token, or an unknown one", body = ErrorBody), (status = 404, description = "no such id", body = ErrorBody)),
     security(("bearer" = [])))]
 pub async fn create_job(
     State(app): State<Arc<App>>,
@@ -72,7 +72,7 @@ pub struct JobList {
 }
 
 /// Every job.
-#[utoipa::path(get, path = "/api/v1/jobs", responses((status = 200, body = JobList)))]
+#[utoipa::path(get, path = "/api/v1/jobs", responses((status = 200, description = "the answer", body = JobList)))]
 pub async fn list_jobs(State(app): State<Arc<App>>) -> ApiResult<Json<JobList>> {
     let cat = app.catalog.clone();
     let jobs = blocking(move || Ok(cat.jobs()?)).await?;
@@ -81,7 +81,7 @@ pub async fn list_jobs(State(app): State<Arc<App>>) -> ApiResult<Json<JobList>> 
 
 /// A job: status, progress, and when done its report.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}", params(("id" = i64, Path)),
-    responses((status = 200, body = Job), (status = 404, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", body = Job), (status = 404, description = "no such id", body = ErrorBody)))]
 pub async fn get_job(
     State(app): State<Arc<App>>,
     UrlPath(id): UrlPath<i64>,
@@ -129,7 +129,7 @@ pub async fn cancel_job(
 /// A finished job's recording (.rrd): the runs with the model(s), the fit
 /// table or the diagnosis.
 #[utoipa::path(get, path = "/api/v1/jobs/{id}/recording.rrd", params(("id" = i64, Path)),
-    responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", content_type = "application/octet-stream", body = Vec<u8>), (status = 404, description = "no such id", body = ErrorBody), (status = 409, description = "not in a state that allows it", body = ErrorBody)))]
 pub async fn job_rrd(
     State(app): State<Arc<App>>,
     UrlPath(id): UrlPath<i64>,

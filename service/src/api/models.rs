@@ -12,7 +12,7 @@ pub struct ModelQuery {
 /// Upload a model (TOML as the body); it must parse and check as a model.
 #[utoipa::path(post, path = "/api/v1/models", params(ModelQuery),
     request_body(content = String, content_type = "application/toml"),
-    responses((status = 201, body = ModelInfo), (status = 422, body = ErrorBody), (status = 401, body = ErrorBody)),
+    responses((status = 201, description = "stored", body = ModelInfo), (status = 422, description = "the content was read and refused: the reason names what is wrong", body = ErrorBody), (status = 401, description = "no token, or an unknown one", body = ErrorBody)),
     security(("bearer" = [])))]
 pub async fn upload_model(
     State(app): State<Arc<App>>,
@@ -61,7 +61,7 @@ pub struct ModelList {
 }
 
 /// Every stored model version.
-#[utoipa::path(get, path = "/api/v1/models", responses((status = 200, body = ModelList)))]
+#[utoipa::path(get, path = "/api/v1/models", responses((status = 200, description = "the answer", body = ModelList)))]
 pub async fn list_models(State(app): State<Arc<App>>) -> ApiResult<Json<ModelList>> {
     let cat = app.catalog.clone();
     let models = blocking(move || Ok(cat.models()?)).await?;
@@ -70,7 +70,7 @@ pub async fn list_models(State(app): State<Arc<App>>) -> ApiResult<Json<ModelLis
 
 /// One model version: its record.
 #[utoipa::path(get, path = "/api/v1/models/{id}", params(("id" = i64, Path)),
-    responses((status = 200, body = ModelInfo), (status = 404, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", body = ModelInfo), (status = 404, description = "no such id", body = ErrorBody)))]
 pub async fn get_model(
     State(app): State<Arc<App>>,
     UrlPath(id): UrlPath<i64>,
@@ -83,7 +83,7 @@ pub async fn get_model(
 
 /// One model version: the TOML file.
 #[utoipa::path(get, path = "/api/v1/models/{id}/toml", params(("id" = i64, Path)),
-    responses((status = 200, content_type = "application/toml", body = String), (status = 404, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", content_type = "application/toml", body = String), (status = 404, description = "no such id", body = ErrorBody)))]
 pub async fn get_model_toml(
     State(app): State<Arc<App>>,
     UrlPath(id): UrlPath<i64>,

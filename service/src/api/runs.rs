@@ -241,7 +241,7 @@ pub struct RunList {
 
 /// List runs, filtered by table, axis, test (substring) and start dates.
 #[utoipa::path(get, path = "/api/v1/runs", params(RunFilter),
-    responses((status = 200, body = RunList)))]
+    responses((status = 200, description = "the answer", body = RunList)))]
 pub async fn list_runs(
     State(app): State<Arc<App>>,
     Query(f): Query<RunFilter>,
@@ -257,7 +257,7 @@ pub(super) fn not_found(what: &str, id: i64) -> ApiError {
 
 /// A run: its signals, metadata and the reader's warnings.
 #[utoipa::path(get, path = "/api/v1/runs/{id}", params(("id" = i64, Path)),
-    responses((status = 200, body = RunDetail), (status = 404, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", body = RunDetail), (status = 404, description = "no such id", body = ErrorBody)))]
 pub async fn get_run(
     State(app): State<Arc<App>>,
     UrlPath(id): UrlPath<i64>,
@@ -305,7 +305,7 @@ pub async fn run_file(
 /// A run's metrics: exactly one entry of `fmscope metrics --json`
 /// (`{"log", "axis", "report"}`), computed when it was uploaded.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/metrics", params(("id" = i64, Path)),
-    responses((status = 200, body = Object), (status = 404, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", body = Object), (status = 404, description = "no such id", body = ErrorBody)))]
 pub async fn run_metrics(
     State(app): State<Arc<App>>,
     UrlPath(id): UrlPath<i64>,
@@ -331,7 +331,7 @@ pub(super) fn rrd_response(bytes: Vec<u8>) -> Response {
 /// A run's recording (.rrd, made on first request): its signals and the
 /// seed's measures, for `rerun FILE.rrd` or the web viewer.
 #[utoipa::path(get, path = "/api/v1/runs/{id}/recording.rrd", params(("id" = i64, Path)),
-    responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>), (status = 404, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", content_type = "application/octet-stream", body = Vec<u8>), (status = 404, description = "no such id", body = ErrorBody)))]
 pub async fn run_rrd(
     State(app): State<Arc<App>>,
     UrlPath(id): UrlPath<i64>,

@@ -18,7 +18,7 @@ pub struct TrendQuery {
 /// Theil–Sen fit, change points, the alert and the forecast (the shape of
 /// `analysis::trend::Trend`).
 #[utoipa::path(get, path = "/api/v1/trend", params(TrendQuery),
-    responses((status = 200, body = Object), (status = 400, body = ErrorBody)))]
+    responses((status = 200, description = "the answer", body = Object), (status = 400, description = "bad request: the reason names the field", body = ErrorBody)))]
 pub async fn get_trend(
     State(app): State<Arc<App>>,
     Query(q): Query<TrendQuery>,
