@@ -468,6 +468,32 @@ mod commands {
         assert_eq!(m.controller.structure.name(), "displacement");
     }
 
+    /// `simulate --gimbal` takes each axis's model from the gimbal file:
+    /// the one-axis `--seed`, `--set` and `--effect` are refused by name
+    /// (they used to be ignored), before the file is read or anything is
+    /// written.
+    #[test]
+    fn simulate_gimbal_refuses_the_one_axis_model_options_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("g.mcap");
+        let o = out.to_str().unwrap();
+        for (extra, names) in [
+            (vec!["--seed", "7"], "--seed is not applied"),
+            (vec!["--set", "load.inertia_kg_m2=2"], "--set is not applied"),
+            (
+                vec!["--effect", "valve_stiction", "--seed", "3"],
+                "--seed, --effect are not applied",
+            ),
+        ] {
+            let mut args = vec!["simulate", "--gimbal", "missing.toml", "--test", "step 1", "--out", o];
+            args.extend(&extra);
+            let (code, _, err) = fmscope(&args);
+            assert_ne!(code, 0, "{extra:?}");
+            assert!(err.contains(names) && err.contains("--gimbal missing.toml"), "{extra:?}: {err}");
+            assert!(!out.exists());
+        }
+    }
+
     #[test]
     fn bad_input_exits_non_zero_and_names_what_is_wrong() {
         let dir = tempfile::tempdir().unwrap();

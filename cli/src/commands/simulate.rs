@@ -50,6 +50,23 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(g) = &a.gimbal {
+        // Each axis's model comes from the gimbal file: a one-axis option
+        // would have no axis to act on, so it is refused, never ignored.
+        let given: Vec<&str> = [
+            ("--seed", a.model.seed.is_some()),
+            ("--set", !a.model.sets.is_empty()),
+            ("--effect", !a.model.effects.is_empty()),
+        ]
+        .into_iter()
+        .filter_map(|(flag, on)| on.then_some(flag))
+        .collect();
+        if !given.is_empty() {
+            anyhow::bail!(
+                "--gimbal {}: {} not applied to a gimbal (each axis's model, its effects and noise seed come from the gimbal file's axis models): set them in those model files",
+                g.display(),
+                given.join(", ") + if given.len() == 1 { " is" } else { " are" }
+            );
+        }
         let out = a
             .out
             .as_ref()
