@@ -747,6 +747,16 @@ fn inv_cli_serve_cancels_a_job_and_stops_on_sigterm() {
     assert_eq!(get_json(&a, &url)["status"], "cancelled");
     let (st, v) = delete(&a, &s.url("/api/v1/jobs/999"), Some(&w));
     assert_eq!(st, 404, "{v}");
+    // The job list by status and kind, a page at a time.
+    let count = |q: &str| get_json(&a, &s.url(&format!("/api/v1/jobs?{q}")))["jobs"].as_array().unwrap().len();
+    assert_eq!(count("status=cancelled"), 1);
+    assert_eq!(count("status=queued"), 0);
+    assert_eq!(count("kind=fit"), 0);
+    let page = get_json(&a, &s.url("/api/v1/jobs?kind=validate&limit=1"));
+    assert_eq!((page["jobs"][0]["id"].as_i64(), page["next_offset"].as_i64()), (Some(id), Some(1)));
+    let (st, b) = get(&a, &s.url("/api/v1/jobs?status=lost"), None);
+    assert_eq!(st, 400);
+    assert!(String::from_utf8_lossy(&b).contains("status=lost: expected one of queued"));
     // SIGTERM: a clean stop, exit 0.
     let pid = s.child.id() as i32;
     // SAFETY: kill(2) on the server this test started.
@@ -870,6 +880,27 @@ fn inv_cli_serve_gives_back_the_uploaded_bytes_and_private_heads_need_a_token() 
     resp.into_body().into_reader().read_to_end(&mut got).unwrap();
     assert!(got == std::fs::read(&logs[0]).unwrap(), "the bytes differ");
     assert_eq!(get(&a, &s.url("/api/v1/runs/999/file"), Some(&r)).0, 404);
+    // The run list a page at a time.
+    for f in &logs[1..] {
+        assert_eq!(upload(&s, &a, &w, f).0, 201);
+    }
+    let list = |q: &str| {
+        let (st, b) = get(&a, &s.url(&format!("/api/v1/runs?{q}")), Some(&r));
+        (st, serde_json::from_slice::<Value>(&b).unwrap())
+    };
+    let (_, first) = list("limit=2");
+    assert_eq!((first["runs"].as_array().unwrap().len(), first["next_offset"].as_i64()), (2, Some(2)));
+    let (_, last) = list("limit=2&offset=2");
+    assert_eq!(last["runs"].as_array().unwrap().len(), 1);
+    assert!(last["next_offset"].is_null(), "{last}");
+    assert_ne!(first["runs"][1]["id"], last["runs"][0]["id"]);
+    let (_, all) = list("");
+    assert_eq!((all["runs"].as_array().unwrap().len(), all["next_offset"].is_null()), (3, true));
+    for (q, says) in [("limit=0", "limit=0: expected 1 to 10000"), ("offset=-1", "offset=-1: expected 0")] {
+        let (st, v) = list(q);
+        assert_eq!(st, 400, "{q}");
+        assert!(v["error"].as_str().unwrap().contains(says), "{q}: {v}");
+    }
     let head = |token: Option<&str>| {
         let mut q = a.head(&s.url("/api/v1/runs"));
         if let Some(t) = token {

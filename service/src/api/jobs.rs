@@ -69,14 +69,64 @@ pub async fn create_job(
 #[derive(Serialize, ToSchema)]
 pub struct JobList {
     pub jobs: Vec<Job>,
+    /// The `offset` of the next page when `limit` was given and the page
+    /// is full; `null` on the last page.
+    pub next_offset: Option<i64>,
 }
 
-/// Every job.
-#[utoipa::path(get, path = "/api/v1/jobs", responses((status = 200, description = "the answer", body = JobList)))]
-pub async fn list_jobs(State(app): State<Arc<App>>) -> ApiResult<Json<JobList>> {
+/// The job statuses, for the filter.
+pub const STATUSES: [&str; 5] = ["queued", "running", "done", "failed", "cancelled"];
+
+/// Filters of the job list.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct JobFilter {
+    /// `queued`, `running`, `done`, `failed` or `cancelled`.
+    pub status: Option<String>,
+    /// `fit`, `validate` or `diagnose`.
+    pub kind: Option<String>,
+    /// At most this many jobs (1 to 10000; default all), oldest first.
+    #[param(minimum = 1, maximum = 10000)]
+    pub limit: Option<i64>,
+    /// Jobs skipped before the first one returned (default 0).
+    #[param(minimum = 0)]
+    pub offset: Option<i64>,
+}
+
+/// The jobs, oldest first, filtered by status and kind, a page at a time.
+#[utoipa::path(get, path = "/api/v1/jobs", params(JobFilter),
+    responses(
+        (status = 200, description = "the jobs, oldest first", body = JobList),
+        (status = 400, description = "bad request: the reason names the field", body = ErrorBody)))]
+pub async fn list_jobs(
+    State(app): State<Arc<App>>,
+    Query(f): Query<JobFilter>,
+) -> ApiResult<Json<JobList>> {
+    let (limit, offset) = super::runs::page(f.limit, f.offset)?;
+    for (name, value, allowed) in [
+        ("status", &f.status, &STATUSES[..]),
+        ("kind", &f.kind, &crate::jobs::KINDS[..]),
+    ] {
+        if let Some(v) = value
+            && !allowed.contains(&v.as_str())
+        {
+            return Err(bad(
+                StatusCode::BAD_REQUEST,
+                format!("{name}={v}: expected one of {}", allowed.join(", ")),
+            ));
+        }
+    }
     let cat = app.catalog.clone();
-    let jobs = blocking(move || Ok(cat.jobs()?)).await?;
-    Ok(Json(JobList { jobs }))
+    let all = blocking(move || Ok(cat.jobs()?)).await?;
+    let jobs: Vec<Job> = all
+        .into_iter()
+        .filter(|j| f.status.as_ref().is_none_or(|s| &j.status == s))
+        .filter(|j| f.kind.as_ref().is_none_or(|k| &j.kind == k))
+        .skip(offset as usize)
+        .take(limit.map_or(usize::MAX, |l| l as usize))
+        .collect();
+    let next_offset = super::runs::next_offset(limit, offset, jobs.len());
+    Ok(Json(JobList { jobs, next_offset }))
 }
 
 /// A job: status, progress, and when done its report.

@@ -237,18 +237,51 @@ pub async fn upload(
 #[derive(Serialize, ToSchema)]
 pub struct RunList {
     pub runs: Vec<Run>,
+    /// The `offset` of the next page when `limit` was given and the page
+    /// is full; `null` on the last page.
+    pub next_offset: Option<i64>,
 }
 
-/// List runs, filtered by table, axis, test (substring) and start dates.
+/// A page's `limit` and `offset`, checked: the reason names the one that is off.
+pub(super) fn page(limit: Option<i64>, offset: Option<i64>) -> ApiResult<(Option<i64>, i64)> {
+    if let Some(l) = limit
+        && !(1..=10_000).contains(&l)
+    {
+        return Err(bad(
+            StatusCode::BAD_REQUEST,
+            format!("limit={l}: expected 1 to 10000"),
+        ));
+    }
+    let offset = offset.unwrap_or(0);
+    if offset < 0 {
+        return Err(bad(
+            StatusCode::BAD_REQUEST,
+            format!("offset={offset}: expected 0 or more"),
+        ));
+    }
+    Ok((limit, offset))
+}
+
+/// The next page's offset: only after a full page of a limited list.
+pub(super) fn next_offset(limit: Option<i64>, offset: i64, got: usize) -> Option<i64> {
+    limit.filter(|&l| got as i64 == l).map(|l| offset + l)
+}
+
+/// List runs, filtered by table, axis, test (substring) and start dates,
+/// a page at a time with `limit` and `offset`.
 #[utoipa::path(get, path = "/api/v1/runs", params(RunFilter),
-    responses((status = 200, description = "the answer", body = RunList)))]
+    responses(
+        (status = 200, description = "the runs, oldest first", body = RunList),
+        (status = 400, description = "bad request: the reason names the field", body = ErrorBody)))]
 pub async fn list_runs(
     State(app): State<Arc<App>>,
     Query(f): Query<RunFilter>,
 ) -> ApiResult<Json<RunList>> {
+    let (limit, offset) = page(f.limit, f.offset)?;
     let cat = app.catalog.clone();
     let runs = blocking(move || Ok(cat.list_runs(&f)?)).await?;
-    Ok(Json(RunList { runs }))
+    let next_offset = next_offset(limit, offset, runs.len());
+    Ok(Json(RunList { runs, next_offset }))
 }
 
 pub(super) fn not_found(what: &str, id: i64) -> ApiError {

@@ -115,6 +115,13 @@ pub struct RunFilter {
     pub test: Option<String>,
     pub from: Option<String>,
     pub to: Option<String>,
+    /// At most this many runs (1 to 10000; default all), in the list's
+    /// order; the answer's `next_offset` gives the next page.
+    #[param(minimum = 1, maximum = 10000)]
+    pub limit: Option<i64>,
+    /// Runs skipped before the first one returned (default 0).
+    #[param(minimum = 0)]
+    pub offset: Option<i64>,
 }
 
 /// A stored model version.

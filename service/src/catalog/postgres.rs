@@ -307,9 +307,11 @@ impl Catalog for PgCatalog {
                        AND ($3::text IS NULL OR strpos(test, $3) > 0)
                        AND ($4::text IS NULL OR started_at COLLATE "C" >= $4)
                        AND ($5::text IS NULL OR started_at COLLATE "C" <= $5)
-                     ORDER BY coalesce(started_at, uploaded_at) COLLATE "C", id"#
+                     ORDER BY coalesce(started_at, uploaded_at) COLLATE "C", id
+                     LIMIT $6 OFFSET $7"#
                 ),
-                &[&f.table, &f.axis, &f.test, &f.from, &f.to],
+                // LIMIT NULL is no limit.
+                &[&f.table, &f.axis, &f.test, &f.from, &f.to, &f.limit, &f.offset.unwrap_or(0)],
             )?
             .iter()
             .map(run_row)

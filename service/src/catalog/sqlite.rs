@@ -236,9 +236,15 @@ impl Catalog for SqliteCatalog {
                  WHERE (?1 IS NULL OR tbl = ?1) AND (?2 IS NULL OR axis = ?2)
                    AND (?3 IS NULL OR instr(test, ?3) > 0)
                    AND (?4 IS NULL OR started_at >= ?4) AND (?5 IS NULL OR started_at <= ?5)
-                 ORDER BY coalesce(started_at, uploaded_at), id"
+                 ORDER BY coalesce(started_at, uploaded_at), id
+                 LIMIT ?6 OFFSET ?7"
             ))?;
-            let rows = st.query_map(params![f.table, f.axis, f.test, f.from, f.to], run_row)?;
+            // SQLite's LIMIT -1 is no limit.
+            let (limit, offset) = (f.limit.unwrap_or(-1), f.offset.unwrap_or(0));
+            let rows = st.query_map(
+                params![f.table, f.axis, f.test, f.from, f.to, limit, offset],
+                run_row,
+            )?;
             rows.collect()
         })
     }
