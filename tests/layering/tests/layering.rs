@@ -318,9 +318,11 @@ fn inv_the_python_binding_is_a_thin_leaf() {
 /// Every package `fmscope-py` builds with, with its features, as `cargo
 /// tree` resolves them for `packages` (`-p fmscope-py` alone, or the whole
 /// workspace with dev-dependencies, as `cargo test --workspace` builds).
+/// `--locked`, not `--offline`: on a fresh machine this test runs before
+/// anything has fetched the crates, and `cargo tree` reads their manifests.
 fn features_of(args: &[&str]) -> BTreeMap<String, String> {
     let out = Command::new(env!("CARGO"))
-        .args(["tree", "--offline", "--prefix", "none", "-f", "{p}|{f}"])
+        .args(["tree", "--locked", "--prefix", "none", "-f", "{p}|{f}"])
         .args(args)
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
         .output()
