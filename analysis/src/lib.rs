@@ -3,16 +3,20 @@
 //! - [`measures`]: the performance measures of Vu & Thamm (SPIE 8015,
 //!   2011) on sampled signals (`&\[f64\]`), from step metrics to the
 //!   closed-loop specification, model-free. The principal entry point is
-//!   [`report::analyse_run`], which turns one run's [`report::RunSignals`]
-//!   into a serialisable [`report::RunReport`]; every item that cannot be
+//!   [`measures::report::analyse_run`], which turns one run's
+//!   [`measures::report::RunSignals`] into a serialisable
+//!   [`measures::report::RunReport`]; every item that cannot be
 //!   measured is a [`metric::Metric::Unavailable`] with its reason, never NaN.
 //! - [`checking`]: the nonlinear model of the axis against the
-//!   measurements, subsystem by subsystem: [`fit`], [`model_check`] and
-//!   [`validate`] (where it fails), [`diagnose`] (which effect is missing).
+//!   measurements, subsystem by subsystem: [`checking::fit`],
+//!   [`checking::model_check`] and [`checking::validate`] (where it fails),
+//!   [`checking::diagnose`] (which effect is missing).
 //!
 //! Beside them, over many runs: [`stiction_estimate`] (a run's valve
-//! stiction from the fit) and [`trend`] (its growth over months). Each
-//! room's modules are re-exported at the root (`fmscope_analysis::checking::fit`).
+//! stiction from the fit) and [`trend`] (its growth over months). A room's
+//! modules are reached through it (`fmscope_analysis::checking::fit`,
+//! `fmscope_analysis::measures::step`): nothing is re-exported at the root,
+//! so a caller's imports say which room it uses.
 //!
 //! ```
 //! use fmscope_analysis::measures::sine::dwell_response;
@@ -33,11 +37,6 @@ pub mod metric;
 pub mod signal;
 pub mod stiction_estimate;
 pub mod trend;
-
-// The rooms' modules at the crate's root too: `fmscope_analysis::checking::fit` is
-// `fmscope_analysis::checking::fit`.
-pub use checking::{diagnose, fit, model_check, validate};
-pub use measures::{band, frf, lpm, rate, report, segment, sine, step, stiction, welch};
 
 pub use error::{AnalysisError, Result};
 pub use metric::Metric;

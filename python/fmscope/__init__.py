@@ -389,13 +389,17 @@ class Fit:
 
     @property
     def params(self) -> pl.DataFrame:
-        """One row per fitted parameter: subsystem, path, start, value, 1σ, bounds."""
+        """One row per fitted parameter: subsystem, path, start, value, 1σ, bounds,
+        the bound it ends at (``lower``, ``upper`` or null) and its 95 % interval
+        (one-sided, to the bound, when it ends at one)."""
         rows = [
-            {"subsystem": r["subsystem"], **p} for r in self.results for p in r["params"]
+            {"subsystem": r["subsystem"], "at_bound": None, **p}
+            for r in self.results for p in r["params"]
         ]
         schema = {"subsystem": pl.String, "path": pl.String, "start": pl.Float64,
                   "value": pl.Float64, "std_error": pl.Float64, "min": pl.Float64,
-                  "max": pl.Float64}
+                  "max": pl.Float64, "at_bound": pl.String,
+                  "interval_95": pl.List(pl.Float64)}
         return pl.DataFrame(rows, schema=schema)
 
     @property
@@ -458,7 +462,7 @@ class Diagnosis:
 
     @property
     def verdict(self) -> str:
-        """``missing_effect``, ``adequate`` or ``undecided``."""
+        """``missing_effect``, ``unsupported_effect``, ``adequate`` or ``undecided``."""
         return self.report["verdict"]
 
     @property
@@ -483,6 +487,32 @@ class Diagnosis:
     def added(self) -> list[str]:
         """Effects added by an iterated diagnosis (``iterate=True``)."""
         return list(self.report.get("added", []))
+
+    @property
+    def removed(self) -> list[str]:
+        """Effects an iterated diagnosis removed as not supported by the data."""
+        return list(self.report.get("removed", []))
+
+    @property
+    def subsystems(self) -> pl.DataFrame:
+        """One row per subsystem of the baseline (of the last round when
+        iterated): held-out error beyond the noise (null: not scored), RMS
+        over the noise's RMS, within the bar, why it is not scored."""
+        schema = {"subsystem": pl.String, "error": pl.Float64, "over_noise": pl.Float64,
+                  "within": pl.Boolean, "unscored": pl.String}
+        rows = [{k: s.get(k) for k in schema} for s in self._last.get("subsystems", [])]
+        return pl.DataFrame(rows, schema=schema)
+
+    @property
+    def questioned(self) -> pl.DataFrame:
+        """One row per effect the model has, tried removed (of the last round
+        when iterated): held-out error with and without it, whether the data
+        support it, whether its removal counts."""
+        schema = {"effect": pl.String, "subsystem": pl.String, "error_with": pl.Float64,
+                  "error_without": pl.Float64, "supported": pl.Boolean,
+                  "removal_counts": pl.Boolean}
+        rows = [{k: q.get(k) for k in schema} for q in self._last.get("questioned", [])]
+        return pl.DataFrame(rows, schema=schema)
 
     @property
     def ranking(self) -> pl.DataFrame:

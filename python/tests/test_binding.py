@@ -205,14 +205,19 @@ def test_inv_diagnose_gives_a_verdict_and_a_ranking(logs: dict[str, Path]) -> No
         progress=False,
         keep_every_run=True,
     )
-    assert d.verdict in {"missing_effect", "adequate", "undecided"}
+    assert d.verdict in {"missing_effect", "unsupported_effect", "adequate", "undecided"}
     # Nothing is left out when asked not to (and two fitting runs are too
     # few for one to outweigh the others anyway).
     assert d.to_dict()["left_out"] is None
-    assert set(d.ranking["effect"]) | {s["effect"] for s in d.to_dict()["skipped"]} == {
+    skipped = {s["effect"] for s in d.to_dict()["skipped"]}
+    assert set(d.ranking["effect"]) | skipped == {
         "valve_null_bias",
         "internal_leakage",
-    }
+    } | (skipped & {"orifice_nonlinearity"})
+    # The default model's one effect is tried removed; all four
+    # subsystems are listed, in the fit's order.
+    assert set(d.questioned["effect"]) | skipped >= {"orifice_nonlinearity"}
+    assert d.subsystems["subsystem"].to_list() == ["compensator", "valve", "load", "loop"]
     assert d.to_dict()["held_out_runs"] == [str(logs["step5"])]
 
 

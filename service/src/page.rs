@@ -76,6 +76,29 @@ pub fn failing_subsystems(diagnosis: &serde_json::Value) -> Vec<String> {
             best["effect"].as_str().unwrap_or("?")
         ));
     }
+    if diagnosis["verdict"] == "unsupported_effect" {
+        // The verdict names the removal that cuts the held-out error most.
+        let cut = |q: &serde_json::Value| {
+            let (w, wo) = (q["error_with"].as_f64(), q["error_without"].as_f64());
+            match (w, wo) {
+                (Some(w), Some(wo)) if w > 0.0 => (w - wo) / w,
+                _ => f64::NEG_INFINITY,
+            }
+        };
+        if let Some(q) = diagnosis["questioned"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter(|q| q["removal_counts"] == true)
+            .max_by(|a, b| cut(a).total_cmp(&cut(b)))
+            && let Some(s) = q["subsystem"].as_str()
+        {
+            out.push(format!(
+                "{s} ({} not supported by the data)",
+                q["effect"].as_str().unwrap_or("?")
+            ));
+        }
+    }
     for u in diagnosis["unexplained"].as_array().into_iter().flatten() {
         if let Some(s) = u["subsystem"].as_str() {
             out.push(format!("{s} (beyond the catalogue)"));
@@ -430,6 +453,24 @@ mod tests {
         );
         let ok = serde_json::json!({"verdict": "adequate", "ranking": [], "unexplained": []});
         assert!(failing_subsystems(&ok).is_empty());
+        // The removal the verdict names: the larger cut of the two counting.
+        let wrong = serde_json::json!({
+            "verdict": "unsupported_effect",
+            "ranking": [],
+            "questioned": [
+                {"effect": "internal_leakage", "subsystem": "valve", "removal_counts": true,
+                 "error_with": 0.1, "error_without": 0.07},
+                {"effect": "orifice_nonlinearity", "subsystem": "valve", "removal_counts": true,
+                 "error_with": 0.1, "error_without": 0.01},
+                {"effect": "load_friction", "subsystem": "load", "removal_counts": false,
+                 "error_with": 0.1, "error_without": 0.001},
+            ],
+            "unexplained": [],
+        });
+        assert_eq!(
+            failing_subsystems(&wrong),
+            ["valve (orifice_nonlinearity not supported by the data)"]
+        );
     }
 
     #[test]

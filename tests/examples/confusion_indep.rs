@@ -30,7 +30,7 @@ fn main() {
         }
     }
     let mut cols: Vec<&'static str> = EFFECT_NAMES.to_vec();
-    cols.extend(["unexplained", "adequate", "undecided"]);
+    cols.extend(["unexplained", "unsupported_effect", "adequate", "undecided"]);
     let mut matrix = vec![vec![0usize; cols.len()]; rows.len()];
     let (mut right, mut worst_reduction) = (0usize, f64::INFINITY);
     for c in &cases {

@@ -28,7 +28,7 @@ pub fn print_matrix(
 ) {
     let started = std::time::Instant::now();
     let mut cols: Vec<&'static str> = EFFECT_NAMES.to_vec();
-    cols.extend(["unexplained", "adequate", "undecided"]);
+    cols.extend(["unexplained", "unsupported_effect", "adequate", "undecided"]);
     let mut matrix = vec![vec![0usize; cols.len()]; rows.len()];
     let mut worst_reduction = f64::INFINITY;
     for (i, hidden) in rows.iter().enumerate() {

@@ -429,7 +429,12 @@ pub fn indep_effect_case_without(
 /// modulus, inertia and viscous friction 15–25 % off and fitted back
 /// (valve, then load).
 pub fn indep_baseline(case: &IndepCase, fit_runs: &[RunData]) -> Model {
-    let truth = indep_structure(case);
+    indep_baseline_from(&indep_structure(case), fit_runs)
+}
+
+/// [`indep_baseline`] from the engineer's model `truth` (the generator's
+/// axis as the engineer believes it: with an effect the table lacks, say).
+pub fn indep_baseline_from(truth: &Model, fit_runs: &[RunData]) -> Model {
     let p = |path: &str| truth.param(path).expect("path");
     let mut m = truth
         .with_params(&[

@@ -2,6 +2,7 @@
 //! and measure what the seed's figures show.
 
 pub mod confusion;
+pub mod draws;
 pub mod emps;
 pub mod indep;
 pub mod trend;
@@ -528,7 +529,7 @@ pub fn valve_probe_run(
 /// effect the verdict names ([`Diagnosis::found`](fmscope_analysis::checking::diagnose::Diagnosis::found)),
 /// `unexplained` when it is `missing_effect` with none counting (a
 /// subsystem fails and no effect of the catalogue fixes it), else the
-/// verdict.
+/// verdict (`unsupported_effect`: an effect the model has is wrong).
 pub fn outcome(d: &fmscope_analysis::checking::diagnose::Diagnosis) -> &'static str {
     use fmscope_analysis::checking::diagnose::Verdict;
     if let Some(r) = d.found() {
@@ -538,6 +539,7 @@ pub fn outcome(d: &fmscope_analysis::checking::diagnose::Diagnosis) -> &'static 
         Verdict::MissingEffect => "unexplained",
         Verdict::Adequate => "adequate",
         Verdict::Undecided => "undecided",
+        Verdict::UnsupportedEffect => "unsupported_effect",
     }
 }
 

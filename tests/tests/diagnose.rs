@@ -108,8 +108,16 @@ fn bad_held_out_logs_without_the_signals_are_undecided() {
     let d = diagnose_all(&truth, &fit_runs, &[held]);
     assert_eq!(d.verdict, Verdict::Undecided, "{}", d.reason);
     assert!(d.ranking.is_empty());
-    // Every candidate but the orifice law already in the model.
-    assert_eq!(d.skipped.len(), 8, "{:?}", d.skipped);
+    // Every candidate but the orifice law already in the model, and the
+    // orifice law tried removed.
+    assert_eq!(d.skipped.len(), 9, "{:?}", d.skipped);
+    assert!(
+        d.skipped
+            .iter()
+            .any(|s| s.effect == "orifice_nonlinearity" && s.reason.starts_with("tried removed")),
+        "{:?}",
+        d.skipped
+    );
     assert!(
         d.skipped.iter().all(|s| s.reason.contains("`dp`")),
         "{:?}",

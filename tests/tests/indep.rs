@@ -475,7 +475,10 @@ fn val_indep_kano_stiction_is_fitted_in_its_form_down_to_its_own_model() {
 fn indep_regimes(
     seed: u64,
     sub: fmscope_analysis::checking::fit::Subsystem,
-) -> (IndepCase, Vec<fmscope_analysis::checking::model_check::PooledRegime>) {
+) -> (
+    IndepCase,
+    Vec<fmscope_analysis::checking::model_check::PooledRegime>,
+) {
     use fmscope_analysis::checking::validate::ValidateOptions;
     let case = indep_cases()
         .into_iter()
@@ -766,4 +769,73 @@ fn val_indep_lugre_spool_stiction_is_valve_stiction() {
     assert_eq!(top.effect, "valve_stiction", "{}", d.reason);
     assert!(top.significant, "{}", d.reason);
     assert_valve_within_5_pct(&case, top);
+}
+
+/// A table whose valve is linear (the generator's `FlowLaw::Linear`),
+/// diagnosed from the engineer's model with the orifice law on, as every
+/// other table has it. The diagnosis tries the law removed: without it,
+/// the valve refitted, the held-out valve error falls by far more than a
+/// candidate must cut to count, so the verdict is `unsupported_effect`
+/// naming the orifice law, not an unrelated effect added to make up for
+/// it (before the removal was tried: a false `structural_resonance`).
+#[test]
+fn val_indep_linear_valve_reads_as_an_unsupported_orifice_law() {
+    use fmscope_analysis::checking::diagnose::Verdict;
+    use fmscope_indep::FlowLaw;
+    let mut axis = Axis::nominal();
+    axis.flow_law = FlowLaw::Linear;
+    let case = case_of(axis, Vec::new(), 211);
+    let fit_runs = indep_logs(&case, &DIAGNOSIS_FIT_SET);
+    let held = indep_logs(&case, &DIAGNOSIS_HELD_SET);
+    let believed = indep_model(&Axis::nominal(), case.seed);
+    assert!(believed.effect("orifice_nonlinearity").is_some());
+    let m = indep_baseline_from(&believed, &fit_runs);
+    let d = fmscope_tests::diagnose_all(&m, &fit_runs, &held);
+    fmscope_tests::eprint_top3(&case.label, &d);
+    for q in &d.questioned {
+        eprintln!(
+            "{}: {} tried removed: {:.4} with, {:.4} without",
+            case.label, q.effect, q.error_with, q.error_without
+        );
+    }
+    assert_eq!(d.verdict, Verdict::UnsupportedEffect, "{}", d.reason);
+    let q = d.unsupported().expect("the effect found wrong");
+    assert_eq!(q.effect, "orifice_nonlinearity", "{}", d.reason);
+    assert!(!q.supported && q.removal_counts, "{q:?}");
+    // The removal cuts at least the bar for an added effect (20 %), and the
+    // valve without the law is within the adequate bar.
+    assert!(q.removal_cut_pct() >= 20.0, "{q:?}");
+    assert!(q.error_without <= 0.05, "{q:?}");
+    assert!(
+        d.reason.contains("do not support orifice_nonlinearity"),
+        "{}",
+        d.reason
+    );
+}
+
+/// The same diagnosis on the nominal table (orifice law and all): the law
+/// is supported (its removal raises the valve's held-out error past the
+/// bar), so no effect is questioned out.
+#[test]
+fn val_indep_orifice_law_of_an_orifice_valve_is_supported() {
+    let case = case_of(Axis::nominal(), Vec::new(), 212);
+    let fit_runs = indep_logs(&case, &DIAGNOSIS_FIT_SET);
+    let held = indep_logs(&case, &DIAGNOSIS_HELD_SET);
+    let m = indep_baseline(&case, &fit_runs);
+    let d = fmscope_analysis::checking::diagnose::diagnose(
+        &m,
+        &fit_runs,
+        &held,
+        &["valve_null_bias"],
+        &Default::default(),
+        &|_| {},
+    )
+    .expect("diagnosis runs");
+    let q = d
+        .questioned
+        .iter()
+        .find(|q| q.effect == "orifice_nonlinearity")
+        .expect("the law questioned");
+    assert!(q.supported && !q.removal_counts, "{q:?}");
+    assert!(d.unsupported().is_none(), "{}", d.reason);
 }

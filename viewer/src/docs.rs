@@ -142,6 +142,7 @@ pub fn diagnosis(d: &Diagnosis) -> String {
         Verdict::MissingEffect => "missing effect",
         Verdict::Adequate => "adequate",
         Verdict::Undecided => "undecided",
+        Verdict::UnsupportedEffect => "unsupported effect",
     };
     let mut s = format!(
         "# Diagnosis: {v}\n\n{}\n\nFitted on {} run(s), scored on {} held-out run(s).\n\n",

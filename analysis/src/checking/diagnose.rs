@@ -19,15 +19,19 @@ use serde::Serialize;
 
 use fmscope_plant::{EFFECT_NAMES, Model};
 
-use crate::error::{AnalysisError, Result};
 use crate::checking::fit::{
-    EffectForm, FitOptions, ParamEstimate, RunData, Subsystem, add_effect_for_fit,
+    EffectForm, FitOptions, ParamEstimate, RunData, SUBSYSTEMS, Subsystem, add_effect_for_fit,
     effect_already_present, effect_forms, fit_added_effect_in, fit_subsystem, inverse_spread,
     predict, subsystem_at_prior_start, unknown_effect,
 };
-use crate::metric::Metric;
 use crate::checking::model_check::check_model;
 use crate::checking::validate::ValidateOptions;
+use crate::error::{AnalysisError, Result};
+use crate::metric::Metric;
+
+use super::question::{Questioned, Scorer, question};
+pub use super::verdict::{DominantRun, SubsystemScore, Unexplained, Verdict};
+use super::verdict::{unexplained, verdict};
 
 /// The subsystem whose physics an effect of the catalogue belongs to (where
 /// a diagnosis fits and scores it).
@@ -119,71 +123,6 @@ pub struct Ranked {
     pub model: Option<Box<Model>>,
 }
 
-/// A subsystem whose held-out error stays far above its noise floor with
-/// every candidate tried: the missing effect is not in the catalogue (or
-/// two are missing at once).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Unexplained {
-    pub subsystem: &'static str,
-    /// The baseline's held-out error beyond the noise (module doc).
-    pub error: f64,
-    /// The lowest error any candidate of this subsystem reached, on the
-    /// baseline's runs: a candidate scored with the baseline on fewer runs
-    /// (one of them could not be simulated on the others) counts by its cut
-    /// there, applied to the baseline's error.
-    pub best_candidate_error: f64,
-    /// The regime holding the most residual energy beyond its expected
-    /// share (its time in each run; `other` when none does).
-    pub regime: &'static str,
-    /// That regime's energy share minus its expected share (−1 … 1).
-    pub regime_excess: f64,
-    /// The fitting run that outweighs all the others together in the
-    /// baseline's fit of this subsystem, if one does: the run to look at
-    /// first, since the fitted parameters bent to it.
-    pub dominant_run: Option<DominantRun>,
-}
-
-/// A fitting run whose share of a fit's cost is above one half: it alone
-/// weighs more than every other fitting run together.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DominantRun {
-    pub run: String,
-    /// Its share of the cost: its squared NRMSE over the sum of every
-    /// fitting run's (the fit weighs each run's squared NRMSE alike).
-    pub share: f64,
-    /// Its NRMSE: residual RMS over the measurement's spread (the outputs
-    /// pooled).
-    pub nrmse: f64,
-    /// The largest NRMSE among the other fitting runs.
-    pub others_max_nrmse: f64,
-}
-
-impl std::fmt::Display for DominantRun {
-    /// `` `step 10` (89 % of the fit's cost, NRMSE 15.129; the other runs at most 4.280) ``
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "`{}` ({:.0} % of the fit's cost, NRMSE {:.3}; the other runs at most {:.3})",
-            self.run,
-            100.0 * self.share,
-            self.nrmse,
-            self.others_max_nrmse
-        )
-    }
-}
-
-/// The verdict of a diagnosis.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// The first-ranked effect cuts the held-out error significantly.
-    MissingEffect,
-    /// No candidate improves the held-out error meaningfully.
-    Adequate,
-    /// The data cannot tell (too little of it, or two candidates alike).
-    Undecided,
-}
-
 /// The outcome of a diagnosis.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnosis {
@@ -192,6 +131,8 @@ pub struct Diagnosis {
     pub reason: String,
     /// Every scored candidate, best first.
     pub ranking: Vec<Ranked>,
+    /// Every effect the model has, tried removed ([`super::question`]).
+    pub questioned: Vec<Questioned>,
     /// Candidates that could not be scored, with the reason.
     pub skipped: Vec<Skipped>,
     /// Subsystems that no candidate brings near their noise floor (see
@@ -199,6 +140,9 @@ pub struct Diagnosis {
     /// the verdict is then `missing_effect` with `effect` none: not in the
     /// catalogue.
     pub unexplained: Vec<Unexplained>,
+    /// Every subsystem of the baseline on the held-out runs, in the fit's
+    /// order; `adequate` needs each scored and within its bar.
+    pub subsystems: Vec<SubsystemScore>,
     /// Runs fitted on and runs scored on.
     pub fit_runs: Vec<String>,
     pub held_out_runs: Vec<String>,
@@ -218,6 +162,16 @@ impl Diagnosis {
             return None;
         }
         self.ranking.iter().find(|r| r.significant)
+    }
+
+    /// The effect the verdict finds wrong: with `unsupported_effect`, the
+    /// model's effect whose removal cuts the held-out error most; `None`
+    /// otherwise.
+    pub fn unsupported(&self) -> Option<&Questioned> {
+        match self.verdict {
+            Verdict::UnsupportedEffect => super::verdict::wrong_effect(&self.questioned),
+            _ => None,
+        }
     }
 }
 
@@ -343,6 +297,8 @@ pub fn add_and_fit_in_form(
 #[derive(Debug, Clone)]
 struct Score {
     error: f64,
+    /// RMS residual over the noise's RMS, outputs pooled (`None` without noise).
+    over_noise: Option<f64>,
     /// (regime, residual energy, excess share, expected share: the share of
     /// the energy its time in each run explains, `PooledRegime::expected_share`).
     regimes: Vec<(&'static str, f64, f64, f64)>,
@@ -413,7 +369,7 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats)
             reason: format!("the held-out runs cannot score it: {why}"),
         });
     }
-    let (mut excess, mut spread) = (0.0, 0.0);
+    let (mut excess, mut spread, mut sse, mut floor) = (0.0, 0.0, 0.0, 0.0);
     for rc in &s.runs {
         let Some(&(n, var, noise)) = stats.get(&(rc.run.clone(), rc.signal)) else {
             continue;
@@ -424,7 +380,10 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats)
         let mse = rc.validation.rms * rc.validation.rms;
         excess += (mse - noise).max(0.0) * n;
         spread += var * n;
+        sse += mse * n;
+        floor += noise * n;
     }
+    let over_noise = (floor > 0.0).then(|| (sse / floor).sqrt());
     let error = if spread > 0.0 {
         (excess / spread).sqrt()
     } else {
@@ -444,6 +403,7 @@ fn score(model: &Model, sub: Subsystem, held: &[RunData], stats: &MeasuredStats)
     };
     Ok(Score {
         error,
+        over_noise,
         regimes: s
             .worst_regimes
             .iter()
@@ -786,8 +746,10 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
         verdict: Verdict::Undecided,
         reason,
         ranking: Vec::new(),
+        questioned: Vec::new(),
         skipped: Vec::new(),
         unexplained: Vec::new(),
+        subsystems: Vec::new(),
         fit_runs: names(fit_runs),
         held_out_runs: names(held_runs),
         left_out: None,
@@ -831,167 +793,34 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
             "the model already has every effect of the catalogue: nothing to add".into(),
         ));
     }
-    let stats = measured_stats(
+    let stats = measured_stats(model, &SUBSYSTEMS, held_runs);
+    let base = baselines(model, fit_runs, held_runs, &stats);
+    let ctx = Candidates {
         model,
-        &[Subsystem::Valve, Subsystem::Load, Subsystem::Loop],
+        fit_runs,
         held_runs,
-    );
-    // Baseline scores and BIC terms per subsystem, computed once.
-    let mut baseline: Vec<(Subsystem, std::result::Result<Baseline, String>)> = Vec::new();
-    for sub in [Subsystem::Valve, Subsystem::Load] {
-        let b = (|| -> Result<Baseline> {
-            let s = score(model, sub, held_runs, &stats)?;
-            let r = residuals(model, sub, fit_runs);
-            if r.is_empty() {
-                return Err(AnalysisError::Fit {
-                    subsystem: sub.name(),
-                    reason: format!(
-                        "no fitting run has the signals it needs ({})",
-                        sub.required().join(", ")
-                    ),
-                });
-            }
-            let n_eff: f64 = r
-                .iter()
-                .map(|(_, e)| e.len() as f64 / correlation_length(e))
-                .sum();
-            Ok((s, mean_sq(&r), n_eff, dominant_run(&r)))
-        })();
-        baseline.push((sub, b.map_err(|e| e.to_string())));
-    }
-    let loop_before = score(model, Subsystem::Loop, held_runs, &stats).ok();
-
-    // One candidate in one of its forms.
-    let try_form = |effect: &'static str,
-                    form: &EffectForm|
-     -> std::result::Result<Ranked, String> {
-        let sub = effect_subsystem(effect).map_err(|e| e.to_string())?;
-        let (base, ms0, n_eff) = match &baseline.iter().find(|(s, _)| *s == sub).expect("both").1 {
-            Ok(b) => (&b.0, b.1, b.2),
-            Err(why) => return Err(why.clone()),
-        };
-        let (with, fit) = add_effect_for_fit(model, effect)
-            .and_then(|w| {
-                fit_added_effect_in(
-                    &w,
-                    effect,
-                    std::slice::from_ref(form),
-                    sub,
-                    fit_runs,
-                    &opts.fit,
-                    &mut |_| {},
-                )
-            })
-            .map_err(|e| e.to_string())?;
-        let (base, after, common_warning) =
-            on_common_runs(model, &with, sub, held_runs, &stats, base)
-                .map_err(|e| e.to_string())?;
-        let base = base.as_ref();
-        let mut warnings = fit.warnings;
-        warnings.extend(common_warning);
-        let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
-        if !(ms0.is_finite() && ms1.is_finite()) {
-            return Err(format!(
-                "fit of the {} subsystem: the residual on the fitting runs is not finite",
-                sub.name()
-            ));
-        }
-        let added = with.fit.free.len() - model.fit.free.len();
-        // The regime losing the most residual energy.
-        let (regime, removed, excess, concentration) = where_it_helps(base, &after);
-        let mut per_subsystem = vec![SubsystemError {
-            subsystem: sub.name(),
-            error_before: base.error,
-            error_after: after.error,
-        }];
-        // The whole loop, where the baseline could be scored on it.
-        match loop_before
-            .as_ref()
-            .map(|b| on_common_runs(model, &with, Subsystem::Loop, held_runs, &stats, b))
-        {
-            Some(Ok((b, a, w))) => {
-                per_subsystem.push(SubsystemError {
-                    subsystem: Subsystem::Loop.name(),
-                    error_before: b.error,
-                    error_after: a.error,
-                });
-                warnings.extend(w);
-            }
-            Some(Err(e)) => warnings.push(format!(
-                "the whole loop's held-out error could not be compared: {e}"
-            )),
-            None => {}
-        }
-        let reduction_pct = if base.error > 0.0 {
-            100.0 * (base.error - after.error) / base.error
-        } else {
-            0.0
-        };
-        let (bic_before, bic_after) = (bic(ms0, n_eff, 0), bic(ms1, n_eff, added));
-        Ok(Ranked {
-            effect,
-            subsystem: sub.name(),
-            error_before: base.error,
-            error_after: after.error,
-            reduction_pct,
-            significant: reduction_pct >= 100.0 * opts.min_reduction && bic_after < bic_before,
-            evidence: Evidence {
-                regime,
-                regime_removed_pct: removed,
-                regime_excess_before: excess,
-                regime_concentration: concentration,
-                bic_before,
-                bic_after,
-                effective_samples: n_eff,
-                added_params: added,
-                per_subsystem,
-                warnings,
-            },
-            params: fit.params,
-            form: with.effect(effect).and_then(|e| e.form_name()),
-            model: Some(Box::new(with)),
-        })
+        stats: &stats,
+        opts,
+        base: &base,
     };
-    // An effect with several forms is a candidate in each (each scored on
-    // the held-out runs, as any two candidates are); it ranks with its best:
-    // a counting form first, then the larger cut.
-    let try_one = |effect: &'static str| -> std::result::Result<Ranked, String> {
-        let mut best: Option<Ranked> = None;
-        let mut first_err = None;
-        let forms: Vec<_> = effect_forms(effect)
-            .par_iter()
-            .map(|form| try_form(effect, form))
-            .collect();
-        for r in forms {
-            match r {
-                Ok(r) => {
-                    // A form that counts before one that does not (a form
-                    // with an extra parameter may cut more and fail the
-                    // BIC), then the larger held-out cut.
-                    if best.as_ref().is_none_or(|b| {
-                        (r.significant, r.reduction_pct) > (b.significant, b.reduction_pct)
-                    }) {
-                        best = Some(r);
-                    }
-                }
-                Err(e) => {
-                    first_err.get_or_insert(e);
-                }
-            }
-        }
-        progress(effect);
-        best.ok_or_else(|| first_err.unwrap_or_else(|| "no form to fit".into()))
-    };
-
     // Candidates are independent: fitted side by side on the pool, each a
-    // task of its own (a stiction's fits take several times the others').
-    let results: Vec<_> = candidates
-        .par_iter()
-        .with_max_len(1)
-        .map(|&effect| (effect, try_one(effect)))
-        .collect();
+    // task of its own (a stiction's fits take several times the others'),
+    // beside the effects the model has, each tried removed.
+    let (results, (questioned, mut skipped)) = rayon::join(
+        || {
+            candidates
+                .par_iter()
+                .with_max_len(1)
+                .map(|&effect| {
+                    let r = try_one(&ctx, effect);
+                    progress(effect);
+                    (effect, r)
+                })
+                .collect::<Vec<_>>()
+        },
+        || question_all(&ctx),
+    );
     let mut ranking = Vec::new();
-    let mut skipped = Vec::new();
     for (effect, r) in results {
         match r {
             Ok(r) => ranking.push(r),
@@ -999,14 +828,20 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
         }
     }
     ranking.sort_by(|a, b| b.reduction_pct.total_cmp(&a.reduction_pct));
-    let unexplained = unexplained(&baseline, &ranking, opts);
-    let (verdict, reason) = verdict(&ranking, &unexplained, opts);
+    let subsystems: Vec<SubsystemScore> = base
+        .iter()
+        .map(|(sub, b)| subsystem_score(*sub, b, opts))
+        .collect();
+    let unexplained = unexplained(&subsystems, &ranking, opts);
+    let (verdict, reason) = verdict(&ranking, &questioned, &unexplained, &subsystems, opts);
     let first = Diagnosis {
         verdict,
         reason,
         ranking,
+        questioned,
         skipped,
         unexplained,
+        subsystems,
         fit_runs: names(fit_runs),
         held_out_runs: names(held_runs),
         left_out: None,
@@ -1015,6 +850,270 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
         without_dominant_run(first, req)
     } else {
         Ok(first)
+    }
+}
+
+/// Every subsystem's baseline, in the fit's order: its held-out score and,
+/// for the valve and the load (where candidates are fitted), the BIC terms
+/// on the fitting runs and the run its fit bent to; or why it has none.
+type Baselines = Vec<(Subsystem, std::result::Result<Baseline, String>)>;
+
+fn baselines(
+    model: &Model,
+    fit_runs: &[RunData],
+    held_runs: &[RunData],
+    stats: &MeasuredStats,
+) -> Baselines {
+    let one = |sub: Subsystem| -> Result<Baseline> {
+        let s = score(model, sub, held_runs, stats)?;
+        if !matches!(sub, Subsystem::Valve | Subsystem::Load) {
+            return Ok((s, f64::NAN, f64::NAN, None));
+        }
+        let r = residuals(model, sub, fit_runs);
+        if r.is_empty() {
+            return Err(AnalysisError::Fit {
+                subsystem: sub.name(),
+                reason: format!(
+                    "no fitting run has the signals it needs ({})",
+                    sub.required().join(", ")
+                ),
+            });
+        }
+        let n_eff: f64 = r
+            .iter()
+            .map(|(_, e)| e.len() as f64 / correlation_length(e))
+            .sum();
+        Ok((s, mean_sq(&r), n_eff, dominant_run(&r)))
+    };
+    SUBSYSTEMS
+        .iter()
+        .map(|&sub| (sub, one(sub).map_err(|e| e.to_string())))
+        .collect()
+}
+
+/// A subsystem's [`SubsystemScore`] from its baseline.
+fn subsystem_score(
+    sub: Subsystem,
+    b: &std::result::Result<Baseline, String>,
+    opts: &DiagnoseOptions,
+) -> SubsystemScore {
+    let (score, _, _, dominant) = match b {
+        Ok(b) => b,
+        Err(why) => return SubsystemScore::unscored(sub, why.clone()),
+    };
+    let (regime, regime_excess) = score
+        .regimes
+        .iter()
+        .filter(|r| r.0 != crate::checking::validate::OTHER && r.2 > 0.0)
+        .max_by(|a, b| a.2.total_cmp(&b.2))
+        .map_or((crate::checking::validate::OTHER, 0.0), |r| (r.0, r.2));
+    SubsystemScore {
+        subsystem: sub.name(),
+        error: Some(score.error),
+        over_noise: score.over_noise,
+        within: score.error <= opts.max_adequate_error,
+        unscored: None,
+        regime,
+        regime_excess,
+        dominant_run: dominant.clone(),
+    }
+}
+
+/// What every candidate of one diagnosis is fitted and scored against.
+struct Candidates<'a> {
+    model: &'a Model,
+    fit_runs: &'a [RunData],
+    held_runs: &'a [RunData],
+    stats: &'a MeasuredStats,
+    opts: &'a DiagnoseOptions,
+    base: &'a Baselines,
+}
+
+/// An effect with several forms is a candidate in each (each scored on
+/// the held-out runs, as any two candidates are); it ranks with its best:
+/// a counting form first, then the larger cut.
+fn try_one(c: &Candidates, effect: &'static str) -> std::result::Result<Ranked, String> {
+    let mut best: Option<Ranked> = None;
+    let mut first_err = None;
+    let forms: Vec<_> = effect_forms(effect)
+        .par_iter()
+        .map(|form| try_form(c, effect, form))
+        .collect();
+    for r in forms {
+        match r {
+            Ok(r) => {
+                // A form that counts before one that does not (a form with
+                // an extra parameter may cut more and fail the BIC), then
+                // the larger held-out cut.
+                if best.as_ref().is_none_or(|b| {
+                    (r.significant, r.reduction_pct) > (b.significant, b.reduction_pct)
+                }) {
+                    best = Some(r);
+                }
+            }
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    best.ok_or_else(|| first_err.unwrap_or_else(|| "no form to fit".into()))
+}
+
+/// One candidate in one of its forms: added, refitted on the fitting runs,
+/// scored on the held-out ones against the baseline.
+fn try_form(
+    c: &Candidates,
+    effect: &'static str,
+    form: &EffectForm,
+) -> std::result::Result<Ranked, String> {
+    let Candidates {
+        model,
+        fit_runs,
+        held_runs,
+        stats,
+        opts,
+        base: baseline,
+    } = *c;
+    let sub = effect_subsystem(effect).map_err(|e| e.to_string())?;
+    let (base, ms0, n_eff) = match &baseline
+        .iter()
+        .find(|(s, _)| *s == sub)
+        .expect("all four")
+        .1
+    {
+        Ok(b) => (&b.0, b.1, b.2),
+        Err(why) => return Err(why.clone()),
+    };
+    let (with, fit) = add_effect_for_fit(model, effect)
+        .and_then(|w| {
+            fit_added_effect_in(
+                &w,
+                effect,
+                std::slice::from_ref(form),
+                sub,
+                fit_runs,
+                &opts.fit,
+                &mut |_| {},
+            )
+        })
+        .map_err(|e| e.to_string())?;
+    let (base, after, common_warning) =
+        on_common_runs(model, &with, sub, held_runs, stats, base).map_err(|e| e.to_string())?;
+    let base = base.as_ref();
+    let mut warnings = fit.warnings;
+    warnings.extend(common_warning);
+    let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
+    if !(ms0.is_finite() && ms1.is_finite()) {
+        return Err(format!(
+            "fit of the {} subsystem: the residual on the fitting runs is not finite",
+            sub.name()
+        ));
+    }
+    let added = with.fit.free.len() - model.fit.free.len();
+    // The regime losing the most residual energy.
+    let (regime, removed, excess, concentration) = where_it_helps(base, &after);
+    let mut per_subsystem = vec![SubsystemError {
+        subsystem: sub.name(),
+        error_before: base.error,
+        error_after: after.error,
+    }];
+    per_subsystem.extend(loop_error(c, &with, &mut warnings));
+    let reduction_pct = if base.error > 0.0 {
+        100.0 * (base.error - after.error) / base.error
+    } else {
+        0.0
+    };
+    let (bic_before, bic_after) = (bic(ms0, n_eff, 0), bic(ms1, n_eff, added));
+    Ok(Ranked {
+        effect,
+        subsystem: sub.name(),
+        error_before: base.error,
+        error_after: after.error,
+        reduction_pct,
+        significant: reduction_pct >= 100.0 * opts.min_reduction && bic_after < bic_before,
+        evidence: Evidence {
+            regime,
+            regime_removed_pct: removed,
+            regime_excess_before: excess,
+            regime_concentration: concentration,
+            bic_before,
+            bic_after,
+            effective_samples: n_eff,
+            added_params: added,
+            per_subsystem,
+            warnings,
+        },
+        params: fit.params,
+        form: with.effect(effect).and_then(|e| e.form_name()),
+        model: Some(Box::new(with)),
+    })
+}
+
+/// Every effect of the model (that a subsystem owns) tried removed
+/// ([`question`]), side by side; those that could not be, as skipped.
+fn question_all(c: &Candidates) -> (Vec<Questioned>, Vec<Skipped>) {
+    let baseline = |sub: Subsystem| -> Result<&Baseline> {
+        let (_, b) = c.base.iter().find(|(s, _)| *s == sub).expect("all four");
+        b.as_ref().map_err(|why| AnalysisError::Fit {
+            subsystem: sub.name(),
+            reason: why.clone(),
+        })
+    };
+    let held = |sub: Subsystem, m: &Model| -> Result<(f64, f64, Option<String>)> {
+        let (b, a, w) = on_common_runs(c.model, m, sub, c.held_runs, c.stats, &baseline(sub)?.0)?;
+        Ok((b.error, a.error, w))
+    };
+    let fit_ms = |sub: Subsystem, m: &Model| mean_sq(&residuals(m, sub, c.fit_runs));
+    let terms = |sub: Subsystem| baseline(sub).map(|b| (b.1, b.2));
+    let scorer = Scorer {
+        held: &held,
+        fit_ms: &fit_ms,
+        baseline_terms: &terms,
+        bic,
+    };
+    let present: Vec<&'static str> = EFFECT_NAMES
+        .iter()
+        .copied()
+        .filter(|e| c.model.effect(e).is_some())
+        .collect();
+    let results: Vec<_> = present
+        .par_iter()
+        .with_max_len(1)
+        .map(|&e| (e, question(c.model, e, c.fit_runs, &scorer, c.opts)))
+        .collect();
+    let (mut questioned, mut skipped) = (Vec::new(), Vec::new());
+    for (effect, r) in results {
+        match r {
+            Ok(q) => questioned.push(q),
+            Err(e) => skipped.push(Skipped {
+                effect,
+                reason: format!("tried removed: {e}"),
+            }),
+        }
+    }
+    (questioned, skipped)
+}
+
+/// The whole loop's held-out error before and after a candidate (`with`),
+/// where the baseline could be scored on it; why not, in `warnings`.
+fn loop_error(c: &Candidates, with: &Model, warnings: &mut Vec<String>) -> Option<SubsystemError> {
+    let (_, before) = c.base.iter().find(|(s, _)| *s == Subsystem::Loop)?;
+    let before = &before.as_ref().ok()?.0;
+    match on_common_runs(c.model, with, Subsystem::Loop, c.held_runs, c.stats, before) {
+        Ok((b, a, w)) => {
+            warnings.extend(w);
+            Some(SubsystemError {
+                subsystem: Subsystem::Loop.name(),
+                error_before: b.error,
+                error_after: a.error,
+            })
+        }
+        Err(e) => {
+            warnings.push(format!(
+                "the whole loop's held-out error could not be compared: {e}"
+            ));
+            None
+        }
     }
 }
 
@@ -1126,6 +1225,9 @@ pub struct Iterated {
     pub reason: String,
     /// The effects added, in order.
     pub added: Vec<&'static str>,
+    /// The effects removed, in order (a round whose verdict is
+    /// `unsupported_effect` removes it and goes on).
+    pub removed: Vec<&'static str>,
     /// One diagnosis per round, the first on the model as given.
     pub iterations: Vec<Diagnosis>,
     /// The model with every added effect, refitted (not serialised).
@@ -1149,7 +1251,7 @@ pub fn diagnose_iterate(
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<Iterated> {
     let mut m = model.clone();
-    let mut added = Vec::new();
+    let (mut added, mut removed) = (Vec::new(), Vec::new());
     let mut iterations = Vec::new();
     let mut fit_now: Vec<RunData> = fit_runs.to_vec();
     let mut round_opts = *opts;
@@ -1159,29 +1261,33 @@ pub fn diagnose_iterate(
             fit_now.retain(|r| d.fit_runs.contains(&r.name));
             round_opts.leave_out_dominant = false;
         }
-        let next = d
-            .found()
-            .and_then(|top| top.model.as_deref().cloned().map(|mm| (top.effect, mm)));
+        let next = match d.unsupported() {
+            Some(q) => q.model.as_deref().cloned().map(|mm| (q.effect, mm, false)),
+            None => d.found().and_then(|top| {
+                top.model
+                    .as_deref()
+                    .cloned()
+                    .map(|mm| (top.effect, mm, true))
+            }),
+        };
         let stop = match &next {
             None => Some(d.reason.clone()),
-            Some((effect, _)) if iterations.len() + 1 >= max_rounds => Some(format!(
+            Some((effect, ..)) if iterations.len() + 1 >= max_rounds => Some(format!(
                 "stopped after {max_rounds} rounds with {effect} still counting"
             )),
             Some(_) => None,
         };
         iterations.push(d);
-        match (stop, next) {
-            (Some(why), Some((effect, mm))) => {
+        if let Some((effect, mm, add)) = next {
+            if add {
                 added.push(effect);
-                m = mm;
-                break why;
+            } else {
+                removed.push(effect);
             }
-            (Some(why), None) => break why,
-            (None, Some((effect, mm))) => {
-                added.push(effect);
-                m = mm;
-            }
-            (None, None) => unreachable!("stop is set when there is no next effect"),
+            m = mm;
+        }
+        if let Some(why) = stop {
+            break why;
         }
     };
     let verdict = iterations.last().map_or(Verdict::Undecided, |d| d.verdict);
@@ -1189,158 +1295,10 @@ pub fn diagnose_iterate(
         verdict,
         reason,
         added,
+        removed,
         iterations,
         model: m,
     })
-}
-
-/// The subsystems whose baseline fails ([`DiagnoseOptions::max_adequate_error`])
-/// and that no candidate of theirs brings below the bar.
-fn unexplained(
-    baseline: &[(Subsystem, std::result::Result<Baseline, String>)],
-    ranking: &[Ranked],
-    opts: &DiagnoseOptions,
-) -> Vec<Unexplained> {
-    let mut out = Vec::new();
-    for (sub, b) in baseline {
-        let Ok((score, _, _, dominant)) = b else {
-            continue;
-        };
-        if score.error <= opts.max_adequate_error {
-            continue;
-        }
-        // A candidate scored with the baseline on fewer runs than the
-        // baseline's own score (`on_common_runs`: one of them could not be
-        // simulated on a run) is read by its cut on those runs, applied to
-        // the baseline's error on all of them: its error on the common runs
-        // alone would compare two different sets.
-        let best = ranking
-            .iter()
-            .filter(|r| r.subsystem == sub.name())
-            .map(|r| on_the_baselines_runs(r, score.error))
-            .fold(score.error, f64::min);
-        if best <= opts.max_adequate_error {
-            continue;
-        }
-        let (regime, regime_excess) = score
-            .regimes
-            .iter()
-            .filter(|r| r.0 != crate::checking::validate::OTHER && r.2 > 0.0)
-            .max_by(|a, b| a.2.total_cmp(&b.2))
-            .map_or((crate::checking::validate::OTHER, 0.0), |r| (r.0, r.2));
-        out.push(Unexplained {
-            subsystem: sub.name(),
-            error: score.error,
-            best_candidate_error: best,
-            regime,
-            regime_excess,
-            dominant_run: dominant.clone(),
-        });
-    }
-    out
-}
-
-/// A candidate's held-out error after, on the runs the baseline's
-/// `baseline_error` was scored on: `error_after` when the candidate was
-/// scored against that very score, else its relative cut applied to it.
-/// A baseline without error on the common runs failed only on a run left
-/// out there: the candidate's cut says nothing of it, and the baseline's
-/// error stands.
-fn on_the_baselines_runs(r: &Ranked, baseline_error: f64) -> f64 {
-    if r.error_before == baseline_error {
-        r.error_after
-    } else if r.error_before <= 0.0 {
-        baseline_error
-    } else {
-        r.error_after * baseline_error / r.error_before
-    }
-}
-
-fn verdict(
-    ranking: &[Ranked],
-    unexplained: &[Unexplained],
-    opts: &DiagnoseOptions,
-) -> (Verdict, String) {
-    let counting: Vec<&Ranked> = ranking.iter().filter(|r| r.significant).collect();
-    // Only candidates of the same subsystem compete for the same residual:
-    // two counting ones in different subsystems are two missing effects
-    // (the next is found by `diagnose_iterate`), not a doubt.
-    let rival = counting
-        .first()
-        .and_then(|b| counting.iter().skip(1).find(|r| r.subsystem == b.subsystem));
-    match (counting.first(), rival) {
-        (None, _) if !unexplained.is_empty() => (
-            Verdict::MissingEffect,
-            unexplained
-                .iter()
-                .map(|u| {
-                    format!(
-                        "the {} subsystem fails (held-out error beyond noise {:.4} > {}) and no effect of the catalogue fixes it (best {:.4}): its missing effect is not in the catalogue; its residual sits most at {}{}{}",
-                        u.subsystem,
-                        u.error,
-                        opts.max_adequate_error,
-                        u.best_candidate_error,
-                        u.regime,
-                        if u.regime == crate::checking::validate::OTHER {
-                            " (no labelled regime holds more than its time explains)".to_string()
-                        } else {
-                            format!(" ({:+.1} %-points of the residual energy beyond what its time explains)", 100.0 * u.regime_excess)
-                        },
-                        u.dominant_run.as_ref().map_or(String::new(), |d| format!(
-                            "; the baseline's fit bent to fitting run {d}: look at that run first"
-                        ))
-                    )
-                })
-                .collect::<Vec<_>>()
-                .join("; "),
-        ),
-        (None, _) => match ranking.first() {
-            None => (
-                Verdict::Undecided,
-                "no candidate could be scored (see skipped)".into(),
-            ),
-            Some(best) => (
-                Verdict::Adequate,
-                format!(
-                    "no effect cuts the held-out error by {:.0} % or more with a lower BIC (best: {} on the {} subsystem, {:.1} %)",
-                    100.0 * opts.min_reduction,
-                    best.effect,
-                    best.subsystem,
-                    best.reduction_pct
-                ),
-            ),
-        },
-        (Some(best), Some(second))
-            if best.reduction_pct - second.reduction_pct < opts.min_margin_pct =>
-        {
-            (
-                Verdict::Undecided,
-                format!(
-                    "{} and {} cut the held-out error alike ({:.1} % and {:.1} %, less than {} %-points apart): these runs cannot tell them apart; add runs that excite them differently",
-                    best.effect,
-                    second.effect,
-                    best.reduction_pct,
-                    second.reduction_pct,
-                    opts.min_margin_pct
-                ),
-            )
-        }
-        (Some(best), _) => (
-            Verdict::MissingEffect,
-            format!(
-                "adding {} cuts the held-out {} error from {:.4} to {:.4} ({:.1} %), mostly at {} ({:.0} % of its residual removed); BIC {:.0} -> {:.0}",
-                best.effect,
-                best.subsystem,
-                best.error_before,
-                best.error_after,
-                best.reduction_pct,
-                best.evidence.regime,
-                best.evidence.regime_removed_pct,
-                best.evidence.bic_before,
-                best.evidence.bic_after
-            ),
-        ),
-    }
 }
 
 #[cfg(test)]
@@ -1411,6 +1369,8 @@ mod tests {
                 ranked("pressure_sensor_lag", 58.5, true),
             ],
             &[],
+            &[],
+            &scored(),
             &o,
         );
         assert_eq!(v, Verdict::Undecided);
@@ -1424,6 +1384,8 @@ mod tests {
                 ranked("pressure_sensor_lag", 56.0, true),
             ],
             &[],
+            &[],
+            &scored(),
             &o,
         );
         assert_eq!(v, Verdict::MissingEffect);
@@ -1434,13 +1396,21 @@ mod tests {
                 ranked("pressure_sensor_lag", 61.0, false),
             ],
             &[],
+            &[],
+            &scored(),
             &o,
         );
         assert_eq!(v, Verdict::MissingEffect);
-        let (v, why) = verdict(&[ranked("internal_leakage", 12.0, false)], &[], &o);
+        let (v, why) = verdict(
+            &[ranked("internal_leakage", 12.0, false)],
+            &[],
+            &[],
+            &scored(),
+            &o,
+        );
         assert_eq!(v, Verdict::Adequate);
         assert!(why.contains("internal_leakage"), "{why}");
-        assert_eq!(verdict(&[], &[], &o).0, Verdict::Undecided);
+        assert_eq!(verdict(&[], &[], &[], &scored(), &o).0, Verdict::Undecided);
         // A failing subsystem that no candidate fixes is never `adequate`.
         let u = Unexplained {
             subsystem: "load",
@@ -1452,7 +1422,9 @@ mod tests {
         };
         let (v, why) = verdict(
             &[ranked("load_friction", 7.0, false)],
+            &[],
             std::slice::from_ref(&u),
+            &scored(),
             &o,
         );
         assert_eq!(v, Verdict::MissingEffect);
@@ -1472,7 +1444,7 @@ mod tests {
             }),
             ..u
         };
-        let (_, why) = verdict(&[], &[u], &o);
+        let (_, why) = verdict(&[], &[], &[u], &scored(), &o);
         assert!(
             why.contains(
                 "bent to fitting run `step 10` (97 % of the fit's cost, NRMSE 17.000; the other runs at most 0.500)"
@@ -1489,28 +1461,88 @@ mod tests {
     #[test]
     fn a_candidate_on_fewer_runs_is_read_on_the_baselines_runs() {
         let o = DiagnoseOptions::default();
-        let baseline_score = Score {
-            error: 0.3,
-            regimes: vec![("null_region", 0.1, 0.2, 0.1)],
-            total_energy: 1.0,
-            skipped: Vec::new(),
-        };
-        let baseline = vec![(Subsystem::Valve, Ok((baseline_score, 0.0, 0.0, None)))];
+        let mut subsystems = scored();
+        subsystems[1].error = Some(0.3);
+        subsystems[1].regime = "null_region";
         let mut r = ranked("valve_stiction", 60.0, false);
         r.error_before = 0.10;
         r.error_after = 0.04;
-        assert!((on_the_baselines_runs(&r, 0.3) - 0.12).abs() < 1e-12);
-        let u = unexplained(&baseline, std::slice::from_ref(&r), &o);
+        r.evidence.per_subsystem = vec![SubsystemError {
+            subsystem: "valve",
+            error_before: 0.10,
+            error_after: 0.04,
+        }];
+        let u = unexplained(&subsystems, std::slice::from_ref(&r), &o);
         assert_eq!(u.len(), 1, "{u:?}");
         assert!((u[0].best_candidate_error - 0.12).abs() < 1e-12, "{u:?}");
         assert_eq!(u[0].regime, "null_region");
-        // A baseline exact on the common runs failed on the run left out.
-        r.error_before = 0.0;
-        r.error_after = 0.0;
-        assert_eq!(on_the_baselines_runs(&r, 0.3), 0.3);
-        r.error_before = 0.3;
-        r.error_after = 0.04;
-        assert!(unexplained(&baseline, &[r], &o).is_empty());
+        r.evidence.per_subsystem[0].error_before = 0.3;
+        assert!(unexplained(&subsystems, &[r], &o).is_empty());
+    }
+
+    /// `adequate` is a claim about all four subsystems: with one of them
+    /// unscored the verdict is `undecided` and names it with its reason;
+    /// with the loop failing and no candidate bringing it under the bar, it
+    /// is a missing effect beyond the catalogue, named in the loop; a
+    /// candidate whose own loop error is under the bar clears it.
+    #[test]
+    fn adequate_needs_every_subsystem_scored_and_within_its_bar() {
+        let o = DiagnoseOptions::default();
+        let weak = [ranked("internal_leakage", 3.0, false)];
+        let (v, why) = verdict(&weak, &[], &[], &scored(), &o);
+        assert_eq!(v, Verdict::Adequate, "{why}");
+        assert!(
+            why.contains("compensator 0.0100") && why.contains("loop 0.0100"),
+            "{why}"
+        );
+        let mut some = scored();
+        some[3] = SubsystemScore::unscored(Subsystem::Loop, "no held-out run is replayable".into());
+        let (v, why) = verdict(&weak, &[], &[], &some, &o);
+        assert_eq!(v, Verdict::Undecided, "{why}");
+        assert!(
+            why.contains("the loop subsystem is not scored (no held-out run is replayable)"),
+            "{why}"
+        );
+        // A list without the compensator at all: unscored too.
+        let (v, why) = verdict(&weak, &[], &[], &scored()[1..], &o);
+        assert_eq!(v, Verdict::Undecided, "{why}");
+        assert!(
+            why.contains("the compensator subsystem is not scored"),
+            "{why}"
+        );
+
+        let mut failing = scored();
+        failing[3].error = Some(0.2);
+        failing[3].within = false;
+        let mut r = ranked("internal_leakage", 3.0, false);
+        r.evidence.per_subsystem = vec![SubsystemError {
+            subsystem: "loop",
+            error_before: 0.2,
+            error_after: 0.15,
+        }];
+        let u = unexplained(&failing, std::slice::from_ref(&r), &o);
+        assert_eq!(u.len(), 1, "{u:?}");
+        assert_eq!((u[0].subsystem, u[0].best_candidate_error), ("loop", 0.15));
+        let (v, why) = verdict(std::slice::from_ref(&r), &[], &u, &failing, &o);
+        assert_eq!(v, Verdict::MissingEffect, "{why}");
+        assert!(why.contains("the loop subsystem fails"), "{why}");
+        r.evidence.per_subsystem[0].error_after = 0.04;
+        assert!(unexplained(&failing, &[r], &o).is_empty());
+    }
+
+    /// Every subsystem scored and within the bar (the verdict's own
+    /// tests are in `verdict`).
+    fn scored() -> Vec<SubsystemScore> {
+        SUBSYSTEMS
+            .iter()
+            .map(|s| SubsystemScore {
+                error: Some(0.01),
+                over_noise: Some(1.1),
+                within: true,
+                unscored: None,
+                ..SubsystemScore::unscored(*s, String::new())
+            })
+            .collect()
     }
 
     /// The improvement sits where it removes more energy than the regime's
@@ -1518,6 +1550,7 @@ mod tests {
     #[test]
     fn evidence_names_the_regime_the_improvement_concentrates_in() {
         let score = |rev: f64, other: f64| Score {
+            over_noise: None,
             error: (rev + other).sqrt(),
             regimes: vec![
                 ("velocity_reversal", rev, 0.0, 0.1),
@@ -1684,13 +1717,15 @@ mod tests {
             ranked("valve_stiction", 60.0, false),
             ranked("internal_leakage", 40.0, true),
         ];
-        let (verdict, reason) = verdict(&ranking, &[], &o);
+        let (verdict, reason) = verdict(&ranking, &[], &[], &scored(), &o);
         let d = Diagnosis {
             verdict,
             reason,
             ranking,
+            questioned: Vec::new(),
             skipped: Vec::new(),
             unexplained: Vec::new(),
+            subsystems: scored(),
             fit_runs: Vec::new(),
             held_out_runs: Vec::new(),
             left_out: None,

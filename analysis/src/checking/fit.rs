@@ -34,6 +34,11 @@ use serde::Serialize;
 use crate::error::{AnalysisError, Result};
 use crate::signal::derivative;
 
+pub use super::catalogue::{
+    EffectForm, add_effect_for_fit, effect_already_present, effect_faint_values, effect_forms,
+    unknown_effect,
+};
+
 /// The four subsystems, in the order a fit visits them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -691,156 +696,6 @@ fn compensator_output(
     })
 }
 
-/// The refusal of an effect name that is not in the catalogue, listing it.
-pub fn unknown_effect(name: &str) -> AnalysisError {
-    AnalysisError::Fit {
-        subsystem: "model",
-        reason: format!(
-            "unknown effect `{name}`: the catalogue has {}",
-            fmscope_plant::EFFECT_NAMES.join(", ")
-        ),
-    }
-}
-
-/// The refusal of an effect already in `model`, listing those it lacks.
-pub fn effect_already_present(model: &Model, effect: &str) -> AnalysisError {
-    let lacking: Vec<&str> = fmscope_plant::EFFECT_NAMES
-        .iter()
-        .copied()
-        .filter(|e| model.effect(e).is_none())
-        .collect();
-    AnalysisError::Fit {
-        subsystem: "model",
-        reason: format!(
-            "`{effect}` is already in the model; effects it lacks: {}",
-            if lacking.is_empty() {
-                "none".to_string()
-            } else {
-                lacking.join(", ")
-            }
-        ),
-    }
-}
-
-/// Switch `effect` on in `model` with its catalogue defaults and mark its
-/// identifiable parameters free with physical bounds (plus those it couples
-/// to: the flow gain for the orifice law, the viscous friction for the load
-/// friction), so that a fit finds them. Refuses an effect that is not in the
-/// catalogue, or already on, naming the valid ones.
-pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
-    use fmscope_plant::FreeParam;
-    if model.effect(effect).is_some() {
-        return Err(effect_already_present(model, effect));
-    }
-    let mut m = model.clone();
-    m.add_effect(effect)?;
-    let fp = |path: &str, min: f64, max: f64| FreeParam {
-        path: path.into(),
-        min,
-        max,
-    };
-    let around = |m: &Model, path: &str, lo: f64, hi: f64| -> Result<FreeParam> {
-        let v = m.param(path)?;
-        Ok(fp(path, v * lo, v * hi))
-    };
-    let new: Vec<FreeParam> = match effect {
-        "orifice_nonlinearity" => vec![around(&m, "valve.rated_flow_lpm", 0.3, 3.0)?],
-        "valve_stiction" => vec![
-            // Static above 0 so that the Coulomb level (≤ static) always has
-            // room on both sides for the finite differences.
-            fp("effects.valve_stiction.static_frac", 1e-5, 0.06),
-            fp("effects.valve_stiction.coulomb_frac", 0.0, 0.06),
-        ],
-        "internal_leakage" => vec![fp("effects.internal_leakage.ctp_m3_per_s_pa", 0.0, 1e-10)],
-        "valve_null_bias" => vec![fp("effects.valve_null_bias.bias_frac", -0.05, 0.05)],
-        "transport_delay" => vec![fp("effects.transport_delay.delay_s", 1e-5, 5e-3)],
-        "pressure_sensor_lag" => vec![fp(
-            "effects.pressure_sensor_lag.time_constant_s",
-            1e-5,
-            5e-3,
-        )],
-        "load_friction" => vec![
-            fp("effects.load_friction.coulomb_n_m", 0.0, 300.0),
-            fp("effects.load_friction.static_n_m", 0.01, 400.0),
-            around(&m, "load.viscous_n_m_s_per_rad", 0.0, 3.0)?,
-        ],
-        "structural_resonance" => vec![
-            fp("effects.structural_resonance.freq_hz", 20.0, 600.0),
-            fp("effects.structural_resonance.damping_ratio", 0.005, 0.5),
-            fp(
-                "effects.structural_resonance.table_inertia_frac",
-                0.05,
-                0.95,
-            ),
-        ],
-        "friction_asymmetry" => {
-            // Its Coulomb part acts like the load offset while sliding: free
-            // only when the offset is not.
-            let viscous = m.load.viscous_n_m_s_per_rad
-                + match m.effect("load_friction") {
-                    Some(fmscope_plant::Effect::LoadFriction {
-                        viscous_n_m_s_per_rad,
-                        ..
-                    }) => *viscous_n_m_s_per_rad,
-                    _ => 0.0,
-                };
-            let span = if viscous > 0.0 { 2.0 * viscous } else { 100.0 };
-            let mut v = vec![fp(
-                "effects.friction_asymmetry.viscous_diff_n_m_s_per_rad",
-                -span,
-                span,
-            )];
-            if !m.fit.free.iter().any(|f| f.path == "load.offset_n_m") {
-                let coulomb = match m.effect("load_friction") {
-                    Some(fmscope_plant::Effect::LoadFriction { coulomb_n_m, .. }) => *coulomb_n_m,
-                    _ => 0.0,
-                };
-                let c = if coulomb > 0.0 { 2.0 * coulomb } else { 50.0 };
-                v.push(fp("effects.friction_asymmetry.coulomb_diff_n_m", -c, c));
-            }
-            v
-        }
-        other => return Err(unknown_effect(other)),
-    };
-    for f in new {
-        if !m.fit.free.iter().any(|g| g.path == f.path) {
-            m.fit.free.push(f);
-        }
-    }
-    m.validate()?;
-    Ok(m)
-}
-
-/// Parameter values at which an effect of the catalogue is all but absent
-/// (the model without it, nearly): a second start for its fit. Stick-slip
-/// friction started at its catalogue level can lock a body that the data
-/// show moving, where the cost is flat and a local fit cannot leave; from
-/// the faint start it grows only as far as the data ask. Empty for the
-/// orifice law (a switch of law with no vanishing value). See
-/// [`effect_starts`].
-pub fn effect_faint_values(effect: &str) -> &'static [(&'static str, f64)] {
-    match effect {
-        "valve_stiction" => &[
-            ("effects.valve_stiction.static_frac", 1e-4),
-            ("effects.valve_stiction.coulomb_frac", 5e-5),
-        ],
-        "load_friction" => &[
-            ("effects.load_friction.coulomb_n_m", 0.2),
-            ("effects.load_friction.static_n_m", 0.3),
-        ],
-        "internal_leakage" => &[("effects.internal_leakage.ctp_m3_per_s_pa", 1e-14)],
-        "valve_null_bias" => &[("effects.valve_null_bias.bias_frac", 0.0)],
-        "transport_delay" => &[("effects.transport_delay.delay_s", 2e-5)],
-        "pressure_sensor_lag" => &[("effects.pressure_sensor_lag.time_constant_s", 2e-5)],
-        "structural_resonance" => &[("effects.structural_resonance.freq_hz", 550.0)],
-        "friction_asymmetry" => &[
-            ("effects.friction_asymmetry.coulomb_diff_n_m", 0.0),
-            ("effects.friction_asymmetry.viscous_diff_n_m_s_per_rad", 0.0),
-        ],
-        _ => &[],
-    }
-}
-
 /// Cost ½‖r‖² of `sub`'s normalised residual on the runs that can drive it
 /// (what [`fit_subsystem`] minimises).
 pub fn subsystem_cost(model: &Model, sub: Subsystem, runs: &[RunData]) -> Result<f64> {
@@ -1153,101 +1008,6 @@ pub fn fit_subsystem_from(
     }
 }
 
-/// One form an effect is fitted in: `--set`-style overrides of the
-/// effect's law, and the parameters that form adds to the fit (path, lower
-/// and upper bound) beyond those [`add_effect_for_fit`] frees.
-#[derive(Debug, Clone, Copy)]
-pub struct EffectForm {
-    /// The form's name as [`fmscope_plant::Effect::form_name`] gives it
-    /// (`None`: an effect of one form).
-    pub name: Option<&'static str>,
-    /// Overrides applied to the effect just added.
-    pub set: &'static [(&'static str, &'static str)],
-    /// Parameters freed in this form only.
-    pub free: &'static [(&'static str, f64, f64)],
-    /// A valve stiction's form fitted on the stick-slip restarts as well
-    /// as on the standard ones ([`fit_added_effect`]): the forms whose slips
-    /// hang on the simulated spool (Karnopp's friction, He's map anchored
-    /// on the valve's output), where the standard measure is a needle. The
-    /// maps anchored on the command (Kano's, Choudhury's) slip where the
-    /// logged drive says, whatever the spool did, and are fitted on the
-    /// standard restarts only (half the cost).
-    pub stick_slip_restarts: bool,
-}
-
-impl EffectForm {
-    /// The effect as [`add_effect_for_fit`] switched it on.
-    pub const AS_ADDED: EffectForm = EffectForm {
-        name: None,
-        set: &[],
-        free: &[],
-        stick_slip_restarts: true,
-    };
-
-    /// The effect's catalogue form, by its name.
-    const fn default_named(name: &'static str) -> EffectForm {
-        EffectForm {
-            name: Some(name),
-            set: &[],
-            free: &[],
-            stick_slip_restarts: true,
-        }
-    }
-}
-
-/// The forms an effect of the catalogue is fitted in when it is added (the
-/// first is the catalogue's default), since a real axis's effect need not
-/// have the catalogue's form:
-/// - stiction as Karnopp spool friction, as the two-parameter stick-band
-///   map on the spool command (issue 10: a deadband-and-jump stiction with
-///   dither on read as a delay when only the Karnopp form was tried), and
-///   as Kano's and Choudhury's deadband-and-jump maps anchored on the
-///   command (issue 10: with only the first two, a stiction of those forms
-///   was found but its refit stopped at 12–21× the noise floor, the bulk
-///   modulus up to 8.7 % off, and a Choudhury valve frozen by the dither's
-///   turns could not be explained at all);
-/// - leakage laminar and as the power law of flow exponent n in
-///   [0.5, 1], started at its midpoint 0.75 (issue 10: a laminar-plus-
-///   turbulent leak, steeper near null than at 50 bar, read as a stiction
-///   deadband when only the laminar form was tried).
-pub fn effect_forms(effect: &str) -> &'static [EffectForm] {
-    const KARNOPP: EffectForm = EffectForm::default_named("karnopp");
-    const LAMINAR: EffectForm = EffectForm::default_named("laminar");
-    match effect {
-        "valve_stiction" => &[
-            KARNOPP,
-            EffectForm {
-                name: Some("two_parameter"),
-                set: &[("effects.valve_stiction.form", "two_parameter")],
-                free: &[],
-                stick_slip_restarts: true,
-            },
-            EffectForm {
-                name: Some("kano"),
-                set: &[("effects.valve_stiction.form", "kano")],
-                free: &[],
-                stick_slip_restarts: false,
-            },
-            EffectForm {
-                name: Some("choudhury"),
-                set: &[("effects.valve_stiction.form", "choudhury")],
-                free: &[],
-                stick_slip_restarts: false,
-            },
-        ],
-        "internal_leakage" => &[
-            LAMINAR,
-            EffectForm {
-                name: Some("power_law"),
-                set: &[("effects.internal_leakage.flow_exponent", "0.75")],
-                free: &[("effects.internal_leakage.flow_exponent", 0.5, 1.0)],
-                stick_slip_restarts: true,
-            },
-        ],
-        _ => &[EffectForm::AS_ADDED],
-    }
-}
-
 /// `model` with the free parameters of `sub` (all but those of `effect`)
 /// put back at the values they started from before their first fit
 /// ([`fmscope_plant::model::FitSpec::started_from`]); `None` when nothing
@@ -1331,35 +1091,18 @@ pub fn fit_added_effect(
     )
 }
 
-/// [`fit_added_effect`] in the given forms only (as [`effect_forms`] lists
-/// them; `&[EffectForm::AS_ADDED]`: the effect's form as it is in `with`,
-/// which for a valve stiction is fitted on both restarts whatever its form:
-/// pass its [`effect_forms`] entry to fit a map on the command on the
-/// standard ones only).
-pub fn fit_added_effect_in(
+/// The starts of [`fit_added_effect_in`]: each form of `effect` in `with`
+/// (and `with` in each form, before any start is taken from it), from the
+/// fitted and from the pre-fit values, on each measure of `measures`.
+fn added_effect_starts(
     with: &Model,
     effect: &str,
     forms: &[EffectForm],
     sub: Subsystem,
     runs: &[RunData],
     opts: &FitOptions,
-    progress: &mut dyn FnMut(Progress),
-) -> Result<(Model, FitResult)> {
-    // A valve stiction is fitted twice, on each measure from the starts
-    // that measure ranks cheapest: on the stick-slip restarts (a bowl
-    // around the table's levels, `Shooting::STICK_SLIP`) and on the
-    // standard ones (the measure the diagnosis scores); the fit with the
-    // lower standard cost on the fitting runs wins. On data in another
-    // form than the catalogue's (the independent generator's Kano map) the
-    // stick-slip fit alone cut the held-out error by 30 % where the
-    // standard one cuts 50 %; on the catalogue's own form it finds the
-    // table's levels to 1 % where the standard fit ends in a neighbouring
-    // minimum.
-    let measures: &[bool] = if sub == Subsystem::Valve && effect == "valve_stiction" {
-        &[true, false]
-    } else {
-        &[opts.stick_slip]
-    };
+    measures: &[bool],
+) -> Result<(Vec<AddedStart>, Vec<Model>)> {
     // (start, whether from the pre-fit values, form, fitted on the stick-slip measure)
     let mut starts: Vec<(Model, bool, usize, bool)> = Vec::new();
     // `with` in each form, before any start is taken from it.
@@ -1409,6 +1152,43 @@ pub fn fit_added_effect_in(
             }
         }
     }
+    Ok((starts, in_form))
+}
+
+/// A start of [`fit_added_effect_in`]: (model, whether from the pre-fit
+/// values, form, fitted on the stick-slip measure).
+type AddedStart = (Model, bool, usize, bool);
+
+/// [`fit_added_effect`] in the given forms only (as [`effect_forms`] lists
+/// them; `&[EffectForm::AS_ADDED]`: the effect's form as it is in `with`,
+/// which for a valve stiction is fitted on both restarts whatever its form:
+/// pass its [`effect_forms`] entry to fit a map on the command on the
+/// standard ones only).
+pub fn fit_added_effect_in(
+    with: &Model,
+    effect: &str,
+    forms: &[EffectForm],
+    sub: Subsystem,
+    runs: &[RunData],
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Model, FitResult)> {
+    // A valve stiction is fitted twice, on each measure from the starts
+    // that measure ranks cheapest: on the stick-slip restarts (a bowl
+    // around the table's levels, `Shooting::STICK_SLIP`) and on the
+    // standard ones (the measure the diagnosis scores); the fit with the
+    // lower standard cost on the fitting runs wins. On data in another
+    // form than the catalogue's (the independent generator's Kano map) the
+    // stick-slip fit alone cut the held-out error by 30 % where the
+    // standard one cuts 50 %; on the catalogue's own form it finds the
+    // table's levels to 1 % where the standard fit ends in a neighbouring
+    // minimum.
+    let measures: &[bool] = if sub == Subsystem::Valve && effect == "valve_stiction" {
+        &[true, false]
+    } else {
+        &[opts.stick_slip]
+    };
+    let (starts, in_form) = added_effect_starts(with, effect, forms, sub, runs, opts, measures)?;
     let costs: Vec<f64> = starts
         .iter()
         .map(|(m, _, _, stick_slip)| {
@@ -1550,6 +1330,7 @@ pub fn fit_added_effect_in(
     for p in r.params.iter_mut() {
         p.start = in_form[starts[i].2].param(&p.path)?;
     }
+    super::bounds::note_bounds_standard(&m, sub, runs, &mut r)?;
     Ok((m, r))
 }
 
@@ -1610,6 +1391,7 @@ fn note_polish(before: &Model, after: &Model, r: &mut FitResult) {
         };
         if a != b {
             p.value = a;
+            p.refresh();
             moved.push(format!("{} {:+.2} %", p.path, 100.0 * (a / b - 1.0)));
         }
     }
@@ -1632,6 +1414,12 @@ pub struct ParamEstimate {
     pub std_error: f64,
     pub min: f64,
     pub max: f64,
+    /// The bound the value ends on or near, if any ([`super::bounds`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub at_bound: Option<super::bounds::Bound>,
+    /// 95 % interval from the standard error, inside the box; one-sided
+    /// (to the bound) when `at_bound`.
+    pub interval_95: [f64; 2],
 }
 
 /// The outcome of fitting one subsystem.
@@ -2099,21 +1887,25 @@ pub fn fit_subsystem(
         Subsystem::Compensator => fit_compensator(model, &usable)?,
         _ => fit_nonlinear(model, sub, &usable, opts, progress)?,
     };
-    Ok((
-        model,
-        FitResult {
-            subsystem: sub,
-            runs: names,
-            skipped,
-            params,
-            cost_start,
-            cost_end,
-            iterations,
-            converged,
-            warnings,
-            seconds: started.elapsed().as_secs_f64(),
-        },
-    ))
+    let mut r = FitResult {
+        subsystem: sub,
+        runs: names,
+        skipped,
+        params,
+        cost_start,
+        cost_end,
+        iterations,
+        converged,
+        warnings,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    let shooting = fit_shooting(&model, sub, opts);
+    let cost_at = |m: &Model| {
+        let c = cost(&residual_restarted(m, sub, &usable, shooting).ok()?);
+        c.is_finite().then_some(c)
+    };
+    super::bounds::note_bounds(&model, r.cost_end, &mut r, &cost_at);
+    Ok((model, r))
 }
 
 type Fitted = (
@@ -2398,17 +2190,10 @@ fn least_squares_paired(
         let se = cov
             .as_ref()
             .map_or(f64::INFINITY, |cv| cv[(i, i)].max(0.0).sqrt() * span[i]);
-        if z[i] <= 1e-6 || z[i] >= 1.0 - 1e-6 {
-            warnings.push(format!("{} ended at its bound {}", f.path, value));
-        }
-        params.push(ParamEstimate {
-            path: f.path.clone(),
-            start: start[i],
-            value,
-            std_error: if se.is_finite() { se } else { f64::MAX },
-            min: f.min,
-            max: f.max,
-        });
+        let se = if se.is_finite() { se } else { f64::MAX };
+        params.push(ParamEstimate::new(
+            &f.path, start[i], value, se, f.min, f.max,
+        ));
     }
     if let Some(cv) = &cov {
         for a in 0..p {
@@ -2778,14 +2563,14 @@ fn fit_compensator(model: &Model, runs: &[&RunData]) -> Result<Fitted> {
         .zip(&chosen)
         .map(|((path, v), (_, _, se))| {
             let f = free.iter().find(|f| f.path == *path).expect("free");
-            Ok(ParamEstimate {
-                path: path.to_string(),
-                start: model.param(path)?,
-                value: *v,
-                std_error: *se,
-                min: f.min,
-                max: f.max,
-            })
+            Ok(ParamEstimate::new(
+                path,
+                model.param(path)?,
+                *v,
+                *se,
+                f.min,
+                f.max,
+            ))
         })
         .collect::<Result<Vec<_>>>()?;
     Ok((fitted, params, c0, cost(&r1), 1, true, warnings))

@@ -2,10 +2,16 @@
 //! measurements, subsystem by subsystem (seed §3): the fit of a model's
 //! free parameters ([`fit`]), its validation on held-out runs and where it
 //! fails ([`model_check`], [`validate`]), and which physical effect of the
-//! catalogue is missing ([`diagnose`]). Each takes a `fmscope_plant::Model`
-//! and the runs' signals.
+//! catalogue is missing ([`diagnose`], its verdict in [`verdict`]). The
+//! catalogue's effects as a fit takes them (bounds, starts, forms) are in
+//! [`catalogue`]; how a fitted value stands against its bounds in
+//! [`bounds`]. Each takes a `fmscope_plant::Model` and the runs' signals.
 
+pub mod bounds;
+pub mod catalogue;
 pub mod diagnose;
 pub mod fit;
 pub mod model_check;
+pub mod question;
 pub mod validate;
+pub mod verdict;

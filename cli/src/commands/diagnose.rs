@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use fmscope_analysis::checking::diagnose::{
-    DiagnoseOptions, Diagnosis, Iterated, Verdict, diagnose, diagnose_iterate,
+    DiagnoseOptions, Diagnosis, Iterated, diagnose, diagnose_iterate,
 };
 use fmscope_analysis::checking::fit::{FitOptions, RunData};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -59,9 +59,21 @@ pub struct Args {
     /// Most Levenberg–Marquardt iterations per candidate.
     #[arg(long, default_value_t = 30)]
     pub max_iterations: usize,
-    /// Least held-out error reduction for an effect to count [%].
+    /// Least held-out error reduction for an effect to count [%]. A true
+    /// effect cuts its subsystem's error by half or more; a spurious one on
+    /// a clean table by a few %.
     #[arg(long, default_value_t = 20.0)]
     pub min_reduction_pct: f64,
+    /// %-points by which the first counting effect must beat the next one
+    /// of its subsystem; closer, the verdict is `undecided` (the runs
+    /// cannot tell the two apart).
+    #[arg(long, default_value_t = 5.0)]
+    pub min_margin_pct: f64,
+    /// Held-out error beyond the noise (a share of the output's spread)
+    /// above which a subsystem fails: `adequate` needs all four subsystems
+    /// scored and at most this (0.05: a fit of about 95 % beyond the noise).
+    #[arg(long, default_value_t = 0.05)]
+    pub max_adequate_error: f64,
     /// Never leave a fitting run out. By default, when a subsystem fails,
     /// no effect counts and one fitting run outweighs all the others in
     /// the baseline's fit, that run is left out, the subsystem's baseline
@@ -90,6 +102,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.min_reduction_pct
         );
     }
+    if !(a.min_margin_pct >= 0.0 && a.min_margin_pct < 100.0) {
+        anyhow::bail!(
+            "--min-margin-pct {}: expected a value in [0, 100)",
+            a.min_margin_pct
+        );
+    }
+    if !(a.max_adequate_error > 0.0 && a.max_adequate_error < 1.0) {
+        anyhow::bail!(
+            "--max-adequate-error {}: expected a share of the output's spread in (0, 1)",
+            a.max_adequate_error
+        );
+    }
     let runs = read_runs(&a.logs, a.axis.as_deref())?;
     let (fit_runs, held, how) = if a.held_out.is_empty() {
         split_runs(runs, &model.fit.fitted_on)
@@ -99,6 +123,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let opts = DiagnoseOptions {
         min_reduction: a.min_reduction_pct / 100.0,
+        min_margin_pct: a.min_margin_pct,
+        max_adequate_error: a.max_adequate_error,
         fit: FitOptions {
             max_iterations: a.max_iterations,
             ..FitOptions::default()
@@ -179,14 +205,17 @@ pub fn print_iterated(it: &Iterated) {
         println!("round {}:", i + 1);
         print_diagnosis(d);
     }
-    println!(
-        "added: {}",
-        if it.added.is_empty() {
+    let list = |v: &[&str]| {
+        if v.is_empty() {
             "nothing".to_string()
         } else {
-            it.added.join(", ")
+            v.join(", ")
         }
-    );
+    };
+    println!("added: {}", list(&it.added));
+    if !it.removed.is_empty() {
+        println!("removed: {}", list(&it.removed));
+    }
 }
 
 /// The diagnosis as a table, best first.
@@ -242,6 +271,7 @@ pub fn print_diagnosis(d: &Diagnosis) {
     for s in &d.skipped {
         println!("  {:<22} skipped: {}", s.effect, s.reason);
     }
+    print_checks(d);
     for u in &d.unexplained {
         println!(
             "  {:<22} fails beyond the catalogue: error {:.4} (best candidate {:.4}), residual most at {}",
@@ -263,15 +293,52 @@ pub fn print_diagnosis(d: &Diagnosis) {
         }
         for p in &best.params {
             println!(
-                "    {:<46} {:>12.5e} ± {:.1e} (was {:.5e})",
-                p.path, p.value, p.std_error, p.start
+                "    {:<46} {:>12.5e} ± {:.1e} (was {:.5e}){}",
+                p.path,
+                p.value,
+                p.std_error,
+                p.start,
+                super::fit::bound_note(p)
             );
         }
     }
-    let v = match d.verdict {
-        Verdict::MissingEffect => "missing_effect",
-        Verdict::Adequate => "adequate",
-        Verdict::Undecided => "undecided",
-    };
-    println!("verdict: {v}: {}", d.reason);
+    println!("verdict: {}: {}", d.verdict.name(), d.reason);
+}
+
+/// The effects the model has, tried removed, and each subsystem's baseline
+/// against its bar.
+fn print_checks(d: &Diagnosis) {
+    for q in &d.questioned {
+        println!(
+            "  {:<22} {:<7} {:>10.4} {:>10.4} {:>8.1}%  tried removed: {}",
+            q.effect,
+            q.subsystem,
+            q.error_with,
+            q.error_without,
+            q.removal_cut_pct(),
+            if q.removal_counts {
+                "wrong for this table (its removal counts)"
+            } else if q.supported {
+                "supported by the data"
+            } else {
+                "not supported by the data"
+            }
+        );
+    }
+    for s in &d.subsystems {
+        match (s.error, &s.unscored) {
+            (Some(e), _) => println!(
+                "  {:<22} held-out error beyond noise {e:.4} ({}){}",
+                s.subsystem,
+                if s.within { "within its bar" } else { "fails" },
+                s.over_noise
+                    .map_or(String::new(), |r| format!(", {r:.2}x the noise's RMS"))
+            ),
+            (None, why) => println!(
+                "  {:<22} not scored: {}",
+                s.subsystem,
+                why.as_deref().unwrap_or("no reason given")
+            ),
+        }
+    }
 }

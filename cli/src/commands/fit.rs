@@ -125,8 +125,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
         for p in &r.params {
             println!(
-                "  {:<44} {:>12.5e} -> {:>12.5e} ± {:.1e}   [{:.3e}, {:.3e}]",
-                p.path, p.start, p.value, p.std_error, p.min, p.max
+                "  {:<44} {:>12.5e} -> {:>12.5e} ± {:.1e}   [{:.3e}, {:.3e}]{}",
+                p.path,
+                p.start,
+                p.value,
+                p.std_error,
+                p.min,
+                p.max,
+                bound_note(p)
             );
         }
         for (run, why) in &r.skipped {
@@ -138,4 +144,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     println!("wrote {}", a.out.display());
     Ok(())
+}
+
+/// `  AT ITS UPPER BOUND (95 %: [a, b])` for a parameter at a bound of its
+/// box, nothing otherwise: its ± is then not a two-sided error.
+pub fn bound_note(p: &fmscope_analysis::checking::fit::ParamEstimate) -> String {
+    p.at_bound.map_or(String::new(), |b| {
+        format!(
+            "  AT ITS {} BOUND (95 %: [{:.3e}, {:.3e}])",
+            b.name().to_uppercase(),
+            p.interval_95[0],
+            p.interval_95[1]
+        )
+    })
 }

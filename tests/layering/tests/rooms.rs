@@ -17,8 +17,8 @@ const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
 const FILES_TOO_LONG: &[(&str, usize)] = &[
-    ("analysis/src/checking/fit.rs", 2793),
-    ("analysis/src/checking/diagnose.rs", 1345),
+    ("analysis/src/checking/fit.rs", 2578),
+    ("analysis/src/checking/diagnose.rs", 1303),
     ("analysis/src/checking/validate.rs", 1332),
     ("plant/src/model.rs", 1253),
     ("plant/src/sim.rs", 1057),
@@ -33,12 +33,12 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
     ("analysis/src/checking/fit.rs", "fit_compensator", 352),
-    ("analysis/src/checking/diagnose.rs", "diagnose_on_pool", 252),
+    ("analysis/src/checking/diagnose.rs", "diagnose_on_pool", 127),
     ("plant/src/model.rs", "validate", 247),
-    ("analysis/src/checking/fit.rs", "least_squares_paired", 245),
+    ("analysis/src/checking/fit.rs", "least_squares_paired", 238),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
-    ("analysis/src/checking/fit.rs", "fit_added_effect_in", 216),
+    ("analysis/src/checking/fit.rs", "fit_added_effect_in", 169),
     ("ingest/src/parquet_fast.rs", "read", 202),
     ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
