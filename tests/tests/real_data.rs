@@ -521,9 +521,10 @@ mod emps {
     /// logs can score is structural_resonance (the flexibility the authors
     /// blame for their larger acceleration error there). Scored two ways:
     /// fitted on DATA_EMPS and held out on PULSES, and within PULSES (first
-    /// half fitted, second held out). The verdict: `adequate` both ways
+    /// half fitted, second held out). No effect counts either way
     /// (structural_resonance cuts the held-out error hardly at all, BIC
-    /// worse both times). The rigid model with Coulomb friction leaves a
+    /// worse both times); the verdict is `undecided`, since EMPS logs
+    /// nothing the compensator, the valve or the loop can be scored on. The rigid model with Coulomb friction leaves a
     /// small part of the PULSES rate's spread beyond the noise, and no
     /// effect of the catalogue explains it. With the load compared in free
     /// run instead, the within-PULSES split had found a mode cutting a large
