@@ -29,7 +29,8 @@ use crate::checking::validate::ValidateOptions;
 use crate::error::{AnalysisError, Result};
 use crate::metric::Metric;
 
-use super::question::{Questioned, Scorer, question};
+use super::candidates::{Candidates, question_all, try_one};
+use super::question::Questioned;
 pub use super::verdict::{DominantRun, SubsystemScore, Unexplained, Verdict};
 use super::verdict::{unexplained, verdict};
 
@@ -295,22 +296,22 @@ pub fn add_and_fit_in_form(
 /// and the residual energy per regime (normalised units) with the regimes'
 /// excess shares.
 #[derive(Debug, Clone)]
-struct Score {
-    error: f64,
+pub(crate) struct Score {
+    pub(crate) error: f64,
     /// RMS residual over the noise's RMS, outputs pooled (`None` without noise).
-    over_noise: Option<f64>,
+    pub(crate) over_noise: Option<f64>,
     /// (regime, residual energy, excess share, expected share: the share of
     /// the energy its time in each run explains, `PooledRegime::expected_share`).
-    regimes: Vec<(&'static str, f64, f64, f64)>,
+    pub(crate) regimes: Vec<(&'static str, f64, f64, f64)>,
     /// Total residual energy in the same units.
-    total_energy: f64,
+    pub(crate) total_energy: f64,
     /// Held-out runs the model could not be scored on, with why.
-    skipped: Vec<(String, String)>,
+    pub(crate) skipped: Vec<(String, String)>,
 }
 
 /// Per held-out run and output signal: (samples, variance, noise variance
 /// from [`noise_variance`]) of the measurement, which no model changes.
-type MeasuredStats = std::collections::HashMap<(String, &'static str), (f64, f64, f64)>;
+pub(crate) type MeasuredStats = std::collections::HashMap<(String, &'static str), (f64, f64, f64)>;
 
 /// [`MeasuredStats`] of every output of `subs` on `held`, computed once per
 /// diagnosis (the measured side of any model's prediction: the baseline's).
@@ -440,7 +441,7 @@ pub fn held_out_error(model: &Model, sub: Subsystem, held: &[RunData]) -> Result
 /// would be charged for it. Then both are scored again on the runs both
 /// can simulate, and the warning names the runs left out and why. `before`
 /// is the baseline's score on all of `held`.
-fn on_common_runs<'a>(
+pub(crate) fn on_common_runs<'a>(
     model: &Model,
     with: &Model,
     sub: Subsystem,
@@ -504,7 +505,7 @@ fn on_common_runs<'a>(
 
 /// A subsystem's baseline: its held-out score, the mean squared normalised
 /// residual on the fitting runs and their effective sample count.
-type Baseline = (Score, f64, f64, Option<DominantRun>);
+pub(crate) type Baseline = (Score, f64, f64, Option<DominantRun>);
 
 /// The [`DominantRun`] among `residuals` (per run and output, as
 /// [`residuals`] gives them), if there is one among at least three runs
@@ -555,7 +556,7 @@ fn dominant_run(residuals: &[(String, Vec<f64>)]) -> Option<DominantRun> {
 /// Where a candidate's improvement sits: (regime, share of that regime's
 /// residual energy removed [%], the baseline's excess share there, the
 /// concentration), see [`Evidence::regime`].
-fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64) {
+pub(crate) fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64) {
     let removed_total = before.total_energy - after.total_energy;
     let energy_after = |name: &str| {
         after
@@ -603,7 +604,11 @@ fn where_it_helps(before: &Score, after: &Score) -> (&'static str, f64, f64, f64
 /// Normalised residual of `sub` on `runs` (each run's output over its
 /// spread), per run and output, with the run's name; runs `model` cannot
 /// be simulated on are left out.
-fn residuals(model: &Model, sub: Subsystem, runs: &[RunData]) -> Vec<(String, Vec<f64>)> {
+pub(crate) fn residuals(
+    model: &Model,
+    sub: Subsystem,
+    runs: &[RunData],
+) -> Vec<(String, Vec<f64>)> {
     runs.iter()
         .filter_map(|run| Some((run, predict(model, sub, run).ok()?)))
         .flat_map(|(run, preds)| {
@@ -657,11 +662,11 @@ fn correlation_length(e: &[f64]) -> f64 {
 
 /// BIC of a Gaussian residual with `n_eff` independent samples: `n·ln(RSS/N)
 /// + k·ln n`, RSS/N the mean squared normalised residual.
-fn bic(mean_sq: f64, n_eff: f64, k: usize) -> f64 {
+pub(crate) fn bic(mean_sq: f64, n_eff: f64, k: usize) -> f64 {
     n_eff * mean_sq.max(1e-300).ln() + k as f64 * n_eff.max(1.0).ln()
 }
 
-fn mean_sq(r: &[(String, Vec<f64>)]) -> f64 {
+pub(crate) fn mean_sq(r: &[(String, Vec<f64>)]) -> f64 {
     let (s, n) = r
         .iter()
         .flat_map(|(_, e)| e)
@@ -856,7 +861,7 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
 /// Every subsystem's baseline, in the fit's order: its held-out score and,
 /// for the valve and the load (where candidates are fitted), the BIC terms
 /// on the fitting runs and the run its fit bent to; or why it has none.
-type Baselines = Vec<(Subsystem, std::result::Result<Baseline, String>)>;
+pub(crate) type Baselines = Vec<(Subsystem, std::result::Result<Baseline, String>)>;
 
 fn baselines(
     model: &Model,
@@ -916,204 +921,6 @@ fn subsystem_score(
         regime,
         regime_excess,
         dominant_run: dominant.clone(),
-    }
-}
-
-/// What every candidate of one diagnosis is fitted and scored against.
-struct Candidates<'a> {
-    model: &'a Model,
-    fit_runs: &'a [RunData],
-    held_runs: &'a [RunData],
-    stats: &'a MeasuredStats,
-    opts: &'a DiagnoseOptions,
-    base: &'a Baselines,
-}
-
-/// An effect with several forms is a candidate in each (each scored on
-/// the held-out runs, as any two candidates are); it ranks with its best:
-/// a counting form first, then the larger cut.
-fn try_one(c: &Candidates, effect: &'static str) -> std::result::Result<Ranked, String> {
-    let mut best: Option<Ranked> = None;
-    let mut first_err = None;
-    let forms: Vec<_> = effect_forms(effect)
-        .par_iter()
-        .map(|form| try_form(c, effect, form))
-        .collect();
-    for r in forms {
-        match r {
-            Ok(r) => {
-                // A form that counts before one that does not (a form with
-                // an extra parameter may cut more and fail the BIC), then
-                // the larger held-out cut.
-                if best.as_ref().is_none_or(|b| {
-                    (r.significant, r.reduction_pct) > (b.significant, b.reduction_pct)
-                }) {
-                    best = Some(r);
-                }
-            }
-            Err(e) => {
-                first_err.get_or_insert(e);
-            }
-        }
-    }
-    best.ok_or_else(|| first_err.unwrap_or_else(|| "no form to fit".into()))
-}
-
-/// One candidate in one of its forms: added, refitted on the fitting runs,
-/// scored on the held-out ones against the baseline.
-fn try_form(
-    c: &Candidates,
-    effect: &'static str,
-    form: &EffectForm,
-) -> std::result::Result<Ranked, String> {
-    let Candidates {
-        model,
-        fit_runs,
-        held_runs,
-        stats,
-        opts,
-        base: baseline,
-    } = *c;
-    let sub = effect_subsystem(effect).map_err(|e| e.to_string())?;
-    let (base, ms0, n_eff) = match &baseline
-        .iter()
-        .find(|(s, _)| *s == sub)
-        .expect("all four")
-        .1
-    {
-        Ok(b) => (&b.0, b.1, b.2),
-        Err(why) => return Err(why.clone()),
-    };
-    let (with, fit) = add_effect_for_fit(model, effect)
-        .and_then(|w| {
-            fit_added_effect_in(
-                &w,
-                effect,
-                std::slice::from_ref(form),
-                sub,
-                fit_runs,
-                &opts.fit,
-                &mut |_| {},
-            )
-        })
-        .map_err(|e| e.to_string())?;
-    let (base, after, common_warning) =
-        on_common_runs(model, &with, sub, held_runs, stats, base).map_err(|e| e.to_string())?;
-    let base = base.as_ref();
-    let mut warnings = fit.warnings;
-    warnings.extend(common_warning);
-    let ms1 = mean_sq(&residuals(&with, sub, fit_runs));
-    if !(ms0.is_finite() && ms1.is_finite()) {
-        return Err(format!(
-            "fit of the {} subsystem: the residual on the fitting runs is not finite",
-            sub.name()
-        ));
-    }
-    let added = with.fit.free.len() - model.fit.free.len();
-    // The regime losing the most residual energy.
-    let (regime, removed, excess, concentration) = where_it_helps(base, &after);
-    let mut per_subsystem = vec![SubsystemError {
-        subsystem: sub.name(),
-        error_before: base.error,
-        error_after: after.error,
-    }];
-    per_subsystem.extend(loop_error(c, &with, &mut warnings));
-    let reduction_pct = if base.error > 0.0 {
-        100.0 * (base.error - after.error) / base.error
-    } else {
-        0.0
-    };
-    let (bic_before, bic_after) = (bic(ms0, n_eff, 0), bic(ms1, n_eff, added));
-    Ok(Ranked {
-        effect,
-        subsystem: sub.name(),
-        error_before: base.error,
-        error_after: after.error,
-        reduction_pct,
-        significant: reduction_pct >= 100.0 * opts.min_reduction && bic_after < bic_before,
-        evidence: Evidence {
-            regime,
-            regime_removed_pct: removed,
-            regime_excess_before: excess,
-            regime_concentration: concentration,
-            bic_before,
-            bic_after,
-            effective_samples: n_eff,
-            added_params: added,
-            per_subsystem,
-            warnings,
-        },
-        params: fit.params,
-        form: with.effect(effect).and_then(|e| e.form_name()),
-        model: Some(Box::new(with)),
-    })
-}
-
-/// Every effect of the model (that a subsystem owns) tried removed
-/// ([`question`]), side by side; those that could not be, as skipped.
-fn question_all(c: &Candidates) -> (Vec<Questioned>, Vec<Skipped>) {
-    let baseline = |sub: Subsystem| -> Result<&Baseline> {
-        let (_, b) = c.base.iter().find(|(s, _)| *s == sub).expect("all four");
-        b.as_ref().map_err(|why| AnalysisError::Fit {
-            subsystem: sub.name(),
-            reason: why.clone(),
-        })
-    };
-    let held = |sub: Subsystem, m: &Model| -> Result<(f64, f64, Option<String>)> {
-        let (b, a, w) = on_common_runs(c.model, m, sub, c.held_runs, c.stats, &baseline(sub)?.0)?;
-        Ok((b.error, a.error, w))
-    };
-    let fit_ms = |sub: Subsystem, m: &Model| mean_sq(&residuals(m, sub, c.fit_runs));
-    let terms = |sub: Subsystem| baseline(sub).map(|b| (b.1, b.2));
-    let scorer = Scorer {
-        held: &held,
-        fit_ms: &fit_ms,
-        baseline_terms: &terms,
-        bic,
-    };
-    let present: Vec<&'static str> = EFFECT_NAMES
-        .iter()
-        .copied()
-        .filter(|e| c.model.effect(e).is_some())
-        .collect();
-    let results: Vec<_> = present
-        .par_iter()
-        .with_max_len(1)
-        .map(|&e| (e, question(c.model, e, c.fit_runs, &scorer, c.opts)))
-        .collect();
-    let (mut questioned, mut skipped) = (Vec::new(), Vec::new());
-    for (effect, r) in results {
-        match r {
-            Ok(q) => questioned.push(q),
-            Err(e) => skipped.push(Skipped {
-                effect,
-                reason: format!("tried removed: {e}"),
-            }),
-        }
-    }
-    (questioned, skipped)
-}
-
-/// The whole loop's held-out error before and after a candidate (`with`),
-/// where the baseline could be scored on it; why not, in `warnings`.
-fn loop_error(c: &Candidates, with: &Model, warnings: &mut Vec<String>) -> Option<SubsystemError> {
-    let (_, before) = c.base.iter().find(|(s, _)| *s == Subsystem::Loop)?;
-    let before = &before.as_ref().ok()?.0;
-    match on_common_runs(c.model, with, Subsystem::Loop, c.held_runs, c.stats, before) {
-        Ok((b, a, w)) => {
-            warnings.extend(w);
-            Some(SubsystemError {
-                subsystem: Subsystem::Loop.name(),
-                error_before: b.error,
-                error_after: a.error,
-            })
-        }
-        Err(e) => {
-            warnings.push(format!(
-                "the whole loop's held-out error could not be compared: {e}"
-            ));
-            None
-        }
     }
 }
 

@@ -8,6 +8,7 @@
 //! [`bounds`]. Each takes a `fmscope_plant::Model` and the runs' signals.
 
 pub mod bounds;
+mod candidates;
 pub mod catalogue;
 pub mod diagnose;
 pub mod fit;
