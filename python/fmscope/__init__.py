@@ -507,10 +507,11 @@ class Diagnosis:
     def questioned(self) -> pl.DataFrame:
         """One row per effect the model has, tried removed (of the last round
         when iterated): held-out error with and without it, whether the data
-        support it, whether its removal counts."""
+        support it, whether its removal counts, whether the data can judge it
+        (not while its subsystem fails with it in)."""
         schema = {"effect": pl.String, "subsystem": pl.String, "error_with": pl.Float64,
                   "error_without": pl.Float64, "supported": pl.Boolean,
-                  "removal_counts": pl.Boolean}
+                  "removal_counts": pl.Boolean, "judged": pl.Boolean}
         rows = [{k: q.get(k) for k in schema} for q in self._last.get("questioned", [])]
         return pl.DataFrame(rows, schema=schema)
 

@@ -836,6 +836,6 @@ fn val_indep_orifice_law_of_an_orifice_valve_is_supported() {
         .iter()
         .find(|q| q.effect == "orifice_nonlinearity")
         .expect("the law questioned");
-    assert!(q.supported && !q.removal_counts, "{q:?}");
+    assert!(q.judged && q.supported && !q.removal_counts, "{q:?}");
     assert!(d.unsupported().is_none(), "{}", d.reason);
 }

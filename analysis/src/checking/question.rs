@@ -6,7 +6,12 @@
 //! cut to count ([`DiagnoseOptions::min_reduction`]), with a lower BIC, is
 //! `not supported by the data`; one whose removal cuts the error by that
 //! share is wrong for this table (a linear valve modelled with the orifice
-//! law), and the verdict says so before any effect is added.
+//! law), and the verdict says so before any effect is added. While the
+//! subsystem fails with the effect in (its held-out error above
+//! [`DiagnoseOptions::max_adequate_error`]), an effect whose removal does
+//! not count cannot be judged: a missing effect's error swamps what it
+//! does (a sticky valve's baseline fails whether the orifice law is in or
+//! not), so it is reported as not judged rather than as unsupported.
 
 use serde::Serialize;
 
@@ -38,6 +43,10 @@ pub struct Questioned {
     /// Whether removing it counts as a candidate would: it cuts the
     /// held-out error of the model with it by that share, with a lower BIC.
     pub removal_counts: bool,
+    /// Whether the data can judge it: its subsystem is within
+    /// [`DiagnoseOptions::max_adequate_error`] with it, or its removal
+    /// counts. `supported` says nothing when this is false.
+    pub judged: bool,
     /// The refit's warnings.
     pub warnings: Vec<String>,
     /// The model without the effect, refitted (not serialised).
@@ -133,22 +142,26 @@ pub(crate) fn question(
         bic_without,
         supported: support_pct >= 100.0 * opts.min_reduction && bic_with < bic_without,
         removal_counts: false,
+        judged: false,
         warnings,
         model: Some(Box::new(without)),
     };
+    let removal_counts =
+        q.removal_cut_pct() >= 100.0 * opts.min_reduction && bic_without < bic_with;
     Ok(Questioned {
-        removal_counts: q.removal_cut_pct() >= 100.0 * opts.min_reduction && bic_without < bic_with,
+        removal_counts,
+        judged: removal_counts || error_with <= opts.max_adequate_error,
         ..q
     })
 }
 
 /// `orifice_nonlinearity is not supported by the data (held-out valve error
-/// 0.0123 with it, 0.0119 without)` for each effect the data do not
-/// support, joined.
+/// 0.0123 with it, 0.0119 without)` for each effect the data judge and do
+/// not support, joined.
 pub fn unsupported_note(questioned: &[Questioned]) -> Option<String> {
     let v: Vec<String> = questioned
         .iter()
-        .filter(|q| !q.supported)
+        .filter(|q| q.judged && !q.supported)
         .map(|q| {
             format!(
                 "{} is not supported by the data (held-out {} error {:.4} with it, {:.4} without)",
@@ -162,6 +175,42 @@ pub fn unsupported_note(questioned: &[Questioned]) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn asked(effect: &'static str, error_with: f64, supported: bool, judged: bool) -> Questioned {
+        Questioned {
+            effect,
+            subsystem: "valve",
+            error_with,
+            error_without: error_with * 0.99,
+            support_pct: -1.0,
+            bic_with: 0.0,
+            bic_without: -1.0,
+            supported,
+            removal_counts: false,
+            judged,
+            warnings: Vec::new(),
+            model: None,
+        }
+    }
+
+    /// The reason names an effect the data judge and do not support; one
+    /// its failing subsystem cannot judge (the demo's orifice law beside a
+    /// missing stiction, 0.92 with it and 0.91 without) and one the data
+    /// support are not named.
+    #[test]
+    fn only_a_judged_unsupported_effect_is_named() {
+        let note = unsupported_note(&[
+            asked("orifice_nonlinearity", 0.9167, false, false),
+            asked("internal_leakage", 0.01, false, true),
+            asked("valve_null_bias", 0.01, true, true),
+        ])
+        .expect("one to name");
+        assert_eq!(
+            note,
+            "internal_leakage is not supported by the data (held-out valve error 0.0100 with it, 0.0099 without)"
+        );
+        assert!(unsupported_note(&[asked("orifice_nonlinearity", 0.9167, false, false)]).is_none());
+    }
 
     #[test]
     fn an_effect_is_removed_with_its_free_parameters_and_a_missing_one_refused() {

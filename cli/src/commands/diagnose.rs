@@ -318,6 +318,8 @@ fn print_checks(d: &Diagnosis) {
             q.removal_cut_pct(),
             if q.removal_counts {
                 "wrong for this table (its removal counts)"
+            } else if !q.judged {
+                "cannot be judged while its subsystem fails"
             } else if q.supported {
                 "supported by the data"
             } else {
