@@ -123,14 +123,22 @@ pub fn fit(
     sub: fmscope_analysis::checking::fit::Subsystem,
     runs: &[fmscope_analysis::checking::fit::RunData],
 ) -> fmscope_analysis::Result<(Model, fmscope_analysis::checking::fit::FitResult)> {
-    fmscope_analysis::checking::fit::fit_subsystem(model, sub, runs, &Default::default(), &mut |_| {})
+    fmscope_analysis::checking::fit::fit_subsystem(
+        model,
+        sub,
+        runs,
+        &Default::default(),
+        &mut |_| {},
+    )
 }
 
 /// The valve-regime case (`val_validation_locates_a_missing_valve_stiction`
 /// and `regime_probe`): two 3 s sines (1 Hz 5°, 2 Hz 3°) of the table with
 /// `effects`, and a model with the orifice law only, its flow gain and
 /// inertia fitted on them (valve, then load).
-pub fn valve_regime_case(effects: &[&str]) -> (Model, Vec<fmscope_analysis::checking::fit::RunData>) {
+pub fn valve_regime_case(
+    effects: &[&str],
+) -> (Model, Vec<fmscope_analysis::checking::fit::RunData>) {
     use fmscope_analysis::checking::fit::Subsystem;
     let truth = model("pressure_rate", effects);
     let runs: Vec<_> = [("sine 1 5", 3.0), ("sine 2 3", 3.0)]
@@ -460,8 +468,15 @@ pub fn diagnose_all(
     fit_runs: &[fmscope_analysis::checking::fit::RunData],
     held: &[fmscope_analysis::checking::fit::RunData],
 ) -> fmscope_analysis::checking::diagnose::Diagnosis {
-    fmscope_analysis::checking::diagnose::diagnose(model, fit_runs, held, &[], &Default::default(), &|_| {})
-        .expect("diagnosis runs")
+    fmscope_analysis::checking::diagnose::diagnose(
+        model,
+        fit_runs,
+        held,
+        &[],
+        &Default::default(),
+        &|_| {},
+    )
+    .expect("diagnosis runs")
 }
 
 /// Prints a diagnosis's first three candidates under `label`: effect,
@@ -537,9 +552,7 @@ pub fn outcome(d: &fmscope_analysis::checking::diagnose::Diagnosis) -> &'static 
     }
     match d.verdict {
         Verdict::MissingEffect => "unexplained",
-        Verdict::Adequate => "adequate",
-        Verdict::Undecided => "undecided",
-        Verdict::UnsupportedEffect => "unsupported_effect",
+        v => v.name(),
     }
 }
 
@@ -601,7 +614,12 @@ pub fn mismatch_ranks(truth: &fmscope_plant::Model, hidden: &'static str, expect
             r.effect, r.error_before, r.error_after, r.reduction_pct
         );
     }
-    assert_eq!(d.verdict, fmscope_analysis::checking::diagnose::Verdict::MissingEffect, "{}", d.reason);
+    assert_eq!(
+        d.verdict,
+        fmscope_analysis::checking::diagnose::Verdict::MissingEffect,
+        "{}",
+        d.reason
+    );
     assert_eq!(d.ranking[0].effect, hidden, "{expect}: {}", d.reason);
     // The catalogue's form need not fit another form as well as its own:
     // the bar is the diagnosis (first, and counting), not halving the error

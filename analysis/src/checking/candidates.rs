@@ -181,7 +181,6 @@ pub(crate) fn question_all(c: &Candidates) -> (Vec<Questioned>, Vec<Skipped>) {
         held: &held,
         fit_ms: &fit_ms,
         baseline_terms: &terms,
-        bic,
     };
     let present: Vec<&'static str> = EFFECT_NAMES
         .iter()

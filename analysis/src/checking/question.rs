@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use fmscope_plant::Model;
 
-use super::diagnose::{DiagnoseOptions, effect_subsystem};
+use super::diagnose::{DiagnoseOptions, bic, effect_subsystem};
 use super::fit::{RunData, Subsystem, fit_subsystem};
 use crate::error::{AnalysisError, Result};
 
@@ -100,7 +100,6 @@ pub(crate) struct Scorer<'a> {
     /// The baseline's mean squared residual and effective sample count on
     /// the fitting runs, per subsystem.
     pub baseline_terms: &'a (dyn Fn(Subsystem) -> Result<(f64, f64)> + Sync),
-    pub bic: fn(f64, f64, usize) -> f64,
 }
 
 /// `effect` of `model` tried removed (module doc).
@@ -124,7 +123,7 @@ pub(crate) fn question(
         });
     }
     let k = model.fit.free.len() - without.fit.free.len();
-    let (bic_with, bic_without) = ((s.bic)(ms_with, n_eff, k), (s.bic)(ms_without, n_eff, 0));
+    let (bic_with, bic_without) = (bic(ms_with, n_eff, k), bic(ms_without, n_eff, 0));
     let support_pct = if error_without > 0.0 {
         100.0 * (error_without - error_with) / error_without
     } else {
