@@ -114,7 +114,12 @@ fn main() {
     let chirp = rep
         .segments
         .iter()
-        .filter(|s| matches!(s.kind, fmscope_analysis::measures::segment::SegmentKind::Sweep { .. }))
+        .filter(|s| {
+            matches!(
+                s.kind,
+                fmscope_analysis::measures::segment::SegmentKind::Sweep { .. }
+            )
+        })
         .max_by_key(|s| s.end - s.start)
         .expect("the chirp is found as a sweep");
     let (x, y) = (

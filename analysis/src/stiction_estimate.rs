@@ -50,8 +50,8 @@
 use fmscope_plant::Model;
 use serde::Serialize;
 
-use crate::error::{AnalysisError, Result};
 use crate::checking::fit::{RunData, Subsystem, subsystem_cost};
+use crate::error::{AnalysisError, Result};
 use crate::measures::report::{ReportOptions, RunSignals, analyse_run};
 
 /// Model paths of the breakaway (static) and sliding (Coulomb) levels.

@@ -548,7 +548,12 @@ fn val_scipy_report_sweep_frf_matches_scipy_h1() {
     let seg = rep
         .segments
         .iter()
-        .find(|s| matches!(s.kind, fmscope_analysis::measures::segment::SegmentKind::Sweep { .. }))
+        .find(|s| {
+            matches!(
+                s.kind,
+                fmscope_analysis::measures::segment::SegmentKind::Sweep { .. }
+            )
+        })
         .expect("chirp found as a sweep");
     let resp = &rep
         .amplitude_dependence

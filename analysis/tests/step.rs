@@ -1,6 +1,8 @@
 //! Step metrics (seed 2.2.2).
 
-use fmscope_analysis::measures::step::{StepLevels, StepOptions, step_metrics, step_metrics_with_levels};
+use fmscope_analysis::measures::step::{
+    StepLevels, StepOptions, step_metrics, step_metrics_with_levels,
+};
 use serde_json::json;
 
 use crate::support::{Noise, run_python, second_order_step, time_grid};

@@ -965,7 +965,9 @@ fn inv_short_run_leaves_band_unavailable_with_reason() {
 /// 8 % of the time, not all of it).
 #[test]
 fn val_analytic_error_at_spool_command_reversals_ranks_command_reversal_first() {
-    use fmscope_analysis::checking::validate::{COMMAND_REVERSAL, RegimeSet, VALVE_REGIMES, spool_command};
+    use fmscope_analysis::checking::validate::{
+        COMMAND_REVERSAL, RegimeSet, VALVE_REGIMES, spool_command,
+    };
     let fs = 4000.0;
     let t = time_grid(8000, fs);
     let drive: Vec<f64> = t

@@ -144,9 +144,13 @@ mod ingest_commands {
             pace: fmscope_ingest::live::Pace::SamplesPerSec(100_000.0),
             ..Default::default()
         };
-        let mut s =
-            fmscope_ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &log.signals(), opts)
-                .unwrap();
+        let mut s = fmscope_ingest::live::Sender::connect(
+            addr.parse().unwrap(),
+            "inner",
+            &log.signals(),
+            opts,
+        )
+        .unwrap();
         s.send_log(&log).unwrap();
         assert_eq!(s.finish().unwrap(), 4000);
         let out = child.wait_with_output().unwrap();
@@ -479,17 +483,31 @@ mod commands {
         let o = out.to_str().unwrap();
         for (extra, names) in [
             (vec!["--seed", "7"], "--seed is not applied"),
-            (vec!["--set", "load.inertia_kg_m2=2"], "--set is not applied"),
+            (
+                vec!["--set", "load.inertia_kg_m2=2"],
+                "--set is not applied",
+            ),
             (
                 vec!["--effect", "valve_stiction", "--seed", "3"],
                 "--seed, --effect are not applied",
             ),
         ] {
-            let mut args = vec!["simulate", "--gimbal", "missing.toml", "--test", "step 1", "--out", o];
+            let mut args = vec![
+                "simulate",
+                "--gimbal",
+                "missing.toml",
+                "--test",
+                "step 1",
+                "--out",
+                o,
+            ];
             args.extend(&extra);
             let (code, _, err) = fmscope(&args);
             assert_ne!(code, 0, "{extra:?}");
-            assert!(err.contains(names) && err.contains("--gimbal missing.toml"), "{extra:?}: {err}");
+            assert!(
+                err.contains(names) && err.contains("--gimbal missing.toml"),
+                "{extra:?}: {err}"
+            );
             assert!(!out.exists());
         }
     }
@@ -1274,7 +1292,8 @@ mod commands {
             ..Default::default()
         };
         let mut s =
-            fmscope_ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &names, opts).unwrap();
+            fmscope_ingest::live::Sender::connect(addr.parse().unwrap(), "inner", &names, opts)
+                .unwrap();
         for k in 0..2000 {
             let t = k as f64 / 4000.0;
             s.send_row(&[t, t.sin(), t.sin()]).unwrap();
@@ -1570,7 +1589,8 @@ mod viewer_commands {
             ..Default::default()
         };
         let mut s =
-            fmscope_ingest::live::Sender::connect(udp.parse().unwrap(), "inner", &names, opts).unwrap();
+            fmscope_ingest::live::Sender::connect(udp.parse().unwrap(), "inner", &names, opts)
+                .unwrap();
         for k in 0..4000 {
             let t = k as f64 / 4000.0;
             s.send_row(&[t, t.sin(), t.sin()]).unwrap();

@@ -14,8 +14,8 @@ use fmscope_analysis::checking::fit::{
     FitOptions, FitResult, Progress, RunData, Subsystem, fit_added_effect, fit_subsystem,
 };
 use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
-use fmscope_analysis::measures::report::{ReportOptions, RunSignals, analyse_run};
 use fmscope_analysis::checking::validate::ValidateOptions;
+use fmscope_analysis::measures::report::{ReportOptions, RunSignals, analyse_run};
 use fmscope_plant::Model;
 
 /// The refusals the glue itself makes (before or after it calls the
@@ -43,7 +43,9 @@ impl std::error::Error for GlueError {}
 /// A simulated run as a log table: its columns by the log's names and
 /// units, its metadata, on the axis the metadata names (`inner` when it
 /// names none), as `fmscope simulate`, the demo and the binding write it.
-pub fn runlog_of(trace: fmscope_plant::Trace) -> Result<fmscope_ingest::RunLog, fmscope_ingest::IngestError> {
+pub fn runlog_of(
+    trace: fmscope_plant::Trace,
+) -> Result<fmscope_ingest::RunLog, fmscope_ingest::IngestError> {
     let (columns, meta) = trace.into_named_columns();
     let axis = meta.get("axis").cloned().unwrap_or_else(|| "inner".into());
     fmscope_ingest::RunLog::from_columns(axis, meta, columns)
@@ -112,7 +114,11 @@ pub fn run_data_of(log: &fmscope_ingest::RunLog, name: &str) -> RunData {
 
 /// One entry of `fmscope metrics --json`: `{"log", "axis", "report"}`,
 /// the seed's performance measures of `log`, labelled `label`.
-pub fn metrics_entry(log: &fmscope_ingest::RunLog, label: &str, opts: &ReportOptions) -> serde_json::Value {
+pub fn metrics_entry(
+    log: &fmscope_ingest::RunLog,
+    label: &str,
+    opts: &ReportOptions,
+) -> serde_json::Value {
     let report = analyse_run(&signals_of(log), opts);
     serde_json::json!({
         "log": label,

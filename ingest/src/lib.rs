@@ -84,7 +84,10 @@ impl Format {
         if text && !probe.is_empty() && !probe.contains(&0) {
             return Ok(Format::Csv);
         }
-        Err("the content is not MCAP (no \\x89MCAP magic), Parquet (no PAR1 magic) or CSV text".into())
+        Err(
+            "the content is not MCAP (no \\x89MCAP magic), Parquet (no PAR1 magic) or CSV text"
+                .into(),
+        )
     }
 
     /// The format's name as stored and shown: `mcap`, `parquet` or `csv`.
@@ -232,14 +235,8 @@ mod tests {
 
     #[test]
     fn inv_format_is_detected_from_the_content_not_the_name() {
-        assert_eq!(
-            Format::sniff(b"\x89MCAP0\r\n...").unwrap(),
-            Format::Mcap
-        );
-        assert_eq!(
-            Format::sniff(b"PAR1\x15\x04").unwrap(),
-            Format::Parquet
-        );
+        assert_eq!(Format::sniff(b"\x89MCAP0\r\n...").unwrap(), Format::Mcap);
+        assert_eq!(Format::sniff(b"PAR1\x15\x04").unwrap(), Format::Parquet);
         assert_eq!(Format::sniff(b"t,pos\n0,1\n").unwrap(), Format::Csv);
         // A UTF-8 character cut at the end of the 4 kB probe is still text.
         let mut text = "a".repeat(4095).into_bytes();

@@ -97,7 +97,9 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
     })
     .ok()??;
     let md: &FileMetadata = &md;
-    if crate::parquet_footer::rows_problem(md).is_some() || crate::parquet_footer::sum_problem(md).is_some() {
+    if crate::parquet_footer::rows_problem(md).is_some()
+        || crate::parquet_footer::sum_problem(md).is_some()
+    {
         return None;
     }
     // Every column a flat DOUBLE, as Arrow Float64 under the same name.

@@ -27,7 +27,12 @@ fn inv_truncated_mcap_reads_a_prefix_at_every_cut() {
     let mut last_len = 0;
     for k in 1..40 {
         let cut = bytes.len() * k / 40;
-        match fmscope_ingest::read_bytes(fmscope_ingest::Format::Mcap, &cut_path, &bytes[..cut], None) {
+        match fmscope_ingest::read_bytes(
+            fmscope_ingest::Format::Mcap,
+            &cut_path,
+            &bytes[..cut],
+            None,
+        ) {
             Ok(back) => {
                 some_ok += 1;
                 assert!(back.len() < log.len(), "cut {cut}");
@@ -146,9 +151,10 @@ fn inv_missing_required_signal_names_it() {
         e.contains("nopos.csv") && e.contains("`pos`") && e.contains("t, demand_pos, vel"),
         "{e}"
     );
-    let e = fmscope_ingest::RunLog::from_columns("x", BTreeMap::new(), vec![("t".into(), vec![0.0])])
-        .unwrap_err()
-        .to_string();
+    let e =
+        fmscope_ingest::RunLog::from_columns("x", BTreeMap::new(), vec![("t".into(), vec![0.0])])
+            .unwrap_err()
+            .to_string();
     assert!(e.contains("`demand_pos`"), "{e}");
 }
 
@@ -252,7 +258,9 @@ fn inv_unknown_encoding_is_named() {
     }
     w.finish().unwrap();
     drop(w);
-    let e = fmscope_ingest::read(&p, Some("inner")).unwrap_err().to_string();
+    let e = fmscope_ingest::read(&p, Some("inner"))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("enc.mcap") && e.contains("/fms/inner/measured") && e.contains("`protobuf`"),
         "{e}"
@@ -314,7 +322,9 @@ fn inv_axis_not_in_file_lists_the_axes() {
     for ext in ["mcap", "csv", "parquet"] {
         let p = dir.path().join(format!("axes.{ext}"));
         fmscope_ingest::write(&p, &[make_log("inner", 10)]).unwrap();
-        let e = fmscope_ingest::read(&p, Some("outer")).unwrap_err().to_string();
+        let e = fmscope_ingest::read(&p, Some("outer"))
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains(&format!("axes.{ext}"))
                 && e.contains("axis `outer` is not in the file")
@@ -343,9 +353,14 @@ fn inv_truncated_csv_and_parquet() {
     let p = dir.path().join("t.parquet");
     fmscope_ingest::write(&p, std::slice::from_ref(&log)).unwrap();
     let bytes = std::fs::read(&p).unwrap();
-    let e = fmscope_ingest::read_bytes(fmscope_ingest::Format::Parquet, &p, &bytes[..bytes.len() / 2], None)
-        .unwrap_err()
-        .to_string();
+    let e = fmscope_ingest::read_bytes(
+        fmscope_ingest::Format::Parquet,
+        &p,
+        &bytes[..bytes.len() / 2],
+        None,
+    )
+    .unwrap_err()
+    .to_string();
     assert!(
         e.contains("t.parquet") && e.contains("truncated at byte offset"),
         "{e}"
@@ -680,22 +695,23 @@ fn inv_mcap_pipelined_walk_matches_inline_walk() {
     bytes.truncate(bytes.len() * 9 / 10);
     let p = dir.path().join("damaged.mcap");
     type Seen = Vec<(u64, Option<u64>, u8, Vec<u8>)>;
-    let walk = |pipeline: bool, stop_after: usize| -> (Seen, Vec<fmscope_ingest::Warning>, String) {
-        let mut seen = Vec::new();
-        let mut warnings = Vec::new();
-        let end = fmscope_ingest::mcap::walk_records_with(
-            &p,
-            std::io::Cursor::new(&bytes),
-            &mut warnings,
-            |_| true,
-            |r| {
-                seen.push((r.offset, r.in_chunk, r.opcode, r.body.to_vec()));
-                Ok(seen.len() < stop_after)
-            },
-            Some(pipeline),
-        );
-        (seen, warnings, format!("{end:?}"))
-    };
+    let walk =
+        |pipeline: bool, stop_after: usize| -> (Seen, Vec<fmscope_ingest::Warning>, String) {
+            let mut seen = Vec::new();
+            let mut warnings = Vec::new();
+            let end = fmscope_ingest::mcap::walk_records_with(
+                &p,
+                std::io::Cursor::new(&bytes),
+                &mut warnings,
+                |_| true,
+                |r| {
+                    seen.push((r.offset, r.in_chunk, r.opcode, r.body.to_vec()));
+                    Ok(seen.len() < stop_after)
+                },
+                Some(pipeline),
+            );
+            (seen, warnings, format!("{end:?}"))
+        };
     for stop_after in [usize::MAX, 5000] {
         let (a, wa, ea) = walk(false, stop_after);
         let (b, wb, eb) = walk(true, stop_after);

@@ -162,12 +162,13 @@ fn streamed(path: &Path) -> Result<Vec<Value>, String> {
         &mut warnings,
         |_| true,
         |r| {
-            let rec =
-                mcap::parse_record(r.opcode, r.body).map_err(|e| fmscope_ingest::IngestError::Mcap {
+            let rec = mcap::parse_record(r.opcode, r.body).map_err(|e| {
+                fmscope_ingest::IngestError::Mcap {
                     file: path.display().to_string(),
                     offset: r.offset,
                     source: e,
-                })?;
+                }
+            })?;
             if r.opcode == op::CHUNK {
                 unreachable!("flattened");
             }

@@ -80,7 +80,12 @@ fn val_parquet_fast_path_matches_polars_on_ingest_files() {
         .unwrap();
     let p = dir.path().join("gaps.parquet");
     fmscope_ingest::write(&p, std::slice::from_ref(&log)).unwrap();
-    both_ways(&p, &std::fs::read(&p).unwrap(), true, "fmscope_ingest::write, gaps");
+    both_ways(
+        &p,
+        &std::fs::read(&p).unwrap(),
+        true,
+        "fmscope_ingest::write, gaps",
+    );
 }
 
 #[test]

@@ -10,8 +10,8 @@
 
 use serde::{Deserialize, Serialize};
 
-pub use crate::defaults::{DEFAULT_LEAKAGE_EXPONENT, DEFAULT_STRIBECK_EXPONENT};
 use crate::PlantError;
+pub use crate::defaults::{DEFAULT_LEAKAGE_EXPONENT, DEFAULT_STRIBECK_EXPONENT};
 
 /// One simulated axis: controller, servo amplifier, servo valve, actuator,
 /// load, sensors and the effects switched on.

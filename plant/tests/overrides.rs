@@ -77,8 +77,8 @@ fn set_reaches_the_optional_load_offset() {
     assert!(!text.contains("offset_n_m"), "{text}");
     let m = Model::from_toml(&text).unwrap();
     assert_eq!(m.param("load.offset_n_m").unwrap(), 0.0);
-    let m2 = Model::from_toml_with(&text, &[("load.offset_n_m".into(), "-3.5".into())], &[])
-        .unwrap();
+    let m2 =
+        Model::from_toml_with(&text, &[("load.offset_n_m".into(), "-3.5".into())], &[]).unwrap();
     assert_eq!(m2.load.offset_n_m, -3.5);
     assert!(m2.to_toml().contains("offset_n_m = -3.5"));
     assert_eq!(

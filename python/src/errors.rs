@@ -4,9 +4,9 @@
 //! axis, signal or parameter path the error names.
 
 use fmscope_analysis::AnalysisError;
+use fmscope_ingest::IngestError;
 use fmscope_plant::PlantError;
 use fmscope_viewer::ViewerError;
-use fmscope_ingest::IngestError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 

@@ -107,8 +107,8 @@ fn run_data_of_columns(
     if !test.is_empty() {
         meta.insert("test".to_string(), test.to_string());
     }
-    let log =
-        fmscope_ingest::RunLog::from_columns("inner", meta, cols).with_context(|| format!("log {name}"))?;
+    let log = fmscope_ingest::RunLog::from_columns("inner", meta, cols)
+        .with_context(|| format!("log {name}"))?;
     Ok(run_data_of(&log, name))
 }
 
@@ -135,8 +135,8 @@ fn read_runs_meta(
         .map(|l| match l {
             LogIn::Run(r, meta) => Ok((r, meta)),
             LogIn::Path(p) => {
-                let log =
-                    fmscope_ingest::read(&p, axis).with_context(|| format!("reading {}", p.display()))?;
+                let log = fmscope_ingest::read(&p, axis)
+                    .with_context(|| format!("reading {}", p.display()))?;
                 warnings.extend(log.warnings.iter().map(|w| w.to_string()));
                 Ok((
                     run_data_of(&log, &p.display().to_string()),
@@ -238,7 +238,8 @@ fn write_log(
     py.detach(|| -> anyhow::Result<()> {
         let log = fmscope_ingest::RunLog::from_columns(axis, meta, cols)
             .with_context(|| format!("writing {}", path.display()))?;
-        fmscope_ingest::write(&path, &[log]).with_context(|| format!("writing {}", path.display()))?;
+        fmscope_ingest::write(&path, &[log])
+            .with_context(|| format!("writing {}", path.display()))?;
         Ok(())
     })
     .py_err()
@@ -299,7 +300,8 @@ fn simulate<'py>(
 
 /// The demand columns of a log, for `replay FILE`.
 fn read_demand(path: &std::path::Path) -> anyhow::Result<SampledDemand> {
-    let log = fmscope_ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
+    let log =
+        fmscope_ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
     let get = |name: &str| log.column(name).map(<[f64]>::to_vec);
     Ok(SampledDemand {
         t_s: log.t_s().to_vec(),

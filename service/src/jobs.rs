@@ -104,7 +104,11 @@ impl Limits {
     /// which then fails by name in `run_job`).
     pub fn timeout(&self, kind: &str) -> Duration {
         self.timeouts.get(kind).copied().unwrap_or_else(|| {
-            self.timeouts.values().copied().max().unwrap_or(Duration::from_secs(3600))
+            self.timeouts
+                .values()
+                .copied()
+                .max()
+                .unwrap_or(Duration::from_secs(3600))
         })
     }
 }
@@ -245,7 +249,10 @@ enum Ended {
 
 fn run_claimed(ctx: &Ctx, me: &str, job: &Job, run: &Runner<'_>) {
     let claim = Claim::of(job);
-    let attempt = format!("attempt {} of at most {}", job.attempts, ctx.limits.max_attempts);
+    let attempt = format!(
+        "attempt {} of at most {}",
+        job.attempts, ctx.limits.max_attempts
+    );
     if job.attempts > ctx.limits.max_attempts {
         let why = format!(
             "not run again ({attempt}, --max-attempts): the earlier attempts ended without an outcome (the process running each died or stopped)"
@@ -394,7 +401,8 @@ pub fn load_run(catalog: &dyn Catalog, store: &Store, id: i64) -> anyhow::Result
     let bytes = store.read(&r.run.sha256)?;
     let format = fmscope_ingest::Format::named(&r.run.format)
         .ok_or_else(|| anyhow::anyhow!("unknown stored format `{}`", r.run.format))?;
-    let log = fmscope_ingest::read_bytes(format, Path::new(&r.run.name), &bytes, Some(&r.run.axis))?;
+    let log =
+        fmscope_ingest::read_bytes(format, Path::new(&r.run.name), &bytes, Some(&r.run.axis))?;
     Ok(glue::run_data_of(&log, &run_label(id)))
 }
 
@@ -645,7 +653,10 @@ mod tests {
             let w = s.spawn(|| worker(&b.ctx, "test/worker-0", run));
             let t0 = Instant::now();
             while !until() {
-                assert!(t0.elapsed() < Duration::from_secs(60), "the worker never got there");
+                assert!(
+                    t0.elapsed() < Duration::from_secs(60),
+                    "the worker never got there"
+                );
                 std::thread::sleep(Duration::from_millis(10));
             }
             b.ctx.shutdown.request();
@@ -670,7 +681,8 @@ mod tests {
         assert_eq!(j.status, "failed");
         let e = j.error.unwrap();
         assert!(
-            e.contains("the job panicked: boom in the analysis") && e.contains("attempt 1 of at most 3"),
+            e.contains("the job panicked: boom in the analysis")
+                && e.contains("attempt 1 of at most 3"),
             "{e}"
         );
     }
@@ -699,7 +711,8 @@ mod tests {
         assert_eq!(j.status, "failed");
         let e = j.error.unwrap();
         assert!(
-            e.contains("timed out after 0.2 s, the limit of a diagnose job") && e.contains("attempt 1"),
+            e.contains("timed out after 0.2 s, the limit of a diagnose job")
+                && e.contains("attempt 1"),
             "{e}"
         );
         assert!(left.load(Ordering::Acquire), "the job was not unwound");
@@ -732,7 +745,10 @@ mod tests {
         });
         let j = b.ctx.catalog.job(long).unwrap().unwrap();
         assert_eq!((j.status.as_str(), j.result.is_none()), ("cancelled", true));
-        assert!(left.load(Ordering::Acquire), "the cancelled job kept running");
+        assert!(
+            left.load(Ordering::Acquire),
+            "the cancelled job kept running"
+        );
         // Cancelling what has ended changes nothing.
         let j = b.ctx.catalog.cancel_job(next).unwrap().unwrap();
         assert_eq!(j.status, "done");
@@ -764,7 +780,12 @@ mod tests {
         // Two attempts whose process died: claimed, then requeued at the
         // next start.
         for _ in 0..2 {
-            let j = b.ctx.catalog.claim_job("dead:1/worker-0", b.ctx.lease).unwrap().unwrap();
+            let j = b
+                .ctx
+                .catalog
+                .claim_job("dead:1/worker-0", b.ctx.lease)
+                .unwrap()
+                .unwrap();
             assert_eq!(j.id, id);
             assert_eq!(b.ctx.catalog.requeue_running().unwrap(), 1);
         }

@@ -29,8 +29,9 @@ impl DataDirLock {
     /// Takes the lock on `data_dir` (created if missing) for `what` (the
     /// process's role, e.g. `fmscope serve`), or says who holds it.
     pub fn acquire(data_dir: &Path, what: &str) -> anyhow::Result<DataDirLock> {
-        std::fs::create_dir_all(data_dir)
-            .map_err(|e| anyhow::anyhow!("creating the data directory {}: {e}", data_dir.display()))?;
+        std::fs::create_dir_all(data_dir).map_err(|e| {
+            anyhow::anyhow!("creating the data directory {}: {e}", data_dir.display())
+        })?;
         let path = data_dir.join(LOCK_FILE);
         let mut file = OpenOptions::new()
             .read(true)

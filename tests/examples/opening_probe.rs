@@ -57,7 +57,8 @@ fn report(label: &str, m: &Model, runs: &[RunData]) {
                     let (a, b) = (k.saturating_sub(l), (k + l).min(n - 1));
                     // The prediction jumps back to the measurement at each
                     // restart: no derivative across one.
-                    let every = ((fmscope_analysis::checking::fit::SUBSYSTEM_RESTART_S / (r.t[1] - r.t[0]))
+                    let every = ((fmscope_analysis::checking::fit::SUBSYSTEM_RESTART_S
+                        / (r.t[1] - r.t[0]))
                         .round() as usize)
                         .max(1);
                     let de = if b > a && a / every == b / every {

@@ -2,7 +2,9 @@
 //! (the model holding the table's load friction), with every fit's
 //! warnings and the fitted levels against the table's.
 use fmscope_analysis::checking::diagnose::DiagnoseOptions;
-use fmscope_analysis::checking::fit::{Subsystem, add_effect_for_fit, fit_added_effect, subsystem_cost};
+use fmscope_analysis::checking::fit::{
+    Subsystem, add_effect_for_fit, fit_added_effect, subsystem_cost,
+};
 use fmscope_tests::*;
 
 fn main() {
@@ -54,7 +56,8 @@ fn main() {
         let m2 = fitted
             .with_params(&[("effects.valve_stiction.static_frac", l)])
             .unwrap();
-        let (m3, c3) = fmscope_analysis::checking::fit::polish_stiction_levels(&m2, &fit_runs).unwrap();
+        let (m3, c3) =
+            fmscope_analysis::checking::fit::polish_stiction_levels(&m2, &fit_runs).unwrap();
         println!(
             "then polished: {c3:.4e} at {:.5e}/{:.5e}; held out {:.4e}",
             m3.param("effects.valve_stiction.static_frac").unwrap(),
@@ -68,7 +71,10 @@ fn main() {
 /// `m`'s with the sliding level held, on the standard cost of `runs`:
 /// the least cost and where.
 #[allow(dead_code)]
-pub fn wide_scan(m: &fmscope_plant::Model, runs: &[fmscope_analysis::checking::fit::RunData]) -> (f64, f64) {
+pub fn wide_scan(
+    m: &fmscope_plant::Model,
+    runs: &[fmscope_analysis::checking::fit::RunData],
+) -> (f64, f64) {
     let p = "effects.valve_stiction.static_frac";
     let l0 = m.param(p).unwrap();
     let mut best = (f64::INFINITY, l0);

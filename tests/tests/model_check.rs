@@ -3,7 +3,9 @@
 //! validations, and traces whose residual is the one validated.
 
 use fmscope_analysis::checking::fit::Subsystem;
-use fmscope_analysis::checking::model_check::{axis_speed_deg_s, check_model, check_run, check_run_at_speed};
+use fmscope_analysis::checking::model_check::{
+    axis_speed_deg_s, check_model, check_run, check_run_at_speed,
+};
 use fmscope_analysis::checking::validate::ValidateOptions;
 
 #[test]

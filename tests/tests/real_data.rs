@@ -188,7 +188,9 @@ mod emps {
     use std::sync::OnceLock;
 
     use fmscope_analysis::checking::diagnose::{Diagnosis, Verdict, add_and_fit};
-    use fmscope_analysis::checking::fit::{FitOptions, FitResult, RunData, Subsystem, fit_subsystem};
+    use fmscope_analysis::checking::fit::{
+        FitOptions, FitResult, RunData, Subsystem, fit_subsystem,
+    };
     use fmscope_plant::{Effect, FreeParam, Model};
     use fmscope_tests::diagnose_all;
     use fmscope_tests::emps::{

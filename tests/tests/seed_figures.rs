@@ -98,8 +98,13 @@ fn val_seed_fig03_04_inner_loop_coherence_low_at_0v1_high_at_0v3() {
     );
     let coh = |amp: &str| {
         let tr = run(&m, &format!("inner-stiction 2 {amp}"), 8.0);
-        fmscope_analysis::measures::stiction::coherence_at(col(&tr, "dp_demand"), col(&tr, "dp"), FS, 2.0)
-            .expect("coherence")
+        fmscope_analysis::measures::stiction::coherence_at(
+            col(&tr, "dp_demand"),
+            col(&tr, "dp"),
+            FS,
+            2.0,
+        )
+        .expect("coherence")
     };
     let (low, high) = (coh("0.1"), coh("0.3"));
     eprintln!("fig3-4: coherence at 2 Hz: {low:.3} at 0.1 V, {high:.3} at 0.3 V");

@@ -9,8 +9,8 @@
 //! downwards (the 2D view's convention) over the gain or phase range, with
 //! its own grid and tick labels. Everything is static.
 
-use fmscope_analysis::metric::Metric;
 use fmscope_analysis::measures::report::RunReport;
+use fmscope_analysis::metric::Metric;
 use rerun::{Color, LineStrips2D, Points2D, RecordingStream};
 
 use crate::error::Result;
@@ -178,15 +178,16 @@ pub(crate) fn record(
     rep: &RunReport,
 ) -> Result<()> {
     let rs = responses(rep);
-    let trusted = |fr: &fmscope_analysis::measures::frf::FrequencyResponse| -> Vec<(f64, f64, f64)> {
-        fr.points
-            .iter()
-            .filter_map(|p| match (p.gain.get(), p.phase_deg.get()) {
-                (Some(g), Some(ph)) if g > 0.0 && p.freq_hz > 0.0 => Some((p.freq_hz, g, ph)),
-                _ => None,
-            })
-            .collect()
-    };
+    let trusted =
+        |fr: &fmscope_analysis::measures::frf::FrequencyResponse| -> Vec<(f64, f64, f64)> {
+            fr.points
+                .iter()
+                .filter_map(|p| match (p.gain.get(), p.phase_deg.get()) {
+                    (Some(g), Some(ph)) if g > 0.0 && p.freq_hz > 0.0 => Some((p.freq_hz, g, ph)),
+                    _ => None,
+                })
+                .collect()
+        };
     let all: Vec<(f64, f64, f64)> = rs.iter().flat_map(|fr| trusted(fr)).collect();
     let root = format!("{}/frf", paths::run_root(&r.key));
     if all.len() < 2 {

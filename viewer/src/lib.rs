@@ -57,8 +57,7 @@ pub use paths::entity_key;
 pub use rerun::RecordingStream;
 pub use scene::{
     Documents, Measured, ModelInput, ModelSummary, ModelTrace, OutputScene, RunScene, Scene,
-    SceneOptions,
-    SubsystemScene, Tab,
+    SceneOptions, SubsystemScene, Tab,
 };
 pub use sink::{DEFAULT_URL, Sink, finish, normalise_url, open, probe};
 

@@ -5,8 +5,8 @@
 //! ([`crate::bode`]).
 
 use fmscope_analysis::measures::frf::{FrequencyResponse, eq2_max_bandwidth_hz};
-use fmscope_analysis::metric::Metric;
 use fmscope_analysis::measures::report::RunReport;
+use fmscope_analysis::metric::Metric;
 use rerun::{RecordingStream, TextDocument, TextLog, TextLogLevel, TimeColumn};
 
 use crate::TIMELINE;

@@ -2,11 +2,11 @@
 
 use fmscope_analysis::AnalysisError;
 use fmscope_analysis::checking::fit::{RunData, SUBSYSTEMS, Subsystem};
-use fmscope_analysis::measures::frf::SpecInputs;
-use fmscope_analysis::metric::Metric;
 use fmscope_analysis::checking::model_check::{axis_speed_deg_s, check_run_at_speed};
-use fmscope_analysis::measures::report::{ReportOptions, RunReport, RunSignals, analyse_run};
 use fmscope_analysis::checking::validate::{SubsystemValidation, ValidateOptions};
+use fmscope_analysis::measures::frf::SpecInputs;
+use fmscope_analysis::measures::report::{ReportOptions, RunReport, RunSignals, analyse_run};
+use fmscope_analysis::metric::Metric;
 use fmscope_plant::Model;
 
 use crate::paths;

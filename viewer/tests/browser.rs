@@ -228,7 +228,9 @@ fn val_browser_web_viewer_draws_the_measurement_and_both_models() {
         ModelInput::new("with_valve_stiction", sticky()),
     ];
     let opts = SceneOptions {
-        first_tab: Some(Tab::Subsystem(fmscope_analysis::checking::fit::Subsystem::Valve)),
+        first_tab: Some(Tab::Subsystem(
+            fmscope_analysis::checking::fit::Subsystem::Valve,
+        )),
         ..Default::default()
     };
     let scene = Scene::compute(&runs, &models, &opts);

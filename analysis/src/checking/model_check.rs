@@ -8,12 +8,12 @@ use serde::Serialize;
 
 use fmscope_plant::Model;
 
-use crate::error::Result;
 use crate::checking::fit::{Prediction, RunData, SUBSYSTEMS, Subsystem, predict, zero_phase_rate};
-use crate::metric::Metric;
 use crate::checking::validate::{
     RegimeSet, RegimeSignals, SubsystemValidation, ValidateOptions, spool_command, validate,
 };
+use crate::error::Result;
+use crate::metric::Metric;
 
 /// One subsystem on one run, or why it was skipped.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -35,9 +35,9 @@ use std::fmt;
 use serde::Serialize;
 
 use crate::error::{AnalysisError, Result};
+use crate::measures::welch::{WelchOptions, psd};
 use crate::metric::Metric;
 use crate::signal::{check_finite, check_same_len, mean, sample_rate_hz};
-use crate::measures::welch::{WelchOptions, psd};
 
 /// Two-sided 99 % quantile of the standard normal distribution: the band of
 /// a normalised correlation of white noise is ±`Z_99 / √N`.

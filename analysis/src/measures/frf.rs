@@ -7,9 +7,9 @@ use serde::Serialize;
 
 use crate::error::{AnalysisError, Result};
 use crate::measures::lpm::{LocalEstimate, LocalOptions};
-use crate::metric::Metric;
 use crate::measures::sine::{delay_from_phase_s, wrap_deg};
 use crate::measures::welch::CrossSpectra;
+use crate::metric::Metric;
 
 /// Gain at which the bandwidth is read: 0.707 (seed 2.2.3, −3 dB).
 pub const BANDWIDTH_GAIN: f64 = 0.707;

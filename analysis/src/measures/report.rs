@@ -6,20 +6,20 @@ use std::fmt;
 
 use serde::Serialize;
 
-use crate::measures::band;
 use crate::error::AnalysisError;
+use crate::measures::band;
 use crate::measures::frf::{
     self, FrequencyResponse, ResponsePoint, SizingCheck, SpecCheck, SpecInputs, UutEnvelope,
 };
 use crate::measures::lpm;
-use crate::metric::Metric;
 use crate::measures::rate::{self, PEAK_RATE_RESAMPLE_HZ};
 use crate::measures::segment::{self, Segment, SegmentKind, SegmentOptions, TimeWindow};
-use crate::signal::{check_finite, check_same_len, derivative, mean, sample_rate_hz};
 use crate::measures::sine;
 use crate::measures::step::{self, StepMetrics, StepOptions};
 use crate::measures::stiction::{self, DwellStiction, StictionOptions};
 use crate::measures::welch::WelchOptions;
+use crate::metric::Metric;
+use crate::signal::{check_finite, check_same_len, derivative, mean, sample_rate_hz};
 
 /// The channels of one run (names and units of `log-format.md`), borrowed;
 /// `None` where the log lacks the channel. All present slices must have the
@@ -369,7 +369,12 @@ pub fn sweep_points(
                     got: format!("{len} samples"),
                 });
             }
-            let s = crate::measures::welch::cross_spectra(u, y, fs, &WelchOptions::half_overlap(nperseg))?;
+            let s = crate::measures::welch::cross_spectra(
+                u,
+                y,
+                fs,
+                &WelchOptions::half_overlap(nperseg),
+            )?;
             Ok(SweepPoints {
                 estimator: est.name(),
                 points: frf::welch_points(&s, f_lo.max(fs / nperseg as f64), f_hi, est),

@@ -404,22 +404,24 @@ pub fn segments_from_windows(
                     t_end_s: t[e - 1],
                 });
             }
-            WindowKind::SineDwell => match crate::measures::sine::estimate_frequency_hz(&t[s..e], seg) {
-                Ok(freq_hz) => out.push(Segment {
-                    kind: SegmentKind::SineDwell {
-                        freq_hz,
-                        amplitude_deg: amp,
-                    },
-                    start: s,
-                    end: e,
-                    t_start_s: t[s],
-                    t_end_s: t[e - 1],
-                }),
-                Err(err) => warnings.push(format!(
-                    "sine-dwell window {:.3}–{:.3} s skipped: {err}",
-                    w.t_start_s, w.t_end_s
-                )),
-            },
+            WindowKind::SineDwell => {
+                match crate::measures::sine::estimate_frequency_hz(&t[s..e], seg) {
+                    Ok(freq_hz) => out.push(Segment {
+                        kind: SegmentKind::SineDwell {
+                            freq_hz,
+                            amplitude_deg: amp,
+                        },
+                        start: s,
+                        end: e,
+                        t_start_s: t[s],
+                        t_end_s: t[e - 1],
+                    }),
+                    Err(err) => warnings.push(format!(
+                        "sine-dwell window {:.3}–{:.3} s skipped: {err}",
+                        w.t_start_s, w.t_end_s
+                    )),
+                }
+            }
             WindowKind::Sweep => out.push(Segment {
                 kind: SegmentKind::Sweep { amplitude_deg: amp },
                 start: s,

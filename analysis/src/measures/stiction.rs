@@ -5,9 +5,9 @@
 use serde::Serialize;
 
 use crate::error::{AnalysisError, Result};
+use crate::measures::welch::{WelchOptions, cross_spectra};
 use crate::metric::Metric;
 use crate::signal::{check_finite, check_same_len, check_time, derivative};
-use crate::measures::welch::{WelchOptions, cross_spectra};
 
 /// Thresholds of the stiction signatures.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -12,16 +12,15 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use fmscope_analysis::checking::diagnose::{DiagnoseOptions, Verdict, diagnose};
 use fmscope_analysis::checking::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
-use fmscope_analysis::measures::frf::eq2_max_bandwidth_hz;
-use fmscope_analysis::metric::Metric;
 use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
-use fmscope_analysis::measures::report::{ReportOptions, RunReport, analyse_run};
 use fmscope_analysis::checking::validate::ValidateOptions;
+use fmscope_analysis::measures::frf::eq2_max_bandwidth_hz;
+use fmscope_analysis::measures::report::{ReportOptions, RunReport, analyse_run};
+use fmscope_analysis::metric::Metric;
 use fmscope_plant::{
     DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, FreeParam, Model, Procedure, RunOptions,
     STANDARD_TEST_SET, STRUCTURE_NAMES, Simulation,
 };
-
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -62,8 +61,8 @@ fn run_and_analyse(
         .collect();
     let path = dir.join(format!("{name}.mcap"));
     fmscope_ingest::write(&path, &[fmscope_glue::runlog_of(trace)?])?;
-    let log =
-        fmscope_ingest::read(&path, None).with_context(|| format!("reading back {}", path.display()))?;
+    let log = fmscope_ingest::read(&path, None)
+        .with_context(|| format!("reading back {}", path.display()))?;
     let signals = super::signals_of(&log);
     Ok(analyse_run(&signals, &ReportOptions::default()))
 }

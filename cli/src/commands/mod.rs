@@ -32,7 +32,8 @@ pub fn read_runs(
     paths
         .iter()
         .map(|p| {
-            let log = fmscope_ingest::read(p, axis).with_context(|| format!("reading {}", p.display()))?;
+            let log = fmscope_ingest::read(p, axis)
+                .with_context(|| format!("reading {}", p.display()))?;
             for w in &log.warnings {
                 eprintln!("warning: {}: {w}", p.display());
             }

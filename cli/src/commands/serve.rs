@@ -92,9 +92,10 @@ fn limits(a: &Args) -> anyhow::Result<fmscope_service::jobs::Limits> {
                 fmscope_service::jobs::KINDS.join(", ")
             );
         }
-        limits
-            .timeouts
-            .insert(kind.to_string(), std::time::Duration::from_secs_f64(seconds));
+        limits.timeouts.insert(
+            kind.to_string(),
+            std::time::Duration::from_secs_f64(seconds),
+        );
     }
     Ok(limits)
 }

@@ -274,8 +274,11 @@ fn stream(
     eprintln!("sent {sent} samples to {addr}");
     if let Some(out) = out {
         let meta: BTreeMap<String, String> = meta.into_iter().collect();
-        let log =
-            fmscope_ingest::RunLog::from_columns(axis, meta, names.into_iter().zip(columns).collect())?;
+        let log = fmscope_ingest::RunLog::from_columns(
+            axis,
+            meta,
+            names.into_iter().zip(columns).collect(),
+        )?;
         fmscope_ingest::write(out, &[log]).with_context(|| format!("writing {}", out.display()))?;
         eprintln!("wrote the same {sent} samples to {}", out.display());
     }
@@ -284,7 +287,8 @@ fn stream(
 
 /// The demand columns of a log, for `replay FILE`.
 fn read_demand(path: &Path) -> anyhow::Result<SampledDemand> {
-    let log = fmscope_ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
+    let log =
+        fmscope_ingest::read(path, None).with_context(|| format!("replay {}", path.display()))?;
     let get = |name: &str| log.column(name).map(<[f64]>::to_vec);
     Ok(SampledDemand {
         t_s: log.t_s().to_vec(),

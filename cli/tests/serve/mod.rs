@@ -695,7 +695,15 @@ fn inv_cli_serve_one_process_per_data_dir() {
     for args in [
         vec!["serve", "--data-dir", d, "--listen", "127.0.0.1:0"],
         vec!["serve", "--worker", "--data-dir", d],
-        vec!["serve", "token", "create", "--data-dir", d, "--scope", "read"],
+        vec![
+            "serve",
+            "token",
+            "create",
+            "--data-dir",
+            d,
+            "--scope",
+            "read",
+        ],
     ] {
         let (code, out, err) = fmscope(&args);
         assert_ne!(code, 0, "{args:?} started beside the server: {out}");
@@ -748,12 +756,20 @@ fn inv_cli_serve_cancels_a_job_and_stops_on_sigterm() {
     let (st, v) = delete(&a, &s.url("/api/v1/jobs/999"), Some(&w));
     assert_eq!(st, 404, "{v}");
     // The job list by status and kind, a page at a time.
-    let count = |q: &str| get_json(&a, &s.url(&format!("/api/v1/jobs?{q}")))["jobs"].as_array().unwrap().len();
+    let count = |q: &str| {
+        get_json(&a, &s.url(&format!("/api/v1/jobs?{q}")))["jobs"]
+            .as_array()
+            .unwrap()
+            .len()
+    };
     assert_eq!(count("status=cancelled"), 1);
     assert_eq!(count("status=queued"), 0);
     assert_eq!(count("kind=fit"), 0);
     let page = get_json(&a, &s.url("/api/v1/jobs?kind=validate&limit=1"));
-    assert_eq!((page["jobs"][0]["id"].as_i64(), page["next_offset"].as_i64()), (Some(id), Some(1)));
+    assert_eq!(
+        (page["jobs"][0]["id"].as_i64(), page["next_offset"].as_i64()),
+        (Some(id), Some(1))
+    );
     let (st, b) = get(&a, &s.url("/api/v1/jobs?status=lost"), None);
     assert_eq!(st, 400);
     assert!(String::from_utf8_lossy(&b).contains("status=lost: expected one of queued"));
@@ -766,13 +782,20 @@ fn inv_cli_serve_cancels_a_job_and_stops_on_sigterm() {
         if let Some(st) = s.child.try_wait().unwrap() {
             break st;
         }
-        assert!(t0.elapsed() < Duration::from_secs(30), "the server did not stop on SIGTERM");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the server did not stop on SIGTERM"
+        );
         std::thread::sleep(Duration::from_millis(50));
     };
     assert_eq!(status.code(), Some(0), "{status:?}");
     let s = Server::start(&data, &["--workers", "0"]);
     let j = get_json(&a, &s.url(&format!("/api/v1/jobs/{id}")));
-    assert_eq!((j["status"].as_str(), j["attempts"].as_i64()), (Some("cancelled"), Some(0)), "{j}");
+    assert_eq!(
+        (j["status"].as_str(), j["attempts"].as_i64()),
+        (Some("cancelled"), Some(0)),
+        "{j}"
+    );
 }
 
 /// Options a server cannot honour are refused by name before anything is
@@ -784,9 +807,18 @@ fn inv_cli_serve_refuses_bad_options_and_answers_its_probes() {
     let data = work.path().join("data");
     let d = data.to_str().unwrap();
     for (args, says) in [
-        (["--rate-limit", "0"], "--rate-limit 0: expected a positive number"),
-        (["--max-attempts", "0"], "--max-attempts 0: expected at least 1"),
-        (["--job-timeout-s", "fit=soon"], "--job-timeout-s fit=soon: expected KIND=SECONDS"),
+        (
+            ["--rate-limit", "0"],
+            "--rate-limit 0: expected a positive number",
+        ),
+        (
+            ["--max-attempts", "0"],
+            "--max-attempts 0: expected at least 1",
+        ),
+        (
+            ["--job-timeout-s", "fit=soon"],
+            "--job-timeout-s fit=soon: expected KIND=SECONDS",
+        ),
         (["--job-timeout-s", "cook=60"], "unknown job kind `cook`"),
     ] {
         let mut all = vec!["serve", "--data-dir", d, "--listen", "127.0.0.1:0"];
@@ -798,7 +830,13 @@ fn inv_cli_serve_refuses_bad_options_and_answers_its_probes() {
     }
     let s = Server::start(
         &data,
-        &["--private", "--job-timeout-s", "diagnose=60", "--max-attempts", "2"],
+        &[
+            "--private",
+            "--job-timeout-s",
+            "diagnose=60",
+            "--max-attempts",
+            "2",
+        ],
     );
     let a = agent();
     assert_eq!(get(&a, &s.url("/healthz"), None), (200, b"ok\n".to_vec()));
@@ -843,7 +881,13 @@ fn inv_cli_serve_a_corrupt_file_is_a_server_error_without_internals() {
     // A client's own mistake is told as it is, with its id.
     let (st, v) = get_job_404(&a, &s);
     assert_eq!(st, 404);
-    assert!(v["error"].as_str().unwrap().contains("job 999 does not exist"), "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .unwrap()
+            .contains("job 999 does not exist"),
+        "{v}"
+    );
     assert_eq!(v["request_id"].as_str().map(str::len), Some(16), "{v}");
 }
 
@@ -874,10 +918,16 @@ fn inv_cli_serve_gives_back_the_uploaded_bytes_and_private_heads_need_a_token() 
         .unwrap();
     assert_eq!(resp.status().as_u16(), 200);
     let name = logs[0].file_name().unwrap().to_str().unwrap();
-    let disposition = resp.headers()["content-disposition"].to_str().unwrap().to_string();
+    let disposition = resp.headers()["content-disposition"]
+        .to_str()
+        .unwrap()
+        .to_string();
     assert_eq!(disposition, format!("attachment; filename=\"{name}\""));
     let mut got = Vec::new();
-    resp.into_body().into_reader().read_to_end(&mut got).unwrap();
+    resp.into_body()
+        .into_reader()
+        .read_to_end(&mut got)
+        .unwrap();
     assert!(got == std::fs::read(&logs[0]).unwrap(), "the bytes differ");
     assert_eq!(get(&a, &s.url("/api/v1/runs/999/file"), Some(&r)).0, 404);
     // The run list a page at a time.
@@ -889,14 +939,29 @@ fn inv_cli_serve_gives_back_the_uploaded_bytes_and_private_heads_need_a_token() 
         (st, serde_json::from_slice::<Value>(&b).unwrap())
     };
     let (_, first) = list("limit=2");
-    assert_eq!((first["runs"].as_array().unwrap().len(), first["next_offset"].as_i64()), (2, Some(2)));
+    assert_eq!(
+        (
+            first["runs"].as_array().unwrap().len(),
+            first["next_offset"].as_i64()
+        ),
+        (2, Some(2))
+    );
     let (_, last) = list("limit=2&offset=2");
     assert_eq!(last["runs"].as_array().unwrap().len(), 1);
     assert!(last["next_offset"].is_null(), "{last}");
     assert_ne!(first["runs"][1]["id"], last["runs"][0]["id"]);
     let (_, all) = list("");
-    assert_eq!((all["runs"].as_array().unwrap().len(), all["next_offset"].is_null()), (3, true));
-    for (q, says) in [("limit=0", "limit=0: expected 1 to 10000"), ("offset=-1", "offset=-1: expected 0")] {
+    assert_eq!(
+        (
+            all["runs"].as_array().unwrap().len(),
+            all["next_offset"].is_null()
+        ),
+        (3, true)
+    );
+    for (q, says) in [
+        ("limit=0", "limit=0: expected 1 to 10000"),
+        ("offset=-1", "offset=-1: expected 0"),
+    ] {
         let (st, v) = list(q);
         assert_eq!(st, 400, "{q}");
         assert!(v["error"].as_str().unwrap().contains(says), "{q}: {v}");

@@ -22,7 +22,11 @@ pub async fn readyz(State(app): State<Arc<App>>) -> Response {
         Ok(Ok(_)) => "ready\n".into_response(),
         Ok(Err(e)) => {
             eprintln!("readyz: the catalog does not answer: {e:#}");
-            bad(StatusCode::SERVICE_UNAVAILABLE, "not ready: the catalog does not answer").into_response()
+            bad(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "not ready: the catalog does not answer",
+            )
+            .into_response()
         }
         Err(e) => bad(StatusCode::SERVICE_UNAVAILABLE, format!("not ready: {e}")).into_response(),
     }

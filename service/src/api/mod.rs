@@ -20,18 +20,18 @@ use utoipa::{IntoParams, OpenApi, ToSchema};
 
 use crate::App;
 
+mod health;
 mod jobs;
 mod models;
-mod health;
 mod runs;
 mod trend;
 
+use crate::catalog::{Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
 pub use health::*;
 pub use jobs::*;
 pub use models::*;
 pub use runs::*;
 pub use trend::*;
-use crate::catalog::{Job, ModelInfo, NewRun, Run, RunDetail, RunFilter, Scope};
 
 /// An error answer: a status and `{"error": message, "request_id": id}`.
 #[derive(Debug)]
@@ -168,7 +168,10 @@ pub async fn guard(
     }
     // A HEAD is a GET without its body: it reads as much (it tells whether
     // a run, a model or a job is there), so it needs the same token.
-    let reads = matches!(*req.method(), axum::http::Method::GET | axum::http::Method::HEAD);
+    let reads = matches!(
+        *req.method(),
+        axum::http::Method::GET | axum::http::Method::HEAD
+    );
     if app.config.private && reads {
         let token = token_of(req.headers(), req.uri().query());
         let ok = match token {

@@ -316,7 +316,10 @@ pub async fn run_file(
     let app2 = app.clone();
     let (name, bytes) = blocking(move || {
         let r = app2.catalog.run(id)?.ok_or_else(|| not_found("run", id))?;
-        let bytes = app2.store.read(&r.run.sha256).map_err(anyhow::Error::from)?;
+        let bytes = app2
+            .store
+            .read(&r.run.sha256)
+            .map_err(anyhow::Error::from)?;
         Ok((r.run.name, bytes))
     })
     .await?;
@@ -327,7 +330,10 @@ pub async fn run_file(
         .unwrap_or_else(|_| HeaderValue::from_static("attachment"));
     Ok((
         [
-            (header::CONTENT_TYPE, HeaderValue::from_static("application/octet-stream")),
+            (
+                header::CONTENT_TYPE,
+                HeaderValue::from_static("application/octet-stream"),
+            ),
             (header::CONTENT_DISPOSITION, disposition),
         ],
         bytes,

@@ -30,9 +30,10 @@ pub async fn get_trend(
         ));
     };
     let threshold = q.threshold;
-    let t = tokio::task::spawn_blocking(move || crate::trend::compute(&app, &table, &axis, threshold))
-        .await
-        .map_err(|e| ApiError(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
-        .map_err(|e| ApiError(StatusCode::BAD_REQUEST, format!("trend: {e:#}")))?;
+    let t =
+        tokio::task::spawn_blocking(move || crate::trend::compute(&app, &table, &axis, threshold))
+            .await
+            .map_err(|e| ApiError(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+            .map_err(|e| ApiError(StatusCode::BAD_REQUEST, format!("trend: {e:#}")))?;
     Ok(Json(serde_json::to_value(&t).map_err(anyhow::Error::from)?))
 }

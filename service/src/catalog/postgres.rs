@@ -311,7 +311,15 @@ impl Catalog for PgCatalog {
                      LIMIT $6 OFFSET $7"#
                 ),
                 // LIMIT NULL is no limit.
-                &[&f.table, &f.axis, &f.test, &f.from, &f.to, &f.limit, &f.offset.unwrap_or(0)],
+                &[
+                    &f.table,
+                    &f.axis,
+                    &f.test,
+                    &f.from,
+                    &f.to,
+                    &f.limit,
+                    &f.offset.unwrap_or(0),
+                ],
             )?
             .iter()
             .map(run_row)
@@ -578,7 +586,9 @@ impl Catalog for PgCatalog {
     fn requeue_claim(&self, claim: &Claim, why: &str) -> anyhow::Result<bool> {
         let n = self.with(|c| {
             c.execute(
-                &format!("UPDATE jobs SET status = 'queued', progress = 0, message = $4 WHERE {MINE}"),
+                &format!(
+                    "UPDATE jobs SET status = 'queued', progress = 0, message = $4 WHERE {MINE}"
+                ),
                 &[&claim.job, &claim.worker, &claim.attempt, &why],
             )
         })?;

@@ -520,9 +520,15 @@ mod tests {
         let path = d.path().join("catalog.sqlite");
         for _ in 0..2 {
             let c = open_conn(&path).unwrap();
-            let sync: i64 = c.pragma_query_value(None, "synchronous", |r| r.get(0)).unwrap();
-            let journal: String = c.pragma_query_value(None, "journal_mode", |r| r.get(0)).unwrap();
-            let fk: i64 = c.pragma_query_value(None, "foreign_keys", |r| r.get(0)).unwrap();
+            let sync: i64 = c
+                .pragma_query_value(None, "synchronous", |r| r.get(0))
+                .unwrap();
+            let journal: String = c
+                .pragma_query_value(None, "journal_mode", |r| r.get(0))
+                .unwrap();
+            let fk: i64 = c
+                .pragma_query_value(None, "foreign_keys", |r| r.get(0))
+                .unwrap();
             assert_eq!((sync, journal.as_str(), fk), (2, "wal", 1));
         }
     }

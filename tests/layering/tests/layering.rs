@@ -90,7 +90,12 @@ fn inv_dependencies_point_down() {
         ),
         (
             "fmscope-viewer",
-            &["fmscope-glue", "fmscope-service", "fmscope-cli", "fmscope-ingest"],
+            &[
+                "fmscope-glue",
+                "fmscope-service",
+                "fmscope-cli",
+                "fmscope-ingest",
+            ],
         ),
     ];
     for (krate, banned) in forbidden {
@@ -381,7 +386,10 @@ fn inv_nothing_below_the_leaves_parses_arguments_or_serves_http() {
     let leaves = ["fmscope-cli", "fmscope-service", "fmscope-py"];
     let deps = workspace_deps();
     assert!(
-        deps.keys().filter(|k| !leaves.contains(&k.as_str())).count() >= 8,
+        deps.keys()
+            .filter(|k| !leaves.contains(&k.as_str()))
+            .count()
+            >= 8,
         "the workspace's libraries are not all seen: {:?}",
         deps.keys().collect::<Vec<_>>()
     );
