@@ -125,6 +125,37 @@ fn val_fit_loop_recovers_inertia_from_closed_loop_logs() {
     assert!(err < 1e-3, "pos rms {err} deg");
 }
 
+/// The loop is replayed from the logged limiter output when the log has
+/// it: a model whose limiter differs from the table's (here a velocity
+/// limit of 20 °/s against the table's 500, which a 30° step reaches)
+/// predicts the same `pos` as the table's own model, and only a log
+/// without the command columns is replayed through the model's limiter
+/// (and then shows the difference).
+#[test]
+fn val_loop_replays_the_logged_command_not_the_models_limiter() {
+    let truth = model("pressure_rate", &["orifice_nonlinearity"]);
+    let logged = run_data("step 30", &run(&truth, "step 30", 1.0));
+    let mut other = truth.clone();
+    other.limiter.vel_limit_deg_s = 20.0;
+    let pos = |m: &fmscope_plant::Model, r: &RunData| {
+        predict(m, Subsystem::Loop, r).unwrap()[0].predicted.clone()
+    };
+    // The same model on the same logged command: equal to rounding.
+    let same = rms_diff(&pos(&other, &logged), &pos(&truth, &logged), 0);
+    assert!(same < 1e-9, "{same} deg");
+    let mut demand_only = logged.clone();
+    for c in ["command_pos", "command_vel", "command_acc"] {
+        demand_only.signals.remove(c);
+    }
+    // Through the model's limiter: the truth's replays its own log (its
+    // noise aside: < 0.01°), the slow limiter lags the 30° step by
+    // degrees.
+    let own = rms_diff(&pos(&truth, &demand_only), &logged.signals["pos"], 0);
+    let slow = rms_diff(&pos(&other, &demand_only), &logged.signals["pos"], 0);
+    assert!(own < 1e-2, "{own} deg");
+    assert!(slow > 1.0, "{slow} deg");
+}
+
 /// A run without the signals a subsystem needs is skipped with the signal
 /// named; a subsystem with no usable run is an error naming what is missing.
 #[test]

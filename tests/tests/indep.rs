@@ -70,7 +70,8 @@ fn quiet(mut a: Axis) -> Axis {
 /// noise into the zero-phase rate the load is compared on). Noise-free,
 /// the two simulators' valves and loads agree closely, the remainder the
 /// same for both (the fit's own zero-phase rate and multiple-shooting
-/// restarts). The figures (seed 5): docs/measurements.md.
+/// restarts). The loop, replayed from the logged command, matches as
+/// closely as the load. The figures (seed 5): docs/measurements.md.
 #[test]
 fn val_indep_nominal_model_matches_each_subsystem() {
     for noisy in [true, false] {
@@ -86,7 +87,7 @@ fn val_indep_nominal_model_matches_each_subsystem() {
             .map(|(t, d)| run_data(t, &run(&m, t, *d)))
             .collect();
         let (ours, theirs) = (check(&m, &runs), check(&m, &peer));
-        for name in ["compensator", "valve", "load"] {
+        for name in ["compensator", "valve", "load", "loop"] {
             let (f, r) = sub(&ours, name);
             let (fp, rp) = sub(&theirs, name);
             eprintln!(
@@ -101,6 +102,15 @@ fn val_indep_nominal_model_matches_each_subsystem() {
         let (load, load_rms) = sub(&ours, "load");
         let (valve_p, valve_rms_p) = sub(&theirs, "valve");
         let (load_p, load_rms_p) = sub(&theirs, "load");
+        // The loop is replayed from the logged command, so the two
+        // limiters' different designs do not enter it: the same bars as
+        // the load's, on the same noise.
+        let (lp, lp_p) = (sub(&ours, "loop").0, sub(&theirs, "loop").0);
+        if noisy {
+            assert!((lp - lp_p).abs() < 3.0, "loop {lp} vs {lp_p}");
+        } else {
+            assert!(lp > 99.5 && (lp - lp_p).abs() < 0.5, "loop {lp} vs {lp_p}");
+        }
         if noisy {
             // Noise-limited: within 3 %-points of the peer's own fit, and
             // the valve's residual within 10 % of the transducer's 0.25 bar

@@ -7,7 +7,7 @@
 //! | `compensator` | `command_pos`, `command_vel`, `pos`, `vel`, `dp` | `dp_demand` and `drive` (linear in the gains: exact least squares) |
 //! | `valve` | `drive`, rate = zero-phase derivative of `pos` | `dp` (restarted from the measured `dp` every [`SUBSYSTEM_RESTART_S`]) |
 //! | `load` | `dp` | rate = zero-phase derivative of `pos` (restarted from it every [`SUBSYSTEM_RESTART_S`]) |
-//! | `loop` | `demand_pos` (+ `demand_vel`, `demand_acc`) | `pos` and `dp` |
+//! | `loop` | `command_pos` (+ `command_vel`, `command_acc`), the model's limiter off; without them `demand_pos` (+ `demand_vel`, `demand_acc`) through the model's limiter | `pos` and `dp` |
 //!
 //! The nonlinear subsystems are fitted by a bounded Levenberg–Marquardt on
 //! the free parameters of the model file (`[[fit.free]]`), written on
@@ -481,14 +481,28 @@ fn predict_restarted_at(
                 )));
             }
             let demand = run.need("demand_pos")?;
-            let replay = SampledDemand {
-                t_s: run.t.clone(),
-                pos_deg: demand.to_vec(),
-                vel_deg_s: run.get("demand_vel").map(<[f64]>::to_vec),
-                acc_deg_s2: run.get("demand_acc").map(<[f64]>::to_vec),
+            let mut m = model.clone();
+            // The limiter's output is logged on most tables: the loop is
+            // then replayed from it, so a vendor's limiter (whose algorithm
+            // the seed leaves open) is not scored as the loop's error.
+            let replay = match run.get("command_pos") {
+                Some(cmd) => {
+                    m.limiter.enabled = false;
+                    SampledDemand {
+                        t_s: run.t.clone(),
+                        pos_deg: cmd.to_vec(),
+                        vel_deg_s: run.get("command_vel").map(<[f64]>::to_vec),
+                        acc_deg_s2: run.get("command_acc").map(<[f64]>::to_vec),
+                    }
+                }
+                None => SampledDemand {
+                    t_s: run.t.clone(),
+                    pos_deg: demand.to_vec(),
+                    vel_deg_s: run.get("demand_vel").map(<[f64]>::to_vec),
+                    acc_deg_s2: run.get("demand_acc").map(<[f64]>::to_vec),
+                },
             };
             let span = run.t[run.t.len() - 1] - run.t[0];
-            let mut m = model.clone();
             m.controller.rate_hz = fs.round();
             // The prediction is the expected output: no sensor noise (the
             // log's own noise is independent of any model's), the
