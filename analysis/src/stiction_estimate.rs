@@ -437,7 +437,7 @@ pub fn estimate_stiction(
     }
     // Refine around the two lowest local minima of the summed cost: the
     // cost of a stick-slip level can be a needle a few per cent wide
-    // (`fit::stick_slip_start`), which a coarse step can straddle.
+    // (`search::stick_slip_start`), which a coarse step can straddle.
     let mut minima: Vec<usize> = (0..levels.len())
         .filter(|&i| {
             (i == 0 || tot[i] <= tot[i - 1]) && (i + 1 == levels.len() || tot[i] <= tot[i + 1])

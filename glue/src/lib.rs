@@ -9,9 +9,10 @@
 
 use std::collections::BTreeMap;
 
+use fmscope_analysis::checking::added::fit_added_effect;
 use fmscope_analysis::checking::diagnose::{Diagnosis, add_and_fit_in_form, effect_subsystem};
 use fmscope_analysis::checking::fit::{
-    FitOptions, FitResult, Progress, RunData, Subsystem, fit_added_effect, fit_subsystem,
+    FitOptions, FitResult, Progress, RunData, Subsystem, fit_subsystem,
 };
 use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
 use fmscope_analysis::checking::validate::ValidateOptions;

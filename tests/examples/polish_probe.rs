@@ -1,10 +1,9 @@
 //! Probe: the valve stiction's refit in round 2 of the two-effect case,
 //! (the model holding the table's load friction), with every fit's
 //! warnings and the fitted levels against the table's.
+use fmscope_analysis::checking::added::fit_added_effect;
 use fmscope_analysis::checking::diagnose::DiagnoseOptions;
-use fmscope_analysis::checking::fit::{
-    Subsystem, add_effect_for_fit, fit_added_effect, subsystem_cost,
-};
+use fmscope_analysis::checking::fit::{Subsystem, add_effect_for_fit, subsystem_cost};
 use fmscope_tests::*;
 
 fn main() {
@@ -57,7 +56,7 @@ fn main() {
             .with_params(&[("effects.valve_stiction.static_frac", l)])
             .unwrap();
         let (m3, c3) =
-            fmscope_analysis::checking::fit::polish_stiction_levels(&m2, &fit_runs).unwrap();
+            fmscope_analysis::checking::search::polish_stiction_levels(&m2, &fit_runs).unwrap();
         println!(
             "then polished: {c3:.4e} at {:.5e}/{:.5e}; held out {:.4e}",
             m3.param("effects.valve_stiction.static_frac").unwrap(),

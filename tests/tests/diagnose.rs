@@ -51,7 +51,7 @@ fn val_hidden_nothing_is_adequate() {
 /// on these runs, `floor_probe`), round 2 `load_friction`, round 3 is
 /// `adequate` (the figures: docs/measurements.md). Before the standard
 /// fit's breakaway was searched on the needle
-/// (`fit::polish_stiction_levels_within`) the valve stopped above
+/// (`search::polish_stiction_levels_within`) the valve stopped above
 /// `max_adequate_error` (0.05), and the verdict stayed `missing_effect` (a
 /// known failure, ignored until now). The wide search
 /// was worked out on this case (`polish_probe`), so this test shows it

@@ -521,7 +521,8 @@ fn val_the_stick_slip_cost_is_a_bowl_around_the_tables_levels() {
 /// stiction levels not free it changes nothing.
 #[test]
 fn val_stiction_levels_are_polished_onto_the_standard_needle() {
-    use fmscope_analysis::checking::fit::{polish_stiction_levels, subsystem_cost};
+    use fmscope_analysis::checking::fit::subsystem_cost;
+    use fmscope_analysis::checking::search::polish_stiction_levels;
     let (ls, lc) = (
         "effects.valve_stiction.static_frac",
         "effects.valve_stiction.coulomb_frac",
@@ -640,7 +641,8 @@ fn inv_a_fit_with_paired_jacobian_columns_is_the_serial_fit() {
 /// and dropped against each other's costs.
 #[test]
 fn inv_scan_least_is_the_serial_scan() {
-    use fmscope_analysis::checking::fit::{Shooting, scan_least, subsystem_cost_restarted};
+    use fmscope_analysis::checking::fit::{Shooting, subsystem_cost_restarted};
+    use fmscope_analysis::checking::search::scan_least;
     let ls = "effects.valve_stiction.static_frac";
     let (truth, fit_runs) = sticky_valve_fit_runs();
     let mut points: Vec<Option<_>> = [0.9, 0.99, 1.003, 1.0, 0.999, 1.0, 1.2]

@@ -7,12 +7,13 @@ use rayon::prelude::*;
 
 use fmscope_plant::{EFFECT_NAMES, Model};
 
+use super::added::fit_added_effect_in;
 use super::catalogue::{EffectForm, add_effect_for_fit, effect_forms};
 use super::diagnose::{
     Baseline, Baselines, DiagnoseOptions, Evidence, MeasuredStats, Ranked, Skipped, SubsystemError,
     bic, effect_subsystem, mean_sq, on_common_runs, residuals, where_it_helps,
 };
-use super::fit::{RunData, Subsystem, fit_added_effect_in};
+use super::fit::{RunData, Subsystem};
 use super::question::{Questioned, Scorer, question};
 use crate::error::{AnalysisError, Result};
 

@@ -144,7 +144,7 @@ pub fn add_effect_for_fit(model: &Model, effect: &str) -> Result<Model> {
 /// show moving, where the cost is flat and a local fit cannot leave; from
 /// the faint start it grows only as far as the data ask. Empty for the
 /// orifice law (a switch of law with no vanishing value). See
-/// [`effect_starts`](super::fit::effect_starts).
+/// [`effect_starts`](super::search::effect_starts).
 pub fn effect_faint_values(effect: &str) -> &'static [(&'static str, f64)] {
     match effect {
         "valve_stiction" => &[
@@ -181,7 +181,7 @@ pub struct EffectForm {
     /// Parameters freed in this form only.
     pub free: &'static [(&'static str, f64, f64)],
     /// A valve stiction's form fitted on the stick-slip restarts as well
-    /// as on the standard ones ([`fit_added_effect`](super::fit::fit_added_effect)): the forms whose slips
+    /// as on the standard ones ([`fit_added_effect`](super::added::fit_added_effect)): the forms whose slips
     /// hang on the simulated spool (Karnopp's friction, He's map anchored
     /// on the valve's output), where the standard measure is a needle. The
     /// maps anchored on the command (Kano's, Choudhury's) slip where the

@@ -19,10 +19,10 @@ use serde::Serialize;
 
 use fmscope_plant::{EFFECT_NAMES, Model};
 
+use crate::checking::added::{fit_added_effect_in, subsystem_at_prior_start};
 use crate::checking::fit::{
     EffectForm, FitOptions, ParamEstimate, RunData, SUBSYSTEMS, Subsystem, add_effect_for_fit,
-    effect_already_present, effect_forms, fit_added_effect_in, fit_subsystem, inverse_spread,
-    predict, subsystem_at_prior_start, unknown_effect,
+    effect_already_present, effect_forms, fit_subsystem, predict, unknown_effect,
 };
 use crate::checking::model_check::check_model;
 use crate::checking::validate::ValidateOptions;
@@ -259,7 +259,7 @@ impl Default for DiagnoseOptions {
 }
 
 /// Add `effect` to `model` and refit it with its subsystem's free
-/// parameters on `runs` ([`fit_added_effect`](crate::checking::fit::fit_added_effect)): the model with the effect,
+/// parameters on `runs` ([`fit_added_effect`](crate::checking::added::fit_added_effect)): the model with the effect,
 /// and the fit. Refuses an effect that is
 /// not in the catalogue or already on, listing the valid names.
 pub fn add_and_fit(
@@ -613,7 +613,7 @@ pub(crate) fn residuals(
         .filter_map(|run| Some((run, predict(model, sub, run).ok()?)))
         .flat_map(|(run, preds)| {
             preds.into_iter().map(move |p| {
-                let k = inverse_spread(&p.measured);
+                let k = crate::checking::data::inverse_spread(&p.measured);
                 let e = p
                     .predicted
                     .iter()

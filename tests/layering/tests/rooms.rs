@@ -17,7 +17,6 @@ const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
 const FILES_TOO_LONG: &[(&str, usize)] = &[
-    ("analysis/src/checking/fit.rs", 2578),
     ("analysis/src/checking/diagnose.rs", 1110),
     ("analysis/src/checking/validate.rs", 1332),
     ("plant/src/model.rs", 1253),
@@ -32,13 +31,21 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 /// Functions over the limit today: file, name, lines.
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
-    ("analysis/src/checking/fit.rs", "fit_compensator", 352),
+    (
+        "analysis/src/checking/compensator.rs",
+        "fit_compensator",
+        352,
+    ),
     ("analysis/src/checking/diagnose.rs", "diagnose_on_pool", 127),
     ("plant/src/model.rs", "validate", 247),
-    ("analysis/src/checking/fit.rs", "least_squares_paired", 238),
+    (
+        "analysis/src/checking/solver.rs",
+        "least_squares_paired",
+        238,
+    ),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
-    ("analysis/src/checking/fit.rs", "fit_added_effect_in", 169),
+    ("analysis/src/checking/added.rs", "fit_added_effect_in", 169),
     ("ingest/src/parquet_fast.rs", "read", 204),
     ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
@@ -49,7 +56,7 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ),
     ("analysis/src/measures/report.rs", "fmt", 174),
     ("service/src/page.rs", "render", 171),
-    ("analysis/src/checking/fit.rs", "scan_least", 171),
+    ("analysis/src/checking/search.rs", "scan_least", 171),
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
     ("service/src/api/runs.rs", "upload", 166),
@@ -62,13 +69,16 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("ingest/src/mcap/records.rs", "walk_records_with", 138),
     ("analysis/src/measures/sine.rs", "fit_sines", 136),
     ("plant/src/sim.rs", "from_model", 133),
-    ("analysis/src/checking/fit.rs", "predict_restarted_at", 128),
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
     ("python/src/lib.rs", "diagnose_", 121),
     ("analysis/src/checking/model_check.rs", "check_model", 121),
     ("cli/src/commands/trend.rs", "render", 117),
-    ("analysis/src/checking/fit.rs", "compensator_output", 112),
+    (
+        "analysis/src/checking/predict.rs",
+        "compensator_output",
+        112,
+    ),
     ("cli/src/commands/trend.rs", "run", 111),
     ("viewer/src/trend.rs", "record", 107),
     ("viewer/src/record.rs", "record_failures", 107),
