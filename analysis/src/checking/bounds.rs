@@ -11,7 +11,8 @@ use serde::Serialize;
 
 use fmscope_plant::Model;
 
-use super::fit::{FitResult, ParamEstimate, RunData, Subsystem, subsystem_cost};
+use super::data::{FitResult, ParamEstimate, RunData, Subsystem};
+use super::predict::subsystem_cost;
 use crate::error::Result;
 
 /// The side of its box a fitted parameter ends at.
