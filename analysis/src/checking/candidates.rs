@@ -10,11 +10,12 @@ use fmscope_plant::{EFFECT_NAMES, Model};
 use super::added::fit_added_effect_in;
 use super::catalogue::{EffectForm, add_effect_for_fit, effect_forms};
 use super::diagnose::{
-    Baseline, Baselines, DiagnoseOptions, Evidence, MeasuredStats, Ranked, Skipped, SubsystemError,
-    bic, effect_subsystem, mean_sq, on_common_runs, residuals, where_it_helps,
+    Baseline, Baselines, DiagnoseOptions, Evidence, Ranked, Skipped, SubsystemError,
+    effect_subsystem,
 };
 use super::fit::{RunData, Subsystem};
 use super::question::{Questioned, Scorer, question};
+use super::score::{MeasuredStats, bic, mean_sq, on_common_runs, residuals, where_it_helps};
 use crate::error::{AnalysisError, Result};
 
 /// What every candidate of one diagnosis is fitted and scored against.

@@ -17,8 +17,9 @@ use serde::Serialize;
 
 use fmscope_plant::Model;
 
-use super::diagnose::{DiagnoseOptions, bic, effect_subsystem};
+use super::diagnose::{DiagnoseOptions, effect_subsystem};
 use super::fit::{RunData, Subsystem, fit_subsystem};
+use super::score::bic;
 use crate::error::{AnalysisError, Result};
 
 /// An effect of the model, tried removed.

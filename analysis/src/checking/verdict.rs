@@ -11,6 +11,7 @@ use serde::Serialize;
 use super::diagnose::{DiagnoseOptions, Ranked};
 use super::fit::{SUBSYSTEMS, Subsystem};
 use super::question::{Questioned, unsupported_note};
+use super::score::DominantRun;
 use super::validate::OTHER;
 
 /// The verdict of a diagnosis.
@@ -109,35 +110,6 @@ pub struct Unexplained {
     /// baseline's fit of this subsystem, if one does: the run to look at
     /// first, since the fitted parameters bent to it.
     pub dominant_run: Option<DominantRun>,
-}
-
-/// A fitting run whose share of a fit's cost is above one half: it alone
-/// weighs more than every other fitting run together.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DominantRun {
-    pub run: String,
-    /// Its share of the cost: its squared NRMSE over the sum of every
-    /// fitting run's (the fit weighs each run's squared NRMSE alike).
-    pub share: f64,
-    /// Its NRMSE: residual RMS over the measurement's spread (the outputs
-    /// pooled).
-    pub nrmse: f64,
-    /// The largest NRMSE among the other fitting runs.
-    pub others_max_nrmse: f64,
-}
-
-impl std::fmt::Display for DominantRun {
-    /// `` `step 10` (89 % of the fit's cost, NRMSE 15.129; the other runs at most 4.280) ``
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "`{}` ({:.0} % of the fit's cost, NRMSE {:.3}; the other runs at most {:.3})",
-            self.run,
-            100.0 * self.share,
-            self.nrmse,
-            self.others_max_nrmse
-        )
-    }
 }
 
 /// The subsystems whose baseline fails ([`DiagnoseOptions::max_adequate_error`])
