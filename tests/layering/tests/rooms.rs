@@ -17,7 +17,6 @@ const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
 const FILES_TOO_LONG: &[(&str, usize)] = &[
-    ("analysis/src/checking/validate.rs", 1332),
     ("plant/src/model.rs", 1253),
     ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
