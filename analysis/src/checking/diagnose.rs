@@ -344,6 +344,62 @@ struct Request<'a> {
     progress: &'a (dyn Fn(&str) + Sync),
 }
 
+/// Why the runs cannot give a verdict (none to fit on or to score on, or
+/// too little held out), or `None`; an error for an invalid option.
+fn too_little_data(
+    fit_runs: &[RunData],
+    held_runs: &[RunData],
+    opts: &DiagnoseOptions,
+) -> Result<Option<String>> {
+    if !(opts.min_reduction > 0.0 && opts.min_reduction < 1.0) {
+        return Err(AnalysisError::InvalidOption {
+            name: "min_reduction",
+            value: opts.min_reduction,
+            expected: "a share in (0, 1)",
+        });
+    }
+    if fit_runs.is_empty() || held_runs.is_empty() {
+        return Ok(Some(format!(
+            "a diagnosis needs runs to fit on and other runs to score on; got {} to fit on and {} held out",
+            fit_runs.len(),
+            held_runs.len()
+        )));
+    }
+    let held_s = duration_s(held_runs);
+    if held_s < opts.min_held_out_s {
+        return Ok(Some(format!(
+            "only {held_s:.2} s of held-out data; a verdict needs at least {} s",
+            opts.min_held_out_s
+        )));
+    }
+    Ok(None)
+}
+
+/// The effects a diagnosis tries: those of `only` (refusing a name not in
+/// the catalogue or already on), or every effect the model lacks.
+fn candidate_names(model: &Model, only: &[&str]) -> Result<Vec<&'static str>> {
+    if only.is_empty() {
+        return Ok(EFFECT_NAMES
+            .iter()
+            .copied()
+            .filter(|e| model.effect(e).is_none())
+            .collect());
+    }
+    let mut candidates = Vec::new();
+    for c in only {
+        let Some(name) = EFFECT_NAMES.iter().copied().find(|e| e == c) else {
+            return Err(unknown_effect(c));
+        };
+        if model.effect(name).is_some() {
+            return Err(effect_already_present(model, name));
+        }
+        if !candidates.contains(&name) {
+            candidates.push(name);
+        }
+    }
+    Ok(candidates)
+}
+
 /// [`diagnose`] on the current rayon pool.
 fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
     let Request {
@@ -354,13 +410,6 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
         opts,
         progress,
     } = *req;
-    if !(opts.min_reduction > 0.0 && opts.min_reduction < 1.0) {
-        return Err(AnalysisError::InvalidOption {
-            name: "min_reduction",
-            value: opts.min_reduction,
-            expected: "a share in (0, 1)",
-        });
-    }
     let names = |r: &[RunData]| r.iter().map(|r| r.name.clone()).collect::<Vec<_>>();
     let undecided = |reason: String| Diagnosis {
         verdict: Verdict::Undecided,
@@ -374,40 +423,10 @@ fn diagnose_on_pool(req: &Request) -> Result<Diagnosis> {
         held_out_runs: names(held_runs),
         left_out: None,
     };
-    if fit_runs.is_empty() || held_runs.is_empty() {
-        return Ok(undecided(format!(
-            "a diagnosis needs runs to fit on and other runs to score on; got {} to fit on and {} held out",
-            fit_runs.len(),
-            held_runs.len()
-        )));
+    if let Some(why) = too_little_data(fit_runs, held_runs, opts)? {
+        return Ok(undecided(why));
     }
-    let held_s = duration_s(held_runs);
-    if held_s < opts.min_held_out_s {
-        return Ok(undecided(format!(
-            "only {held_s:.2} s of held-out data; a verdict needs at least {} s",
-            opts.min_held_out_s
-        )));
-    }
-    let lacking: Vec<&'static str> = EFFECT_NAMES
-        .iter()
-        .copied()
-        .filter(|e| model.effect(e).is_none())
-        .collect();
-    let mut candidates = Vec::new();
-    for c in only {
-        let Some(name) = EFFECT_NAMES.iter().copied().find(|e| e == c) else {
-            return Err(unknown_effect(c));
-        };
-        if model.effect(name).is_some() {
-            return Err(effect_already_present(model, name));
-        }
-        if !candidates.contains(&name) {
-            candidates.push(name);
-        }
-    }
-    if only.is_empty() {
-        candidates = lacking;
-    }
+    let candidates = candidate_names(model, only)?;
     if candidates.is_empty() {
         return Ok(undecided(
             "the model already has every effect of the catalogue: nothing to add".into(),

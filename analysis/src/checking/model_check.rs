@@ -273,6 +273,46 @@ pub fn check_run_at_speed(
         .collect())
 }
 
+/// Each run's validation of `sub` (one per output), paired with its
+/// prediction, and the runs or outputs that could not be checked, with why.
+type RunChecks = (Vec<(RunCheck, Prediction)>, Vec<(String, String)>);
+
+fn run_checks(
+    model: &Model,
+    sub: Subsystem,
+    runs: &[RunData],
+    speed: f64,
+    opts: &ValidateOptions,
+) -> RunChecks {
+    let fitted = &model.fit.fitted_on;
+    let mut checks = Vec::new();
+    let mut skipped = Vec::new();
+    for run in runs {
+        let checked = match check_run_at_speed(model, sub, run, speed, opts) {
+            Ok(c) => c,
+            Err(e) => {
+                skipped.push((run.name.clone(), e.to_string()));
+                continue;
+            }
+        };
+        for (p, v) in checked {
+            match v {
+                Ok(validation) => checks.push((
+                    RunCheck {
+                        run: run.name.clone(),
+                        fitted_on: fitted.contains(&run.name),
+                        signal: p.signal,
+                        validation,
+                    },
+                    p,
+                )),
+                Err(e) => skipped.push((run.name.clone(), format!("{}: {e}", p.signal))),
+            }
+        }
+    }
+    (checks, skipped)
+}
+
 /// Check `model` on `runs` for the given subsystems (all four when empty),
 /// the load's speeds labelled alike in every run ([`axis_speed_deg_s`] of
 /// all of them).
@@ -292,31 +332,7 @@ pub fn check_model(
     let speed = axis_speed_deg_s(model, runs);
     let mut out = Vec::new();
     for sub in subs {
-        let mut checks = Vec::new();
-        let mut skipped = Vec::new();
-        for run in runs {
-            let checked = match check_run_at_speed(model, sub, run, speed, opts) {
-                Ok(c) => c,
-                Err(e) => {
-                    skipped.push((run.name.clone(), e.to_string()));
-                    continue;
-                }
-            };
-            for (p, v) in checked {
-                match v {
-                    Ok(validation) => checks.push((
-                        RunCheck {
-                            run: run.name.clone(),
-                            fitted_on: fitted.contains(&run.name),
-                            signal: p.signal,
-                            validation,
-                        },
-                        p,
-                    )),
-                    Err(e) => skipped.push((run.name.clone(), format!("{}: {e}", p.signal))),
-                }
-            }
-        }
+        let (checks, skipped) = run_checks(model, sub, runs, speed, opts);
         let held: Vec<_> = checks.iter().filter(|(c, _)| !c.fitted_on).collect();
         let held_out = !held.is_empty();
         let pool: Vec<_> = if held_out {

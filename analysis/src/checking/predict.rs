@@ -445,80 +445,92 @@ pub(crate) fn compensator_output(
     };
     let ps = model.actuator.supply_pressure_bar;
     let n = e.len();
-    Ok(match model.controller.structure {
-        Structure::Displacement {
-            kp_v_per_deg,
-            kd_v_per_deg_s,
-            gain_scheduling,
-        } => (
-            None,
-            (0..n)
-                .map(|i| {
-                    let mut d = kp_v_per_deg * e[i] + kd_v_per_deg_s * (cv[i] - vel[i]);
-                    if gain_scheduling {
-                        d /= schedule(d, dp[i], ps).sqrt();
-                    }
-                    finish(i, d)
-                })
-                .collect(),
-        ),
-        Structure::DisplacementPressure {
-            kp_bar_per_deg,
-            kd_bar_per_deg_s,
-            kpp_v_per_bar,
-            ki_v_per_bar_s,
-        } => {
-            let pd: Vec<f64> = if outer_open {
-                run.need("dp_demand")?.to_vec()
-            } else {
-                (0..n)
-                    .map(|i| kp_bar_per_deg * e[i] + kd_bar_per_deg_s * (cv[i] - vel[i]))
-                    .collect()
-            };
+    let pd = match pressure_law(&model.controller.structure, &e, cv, vel) {
+        Some(_) if outer_open => Some(run.need("dp_demand")?.to_vec()),
+        law => law,
+    };
+    let drive = match (model.controller.structure, &pd) {
+        (
+            Structure::Displacement {
+                kp_v_per_deg,
+                kd_v_per_deg_s,
+                gain_scheduling,
+            },
+            _,
+        ) => (0..n)
+            .map(|i| {
+                let mut d = kp_v_per_deg * e[i] + kd_v_per_deg_s * (cv[i] - vel[i]);
+                if gain_scheduling {
+                    d /= schedule(d, dp[i], ps).sqrt();
+                }
+                finish(i, d)
+            })
+            .collect(),
+        (
+            Structure::DisplacementPressure {
+                kpp_v_per_bar,
+                ki_v_per_bar_s,
+                ..
+            },
+            Some(pd),
+        ) => {
             let mut integ = 0.0;
-            let drive = (0..n)
+            (0..n)
                 .map(|i| {
                     let err = pd[i] - dp[i];
                     integ = (integ + ki_v_per_bar_s * err * dt).clamp(-lim, lim);
                     finish(i, kpp_v_per_bar * err + integ)
                 })
-                .collect();
-            (Some(pd), drive)
+                .collect()
         }
+        (Structure::PressureRate { kpp_v_per_bar, .. }, Some(pd))
+        | (Structure::PressureRateFf { kpp_v_per_bar, .. }, Some(pd)) => (0..n)
+            .map(|i| finish(i, kpp_v_per_bar * (pd[i] - dp[i])))
+            .collect(),
+        (_, None) => {
+            return Err(AnalysisError::Fit {
+                subsystem: "compensator",
+                reason: "the structure has a pressure loop but no pressure law".into(),
+            });
+        }
+    };
+    Ok((pd, drive))
+}
+
+/// The pressure demand [bar] the outer loops ask for, from the position
+/// error `e` [deg] and the command's and the measured velocity [deg/s];
+/// `None` for a structure without a pressure loop.
+fn pressure_law(s: &Structure, e: &[f64], cv: &[f64], vel: &[f64]) -> Option<Vec<f64>> {
+    let n = e.len();
+    match *s {
+        Structure::Displacement { .. } => None,
+        Structure::DisplacementPressure {
+            kp_bar_per_deg,
+            kd_bar_per_deg_s,
+            ..
+        } => Some(
+            (0..n)
+                .map(|i| kp_bar_per_deg * e[i] + kd_bar_per_deg_s * (cv[i] - vel[i]))
+                .collect(),
+        ),
         Structure::PressureRate {
             kp_per_s,
             kr_bar_per_deg_s,
-            kpp_v_per_bar,
-        } => {
-            let pd: Vec<f64> = if outer_open {
-                run.need("dp_demand")?.to_vec()
-            } else {
-                (0..n)
-                    .map(|i| kr_bar_per_deg_s * (kp_per_s * e[i] - vel[i]))
-                    .collect()
-            };
-            let drive = (0..n)
-                .map(|i| finish(i, kpp_v_per_bar * (pd[i] - dp[i])))
-                .collect();
-            (Some(pd), drive)
-        }
+            ..
+        } => Some(
+            (0..n)
+                .map(|i| kr_bar_per_deg_s * (kp_per_s * e[i] - vel[i]))
+                .collect(),
+        ),
         Structure::PressureRateFf {
             kp_per_s,
             kr_bar_per_deg_s,
-            kpp_v_per_bar,
             kff,
-        } => {
-            let pd: Vec<f64> = if outer_open {
-                run.need("dp_demand")?.to_vec()
-            } else {
-                (0..n)
-                    .map(|i| kr_bar_per_deg_s * (kp_per_s * e[i] + kff * cv[i] - vel[i]))
-                    .collect()
-            };
-            let drive = (0..n)
-                .map(|i| finish(i, kpp_v_per_bar * (pd[i] - dp[i])))
-                .collect();
-            (Some(pd), drive)
-        }
-    })
+            ..
+        } => Some(
+            (0..n)
+                .map(|i| kr_bar_per_deg_s * (kp_per_s * e[i] + kff * cv[i] - vel[i]))
+                .collect(),
+        ),
+    }
 }

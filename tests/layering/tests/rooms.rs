@@ -34,7 +34,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
         "fit_compensator",
         352,
     ),
-    ("analysis/src/checking/diagnose.rs", "diagnose_on_pool", 127),
     ("plant/src/model.rs", "validate", 247),
     (
         "analysis/src/checking/solver.rs",
@@ -70,13 +69,7 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
     ("python/src/lib.rs", "diagnose_", 121),
-    ("analysis/src/checking/model_check.rs", "check_model", 121),
     ("cli/src/commands/trend.rs", "render", 117),
-    (
-        "analysis/src/checking/predict.rs",
-        "compensator_output",
-        112,
-    ),
     ("cli/src/commands/trend.rs", "run", 111),
     ("viewer/src/trend.rs", "record", 107),
     ("viewer/src/record.rs", "record_failures", 107),
