@@ -35,11 +35,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
         352,
     ),
     ("plant/src/model.rs", "validate", 247),
-    (
-        "analysis/src/checking/solver.rs",
-        "least_squares_paired",
-        238,
-    ),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
     ("analysis/src/checking/added.rs", "fit_added_effect_in", 169),
