@@ -10,7 +10,9 @@
 use std::collections::BTreeMap;
 
 use fmscope_analysis::checking::added::fit_added_effect;
-use fmscope_analysis::checking::diagnose::{Diagnosis, add_and_fit_in_form, effect_subsystem};
+use fmscope_analysis::checking::diagnose::{
+    DiagnoseOptions, Diagnosis, add_and_fit_in_form, effect_subsystem,
+};
 use fmscope_analysis::checking::fit::{
     FitOptions, FitResult, Progress, RunData, Subsystem, fit_subsystem,
 };
@@ -29,12 +31,14 @@ pub enum GlueError {
     Fit(String),
     /// No subsystem could be checked on the logs given.
     UnusableRuns(String),
+    /// A threshold or setting out of its range, named by its flag.
+    Option(String),
 }
 
 impl std::fmt::Display for GlueError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            GlueError::Fit(m) | GlueError::UnusableRuns(m) => f.write_str(m),
+            GlueError::Fit(m) | GlueError::UnusableRuns(m) | GlueError::Option(m) => f.write_str(m),
         }
     }
 }
@@ -229,6 +233,79 @@ pub fn fit_model(
         model,
         results,
         skipped,
+    })
+}
+
+/// What a user sets of a diagnosis (the CLI's flags, the binding's
+/// arguments, the service's defaults); [`Thresholds::default`] is the
+/// analysis's own defaults (`DiagnoseOptions::default`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thresholds {
+    /// Least held-out error reduction for an effect to count [%].
+    pub min_reduction_pct: f64,
+    /// %-points the first counting effect must beat the next of its
+    /// subsystem by.
+    pub min_margin_pct: f64,
+    /// Held-out error beyond the noise above which a subsystem fails.
+    pub max_adequate_error: f64,
+    /// Iterations of each candidate's refit.
+    pub max_iterations: usize,
+    /// Never leave a dominant fitting run out.
+    pub keep_every_run: bool,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        let d = DiagnoseOptions::default();
+        Self {
+            min_reduction_pct: 100.0 * d.min_reduction,
+            min_margin_pct: d.min_margin_pct,
+            max_adequate_error: d.max_adequate_error,
+            max_iterations: d.fit.max_iterations,
+            keep_every_run: !d.leave_out_dominant,
+        }
+    }
+}
+
+/// The diagnosis's options from `t`, each threshold checked against its
+/// range and refused by its flag's name.
+pub fn diagnose_options(t: &Thresholds) -> Result<DiagnoseOptions, GlueError> {
+    let bad = |flag: &str, v: f64, expected: &str| {
+        Err(GlueError::Option(format!(
+            "--{flag} {v}: expected {expected}"
+        )))
+    };
+    if !(t.min_reduction_pct > 0.0 && t.min_reduction_pct < 100.0) {
+        return bad(
+            "min-reduction-pct",
+            t.min_reduction_pct,
+            "a value in (0, 100)",
+        );
+    }
+    if !(t.min_margin_pct >= 0.0 && t.min_margin_pct < 100.0) {
+        return bad("min-margin-pct", t.min_margin_pct, "a value in [0, 100)");
+    }
+    if !(t.max_adequate_error > 0.0 && t.max_adequate_error < 1.0) {
+        return bad(
+            "max-adequate-error",
+            t.max_adequate_error,
+            "a share of the output's spread in (0, 1)",
+        );
+    }
+    if t.max_iterations == 0 {
+        return bad("max-iterations", 0.0, "at least 1");
+    }
+    let d = DiagnoseOptions::default();
+    Ok(DiagnoseOptions {
+        min_reduction: t.min_reduction_pct / 100.0,
+        min_margin_pct: t.min_margin_pct,
+        max_adequate_error: t.max_adequate_error,
+        fit: FitOptions {
+            max_iterations: t.max_iterations,
+            ..d.fit
+        },
+        leave_out_dominant: !t.keep_every_run,
+        ..d
     })
 }
 

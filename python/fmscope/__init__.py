@@ -568,6 +568,8 @@ def diagnose(
     save: PathLike | None = None,
     progress: Progress = True,
     keep_every_run: bool = False,
+    min_margin_pct: float = 5.0,
+    max_adequate_error: float = 0.05,
 ) -> Diagnosis:
     """Which effect of the catalogue is the model missing (``fmscope
     diagnose --json``)? Each candidate is added, refitted on ``logs`` and
@@ -579,13 +581,19 @@ def diagnose(
     every candidate and one fitting run outweighs all the others in its
     baseline fit, the diagnosis is made again without that run
     (``left_out`` in the result); ``keep_every_run`` never leaves one out
-    (``--keep-every-run``)."""
+    (``--keep-every-run``). The thresholds are the CLI's:
+    ``min_reduction_pct`` (an effect counts when it cuts its subsystem's
+    held-out error by this much), ``min_margin_pct`` (by how many
+    %-points the first counting effect must beat the next of its
+    subsystem, else ``undecided``) and ``max_adequate_error`` (the
+    held-out error beyond the noise above which a subsystem fails); a
+    value out of range raises ``OptionError``."""
     h = None if held_out is None else _logs_arg(held_out)
     j, how, warnings, m = _native.diagnose(
         model, _logs_arg(logs), h, list(candidates or []), iterate, max_rounds,
         max_iterations, min_reduction_pct, axis,
         None if save is None else os.fspath(save), _progress(progress),
-        keep_every_run,
+        keep_every_run, min_margin_pct, max_adequate_error,
     )
     _warn(warnings)
     return Diagnosis(json.loads(j), how, m)

@@ -135,6 +135,7 @@ fn classify(e: &anyhow::Error) -> (&'static str, Attrs) {
             return match g {
                 fmscope_glue::GlueError::Fit(_) => ("FitError", vec![]),
                 fmscope_glue::GlueError::UnusableRuns(_) => ("UnusableRunsError", vec![]),
+                fmscope_glue::GlueError::Option(_) => ("OptionError", vec![]),
             };
         }
         if let Some(x) = cause.downcast_ref::<IngestError>() {

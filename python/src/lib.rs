@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose, diagnose_iterate};
+use fmscope_analysis::checking::diagnose::{diagnose, diagnose_iterate};
 use fmscope_analysis::checking::fit::{FitOptions, RunData, SUBSYSTEMS, Subsystem};
 use fmscope_analysis::measures::frf::{SpecInputs, UutEnvelope};
 use fmscope_analysis::measures::report::{ReportOptions, analyse_run};
@@ -499,7 +499,7 @@ fn fit<'py>(
 /// added effects or None)`. With `save`, the diagnosis is also recorded
 /// for rerun (`--save`).
 #[pyfunction]
-#[pyo3(signature = (model, logs, held_out=None, candidates=Vec::new(), iterate=false, max_rounds=4, max_iterations=30, min_reduction_pct=20.0, axis=None, save=None, progress=None, keep_every_run=false))]
+#[pyo3(signature = (model, logs, held_out=None, candidates=Vec::new(), iterate=false, max_rounds=4, max_iterations=30, min_reduction_pct=20.0, axis=None, save=None, progress=None, keep_every_run=false, min_margin_pct=5.0, max_adequate_error=0.05))]
 #[allow(clippy::too_many_arguments)]
 fn diagnose_<'py>(
     py: Python<'py>,
@@ -515,14 +515,17 @@ fn diagnose_<'py>(
     save: Option<PathBuf>,
     progress: Option<Py<PyAny>>,
     keep_every_run: bool,
+    min_margin_pct: f64,
+    max_adequate_error: f64,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    if !(min_reduction_pct > 0.0 && min_reduction_pct < 100.0) {
-        return glue(
-            "OptionError",
-            format!("--min-reduction-pct {min_reduction_pct}: expected a value in (0, 100)"),
-        )
-        .py_err();
-    }
+    let opts = fmscope_glue::diagnose_options(&fmscope_glue::Thresholds {
+        min_reduction_pct,
+        min_margin_pct,
+        max_adequate_error,
+        max_iterations,
+        keep_every_run,
+    })
+    .py_err()?;
     if iterate && !candidates.is_empty() {
         return glue(
             "OptionError",
@@ -552,15 +555,6 @@ fn diagnose_<'py>(
                     read_runs(h, axis.as_deref(), &mut warnings)?,
                     "held-out logs given with --held-out".into(),
                 ),
-            };
-            let opts = DiagnoseOptions {
-                min_reduction: min_reduction_pct / 100.0,
-                fit: FitOptions {
-                    max_iterations,
-                    ..FitOptions::default()
-                },
-                leave_out_dominant: !keep_every_run,
-                ..DiagnoseOptions::default()
             };
             let only: Vec<&str> = candidates.iter().map(String::as_str).collect();
             let per_round = if only.is_empty() {

@@ -204,8 +204,15 @@ def test_inv_diagnose_gives_a_verdict_and_a_ranking(logs: dict[str, Path]) -> No
         candidates=["valve_null_bias", "internal_leakage"],
         progress=False,
         keep_every_run=True,
+        max_adequate_error=1e-9,
     )
-    assert d.verdict in {"missing_effect", "unsupported_effect", "adequate", "undecided"}
+    assert d.verdict in {"missing_effect", "unsupported_effect", "undecided"}
+    # The bar reaches the analysis: a subsystem is within it exactly when
+    # its error is at most 1e-9 (the default bar, 0.05, would pass the
+    # valve and load errors of a few thousandths these logs give).
+    scored = [s for s in d.to_dict()["subsystems"] if s["error"] is not None]
+    assert any(s["error"] > 1e-9 for s in scored), scored
+    assert all(s["within"] == (s["error"] <= 1e-9) for s in scored), scored
     # Nothing is left out when asked not to (and two fitting runs are too
     # few for one to outweigh the others anyway).
     assert d.to_dict()["left_out"] is None

@@ -140,6 +140,13 @@ def test_inv_options_out_of_range(logs) -> None:
     with pytest.raises(fmscope.OptionError) as e:
         fmscope.diagnose(fmscope.Model.default(), [logs["step"]], min_reduction_pct=150)
     assert isinstance(e.value, ValueError)
+    for bad, flag in [
+        ({"min_margin_pct": 100.0}, "min-margin-pct"),
+        ({"max_adequate_error": 0.0}, "max-adequate-error"),
+        ({"max_iterations": 0}, "max-iterations"),
+    ]:
+        with pytest.raises(fmscope.OptionError, match=flag):
+            fmscope.diagnose(fmscope.Model.default(), [logs["step"]], **bad)
     with pytest.raises(fmscope.OptionError, match="subsystem `pump`"):
         fmscope.validate(fmscope.Model.default(), [logs["step"]], subsystems=["pump"])
 

@@ -25,7 +25,7 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose};
+use fmscope_analysis::checking::diagnose::diagnose;
 use fmscope_analysis::checking::fit::{FitOptions, RunData};
 use fmscope_analysis::checking::validate::ValidateOptions;
 use fmscope_plant::Model;
@@ -542,14 +542,7 @@ fn diagnose_job(
 ) -> anyhow::Result<Outcome> {
     let (fit_runs, held, how) = glue::split_runs(runs, &model.fit.fitted_on);
     // As `fmscope diagnose` with its defaults.
-    let opts = DiagnoseOptions {
-        min_reduction: 0.2,
-        fit: FitOptions {
-            max_iterations: 30,
-            ..FitOptions::default()
-        },
-        ..DiagnoseOptions::default()
-    };
+    let opts = glue::diagnose_options(&glue::Thresholds::default())?;
     let total = fmscope_plant::EFFECT_NAMES
         .iter()
         .filter(|e| model.effect(e).is_none())

@@ -253,41 +253,7 @@ pub fn fit_added_effect_in(
         &[opts.stick_slip]
     };
     let (starts, in_form) = added_effect_starts(with, effect, forms, sub, runs, opts, measures)?;
-    let costs: Vec<f64> = starts
-        .iter()
-        .map(|(m, _, _, stick_slip)| {
-            let o = FitOptions {
-                stick_slip: *stick_slip,
-                ..*opts
-            };
-            subsystem_cost_restarted(m, sub, runs, fit_shooting(m, sub, &o))
-                .ok()
-                .filter(|c| c.is_finite())
-                .unwrap_or(f64::INFINITY)
-        })
-        .collect();
-    let mut order: Vec<usize> = (0..starts.len()).collect();
-    order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
-    // The two cheapest of each form and measure: a form's starts compete
-    // only among themselves (a cheap start of one form must not crowd out
-    // the other's best). Refining a third start (the cheapest pre-fit one
-    // when neither is) was tried: on the suite's 0.025/0.015 stiction it
-    // won on the fitting runs with the bulk modulus dragged to 0.49e9 and
-    // cut the held-out error by 26 % instead of 66 %; the stick-slip cost
-    // is too sharp for the fitting runs' cost to rank starts that far
-    // apart.
-    let mut chosen: Vec<usize> = Vec::new();
-    for &m in measures {
-        for f in 0..forms.len() {
-            chosen.extend(
-                order
-                    .iter()
-                    .copied()
-                    .filter(|&i| starts[i].2 == f && starts[i].3 == m)
-                    .take(2),
-            );
-        }
-    }
+    let chosen = chosen_starts(&starts, forms.len(), measures, sub, runs, opts);
     // Fits compared on the standard measure whatever they were fitted on.
     let mut best: Option<(Model, FitResult, usize, f64)> = None;
     let mut first_err = None;
@@ -298,42 +264,9 @@ pub fn fit_added_effect_in(
         };
         match fit_subsystem(&starts[i].0, sub, runs, &o, progress) {
             Ok((mut m, mut r)) => {
-                let standard = |m: &Model| {
-                    subsystem_cost_restarted(m, sub, runs, Shooting::STANDARD)
-                        .ok()
-                        .filter(|c| c.is_finite())
-                        .unwrap_or(f64::INFINITY)
-                };
-                let c = if measures.len() > 1 && starts[i].3 {
-                    // Near the table's levels: polished onto the standard
-                    // measure's needle, unless it stands more than
-                    // `HOPELESS` times the cost of a fit already polished.
-                    // A search heuristic, not a bound: on the needle 1 %
-                    // off costs 23–72× the table's levels, so such a fit
-                    // could gain more than 20×, but it would then have to
-                    // end below a fit already polished, near another,
-                    // deeper least. The most a polish gained on the
-                    // suites was 8.6× (the in-house 0.025/0.015
-                    // stiction's winner); skipped, the fit keeps its own
-                    // standard cost and cannot be the one kept.
-                    const HOPELESS: f64 = 20.0;
-                    let unpolished = best.as_ref().map(|b| (b.3, standard(&m)));
-                    match unpolished {
-                        Some((least, c)) if c > HOPELESS * least => c,
-                        _ => match polish_stiction_levels(&m, runs) {
-                            Ok((polished, c)) => {
-                                note_polish(&m, &polished, &mut r);
-                                m = polished;
-                                c
-                            }
-                            Err(_) => f64::INFINITY,
-                        },
-                    }
-                } else if measures.len() > 1 {
-                    standard(&m)
-                } else {
-                    r.cost_end
-                };
+                let least = best.as_ref().map(|b| b.3);
+                let both = (measures.len() > 1, starts[i].3);
+                let c = compared_cost(&mut m, &mut r, both, least, sub, runs);
                 if best.as_ref().is_none_or(|(_, _, _, b)| c < *b) {
                     best = Some((m, r, i, c));
                 }
@@ -366,22 +299,142 @@ pub fn fit_added_effect_in(
         note_polish(&m, &better, &mut r);
         m = better;
     }
-    let is_prior = starts[i].1;
-    r.warnings.push(format!(
-        "fitted from {} of {} starts; the best started from the {} values{}{}",
-        chosen.len(),
-        starts.len(),
-        if is_prior {
+    r.warnings.push(fitted_from_note(
+        (chosen.len(), starts.len()),
+        &starts[i],
+        (measures.len(), forms.len()),
+        &m,
+        effect,
+    ));
+    for p in r.params.iter_mut() {
+        p.start = in_form[starts[i].2].param(&p.path)?;
+    }
+    super::bounds::note_bounds_standard(&m, sub, runs, &mut r)?;
+    Ok((m, r))
+}
+
+/// The cost a fit is compared on among the starts: the standard measure
+/// when a stiction is fitted on both (`both.0`), a fit on the stick-slip
+/// measure (`both.1`) first polished onto the standard measure's needle
+/// (then `m` and `r` are the polished fit's); else the fit's own cost.
+/// `least` is the cost of the best fit so far.
+fn compared_cost(
+    m: &mut Model,
+    r: &mut FitResult,
+    (both_measures, stick_slip): (bool, bool),
+    least: Option<f64>,
+    sub: Subsystem,
+    runs: &[RunData],
+) -> f64 {
+    let standard = |m: &Model| {
+        subsystem_cost_restarted(m, sub, runs, Shooting::STANDARD)
+            .ok()
+            .filter(|c| c.is_finite())
+            .unwrap_or(f64::INFINITY)
+    };
+    if both_measures && stick_slip {
+        // Near the table's levels: polished onto the standard
+        // measure's needle, unless it stands more than
+        // `HOPELESS` times the cost of a fit already polished.
+        // A search heuristic, not a bound: on the needle 1 %
+        // off costs 23–72× the table's levels, so such a fit
+        // could gain more than 20×, but it would then have to
+        // end below a fit already polished, near another,
+        // deeper least. The most a polish gained on the
+        // suites was 8.6× (the in-house 0.025/0.015
+        // stiction's winner); skipped, the fit keeps its own
+        // standard cost and cannot be the one kept.
+        const HOPELESS: f64 = 20.0;
+        let unpolished = least.map(|least| (least, standard(m)));
+        match unpolished {
+            Some((least, c)) if c > HOPELESS * least => c,
+            _ => match polish_stiction_levels(m, runs) {
+                Ok((polished, c)) => {
+                    note_polish(m, &polished, r);
+                    *m = polished;
+                    c
+                }
+                Err(_) => f64::INFINITY,
+            },
+        }
+    } else if both_measures {
+        standard(m)
+    } else {
+        r.cost_end
+    }
+}
+
+/// The starts to fit from, as indices into `starts`: the two cheapest of
+/// each of the `forms` forms and each measure, each start costed on the
+/// measure it is fitted on.
+fn chosen_starts(
+    starts: &[AddedStart],
+    forms: usize,
+    measures: &[bool],
+    sub: Subsystem,
+    runs: &[RunData],
+    opts: &FitOptions,
+) -> Vec<usize> {
+    let costs: Vec<f64> = starts
+        .iter()
+        .map(|(m, _, _, stick_slip)| {
+            let o = FitOptions {
+                stick_slip: *stick_slip,
+                ..*opts
+            };
+            subsystem_cost_restarted(m, sub, runs, fit_shooting(m, sub, &o))
+                .ok()
+                .filter(|c| c.is_finite())
+                .unwrap_or(f64::INFINITY)
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..starts.len()).collect();
+    order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
+    // The two cheapest of each form and measure: a form's starts compete
+    // only among themselves (a cheap start of one form must not crowd out
+    // the other's best). Refining a third start (the cheapest pre-fit one
+    // when neither is) was tried: on the suite's 0.025/0.015 stiction it
+    // won on the fitting runs with the bulk modulus dragged to 0.49e9 and
+    // cut the held-out error by 26 % instead of 66 %; the stick-slip cost
+    // is too sharp for the fitting runs' cost to rank starts that far
+    // apart.
+    let mut chosen: Vec<usize> = Vec::new();
+    for &m in measures {
+        for f in 0..forms {
+            chosen.extend(
+                order
+                    .iter()
+                    .copied()
+                    .filter(|&i| starts[i].2 == f && starts[i].3 == m)
+                    .take(2),
+            );
+        }
+    }
+    chosen
+}
+
+/// The note of where the winning fit started: from how many of the starts,
+/// the pre-fit or fitted values, on which measure, in which form.
+fn fitted_from_note(
+    (chosen, starts): (usize, usize),
+    start: &AddedStart,
+    (measures, forms): (usize, usize),
+    m: &Model,
+    effect: &str,
+) -> String {
+    format!(
+        "fitted from {chosen} of {starts} starts; the best started from the {} values{}{}",
+        if start.1 {
             "pre-fit (datasheet)"
         } else {
             "fitted"
         },
-        match (measures.len(), starts[i].3) {
+        match (measures, start.3) {
             (1, _) => "",
             (_, true) => ", fitted on the stick-slip restarts",
             (_, false) => ", fitted on the standard restarts",
         },
-        match forms.len() {
+        match forms {
             1 => String::new(),
             _ => format!(
                 ", in the `{}` form",
@@ -390,12 +443,7 @@ pub fn fit_added_effect_in(
                     .unwrap_or("default")
             ),
         }
-    ));
-    for p in r.params.iter_mut() {
-        p.start = in_form[starts[i].2].param(&p.path)?;
-    }
-    super::bounds::note_bounds_standard(&m, sub, runs, &mut r)?;
-    Ok((m, r))
+    )
 }
 
 /// A stiction fitted on the standard restarts that won: its breakaway

@@ -5,9 +5,7 @@
 
 use std::path::PathBuf;
 
-use fmscope_analysis::checking::diagnose::{
-    DiagnoseOptions, Diagnosis, Iterated, diagnose, diagnose_iterate,
-};
+use fmscope_analysis::checking::diagnose::{Diagnosis, Iterated, diagnose, diagnose_iterate};
 use fmscope_analysis::checking::fit::{FitOptions, RunData};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -96,41 +94,19 @@ pub use fmscope_glue::split_runs;
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.sink.probe()?;
     let model = a.model.load()?;
-    if !(a.min_reduction_pct > 0.0 && a.min_reduction_pct < 100.0) {
-        anyhow::bail!(
-            "--min-reduction-pct {}: expected a value in (0, 100)",
-            a.min_reduction_pct
-        );
-    }
-    if !(a.min_margin_pct >= 0.0 && a.min_margin_pct < 100.0) {
-        anyhow::bail!(
-            "--min-margin-pct {}: expected a value in [0, 100)",
-            a.min_margin_pct
-        );
-    }
-    if !(a.max_adequate_error > 0.0 && a.max_adequate_error < 1.0) {
-        anyhow::bail!(
-            "--max-adequate-error {}: expected a share of the output's spread in (0, 1)",
-            a.max_adequate_error
-        );
-    }
+    let opts = fmscope_glue::diagnose_options(&fmscope_glue::Thresholds {
+        min_reduction_pct: a.min_reduction_pct,
+        min_margin_pct: a.min_margin_pct,
+        max_adequate_error: a.max_adequate_error,
+        max_iterations: a.max_iterations,
+        keep_every_run: a.keep_every_run,
+    })?;
     let runs = read_runs(&a.logs, a.axis.as_deref())?;
     let (fit_runs, held, how) = if a.held_out.is_empty() {
         split_runs(runs, &model.fit.fitted_on)
     } else {
         let held = read_runs(&a.held_out, a.axis.as_deref())?;
         (runs, held, "held-out logs given with --held-out".into())
-    };
-    let opts = DiagnoseOptions {
-        min_reduction: a.min_reduction_pct / 100.0,
-        min_margin_pct: a.min_margin_pct,
-        max_adequate_error: a.max_adequate_error,
-        fit: FitOptions {
-            max_iterations: a.max_iterations,
-            ..FitOptions::default()
-        },
-        leave_out_dominant: !a.keep_every_run,
-        ..DiagnoseOptions::default()
     };
     let only: Vec<&str> = a.candidates.iter().map(String::as_str).collect();
     let bar = ProgressBar::new(if only.is_empty() {

@@ -37,7 +37,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("plant/src/model.rs", "validate", 247),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
-    ("analysis/src/checking/added.rs", "fit_added_effect_in", 169),
     ("ingest/src/parquet_fast.rs", "read", 204),
     ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
