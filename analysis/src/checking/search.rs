@@ -1,6 +1,8 @@
 //! The stiction searches: starts, grids and polish rounds for the
 //! stick-slip levels, and the scan that costs many points side by side.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use fmscope_plant::Model;
 
 use super::catalogue::effect_faint_values;
@@ -301,116 +303,20 @@ pub fn scan_least(
     first: Option<usize>,
 ) -> Option<(usize, f64)> {
     use rayon::prelude::*;
-    use std::sync::atomic::{AtomicU64, Ordering};
     let usable = usable_runs(sub, runs);
     let mut shortest_first: Vec<usize> = (0..usable.len()).collect();
     shortest_first.sort_by_key(|&i| usable[i].t.len());
-    // Costs are ≥ 0, whose bit patterns order as their values.
-    let bound = AtomicU64::new(incumbent.max(0.0).to_bits());
     let Ok(rates) = measured_rates(sub, &usable) else {
         return None;
     };
-    let over = |sq: f64| 0.5 * sq > f64::from_bits(bound.load(Ordering::Relaxed)) * (1.0 + 1e-9);
-    // One run's squared residual of `m` (its residual in `r`), `None` when
-    // the point is dropped in it; `partial`: the runs' before.
-    let run_sq_of = |m: &Model, i: usize, partial: f64, r: &mut Vec<f64>| -> Option<f64> {
-        let run = usable[i];
-        if sub == Subsystem::Valve {
-            let mut t = ValveTally::new(run, partial, &over)?;
-            let stopped =
-                valve_prediction_while(m, run, rates[i].as_deref()?, shooting, &mut |k, yh| {
-                    t.keep(k, yh)
-                })
-                .ok()?
-                .is_none();
-            *r = t.r;
-            (!stopped && t.finite).then_some(t.run_sq)
-        } else {
-            let mut run_sq = 0.0;
-            for p in predict_restarted_at(m, sub, run, rates[i].as_deref(), shooting).ok()? {
-                r.extend(normalised_residual(&p));
-            }
-            for v in r.iter() {
-                if !v.is_finite() {
-                    return None;
-                }
-                run_sq += v * v;
-            }
-            Some(run_sq)
-        }
-    };
-    // `cost` of the runs' residuals in their order, without joining them
-    // first; the bound lowered to it.
-    let costed_in_full = |residuals: &[Vec<f64>]| -> f64 {
-        let c = 0.5 * residuals.iter().flatten().map(|v| v * v).sum::<f64>();
-        bound.fetch_min(c.to_bits(), Ordering::Relaxed);
-        c
-    };
-    let cost_of = |m: &Option<Model>| -> Option<f64> {
-        let m = m.as_ref()?;
-        let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); usable.len()];
-        let mut partial = 0.0;
-        for &i in &shortest_first {
-            partial += run_sq_of(m, i, partial, &mut residuals[i])?;
-            if over(partial) {
-                return None;
-            }
-        }
-        Some(costed_in_full(&residuals))
-    };
-    // Two points of the valve: each run simulated for both side by side
-    // ([`valve_prediction_pair_while`]) while neither is dropped, each
-    // point's cost what `cost_of` gives it.
-    let cost_two = |a: &Option<Model>, b: &Option<Model>| -> [Option<f64>; 2] {
-        let (Some(ma), Some(mb), Subsystem::Valve) = (a, b, sub) else {
-            return [cost_of(a), cost_of(b)];
-        };
-        let mut residuals: [Vec<Vec<f64>>; 2] =
-            std::array::from_fn(|_| vec![Vec::new(); usable.len()]);
-        let mut partial = [0.0; 2];
-        let mut alive = [true; 2];
-        for &i in &shortest_first {
-            let sq: [Option<f64>; 2] = match alive {
-                [true, true] => {
-                    let run = usable[i];
-                    let (Some(rate), Some(mut ta), Some(mut tb)) = (
-                        rates[i].as_deref(),
-                        ValveTally::new(run, partial[0], &over),
-                        ValveTally::new(run, partial[1], &over),
-                    ) else {
-                        return [None, None];
-                    };
-                    let ends = valve_prediction_pair_while(
-                        [ma, mb],
-                        run,
-                        rate,
-                        shooting,
-                        [&mut |k, yh| ta.keep(k, yh), &mut |k, yh| tb.keep(k, yh)],
-                    );
-                    let mut sq = [None; 2];
-                    for (l, (end, t)) in ends.into_iter().zip([ta, tb]).enumerate() {
-                        if matches!(end, Ok(Some(_))) && t.finite {
-                            sq[l] = Some(t.run_sq);
-                            residuals[l][i] = t.r;
-                        }
-                    }
-                    sq
-                }
-                [true, false] => [run_sq_of(ma, i, partial[0], &mut residuals[0][i]), None],
-                [false, true] => [None, run_sq_of(mb, i, partial[1], &mut residuals[1][i])],
-                [false, false] => break,
-            };
-            for l in 0..2 {
-                match sq[l] {
-                    Some(v) if alive[l] => {
-                        partial[l] += v;
-                        alive[l] = !over(partial[l]);
-                    }
-                    _ => alive[l] = false,
-                }
-            }
-        }
-        [0, 1].map(|l| alive[l].then(|| costed_in_full(&residuals[l])))
+    let scan = Scan {
+        sub,
+        shooting,
+        usable,
+        shortest_first,
+        rates,
+        // Costs are ≥ 0, whose bit patterns order as their values.
+        bound: AtomicU64::new(incumbent.max(0.0).to_bits()),
     };
     // The order of costing decides only how soon points are dropped, never
     // which is least. In the grid's own order a cost that falls towards its
@@ -427,17 +333,20 @@ pub fn scan_least(
             .with_max_len(1)
             .flat_map_iter(|pair| match *pair {
                 [a, b] => {
-                    let [ca, cb] = cost_two(&points[a], &points[b]);
+                    let [ca, cb] = scan.cost_two(&points[a], &points[b]);
                     vec![(a, ca), (b, cb)]
                 }
-                _ => pair.iter().map(|&i| (i, cost_of(&points[i]))).collect(),
+                _ => pair
+                    .iter()
+                    .map(|&i| (i, scan.cost_of(&points[i])))
+                    .collect(),
             })
             .collect()
     };
     let mut costs: Vec<Option<f64>> = vec![None; points.len()];
     let first = first.filter(|&f| f < points.len());
     if let Some(f) = first {
-        costs[f] = cost_of(&points[f]);
+        costs[f] = scan.cost_of(&points[f]);
     }
     let (coarse, mut rest): (Vec<usize>, Vec<usize>) = (0..points.len())
         .filter(|&i| Some(i) != first)
@@ -462,4 +371,136 @@ pub fn scan_least(
         }
     }
     best
+}
+
+/// What [`scan_least`] costs its points with: the usable runs (simulated
+/// shortest first), their measured rates filtered once, and the least cost
+/// found so far, shared by the points costed side by side.
+struct Scan<'a> {
+    sub: Subsystem,
+    shooting: Shooting,
+    usable: Vec<&'a RunData>,
+    shortest_first: Vec<usize>,
+    rates: Vec<Option<Vec<f64>>>,
+    bound: AtomicU64,
+}
+
+impl Scan<'_> {
+    /// Whether a partial sum of squares already exceeds the least cost.
+    fn over(&self, sq: f64) -> bool {
+        0.5 * sq > f64::from_bits(self.bound.load(Ordering::Relaxed)) * (1.0 + 1e-9)
+    }
+
+    /// One run's squared residual of `m` (its residual in `r`), `None` when
+    /// the point is dropped in it; `partial`: the runs' before.
+    fn run_sq_of(&self, m: &Model, i: usize, partial: f64, r: &mut Vec<f64>) -> Option<f64> {
+        let run = self.usable[i];
+        if self.sub == Subsystem::Valve {
+            let over = |sq: f64| self.over(sq);
+            let mut t = ValveTally::new(run, partial, &over)?;
+            let rate = self.rates[i].as_deref()?;
+            let stopped =
+                valve_prediction_while(m, run, rate, self.shooting, &mut |k, yh| t.keep(k, yh))
+                    .ok()?
+                    .is_none();
+            *r = t.r;
+            (!stopped && t.finite).then_some(t.run_sq)
+        } else {
+            let mut run_sq = 0.0;
+            let rate = self.rates[i].as_deref();
+            for p in predict_restarted_at(m, self.sub, run, rate, self.shooting).ok()? {
+                r.extend(normalised_residual(&p));
+            }
+            for v in r.iter() {
+                if !v.is_finite() {
+                    return None;
+                }
+                run_sq += v * v;
+            }
+            Some(run_sq)
+        }
+    }
+
+    /// `cost` of the runs' residuals in their order, without joining them
+    /// first; the bound lowered to it.
+    fn costed_in_full(&self, residuals: &[Vec<f64>]) -> f64 {
+        let c = 0.5 * residuals.iter().flatten().map(|v| v * v).sum::<f64>();
+        self.bound.fetch_min(c.to_bits(), Ordering::Relaxed);
+        c
+    }
+
+    fn cost_of(&self, m: &Option<Model>) -> Option<f64> {
+        let m = m.as_ref()?;
+        let mut residuals: Vec<Vec<f64>> = vec![Vec::new(); self.usable.len()];
+        let mut partial = 0.0;
+        for &i in &self.shortest_first {
+            partial += self.run_sq_of(m, i, partial, &mut residuals[i])?;
+            if self.over(partial) {
+                return None;
+            }
+        }
+        Some(self.costed_in_full(&residuals))
+    }
+
+    /// Two points of the valve: each run simulated for both side by side
+    /// ([`valve_prediction_pair_while`]) while neither is dropped, each
+    /// point's cost what `cost_of` gives it.
+    fn cost_two(&self, a: &Option<Model>, b: &Option<Model>) -> [Option<f64>; 2] {
+        let (Some(ma), Some(mb), Subsystem::Valve) = (a, b, self.sub) else {
+            return [self.cost_of(a), self.cost_of(b)];
+        };
+        let over = |sq: f64| self.over(sq);
+        let mut residuals: [Vec<Vec<f64>>; 2] =
+            std::array::from_fn(|_| vec![Vec::new(); self.usable.len()]);
+        let mut partial = [0.0; 2];
+        let mut alive = [true; 2];
+        for &i in &self.shortest_first {
+            let sq: [Option<f64>; 2] = match alive {
+                [true, true] => {
+                    let run = self.usable[i];
+                    let (Some(rate), Some(mut ta), Some(mut tb)) = (
+                        self.rates[i].as_deref(),
+                        ValveTally::new(run, partial[0], &over),
+                        ValveTally::new(run, partial[1], &over),
+                    ) else {
+                        return [None, None];
+                    };
+                    let ends = valve_prediction_pair_while(
+                        [ma, mb],
+                        run,
+                        rate,
+                        self.shooting,
+                        [&mut |k, yh| ta.keep(k, yh), &mut |k, yh| tb.keep(k, yh)],
+                    );
+                    let mut sq = [None; 2];
+                    for (l, (end, t)) in ends.into_iter().zip([ta, tb]).enumerate() {
+                        if matches!(end, Ok(Some(_))) && t.finite {
+                            sq[l] = Some(t.run_sq);
+                            residuals[l][i] = t.r;
+                        }
+                    }
+                    sq
+                }
+                [true, false] => [
+                    self.run_sq_of(ma, i, partial[0], &mut residuals[0][i]),
+                    None,
+                ],
+                [false, true] => [
+                    None,
+                    self.run_sq_of(mb, i, partial[1], &mut residuals[1][i]),
+                ],
+                [false, false] => break,
+            };
+            for l in 0..2 {
+                match sq[l] {
+                    Some(v) if alive[l] => {
+                        partial[l] += v;
+                        alive[l] = !self.over(partial[l]);
+                    }
+                    _ => alive[l] = false,
+                }
+            }
+        }
+        [0, 1].map(|l| alive[l].then(|| self.costed_in_full(&residuals[l])))
+    }
 }

@@ -47,7 +47,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ),
     ("analysis/src/measures/report.rs", "fmt", 174),
     ("service/src/page.rs", "render", 171),
-    ("analysis/src/checking/search.rs", "scan_least", 171),
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
     ("service/src/api/runs.rs", "upload", 166),
