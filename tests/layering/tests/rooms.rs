@@ -29,11 +29,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 /// Functions over the limit today: file, name, lines.
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
-    (
-        "analysis/src/checking/compensator.rs",
-        "fit_compensator",
-        352,
-    ),
     ("plant/src/model.rs", "validate", 247),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
