@@ -105,9 +105,8 @@ pub const VALVE_REGIMES: [&str; 4] = [
 pub const LOAD_REGIMES: [&str; 3] = [VELOCITY_REVERSAL, LOW_SPEED, HIGH_SPEED];
 
 /// Which regimes label a residual: each subsystem's failures are located in
-/// its own terms (issue 10: with a sticking valve the measured velocity
-/// reverses most of the time, so velocity regimes tell nothing about the
-/// valve).
+/// its own terms (with a sticking valve the measured velocity reverses
+/// most of the time, so velocity regimes tell nothing about the valve).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RegimeSet {
