@@ -21,7 +21,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
     ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
     ("plant/src/subsystem.rs", 894),
-    ("python/src/lib.rs", 886),
     ("ingest/src/live.rs", 878),
     ("ingest/src/csv.rs", 814),
 ];
@@ -56,7 +55,7 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("plant/src/sim.rs", "from_model", 133),
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
-    ("python/src/lib.rs", "diagnose_", 121),
+    ("python/src/checking.rs", "diagnose_", 121),
     ("cli/src/commands/trend.rs", "render", 117),
     ("cli/src/commands/trend.rs", "run", 111),
     ("viewer/src/trend.rs", "record", 107),
