@@ -445,9 +445,10 @@ pub(crate) fn compensator_output(
     };
     let ps = model.actuator.supply_pressure_bar;
     let n = e.len();
-    let pd = match pressure_law(&model.controller.structure, &e, cv, vel) {
-        Some(_) if outer_open => Some(run.need("dp_demand")?.to_vec()),
-        law => law,
+    let pd = if outer_open && model.controller.structure.has_pressure_loop() {
+        Some(run.need("dp_demand")?.to_vec())
+    } else {
+        pressure_law(&model.controller.structure, &e, cv, vel)
     };
     let drive = match (model.controller.structure, &pd) {
         (
