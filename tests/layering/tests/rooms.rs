@@ -1,6 +1,7 @@
 //! The rooms stay small: no source file over 800 lines and no function over
-//! 100 lines outside tests (a file's `#[cfg(test)] mod` at its end, and the
-//! `tests/`, `benches/` and `examples/` folders, are tests). The rooms that
+//! 100 lines outside tests (a file's `#[cfg(test)] mod` at its end, a
+//! module's `tests.rs` beside it, and the `tests/`, `benches/` and
+//! `examples/` folders, are tests). The rooms that
 //! are still too big are listed with their size today: each may shrink,
 //! none may grow, a new one fails, and an entry whose room has come within
 //! the limit fails until it is struck off, so the list only gets shorter.
@@ -20,7 +21,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
     ("plant/src/model.rs", 1253),
     ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
-    ("plant/src/subsystem.rs", 894),
     ("ingest/src/live.rs", 878),
     ("ingest/src/csv.rs", 814),
 ];
@@ -49,7 +49,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("viewer/src/bode.rs", "record", 153),
     ("cli/src/commands/demo.rs", "story", 151),
     ("viewer/src/measures.rs", "markdown", 149),
-    ("plant/src/subsystem.rs", "simulate_load", 144),
     ("ingest/src/mcap/records.rs", "walk_records_with", 138),
     ("analysis/src/measures/sine.rs", "fit_sines", 136),
     ("plant/src/sim.rs", "from_model", 133),
@@ -98,7 +97,7 @@ fn sources(dir: &Path, rel: &str, out: &mut Vec<(String, String)>) {
             if !name.starts_with('.') && !SKIP.contains(&name.as_str()) {
                 sources(&path, &rel, out);
             }
-        } else if name.ends_with(".rs") {
+        } else if name.ends_with(".rs") && name != "tests.rs" {
             let text = std::fs::read_to_string(&path)
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             out.push((rel, text));
