@@ -143,6 +143,12 @@ fn val_loop_replays_the_logged_command_not_the_models_limiter() {
     // The same model on the same logged command: equal to rounding.
     let same = rms_diff(&pos(&other, &logged), &pos(&truth, &logged), 0);
     assert!(same < 1e-9, "{same} deg");
+    // Its input (what the residual's correlation is taken against) is
+    // the command it was replayed from, not the demand, which the
+    // table's limiter shaped into that command.
+    let input = &predict(&truth, Subsystem::Loop, &logged).unwrap()[0].input;
+    assert_eq!(input, &logged.signals["command_pos"]);
+    assert_ne!(input, &logged.signals["demand_pos"]);
     let mut demand_only = logged.clone();
     for c in ["command_pos", "command_vel", "command_acc"] {
         demand_only.signals.remove(c);

@@ -197,6 +197,9 @@ fn predict_loop(model: &Model, run: &RunData, fs: f64) -> Result<Vec<Prediction>
             acc_deg_s2: run.get("demand_acc").map(<[f64]>::to_vec),
         },
     };
+    // The loop's input is what it is replayed from: the residual's
+    // correlation with it is the loop's, not the limiter's.
+    let input = replay.pos_deg.clone();
     let span = run.t[run.t.len() - 1] - run.t[0];
     m.controller.rate_hz = fs.round();
     // The prediction is the expected output: no sensor noise (the
@@ -228,14 +231,14 @@ fn predict_loop(model: &Model, run: &RunData, fs: f64) -> Result<Vec<Prediction>
         signal: "pos",
         measured: run.need("pos")?.to_vec(),
         predicted: take("pos"),
-        input: demand.to_vec(),
+        input: input.clone(),
     }];
     if let Some(dp) = run.get("dp") {
         out.push(Prediction {
             signal: "dp",
             measured: dp.to_vec(),
             predicted: take("dp"),
-            input: demand.to_vec(),
+            input,
         });
     }
     Ok(out)
