@@ -31,6 +31,12 @@
 //! same, so the sensors draw the same noise): the difference in tracking
 //! error between the two runs is the coupling's.
 //!
+//! **Each axis its own noise.** The plant's noise stream mixes the model's
+//! seed with the test's label, so three axes from one model file running
+//! one test would read the same sensor noise, correlated across the
+//! gimbal as no three encoders are. Both runs therefore give each axis its
+//! model's seed mixed with the axis's name ([`axis_noise_seed`]).
+//!
 //! WARNING: the frames are rigid and frictionless in MuJoCo (viscous
 //! damping only): an axis model with `load_friction`, `structural_resonance`,
 //! `friction_asymmetry` or a load offset is refused, not approximated; the
@@ -357,6 +363,28 @@ fn options(d: &AxisDemand, duration_s: Option<f64>) -> RunOptions {
     }
 }
 
+/// The noise seed axis `axis` of a gimbal runs with: its model's `seed`
+/// mixed with the axis's name (FNV-1a), so that the three axes draw
+/// independent sensor noise whatever seeds their model files give (the
+/// same seed included), and every run of one gimbal file draws the same.
+pub fn axis_noise_seed(seed: u64, axis: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in axis.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    seed ^ h
+}
+
+/// `models` with each axis's noise seed its own ([`axis_noise_seed`]).
+fn with_own_noise(models: &[Model; 3]) -> [Model; 3] {
+    std::array::from_fn(|i| {
+        let mut m = models[i].clone();
+        m.sensors.seed = axis_noise_seed(m.sensors.seed, AXES[i].0);
+        m
+    })
+}
+
 /// Each axis alone, as the one-axis plant with its own integrator: the
 /// run without the coupling.
 pub fn simulate_uncoupled(
@@ -364,6 +392,7 @@ pub fn simulate_uncoupled(
     demands: &[AxisDemand; 3],
     duration_s: Option<f64>,
 ) -> Result<[Trace; 3], EngineError> {
+    let models = &with_own_noise(models);
     let mut out = Vec::with_capacity(3);
     for (m, d) in models.iter().zip(demands) {
         out.push(Simulation::new(m, &d.test, options(d, duration_s))?.run()?);
@@ -383,6 +412,7 @@ pub fn simulate(
     demands: &[AxisDemand; 3],
     duration_s: Option<f64>,
 ) -> Result<GimbalRun, GimbalError> {
+    let models = &with_own_noise(models);
     for (i, m) in models.iter().enumerate() {
         check_axis_model(AXES[i].0, m)?;
         if m.controller.rate_hz != models[0].controller.rate_hz {

@@ -3,7 +3,8 @@
 
 use fmscope_mujoco::gimbal::{Frame, Gimbal, GimbalDynamics};
 use fmscope_mujoco::gimbal_loop::{
-    AxisDemand, GimbalError, GimbalFile, simulate, simulate_uncoupled, sized_axis_model, summarise,
+    AxisDemand, GimbalError, GimbalFile, axis_noise_seed, simulate, simulate_uncoupled,
+    sized_axis_model, summarise,
 };
 use fmscope_plant::{Model, Procedure, SampledDemand};
 
@@ -99,6 +100,53 @@ fn inv_gimbal_loop_one_axis_moving_leaves_the_others_at_their_noise_floor() {
     }
 }
 
+/// Three axes of one model file holding zero: each axis's encoder noise
+/// (`pos − true_pos`) is its own. With one stream for all three (the
+/// plant mixes only the seed and the test's label) the noise of any two
+/// axes would correlate by 1; independent over 2001 samples its
+/// correlation has a standard error of about 0.022, so |r| < 0.15 is
+/// over six of them. The coupled run and its uncoupled twin still draw
+/// the same noise, axis by axis (the same stream, its quantisation apart:
+/// correlated above 0.9).
+#[test]
+fn inv_gimbal_loop_each_axis_draws_its_own_noise() {
+    let g = gimbal();
+    let m = models(&g);
+    let d = 0.5;
+    let demands = [
+        AxisDemand::hold(d),
+        AxisDemand::hold(d),
+        AxisDemand::hold(d),
+    ];
+    let run = simulate(&g, &m, &demands, Some(d)).unwrap();
+    let alone = simulate_uncoupled(&m, &demands, Some(d)).unwrap();
+    let noise = |t: &fmscope_plant::Trace| -> Vec<f64> {
+        let (pos, truth) = (t.column("pos").unwrap(), t.column("true_pos").unwrap());
+        pos.iter().zip(truth).map(|(p, q)| p - q).collect()
+    };
+    let n: Vec<Vec<f64>> = run.traces.iter().map(noise).collect();
+    let corr = |a: &[f64], b: &[f64]| {
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let (ma, mb) = (mean(a), mean(b));
+        let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+        for (x, y) in a.iter().zip(b) {
+            sab += (x - ma) * (y - mb);
+            saa += (x - ma).powi(2);
+            sbb += (y - mb).powi(2);
+        }
+        sab / (saa * sbb).sqrt()
+    };
+    assert_eq!(n[0].len(), 2001);
+    for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+        let r = corr(&n[i], &n[j]);
+        assert!(r.abs() < 0.15, "axes {i} and {j}: noise correlation {r}");
+    }
+    for i in 0..3 {
+        let r = corr(&noise(&alone[i]), &n[i]);
+        assert!(r > 0.9, "axis {i}: the twin's noise correlates by {r}");
+    }
+}
+
 /// The outer axis spinning at Ω and the inner (Ix = 1.5 kg·m²) at ω while
 /// the middle holds zero: the gimbal test's gyroscopic torque Ix·ω·Ω on the
 /// middle axis, constant once both spin (Ω = 150°/s, ω = 300°/s: 20.6
@@ -123,6 +171,8 @@ fn val_gimbal_loop_gyroscopic_torque_moves_the_middle_axis_as_an_offset_would() 
     let gyro = 1.5 * w * deg * big_w * deg;
     let mut off = m[1].clone();
     off.load.offset_n_m = gyro;
+    // The middle axis's own noise, as the gimbal gives it.
+    off.sensors.seed = axis_noise_seed(off.sensors.seed, "middle");
     let [_, hold, _] = &demands;
     let twin = fmscope_plant::Simulation::new(
         &off,
