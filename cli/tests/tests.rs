@@ -222,6 +222,48 @@ mod commands {
         assert!(err.contains("--timestep"), "{err}");
     }
 
+    /// `fmscope mjcf --gimbal G.toml` writes the gimbal file's three
+    /// nested hinges with a motor each (MuJoCo compiles it:
+    /// mujoco/tests/it/gimbal_loop.rs); a one-axis option beside it is
+    /// refused by name, and a gimbal file that is no rigid body by its
+    /// field.
+    #[cfg(feature = "mujoco")]
+    #[test]
+    fn mjcf_gimbal_writes_the_three_frames_with_their_motors() {
+        let g = concat!(env!("CARGO_MANIFEST_DIR"), "/../mujoco/data/gimbal.toml");
+        let (code, out, err) = fmscope(&["mjcf", "--gimbal", g]);
+        assert_eq!(code, 0, "{err}");
+        for axis in ["outer", "middle", "inner"] {
+            assert!(
+                out.contains(&format!(r#"<joint name="{axis}" type="hinge""#)),
+                "{out}"
+            );
+            assert!(
+                out.contains(&format!(r#"<motor name="{axis}" joint="{axis}""#)),
+                "{out}"
+            );
+        }
+        assert_eq!(out.matches("ctrlrange=").count(), 3, "{out}");
+        let (code, _, err) = fmscope(&["mjcf", "--gimbal", g, "--effect", "load_friction"]);
+        assert_ne!(code, 0);
+        assert!(
+            err.contains("--effect") && err.contains("--gimbal"),
+            "{err}"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(
+            &bad,
+            std::fs::read_to_string(g)
+                .unwrap()
+                .replace("[1.5, 3.0, 3.0]", "[1.5, 3.0, 9.0]"),
+        )
+        .unwrap();
+        let (code, _, err) = fmscope(&["mjcf", "--gimbal", bad.to_str().unwrap()]);
+        assert_ne!(code, 0);
+        assert!(err.contains("inner") && err.contains("triangle"), "{err}");
+    }
+
     /// `simulate --mujoco` in a build with MuJoCo (`--features mujoco`):
     /// the load stepped by MuJoCo, named in the log's metadata, and a 1°
     /// step that tracks as the plant's own run (within 1 % of the step:

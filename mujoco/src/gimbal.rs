@@ -56,6 +56,29 @@ impl Gimbal {
     /// [`Gimbal::mjcf`] with viscous damping on each hinge [N·m·s/rad],
     /// outermost first (the axes' `load.viscous_n_m_s_per_rad`).
     pub fn mjcf_with_damping(&self, damping_n_m_s_per_rad: [f64; 3]) -> String {
+        self.mjcf_document(damping_n_m_s_per_rad, None)
+    }
+
+    /// The gimbal as a file to open on its own (`fmscope mjcf --gimbal`):
+    /// [`Gimbal::mjcf_with_damping`] with a torque motor on each hinge
+    /// (gear 1, named as its axis) whose control is limited to
+    /// ±`torque_limit_n_m` (the axis's stall torque, outermost first), so
+    /// that a user driving it in MuJoCo cannot ask more of an axis than its
+    /// actuator gives. The closed loop applies the torques directly
+    /// (`qfrc_applied`) and has no motors.
+    pub fn mjcf_with_motors(
+        &self,
+        damping_n_m_s_per_rad: [f64; 3],
+        torque_limit_n_m: [f64; 3],
+    ) -> String {
+        self.mjcf_document(damping_n_m_s_per_rad, Some(torque_limit_n_m))
+    }
+
+    fn mjcf_document(
+        &self,
+        damping_n_m_s_per_rad: [f64; 3],
+        torque_limit_n_m: Option<[f64; 3]>,
+    ) -> String {
         let mut x = String::new();
         let _ = writeln!(x, r#"<mujoco model="fmscope three-axis gimbal">"#);
         let _ = writeln!(
@@ -97,6 +120,17 @@ impl Gimbal {
             let _ = writeln!(x, "{}</body>", "  ".repeat(depth + 2));
         }
         let _ = writeln!(x, "  </worldbody>");
+        if let Some(limits) = torque_limit_n_m {
+            let _ = writeln!(x, "  <actuator>");
+            for ((name, _), t) in AXES.iter().zip(limits) {
+                let _ = writeln!(
+                    x,
+                    r#"    <motor name="{name}" joint="{name}" gear="1" ctrllimited="true" ctrlrange="{} {t}"/>"#,
+                    -t
+                );
+            }
+            let _ = writeln!(x, "  </actuator>");
+        }
         let _ = writeln!(x, "</mujoco>");
         x
     }

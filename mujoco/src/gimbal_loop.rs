@@ -221,6 +221,21 @@ impl GimbalFile {
     }
 }
 
+impl GimbalFile {
+    /// The gimbal of this file as MJCF to open on its own
+    /// ([`Gimbal::mjcf_with_motors`]): each hinge damped by its axis
+    /// model's viscous friction, each motor limited to its actuator's
+    /// stall torque `Dm·Ps` (displacement times supply pressure).
+    pub fn mjcf(&self, models: &[Model; 3]) -> String {
+        let damping = std::array::from_fn(|i| models[i].load.viscous_n_m_s_per_rad);
+        let stall = std::array::from_fn(|i| {
+            let a = &models[i].actuator;
+            a.dm_m3_per_rad * a.supply_pressure_bar * 1e5
+        });
+        self.gimbal().mjcf_with_motors(damping, stall)
+    }
+}
+
 /// `base` resized to a load of inertia `inertia_kg_m2` with the same
 /// dynamics in degrees, bar and volts: actuator displacement, oil volume,
 /// valve flow and leakage and the viscous friction all scale with the

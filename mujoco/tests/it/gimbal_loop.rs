@@ -206,6 +206,48 @@ fn val_gimbal_loop_gyroscopic_torque_moves_the_middle_axis_as_an_offset_would() 
     );
 }
 
+/// The committed gimbal file as `fmscope mjcf --gimbal` writes it:
+/// MuJoCo compiles it to the three nested hinges, each damped by its
+/// axis's viscous friction and driven by a motor of gear 1 whose control
+/// is limited to the axis's stall torque Dm·Ps, read back as the doubles
+/// written.
+#[test]
+fn val_gimbal_file_mjcf_compiles_with_motors_limited_to_the_stall_torque() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/data");
+    let text = std::fs::read_to_string(format!("{dir}/gimbal.toml")).unwrap();
+    let spec = GimbalFile::from_toml(&text).unwrap();
+    let models = spec
+        .axis_models(std::path::Path::new(dir), |p| {
+            std::fs::read_to_string(p).map_err(|e| e.to_string())
+        })
+        .unwrap();
+    let xml = spec.mjcf(&models);
+    let m = mujoco_rs::prelude::MjModel::from_xml_string(&xml).unwrap();
+    let f = m.ffi();
+    assert_eq!((f.nbody, f.njnt, f.nv, f.nu), (4, 3, 3, 3));
+    for (i, am) in models.iter().enumerate() {
+        let stall = am.actuator.dm_m3_per_rad * am.actuator.supply_pressure_bar * 1e5;
+        assert!(stall > 0.0);
+        assert_eq!(m.actuator_ctrlrange()[i], [-stall, stall], "axis {i}");
+        assert_eq!(m.actuator_gear()[i][0], 1.0, "axis {i}");
+        assert_eq!(
+            m.actuator_trnid()[i][0],
+            i as i32,
+            "axis {i}: its own hinge"
+        );
+        assert_eq!(
+            m.dof_damping()[i],
+            am.load.viscous_n_m_s_per_rad,
+            "axis {i}"
+        );
+    }
+    // The closed loop's own document applies the torques and has no motors.
+    let bare =
+        mujoco_rs::prelude::MjModel::from_xml_string(&spec.gimbal().mjcf_with_damping([0.0; 3]))
+            .unwrap();
+    assert_eq!(bare.ffi().nu, 0);
+}
+
 /// A gimbal file that is not a rigid body, or an axis model with a load
 /// effect the frames do not have, is refused with the field named.
 #[test]
