@@ -437,7 +437,7 @@ fn run_job(ctx: &Ctx, job: &Job, rep: &Reporter) -> anyhow::Result<Outcome> {
     match job.kind.as_str() {
         "fit" => fit_job(ctx, job, rep, &name, &model, &runs),
         "validate" => validate_job(ctx, rep, &model, &runs),
-        "diagnose" => diagnose_job(ctx, rep, &model, runs),
+        "diagnose" => diagnose_job(ctx, job, rep, &model, runs),
         k => anyhow::bail!("unknown job kind `{k}`: expected fit, validate or diagnose"),
     }
 }
@@ -536,13 +536,14 @@ fn validate_job(
 
 fn diagnose_job(
     ctx: &Ctx,
+    job: &Job,
     rep: &Reporter,
     model: &Model,
     runs: Vec<RunData>,
 ) -> anyhow::Result<Outcome> {
     let (fit_runs, held, how) = glue::split_runs(runs, &model.fit.fitted_on);
-    // As `fmscope diagnose` with its defaults.
-    let opts = glue::diagnose_options(&glue::Thresholds::default())?;
+    // As `fmscope diagnose` with the job's flags (checked when queued).
+    let opts = glue::diagnose_options(&job.options.clone().unwrap_or_default().thresholds())?;
     let total = fmscope_plant::EFFECT_NAMES
         .iter()
         .filter(|e| model.effect(e).is_none())
@@ -660,8 +661,16 @@ mod tests {
     #[test]
     fn inv_a_panicking_job_fails_by_name_and_its_worker_goes_on() {
         let b = bench(Limits::default(), Duration::from_secs(30));
-        let bad = b.ctx.catalog.insert_job("validate", b.model, &[]).unwrap();
-        let good = b.ctx.catalog.insert_job("validate", b.model, &[]).unwrap();
+        let bad = b
+            .ctx
+            .catalog
+            .insert_job("validate", b.model, &[], None)
+            .unwrap();
+        let good = b
+            .ctx
+            .catalog
+            .insert_job("validate", b.model, &[], None)
+            .unwrap();
         let run = |_: &Ctx, job: &Job, _: &Reporter| -> anyhow::Result<Outcome> {
             if job.id == bad {
                 panic!("boom in the analysis");
@@ -687,8 +696,16 @@ mod tests {
             .timeouts
             .insert("diagnose".into(), Duration::from_millis(200));
         let b = bench(limits, Duration::from_secs(30));
-        let slow = b.ctx.catalog.insert_job("diagnose", b.model, &[]).unwrap();
-        let next = b.ctx.catalog.insert_job("validate", b.model, &[]).unwrap();
+        let slow = b
+            .ctx
+            .catalog
+            .insert_job("diagnose", b.model, &[], None)
+            .unwrap();
+        let next = b
+            .ctx
+            .catalog
+            .insert_job("validate", b.model, &[], None)
+            .unwrap();
         let left = AtomicBool::new(false);
         let run = |_: &Ctx, job: &Job, rep: &Reporter| -> anyhow::Result<Outcome> {
             if job.id == slow {
@@ -717,8 +734,12 @@ mod tests {
         // A short lease: the heartbeat that finds the claim gone comes
         // every 0.1 s.
         let b = bench(Limits::default(), Duration::from_millis(300));
-        let long = b.ctx.catalog.insert_job("fit", b.model, &[]).unwrap();
-        let next = b.ctx.catalog.insert_job("validate", b.model, &[]).unwrap();
+        let long = b.ctx.catalog.insert_job("fit", b.model, &[], None).unwrap();
+        let next = b
+            .ctx
+            .catalog
+            .insert_job("validate", b.model, &[], None)
+            .unwrap();
         let left = AtomicBool::new(false);
         let run = |_: &Ctx, job: &Job, rep: &Reporter| -> anyhow::Result<Outcome> {
             if job.id == long {
@@ -751,7 +772,7 @@ mod tests {
     #[test]
     fn inv_a_shutdown_puts_the_running_job_back_in_the_queue() {
         let b = bench(Limits::default(), Duration::from_secs(30));
-        let long = b.ctx.catalog.insert_job("fit", b.model, &[]).unwrap();
+        let long = b.ctx.catalog.insert_job("fit", b.model, &[], None).unwrap();
         let left = AtomicBool::new(false);
         let run = |_: &Ctx, _: &Job, rep: &Reporter| until_stopped(rep, &left);
         let running = || b.ctx.catalog.job(long).unwrap().unwrap().status == "running";
@@ -769,7 +790,7 @@ mod tests {
             ..Limits::default()
         };
         let b = bench(limits, Duration::from_secs(30));
-        let id = b.ctx.catalog.insert_job("fit", b.model, &[]).unwrap();
+        let id = b.ctx.catalog.insert_job("fit", b.model, &[], None).unwrap();
         // Two attempts whose process died: claimed, then requeued at the
         // next start.
         for _ in 0..2 {

@@ -176,7 +176,17 @@ pub fn wait_job(s: &Server, a: &ureq::Agent, id: i64, within: Duration) -> Value
 }
 
 pub fn submit(s: &Server, a: &ureq::Agent, tok: &str, kind: &str, model: i64, runs: &[i64]) -> i64 {
-    let body = serde_json::json!({"kind": kind, "model": model, "runs": runs}).to_string();
+    submit_job(
+        s,
+        a,
+        tok,
+        &serde_json::json!({"kind": kind, "model": model, "runs": runs}),
+    )
+}
+
+/// [`submit`] of a whole job request (`options` and all).
+pub fn submit_job(s: &Server, a: &ureq::Agent, tok: &str, job: &Value) -> i64 {
+    let body = job.to_string();
     let (st, v) = post(a, &s.url("/api/v1/jobs"), Some(tok), body.as_bytes());
     assert_eq!(st, 202, "{v}");
     // The answer reads the job back after inserting it, and a worker
@@ -418,12 +428,27 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     assert!((j - 1.0).abs() < 0.03, "{j}");
 
     // Diagnose with the fitted model on all three: the third is held out.
-    let diag = submit(&s, &a, &w, "diagnose", fitted_id, &ids);
+    // With the CLI's flags as the job's options: a bar only the
+    // compensator's exact law meets (its error is 0), so on either side a
+    // subsystem is within it exactly when its error is at most 1e-9, where
+    // the default bar (0.05) would pass the others' few thousandths.
+    let options = serde_json::json!({"max_adequate_error": 1e-9, "min_margin_pct": 4.0});
+    let diag = submit_job(
+        &s,
+        &a,
+        &w,
+        &serde_json::json!({"kind": "diagnose", "model": fitted_id, "runs": ids, "options": options}),
+    );
     let dj = wait_job(&s, &a, diag, Duration::from_secs(900));
     assert_eq!(dj["status"], "done", "{dj}");
+    assert_eq!(dj["options"]["max_adequate_error"], 1e-9, "{dj}");
     let mut args = vec![
         "diagnose",
         "--json",
+        "--max-adequate-error",
+        "1e-9",
+        "--min-margin-pct",
+        "4",
         "--model",
         cli_fitted.to_str().unwrap(),
     ];
@@ -433,6 +458,19 @@ fn val_cli_serve_end_to_end_gives_the_cli_numbers() {
     let cli_d: Value = serde_json::from_str(&out).unwrap();
     let srv_d = &dj["result"];
     assert_eq!(srv_d["verdict"], cli_d["verdict"], "{srv_d}\n{cli_d}");
+    for d in [srv_d, &cli_d] {
+        let subs: Vec<&Value> = d["subsystems"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|x| x["error"].is_number())
+            .collect();
+        assert!(subs.iter().any(|x| x["within"] == false), "{d}");
+        for x in subs {
+            let within = x["error"].as_f64().unwrap() <= 1e-9;
+            assert_eq!(x["within"], within, "{x}");
+        }
+    }
     assert_eq!(srv_d["held_out_runs"].as_array().unwrap().len(), 1);
     assert_eq!(srv_d["held_out_runs"][0], format!("run{}", ids[2]));
     let effects = |d: &Value| -> Vec<String> {
@@ -642,6 +680,31 @@ fn inv_cli_serve_bad_input_is_refused_and_nothing_stored() {
             br#"{"kind":"fit","model":1,"runs":[1]}"#.to_vec(),
             404,
             "model 1",
+        ),
+        (
+            "a diagnosis threshold out of range",
+            "/api/v1/jobs".into(),
+            Some(w.as_str()),
+            br#"{"kind":"diagnose","model":1,"runs":[1],"options":{"min_reduction_pct":150}}"#
+                .to_vec(),
+            400,
+            "options.min_reduction_pct",
+        ),
+        (
+            "options for a job that takes none",
+            "/api/v1/jobs".into(),
+            Some(w.as_str()),
+            br#"{"kind":"fit","model":1,"runs":[1],"options":{"max_iterations":5}}"#.to_vec(),
+            400,
+            "only a diagnose job",
+        ),
+        (
+            "an option of no name",
+            "/api/v1/jobs".into(),
+            Some(w.as_str()),
+            br#"{"kind":"diagnose","model":1,"runs":[1],"options":{"bogus":1}}"#.to_vec(),
+            400,
+            "bogus",
         ),
     ];
     for (what, path, tok, body, want, says) in cases {

@@ -12,6 +12,44 @@ pub struct NewJob {
     /// Stored runs' ids. For a diagnosis, those the model was fitted on are
     /// fitted on and the others held out (as `fmscope diagnose`).
     pub runs: Vec<i64>,
+    /// A diagnosis's thresholds (diagnose jobs only; absent: the
+    /// defaults). A value out of range is refused by its field's name.
+    #[serde(default)]
+    pub options: Option<crate::catalog::JobOptions>,
+}
+
+/// `j`'s options checked as the diagnosis would take them: only a
+/// diagnose job has any, and each must be in its range. The refusal
+/// names the field (`options.min_reduction_pct`).
+fn check_options(j: &NewJob) -> Result<(), String> {
+    let Some(o) = &j.options else {
+        return Ok(());
+    };
+    if j.kind != "diagnose" {
+        return Err(format!(
+            "job `options`: only a diagnose job takes options, not a {} job",
+            j.kind
+        ));
+    }
+    fmscope_glue::diagnose_options(&o.thresholds())
+        .map(|_| ())
+        .map_err(|e| {
+            // The shared check names the CLI's flag (`--min-reduction-pct
+            // 150: ...`); the request's field is its snake_case twin.
+            let text = e.to_string();
+            match text.find("--") {
+                Some(i) => {
+                    let rest = &text[i + 2..];
+                    let end = rest.find(' ').unwrap_or(rest.len());
+                    format!(
+                        "job `options.{}`{}",
+                        rest[..end].replace('-', "_"),
+                        &rest[end..]
+                    )
+                }
+                None => format!("job `options`: {text}"),
+            }
+        })
 }
 
 /// Queue a fit, validation or diagnosis; poll `GET /api/v1/jobs/{id}`.
@@ -36,7 +74,7 @@ pub async fn create_job(
     let j: NewJob = serde_json::from_slice(&body).map_err(|e| {
         bad(
             StatusCode::BAD_REQUEST,
-            format!("job: {e} (expected {{\"kind\": \"fit\" | \"validate\" | \"diagnose\", \"model\": ID, \"runs\": [IDs]}})"),
+            format!("job: {e} (expected {{\"kind\": \"fit\" | \"validate\" | \"diagnose\", \"model\": ID, \"runs\": [IDs], \"options\": {{...}} (diagnose only)}})"),
         )
     })?;
     if !crate::jobs::KINDS.contains(&j.kind.as_str()) {
@@ -48,6 +86,7 @@ pub async fn create_job(
     if j.runs.is_empty() {
         return Err(bad(StatusCode::BAD_REQUEST, "job: `runs` is empty"));
     }
+    check_options(&j).map_err(|e| bad(StatusCode::BAD_REQUEST, e))?;
     let app2 = app.clone();
     let job = blocking(move || {
         if app2.catalog.model(j.model)?.is_none() {
@@ -58,7 +97,9 @@ pub async fn create_job(
                 return Err(not_found("run", r));
             }
         }
-        let id = app2.catalog.insert_job(&j.kind, j.model, &j.runs)?;
+        let id = app2
+            .catalog
+            .insert_job(&j.kind, j.model, &j.runs, j.options.as_ref())?;
         Ok(app2.catalog.job(id)?.expect("just queued"))
     })
     .await?;

@@ -24,7 +24,7 @@ pub mod sqlite;
 use std::path::Path;
 use std::time::Duration;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 pub use sqlite::SqliteCatalog;
@@ -169,6 +169,47 @@ pub struct Job {
     /// When the last attempt started.
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
+    /// What the job was asked to run with beyond the defaults (a
+    /// diagnosis's thresholds); absent: the defaults.
+    pub options: Option<JobOptions>,
+}
+
+/// A diagnose job's settings, each as `fmscope diagnose`'s flag of the
+/// same name; a field left out takes the flag's default.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JobOptions {
+    /// Least held-out error reduction for an effect to count [%], in
+    /// (0, 100); default 20.
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 100.0)]
+    pub min_reduction_pct: Option<f64>,
+    /// %-points the first counting effect must beat the next of its
+    /// subsystem by, in [0, 100); default 5.
+    #[schema(minimum = 0.0, exclusive_maximum = 100.0)]
+    pub min_margin_pct: Option<f64>,
+    /// Held-out error beyond the noise above which a subsystem fails,
+    /// in (0, 1]; default 0.05.
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub max_adequate_error: Option<f64>,
+    /// Iterations of each candidate's refit, at least 1; default 30.
+    #[schema(minimum = 1)]
+    pub max_iterations: Option<u32>,
+    /// Never leave a dominant fitting run out; default false.
+    pub keep_every_run: Option<bool>,
+}
+
+impl JobOptions {
+    /// The diagnosis's thresholds: the defaults where a field is absent.
+    pub fn thresholds(&self) -> fmscope_glue::Thresholds {
+        let d = fmscope_glue::Thresholds::default();
+        fmscope_glue::Thresholds {
+            min_reduction_pct: self.min_reduction_pct.unwrap_or(d.min_reduction_pct),
+            min_margin_pct: self.min_margin_pct.unwrap_or(d.min_margin_pct),
+            max_adequate_error: self.max_adequate_error.unwrap_or(d.max_adequate_error),
+            max_iterations: self.max_iterations.map_or(d.max_iterations, |n| n as usize),
+            keep_every_run: self.keep_every_run.unwrap_or(d.keep_every_run),
+        }
+    }
 }
 
 /// One attempt at a job: the worker that claimed it and the attempt
@@ -263,7 +304,13 @@ pub trait Catalog: Send + Sync {
 
     // ---- jobs
 
-    fn insert_job(&self, kind: &str, model: i64, runs: &[i64]) -> anyhow::Result<i64>;
+    fn insert_job(
+        &self,
+        kind: &str,
+        model: i64,
+        runs: &[i64],
+        options: Option<&JobOptions>,
+    ) -> anyhow::Result<i64>;
     fn job(&self, id: i64) -> anyhow::Result<Option<Job>>;
     fn jobs(&self) -> anyhow::Result<Vec<Job>>;
 
@@ -336,7 +383,7 @@ pub(crate) fn json_col<T: serde::de::DeserializeOwned + Default>(s: String) -> T
 /// The columns [`run_from_row`] reads, in its order.
 pub(crate) const RUN_COLS: &str = "id, name, sha256, format, bytes, tbl, axis, test, started_at, samples, duration_s, uploaded_at";
 /// The columns [`job_from_row`] reads, in its order.
-pub(crate) const JOB_COLS: &str = "id, kind, model, runs, status, progress, message, result, error, out_model, attempts, worker, rrd, created_at, started_at, finished_at";
+pub(crate) const JOB_COLS: &str = "id, kind, model, runs, status, progress, message, result, error, out_model, attempts, worker, rrd, created_at, started_at, finished_at, options";
 /// The columns [`model_from_row`] reads, in its order.
 pub(crate) const MODEL_COLS: &str = "id, name, version, sha256, fitted_on, job, created_at";
 
@@ -383,6 +430,9 @@ macro_rules! job_from_row {
             created_at: $r.$get(13)?,
             started_at: $r.$get(14)?,
             finished_at: $r.$get(15)?,
+            options: $r
+                .$get::<_, Option<String>>(16)?
+                .and_then(|s| serde_json::from_str(&s).ok()),
         }
     };
 }

@@ -19,7 +19,9 @@ use std::time::Duration;
 
 use postgres::{Client, NoTls, Row};
 
-use super::{Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope};
+use super::{
+    Catalog, Claim, Job, JobOptions, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope,
+};
 use super::{JOB_COLS, MODEL_COLS, RUN_COLS, job_from_row, json_col, model_from_row, run_from_row};
 
 /// Now, as the catalog writes times: `2024-05-01T12:00:00Z` (SQLite's form).
@@ -92,6 +94,7 @@ fn migrations() -> Vec<String> {
         ),
         "ALTER TABLE runs ADD COLUMN stiction TEXT;".into(),
         "ALTER TABLE jobs ADD COLUMN heartbeat_at TIMESTAMPTZ;".into(),
+        "ALTER TABLE jobs ADD COLUMN options TEXT;".into(),
     ]
 }
 
@@ -453,12 +456,19 @@ impl Catalog for PgCatalog {
         })
     }
 
-    fn insert_job(&self, kind: &str, model: i64, runs: &[i64]) -> anyhow::Result<i64> {
+    fn insert_job(
+        &self,
+        kind: &str,
+        model: i64,
+        runs: &[i64],
+        options: Option<&JobOptions>,
+    ) -> anyhow::Result<i64> {
         let runs = serde_json::to_string(runs)?;
+        let options = options.map(serde_json::to_string).transpose()?;
         self.with(|c| {
             c.query_one(
-                "INSERT INTO jobs (kind, model, runs) VALUES ($1, $2, $3) RETURNING id",
-                &[&kind, &model, &runs],
+                "INSERT INTO jobs (kind, model, runs, options) VALUES ($1, $2, $3, $4) RETURNING id",
+                &[&kind, &model, &runs, &options],
             )?
             .try_get(0)
         })

@@ -5,7 +5,9 @@
 use std::path::Path;
 use std::sync::Mutex;
 
-use super::{Catalog, Claim, Job, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope};
+use super::{
+    Catalog, Claim, Job, JobOptions, ModelInfo, NewRun, Outcome, Run, RunDetail, RunFilter, Scope,
+};
 use super::{JOB_COLS, MODEL_COLS, RUN_COLS, job_from_row, json_col, model_from_row, run_from_row};
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use rusqlite_migration::{M, Migrations};
@@ -76,6 +78,8 @@ fn migrations() -> Migrations<'static> {
         M::up("ALTER TABLE runs ADD COLUMN stiction TEXT;"),
         // The lease of a running job: renewed by its worker while it runs.
         M::up("ALTER TABLE jobs ADD COLUMN heartbeat_at TEXT;"),
+        // A job's settings beyond the defaults (`JobOptions`, JSON).
+        M::up("ALTER TABLE jobs ADD COLUMN options TEXT;"),
     ])
 }
 
@@ -370,11 +374,23 @@ impl Catalog for SqliteCatalog {
         })
     }
 
-    fn insert_job(&self, kind: &str, model: i64, runs: &[i64]) -> anyhow::Result<i64> {
+    fn insert_job(
+        &self,
+        kind: &str,
+        model: i64,
+        runs: &[i64],
+        options: Option<&JobOptions>,
+    ) -> anyhow::Result<i64> {
+        let options = options.map(|o| serde_json::to_string(o).expect("json"));
         self.with(|c| {
             c.execute(
-                "INSERT INTO jobs (kind, model, runs) VALUES (?1, ?2, ?3)",
-                params![kind, model, serde_json::to_string(runs).expect("json")],
+                "INSERT INTO jobs (kind, model, runs, options) VALUES (?1, ?2, ?3, ?4)",
+                params![
+                    kind,
+                    model,
+                    serde_json::to_string(runs).expect("json"),
+                    options
+                ],
             )?;
             Ok(c.last_insert_rowid())
         })
