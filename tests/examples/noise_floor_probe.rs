@@ -33,7 +33,9 @@ fn main() {
     let draws: usize = std::env::args()
         .nth(1)
         .map_or(6, |a| a.parse().expect("DRAWS: a count"));
-    println!("| draw | dither [V] | run | signal | true σ | second difference / true | period-to-period / true |");
+    println!(
+        "| draw | dither [V] | run | signal | true σ | second difference / true | period-to-period / true |"
+    );
     println!("|---|---|---|---|---|---|---|");
     for i in 0..draws {
         let d = draw(i);
