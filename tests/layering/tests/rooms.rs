@@ -17,7 +17,6 @@ const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
 const FILES_TOO_LONG: &[(&str, usize)] = &[
-    ("plant/src/model.rs", 1253),
     ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
     ("plant/src/subsystem.rs", 894),
@@ -28,7 +27,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 /// Functions over the limit today: file, name, lines.
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
-    ("plant/src/model.rs", "validate", 247),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
     ("ingest/src/parquet_fast.rs", "read", 204),
