@@ -51,106 +51,47 @@ pub enum Procedure {
 impl Procedure {
     /// Parse the `--test` grammar.
     pub fn parse(arg: &str) -> Result<Self, PlantError> {
-        let bad = |reason: String| PlantError::Test {
-            arg: arg.into(),
-            reason,
-            grammar: GRAMMAR,
+        let all: Vec<&str> = arg.split_whitespace().collect();
+        let Some((&verb, rest)) = all.split_first() else {
+            return Err(test_error(arg, "empty test".into()));
         };
-        let words: Vec<&str> = arg.split_whitespace().collect();
-        let Some((&verb, rest)) = words.split_first() else {
-            return Err(bad("empty test".into()));
-        };
-        let nums = |n: usize, names: &[&str]| -> Result<Vec<f64>, PlantError> {
-            if rest.len() != n {
-                return Err(bad(format!(
-                    "`{verb}` takes {n} argument(s) ({}), got {}",
-                    names.join(" "),
-                    rest.len()
-                )));
-            }
-            rest.iter()
-                .zip(names)
-                .map(|(w, name)| match w.parse::<f64>() {
-                    Ok(v) if v.is_finite() => Ok(v),
-                    _ => Err(bad(format!("{name} `{w}` is not a finite number"))),
-                })
-                .collect()
-        };
-        let positive = |v: f64, name: &str| -> Result<f64, PlantError> {
-            if v > 0.0 {
-                Ok(v)
-            } else {
-                Err(bad(format!("{name} must be > 0, got {v}")))
-            }
-        };
+        let w = Words { arg, verb, rest };
         Ok(match verb {
             "step" => {
-                let v = nums(1, &["AMP_DEG"])?;
+                let v = w.nums(1, &["AMP_DEG"])?;
                 if v[0] == 0.0 {
-                    return Err(bad("AMP_DEG must not be 0".into()));
+                    return Err(w.bad("AMP_DEG must not be 0".into()));
                 }
                 Self::Step { amp_deg: v[0] }
             }
             "sine" => {
-                let v = nums(2, &["FREQ_HZ", "AMP_DEG"])?;
+                let v = w.nums(2, &["FREQ_HZ", "AMP_DEG"])?;
                 Self::Sine {
-                    freq_hz: positive(v[0], "FREQ_HZ")?,
-                    amp_deg: positive(v[1], "AMP_DEG")?,
+                    freq_hz: w.positive(v[0], "FREQ_HZ")?,
+                    amp_deg: w.positive(v[1], "AMP_DEG")?,
                 }
             }
-            "chirp" | "multisine" => {
-                let v = nums(4, &["F0_HZ", "F1_HZ", "AMP_DEG", "DURATION_S"])?;
-                let (f0_hz, f1_hz) = (positive(v[0], "F0_HZ")?, positive(v[1], "F1_HZ")?);
-                if f1_hz <= f0_hz {
-                    return Err(bad(format!("F1_HZ ({f1_hz}) must exceed F0_HZ ({f0_hz})")));
-                }
-                let amp_deg = positive(v[2], "AMP_DEG")?;
-                let duration_s = positive(v[3], "DURATION_S")?;
-                if verb == "chirp" {
-                    Self::Chirp {
-                        f0_hz,
-                        f1_hz,
-                        amp_deg,
-                        duration_s,
-                    }
-                } else {
-                    if duration_s * f0_hz < 1.0 {
-                        return Err(bad(format!(
-                            "DURATION_S must hold at least one period 1/F0_HZ = {} s",
-                            1.0 / f0_hz
-                        )));
-                    }
-                    if f1_hz / f0_hz > 5000.0 {
-                        return Err(bad("at most 5000 harmonics of F0_HZ up to F1_HZ".into()));
-                    }
-                    Self::Multisine {
-                        f0_hz,
-                        f1_hz,
-                        amp_deg,
-                        duration_s,
-                    }
-                }
-            }
+            "chirp" | "multisine" => w.sweep()?,
             "peak-rate" => {
-                nums(0, &[])?;
+                w.nums(0, &[])?;
                 Self::PeakRate
             }
             "inner-stiction" => {
-                let v = nums(2, &["FREQ_HZ", "AMP_V"])?;
+                let v = w.nums(2, &["FREQ_HZ", "AMP_V"])?;
                 Self::InnerStiction {
-                    freq_hz: positive(v[0], "FREQ_HZ")?,
-                    amp_v: positive(v[1], "AMP_V")?,
+                    freq_hz: w.positive(v[0], "FREQ_HZ")?,
+                    amp_v: w.positive(v[1], "AMP_V")?,
                 }
             }
             "replay" => {
                 if rest.len() != 1 {
-                    return Err(bad("`replay` takes one FILE".into()));
+                    return Err(w.bad("`replay` takes one FILE".into()));
                 }
                 Self::Replay {
                     path: rest[0].into(),
                 }
             }
-            other => return Err(bad(format!("unknown test `{other}`"))),
+            other => return Err(w.bad(format!("unknown test `{other}`"))),
         })
     }
 
@@ -169,6 +110,92 @@ impl Procedure {
     /// Whether the command limiter is bypassed (peak-rate test).
     pub fn bypasses_limiter(&self) -> bool {
         matches!(self, Self::PeakRate)
+    }
+}
+
+/// A `--test` argument's error, with the grammar.
+fn test_error(arg: &str, reason: String) -> PlantError {
+    PlantError::Test {
+        arg: arg.into(),
+        reason,
+        grammar: GRAMMAR,
+    }
+}
+
+/// The words of one `--test` argument: its verb and the arguments after it.
+struct Words<'a> {
+    arg: &'a str,
+    verb: &'a str,
+    rest: &'a [&'a str],
+}
+
+impl Words<'_> {
+    fn bad(&self, reason: String) -> PlantError {
+        test_error(self.arg, reason)
+    }
+
+    /// Exactly `n` finite numbers, named `names` in the messages.
+    fn nums(&self, n: usize, names: &[&str]) -> Result<Vec<f64>, PlantError> {
+        if self.rest.len() != n {
+            return Err(self.bad(format!(
+                "`{}` takes {n} argument(s) ({}), got {}",
+                self.verb,
+                names.join(" "),
+                self.rest.len()
+            )));
+        }
+        self.rest
+            .iter()
+            .zip(names)
+            .map(|(w, name)| match w.parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(self.bad(format!("{name} `{w}` is not a finite number"))),
+            })
+            .collect()
+    }
+
+    fn positive(&self, v: f64, name: &str) -> Result<f64, PlantError> {
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.bad(format!("{name} must be > 0, got {v}")))
+        }
+    }
+
+    /// `chirp` or `multisine`: a band, an amplitude and a duration; a
+    /// multisine's duration holds a whole period of its fundamental and its
+    /// band a bounded number of harmonics.
+    fn sweep(&self) -> Result<Procedure, PlantError> {
+        let v = self.nums(4, &["F0_HZ", "F1_HZ", "AMP_DEG", "DURATION_S"])?;
+        let (f0_hz, f1_hz) = (self.positive(v[0], "F0_HZ")?, self.positive(v[1], "F1_HZ")?);
+        if f1_hz <= f0_hz {
+            return Err(self.bad(format!("F1_HZ ({f1_hz}) must exceed F0_HZ ({f0_hz})")));
+        }
+        let amp_deg = self.positive(v[2], "AMP_DEG")?;
+        let duration_s = self.positive(v[3], "DURATION_S")?;
+        if self.verb == "chirp" {
+            return Ok(Procedure::Chirp {
+                f0_hz,
+                f1_hz,
+                amp_deg,
+                duration_s,
+            });
+        }
+        if duration_s * f0_hz < 1.0 {
+            return Err(self.bad(format!(
+                "DURATION_S must hold at least one period 1/F0_HZ = {} s",
+                1.0 / f0_hz
+            )));
+        }
+        if f1_hz / f0_hz > 5000.0 {
+            return Err(self.bad("at most 5000 harmonics of F0_HZ up to F1_HZ".into()));
+        }
+        Ok(Procedure::Multisine {
+            f0_hz,
+            f1_hz,
+            amp_deg,
+            duration_s,
+        })
     }
 }
 
