@@ -184,12 +184,24 @@ impl AxisMechanics {
 
     /// The MJCF text.
     pub fn mjcf(&self) -> String {
-        let h = self.timestep_s;
-        // Two time steps: the stiffest reference MuJoCo's `refsafe` accepts.
-        let tc = 2.0 * h;
-        let soft =
-            format!(r#"solreffriction="{tc} 1" solimpfriction="{IMPEDANCE} {IMPEDANCE} 0.001""#);
         let mut x = String::new();
+        self.write_comment(&mut x);
+        let _ = writeln!(x, r#"<mujoco model="{}">"#, self.title);
+        self.write_options(&mut x);
+        self.write_worldbody(&mut x);
+        let _ = writeln!(x, "  <actuator>");
+        let _ = writeln!(
+            x,
+            r#"    <motor name="hydraulic_torque" joint="axis" gear="1"/>"#
+        );
+        let _ = writeln!(x, "  </actuator>");
+        let _ = writeln!(x, "</mujoco>");
+        x
+    }
+
+    /// The file's opening comment: where it comes from, what its actuator's
+    /// control is, what the stepper adds, and how to open it.
+    fn write_comment(&self, x: &mut String) {
         let _ = writeln!(
             x,
             "<!-- {}: the load of an fmscope model as MJCF.",
@@ -216,7 +228,12 @@ impl AxisMechanics {
             }
         }
         let _ = writeln!(x, "     Open it: python -m mujoco.viewer --mjcf FILE -->");
-        let _ = writeln!(x, r#"<mujoco model="{}">"#, self.title);
+    }
+
+    /// The compiler and the simulation options: radians, the given
+    /// inertias, the time step, no gravity and no contacts.
+    fn write_options(&self, x: &mut String) {
+        let h = self.timestep_s;
         let _ = writeln!(
             x,
             r#"  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>"#
@@ -227,6 +244,11 @@ impl AxisMechanics {
         );
         let _ = writeln!(x, r#"    <flag contact="disable"/>"#);
         let _ = writeln!(x, "  </option>");
+    }
+
+    /// The bodies: the actuator side (the whole load when rigid) on its
+    /// hinge, and the table side on the twist hinge inside it.
+    fn write_worldbody(&self, x: &mut String) {
         let _ = writeln!(x, "  <worldbody>");
         let _ = writeln!(x, r#"    <light pos="0 0 2" dir="0 0 -1"/>"#);
         let first = if self.resonance.is_some() {
@@ -235,6 +257,41 @@ impl AxisMechanics {
             "load"
         };
         let _ = writeln!(x, r#"    <body name="{first}">"#);
+        self.write_axis_joint(x);
+        inertia_and_looks(
+            x,
+            "      ",
+            self.jm_kg_m2,
+            r#"size="0.08 0.05" rgba="0.5 0.5 0.55 1""#,
+            r#"pos="0.12 0 0.06" size="0.12 0.01 0.01" rgba="0.9 0.5 0.1 1""#,
+        );
+        if let Some(r) = &self.resonance {
+            let _ = writeln!(x, r#"      <body name="table" pos="0 0 0.2">"#);
+            let _ = writeln!(
+                x,
+                r#"        <joint name="twist" type="hinge" axis="0 0 1" stiffness="{}" damping="{}"/>"#,
+                r.k, r.c
+            );
+            inertia_and_looks(
+                x,
+                "        ",
+                r.jt,
+                r#"size="0.3 0.02" rgba="0.3 0.45 0.7 1""#,
+                r#"pos="0.3 0 0.03" size="0.08 0.015 0.015" rgba="0.9 0.1 0.1 1""#,
+            );
+            let _ = writeln!(x, "      </body>");
+        }
+        let _ = writeln!(x, "    </body>");
+        let _ = writeln!(x, "  </worldbody>");
+    }
+
+    /// The actuator hinge: its damping, its dry friction and its travel
+    /// stops, both as constraints as stiff as MuJoCo allows.
+    fn write_axis_joint(&self, x: &mut String) {
+        // Two time steps: the stiffest reference MuJoCo's `refsafe` accepts.
+        let tc = 2.0 * self.timestep_s;
+        let soft =
+            format!(r#"solreffriction="{tc} 1" solimpfriction="{IMPEDANCE} {IMPEDANCE} 0.001""#);
         let range = match self.stops_rad {
             Some(r) => format!(
                 r#" range="{} {r}" solreflimit="{tc} 1" solimplimit="{IMPEDANCE} {IMPEDANCE} 0.001""#,
@@ -252,39 +309,6 @@ impl AxisMechanics {
             r#"      <joint name="axis" type="hinge" axis="0 0 1" damping="{}"{friction}{range}/>"#,
             self.damping_n_m_s_per_rad
         );
-        inertia_and_looks(
-            &mut x,
-            "      ",
-            self.jm_kg_m2,
-            r#"size="0.08 0.05" rgba="0.5 0.5 0.55 1""#,
-            r#"pos="0.12 0 0.06" size="0.12 0.01 0.01" rgba="0.9 0.5 0.1 1""#,
-        );
-        if let Some(r) = &self.resonance {
-            let _ = writeln!(x, r#"      <body name="table" pos="0 0 0.2">"#);
-            let _ = writeln!(
-                x,
-                r#"        <joint name="twist" type="hinge" axis="0 0 1" stiffness="{}" damping="{}"/>"#,
-                r.k, r.c
-            );
-            inertia_and_looks(
-                &mut x,
-                "        ",
-                r.jt,
-                r#"size="0.3 0.02" rgba="0.3 0.45 0.7 1""#,
-                r#"pos="0.3 0 0.03" size="0.08 0.015 0.015" rgba="0.9 0.1 0.1 1""#,
-            );
-            let _ = writeln!(x, "      </body>");
-        }
-        let _ = writeln!(x, "    </body>");
-        let _ = writeln!(x, "  </worldbody>");
-        let _ = writeln!(x, "  <actuator>");
-        let _ = writeln!(
-            x,
-            r#"    <motor name="hydraulic_torque" joint="axis" gear="1"/>"#
-        );
-        let _ = writeln!(x, "  </actuator>");
-        let _ = writeln!(x, "</mujoco>");
-        x
     }
 }
 

@@ -60,7 +60,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("viewer/src/record.rs", "record_failures", 107),
     ("ingest/src/csv.rs", "parse_rows", 106),
     ("analysis/src/measures/lpm.rs", "local_frf", 105),
-    ("mujoco/src/mjcf.rs", "mjcf", 103),
 ];
 
 fn workspace_root() -> PathBuf {
