@@ -9,54 +9,29 @@
 //! controller sample.
 //! Same model, test and seed give bit-identical output.
 
-use std::f64::consts::PI;
+mod envelope;
+mod integrate;
+mod plant;
+mod setup;
+mod state;
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
 use crate::PlantError;
-use crate::actuator::Actuator;
 use crate::controller::{Controller, Mode};
-use crate::friction::{StickSlip, Stribeck};
+use crate::friction::StickSlip;
 use crate::limiter::CommandLimiter;
-use crate::load::{Load, Resonance};
+use crate::load::Load;
 use crate::mechanics::{LoadMechanics, LoadState};
-use crate::model::{Effect, Model, StictionForm};
+use crate::model::Model;
 use crate::procedure::{Generator, Procedure, SampledDemand};
-use crate::stiction::{
-    AnchorLaw, AnchoredStiction, CommandStiction, CommandStictionState, TwoParameterStiction,
-};
+use crate::stiction::CommandStictionState;
 use crate::trace::{SIGNALS, Signal, Trace};
-use crate::valve::ServoValve;
-
-const BAR: f64 = 1e5;
-const DEG: f64 = PI / 180.0;
-/// m³/s → L/min.
-const LPM: f64 = 60_000.0;
-
-/// Indices into the continuous state.
-const X: usize = 0;
-const XD: usize = 1;
-const PL: usize = 2;
-const TH_M: usize = 3;
-const W_M: usize = 4;
-const TH_T: usize = 5;
-const W_T: usize = 6;
-const P_MEAS: usize = 7;
-const N: usize = 8;
-const STATE_NAMES: [&str; N] = [
-    "spool_pos",
-    "spool_vel",
-    "load_pressure",
-    "actuator_angle",
-    "actuator_rate",
-    "table_angle",
-    "table_rate",
-    "pressure_reading",
-];
-
-type State = [f64; N];
+pub(crate) use integrate::delay_segments;
+pub(crate) use plant::Plant;
+use state::{BAR, DEG, LPM, P_MEAS, PL, State, TH_M, TH_T, W_M, W_T, X};
 
 /// Options of one run besides the model and the test.
 #[derive(Debug, Clone, Default)]
@@ -77,255 +52,12 @@ pub struct RunOptions {
     pub initial_dp_bar: f64,
 }
 
-/// The continuous plant: servo valve, actuator, load, pressure sensor.
-#[derive(Debug, Clone)]
-pub(crate) struct Plant {
-    pub(crate) valve: ServoValve,
-    pub(crate) actuator: Actuator,
-    pub(crate) load: Load,
-    /// 1/τ of the pressure sensor lag [1/s], if on.
-    pub(crate) sensor_lag_inv_s: Option<f64>,
-    /// 1/Jm [1/(kg·m²)].
-    inv_jm: f64,
-}
-
 /// The load of `model` in SI, as the plant integrates it (inertias, the
 /// viscous friction, the offset, the `load_friction`, `structural_resonance`
 /// and `friction_asymmetry` effects): for external mechanics that must
 /// reproduce the same load (`fmscope-mujoco`).
 pub fn load_of(model: &Model) -> Load {
     Plant::from_model(model).load
-}
-
-/// A zero-order-held signal delayed by `delay_periods = n + f` sample
-/// periods (`0 ≤ f < 1`) changes once inside each period, at fraction `f`:
-/// the parts of the period as (samples back, fraction of the period).
-#[inline]
-pub(crate) fn delay_segments(delay_periods: f64) -> [(f64, f64); 2] {
-    let n = delay_periods.floor();
-    let f = delay_periods - n;
-    [(n + 1.0, f), (n, 1.0 - f)]
-}
-
-impl Plant {
-    pub(crate) fn from_model(m: &Model) -> Self {
-        let ps = m.actuator.supply_pressure_bar * BAR;
-        let kv = m.valve.rated_flow_lpm / LPM / (m.valve.rated_drop_bar * BAR).sqrt();
-        let j = m.load.inertia_kg_m2;
-        let mut valve = ServoValve {
-            wv: 2.0 * PI * m.valve.natural_freq_hz,
-            zeta: m.valve.damping_ratio,
-            kv,
-            kq: kv * ps.sqrt(),
-            kc: m.valve.kc_m3_per_s_pa,
-            ps,
-            orifice: None,
-            stiction: None,
-            command_stiction: None,
-            bias: 0.0,
-        };
-        let mut actuator = Actuator {
-            dm: m.actuator.dm_m3_per_rad,
-            four_beta_over_vt: 4.0 * m.actuator.bulk_modulus_pa / m.actuator.volume_m3,
-            ctp: 0.0,
-            leak_exponent: crate::model::DEFAULT_LEAKAGE_EXPONENT,
-            ps,
-        };
-        let mut load = Load {
-            jm: j,
-            b: m.load.viscous_n_m_s_per_rad,
-            offset: m.load.offset_n_m,
-            friction: None,
-            resonance: None,
-            asymmetry: (0.0, 0.0),
-        };
-        let mut sensor_lag_inv_s = None;
-        for e in &m.effects {
-            match *e {
-                Effect::OrificeNonlinearity { laminar_drop_bar } => {
-                    valve.orifice = Some(laminar_drop_bar * BAR)
-                }
-                Effect::ValveStiction {
-                    static_frac,
-                    coulomb_frac,
-                    form,
-                } => {
-                    let anchored = |law| {
-                        Some(CommandStiction::Anchored(AnchoredStiction {
-                            law,
-                            s: static_frac,
-                            j: coulomb_frac,
-                        }))
-                    };
-                    match form {
-                        StictionForm::Karnopp => {
-                            let w2 = valve.wv * valve.wv;
-                            valve.stiction = Some(Stribeck {
-                                coulomb: coulomb_frac * w2,
-                                stat: static_frac * w2,
-                                // A sharp Stribeck drop: the data-driven
-                                // stick-slip models jump straight from
-                                // static to sliding.
-                                vel_s: 1e-3,
-                                viscous: 0.0,
-                                exponent: 2.0,
-                            });
-                        }
-                        StictionForm::TwoParameter => {
-                            valve.command_stiction =
-                                Some(CommandStiction::TwoParameter(TwoParameterStiction {
-                                    fs: static_frac,
-                                    fd: coulomb_frac,
-                                }))
-                        }
-                        StictionForm::Kano => valve.command_stiction = anchored(AnchorLaw::Kano),
-                        StictionForm::Choudhury => {
-                            valve.command_stiction = anchored(AnchorLaw::Choudhury)
-                        }
-                    }
-                }
-                Effect::LoadFriction {
-                    coulomb_n_m,
-                    static_n_m,
-                    stribeck_vel_deg_s,
-                    viscous_n_m_s_per_rad,
-                    stribeck_exponent,
-                } => {
-                    load.friction = Some(Stribeck {
-                        coulomb: coulomb_n_m,
-                        stat: static_n_m,
-                        vel_s: stribeck_vel_deg_s * DEG,
-                        viscous: viscous_n_m_s_per_rad,
-                        exponent: stribeck_exponent,
-                    })
-                }
-                Effect::InternalLeakage {
-                    ctp_m3_per_s_pa,
-                    flow_exponent,
-                } => {
-                    actuator.ctp = ctp_m3_per_s_pa;
-                    actuator.leak_exponent = flow_exponent;
-                }
-                Effect::ValveNullBias { bias_frac } => valve.bias = bias_frac,
-                Effect::TransportDelay { .. } => {}
-                Effect::StructuralResonance {
-                    freq_hz,
-                    damping_ratio,
-                    table_inertia_frac,
-                } => {
-                    let jt = table_inertia_frac * j;
-                    load.jm = j - jt;
-                    let k = jt * (2.0 * PI * freq_hz).powi(2);
-                    load.resonance = Some(Resonance {
-                        jt,
-                        k,
-                        c: 2.0 * damping_ratio * (k * jt).sqrt(),
-                    });
-                }
-                Effect::PressureSensorLag { time_constant_s } => {
-                    if time_constant_s > 0.0 {
-                        sensor_lag_inv_s = Some(1.0 / time_constant_s)
-                    }
-                }
-                Effect::FrictionAsymmetry {
-                    coulomb_diff_n_m,
-                    viscous_diff_n_m_s_per_rad,
-                } => load.asymmetry = (0.5 * coulomb_diff_n_m, 0.5 * viscous_diff_n_m_s_per_rad),
-            }
-        }
-        Self {
-            inv_jm: 1.0 / load.jm,
-            valve,
-            actuator,
-            load,
-            sensor_lag_inv_s,
-        }
-    }
-
-    /// Torque applied to the actuator side other than friction and
-    /// viscosity: `Dm·PL − T0` (− the spring torque of a two-inertia load).
-    #[inline]
-    fn load_applied(&self, s: &State) -> f64 {
-        let t = self.actuator.torque(s[PL]) - self.load.offset;
-        match &self.load.resonance {
-            Some(r) => t - r.torque(s[TH_M], s[W_M], s[TH_T], s[W_T]),
-            None => t,
-        }
-    }
-
-    /// One classical RK4 step of length `h` from `s`, friction branches fixed.
-    #[inline(always)]
-    fn rk4(&self, s: &State, u: f64, h: f64, sp: &StickSlip, ld: &StickSlip) -> State {
-        let k1 = self.deriv(s, u, sp, ld);
-        let k2 = self.deriv(&axpy(s, 0.5 * h, &k1), u, sp, ld);
-        let k3 = self.deriv(&axpy(s, 0.5 * h, &k2), u, sp, ld);
-        let k4 = self.deriv(&axpy(s, h, &k3), u, sp, ld);
-        let mut n = *s;
-        for i in 0..N {
-            n[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
-        n
-    }
-
-    /// The state derivative with spool command `u` and committed stick states.
-    #[inline(always)]
-    fn deriv(&self, s: &State, u: f64, spool: &StickSlip, load: &StickSlip) -> State {
-        let mut d = [0.0; N];
-        let spool_moving = !(self.valve.stiction.is_some() && spool.stuck);
-        if spool_moving {
-            d[X] = s[XD];
-            d[XD] = self.valve.spool_accel(s[X], s[XD], u, spool);
-        }
-        let q = self.valve.flow(s[X], s[PL]);
-        d[PL] = self.actuator.dpl_dt(q, s[W_M], s[PL]);
-        let load_moving = !(self.load.friction.is_some() && load.stuck);
-        let ts = match &self.load.resonance {
-            Some(r) => {
-                let ts = r.torque(s[TH_M], s[W_M], s[TH_T], s[W_T]);
-                d[TH_T] = s[W_T];
-                d[W_T] = ts / r.jt;
-                ts
-            }
-            None => 0.0,
-        };
-        if load_moving {
-            let mut torque = self.actuator.torque(s[PL]) - self.load.b * s[W_M] - ts;
-            if let Some(f) = &self.load.friction {
-                torque -= f.sliding(load.dir, s[W_M]);
-            }
-            torque -= self.load.offset + self.load.asymmetric(s[W_M]);
-            d[TH_M] = s[W_M];
-            d[W_M] = torque * self.inv_jm;
-        }
-        if self.load.resonance.is_none() {
-            d[TH_T] = d[TH_M];
-            d[W_T] = d[W_M];
-        }
-        d[P_MEAS] = match self.sensor_lag_inv_s {
-            Some(inv) => (s[PL] - s[P_MEAS]) * inv,
-            None => d[PL],
-        };
-        d
-    }
-
-    /// The derivative of the hydraulic states only (spool, load pressure,
-    /// pressure reading) with the actuator rate `w_m` given from outside
-    /// (external load mechanics); the load's entries are zero.
-    #[inline(always)]
-    fn deriv_hydraulic(&self, s: &State, u: f64, spool: &StickSlip, w_m: f64) -> State {
-        let mut d = [0.0; N];
-        if !(self.valve.stiction.is_some() && spool.stuck) {
-            d[X] = s[XD];
-            d[XD] = self.valve.spool_accel(s[X], s[XD], u, spool);
-        }
-        let q = self.valve.flow(s[X], s[PL]);
-        d[PL] = self.actuator.dpl_dt(q, w_m, s[PL]);
-        d[P_MEAS] = match self.sensor_lag_inv_s {
-            Some(inv) => (s[PL] - s[P_MEAS]) * inv,
-            None => d[PL],
-        };
-        d
-    }
 }
 
 /// Load mechanics stepped outside the plant.
@@ -389,57 +121,11 @@ impl Simulation {
     pub fn new(model: &Model, test: &Procedure, opts: RunOptions) -> Result<Self, PlantError> {
         model.validate()?;
         let fs_hz = model.controller.rate_hz;
-        // A demand above half the controller rate cannot be sampled.
-        let top_hz = match test {
-            Procedure::Sine { freq_hz, .. } | Procedure::InnerStiction { freq_hz, .. } => *freq_hz,
-            Procedure::Chirp { f1_hz, .. } | Procedure::Multisine { f1_hz, .. } => *f1_hz,
-            _ => 0.0,
-        };
-        if top_hz >= 0.5 * fs_hz {
-            return Err(PlantError::Test {
-                arg: test_label(test),
-                reason: format!(
-                    "its highest frequency {top_hz} Hz is not below half the controller rate ({} Hz)",
-                    0.5 * fs_hz
-                ),
-                grammar: crate::procedure::GRAMMAR,
-            });
-        }
+        setup::check_sampled(test, fs_hz)?;
         let generator = Generator::new(test, opts.replay.as_ref())?;
-        let duration_s = opts
-            .duration_s
-            .or_else(|| generator.sampled_span_s())
-            .unwrap_or_else(|| test.default_duration_s());
-        if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
-            return Err(PlantError::Range {
-                key: if opts.duration_s.is_some() {
-                    "--duration".into()
-                } else {
-                    format!("the duration of `{}`", test_label(test))
-                },
-                value: duration_s,
-                expected: "a duration in (0, 86400] s".into(),
-            });
-        }
-        let mode_inner = match test {
-            Procedure::InnerStiction { freq_hz, amp_v } => {
-                if !model.controller.structure.has_pressure_loop() {
-                    return Err(PlantError::Test {
-                        arg: "inner-stiction".into(),
-                        reason: format!(
-                            "the `{}` structure has no pressure loop to excite; use displacement_pressure, pressure_rate or pressure_rate_ff",
-                            model.controller.structure.name()
-                        ),
-                        grammar: crate::procedure::GRAMMAR,
-                    });
-                }
-                Some((
-                    2.0 * PI * freq_hz,
-                    amp_v * model.controller.pressure_scale_bar_per_v,
-                ))
-            }
-            _ => None,
-        };
+        let duration_s = setup::duration_s(test, &opts, &generator)?;
+        let mode_inner = setup::inner_excitation(model, test)?;
+        setup::check_options(&opts)?;
         let plant = Plant::from_model(model);
         let period = 1.0 / fs_hz;
         let max_step_s = model.stable_step_s();
@@ -452,70 +138,8 @@ impl Simulation {
         };
         let limiter = (model.limiter.enabled && !test.bypasses_limiter())
             .then(|| CommandLimiter::new(&model.limiter, period));
-        let has_dp_demand = model.controller.structure.has_pressure_loop();
-        let effects: Vec<&str> = model.effects.iter().map(|e| e.name()).collect();
-        for (key, v) in [
-            ("open_loop_drive_v", opts.open_loop_drive_v.unwrap_or(0.0)),
-            ("initial_rate_deg_s", opts.initial_rate_deg_s),
-            ("initial_dp_bar", opts.initial_dp_bar),
-        ] {
-            if !v.is_finite() {
-                return Err(PlantError::Range {
-                    key: key.into(),
-                    value: v,
-                    expected: "a finite value".into(),
-                });
-            }
-        }
-        if let Some(i) = opts
-            .open_loop_drive_profile_v
-            .as_ref()
-            .and_then(|p| p.iter().position(|v| !v.is_finite()))
-        {
-            return Err(PlantError::Range {
-                key: format!("open_loop_drive_profile_v[{i}]"),
-                value: f64::NAN,
-                expected: "a finite drive [V]".into(),
-            });
-        }
-        let mut state = [0.0; N];
-        state[W_M] = opts.initial_rate_deg_s * DEG;
-        state[W_T] = state[W_M];
-        state[PL] = opts.initial_dp_bar * BAR;
-        state[P_MEAS] = state[PL];
-        let mut load_slip = StickSlip::at_rest();
-        if state[W_M] != 0.0 {
-            load_slip = StickSlip {
-                stuck: false,
-                dir: state[W_M].signum(),
-            };
-        }
-        let meta = vec![
-            ("table".into(), model.run.table.clone()),
-            ("axis".into(), model.run.axis.clone()),
-            ("started_at".into(), model.run.started_at.clone()),
-            ("test".into(), test_label(test)),
-            (
-                "structure".into(),
-                model.controller.structure.name().to_string(),
-            ),
-            (
-                "notes".into(),
-                format!(
-                    "simulated by fmscope-plant {}; effects: {}; seed {}",
-                    env!("CARGO_PKG_VERSION"),
-                    if effects.is_empty() {
-                        "none".to_string()
-                    } else {
-                        effects.join(",")
-                    },
-                    model.sensors.seed
-                ),
-            ),
-            ("effects".into(), effects.join(",")),
-            ("seed".into(), model.sensors.seed.to_string()),
-            ("controller_rate_hz".into(), fs_hz.to_string()),
-        ];
+        let (state, load_slip) = setup::initial_state(&opts);
+        let seed = setup::noise_stream(model.sensors.seed, &setup::test_label(test));
         Ok(Self {
             plant,
             controller: Controller::new(&model.controller, model.actuator.supply_pressure_bar),
@@ -527,7 +151,7 @@ impl Simulation {
             state,
             spool_slip: StickSlip::at_rest(),
             load_slip,
-            rng: Pcg64Mcg::seed_from_u64(noise_stream(model.sensors.seed, &test_label(test))),
+            rng: Pcg64Mcg::seed_from_u64(seed),
             fs_hz,
             n_samples: (duration_s * fs_hz).round() as usize + 1,
             k: 0,
@@ -544,8 +168,8 @@ impl Simulation {
             drive_hist: vec![0.0; hist_len],
             stuck_cmd,
             stuck_cmd_hist,
-            has_dp_demand,
-            meta,
+            has_dp_demand: model.controller.structure.has_pressure_loop(),
+            meta: setup::metadata(model, test, fs_hz),
             external: None,
         })
     }
@@ -756,308 +380,18 @@ impl Simulation {
         Ok(true)
     }
 
-    /// Integrate the plant over one controller period. The valve sees the
-    /// controller's zero-order-held drive `delay` later; with a delay of
-    /// `n + f` periods (`0 ≤ f < 1`) that drive changes once inside the
-    /// period, at fraction `f`, so the period is split there and each part
-    /// integrated with its own drive: a delay that is not a whole number of
-    /// samples is exact, not rounded to the physics step.
-    #[inline]
-    fn integrate_period(&mut self) {
-        if self.delay_s == 0.0 {
-            let u = self.spool_command(self.k as f64);
-            for _ in 0..self.substeps {
-                self.rk4(u, self.h_s);
-            }
-            return;
-        }
-        let period = 1.0 / self.fs_hz;
-        for (back, frac) in delay_segments(self.delay_s * self.fs_hz) {
-            let len_s = frac * period;
-            if len_s <= 1e-12 * period {
-                continue;
-            }
-            let u = self.spool_command(self.k as f64 - back);
-            let steps = (len_s / self.max_step_s).ceil().max(1.0) as usize;
-            let h = len_s / steps as f64;
-            for _ in 0..steps {
-                self.rk4(u, h);
-            }
-        }
-    }
-
-    /// Normalised spool command from a drive [V] (null bias included).
-    #[inline]
-    fn valve_command(&self, drive_v: f64) -> f64 {
-        drive_v / self.drive_limit_v + self.plant.valve.bias
-    }
-
-    /// The spool command the valve sees from controller sample `m` (a whole
-    /// number; negative: before the run, drive 0): the valve command of that
-    /// sample's drive, or its stuck command in a form on the command.
-    #[inline]
-    fn spool_command(&self, m: f64) -> f64 {
-        let n = self.drive_hist.len();
-        match self.plant.valve.command_stiction {
-            None if m < 0.0 => self.valve_command(0.0),
-            None => self.valve_command(self.drive_hist[m as usize % n]),
-            Some(st) if m < 0.0 => st.at_rest(self.plant.valve.bias).output(),
-            Some(_) => self.stuck_cmd_hist[m as usize % n],
-        }
-    }
-
-    /// One RK4 step of the continuous plant, with the stick/slip states
-    /// committed before and after it.
-    fn rk4(&mut self, u: f64, h: f64) {
-        if self.external.is_some() {
-            self.cosim_step(u, h);
-            return;
-        }
-        self.rk4_located(u, h, 2);
-    }
-
-    /// One physics step with external load mechanics, split as Strang
-    /// (Störmer–Verlet) splitting does: the hydraulic states (valve,
-    /// pressure, reading) by RK4 over the first half step with the actuator
-    /// rate held at its start, the mechanics over the whole step under the
-    /// hydraulic torque of that half-step pressure, then the hydraulic
-    /// states over the second half with the new rate held (see
-    /// [`LoadMechanics`]).
-    fn cosim_step(&mut self, u: f64, h: f64) {
-        let p = &self.plant;
-        let s = self.state;
-        let Some(ext) = self.external.as_mut() else {
-            return;
-        };
-        if ext.error.is_some() {
-            return;
-        }
-        if p.valve.stiction.is_some() {
-            let applied = p.valve.spool_applied(s[X], u);
-            self.spool_slip
-                .begin_step(s[XD], applied, p.valve.spool_breakaway());
-        }
-        let sp = self.spool_slip;
-        let half = |y: &State, w: f64| -> State {
-            let hh = 0.5 * h;
-            let k1 = p.deriv_hydraulic(y, u, &sp, w);
-            let k2 = p.deriv_hydraulic(&axpy(y, 0.5 * hh, &k1), u, &sp, w);
-            let k3 = p.deriv_hydraulic(&axpy(y, 0.5 * hh, &k2), u, &sp, w);
-            let k4 = p.deriv_hydraulic(&axpy(y, hh, &k3), u, &sp, w);
-            let mut n = *y;
-            for i in [X, XD, PL, P_MEAS] {
-                n[i] += hh / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
-            n
-        };
-        let mut n = half(&s, s[W_M]);
-        match ext.mechanics.step(p.actuator.torque(n[PL]), h) {
-            Ok(l) => {
-                n[TH_M] = l.actuator_angle_rad;
-                n[W_M] = l.actuator_rate_rad_s;
-                n[TH_T] = l.table_angle_rad;
-                n[W_T] = l.table_rate_rad_s;
-            }
-            Err(e) => ext.error = Some(e),
-        }
-        let mut n = half(&n, n[W_M]);
-        self.finish_spool(&mut n, u);
-        self.state = n;
-    }
-
-    /// One RK4 step with the stick/slip states committed before it. When a
-    /// sliding body's velocity crosses zero inside the step, the crossing
-    /// time is located (linear interpolation of that velocity), the step is
-    /// redone up to it, the body stops there (and sticks unless the applied
-    /// force still breaks it away), and the rest of the step is integrated
-    /// anew — up to `depth` events per step.
-    fn rk4_located(&mut self, u: f64, h: f64, depth: u8) {
-        let p = &self.plant;
-        let s = self.state;
-        let (has_spool, has_load) = (p.valve.stiction.is_some(), p.load.friction.is_some());
-        if has_spool {
-            let applied = p.valve.spool_applied(s[X], u);
-            self.spool_slip
-                .begin_step(s[XD], applied, p.valve.spool_breakaway());
-        }
-        if has_load {
-            self.load_slip
-                .begin_step(s[W_M], p.load_applied(&s), p.load.breakaway());
-        }
-        let (sp, ld) = (self.spool_slip, self.load_slip);
-        let mut n = p.rk4(&s, u, h, &sp, &ld);
-        if depth > 0 {
-            // Fraction of the step at which a sliding body's velocity hits zero.
-            let crossing = |on: bool, slip: &StickSlip, v0: f64, v1: f64| -> Option<f64> {
-                (on && !slip.stuck && v0 * slip.dir > 0.0 && v1 * slip.dir <= 0.0)
-                    .then(|| v0 / (v0 - v1))
-            };
-            let f = [
-                crossing(has_spool, &sp, s[XD], n[XD]),
-                crossing(has_load, &ld, s[W_M], n[W_M]),
-            ]
-            .into_iter()
-            .flatten()
-            .fold(f64::INFINITY, f64::min);
-            if f > 1e-3 && f < 1.0 - 1e-3 {
-                let tau = f * h;
-                let mut e = p.rk4(&s, u, tau, &sp, &ld);
-                // Land exactly on the event for the body that caused it.
-                if crossing(has_spool, &sp, s[XD], n[XD]).is_some_and(|g| g == f) {
-                    e[XD] = 0.0;
-                }
-                if crossing(has_load, &ld, s[W_M], n[W_M]).is_some_and(|g| g == f) {
-                    e[W_M] = 0.0;
-                }
-                self.finish_step(&mut e, u);
-                self.state = e;
-                self.rk4_located(u, h - tau, depth - 1);
-                return;
-            }
-        }
-        self.finish_step(&mut n, u);
-        self.state = n;
-    }
-
-    /// End of a step of the spool: its stroke end stops, then its
-    /// stick/slip commits.
-    #[inline]
-    fn finish_spool(&mut self, n: &mut State, u: f64) {
-        let p = &self.plant;
-        if n[X].abs() > 1.0 {
-            n[X] = n[X].clamp(-1.0, 1.0);
-            n[XD] = 0.0;
-        }
-        if p.valve.stiction.is_some() {
-            let applied = p.valve.spool_applied(n[X], u);
-            self.spool_slip
-                .end_step(&mut n[XD], applied, p.valve.spool_breakaway());
-        }
-    }
-
-    /// End of a step: stroke end stops, then the stick/slip commits.
-    #[inline]
-    fn finish_step(&mut self, n: &mut State, u: f64) {
-        self.finish_spool(n, u);
-        let p = &self.plant;
-        if p.load.friction.is_some() {
-            let applied = p.load_applied(n);
-            self.load_slip
-                .end_step(&mut n[W_M], applied, p.load.breakaway());
-            if p.load.resonance.is_none() {
-                n[W_T] = n[W_M];
-            }
-        }
-    }
-
     #[inline]
     fn gauss(&mut self) -> f64 {
         StandardNormal.sample(&mut self.rng)
-    }
-
-    /// Stop with the time and the state that left the physical envelope.
-    #[inline]
-    fn check_state(&self, t_s: f64) -> Result<(), PlantError> {
-        // Fast path: one pass that the compiler vectorises.
-        let ps = self.ps_bar * BAR;
-        let s = &self.state;
-        if s[X].abs() <= 1.0 + 1e-9
-            && s[XD].abs() <= 1e7
-            && s[PL].abs() <= 4.0 * ps
-            && s[P_MEAS].abs() <= 4.0 * ps
-            && s[W_M].abs() <= 2000.0
-            && s[W_T].abs() <= 2000.0
-            && s[TH_M].abs() <= 1e7
-            && s[TH_T].abs() <= 1e7
-        {
-            return Ok(());
-        }
-        self.diverged(t_s, ps)
-    }
-
-    #[cold]
-    fn diverged(&self, t_s: f64, ps: f64) -> Result<(), PlantError> {
-        for (i, &v) in self.state.iter().enumerate() {
-            let (limit, why) = match i {
-                X => (1.0 + 1e-9, "spool beyond its stroke"),
-                XD => (1e7, "spool velocity beyond any physical value"),
-                PL | P_MEAS => (4.0 * ps, "pressure above four times the supply pressure"),
-                W_M | W_T => (2000.0, "rate above 2000 rad/s"),
-                _ => (1e7, "angle beyond 1e7 rad"),
-            };
-            if !v.is_finite() {
-                return Err(PlantError::Diverged {
-                    t_s,
-                    state: STATE_NAMES[i],
-                    value: v,
-                    why: "not finite",
-                });
-            }
-            if v.abs() > limit {
-                return Err(PlantError::Diverged {
-                    t_s,
-                    state: STATE_NAMES[i],
-                    value: v,
-                    why,
-                });
-            }
-        }
-        Ok(())
-    }
-}
-
-#[inline]
-fn axpy(s: &State, h: f64, k: &State) -> State {
-    let mut o = *s;
-    for i in 0..N {
-        o[i] += h * k[i];
-    }
-    o
-}
-
-/// The noise stream of one run: the model's seed mixed with the test's
-/// label (FNV-1a, then SplitMix64's finaliser), so the runs of one seed
-/// (the fit's and the held-out ones) draw independent noise, and one seed
-/// and test give the same stream on every machine and Rust version.
-pub(crate) fn noise_stream(seed: u64, test_label: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in test_label.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    let mut z = seed ^ h;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-fn test_label(p: &Procedure) -> String {
-    match p {
-        Procedure::Step { amp_deg } => format!("step {amp_deg} deg"),
-        Procedure::Sine { freq_hz, amp_deg } => format!("sine {freq_hz} Hz {amp_deg} deg"),
-        Procedure::Chirp {
-            f0_hz,
-            f1_hz,
-            amp_deg,
-            duration_s,
-        } => format!("chirp {f0_hz}-{f1_hz} Hz {amp_deg} deg {duration_s} s"),
-        Procedure::Multisine {
-            f0_hz,
-            f1_hz,
-            amp_deg,
-            duration_s,
-        } => format!("multisine {f0_hz}-{f1_hz} Hz {amp_deg} deg {duration_s} s"),
-        Procedure::PeakRate => "peak-rate (90 deg step, limiter off)".into(),
-        Procedure::InnerStiction { freq_hz, amp_v } => {
-            format!("inner-stiction {freq_hz} Hz {amp_v} V (outer loops open)")
-        }
-        Procedure::Replay { path } => format!("replay {path}"),
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use std::f64::consts::PI;
+
     use super::*;
+    use crate::model::{Effect, StictionForm};
     use crate::subsystem::{LoadRun, ValveRun, simulate_load, simulate_valve};
 
     /// FNV-1a over the bits of every value of every column, in order: equal

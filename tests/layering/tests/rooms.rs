@@ -17,7 +17,6 @@ const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
 const FILES_TOO_LONG: &[(&str, usize)] = &[
-    ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
     ("plant/src/subsystem.rs", 894),
     ("ingest/src/live.rs", 878),
@@ -42,7 +41,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
     ("service/src/api/runs.rs", "upload", 166),
-    ("plant/src/sim.rs", "new", 163),
     ("ingest/src/csv.rs", "read_src", 158),
     ("viewer/src/bode.rs", "record", 153),
     ("cli/src/commands/demo.rs", "story", 151),
@@ -50,7 +48,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("plant/src/subsystem.rs", "simulate_load", 144),
     ("ingest/src/mcap/records.rs", "walk_records_with", 138),
     ("analysis/src/measures/sine.rs", "fit_sines", 136),
-    ("plant/src/sim.rs", "from_model", 133),
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
     ("python/src/checking.rs", "diagnose_", 121),
