@@ -293,28 +293,14 @@ impl Simulation {
         }
         self.check_state(t)?;
         let demand = self.generator.at(t);
-        if !(demand.pos_deg.is_finite()
-            && demand.vel_deg_s.is_finite()
-            && demand.acc_deg_s2.is_finite())
-        {
-            return Err(PlantError::Diverged {
-                t_s: t,
-                state: "demand",
-                value: demand.pos_deg,
-                why: "the test's demand is not finite (check its amplitude and frequency)",
-            });
-        }
+        envelope::check_demand(t, &demand)?;
         let cmd = match &mut self.limiter {
             Some(l) => l.update(demand),
             None => demand,
         };
         let s = self.state;
         let true_pos_deg = s[TH_T] / DEG;
-        let mut pos = true_pos_deg + self.pos_noise_deg * self.gauss();
-        if self.pos_resolution_deg > 0.0 {
-            pos = (pos / self.pos_resolution_deg).round() * self.pos_resolution_deg;
-        }
-        let dp = s[P_MEAS] / BAR + self.dp_noise_bar * self.gauss();
+        let (pos, dp) = self.measure(true_pos_deg);
         let mode = match self.mode_inner {
             Some((w, amp_bar)) => Mode::PressureOnly {
                 dp_demand_bar: amp_bar * (w * t).sin(),
@@ -332,21 +318,7 @@ impl Simulation {
             out.drive_v = v.clamp(-self.drive_limit_v, self.drive_limit_v);
             out.dp_demand_bar = 0.0;
         }
-        if let Some((state, value)) = [
-            ("controller drive", out.drive_v),
-            ("controller pressure demand", out.dp_demand_bar),
-            ("controller rate estimate", out.vel_deg_s),
-        ]
-        .into_iter()
-        .find(|(_, v)| !v.is_finite())
-        {
-            return Err(PlantError::Diverged {
-                t_s: t,
-                state,
-                value,
-                why: "the compensator's pressure demand, drive or rate estimate is not finite (check the controller gains)",
-            });
-        }
+        envelope::check_control(t, &out)?;
         let n_hist = self.drive_hist.len();
         self.drive_hist[self.k % n_hist] = out.drive_v;
         let u = self.valve_command(out.drive_v);
@@ -378,6 +350,18 @@ impl Simulation {
         self.integrate_period();
         self.k += 1;
         Ok(true)
+    }
+
+    /// The sensors' readings of the displacement `true_pos_deg` [deg]
+    /// (noise, then quantisation) and of the lagged pressure [bar].
+    #[inline]
+    fn measure(&mut self, true_pos_deg: f64) -> (f64, f64) {
+        let mut pos = true_pos_deg + self.pos_noise_deg * self.gauss();
+        if self.pos_resolution_deg > 0.0 {
+            pos = (pos / self.pos_resolution_deg).round() * self.pos_resolution_deg;
+        }
+        let dp = self.state[P_MEAS] / BAR + self.dp_noise_bar * self.gauss();
+        (pos, dp)
     }
 
     #[inline]

@@ -1,9 +1,12 @@
-//! The physical envelope of a run: it stops with the time and the first
-//! value that left it.
+//! The envelope of a run (its state in the physical ranges, the test's
+//! demand and the controller's output finite): the run stops with the time
+//! and the first value that left it.
 
 use super::Simulation;
 use super::state::{BAR, P_MEAS, PL, STATE_NAMES, TH_M, TH_T, W_M, W_T, X, XD};
 use crate::PlantError;
+use crate::controller::ControlOutput;
+use crate::procedure::Demand;
 
 impl Simulation {
     /// Stop with the time and the state that left the physical envelope.
@@ -55,4 +58,40 @@ impl Simulation {
         }
         Ok(())
     }
+}
+
+/// The test's demand at `t_s` is finite.
+pub(super) fn check_demand(t_s: f64, demand: &Demand) -> Result<(), PlantError> {
+    if !(demand.pos_deg.is_finite()
+        && demand.vel_deg_s.is_finite()
+        && demand.acc_deg_s2.is_finite())
+    {
+        return Err(PlantError::Diverged {
+            t_s,
+            state: "demand",
+            value: demand.pos_deg,
+            why: "the test's demand is not finite (check its amplitude and frequency)",
+        });
+    }
+    Ok(())
+}
+
+/// The controller's output at `t_s` is finite.
+pub(super) fn check_control(t_s: f64, out: &ControlOutput) -> Result<(), PlantError> {
+    if let Some((state, value)) = [
+        ("controller drive", out.drive_v),
+        ("controller pressure demand", out.dp_demand_bar),
+        ("controller rate estimate", out.vel_deg_s),
+    ]
+    .into_iter()
+    .find(|(_, v)| !v.is_finite())
+    {
+        return Err(PlantError::Diverged {
+            t_s,
+            state,
+            value,
+            why: "the compensator's pressure demand, drive or rate estimate is not finite (check the controller gains)",
+        });
+    }
+    Ok(())
 }
