@@ -18,8 +18,6 @@ const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
 const FILES_TOO_LONG: &[(&str, usize)] = &[
-    ("plant/src/model.rs", 1253),
-    ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
     ("ingest/src/live.rs", 878),
     ("ingest/src/csv.rs", 814),
@@ -28,7 +26,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 /// Functions over the limit today: file, name, lines.
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
-    ("plant/src/model.rs", "validate", 247),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
     ("ingest/src/parquet_fast.rs", "read", 204),
@@ -44,14 +41,12 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
     ("service/src/api/runs.rs", "upload", 166),
-    ("plant/src/sim.rs", "new", 163),
     ("ingest/src/csv.rs", "read_src", 158),
     ("viewer/src/bode.rs", "record", 153),
     ("cli/src/commands/demo.rs", "story", 151),
     ("viewer/src/measures.rs", "markdown", 149),
     ("ingest/src/mcap/records.rs", "walk_records_with", 138),
     ("analysis/src/measures/sine.rs", "fit_sines", 136),
-    ("plant/src/sim.rs", "from_model", 133),
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
     ("python/src/checking.rs", "diagnose_", 121),
@@ -61,8 +56,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("viewer/src/record.rs", "record_failures", 107),
     ("ingest/src/csv.rs", "parse_rows", 106),
     ("analysis/src/measures/lpm.rs", "local_frf", 105),
-    ("plant/src/procedure.rs", "parse", 103),
-    ("mujoco/src/mjcf.rs", "mjcf", 103),
 ];
 
 fn workspace_root() -> PathBuf {
