@@ -9,6 +9,7 @@
 //! downwards (the 2D view's convention) over the gain or phase range, with
 //! its own grid and tick labels. Everything is static.
 
+use fmscope_analysis::measures::frf::FrequencyResponse;
 use fmscope_analysis::measures::report::RunReport;
 use fmscope_analysis::metric::Metric;
 use rerun::{Color, LineStrips2D, Points2D, RecordingStream};
@@ -169,99 +170,128 @@ fn hline(
     }
 }
 
-/// Writes the Bode plot of run `r` under `runs/<run>/frf`; nothing when
-/// the run has no frequency response (the measures document says why).
-pub(crate) fn record(
-    rec: &RecordingStream,
-    scene: &Scene,
-    r: &RunScene,
-    rep: &RunReport,
-) -> Result<()> {
-    let rs = responses(rep);
-    let trusted =
-        |fr: &fmscope_analysis::measures::frf::FrequencyResponse| -> Vec<(f64, f64, f64)> {
-            fr.points
-                .iter()
-                .filter_map(|p| match (p.gain.get(), p.phase_deg.get()) {
-                    (Some(g), Some(ph)) if g > 0.0 && p.freq_hz > 0.0 => Some((p.freq_hz, g, ph)),
-                    _ => None,
-                })
-                .collect()
-        };
-    let all: Vec<(f64, f64, f64)> = rs.iter().flat_map(|fr| trusted(fr)).collect();
-    let root = format!("{}/frf", paths::run_root(&r.key));
-    if all.len() < 2 {
-        return Ok(());
-    }
-    let fmin = all.iter().map(|p| p.0).fold(f64::MAX, f64::min);
-    let fmax = all.iter().map(|p| p.0).fold(f64::MIN, f64::max);
-    let alpha = match &rep.closed_loop_spec {
-        Metric::Value(c) => Some(c.alpha),
-        Metric::Unavailable(_) => scene
-            .options
-            .report
-            .spec
-            .map(|s| s.max_orientation_error - s.error_margin),
-    };
-    let gmin = all.iter().map(|p| db(p.1)).fold(db(0.5), f64::min);
-    let gmax = all
+/// The trusted points of one response: (frequency [Hz], gain, phase [deg])
+/// where both gain and phase are known and the log axes can place them.
+fn trusted(fr: &FrequencyResponse) -> Vec<(f64, f64, f64)> {
+    fr.points
         .iter()
-        .map(|p| db(p.1))
-        .fold(alpha.map_or(1.0, |a| db(1.0 + a)), f64::max);
-    let pmin = all.iter().map(|p| p.2).fold(-90.0, f64::min);
-    let pmax = all.iter().map(|p| p.2).fold(0.0, f64::max);
-    let lo = fmin.log10().floor();
-    let hi = fmax.log10().ceil().max(lo + 1.0);
-    let ga = Axes {
-        lo,
-        hi,
-        y_lo: ((gmin - 1.0) / 5.0).floor() * 5.0,
-        y_hi: ((gmax + 1.0) / 5.0).ceil() * 5.0,
-    };
-    let pa = Axes {
-        lo,
-        hi,
-        y_lo: (pmin / 45.0).floor() * 45.0,
-        y_hi: (pmax / 45.0).ceil() * 45.0,
-    };
-    let (gain, phase) = (format!("{root}/gain"), format!("{root}/phase"));
-    grid(
-        rec,
-        &gain,
-        &ga,
-        if ga.y_hi - ga.y_lo > 40.0 { 10.0 } else { 5.0 },
-        "dB",
-    )?;
-    grid(rec, &phase, &pa, 45.0, "°")?;
-    let f_first = 10f64.powf(lo);
-    let f_last = 10f64.powf(hi);
-    hline(
-        rec,
-        format!("{gain}/minus_3db"),
-        &ga,
-        (f_first, f_last),
-        db(std::f64::consts::FRAC_1_SQRT_2),
-        Some("0.707 (−3 dB)".into()),
-        MARK,
-    )?;
-    for (i, fr) in rs.iter().enumerate() {
-        let pts = trusted(fr);
-        if pts.is_empty() {
-            continue;
+        .filter_map(|p| match (p.gain.get(), p.phase_deg.get()) {
+            (Some(g), Some(ph)) if g > 0.0 && p.freq_hz > 0.0 => Some((p.freq_hz, g, ph)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The plot's two panels and what the spec lines are drawn from.
+struct Plot {
+    gain: Axes,
+    phase: Axes,
+    /// The closed-loop spec's α, from the report or else the options.
+    alpha: Option<f64>,
+    /// The lowest trusted frequency [Hz].
+    fmin: f64,
+    /// Entity paths of the gain and phase panels.
+    gain_path: String,
+    phase_path: String,
+}
+
+impl Plot {
+    /// Axes wide enough for every trusted point, the 0.5 gain, the spec's
+    /// upper band and a 90° lag, on whole decades.
+    fn new(scene: &Scene, rep: &RunReport, all: &[(f64, f64, f64)], root: &str) -> Plot {
+        let fmin = all.iter().map(|p| p.0).fold(f64::MAX, f64::min);
+        let fmax = all.iter().map(|p| p.0).fold(f64::MIN, f64::max);
+        let alpha = match &rep.closed_loop_spec {
+            Metric::Value(c) => Some(c.alpha),
+            Metric::Unavailable(_) => scene
+                .options
+                .report
+                .spec
+                .map(|s| s.max_orientation_error - s.error_margin),
+        };
+        let gmin = all.iter().map(|p| db(p.1)).fold(db(0.5), f64::min);
+        let gmax = all
+            .iter()
+            .map(|p| db(p.1))
+            .fold(alpha.map_or(1.0, |a| db(1.0 + a)), f64::max);
+        let pmin = all.iter().map(|p| p.2).fold(-90.0, f64::min);
+        let pmax = all.iter().map(|p| p.2).fold(0.0, f64::max);
+        let lo = fmin.log10().floor();
+        let hi = fmax.log10().ceil().max(lo + 1.0);
+        Plot {
+            gain: Axes {
+                lo,
+                hi,
+                y_lo: ((gmin - 1.0) / 5.0).floor() * 5.0,
+                y_hi: ((gmax + 1.0) / 5.0).ceil() * 5.0,
+            },
+            phase: Axes {
+                lo,
+                hi,
+                y_lo: (pmin / 45.0).floor() * 45.0,
+                y_hi: (pmax / 45.0).ceil() * 45.0,
+            },
+            alpha,
+            fmin,
+            gain_path: format!("{root}/gain"),
+            phase_path: format!("{root}/phase"),
         }
-        let c = model_color(i);
-        let color = Color::from_rgb(c[0], c[1], c[2]);
-        let name = format!("{:.2}°", fr.amplitude_deg);
-        let key = format!("amp_{i}");
+    }
+
+    /// Both panels' grids and the 0.707 line across the gain panel.
+    fn record_frame(&self, rec: &RecordingStream) -> Result<()> {
+        let ga = &self.gain;
+        grid(
+            rec,
+            &self.gain_path,
+            ga,
+            if ga.y_hi - ga.y_lo > 40.0 { 10.0 } else { 5.0 },
+            "dB",
+        )?;
+        grid(rec, &self.phase_path, &self.phase, 45.0, "°")?;
+        hline(
+            rec,
+            format!("{}/minus_3db", self.gain_path),
+            ga,
+            (10f64.powf(ga.lo), 10f64.powf(ga.hi)),
+            db(std::f64::consts::FRAC_1_SQRT_2),
+            Some("0.707 (−3 dB)".into()),
+            MARK,
+        )
+    }
+}
+
+/// One excitation amplitude's lines on a plot: its colour, name and key.
+struct Amplitude<'a> {
+    fr: &'a FrequencyResponse,
+    i: usize,
+    c: [u8; 3],
+    name: String,
+    key: String,
+}
+
+impl Amplitude<'_> {
+    /// Its gain and phase lines, with their points when few enough to see.
+    fn record_response(
+        &self,
+        rec: &RecordingStream,
+        p: &Plot,
+        pts: &[(f64, f64, f64)],
+    ) -> Result<()> {
+        let (ga, pa, key) = (&p.gain, &p.phase, &self.key);
+        let color = Color::from_rgb(self.c[0], self.c[1], self.c[2]);
         let g: Vec<[f32; 2]> = pts.iter().map(|p| [ga.x(p.0), ga.y(db(p.1))]).collect();
         let ph: Vec<[f32; 2]> = pts.iter().map(|p| [pa.x(p.0), pa.y(p.2)]).collect();
-        for (path, strip) in [(format!("{gain}/{key}"), g), (format!("{phase}/{key}"), ph)] {
+        for (path, strip) in [
+            (format!("{}/{key}", p.gain_path), g),
+            (format!("{}/{key}", p.phase_path), ph),
+        ] {
             rec.log_static(
                 path.clone(),
                 &LineStrips2D::new([strip.clone()])
                     .with_colors([color])
                     .with_radii([1.5])
-                    .with_labels([format!("{name} ({})", fr.estimator)])
+                    .with_labels([format!("{} ({})", self.name, self.fr.estimator)])
                     .with_show_labels(true),
             )?;
             if strip.len() <= 200 {
@@ -271,56 +301,110 @@ pub(crate) fn record(
                 )?;
             }
         }
-        if let Some(fb) = fr.bandwidth_hz.get() {
-            vline(
-                rec,
-                format!("{gain}/{key}/bandwidth"),
-                &ga,
-                fb,
-                (format!("fb {fb:.1} Hz ({name})"), 12.0 + 18.0 * i as f32),
-                c,
-            )?;
-            // Fig. 24: the gain band below fb/2 and the phase limit below fb.
-            if let Some(a) = alpha {
-                let f0 = fmin.min(0.5 * fb);
-                for (tag, v) in [("upper", 1.0 + a), ("lower", 1.0 - a)] {
-                    hline(
-                        rec,
-                        format!("{gain}/{key}/spec_{tag}"),
-                        &ga,
-                        (f0, 0.5 * fb),
-                        db(v),
-                        (tag == "upper")
-                            .then(|| format!("Fig. 24: 1 ± α, α = {a:.3}, below fb/2 ({name})")),
-                        SPEC,
-                    )?;
-                }
+        Ok(())
+    }
+
+    /// Its bandwidth line and the Fig. 24 band it sets.
+    fn record_bandwidth(&self, rec: &RecordingStream, p: &Plot, fb: f64) -> Result<()> {
+        let (name, key, gain) = (&self.name, &self.key, &p.gain_path);
+        vline(
+            rec,
+            format!("{gain}/{key}/bandwidth"),
+            &p.gain,
+            fb,
+            (
+                format!("fb {fb:.1} Hz ({name})"),
+                12.0 + 18.0 * self.i as f32,
+            ),
+            self.c,
+        )?;
+        // Fig. 24: the gain band below fb/2 and the phase limit below fb.
+        if let Some(a) = p.alpha {
+            let f0 = p.fmin.min(0.5 * fb);
+            for (tag, v) in [("upper", 1.0 + a), ("lower", 1.0 - a)] {
+                hline(
+                    rec,
+                    format!("{gain}/{key}/spec_{tag}"),
+                    &p.gain,
+                    (f0, 0.5 * fb),
+                    db(v),
+                    (tag == "upper")
+                        .then(|| format!("Fig. 24: 1 ± α, α = {a:.3}, below fb/2 ({name})")),
+                    SPEC,
+                )?;
             }
-            hline(
-                rec,
-                format!("{phase}/{key}/spec"),
-                &pa,
-                (fmin.min(fb), fb),
-                -90.0,
-                Some(format!("Fig. 24: lag < 90° below fb ({name})")),
-                SPEC,
-            )?;
         }
-        if let Metric::Value((f, _)) = eq2(scene, rep, fr.amplitude_deg)
-            && f.log10() <= hi + 0.5
+        hline(
+            rec,
+            format!("{}/{key}/spec", p.phase_path),
+            &p.phase,
+            (p.fmin.min(fb), fb),
+            -90.0,
+            Some(format!("Fig. 24: lag < 90° below fb ({name})")),
+            SPEC,
+        )
+    }
+
+    /// Its Eq. 2 limit, dimmed, when it falls near the plotted decades.
+    fn record_eq2(
+        &self,
+        rec: &RecordingStream,
+        p: &Plot,
+        scene: &Scene,
+        rep: &RunReport,
+    ) -> Result<()> {
+        if let Metric::Value((f, _)) = eq2(scene, rep, self.fr.amplitude_deg)
+            && f.log10() <= p.gain.hi + 0.5
         {
             vline(
                 rec,
-                format!("{gain}/{key}/eq2"),
-                &ga,
+                format!("{}/{}/eq2", p.gain_path, self.key),
+                &p.gain,
                 f,
                 (
-                    format!("Eq. 2 limit {f:.1} Hz ({name})"),
-                    HEIGHT - 12.0 - 18.0 * i as f32,
+                    format!("Eq. 2 limit {f:.1} Hz ({})", self.name),
+                    HEIGHT - 12.0 - 18.0 * self.i as f32,
                 ),
-                dim(c),
+                dim(self.c),
             )?;
         }
+        Ok(())
+    }
+}
+
+/// Writes the Bode plot of run `r` under `runs/<run>/frf`; nothing when
+/// the run has no frequency response (the measures document says why).
+pub(crate) fn record(
+    rec: &RecordingStream,
+    scene: &Scene,
+    r: &RunScene,
+    rep: &RunReport,
+) -> Result<()> {
+    let rs = responses(rep);
+    let all: Vec<(f64, f64, f64)> = rs.iter().flat_map(|fr| trusted(fr)).collect();
+    let root = format!("{}/frf", paths::run_root(&r.key));
+    if all.len() < 2 {
+        return Ok(());
+    }
+    let plot = Plot::new(scene, rep, &all, &root);
+    plot.record_frame(rec)?;
+    for (i, fr) in rs.iter().enumerate() {
+        let pts = trusted(fr);
+        if pts.is_empty() {
+            continue;
+        }
+        let amp = Amplitude {
+            fr,
+            i,
+            c: model_color(i),
+            name: format!("{:.2}°", fr.amplitude_deg),
+            key: format!("amp_{i}"),
+        };
+        amp.record_response(rec, &plot, &pts)?;
+        if let Some(fb) = fr.bandwidth_hz.get() {
+            amp.record_bandwidth(rec, &plot, fb)?;
+        }
+        amp.record_eq2(rec, &plot, scene, rep)?;
     }
     Ok(())
 }

@@ -56,6 +56,21 @@ pub(crate) fn eq2(scene: &Scene, rep: &RunReport, amplitude_deg: f64) -> Metric<
 /// The measures document of one run.
 pub(crate) fn markdown(scene: &Scene, r: &RunScene, rep: &RunReport) -> String {
     let mut s = format!("# Measures of {}\n\n", r.data.name);
+    steps_section(&mut s, rep);
+    frequency_response_section(&mut s, scene, rep);
+    dwells_section(&mut s, rep);
+    fig24_section(&mut s, scene, rep);
+    peak_section(&mut s, rep);
+    stiction_section(&mut s, rep);
+    for w in &rep.warnings {
+        s.push_str(&format!("- warning: {w}\n"));
+    }
+    s
+}
+
+/// The steps with their rise, overshoot, settling and steady-state error,
+/// each check passed or failed.
+fn steps_section(s: &mut String, rep: &RunReport) {
     s.push_str(
         "## Steps (seed 2.2.2: overshoot < 10 %, steady-state error < 10 % of the step)\n\n",
     );
@@ -81,6 +96,10 @@ pub(crate) fn markdown(scene: &Scene, r: &RunScene, rep: &RunReport) -> String {
             s.push('\n');
         }
     }
+}
+
+/// One subsection per excitation amplitude, or why there is none.
+fn frequency_response_section(s: &mut String, scene: &Scene, rep: &RunReport) {
     s.push_str("## Closed-loop frequency response (seed 2.2.3)\n\n");
     let rs = responses(rep);
     if rs.is_empty() {
@@ -92,44 +111,59 @@ pub(crate) fn markdown(scene: &Scene, r: &RunScene, rep: &RunReport) -> String {
         ));
     }
     for fr in &rs {
-        s.push_str(&format!(
-            "### {:.3}° ({}, {} points)\n\nbandwidth (gain 0.707) {}, resonance peak {} at {}, low-frequency gain {}; Eq. 2 limit {}\n\n",
-            fr.amplitude_deg,
-            fr.estimator,
-            fr.points.len(),
-            fmt_metric(&fr.bandwidth_hz, |v| format!("**{v:.2} Hz**")),
-            fmt_metric(&fr.resonance_peak, |v| format!("{v:.3}")),
-            fmt_metric(&fr.resonance_freq_hz, |v| format!("{v:.2} Hz")),
-            fmt_metric(&fr.low_frequency_gain, |v| format!("{v:.4}")),
-            match eq2(scene, rep, fr.amplitude_deg) {
-                Metric::Value((f, from)) => format!("**{f:.2} Hz** ({from})"),
-                Metric::Unavailable(why) => format!("n/a ({why})"),
-            }
-        ));
-        if fr.points.len() <= 60 {
-            s.push_str("| f [Hz] | gain | phase [deg] | delay Eq. 1 [ms] | coherence |\n|---|---|---|---|---|\n");
-            for p in &fr.points {
-                s.push_str(&format!(
-                    "| {:.2} | {} | {} | {} | {} |\n",
-                    p.freq_hz,
-                    fmt_metric(&p.gain, |v| format!("{v:.4}")),
-                    fmt_metric(&p.phase_deg, |v| format!("{v:.2}")),
-                    fmt_metric(&p.delay_s, |v| format!("{:.3}", v * 1e3)),
-                    fmt_metric(&p.coherence, |v| format!("{v:.3}")),
-                ));
-            }
-            s.push('\n');
-        } else {
+        response_heading(s, scene, rep, fr);
+        response_points(s, fr);
+    }
+}
+
+/// A response's heading and its bandwidth, resonance, gain and Eq. 2 limit.
+fn response_heading(s: &mut String, scene: &Scene, rep: &RunReport, fr: &FrequencyResponse) {
+    s.push_str(&format!(
+        "### {:.3}° ({}, {} points)\n\nbandwidth (gain 0.707) {}, resonance peak {} at {}, low-frequency gain {}; Eq. 2 limit {}\n\n",
+        fr.amplitude_deg,
+        fr.estimator,
+        fr.points.len(),
+        fmt_metric(&fr.bandwidth_hz, |v| format!("**{v:.2} Hz**")),
+        fmt_metric(&fr.resonance_peak, |v| format!("{v:.3}")),
+        fmt_metric(&fr.resonance_freq_hz, |v| format!("{v:.2} Hz")),
+        fmt_metric(&fr.low_frequency_gain, |v| format!("{v:.4}")),
+        match eq2(scene, rep, fr.amplitude_deg) {
+            Metric::Value((f, from)) => format!("**{f:.2} Hz** ({from})"),
+            Metric::Unavailable(why) => format!("n/a ({why})"),
+        }
+    ));
+}
+
+/// A response's points as a table when few, else their count and the
+/// Eq. 1 delay at the lowest trusted point.
+fn response_points(s: &mut String, fr: &FrequencyResponse) {
+    if fr.points.len() <= 60 {
+        s.push_str("| f [Hz] | gain | phase [deg] | delay Eq. 1 [ms] | coherence |\n|---|---|---|---|---|\n");
+        for p in &fr.points {
             s.push_str(&format!(
-                "{} points (the Bode plot has them all); Eq. 1 delay at the lowest trusted point: {}\n\n",
-                fr.points.len(),
-                fr.points
-                    .iter()
-                    .find_map(|p| p.delay_s.get().map(|d| format!("{:.3} ms at {:.2} Hz", d * 1e3, p.freq_hz)))
-                    .unwrap_or_else(|| "n/a".into())
+                "| {:.2} | {} | {} | {} | {} |\n",
+                p.freq_hz,
+                fmt_metric(&p.gain, |v| format!("{v:.4}")),
+                fmt_metric(&p.phase_deg, |v| format!("{v:.2}")),
+                fmt_metric(&p.delay_s, |v| format!("{:.3}", v * 1e3)),
+                fmt_metric(&p.coherence, |v| format!("{v:.3}")),
             ));
         }
+        s.push('\n');
+    } else {
+        s.push_str(&format!(
+            "{} points (the Bode plot has them all); Eq. 1 delay at the lowest trusted point: {}\n\n",
+            fr.points.len(),
+            fr.points
+                .iter()
+                .find_map(|p| p.delay_s.get().map(|d| format!("{:.3} ms at {:.2} Hz", d * 1e3, p.freq_hz)))
+                .unwrap_or_else(|| "n/a".into())
+        ));
     }
+}
+
+/// The sine dwells' gain, phase and Eq. 1 delay, when there are any.
+fn dwells_section(s: &mut String, rep: &RunReport) {
     if !rep.dwells.is_empty() {
         s.push_str("### Sine dwells (Eq. 1 delay: Td = −φ / (360 f))\n\n| f [Hz] | amplitude [deg] | gain | phase [deg] | delay [ms] |\n|---|---|---|---|---|\n");
         for d in &rep.dwells {
@@ -144,6 +178,10 @@ pub(crate) fn markdown(scene: &Scene, r: &RunScene, rep: &RunReport) -> String {
         }
         s.push('\n');
     }
+}
+
+/// The Fig. 24 check and, when ε and Δε were assumed, what was assumed.
+fn fig24_section(s: &mut String, scene: &Scene, rep: &RunReport) {
     s.push_str("## Fig. 24 specification\n\n");
     let spec = scene.options.report.spec;
     match (&rep.closed_loop_spec, spec) {
@@ -168,11 +206,19 @@ pub(crate) fn markdown(scene: &Scene, r: &RunScene, rep: &RunReport) -> String {
             sp.max_orientation_error, sp.error_margin
         ));
     }
+}
+
+/// The peak rate and acceleration.
+fn peak_section(s: &mut String, rep: &RunReport) {
     s.push_str(&format!(
         "## Peak rate and acceleration (seed 2.2.1)\n\nVmax {}, Amax {}\n\n",
         fmt_metric(&rep.peak_rate_deg_s, |v| format!("{v:.1} deg/s")),
         fmt_metric(&rep.peak_acc_deg_s2, |v| format!("{v:.0} deg/s²"))
     ));
+}
+
+/// The stiction index and each dwell's and inner-loop test's findings.
+fn stiction_section(s: &mut String, rep: &RunReport) {
     if let Metric::Value(st) = &rep.stiction {
         s.push_str(&format!(
             "## Stiction (seed 2.1.1)\n\nindex {}\n\n",
@@ -198,10 +244,6 @@ pub(crate) fn markdown(scene: &Scene, r: &RunScene, rep: &RunReport) -> String {
         }
         s.push('\n');
     }
-    for w in &rep.warnings {
-        s.push_str(&format!("- warning: {w}\n"));
-    }
-    s
 }
 
 /// Writes the measures of run `r`: the document, the step lines and the
