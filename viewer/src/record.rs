@@ -4,7 +4,7 @@
 //! it calls (`layout`, `docs`, `measures`, `bode`) read it, never the
 //! other way round.
 
-use fmscope_analysis::checking::validate::{OTHER, REGIMES};
+use fmscope_analysis::checking::validate::{OTHER, REGIMES, RegimeShare};
 use rerun::{RecordingStream, TextDocument, TextLog, TimeColumn};
 
 use crate::TIMELINE;
@@ -130,105 +130,45 @@ impl Scene<'_> {
         ss: &SubsystemScene,
     ) -> Result<()> {
         let t = &r.data.t;
-        let (t0, t1) = (t[0], t[t.len() - 1]);
+        let span = (t[0], t[t.len() - 1]);
         let sub = ss.sub.name();
-        let mut lane = 0usize;
-        let mut events: Vec<(f64, String, bool)> = Vec::new();
+        let mut lanes = Lanes {
+            rec,
+            root: paths::subsystem(&r.key, sub),
+            span,
+            next: 0,
+            events: Vec::new(),
+        };
         for o in &ss.outputs {
             let base = paths::output(&r.key, sub, o.signal);
             for m in &o.models {
                 let Ok(v) = &m.validation else { continue };
-                let c = dim(model_color(m.model_index));
-                let band = format!("{base}/band/{}", m.label);
-                let h = v.band_half_width;
-                rec.log_static(
-                    band.as_str(),
-                    &rerun::SeriesLines::new()
-                        .with_names([format!("{} +band", m.label), format!("{} −band", m.label)])
-                        .with_colors([c, c])
-                        .with_widths([0.75, 0.75]),
-                )?;
-                rec.send_columns(
-                    band.as_str(),
-                    [TimeColumn::new_duration_secs(TIMELINE, [t0, t1])],
-                    rerun::Scalars::new([h, -h, h, -h]).columns([2usize, 2])?,
-                )?;
+                record_band(rec, &base, m, v.band_half_width, span)?;
                 for regime in REGIMES.iter().chain([&OTHER]) {
                     let Some(share) = v.worst_regimes.iter().find(|s| s.regime == *regime) else {
                         continue;
                     };
-                    if share.intervals.is_empty() {
-                        continue;
+                    if !share.intervals.is_empty() {
+                        lanes.record(o.signal, m, share, v.band_half_width)?;
                     }
-                    let level = lane as f64;
-                    lane += 1;
-                    let entity = format!(
-                        "{}/failing/{}/{}/{}",
-                        paths::subsystem(&r.key, sub),
-                        m.label,
-                        o.signal,
-                        regime
-                    );
-                    columns::style(
-                        rec,
-                        &entity,
-                        Style {
-                            name: &format!("{} · {} · {}", m.label, o.signal, regime),
-                            color: model_color(m.model_index),
-                            width: 2.0,
-                            step: true,
-                        },
-                    )?;
-                    let mut ts = vec![t0];
-                    let mut vs = vec![level];
-                    for iv in &share.intervals {
-                        ts.extend([iv[0], iv[1]]);
-                        vs.extend([level + LANE_HIGH, level]);
-                        events.push((
-                            iv[0],
-                            format!(
-                                "{}: {} out of band {:.4}–{:.4} s ({}; band ±{:.4})",
-                                m.label, o.signal, iv[0], iv[1], regime, h
-                            ),
-                            true,
-                        ));
-                    }
-                    ts.push(t1);
-                    vs.push(level);
-                    columns::send(rec, &entity, &ts, &vs)?;
                 }
             }
         }
+        let mut events = lanes.events;
         if events.is_empty() {
             let why = if ss.outputs.is_empty() {
                 "nothing simulated".to_string()
             } else {
                 "no model leaves its residual band anywhere on this run".to_string()
             };
-            events.push((t0, why, false));
+            events.push((span.0, why, false));
         }
         events.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let entity = format!("{}/events", paths::subsystem(&r.key, sub));
-        for chunk in events.chunks(columns::SLICE_ROWS) {
-            rec.send_columns(
-                entity.as_str(),
-                [TimeColumn::new_duration_secs(
-                    TIMELINE,
-                    chunk.iter().map(|e| e.0),
-                )],
-                TextLog::update_fields()
-                    .with_many_text(chunk.iter().map(|e| e.1.clone()))
-                    .with_many_level(chunk.iter().map(|e| {
-                        if e.2 {
-                            rerun::TextLogLevel::WARN
-                        } else {
-                            rerun::TextLogLevel::INFO
-                        }
-                    }))
-                    .columns_of_unit_batches()?,
-            )?;
-        }
-        Ok(())
+        record_events(
+            rec,
+            &format!("{}/events", paths::subsystem(&r.key, sub)),
+            &events,
+        )
     }
 
     /// The time series of run `r` over samples `from..to`: its signals,
@@ -282,6 +222,110 @@ impl Scene<'_> {
         }
         out
     }
+}
+
+/// A log line on the time axis: when, what, and whether it warns.
+type Event = (f64, String, bool);
+
+/// Model `m`'s residual band ±`h` over the whole run, under `base`.
+fn record_band(
+    rec: &RecordingStream,
+    base: &str,
+    m: &ModelTrace,
+    h: f64,
+    (t0, t1): (f64, f64),
+) -> Result<()> {
+    let c = dim(model_color(m.model_index));
+    let band = format!("{base}/band/{}", m.label);
+    rec.log_static(
+        band.as_str(),
+        &rerun::SeriesLines::new()
+            .with_names([format!("{} +band", m.label), format!("{} −band", m.label)])
+            .with_colors([c, c])
+            .with_widths([0.75, 0.75]),
+    )?;
+    rec.send_columns(
+        band.as_str(),
+        [TimeColumn::new_duration_secs(TIMELINE, [t0, t1])],
+        rerun::Scalars::new([h, -h, h, -h]).columns([2usize, 2])?,
+    )?;
+    Ok(())
+}
+
+/// The failure lanes of one subsystem on one run, stacked one above the
+/// other, and the events their intervals make.
+struct Lanes<'a> {
+    rec: &'a RecordingStream,
+    /// The subsystem's entity path.
+    root: String,
+    /// The run's first and last time [s].
+    span: (f64, f64),
+    /// The level of the next lane.
+    next: usize,
+    events: Vec<Event>,
+}
+
+impl Lanes<'_> {
+    /// A lane for model `m`'s out-of-band intervals of `signal` in one
+    /// regime: high inside each interval, with an event at its start.
+    fn record(&mut self, signal: &str, m: &ModelTrace, share: &RegimeShare, h: f64) -> Result<()> {
+        let (t0, t1) = self.span;
+        let regime = share.regime;
+        let level = self.next as f64;
+        self.next += 1;
+        let entity = format!("{}/failing/{}/{}/{}", self.root, m.label, signal, regime);
+        columns::style(
+            self.rec,
+            &entity,
+            Style {
+                name: &format!("{} · {} · {}", m.label, signal, regime),
+                color: model_color(m.model_index),
+                width: 2.0,
+                step: true,
+            },
+        )?;
+        let mut ts = vec![t0];
+        let mut vs = vec![level];
+        for iv in &share.intervals {
+            ts.extend([iv[0], iv[1]]);
+            vs.extend([level + LANE_HIGH, level]);
+            self.events.push((
+                iv[0],
+                format!(
+                    "{}: {} out of band {:.4}–{:.4} s ({}; band ±{:.4})",
+                    m.label, signal, iv[0], iv[1], regime, h
+                ),
+                true,
+            ));
+        }
+        ts.push(t1);
+        vs.push(level);
+        columns::send(self.rec, &entity, &ts, &vs)
+    }
+}
+
+/// The events as a text log, in slices of [`columns::SLICE_ROWS`].
+fn record_events(rec: &RecordingStream, entity: &str, events: &[Event]) -> Result<()> {
+    for chunk in events.chunks(columns::SLICE_ROWS) {
+        rec.send_columns(
+            entity,
+            [TimeColumn::new_duration_secs(
+                TIMELINE,
+                chunk.iter().map(|e| e.0),
+            )],
+            TextLog::update_fields()
+                .with_many_text(chunk.iter().map(|e| e.1.clone()))
+                .with_many_level(chunk.iter().map(|e| {
+                    if e.2 {
+                        rerun::TextLogLevel::WARN
+                    } else {
+                        rerun::TextLogLevel::INFO
+                    }
+                }))
+                .columns_of_unit_batches()?,
+        )?;
+    }
+    Ok(())
 }
 
 fn dim(c: [u8; 3]) -> [u8; 3] {

@@ -137,52 +137,85 @@ pub fn document(tr: &Trend) -> String {
 /// Writes the trend to `rec`.
 pub fn record(rec: &RecordingStream, tr: &Trend) -> Result<()> {
     rec.log_static(DOCUMENT, &TextDocument::from_markdown(document(tr)))?;
-    let used: Vec<(f64, f64, f64, f64)> = tr
-        .runs
-        .iter()
-        .filter(|r| r.used)
-        .filter_map(|r| Some((secs(&r.started_at)?, r.estimate?, r.lo?, r.hi?)))
-        .collect();
-    let ts: Vec<f64> = used.iter().map(|u| u.0).collect();
-    let col = |k: usize| -> Vec<f64> {
-        used.iter()
-            .map(|u| match k {
-                1 => u.1,
-                2 => u.2,
-                _ => u.3,
-            })
-            .collect()
-    };
-    series(
-        rec,
-        &format!("{PLOT}/estimate"),
-        "estimate",
-        ESTIMATE,
-        true,
-        &ts,
-        &col(1),
-    )?;
-    series(
-        rec,
-        &format!("{PLOT}/band/lo"),
-        "interval lo",
-        BAND,
-        false,
-        &ts,
-        &col(2),
-    )?;
-    series(
-        rec,
-        &format!("{PLOT}/band/hi"),
-        "interval hi",
-        BAND,
-        false,
-        &ts,
-        &col(3),
-    )?;
-    let (Some(first), Some(last)) = (ts.first().copied(), ts.last().copied()) else {
+    let used = Used::of(tr);
+    used.record(rec)?;
+    let (Some(first), Some(last)) = (used.ts.first().copied(), used.ts.last().copied()) else {
         return Ok(());
     };
+    series(
+        rec,
+        &format!("{PLOT}/threshold"),
+        "threshold",
+        THRESHOLD,
+        false,
+        &[first, plot_end(tr, last)],
+        &[tr.threshold, tr.threshold],
+    )?;
+    record_fit(rec, tr, last)?;
+    record_forecast(rec, tr, last, used.estimate.last().copied())
+}
+
+/// The used runs that have a date, an estimate and its interval, as
+/// columns.
+struct Used {
+    ts: Vec<f64>,
+    estimate: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl Used {
+    fn of(tr: &Trend) -> Used {
+        let used: Vec<(f64, f64, f64, f64)> = tr
+            .runs
+            .iter()
+            .filter(|r| r.used)
+            .filter_map(|r| Some((secs(&r.started_at)?, r.estimate?, r.lo?, r.hi?)))
+            .collect();
+        Used {
+            ts: used.iter().map(|u| u.0).collect(),
+            estimate: used.iter().map(|u| u.1).collect(),
+            lo: used.iter().map(|u| u.2).collect(),
+            hi: used.iter().map(|u| u.3).collect(),
+        }
+    }
+
+    /// The estimates as points and their interval as two lines.
+    fn record(&self, rec: &RecordingStream) -> Result<()> {
+        let ts = &self.ts;
+        series(
+            rec,
+            &format!("{PLOT}/estimate"),
+            "estimate",
+            ESTIMATE,
+            true,
+            ts,
+            &self.estimate,
+        )?;
+        series(
+            rec,
+            &format!("{PLOT}/band/lo"),
+            "interval lo",
+            BAND,
+            false,
+            ts,
+            &self.lo,
+        )?;
+        series(
+            rec,
+            &format!("{PLOT}/band/hi"),
+            "interval hi",
+            BAND,
+            false,
+            ts,
+            &self.hi,
+        )
+    }
+}
+
+/// Where the plot ends: the last run, or the latest forecast date beyond
+/// it.
+fn plot_end(tr: &Trend, last: f64) -> f64 {
     let mut end = last;
     if let Some(f) = &tr.forecast {
         for d in [Some(&f.crossing_date), Some(&f.lo_date), f.hi_date.as_ref()]
@@ -194,15 +227,11 @@ pub fn record(rec: &RecordingStream, tr: &Trend) -> Result<()> {
             }
         }
     }
-    series(
-        rec,
-        &format!("{PLOT}/threshold"),
-        "threshold",
-        THRESHOLD,
-        false,
-        &[first, end],
-        &[tr.threshold, tr.threshold],
-    )?;
+    end
+}
+
+/// The Theil–Sen line from the first run it uses to the last run.
+fn record_fit(rec: &RecordingStream, tr: &Trend, last: f64) -> Result<()> {
     if let Some(fit) = &tr.fit
         && let Some(since) = secs(&fit.since)
     {
@@ -217,11 +246,22 @@ pub fn record(rec: &RecordingStream, tr: &Trend) -> Result<()> {
             &[level_at(since), fit.level_at_last],
         )?;
     }
+    Ok(())
+}
+
+/// Lines from the last level (the fit's, else the last estimate) to the
+/// threshold at the forecast crossing and its earliest and latest dates.
+fn record_forecast(
+    rec: &RecordingStream,
+    tr: &Trend,
+    last: f64,
+    last_estimate: Option<f64>,
+) -> Result<()> {
     if let Some(f) = &tr.forecast {
         let from = tr
             .fit
             .as_ref()
-            .map_or(col(1).last().copied().unwrap_or(0.0), |f| f.level_at_last);
+            .map_or(last_estimate.unwrap_or(0.0), |f| f.level_at_last);
         for (name, date) in [
             ("forecast", Some(&f.crossing_date)),
             ("forecast earliest", Some(&f.lo_date)),

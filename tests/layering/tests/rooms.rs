@@ -56,8 +56,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("python/src/checking.rs", "diagnose_", 121),
     ("cli/src/commands/trend.rs", "render", 117),
     ("cli/src/commands/trend.rs", "run", 111),
-    ("viewer/src/trend.rs", "record", 107),
-    ("viewer/src/record.rs", "record_failures", 107),
     ("ingest/src/csv.rs", "parse_rows", 106),
     ("analysis/src/measures/lpm.rs", "local_frf", 105),
     ("plant/src/procedure.rs", "parse", 103),
