@@ -10,8 +10,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fmscope_analysis::checking::diagnose::{DiagnoseOptions, Verdict, diagnose};
-use fmscope_analysis::checking::fit::{FitOptions, RunData, Subsystem, fit_subsystem};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, Ranked, Verdict, diagnose};
+use fmscope_analysis::checking::fit::{FitOptions, FitResult, RunData, Subsystem, fit_subsystem};
 use fmscope_analysis::checking::model_check::{ModelCheck, check_model};
 use fmscope_analysis::checking::validate::ValidateOptions;
 use fmscope_analysis::measures::frf::eq2_max_bandwidth_hz;
@@ -98,6 +98,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
 fn story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
     let model = Model::default_axis();
+    standard_test_set(&model, dir)?;
+    structures(dir)?;
+    sticky_valve(dir)?;
+    fit_story(dir, rrd)?;
+    trend_story(dir)
+}
+
+/// The seed's standard test set on `model`, one line of measures per test.
+fn standard_test_set(model: &Model, dir: &Path) -> anyhow::Result<()> {
     let effects: Vec<&str> = model.effects.iter().map(|e| e.name()).collect();
     println!("fmscope demo: the seed's standard test set on the default simulated axis");
     println!(
@@ -113,80 +122,100 @@ fn story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
         if test.starts_with("inner-stiction") && !model.controller.structure.has_pressure_loop() {
             continue;
         }
-        let r = run_and_analyse(&model, test, duration_s, dir)?;
-        let line = if test == "peak-rate" {
+        let r = run_and_analyse(model, test, duration_s, dir)?;
+        if test == "peak-rate" {
             amax = r.peak_acc_deg_s2.value().copied();
-            format!(
-                "peak rate {} deg/s, peak acceleration {} deg/s² (seed 2.2.1, rate at 450 Hz)",
-                num(&r.peak_rate_deg_s, |v| format!("{v:.0}")),
-                num(&r.peak_acc_deg_s2, |v| format!("{v:.0}"))
-            )
-        } else if test.starts_with("step") {
-            match &r.steps {
-                Metric::Value(steps) if !steps.is_empty() => {
-                    let s = &steps[0].metrics;
-                    let pass = matches!(steps[0].overshoot_pass, Metric::Value(true))
-                        && matches!(steps[0].steady_state_error_pass, Metric::Value(true));
-                    format!(
-                        "rise {} ms, overshoot {} %, settling {} ms, ss error {} deg  [{}]",
-                        num(&s.rise_time_s, |v| format!("{:.1}", v * 1e3)),
-                        num(&s.overshoot_pct, |v| format!("{v:.2}")),
-                        num(&s.settling_time_s, |v| format!("{:.1}", v * 1e3)),
-                        num(&s.steady_state_error_deg, |v| format!("{v:+.4}")),
-                        if pass { "pass" } else { "FAIL" }
-                    )
-                }
-                Metric::Unavailable(why) => format!("no step metrics: {why}"),
-                _ => "no step found".into(),
-            }
-        } else if test.starts_with("chirp") {
-            match &r.frequency_response {
-                Metric::Value(fr) => format!(
-                    "bandwidth {} Hz (0.707), resonance peak {} at {} Hz; Eq. 2 limit at 1°: {} Hz",
-                    num(&fr.bandwidth_hz, |v| format!("{v:.1}")),
-                    num(&fr.resonance_peak, |v| format!("{v:.3}")),
-                    num(&fr.resonance_freq_hz, |v| format!("{v:.1}")),
-                    amax.map_or("n/a".into(), |a| {
-                        eq2_max_bandwidth_hz(a, 1.0).map_or("n/a".into(), |f| format!("{f:.1}"))
-                    })
-                ),
-                Metric::Unavailable(why) => format!("no frequency response: {why}"),
-            }
-        } else if test.starts_with("inner-stiction") {
-            match &r.stiction {
-                Metric::Value(s) => {
-                    s.inner_loop
-                        .first()
-                        .map_or("no inner-loop dwell".into(), |d| {
-                            format!(
-                                "Δp coherence with the pressure demand at 2 Hz: {}",
-                                num(&d.coherence, |v| format!("{v:.3}"))
-                            )
-                        })
-                }
-                Metric::Unavailable(why) => why.clone(),
-            }
-        } else if test == "sine 1 0.25" {
-            match &r.stiction {
-                Metric::Value(s) => format!(
-                    "stiction index {} % (clean valve: no sticking)",
-                    num(&s.stiction_index_pct, |v| format!("{v:.1}"))
-                ),
-                Metric::Unavailable(why) => why.clone(),
-            }
-        } else {
-            r.dwells.first().map_or("no dwell".into(), |d| {
-                format!(
-                    "gain {:.3}, phase {:.1}°, delay (Eq. 1) {:.2} ms",
-                    d.point.gain,
-                    d.point.phase_deg,
-                    d.point.delay_s * 1e3
-                )
-            })
-        };
-        println!("  {test:<24} {line}");
+        }
+        println!("  {test:<24} {}", test_line(test, &r, amax));
     }
+    Ok(())
+}
 
+/// The measures a test is run for, from its report; `amax` is the peak
+/// acceleration of the peak-rate test run before it.
+fn test_line(test: &str, r: &RunReport, amax: Option<f64>) -> String {
+    if test == "peak-rate" {
+        format!(
+            "peak rate {} deg/s, peak acceleration {} deg/s² (seed 2.2.1, rate at 450 Hz)",
+            num(&r.peak_rate_deg_s, |v| format!("{v:.0}")),
+            num(&r.peak_acc_deg_s2, |v| format!("{v:.0}"))
+        )
+    } else if test.starts_with("step") {
+        step_line(r)
+    } else if test.starts_with("chirp") {
+        chirp_line(r, amax)
+    } else if test.starts_with("inner-stiction") {
+        match &r.stiction {
+            Metric::Value(s) => s
+                .inner_loop
+                .first()
+                .map_or("no inner-loop dwell".into(), |d| {
+                    format!(
+                        "Δp coherence with the pressure demand at 2 Hz: {}",
+                        num(&d.coherence, |v| format!("{v:.3}"))
+                    )
+                }),
+            Metric::Unavailable(why) => why.clone(),
+        }
+    } else if test == "sine 1 0.25" {
+        match &r.stiction {
+            Metric::Value(s) => format!(
+                "stiction index {} % (clean valve: no sticking)",
+                num(&s.stiction_index_pct, |v| format!("{v:.1}"))
+            ),
+            Metric::Unavailable(why) => why.clone(),
+        }
+    } else {
+        r.dwells.first().map_or("no dwell".into(), |d| {
+            format!(
+                "gain {:.3}, phase {:.1}°, delay (Eq. 1) {:.2} ms",
+                d.point.gain,
+                d.point.phase_deg,
+                d.point.delay_s * 1e3
+            )
+        })
+    }
+}
+
+/// The first step's rise, overshoot, settling and steady-state error.
+fn step_line(r: &RunReport) -> String {
+    match &r.steps {
+        Metric::Value(steps) if !steps.is_empty() => {
+            let s = &steps[0].metrics;
+            let pass = matches!(steps[0].overshoot_pass, Metric::Value(true))
+                && matches!(steps[0].steady_state_error_pass, Metric::Value(true));
+            format!(
+                "rise {} ms, overshoot {} %, settling {} ms, ss error {} deg  [{}]",
+                num(&s.rise_time_s, |v| format!("{:.1}", v * 1e3)),
+                num(&s.overshoot_pct, |v| format!("{v:.2}")),
+                num(&s.settling_time_s, |v| format!("{:.1}", v * 1e3)),
+                num(&s.steady_state_error_deg, |v| format!("{v:+.4}")),
+                if pass { "pass" } else { "FAIL" }
+            )
+        }
+        Metric::Unavailable(why) => format!("no step metrics: {why}"),
+        _ => "no step found".into(),
+    }
+}
+
+/// The bandwidth, the resonance and the Eq. 2 limit at 1°.
+fn chirp_line(r: &RunReport, amax: Option<f64>) -> String {
+    match &r.frequency_response {
+        Metric::Value(fr) => format!(
+            "bandwidth {} Hz (0.707), resonance peak {} at {} Hz; Eq. 2 limit at 1°: {} Hz",
+            num(&fr.bandwidth_hz, |v| format!("{v:.1}")),
+            num(&fr.resonance_peak, |v| format!("{v:.3}")),
+            num(&fr.resonance_freq_hz, |v| format!("{v:.1}")),
+            amax.map_or("n/a".into(), |a| {
+                eq2_max_bandwidth_hz(a, 1.0).map_or("n/a".into(), |f| format!("{f:.1}"))
+            })
+        ),
+        Metric::Unavailable(why) => format!("no frequency response: {why}"),
+    }
+}
+
+/// The four controller structures on the same step.
+fn structures(dir: &Path) -> anyhow::Result<()> {
     println!("\nThe four controller structures on a 1° step (seed 4.3, Fig. 35 and 38)");
     for s in STRUCTURE_NAMES {
         let m = Model::default_with(s, &["orifice_nonlinearity"])?;
@@ -203,7 +232,11 @@ fn story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
             );
         }
     }
+    Ok(())
+}
 
+/// A sticky valve with and without dither, and its inner-loop signature.
+fn sticky_valve(dir: &Path) -> anyhow::Result<()> {
     println!(
         "\nA sticky servo valve (seed 2.1.1, Fig. 5–6 and 29): displacement_pressure, 1 Hz 0.25° sine"
     );
@@ -244,8 +277,7 @@ fn story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
             "  {test:<22} Δp coherence with the pressure demand at 2 Hz: {coherence} (seed Fig. 3–4)"
         );
     }
-    fit_story(dir, rrd)?;
-    trend_story(dir)
+    Ok(())
 }
 
 /// The table's routine runs over most of a year while its valve clogs, as
@@ -352,14 +384,40 @@ fn fit_line(c: &ModelCheck) -> String {
         .join(", ")
 }
 
+/// The subsystems fitted and checked, in their order.
+const THREE: [Subsystem; 3] = [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load];
+
 /// Seed §3: fit the model subsystem by subsystem to the table's logs,
 /// validate it on runs it has not seen, then watch it fail where a valve
 /// that has grown sticky acts.
 fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
     println!("\nFit and validate the model subsystem by subsystem (seed §3, Fig. 16–23)");
     let table = Model::default_axis();
+    let (model, fits) = fit_and_validate(&table, dir)?;
+
+    println!(
+        "\nMonths later the valve has grown sticky; the same model against the table's new logs:"
+    );
+    let sticky_table = sticky(&table)?;
+    let sticky_fit = table_logs(&sticky_table, &DIAGNOSIS_FIT_SET, dir, "sticky-fit")?;
+    let sticky_held = table_logs(&sticky_table, &DIAGNOSIS_HELD_SET, dir, "sticky-held")?;
+    let clean = table_logs(&table, &DIAGNOSIS_HELD_SET, dir, "clean")?;
+    compare_before_and_now(&model, &clean, &sticky_held)?;
+    diagnose_and_fix(
+        model,
+        &sticky_table,
+        (&sticky_fit, &sticky_held),
+        &fits,
+        rrd,
+    )
+}
+
+/// The datasheet model fitted subsystem by subsystem to the table's logs,
+/// checked on held-out runs before and after; the fitted model and the
+/// fits.
+fn fit_and_validate(table: &Model, dir: &Path) -> anyhow::Result<(Model, Vec<FitResult>)> {
     let fit_runs = table_logs(
-        &table,
+        table,
         &[
             ("step 1", 1.5),
             ("step 10", 1.5),
@@ -370,7 +428,7 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
         "fit",
     )?;
     let held = table_logs(
-        &table,
+        table,
         &[
             ("multisine 1 40 2 4", 4.0),
             ("step 20", 1.5),
@@ -379,31 +437,14 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
         dir,
         "held",
     )?;
-    let free = |path: &str, min: f64, max: f64| FreeParam {
-        path: path.into(),
-        min,
-        max,
-    };
-    // The engineer's model: datasheet values, 10-25 % off the table's.
-    let mut model = table.with_params(&[
-        ("valve.rated_flow_lpm", 30.0),
-        ("actuator.bulk_modulus_pa", 0.9e9),
-        ("load.inertia_kg_m2", 1.25),
-        ("controller.structure.kp_per_s", 320.0),
-    ])?;
-    model.fit.free = vec![
-        free("valve.rated_flow_lpm", 10.0, 100.0),
-        free("actuator.bulk_modulus_pa", 0.3e9, 3e9),
-        free("load.inertia_kg_m2", 0.2, 5.0),
-        free("controller.structure.kp_per_s", 10.0, 2000.0),
-    ];
+    let mut model = datasheet_model(table)?;
     let before = check_model(&model, &held, &[], &ValidateOptions::default())?;
     println!(
         "  the datasheet model on held-out runs: {}",
         fit_line(&before)
     );
     let mut fits = Vec::new();
-    for sub in [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load] {
+    for sub in THREE {
         let (m, r) = fit_subsystem(&model, sub, &fit_runs, &FitOptions::default(), &mut |_| {})?;
         for p in &r.params {
             println!(
@@ -425,24 +466,53 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
         "  the fitted model on held-out runs:    {}",
         fit_line(&after)
     );
+    Ok((model, fits))
+}
 
-    println!(
-        "\nMonths later the valve has grown sticky; the same model against the table's new logs:"
-    );
+/// The engineer's model of `table`, with the parameters the fit may move.
+fn datasheet_model(table: &Model) -> anyhow::Result<Model> {
+    let free = |path: &str, min: f64, max: f64| FreeParam {
+        path: path.into(),
+        min,
+        max,
+    };
+    // The engineer's model: datasheet values, 10-25 % off the table's.
+    let mut model = table.with_params(&[
+        ("valve.rated_flow_lpm", 30.0),
+        ("actuator.bulk_modulus_pa", 0.9e9),
+        ("load.inertia_kg_m2", 1.25),
+        ("controller.structure.kp_per_s", 320.0),
+    ])?;
+    model.fit.free = vec![
+        free("valve.rated_flow_lpm", 10.0, 100.0),
+        free("actuator.bulk_modulus_pa", 0.3e9, 3e9),
+        free("load.inertia_kg_m2", 0.2, 5.0),
+        free("controller.structure.kp_per_s", 10.0, 2000.0),
+    ];
+    Ok(model)
+}
+
+/// `table` months later, its valve grown sticky.
+fn sticky(table: &Model) -> anyhow::Result<Model> {
     let mut sticky_table = table.clone();
     sticky_table.add_effect("valve_stiction")?;
     // Not the catalogue's levels, so the diagnosis does not start at the truth.
-    let sticky_table = sticky_table.with_params(&[
+    Ok(sticky_table.with_params(&[
         ("effects.valve_stiction.static_frac", 0.02),
         ("effects.valve_stiction.coulomb_frac", 0.012),
-    ])?;
-    let sticky_fit = table_logs(&sticky_table, &DIAGNOSIS_FIT_SET, dir, "sticky-fit")?;
-    let sticky_held = table_logs(&sticky_table, &DIAGNOSIS_HELD_SET, dir, "sticky-held")?;
-    let clean = table_logs(&table, &DIAGNOSIS_HELD_SET, dir, "clean")?;
-    let three = [Subsystem::Compensator, Subsystem::Valve, Subsystem::Load];
+    ])?)
+}
+
+/// The fitted model on the clean table's runs and on the sticky table's:
+/// the subsystem that fails now and where the valve's residual sits.
+fn compare_before_and_now(
+    model: &Model,
+    clean: &[RunData],
+    sticky_held: &[RunData],
+) -> anyhow::Result<()> {
     let mut worst_now = ("-", 0.0);
-    for (label, runs) in [("before", &clean), ("now", &sticky_held)] {
-        let c = check_model(&model, runs, &three, &ValidateOptions::default())?;
+    for (label, runs) in [("before", clean), ("now", sticky_held)] {
+        let c = check_model(model, runs, &THREE, &ValidateOptions::default())?;
         // The subsystem that lost most fit, and where its residual sits.
         if label == "now" {
             for s in &c.subsystems {
@@ -465,7 +535,19 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
         "  -> the {} subsystem fails now (fit {:.0} %); the others still match",
         worst_now.0, worst_now.1
     );
+    Ok(())
+}
 
+/// The diagnosis on the sticky table's logs (fit, held out) and, when it
+/// finds a missing effect, the model with it against the model without;
+/// then the recording.
+fn diagnose_and_fix(
+    model: Model,
+    sticky_table: &Model,
+    (sticky_fit, sticky_held): (&[RunData], &[RunData]),
+    fits: &[FitResult],
+    rrd: &Path,
+) -> anyhow::Result<()> {
     println!(
         "\nWhich physical effect is missing? Each effect of the catalogue the model lacks is added,\nrefitted with its subsystem on {:.1} s of the table's new logs and scored on {:.1} s held out:",
         DIAGNOSIS_FIT_SET.iter().map(|(_, d)| d).sum::<f64>(),
@@ -474,8 +556,8 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let d = diagnose(
         &model,
-        &sticky_fit,
-        &sticky_held,
+        sticky_fit,
+        sticky_held,
         &[],
         &DiagnoseOptions::default(),
         &|_| {},
@@ -490,10 +572,30 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
     else {
         println!("  -> no effect to add");
         let models = [fmscope_viewer::ModelInput::new("fitted", model)];
-        return record(rrd, &sticky_held, &models, &fits, &d, None);
+        return record(rrd, sticky_held, &models, fits, &d, None);
     };
-    let before = check_model(&model, &sticky_held, &three, &ValidateOptions::default())?;
-    let after = check_model(&fixed, &sticky_held, &three, &ValidateOptions::default())?;
+    print_fix(&model, &fixed, best, sticky_table, sticky_held)?;
+    // The added effect's refit is the diagnosis's own (its parameters are in
+    // the diagnosis document).
+    let first = fmscope_analysis::checking::diagnose::effect_subsystem(best.effect)?;
+    let models = [
+        fmscope_viewer::ModelInput::new("fitted", model),
+        fmscope_viewer::ModelInput::new(format!("with_{}", best.effect), fixed),
+    ];
+    record(rrd, sticky_held, &models, fits, &d, Some(first))
+}
+
+/// The model without and with the best effect on the held-out logs, its
+/// parameters against the table's, and how far the error falls.
+fn print_fix(
+    model: &Model,
+    fixed: &Model,
+    best: &Ranked,
+    sticky_table: &Model,
+    sticky_held: &[RunData],
+) -> anyhow::Result<()> {
+    let before = check_model(model, sticky_held, &THREE, &ValidateOptions::default())?;
+    let after = check_model(fixed, sticky_held, &THREE, &ValidateOptions::default())?;
     println!(
         "\nAdd {} and refit (fmscope fit --add {}); on the held-out logs:\n  without: {}\n  with:    {}",
         best.effect,
@@ -514,14 +616,7 @@ fn fit_story(dir: &Path, rrd: &Path) -> anyhow::Result<()> {
         "  -> the {} error falls from {:.4} to {:.4} ({:.0} % less)",
         best.subsystem, best.error_before, best.error_after, best.reduction_pct
     );
-    // The added effect's refit is the diagnosis's own (its parameters are in
-    // the diagnosis document).
-    let first = fmscope_analysis::checking::diagnose::effect_subsystem(best.effect)?;
-    let models = [
-        fmscope_viewer::ModelInput::new("fitted", model),
-        fmscope_viewer::ModelInput::new(format!("with_{}", best.effect), fixed),
-    ];
-    record(rrd, &sticky_held, &models, &fits, &d, Some(first))
+    Ok(())
 }
 
 /// The end of the story as a rerun recording: the held-out runs of the
@@ -531,7 +626,7 @@ fn record(
     rrd: &Path,
     runs: &[RunData],
     models: &[fmscope_viewer::ModelInput],
-    fits: &[fmscope_analysis::checking::fit::FitResult],
+    fits: &[FitResult],
     d: &fmscope_analysis::checking::diagnose::Diagnosis,
     first: Option<Subsystem>,
 ) -> anyhow::Result<()> {
