@@ -3,9 +3,12 @@
 //! runs of one table and axis, and when to change the valve. Glue over
 //! `fmscope_analysis::trend`.
 
+use std::collections::BTreeSet;
+use std::fmt::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
+use fmscope_analysis::checking::fit::RunData;
 use fmscope_analysis::stiction_estimate::{EstimateOptions, RunEstimate, estimate_runs};
 use fmscope_analysis::trend::{DEFAULT_THRESHOLD, Trend, TrendOptions, trend};
 
@@ -64,8 +67,19 @@ fn fmt_opt(v: Option<f64>) -> String {
 /// The trend as text: a table of the runs, a sparkline, the fit, change
 /// points, alert and forecast.
 pub fn render(tr: &Trend) -> String {
-    use std::fmt::Write;
     let mut s = String::new();
+    runs_table(&mut s, tr);
+    estimate_sparkline(&mut s, tr);
+    fit_and_change_points(&mut s, tr);
+    alert_and_forecast(&mut s, tr);
+    for w in &tr.warnings {
+        let _ = writeln!(s, "warning: {w}");
+    }
+    s
+}
+
+/// The heading and one row per run, the left-out ones with their reason.
+fn runs_table(s: &mut String, tr: &Trend) {
     let _ = writeln!(
         s,
         "valve stiction of table {} axis {} (fraction of the spool span; threshold {})",
@@ -102,6 +116,10 @@ pub fn render(tr: &Trend) -> String {
             source
         );
     }
+}
+
+/// The used runs' estimates as a sparkline, scaled to show the threshold.
+fn estimate_sparkline(s: &mut String, tr: &Trend) {
     let top = tr
         .runs
         .iter()
@@ -114,6 +132,10 @@ pub fn render(tr: &Trend) -> String {
         sparkline(&tr.runs, top),
         SPARK[((tr.threshold / top) * 8.0).floor().clamp(0.0, 7.0) as usize]
     );
+}
+
+/// The Theil–Sen trend, or why there is none, and its change points.
+fn fit_and_change_points(s: &mut String, tr: &Trend) {
     match &tr.fit {
         Some(f) => {
             let _ = writeln!(
@@ -147,6 +169,10 @@ pub fn render(tr: &Trend) -> String {
             }
         );
     }
+}
+
+/// The alert and the forecast, or that there is none.
+fn alert_and_forecast(s: &mut String, tr: &Trend) {
     match &tr.alert {
         Some(a) => {
             let _ = writeln!(s, "ALERT     {} ({}): {}", a.run, a.started_at, a.reason);
@@ -175,10 +201,6 @@ pub fn render(tr: &Trend) -> String {
             );
         }
     }
-    for w in &tr.warnings {
-        let _ = writeln!(s, "warning: {w}");
-    }
-    s
 }
 
 fn truncate(s: &str, n: usize) -> String {
@@ -194,87 +216,11 @@ fn truncate(s: &str, n: usize) -> String {
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.sink.probe()?;
     let reference = a.model.load()?;
-    let mut inputs = Vec::new();
-    let mut left_out: Vec<RunEstimate> = Vec::new();
-    let mut tables = std::collections::BTreeSet::new();
-    let mut axes = std::collections::BTreeSet::new();
-    for path in &a.logs {
-        let name = path.display().to_string();
-        let log = match fmscope_ingest::read(path, a.axis.as_deref()) {
-            Ok(l) => l,
-            Err(e) => {
-                let empty = fmscope_analysis::checking::fit::RunData {
-                    name: name.clone(),
-                    test: String::new(),
-                    t: Vec::new(),
-                    signals: Default::default(),
-                };
-                left_out.push(RunEstimate::unusable(
-                    &empty,
-                    "",
-                    format!("cannot be read: {e}"),
-                ));
-                continue;
-            }
-        };
-        for w in &log.warnings {
-            eprintln!("warning: {name}: {w}");
-        }
-        let table = log.meta.get("table").cloned().unwrap_or_default();
-        let started_at = log.meta.get("started_at").cloned().unwrap_or_default();
-        let run = run_data_of(&log, &name);
-        if let Some(t) = &a.table
-            && &table != t
-        {
-            left_out.push(RunEstimate::unusable(
-                &run,
-                &started_at,
-                format!(
-                    "of table {:?}, not {t:?}",
-                    if table.is_empty() {
-                        "(none)"
-                    } else {
-                        table.as_str()
-                    }
-                ),
-            ));
-            continue;
-        }
-        tables.insert(table);
-        axes.insert(log.axis.clone());
-        inputs.push((run, started_at));
-    }
-    if a.table.is_none() && tables.len() > 1 {
-        anyhow::bail!(
-            "the logs are of {} tables ({}): choose one with --table",
-            tables.len(),
-            tables
-                .iter()
-                .map(|t| format!("{t:?}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-    }
-    if a.axis.is_none() && axes.len() > 1 {
-        anyhow::bail!(
-            "the logs are of {} axes ({}): choose one with --axis",
-            axes.len(),
-            axes.iter().cloned().collect::<Vec<_>>().join(", ")
-        );
-    }
-    let table = a
-        .table
-        .clone()
-        .or_else(|| tables.iter().next().cloned())
-        .unwrap_or_default();
-    let axis = a
-        .axis
-        .clone()
-        .or_else(|| axes.iter().next().cloned())
-        .unwrap_or_default();
-    let mut est = estimate_runs(&inputs, &reference, &EstimateOptions::default())
+    let logs = Logs::read(&a);
+    let (table, axis) = logs.table_and_axis(&a)?;
+    let mut est = estimate_runs(&logs.inputs, &reference, &EstimateOptions::default())
         .context("estimating the stiction of each run")?;
-    est.extend(left_out);
+    est.extend(logs.left_out);
     let tr = trend(
         &table,
         &axis,
@@ -290,15 +236,127 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         print!("{}", render(&tr));
     }
     if let Some(sink) = a.sink.chosen() {
-        let started = std::time::Instant::now();
-        let rec = fmscope_viewer::open("fmscope", &sink, Some(fmscope_viewer::trend::blueprint()))?;
-        fmscope_viewer::trend::record(&rec, &tr)?;
-        fmscope_viewer::finish(&rec, &sink)?;
-        drop(rec);
-        eprintln!(
-            "{}",
-            super::sink_line(&sink, started.elapsed().as_secs_f64())
-        );
+        record(&sink, &tr)?;
     }
+    Ok(())
+}
+
+/// The logs as runs to estimate, and the ones left out with the reason;
+/// the tables and axes the used ones are of.
+struct Logs {
+    inputs: Vec<(RunData, String)>,
+    left_out: Vec<RunEstimate>,
+    tables: BTreeSet<String>,
+    axes: BTreeSet<String>,
+}
+
+impl Logs {
+    /// Reads each log; one that cannot be read, or is of another table
+    /// than the one asked for, is left out.
+    fn read(a: &Args) -> Logs {
+        let mut logs = Logs {
+            inputs: Vec::new(),
+            left_out: Vec::new(),
+            tables: BTreeSet::new(),
+            axes: BTreeSet::new(),
+        };
+        for path in &a.logs {
+            let name = path.display().to_string();
+            match fmscope_ingest::read(path, a.axis.as_deref()) {
+                Ok(log) => logs.add(a, &name, &log),
+                Err(e) => {
+                    let empty = RunData {
+                        name: name.clone(),
+                        test: String::new(),
+                        t: Vec::new(),
+                        signals: Default::default(),
+                    };
+                    logs.left_out.push(RunEstimate::unusable(
+                        &empty,
+                        "",
+                        format!("cannot be read: {e}"),
+                    ));
+                }
+            }
+        }
+        logs
+    }
+
+    fn add(&mut self, a: &Args, name: &str, log: &fmscope_ingest::RunLog) {
+        for w in &log.warnings {
+            eprintln!("warning: {name}: {w}");
+        }
+        let table = log.meta.get("table").cloned().unwrap_or_default();
+        let started_at = log.meta.get("started_at").cloned().unwrap_or_default();
+        let run = run_data_of(log, name);
+        if let Some(t) = &a.table
+            && &table != t
+        {
+            self.left_out.push(RunEstimate::unusable(
+                &run,
+                &started_at,
+                format!(
+                    "of table {:?}, not {t:?}",
+                    if table.is_empty() {
+                        "(none)"
+                    } else {
+                        table.as_str()
+                    }
+                ),
+            ));
+            return;
+        }
+        self.tables.insert(table);
+        self.axes.insert(log.axis.clone());
+        self.inputs.push((run, started_at));
+    }
+
+    /// The table and axis the trend is of: the ones asked for, else the
+    /// logs' only one; an error when the logs hold several.
+    fn table_and_axis(&self, a: &Args) -> anyhow::Result<(String, String)> {
+        let (tables, axes) = (&self.tables, &self.axes);
+        if a.table.is_none() && tables.len() > 1 {
+            anyhow::bail!(
+                "the logs are of {} tables ({}): choose one with --table",
+                tables.len(),
+                tables
+                    .iter()
+                    .map(|t| format!("{t:?}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        if a.axis.is_none() && axes.len() > 1 {
+            anyhow::bail!(
+                "the logs are of {} axes ({}): choose one with --axis",
+                axes.len(),
+                axes.iter().cloned().collect::<Vec<_>>().join(", ")
+            );
+        }
+        let table = a
+            .table
+            .clone()
+            .or_else(|| tables.iter().next().cloned())
+            .unwrap_or_default();
+        let axis = a
+            .axis
+            .clone()
+            .or_else(|| axes.iter().next().cloned())
+            .unwrap_or_default();
+        Ok((table, axis))
+    }
+}
+
+/// The trend recorded for rerun to `sink`.
+fn record(sink: &fmscope_viewer::Sink, tr: &Trend) -> anyhow::Result<()> {
+    let started = std::time::Instant::now();
+    let rec = fmscope_viewer::open("fmscope", sink, Some(fmscope_viewer::trend::blueprint()))?;
+    fmscope_viewer::trend::record(&rec, tr)?;
+    fmscope_viewer::finish(&rec, sink)?;
+    drop(rec);
+    eprintln!(
+        "{}",
+        super::sink_line(sink, started.elapsed().as_secs_f64())
+    );
     Ok(())
 }

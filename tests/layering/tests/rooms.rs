@@ -52,8 +52,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
     ("python/src/checking.rs", "diagnose_", 121),
-    ("cli/src/commands/trend.rs", "render", 117),
-    ("cli/src/commands/trend.rs", "run", 111),
     ("ingest/src/csv.rs", "parse_rows", 106),
     ("analysis/src/measures/lpm.rs", "local_frf", 105),
     ("plant/src/procedure.rs", "parse", 103),
