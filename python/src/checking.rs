@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use fmscope_analysis::checking::diagnose::{diagnose, diagnose_iterate};
+use fmscope_analysis::checking::diagnose::{DiagnoseOptions, diagnose, diagnose_iterate};
 use fmscope_analysis::checking::fit::{FitOptions, RunData};
 use polars::prelude::{Column, DataFrame};
 use pyo3::prelude::*;
@@ -14,7 +14,7 @@ use pyo3::types::{PyList, PyTuple};
 use crate::arrow::ArrowTable;
 use crate::errors::{IntoPy, glue};
 use crate::model::PyModel;
-use crate::{Progress, json_of, logs_in, parse_subsystems, read_runs, record_scene};
+use crate::{LogIn, Progress, json_of, logs_in, parse_subsystems, read_runs, record_scene};
 
 /// `fmscope validate --json`: `(json, text, warnings)`.
 #[pyfunction]
@@ -163,74 +163,21 @@ pub(crate) fn diagnose_<'py>(
         keep_every_run,
     })
     .py_err()?;
-    if iterate && !candidates.is_empty() {
-        return glue(
-            "OptionError",
-            "--iterate searches the whole catalogue: leave out --candidate",
-        )
-        .py_err();
-    }
-    if iterate && max_rounds == 0 {
-        return glue("OptionError", "--max-rounds 0: expected at least 1").py_err();
-    }
+    check_search(iterate, &candidates, max_rounds)?;
     let logs = logs_in(logs).py_err()?;
     let held = match held_out {
         Some(h) => Some(logs_in(h).py_err()?),
         None => None,
     };
     let m = model.model.clone();
-    let progress = Progress(progress);
+    let search = Search {
+        candidates,
+        iterate,
+        max_rounds,
+        progress: Progress(progress),
+    };
     let (json, how, warnings, added_model) = py
-        .detach(|| -> anyhow::Result<_> {
-            let mut warnings = Vec::new();
-            let runs = read_runs(logs, axis.as_deref(), &mut warnings)?;
-            let (fit_runs, held, how) = match held {
-                None => fmscope_glue::split_runs(runs, &m.fit.fitted_on),
-                Some(h) if h.is_empty() => fmscope_glue::split_runs(runs, &m.fit.fitted_on),
-                Some(h) => (
-                    runs,
-                    read_runs(h, axis.as_deref(), &mut warnings)?,
-                    "held-out logs given with --held-out".into(),
-                ),
-            };
-            let only: Vec<&str> = candidates.iter().map(String::as_str).collect();
-            let per_round = if only.is_empty() {
-                fmscope_plant::EFFECT_NAMES
-                    .iter()
-                    .filter(|e| m.effect(e).is_none())
-                    .count()
-            } else {
-                only.len()
-            };
-            let done = std::sync::atomic::AtomicUsize::new(0);
-            let total = if iterate {
-                per_round * max_rounds
-            } else {
-                per_round
-            };
-            let on_progress = |e: &str| {
-                let i = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                progress.emit("candidates", i, total, e);
-            };
-            if iterate {
-                let it = diagnose_iterate(&m, &fit_runs, &held, max_rounds, &opts, &on_progress)?;
-                let added = (!it.added.is_empty()).then(|| it.model.clone());
-                return Ok((json_of(&it), how, warnings, added));
-            }
-            let d = diagnose(&m, &fit_runs, &held, &only, &opts, &on_progress)?;
-            let added = d.found().and_then(|r| r.model.as_deref().cloned());
-            if let Some(path) = &save {
-                record_diagnosis(
-                    &fmscope_viewer::Sink::Save(path.clone()),
-                    &m,
-                    &fit_runs,
-                    &held,
-                    &d,
-                    &opts.fit,
-                )?;
-            }
-            Ok((json_of(&d), how, warnings, added))
-        })
+        .detach(|| search.run(&m, (logs, held), axis.as_deref(), &opts, save.as_ref()))
         .py_err()?;
     let added = match added_model {
         Some(am) => Bound::new(
@@ -252,6 +199,102 @@ pub(crate) fn diagnose_<'py>(
             added,
         ],
     )
+}
+
+/// `--iterate` searches the whole catalogue, at least one round.
+fn check_search(iterate: bool, candidates: &[String], max_rounds: usize) -> PyResult<()> {
+    if iterate && !candidates.is_empty() {
+        return glue(
+            "OptionError",
+            "--iterate searches the whole catalogue: leave out --candidate",
+        )
+        .py_err();
+    }
+    if iterate && max_rounds == 0 {
+        return glue("OptionError", "--max-rounds 0: expected at least 1").py_err();
+    }
+    Ok(())
+}
+
+/// What the diagnosis searches: the candidates (empty: the catalogue),
+/// once or round by round, and whom it tells of each candidate tried.
+struct Search {
+    candidates: Vec<String>,
+    iterate: bool,
+    max_rounds: usize,
+    progress: Progress,
+}
+
+/// The diagnosis as JSON, how the runs were split, the warnings, and the
+/// model with the added effects when one was found.
+type Diagnosed = (String, String, Vec<String>, Option<fmscope_plant::Model>);
+
+impl Search {
+    /// Reads the logs (and the held-out ones), diagnoses `m` and, with
+    /// `save`, records the diagnosis.
+    fn run(
+        &self,
+        m: &fmscope_plant::Model,
+        (logs, held): (Vec<LogIn>, Option<Vec<LogIn>>),
+        axis: Option<&str>,
+        opts: &DiagnoseOptions,
+        save: Option<&PathBuf>,
+    ) -> anyhow::Result<Diagnosed> {
+        let mut warnings = Vec::new();
+        let runs = read_runs(logs, axis, &mut warnings)?;
+        let (fit_runs, held, how) = match held {
+            None => fmscope_glue::split_runs(runs, &m.fit.fitted_on),
+            Some(h) if h.is_empty() => fmscope_glue::split_runs(runs, &m.fit.fitted_on),
+            Some(h) => (
+                runs,
+                read_runs(h, axis, &mut warnings)?,
+                "held-out logs given with --held-out".into(),
+            ),
+        };
+        let only: Vec<&str> = self.candidates.iter().map(String::as_str).collect();
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let total = self.total(m, &only);
+        let on_progress = |e: &str| {
+            let i = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            self.progress.emit("candidates", i, total, e);
+        };
+        if self.iterate {
+            let it = diagnose_iterate(m, &fit_runs, &held, self.max_rounds, opts, &on_progress)?;
+            let added = (!it.added.is_empty()).then(|| it.model.clone());
+            return Ok((json_of(&it), how, warnings, added));
+        }
+        let d = diagnose(m, &fit_runs, &held, &only, opts, &on_progress)?;
+        let added = d.found().and_then(|r| r.model.as_deref().cloned());
+        if let Some(path) = save {
+            record_diagnosis(
+                &fmscope_viewer::Sink::Save(path.clone()),
+                m,
+                &fit_runs,
+                &held,
+                &d,
+                &opts.fit,
+            )?;
+        }
+        Ok((json_of(&d), how, warnings, added))
+    }
+
+    /// How many candidates the progress counts to: those asked for, or
+    /// the effects `m` lacks, in each round.
+    fn total(&self, m: &fmscope_plant::Model, only: &[&str]) -> usize {
+        let per_round = if only.is_empty() {
+            fmscope_plant::EFFECT_NAMES
+                .iter()
+                .filter(|e| m.effect(e).is_none())
+                .count()
+        } else {
+            only.len()
+        };
+        if self.iterate {
+            per_round * self.max_rounds
+        } else {
+            per_round
+        }
+    }
 }
 
 /// The recording of `fmscope diagnose --save`

@@ -51,7 +51,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("plant/src/sim.rs", "from_model", 133),
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
-    ("python/src/checking.rs", "diagnose_", 121),
     ("ingest/src/csv.rs", "parse_rows", 106),
     ("analysis/src/measures/lpm.rs", "local_frf", 105),
     ("plant/src/procedure.rs", "parse", 103),
