@@ -244,163 +244,16 @@ pub async fn index(
     )))
 }
 
-fn render(
-    app: &App,
-    f: &RunFilter,
-    all: &[Run],
-    runs: &[Run],
-    metrics: &[serde_json::Value],
-    jobs: &[Job],
-    trend: Option<&fmscope_analysis::trend::Trend>,
-) -> String {
-    let mut h = String::new();
-    h += r#"<!doctype html><html lang="en"><head><meta charset="utf-8"><title>fmscope</title>
+/// The page's head, its style and its heading.
+const HEAD: &str = r#"<!doctype html><html lang="en"><head><meta charset="utf-8"><title>fmscope</title>
 <style>body{font-family:sans-serif;margin:1.5em;color:#222}table{border-collapse:collapse;font-size:13px}
 td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}th{background:#eee}
 .fail{color:#b00}.ok{color:#070}nav a{margin-right:.8em}form{margin:1em 0}</style></head><body>
 <h1>fmscope: test runs</h1>"#;
-    // The tables and axes that have runs.
-    let mut pairs: Vec<(String, String)> = all
-        .iter()
-        .map(|r| (r.table.clone().unwrap_or_default(), r.axis.clone()))
-        .collect();
-    pairs.sort();
-    pairs.dedup();
-    h += "<nav>Table / axis: <a href=\"/\">all</a>";
-    for (t, a) in &pairs {
-        let _ = write!(
-            h,
-            r#"<a href="/?table={}&amp;axis={}">{} / {}</a>"#,
-            crate::api::url_encode(t),
-            crate::api::url_encode(a),
-            esc(if t.is_empty() { "(no table)" } else { t }),
-            esc(a)
-        );
-    }
-    h += "</nav>";
-    let title = match (&f.table, &f.axis) {
-        (Some(t), Some(a)) => format!("{t} / {a}"),
-        (Some(t), None) => t.clone(),
-        (None, Some(a)) => format!("axis {a}"),
-        (None, None) => "all tables and axes".into(),
-    };
-    let _ = write!(
-        h,
-        "<h2 id=\"title\">{} — {} run(s)</h2>",
-        esc(&title),
-        runs.len()
-    );
-    match trend {
-        // The trend: each used run's estimate, the threshold, the alert.
-        Some(tr) => {
-            let points: Vec<(String, f64)> = tr
-                .runs
-                .iter()
-                .filter(|r| r.used)
-                .filter_map(|r| {
-                    Some((
-                        format!("#{}", r.run.trim_start_matches("run")),
-                        100.0 * r.estimate?,
-                    ))
-                })
-                .collect();
-            h += "<h3>Valve stiction trend</h3>";
-            h += &svg_plot(
-                &points,
-                "stiction [% of spool span]",
-                Some(100.0 * tr.threshold),
-            );
-            let _ = write!(
-                h,
-                r#"<p id="alert" class="{}">{}</p>"#,
-                if tr.alert.is_some() { "fail" } else { "ok" },
-                esc(&match &tr.alert {
-                    Some(a) => format!("ALERT ({}) at {}: {}", a.kind, a.run, a.reason),
-                    None => format!(
-                        "no alert: {} of {} run(s) estimated, threshold {:.1} % of the spool span",
-                        points.len(),
-                        tr.runs.len(),
-                        100.0 * tr.threshold
-                    ),
-                })
-            );
-            if let Some(fc) = &tr.forecast {
-                let _ = write!(
-                    h,
-                    "<p>forecast: crosses the threshold on {} ({} to {})</p>",
-                    esc(&fc.crossing_date),
-                    esc(&fc.lo_date),
-                    esc(fc.hi_date.as_deref().unwrap_or("never"))
-                );
-            }
-            for w in &tr.warnings {
-                let _ = write!(h, "<p class=\"fail\">warning: {}</p>", esc(w));
-            }
-        }
-        // Across tables no trend is meaningful: the model-free index per run.
-        None => {
-            let points: Vec<(String, f64)> = runs
-                .iter()
-                .zip(metrics)
-                .filter_map(|(r, m)| stiction_pct(m).map(|v| (format!("#{}", r.id), v)))
-                .collect();
-            h += "<h3>Stiction index by run (choose a table and axis for the trend)</h3>";
-            h += &svg_plot(&points, "stiction index [%]", None);
-        }
-    }
-    let diag = diagnoses_by_run(jobs);
-    h += r#"<h3>Runs</h3><table id="runs"><tr><th>run</th><th>file</th><th>test</th><th>started</th><th>samples</th><th>peak rate [deg/s]</th><th>stiction index [%]</th><th>failing measures</th><th>failing subsystems</th><th>warnings</th><th>view</th></tr>"#;
-    for (r, m) in runs.iter().zip(metrics) {
-        let fails = failing_measures(&m["report"]);
-        let subs = diag.get(&r.id).map(|(j, d)| (j, failing_subsystems(d)));
-        let peak = m["report"]["peak_rate_deg_s"]
-            .as_f64()
-            .map_or("—".into(), |v| format!("{v:.2}"));
-        let stic = stiction_pct(m).map_or("—".into(), |v| format!("{v:.3}"));
-        let nwarn = m["report"]["warnings"].as_array().map_or(0, Vec::len);
-        let _ = write!(
-            h,
-            r#"<tr class="run" data-id="{id}"><td>#{id}</td><td>{name}</td><td>{test}</td><td>{started}</td><td>{samples}</td><td>{peak}</td><td>{stic}</td><td class="{fc}">{fails}</td><td class="{sc}">{subs}</td><td>{nwarn}</td>
-<td><a href="/api/v1/runs/{id}/metrics">metrics</a> · <a href="/api/v1/runs/{id}/recording.rrd">.rrd</a> · <a class="viewer" href="{view}">web viewer</a>{djob}</td></tr>"#,
-            id = r.id,
-            name = esc(&r.name),
-            test = esc(r.test.as_deref().unwrap_or("")),
-            started = esc(r.started_at.as_deref().unwrap_or(&r.uploaded_at)),
-            samples = r.samples,
-            fc = if fails.is_empty() { "ok" } else { "fail" },
-            fails = if fails.is_empty() {
-                "none".to_string()
-            } else {
-                esc(&fails.join(", "))
-            },
-            sc = match &subs {
-                Some((_, s)) if !s.is_empty() => "fail",
-                Some(_) => "ok",
-                None => "",
-            },
-            subs = match &subs {
-                Some((_, s)) if !s.is_empty() => esc(&s.join(", ")),
-                Some(_) => "none".into(),
-                None => "not diagnosed".into(),
-            },
-            view = esc(&crate::api::viewer_link(
-                app,
-                &format!("/api/v1/runs/{}/recording.rrd", r.id)
-            )),
-            djob = match &subs {
-                Some((j, _)) => format!(
-                    r#" · <a href="{}">diagnosis (job {j})</a>"#,
-                    esc(&crate::api::viewer_link(
-                        app,
-                        &format!("/api/v1/jobs/{j}/recording.rrd")
-                    ))
-                ),
-                None => String::new(),
-            },
-        );
-    }
-    h += "</table>";
-    h += r#"<h3>Upload a log</h3>
+
+/// The upload form, the few lines of script that send the file with the
+/// token, and the links to the API.
+const UPLOAD: &str = r#"<h3>Upload a log</h3>
 <form id="upload"><input type="file" id="file" required> <input type="password" id="token" placeholder="write token" required size="40">
 <button type="submit">Upload</button> <span id="status"></span></form>
 <script>
@@ -418,7 +271,199 @@ document.getElementById('upload').addEventListener('submit', async (e) => {
 </script>
 <p><a href="/openapi.json">OpenAPI document</a> · <a href="/api/v1/jobs">jobs</a> · <a href="/api/v1/models">models</a></p>
 </body></html>"#;
+
+fn render(
+    app: &App,
+    f: &RunFilter,
+    all: &[Run],
+    runs: &[Run],
+    metrics: &[serde_json::Value],
+    jobs: &[Job],
+    trend: Option<&fmscope_analysis::trend::Trend>,
+) -> String {
+    let mut h = String::new();
+    h += HEAD;
+    nav(&mut h, all);
+    title(&mut h, f, runs);
+    match trend {
+        // The trend: each used run's estimate, the threshold, the alert.
+        Some(tr) => trend_section(&mut h, tr),
+        // Across tables no trend is meaningful: the model-free index per run.
+        None => index_section(&mut h, runs, metrics),
+    }
+    runs_table(&mut h, app, runs, metrics, jobs);
+    h += UPLOAD;
     h
+}
+
+/// A link to each table and axis that has runs.
+fn nav(h: &mut String, all: &[Run]) {
+    let mut pairs: Vec<(String, String)> = all
+        .iter()
+        .map(|r| (r.table.clone().unwrap_or_default(), r.axis.clone()))
+        .collect();
+    pairs.sort();
+    pairs.dedup();
+    *h += "<nav>Table / axis: <a href=\"/\">all</a>";
+    for (t, a) in &pairs {
+        let _ = write!(
+            h,
+            r#"<a href="/?table={}&amp;axis={}">{} / {}</a>"#,
+            crate::api::url_encode(t),
+            crate::api::url_encode(a),
+            esc(if t.is_empty() { "(no table)" } else { t }),
+            esc(a)
+        );
+    }
+    *h += "</nav>";
+}
+
+/// The heading: which runs are shown, and how many.
+fn title(h: &mut String, f: &RunFilter, runs: &[Run]) {
+    let title = match (&f.table, &f.axis) {
+        (Some(t), Some(a)) => format!("{t} / {a}"),
+        (Some(t), None) => t.clone(),
+        (None, Some(a)) => format!("axis {a}"),
+        (None, None) => "all tables and axes".into(),
+    };
+    let _ = write!(
+        h,
+        "<h2 id=\"title\">{} — {} run(s)</h2>",
+        esc(&title),
+        runs.len()
+    );
+}
+
+/// The stiction trend of one table and axis: the plot, the alert, the
+/// forecast and the trend's warnings.
+fn trend_section(h: &mut String, tr: &fmscope_analysis::trend::Trend) {
+    let points: Vec<(String, f64)> = tr
+        .runs
+        .iter()
+        .filter(|r| r.used)
+        .filter_map(|r| {
+            Some((
+                format!("#{}", r.run.trim_start_matches("run")),
+                100.0 * r.estimate?,
+            ))
+        })
+        .collect();
+    *h += "<h3>Valve stiction trend</h3>";
+    *h += &svg_plot(
+        &points,
+        "stiction [% of spool span]",
+        Some(100.0 * tr.threshold),
+    );
+    let _ = write!(
+        h,
+        r#"<p id="alert" class="{}">{}</p>"#,
+        if tr.alert.is_some() { "fail" } else { "ok" },
+        esc(&match &tr.alert {
+            Some(a) => format!("ALERT ({}) at {}: {}", a.kind, a.run, a.reason),
+            None => format!(
+                "no alert: {} of {} run(s) estimated, threshold {:.1} % of the spool span",
+                points.len(),
+                tr.runs.len(),
+                100.0 * tr.threshold
+            ),
+        })
+    );
+    if let Some(fc) = &tr.forecast {
+        let _ = write!(
+            h,
+            "<p>forecast: crosses the threshold on {} ({} to {})</p>",
+            esc(&fc.crossing_date),
+            esc(&fc.lo_date),
+            esc(fc.hi_date.as_deref().unwrap_or("never"))
+        );
+    }
+    for w in &tr.warnings {
+        let _ = write!(h, "<p class=\"fail\">warning: {}</p>", esc(w));
+    }
+}
+
+/// The stiction index of each run that measured one.
+fn index_section(h: &mut String, runs: &[Run], metrics: &[serde_json::Value]) {
+    let points: Vec<(String, f64)> = runs
+        .iter()
+        .zip(metrics)
+        .filter_map(|(r, m)| stiction_pct(m).map(|v| (format!("#{}", r.id), v)))
+        .collect();
+    *h += "<h3>Stiction index by run (choose a table and axis for the trend)</h3>";
+    *h += &svg_plot(&points, "stiction index [%]", None);
+}
+
+/// One row per run: its measures, what fails, and its links.
+fn runs_table(
+    h: &mut String,
+    app: &App,
+    runs: &[Run],
+    metrics: &[serde_json::Value],
+    jobs: &[Job],
+) {
+    let diag = diagnoses_by_run(jobs);
+    *h += r#"<h3>Runs</h3><table id="runs"><tr><th>run</th><th>file</th><th>test</th><th>started</th><th>samples</th><th>peak rate [deg/s]</th><th>stiction index [%]</th><th>failing measures</th><th>failing subsystems</th><th>warnings</th><th>view</th></tr>"#;
+    for (r, m) in runs.iter().zip(metrics) {
+        run_row(h, app, r, m, diag.get(&r.id));
+    }
+    *h += "</table>";
+}
+
+/// A run's row; `diagnosis` is its latest finished diagnosis (job, result).
+fn run_row(
+    h: &mut String,
+    app: &App,
+    r: &Run,
+    m: &serde_json::Value,
+    diagnosis: Option<&(i64, serde_json::Value)>,
+) {
+    let fails = failing_measures(&m["report"]);
+    let subs = diagnosis.map(|(j, d)| (j, failing_subsystems(d)));
+    let peak = m["report"]["peak_rate_deg_s"]
+        .as_f64()
+        .map_or("—".into(), |v| format!("{v:.2}"));
+    let stic = stiction_pct(m).map_or("—".into(), |v| format!("{v:.3}"));
+    let nwarn = m["report"]["warnings"].as_array().map_or(0, Vec::len);
+    let _ = write!(
+        h,
+        r#"<tr class="run" data-id="{id}"><td>#{id}</td><td>{name}</td><td>{test}</td><td>{started}</td><td>{samples}</td><td>{peak}</td><td>{stic}</td><td class="{fc}">{fails}</td><td class="{sc}">{subs}</td><td>{nwarn}</td>
+<td><a href="/api/v1/runs/{id}/metrics">metrics</a> · <a href="/api/v1/runs/{id}/recording.rrd">.rrd</a> · <a class="viewer" href="{view}">web viewer</a>{djob}</td></tr>"#,
+        id = r.id,
+        name = esc(&r.name),
+        test = esc(r.test.as_deref().unwrap_or("")),
+        started = esc(r.started_at.as_deref().unwrap_or(&r.uploaded_at)),
+        samples = r.samples,
+        fc = if fails.is_empty() { "ok" } else { "fail" },
+        fails = if fails.is_empty() {
+            "none".to_string()
+        } else {
+            esc(&fails.join(", "))
+        },
+        sc = match &subs {
+            Some((_, s)) if !s.is_empty() => "fail",
+            Some(_) => "ok",
+            None => "",
+        },
+        subs = match &subs {
+            Some((_, s)) if !s.is_empty() => esc(&s.join(", ")),
+            Some(_) => "none".into(),
+            None => "not diagnosed".into(),
+        },
+        view = esc(&crate::api::viewer_link(
+            app,
+            &format!("/api/v1/runs/{}/recording.rrd", r.id)
+        )),
+        djob = match &subs {
+            Some((j, _)) => format!(
+                r#" · <a href="{}">diagnosis (job {j})</a>"#,
+                esc(&crate::api::viewer_link(
+                    app,
+                    &format!("/api/v1/jobs/{j}/recording.rrd")
+                ))
+            ),
+            None => String::new(),
+        },
+    );
 }
 
 #[cfg(test)]

@@ -40,7 +40,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
         183,
     ),
     ("analysis/src/measures/report.rs", "fmt", 174),
-    ("service/src/page.rs", "render", 171),
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("service/src/api/runs.rs", "upload", 166),
     ("plant/src/sim.rs", "new", 163),
