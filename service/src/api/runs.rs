@@ -83,24 +83,53 @@ pub async fn upload(
         drain(body, limit).await;
         return Err(e);
     }
-    let too_big = || {
-        bad(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            format!(
-                "{}: larger than the upload limit of {} bytes",
-                q.name, limit
-            ),
-        )
-    };
     let declared = headers
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
         .and_then(|s| s.parse::<u64>().ok());
+    let pending = receive(&app, &q.name, declared, body).await?;
+    let app2 = app.clone();
+    let (id, created, warnings) = blocking(move || store_upload(&app2, &q, pending)).await?;
+    let cat = app.catalog.clone();
+    let run = blocking(move || Ok(cat.run(id)?))
+        .await?
+        .expect("just stored")
+        .run;
+    let status = if created {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    };
+    Ok((
+        status,
+        Json(Uploaded {
+            id,
+            created,
+            run,
+            warnings,
+        }),
+    ))
+}
+
+/// The body of the upload of `name`, of `declared` length when the
+/// client said, streamed to a temporary file in the store.
+async fn receive(
+    app: &App,
+    name: &str,
+    declared: Option<u64>,
+    mut body: Body,
+) -> ApiResult<crate::store::Pending> {
+    let limit = app.config.max_upload_bytes;
+    let too_big = || {
+        bad(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            format!("{}: larger than the upload limit of {} bytes", name, limit),
+        )
+    };
     // Streamed to a temporary file in the store, hashed on the way; over
     // the limit, the rest is read and dropped (up to 8 times the limit, so
     // that the client hears the 413 instead of a reset connection).
     let mut pending = app.store.pending().map_err(anyhow::Error::from)?;
-    let mut body = body;
     let mut buf: Vec<u8> = Vec::with_capacity(1 << 20);
     let mut over = declared.is_some_and(|n| n > limit);
     let mut seen: u64 = 0;
@@ -127,110 +156,117 @@ pub async fn upload(
         return Err(too_big());
     }
     tokio::task::block_in_place(|| pending.write(&buf)).map_err(anyhow::Error::from)?;
-    drop(buf);
-    let app2 = app.clone();
-    let (id, created, warnings) = blocking(move || {
-        let bytes = std::fs::read(&pending.path).map_err(anyhow::Error::from)?;
-        let format = fmscope_ingest::Format::sniff(&bytes).map_err(|e| {
-            bad(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                format!("{}: {e}", q.name),
-            )
-        })?;
-        let log = fmscope_ingest::read_bytes(format, Path::new(&q.name), &bytes, q.axis.as_deref())
-            .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
-        match q.partial.as_deref() {
-            None | Some("accept") => {}
-            Some(p) => {
-                return Err(bad(
-                    StatusCode::BAD_REQUEST,
-                    format!("partial={p}: expected partial=accept or nothing"),
-                ));
-            }
-        }
-        if q.partial.is_none()
-            && let Some(w) = log.warnings.iter().find(|w| incomplete_file(w))
-        {
+    Ok(pending)
+}
+
+/// Reads the received file and stores it as a run with its metrics and
+/// stiction estimate: (id, whether it is new, the warnings).
+fn store_upload(
+    app: &App,
+    q: &UploadQuery,
+    pending: crate::store::Pending,
+) -> ApiResult<(i64, bool, Vec<String>)> {
+    let bytes = std::fs::read(&pending.path).map_err(anyhow::Error::from)?;
+    let (format, log) = read_upload(q, &bytes)?;
+    let metrics = fmscope_glue::metrics_entry(&log, &q.name, &Default::default());
+    let mut warnings: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
+    let [table, test, started] = metadata(q, &log, &mut warnings);
+    let t = log.t_s();
+    let n = NewRun {
+        sha256: String::new(),
+        axis: log.axis.clone(),
+        name: q.name.clone(),
+        format: format.name().into(),
+        bytes: pending.bytes as i64,
+        table,
+        test,
+        started_at: started.clone(),
+        meta: serde_json::to_value(&log.meta).map_err(anyhow::Error::from)?,
+        signals: log.signals(),
+        samples: log.len() as i64,
+        duration_s: if t.len() > 1 {
+            t[t.len() - 1] - t[0]
+        } else {
+            0.0
+        },
+        warnings: warnings.clone(),
+        metrics,
+        stiction: serde_json::Value::Null,
+    };
+    drop(bytes);
+    // The per-run stiction estimate of the trend, on the default axis
+    // as the reference model (the nominal table), made as it arrives.
+    let stiction = crate::trend::estimate(&log, &started.unwrap_or_default())?;
+    let n = NewRun { stiction, ..n };
+    // The file first, then the row: a crash between them leaves an
+    // unreferenced file, never a run without its file.
+    let sha = app.store.commit(pending).map_err(anyhow::Error::from)?;
+    let (id, created) = app.catalog.insert_run(&NewRun { sha256: sha, ..n })?;
+    Ok((id, created, warnings))
+}
+
+/// The file read as its format says; refused when it does not read, or
+/// is incomplete and `partial=accept` was not given.
+fn read_upload(
+    q: &UploadQuery,
+    bytes: &[u8],
+) -> ApiResult<(fmscope_ingest::Format, fmscope_ingest::RunLog)> {
+    let format = fmscope_ingest::Format::sniff(bytes).map_err(|e| {
+        bad(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            format!("{}: {e}", q.name),
+        )
+    })?;
+    let log = fmscope_ingest::read_bytes(format, Path::new(&q.name), bytes, q.axis.as_deref())
+        .map_err(|e| bad(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
+    match q.partial.as_deref() {
+        None | Some("accept") => {}
+        Some(p) => {
             return Err(bad(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                format!(
-                    "{w}; the file is incomplete: upload the whole file, or add partial=accept to store the part that reads"
-                ),
+                StatusCode::BAD_REQUEST,
+                format!("partial={p}: expected partial=accept or nothing"),
             ));
         }
-        let metrics = fmscope_glue::metrics_entry(&log, &q.name, &Default::default());
-        let mut warnings: Vec<String> = log.warnings.iter().map(|w| w.to_string()).collect();
-        // The request's metadata over the file's (an empty value is none);
-        // where they differ, a warning says which was kept.
-        let mut meta = |k: &str, given: &Option<String>| {
-            let file = log.meta.get(k).filter(|v| !v.trim().is_empty()).cloned();
-            match (file, given) {
-                (Some(f), Some(g)) if &f != g => {
-                    warnings.push(format!(
-                        "{}: {k}: the request's `{g}` replaces the file's `{f}`",
-                        q.name
-                    ));
-                    Some(g.clone())
-                }
-                (f, g) => g.clone().or(f),
+    }
+    if q.partial.is_none()
+        && let Some(w) = log.warnings.iter().find(|w| incomplete_file(w))
+    {
+        return Err(bad(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!(
+                "{w}; the file is incomplete: upload the whole file, or add partial=accept to store the part that reads"
+            ),
+        ));
+    }
+    Ok((format, log))
+}
+
+/// The run's table, test and start time: the request's metadata over the
+/// file's (an empty value is none); where they differ, a warning says
+/// which was kept.
+fn metadata(
+    q: &UploadQuery,
+    log: &fmscope_ingest::RunLog,
+    warnings: &mut Vec<String>,
+) -> [Option<String>; 3] {
+    let mut meta = |k: &str, given: &Option<String>| {
+        let file = log.meta.get(k).filter(|v| !v.trim().is_empty()).cloned();
+        match (file, given) {
+            (Some(f), Some(g)) if &f != g => {
+                warnings.push(format!(
+                    "{}: {k}: the request's `{g}` replaces the file's `{f}`",
+                    q.name
+                ));
+                Some(g.clone())
             }
-        };
-        let table = meta("table", &q.table);
-        let test = meta("test", &q.test);
-        let started = meta("started_at", &q.started_at);
-        let t = log.t_s();
-        let n = NewRun {
-            sha256: String::new(),
-            axis: log.axis.clone(),
-            name: q.name.clone(),
-            format: format.name().into(),
-            bytes: pending.bytes as i64,
-            table,
-            test,
-            started_at: started.clone(),
-            meta: serde_json::to_value(&log.meta).map_err(anyhow::Error::from)?,
-            signals: log.signals(),
-            samples: log.len() as i64,
-            duration_s: if t.len() > 1 {
-                t[t.len() - 1] - t[0]
-            } else {
-                0.0
-            },
-            warnings: warnings.clone(),
-            metrics,
-            stiction: serde_json::Value::Null,
-        };
-        drop(bytes);
-        // The per-run stiction estimate of the trend, on the default axis
-        // as the reference model (the nominal table), made as it arrives.
-        let stiction = crate::trend::estimate(&log, &started.unwrap_or_default())?;
-        let n = NewRun { stiction, ..n };
-        // The file first, then the row: a crash between them leaves an
-        // unreferenced file, never a run without its file.
-        let sha = app2.store.commit(pending).map_err(anyhow::Error::from)?;
-        let (id, created) = app2.catalog.insert_run(&NewRun { sha256: sha, ..n })?;
-        Ok((id, created, warnings))
-    })
-    .await?;
-    let cat = app.catalog.clone();
-    let run = blocking(move || Ok(cat.run(id)?))
-        .await?
-        .expect("just stored")
-        .run;
-    let status = if created {
-        StatusCode::CREATED
-    } else {
-        StatusCode::OK
+            (f, g) => g.clone().or(f),
+        }
     };
-    Ok((
-        status,
-        Json(Uploaded {
-            id,
-            created,
-            run,
-            warnings,
-        }),
-    ))
+    [
+        meta("table", &q.table),
+        meta("test", &q.test),
+        meta("started_at", &q.started_at),
+    ]
 }
 
 /// The run list.

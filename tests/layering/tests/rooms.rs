@@ -41,7 +41,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ),
     ("analysis/src/measures/report.rs", "fmt", 174),
     ("ingest/src/mcap/read.rs", "read_axes", 169),
-    ("service/src/api/runs.rs", "upload", 166),
     ("plant/src/sim.rs", "new", 163),
     ("ingest/src/csv.rs", "read_src", 158),
     ("plant/src/subsystem.rs", "simulate_load", 144),
