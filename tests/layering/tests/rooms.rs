@@ -21,7 +21,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
     ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
     ("plant/src/subsystem.rs", 894),
-    ("ingest/src/live.rs", 878),
     ("ingest/src/csv.rs", 814),
 ];
 
@@ -30,7 +29,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
     ("plant/src/model.rs", "validate", 247),
     ("ingest/src/mcap/read.rs", "assemble", 227),
-    ("ingest/src/live.rs", "run", 223),
     ("ingest/src/parquet_fast.rs", "read", 204),
     ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
