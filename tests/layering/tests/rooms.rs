@@ -21,7 +21,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
     ("plant/src/sim.rs", 1057),
     ("analysis/src/measures/report.rs", 1010),
     ("plant/src/subsystem.rs", 894),
-    ("ingest/src/csv.rs", 814),
 ];
 
 /// Functions over the limit today: file, name, lines.
@@ -43,7 +42,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("cli/src/commands/demo.rs", "fit_story", 168),
     ("service/src/api/runs.rs", "upload", 166),
     ("plant/src/sim.rs", "new", 163),
-    ("ingest/src/csv.rs", "read_src", 158),
     ("viewer/src/bode.rs", "record", 153),
     ("cli/src/commands/demo.rs", "story", 151),
     ("viewer/src/measures.rs", "markdown", 149),
@@ -58,7 +56,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("cli/src/commands/trend.rs", "run", 111),
     ("viewer/src/trend.rs", "record", 107),
     ("viewer/src/record.rs", "record_failures", 107),
-    ("ingest/src/csv.rs", "parse_rows", 106),
     ("analysis/src/measures/lpm.rs", "local_frf", 105),
     ("plant/src/procedure.rs", "parse", 103),
     ("mujoco/src/mjcf.rs", "mjcf", 103),
