@@ -21,9 +21,10 @@
 //! (`demand_pos`, `pos`) is missing are dropped, with a warning.
 //!
 //! Laid out by concern: `records` walks a file's records (chunks
-//! decompressed on a second thread), `read` turns the channels' messages
-//! into one table per axis, `write` encodes a table as channels and
-//! messages (the file writer and the live logger's sink).
+//! decompressed on a second thread), `read` gathers the channels' messages
+//! and its `table` makes one table per axis of them, `align` puts a
+//! channel's signals on the time base, `write` encodes a table as channels
+//! and messages (the file writer and the live logger's sink).
 
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, Write};

@@ -2,6 +2,10 @@
 
 use super::*;
 
+mod table;
+
+use table::assemble;
+
 /// Splits `/fms/<axis>/<source>` into `(axis, source)`.
 pub fn parse_topic(topic: &str) -> Option<(&str, &str)> {
     let rest = topic.strip_prefix("/fms/")?;
@@ -189,159 +193,22 @@ pub(super) fn read_axes<R: Read + Seek + Send>(
 ) -> Result<(Vec<String>, Vec<RunLog>), IngestError> {
     let file = origin(path);
     let mut warnings = Vec::new();
-    let mut st = Reading {
-        schemas: BTreeMap::new(),
-        chans: BTreeMap::new(),
-        meta_all: BTreeMap::new(),
-        meta_axis: BTreeMap::new(),
-        orphan_messages: BTreeMap::new(),
-    };
+    let mut st = Reading::new();
     let mut stop_warning: Option<Warning> = None;
-    let malformed = |r: &RecordRef<'_>, e: String| Warning {
-        file: file.clone(),
-        location: format!("{} record at byte offset {}", opname(r.opcode), r.offset),
-        message: match r.in_chunk {
-            Some(c) => format!("{e} (at offset {c} inside the chunk); stopped reading here"),
-            None => format!("{e}; stopped reading here"),
-        },
-    };
     walk_records(path, src, &mut warnings, table_records, |r| {
-        match r.opcode {
-            op::SCHEMA => match mcap::parse_record(r.opcode, r.body) {
-                Ok(mcap::records::Record::Schema { header, .. }) => {
-                    st.schemas.insert(header.id, (header.name, header.encoding));
-                }
-                Ok(_) => {}
-                Err(e) => {
-                    stop_warning = Some(malformed(r, e.to_string()));
-                    return Ok(false);
-                }
-            },
-            op::CHANNEL => match mcap::parse_record(r.opcode, r.body) {
-                Ok(mcap::records::Record::Channel(c)) => {
-                    if st.chans.contains_key(&c.id) {
-                        return Ok(true);
-                    }
-                    let axis = parse_topic(&c.topic).map(|(a, _)| a.to_string());
-                    st.chans.insert(
-                        c.id,
-                        Chan {
-                            topic: c.topic,
-                            axis,
-                            encoding: c.message_encoding,
-                            schema_id: c.schema_id,
-                            keys: Vec::new(),
-                            times: Vec::new(),
-                            values: Vec::new(),
-                            skipped: 0,
-                            bad_messages: 0,
-                            first_bad: None,
-                            non_numeric: BTreeMap::new(),
-                            non_finite: 0,
-                            t_key: 0,
-                        },
-                    );
-                }
-                Ok(_) => {}
-                Err(e) => {
-                    stop_warning = Some(malformed(r, e.to_string()));
-                    return Ok(false);
-                }
-            },
-            op::MESSAGE => {
-                let mut c = Cur { b: r.body, p: 0 };
-                let (Some(id), Some(_seq), Some(log_time), Some(_pub)) =
-                    (c.u16(), c.u32(), c.u64(), c.u64())
-                else {
-                    stop_warning = Some(malformed(
-                        r,
-                        format!(
-                            "message record of {} bytes is shorter than its 22-byte header",
-                            r.body.len()
-                        ),
-                    ));
-                    return Ok(false);
-                };
-                let data = &r.body[22..];
-                let Some(ch) = st.chans.get_mut(&id) else {
-                    let e = st.orphan_messages.entry(id).or_insert((0, r.offset));
-                    e.0 += 1;
-                    return Ok(true);
-                };
-                let wanted = match (&ch.axis, only) {
-                    (Some(a), Some(o)) => a == o,
-                    (Some(_), None) => true,
-                    (None, _) => false,
-                };
-                if !wanted || ch.encoding != "json" {
-                    ch.skipped += 1;
-                    return Ok(true);
-                }
-                if let Err(e) = ch.push(log_time, data) {
-                    ch.bad_messages += 1;
-                    if ch.first_bad.is_none() {
-                        ch.first_bad = Some(format!(
-                            "message with log_time {log_time} ns in the record at byte offset {}{}: {e}",
-                            r.offset,
-                            r.in_chunk
-                                .map(|c| format!(" (chunk offset {c})"))
-                                .unwrap_or_default()
-                        ));
-                    }
-                }
+        match st.record(r, only) {
+            Ok(()) => Ok(true),
+            Err(e) => {
+                stop_warning = Some(malformed(&file, r, e));
+                Ok(false)
             }
-            op::METADATA => match mcap::parse_record(r.opcode, r.body) {
-                Ok(mcap::records::Record::Metadata(m)) if m.name == "capture" => {
-                    // The live logger's loss report, as `capture_<key>` metadata.
-                    for (k, v) in m.metadata {
-                        st.meta_all.insert(format!("capture_{k}"), v);
-                    }
-                }
-                Ok(mcap::records::Record::Metadata(m)) if m.name == "run" => {
-                    match m.metadata.get("axis") {
-                        Some(a) => st
-                            .meta_axis
-                            .entry(a.clone())
-                            .or_default()
-                            .extend(m.metadata),
-                        None => st.meta_all.extend(m.metadata),
-                    }
-                }
-                Ok(_) => {}
-                Err(e) => {
-                    stop_warning = Some(malformed(r, e.to_string()));
-                    return Ok(false);
-                }
-            },
-            _ => {}
         }
-        Ok(true)
     })?;
     warnings.extend(stop_warning);
-    for (id, (n, off)) in &st.orphan_messages {
-        warnings.push(Warning {
-            file: file.clone(),
-            location: format!("channel id {id}"),
-            message: format!(
-                "{n} messages (first in the record at byte offset {off}) refer to a channel that is never defined: dropped"
-            ),
-        });
-    }
+    st.warn_unread(&file, &mut warnings);
     let mut axes: Vec<String> = st.chans.values().filter_map(|c| c.axis.clone()).collect();
     axes.sort();
     axes.dedup();
-    for c in st.chans.values() {
-        if c.axis.is_none() {
-            warnings.push(Warning {
-                file: file.clone(),
-                location: format!("channel {}", c.topic),
-                message: format!(
-                    "topic is not /fms/<axis>/<source>: its {} messages were not read",
-                    c.skipped
-                ),
-            });
-        }
-    }
     let mut logs = Vec::new();
     for axis in &axes {
         if only.is_some_and(|o| o != axis) {
@@ -352,231 +219,182 @@ pub(super) fn read_axes<R: Read + Seek + Send>(
     Ok((axes, logs))
 }
 
-pub(super) fn assemble(
-    file: &str,
-    axis: &str,
-    st: &mut Reading,
-    file_warnings: &[Warning],
-) -> Result<RunLog, IngestError> {
-    let mut warnings = file_warnings.to_vec();
-    let warn = |w: &mut Vec<Warning>, loc: String, msg: String| {
-        w.push(Warning {
-            file: file.into(),
-            location: loc,
-            message: msg,
-        })
-    };
-    let mut ids: Vec<u16> = st
-        .chans
-        .iter()
-        .filter(|(_, c)| c.axis.as_deref() == Some(axis))
-        .map(|(id, _)| *id)
-        .collect();
-    ids.sort_by(|a, b| st.chans[a].topic.cmp(&st.chans[b].topic).then(a.cmp(b)));
-    let mut unknown_encoding: Option<IngestError> = None;
-    let mut used = Vec::new();
-    for id in ids {
-        let ch = st.chans.get_mut(&id).expect("id from map");
-        if ch.encoding != "json" {
-            warn(
-                &mut warnings,
-                format!("channel {}", ch.topic),
-                format!(
-                    "message encoding `{}` is not `json`: dropped its {} messages",
-                    ch.encoding, ch.skipped
-                ),
-            );
-            unknown_encoding.get_or_insert(IngestError::UnknownEncoding {
-                file: file.into(),
-                channel: ch.topic.clone(),
-                channel_id: id,
-                encoding: ch.encoding.clone(),
-            });
-            continue;
-        }
-        match st.schemas.get(&ch.schema_id) {
-            Some((_, enc)) if enc == "jsonschema" => {}
-            Some((name, enc)) => warn(
-                &mut warnings,
-                format!("channel {}", ch.topic),
-                format!(
-                    "schema `{name}` has encoding `{enc}`, expected `jsonschema`; read the JSON messages anyway"
-                ),
-            ),
-            None => warn(
-                &mut warnings,
-                format!("channel {}", ch.topic),
-                "no jsonschema schema; read the JSON messages anyway".into(),
-            ),
-        }
-        if ch.bad_messages > 0 {
-            warn(
-                &mut warnings,
-                format!("channel {}", ch.topic),
-                format!(
-                    "dropped {} messages that are not flat JSON objects; first: {}",
-                    ch.bad_messages,
-                    ch.first_bad.as_deref().unwrap_or("")
-                ),
-            );
-        }
-        for (k, n) in &ch.non_numeric {
-            warn(
-                &mut warnings,
-                format!("channel {} key {k}", ch.topic),
-                format!("value is not a number in {n} messages: left missing there"),
-            );
-        }
-        if ch.non_finite > 0 {
-            warn(
-                &mut warnings,
-                format!("channel {}", ch.topic),
-                format!(
-                    "{} values overflow f64 (not finite): left missing",
-                    ch.non_finite
-                ),
-            );
-        }
-        if let Some(ti) = ch.keys.iter().position(|k| k == "t") {
-            ch.t_key = ti;
-            warn(
-                &mut warnings,
-                format!("channel {} key t", ch.topic),
-                "a message key `t` is ignored: time comes from log_time".into(),
-            );
-            ch.keys.remove(ti);
-            ch.values.remove(ti);
-        }
-        if ch.times.is_empty() {
-            continue;
-        }
-        sort_dedup(ch, file, &mut warnings);
-        used.push(id);
+/// The warning that stops the walk at a record that does not parse.
+fn malformed(file: &str, r: &RecordRef<'_>, e: String) -> Warning {
+    Warning {
+        file: file.into(),
+        location: format!("{} record at byte offset {}", opname(r.opcode), r.offset),
+        message: match r.in_chunk {
+            Some(c) => format!("{e} (at offset {c} inside the chunk); stopped reading here"),
+            None => format!("{e}; stopped reading here"),
+        },
     }
-    // Which channel supplies each signal: the first by topic.
-    let mut owner: BTreeMap<String, u16> = BTreeMap::new();
-    let mut first_seen: BTreeMap<String, usize> = BTreeMap::new();
-    for &id in &used {
-        let ch = &st.chans[&id];
-        for k in &ch.keys {
-            if let Some(first) = owner.get(k) {
-                warn(
-                    &mut warnings,
-                    format!("channel {} key {k}", ch.topic),
-                    format!(
-                        "signal also on channel {}: kept that one, dropped this one",
-                        st.chans[first].topic
-                    ),
-                );
-            } else {
-                owner.insert(k.clone(), id);
-                first_seen.insert(k.clone(), first_seen.len());
-            }
+}
+
+impl Chan {
+    fn new(topic: String, encoding: String, schema_id: u16) -> Chan {
+        let axis = parse_topic(&topic).map(|(a, _)| a.to_string());
+        Chan {
+            topic,
+            axis,
+            encoding,
+            schema_id,
+            keys: Vec::new(),
+            times: Vec::new(),
+            values: Vec::new(),
+            skipped: 0,
+            bad_messages: 0,
+            first_bad: None,
+            non_numeric: BTreeMap::new(),
+            non_finite: 0,
+            t_key: 0,
         }
     }
-    // One channel, or channels all at the same times (as `write` and the
-    // logger make them): the first one's times are the base (moved, not
-    // copied), the others' are dropped at once. Otherwise the sorted union.
-    let same_times = !used.is_empty()
-        && used[1..]
-            .iter()
-            .all(|id| st.chans[id].times == st.chans[&used[0]].times);
-    let shared = same_times.then(|| {
-        for id in &used[1..] {
-            st.chans.get_mut(id).expect("used").times = Vec::new();
+}
+
+impl Reading {
+    fn new() -> Reading {
+        Reading {
+            schemas: BTreeMap::new(),
+            chans: BTreeMap::new(),
+            meta_all: BTreeMap::new(),
+            meta_axis: BTreeMap::new(),
+            orphan_messages: BTreeMap::new(),
         }
-        let ch = &st.chans[&used[0]];
-        (ch.times.len(), median_interval_ns(&ch.times))
-    });
-    // Sources before the times are taken over by the table.
-    let sources = used
-        .iter()
-        .map(|id| {
-            let ch = &st.chans[id];
-            let (samples, median_interval_s) =
-                shared.unwrap_or_else(|| (ch.times.len(), median_interval_ns(&ch.times)));
-            Source {
-                name: ch.topic.clone(),
-                signals: ch
-                    .keys
-                    .iter()
-                    .filter(|k| owner.get(*k) == Some(id))
-                    .cloned()
-                    .collect(),
-                samples,
-                median_interval_s,
+    }
+
+    /// Takes one record of the walk; `Err` says why it is malformed (the
+    /// walk stops there).
+    fn record(&mut self, r: &RecordRef<'_>, only: Option<&str>) -> Result<(), String> {
+        match r.opcode {
+            op::SCHEMA => self.schema(r),
+            op::CHANNEL => self.channel(r),
+            op::MESSAGE => self.message(r, only),
+            op::METADATA => self.metadata(r),
+            _ => Ok(()),
+        }
+    }
+
+    fn schema(&mut self, r: &RecordRef<'_>) -> Result<(), String> {
+        match mcap::parse_record(r.opcode, r.body) {
+            Ok(mcap::records::Record::Schema { header, .. }) => {
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding));
+                Ok(())
             }
-        })
-        .collect();
-    let base: Vec<u64> = if same_times {
-        let ch = st.chans.get_mut(&used[0]).expect("used");
-        std::mem::take(&mut ch.times)
-    } else {
-        let mut b: Vec<u64> = used
-            .iter()
-            .flat_map(|id| st.chans[id].times.iter().copied())
-            .collect();
-        b.sort_unstable();
-        b.dedup();
-        b
-    };
-    let mut names: Vec<&String> = owner.keys().collect();
-    // Contract signals in the contract's order, then the others as first seen.
-    names.sort_by_key(|n| (contract_rank(n), first_seen[n.as_str()]));
-    let mut aligned: BTreeMap<u16, Vec<RawColumn>> = BTreeMap::new();
-    for &id in &used {
-        let ch = st.chans.get_mut(&id).expect("used");
-        let mine: Vec<usize> = (0..ch.keys.len())
-            .filter(|&k| owner.get(&ch.keys[k]) == Some(&id))
-            .collect();
-        let tc: &[u64] = if ch.times.is_empty() {
-            &base
-        } else {
-            &ch.times
+            Ok(_) => Ok(()),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+
+    /// A channel's first definition counts; a repeat is ignored.
+    fn channel(&mut self, r: &RecordRef<'_>) -> Result<(), String> {
+        match mcap::parse_record(r.opcode, r.body) {
+            Ok(mcap::records::Record::Channel(c)) => {
+                if !self.chans.contains_key(&c.id) {
+                    let ch = Chan::new(c.topic, c.message_encoding, c.schema_id);
+                    self.chans.insert(c.id, ch);
+                }
+                Ok(())
+            }
+            Ok(_) => Ok(()),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+
+    /// A message joins its channel's columns when the channel is JSON and
+    /// of a wanted axis; one of an undefined channel is counted.
+    fn message(&mut self, r: &RecordRef<'_>, only: Option<&str>) -> Result<(), String> {
+        let mut c = Cur { b: r.body, p: 0 };
+        let (Some(id), Some(_seq), Some(log_time), Some(_pub)) =
+            (c.u16(), c.u32(), c.u64(), c.u64())
+        else {
+            return Err(format!(
+                "message record of {} bytes is shorter than its 22-byte header",
+                r.body.len()
+            ));
         };
-        let cols = align(
-            file,
-            &ch.topic,
-            &ch.keys,
-            &mut ch.values,
-            tc,
-            &mine,
-            &base,
-            &mut warnings,
-        );
-        aligned.insert(id, cols);
-        // Sources are made and the signals placed: the times can go.
-        ch.times = Vec::new();
+        let data = &r.body[22..];
+        let Some(ch) = self.chans.get_mut(&id) else {
+            let e = self.orphan_messages.entry(id).or_insert((0, r.offset));
+            e.0 += 1;
+            return Ok(());
+        };
+        let wanted = match (&ch.axis, only) {
+            (Some(a), Some(o)) => a == o,
+            (Some(_), None) => true,
+            (None, _) => false,
+        };
+        if !wanted || ch.encoding != "json" {
+            ch.skipped += 1;
+            return Ok(());
+        }
+        if let Err(e) = ch.push(log_time, data) {
+            ch.bad_messages += 1;
+            if ch.first_bad.is_none() {
+                ch.first_bad = Some(format!(
+                    "message with log_time {log_time} ns in the record at byte offset {}{}: {e}",
+                    r.offset,
+                    r.in_chunk
+                        .map(|c| format!(" (chunk offset {c})"))
+                        .unwrap_or_default()
+                ));
+            }
+        }
+        Ok(())
     }
-    // The time column reuses the base's buffer (u64 ns → f64 s in place).
-    let t_s: Vec<f64> = base.into_iter().map(|ns| ns as f64 / 1e9).collect();
-    let mut columns = vec![RawColumn::full("t".into(), t_s)];
-    for name in names {
-        let id = owner[name];
-        let cols = aligned.get_mut(&id).expect("aligned");
-        let i = cols
-            .iter()
-            .position(|c| &c.name == name)
-            .expect("aligned col");
-        columns.push(cols.swap_remove(i));
+
+    /// `run` metadata (for one axis, or all), and the live logger's
+    /// `capture` report.
+    fn metadata(&mut self, r: &RecordRef<'_>) -> Result<(), String> {
+        match mcap::parse_record(r.opcode, r.body) {
+            Ok(mcap::records::Record::Metadata(m)) if m.name == "capture" => {
+                // The live logger's loss report, as `capture_<key>` metadata.
+                for (k, v) in m.metadata {
+                    self.meta_all.insert(format!("capture_{k}"), v);
+                }
+                Ok(())
+            }
+            Ok(mcap::records::Record::Metadata(m)) if m.name == "run" => {
+                match m.metadata.get("axis") {
+                    Some(a) => self
+                        .meta_axis
+                        .entry(a.clone())
+                        .or_default()
+                        .extend(m.metadata),
+                    None => self.meta_all.extend(m.metadata),
+                }
+                Ok(())
+            }
+            Ok(_) => Ok(()),
+            Err(e) => Err(e.to_string()),
+        }
     }
-    drop(aligned);
-    let mut meta = st.meta_all.clone();
-    if let Some(m) = st.meta_axis.get(axis) {
-        meta.extend(m.clone());
-    }
-    let result = RunLog::from_raw(
-        file,
-        axis.into(),
-        meta,
-        columns,
-        RowLabel::Time,
-        warnings,
-        Some(sources),
-    );
-    match (result, unknown_encoding) {
-        (Err(IngestError::MissingSignal { .. }), Some(e)) => Err(e),
-        (r, _) => r,
+
+    /// Warnings for messages that were not read: those of undefined
+    /// channels, and those of topics outside `/fms/<axis>/<source>`.
+    fn warn_unread(&self, file: &str, warnings: &mut Vec<Warning>) {
+        for (id, (n, off)) in &self.orphan_messages {
+            warnings.push(Warning {
+                file: file.into(),
+                location: format!("channel id {id}"),
+                message: format!(
+                    "{n} messages (first in the record at byte offset {off}) refer to a channel that is never defined: dropped"
+                ),
+            });
+        }
+        for c in self.chans.values() {
+            if c.axis.is_none() {
+                warnings.push(Warning {
+                    file: file.into(),
+                    location: format!("channel {}", c.topic),
+                    message: format!(
+                        "topic is not /fms/<axis>/<source>: its {} messages were not read",
+                        c.skipped
+                    ),
+                });
+            }
+        }
     }
 }
 

@@ -27,7 +27,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
     ("plant/src/model.rs", "validate", 247),
-    ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/parquet_fast.rs", "read", 204),
     ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
@@ -38,7 +37,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ),
     ("analysis/src/measures/report.rs", "fmt", 174),
     ("service/src/page.rs", "render", 171),
-    ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
     ("service/src/api/runs.rs", "upload", 166),
     ("plant/src/sim.rs", "new", 163),
