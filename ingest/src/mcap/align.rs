@@ -64,37 +64,9 @@ pub(super) fn align(
     warnings: &mut Vec<Warning>,
 ) -> Vec<RawColumn> {
     if tc == base {
-        return keys
-            .iter()
-            .map(|&k| {
-                let mut v = std::mem::take(&mut values[k]);
-                let valid = v
-                    .iter()
-                    .any(|x| x.is_nan())
-                    .then(|| v.iter().map(|x| !x.is_nan()).collect());
-                if valid.is_some() {
-                    for x in &mut v {
-                        if x.is_nan() {
-                            *x = 0.0;
-                        }
-                    }
-                }
-                RawColumn {
-                    name: names[k].clone(),
-                    values: v,
-                    valid,
-                    finite: false,
-                }
-            })
-            .collect();
+        return moved_columns(names, values, keys);
     }
-    let mut dts: Vec<u64> = tc.windows(2).map(|w| w[1] - w[0]).collect();
-    let median = if dts.is_empty() {
-        0
-    } else {
-        let m = dts.len() / 2;
-        *dts.select_nth_unstable(m).1
-    };
+    let median = median_step(tc);
     let max_step = median.saturating_add(median / 2);
     let mut cols: Vec<RawColumn> = keys
         .iter()
@@ -105,6 +77,69 @@ pub(super) fn align(
             finite: false,
         })
         .collect();
+    let lost = interpolate(&mut cols, values, keys, tc, base, max_step);
+    warn_lost(file, topic, &cols, tc, median, &lost, warnings);
+    cols
+}
+
+/// The channel's value buffers as they are, its times being the base; a
+/// NaN (absent in that message) becomes a missing value.
+fn moved_columns(names: &[String], values: &mut [Vec<f64>], keys: &[usize]) -> Vec<RawColumn> {
+    keys.iter()
+        .map(|&k| {
+            let mut v = std::mem::take(&mut values[k]);
+            let valid = v
+                .iter()
+                .any(|x| x.is_nan())
+                .then(|| v.iter().map(|x| !x.is_nan()).collect());
+            if valid.is_some() {
+                for x in &mut v {
+                    if x.is_nan() {
+                        *x = 0.0;
+                    }
+                }
+            }
+            RawColumn {
+                name: names[k].clone(),
+                values: v,
+                valid,
+                finite: false,
+            }
+        })
+        .collect()
+}
+
+/// The median interval between the times `tc` (0 for fewer than two).
+fn median_step(tc: &[u64]) -> u64 {
+    let mut dts: Vec<u64> = tc.windows(2).map(|w| w[1] - w[0]).collect();
+    if dts.is_empty() {
+        0
+    } else {
+        let m = dts.len() / 2;
+        *dts.select_nth_unstable(m).1
+    }
+}
+
+/// The base rows a channel has no value for: before its first message,
+/// after its last, and inside its gaps (each gap once).
+struct Lost {
+    before: usize,
+    after: usize,
+    in_gaps: usize,
+    gaps: Vec<(u64, u64)>,
+}
+
+/// Pushes onto `cols` each signal's value at every base time: taken at a
+/// message's time, interpolated between two messages at most `max_step`
+/// apart, missing elsewhere.
+fn interpolate(
+    cols: &mut [RawColumn],
+    values: &[Vec<f64>],
+    keys: &[usize],
+    tc: &[u64],
+    base: &[u64],
+    max_step: u64,
+) -> Lost {
     let (mut before, mut after, mut in_gaps) = (0usize, 0usize, 0usize);
     let mut gaps: Vec<(u64, u64)> = Vec::new();
     let mut j = 0usize;
@@ -118,18 +153,18 @@ pub(super) fn align(
             (j, j, 0.0)
         } else if b < tc[0] {
             before += 1;
-            push_missing(&mut cols);
+            push_missing(cols);
             continue;
         } else if j + 1 >= tc.len() {
             after += 1;
-            push_missing(&mut cols);
+            push_missing(cols);
             continue;
         } else if tc[j + 1] - tc[j] > max_step {
             in_gaps += 1;
             if gaps.last() != Some(&(tc[j], tc[j + 1])) {
                 gaps.push((tc[j], tc[j + 1]));
             }
-            push_missing(&mut cols);
+            push_missing(cols);
             continue;
         } else {
             (j, j + 1, (b - tc[j]) as f64 / (tc[j + 1] - tc[j]) as f64)
@@ -142,6 +177,30 @@ pub(super) fn align(
             c.valid.as_mut().expect("some").push(ok);
         }
     }
+    Lost {
+        before,
+        after,
+        in_gaps,
+        gaps,
+    }
+}
+
+/// Says which rows of the channel's signals were left missing, and why.
+fn warn_lost(
+    file: &str,
+    topic: &str,
+    cols: &[RawColumn],
+    tc: &[u64],
+    median: u64,
+    lost: &Lost,
+    warnings: &mut Vec<Warning>,
+) {
+    let Lost {
+        before,
+        after,
+        in_gaps,
+        ref gaps,
+    } = *lost;
     let sig: Vec<&str> = cols.iter().map(|c| c.name.as_str()).collect();
     let sig = sig.join(", ");
     if before + after > 0 {
@@ -173,7 +232,6 @@ pub(super) fn align(
             ),
         });
     }
-    cols
 }
 
 pub(super) fn push_missing(cols: &mut [RawColumn]) {

@@ -319,11 +319,27 @@ pub fn walk_records_with<R: Read + Seek + Send>(
     src: R,
     warnings: &mut Vec<Warning>,
     wants: impl Fn(u8) -> bool + Sync,
-    mut visit: impl FnMut(&RecordRef<'_>) -> Result<bool, IngestError>,
+    visit: impl FnMut(&RecordRef<'_>) -> Result<bool, IngestError>,
     pipeline: Option<bool>,
 ) -> Result<WalkEnd, IngestError> {
     let file = origin(path);
-    let mut src = src;
+    let mut src = after_magic(path, &file, src)?;
+    let mut v = Visiting { file, visit };
+    let pipeline = pipeline.unwrap_or(src.len >= PIPELINE_BYTES && crate::parallel::threads() >= 2);
+    if pipeline {
+        walk_on_two_threads(&mut src, &wants, &mut v, warnings)
+    } else {
+        walk_on_one_thread(&mut src, &wants, &mut v, warnings)
+    }
+}
+
+/// `src` with its length known, read past the magic; a file that does not
+/// start with the magic is an error.
+fn after_magic<'p, R: Read + Seek>(
+    path: &'p Path,
+    file: &str,
+    mut src: R,
+) -> Result<Src<'p, R>, IngestError> {
     let len = src
         .seek(std::io::SeekFrom::End(0))
         .and_then(|n| src.seek(std::io::SeekFrom::Start(0)).map(|_| n))
@@ -339,105 +355,59 @@ pub fn walk_records_with<R: Read + Seek + Send>(
     if magic.as_slice() != MAGIC {
         if magic.len() < MAGIC.len() && MAGIC.starts_with(&magic) {
             return Err(IngestError::Truncated {
-                file,
+                file: file.into(),
                 offset: magic.len() as u64,
                 detail: "the file ends inside the MCAP magic".into(),
             });
         }
         return Err(IngestError::BadMagic {
-            file,
+            file: file.into(),
             offset: 0,
             expected: "89 4D 43 41 50 30 0D 0A (\\x89MCAP0\\r\\n)",
             found: format!("{magic:02X?}"),
         });
     }
-    // The visiting side: `Ok(false)` once the visitor stops.
-    let mut take = |item: Item, warnings: &mut Vec<Warning>| -> Result<bool, IngestError> {
-        match item {
-            Item::Warn(location, message) => {
-                warnings.push(Warning {
-                    file: file.clone(),
-                    location,
-                    message,
-                });
-                Ok(true)
-            }
-            Item::Record(offset, opcode, body) => visit(&RecordRef {
-                offset,
-                in_chunk: None,
-                opcode,
-                body: &body,
-            }),
-            Item::Chunk(off, data) => {
-                let mut p = 0usize;
-                while p < data.len() {
-                    let warn = |w: &mut Vec<Warning>, message: String| {
-                        w.push(Warning {
-                            file: file.clone(),
-                            location: format!("chunk at byte offset {off}"),
-                            message,
-                        })
-                    };
-                    if data.len() - p < 9 {
-                        warn(
-                            warnings,
-                            format!(
-                                "ends inside a record header at chunk offset {p}; dropped the last {} bytes of the chunk",
-                                data.len() - p
-                            ),
-                        );
-                        break;
-                    }
-                    let iop = data[p];
-                    let ilen = u64::from_le_bytes(data[p + 1..p + 9].try_into().expect("8"));
-                    if ilen > (data.len() - p - 9) as u64 {
-                        warn(
-                            warnings,
-                            format!(
-                                "record {} at chunk offset {p} claims {ilen} bytes, only {} remain; dropped the rest of the chunk",
-                                opname(iop),
-                                data.len() - p - 9
-                            ),
-                        );
-                        break;
-                    }
-                    let r = RecordRef {
-                        offset: off,
-                        in_chunk: Some(p as u64),
-                        opcode: iop,
-                        body: &data[p + 9..p + 9 + ilen as usize],
-                    };
-                    if !visit(&r)? {
-                        return Ok(false);
-                    }
-                    p += 9 + ilen as usize;
-                }
-                Ok(true)
-            }
+    Ok(src)
+}
+
+/// Reads and visits in turn on the calling thread.
+fn walk_on_one_thread<R: Read + Seek, F: FnMut(&RecordRef<'_>) -> Result<bool, IngestError>>(
+    src: &mut Src<'_, R>,
+    wants: &(impl Fn(u8) -> bool + Sync),
+    v: &mut Visiting<F>,
+    warnings: &mut Vec<Warning>,
+) -> Result<WalkEnd, IngestError> {
+    let mut failed = None;
+    let end = produce(src, wants, &mut |item| match v.take(item, warnings) {
+        Ok(go) => go,
+        Err(e) => {
+            failed = Some(e);
+            false
         }
-    };
-    let pipeline = pipeline.unwrap_or(len >= PIPELINE_BYTES && crate::parallel::threads() >= 2);
-    if !pipeline {
-        let mut failed = None;
-        let end = produce(&mut src, &wants, &mut |item| match take(item, warnings) {
-            Ok(go) => go,
-            Err(e) => {
-                failed = Some(e);
-                false
-            }
-        })?;
-        return match failed {
-            Some(e) => Err(e),
-            None => Ok(end),
-        };
+    })?;
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(end),
     }
+}
+
+/// Reads and decompresses on a second thread, at most [`AHEAD`] items
+/// ahead of the visits on this one.
+fn walk_on_two_threads<
+    R: Read + Seek + Send,
+    F: FnMut(&RecordRef<'_>) -> Result<bool, IngestError>,
+>(
+    src: &mut Src<'_, R>,
+    wants: &(impl Fn(u8) -> bool + Sync),
+    v: &mut Visiting<F>,
+    warnings: &mut Vec<Warning>,
+) -> Result<WalkEnd, IngestError> {
     let (tx, rx) = std::sync::mpsc::sync_channel::<Item>(AHEAD);
     std::thread::scope(|s| {
-        let wants = &wants;
-        let reader = s.spawn(move || produce(&mut src, wants, &mut |item| tx.send(item).is_ok()));
+        let reader = s.spawn(move || produce(src, wants, &mut |item| tx.send(item).is_ok()));
         let mut visited = Ok(true);
         for item in rx.iter() {
-            visited = take(item, warnings);
+            visited = v.take(item, warnings);
             if !matches!(visited, Ok(true)) {
                 break;
             }
@@ -451,6 +421,89 @@ pub fn walk_records_with<R: Read + Seek + Send>(
             Ok(true) => end,
         }
     })
+}
+
+/// The visiting side of the walk: records to `visit`, damage to the warnings.
+struct Visiting<F> {
+    file: String,
+    visit: F,
+}
+
+impl<F: FnMut(&RecordRef<'_>) -> Result<bool, IngestError>> Visiting<F> {
+    /// Takes one item of the reading side; `Ok(false)` once the visitor stops.
+    fn take(&mut self, item: Item, warnings: &mut Vec<Warning>) -> Result<bool, IngestError> {
+        match item {
+            Item::Warn(location, message) => {
+                warnings.push(Warning {
+                    file: self.file.clone(),
+                    location,
+                    message,
+                });
+                Ok(true)
+            }
+            Item::Record(offset, opcode, body) => (self.visit)(&RecordRef {
+                offset,
+                in_chunk: None,
+                opcode,
+                body: &body,
+            }),
+            Item::Chunk(off, data) => self.chunk(off, &data, warnings),
+        }
+    }
+
+    /// Visits the records of the decompressed chunk at `off`, in order; a
+    /// cut record drops the rest of the chunk, with a warning.
+    fn chunk(
+        &mut self,
+        off: u64,
+        data: &[u8],
+        warnings: &mut Vec<Warning>,
+    ) -> Result<bool, IngestError> {
+        let mut p = 0usize;
+        while p < data.len() {
+            let warn = |w: &mut Vec<Warning>, message: String| {
+                w.push(Warning {
+                    file: self.file.clone(),
+                    location: format!("chunk at byte offset {off}"),
+                    message,
+                })
+            };
+            if data.len() - p < 9 {
+                warn(
+                    warnings,
+                    format!(
+                        "ends inside a record header at chunk offset {p}; dropped the last {} bytes of the chunk",
+                        data.len() - p
+                    ),
+                );
+                break;
+            }
+            let iop = data[p];
+            let ilen = u64::from_le_bytes(data[p + 1..p + 9].try_into().expect("8"));
+            if ilen > (data.len() - p - 9) as u64 {
+                warn(
+                    warnings,
+                    format!(
+                        "record {} at chunk offset {p} claims {ilen} bytes, only {} remain; dropped the rest of the chunk",
+                        opname(iop),
+                        data.len() - p - 9
+                    ),
+                );
+                break;
+            }
+            let r = RecordRef {
+                offset: off,
+                in_chunk: Some(p as u64),
+                opcode: iop,
+                body: &data[p + 9..p + 9 + ilen as usize],
+            };
+            if !(self.visit)(&r)? {
+                return Ok(false);
+            }
+            p += 9 + ilen as usize;
+        }
+        Ok(true)
+    }
 }
 
 /// The reading side of [`walk_records`]: reads the records after the
