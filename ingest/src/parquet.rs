@@ -86,9 +86,37 @@ fn finish(
 /// The polars path: checks, then polars decodes the file held in memory.
 fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, IngestError> {
     let file = origin(path);
+    check_frame(&file, bytes)?;
+    let pq_err = |e: PolarsError| IngestError::Parquet {
+        file: file.clone(),
+        detail: e.to_string(),
+    };
+    // polars is robust on malformed input in practice; the unwind guard
+    // turns a panic deep in a decoder into an error instead of a crash.
+    let (df, kv, dropped) = match std::panic::catch_unwind(|| decode(bytes)) {
+        Ok(r) => r.map_err(pq_err)?,
+        Err(_) => {
+            return Err(IngestError::Parquet {
+                file,
+                detail: "the Parquet decoder failed on malformed data".into(),
+            });
+        }
+    };
+    let (kept, warnings) = numeric_columns(&file, &df, dropped);
+    // Each column to one contiguous f64 buffer (polars holds one array per
+    // row group): the columns spread over the cores.
+    let columns = crate::parallel::map(kept, |col| to_raw(col).map_err(pq_err))
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
+    finish(path, columns, kv, warnings, axis)
+}
+
+/// The magic at both ends, a footer length that fits the file, and a
+/// footer that parses: what must hold before polars sees the bytes.
+fn check_frame(file: &str, bytes: &[u8]) -> Result<(), IngestError> {
     if bytes.len() < 4 || &bytes[..4] != MAGIC {
         return Err(IngestError::BadMagic {
-            file,
+            file: file.into(),
             offset: 0,
             expected: "PAR1",
             found: format!("{:02x?}", &bytes[..bytes.len().min(4)]),
@@ -96,7 +124,7 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
     }
     if bytes.len() < 12 || &bytes[bytes.len() - 4..] != MAGIC {
         return Err(IngestError::Truncated {
-            file,
+            file: file.into(),
             offset: bytes.len() as u64,
             detail: "no `PAR1` footer magic at the end: the file is cut short (Parquet keeps its schema in the footer, so no row can be recovered)".into(),
         });
@@ -108,7 +136,7 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
     ) as u64;
     if footer_len + 12 > bytes.len() as u64 {
         return Err(IngestError::Truncated {
-            file,
+            file: file.into(),
             offset: bytes.len() as u64 - 8,
             detail: format!(
                 "footer claims {footer_len} bytes but the file has {}",
@@ -119,70 +147,78 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
     let footer = &bytes[bytes.len() - 8 - footer_len as usize..bytes.len() - 8];
     if let Err(why) = crate::thrift_pages::check_footer(footer) {
         return Err(IngestError::Parquet {
-            file,
+            file: file.into(),
             detail: format!("the footer is malformed: {why}"),
         });
     }
-    let pq_err = |e: PolarsError| IngestError::Parquet {
-        file: file.clone(),
-        detail: e.to_string(),
-    };
-    // polars is robust on malformed input in practice; the unwind guard
-    // turns a panic deep in a decoder into an error instead of a crash.
-    type Decoded = (DataFrame, Vec<(String, String)>, Vec<(String, String)>);
-    let result = std::panic::catch_unwind(|| -> PolarsResult<Decoded> {
-        let mut reader = ParquetReader::new(Cursor::new(bytes));
-        if let Some(why) = implausible(reader.get_metadata()?, bytes) {
-            return Err(PolarsError::ComputeError(why.into()));
+    Ok(())
+}
+
+/// What polars decodes: the frame, the key-value metadata, and the columns
+/// left out (name, why).
+type Decoded = (DataFrame, Vec<(String, String)>, Vec<(String, String)>);
+
+/// polars decodes the file's numeric columns, once the footer's sizes are
+/// found plausible.
+fn decode(bytes: &[u8]) -> PolarsResult<Decoded> {
+    let mut reader = ParquetReader::new(Cursor::new(bytes));
+    if let Some(why) = implausible(reader.get_metadata()?, bytes) {
+        return Err(PolarsError::ComputeError(why.into()));
+    }
+    let schema = reader.schema()?;
+    let (keep, dropped) = numeric_projection(&schema);
+    let mut reader = reader.with_projection(Some(keep));
+    let kv = reader
+        .get_metadata()?
+        .key_value_metadata()
+        .as_ref()
+        .map(|kv| {
+            kv.iter()
+                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok((reader.finish()?, kv, dropped))
+}
+
+/// Only the numeric columns are decoded: a column of another type is
+/// dropped with a warning, and one polars cannot even hold (a zoned
+/// timestamp, in this build) must not cost the file. The indices to read,
+/// and the columns left out (name, why).
+fn numeric_projection(schema: &ArrowSchema) -> (Vec<usize>, Vec<(String, String)>) {
+    let mut keep = Vec::new();
+    let mut dropped = Vec::new();
+    for (i, (name, field)) in schema.iter().enumerate() {
+        match column_kind(&field.dtype) {
+            Kind::Read => keep.push(i),
+            Kind::NotNumeric => dropped.push((
+                name.to_string(),
+                format!("type {:?} is not numeric", field.dtype),
+            )),
+            Kind::Narrow => dropped.push((
+                name.to_string(),
+                format!(
+                    "type {:?} is numeric, but not one this build decodes \
+                         (32/64-bit integers, 32/64-bit floats, booleans)",
+                    field.dtype
+                ),
+            )),
         }
-        // Only the numeric columns are decoded: a column of another type
-        // is dropped with a warning, and one polars cannot even hold (a
-        // zoned timestamp, in this build) must not cost the file.
-        let mut keep = Vec::new();
-        let mut dropped = Vec::new();
-        for (i, (name, field)) in reader.schema()?.iter().enumerate() {
-            match column_kind(&field.dtype) {
-                Kind::Read => keep.push(i),
-                Kind::NotNumeric => dropped.push((
-                    name.to_string(),
-                    format!("type {:?} is not numeric", field.dtype),
-                )),
-                Kind::Narrow => dropped.push((
-                    name.to_string(),
-                    format!(
-                        "type {:?} is numeric, but not one this build decodes \
-                             (32/64-bit integers, 32/64-bit floats, booleans)",
-                        field.dtype
-                    ),
-                )),
-            }
-        }
-        let mut reader = reader.with_projection(Some(keep));
-        let kv = reader
-            .get_metadata()?
-            .key_value_metadata()
-            .as_ref()
-            .map(|kv| {
-                kv.iter()
-                    .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                    .collect()
-            })
-            .unwrap_or_default();
-        Ok((reader.finish()?, kv, dropped))
-    });
-    let (df, kv, dropped) = match result {
-        Ok(r) => r.map_err(pq_err)?,
-        Err(_) => {
-            return Err(IngestError::Parquet {
-                file,
-                detail: "the Parquet decoder failed on malformed data".into(),
-            });
-        }
-    };
+    }
+    (keep, dropped)
+}
+
+/// The frame's numeric columns, with a warning for each column left out
+/// (at decoding, or not numeric in the frame).
+fn numeric_columns<'a>(
+    file: &str,
+    df: &'a DataFrame,
+    dropped: Vec<(String, String)>,
+) -> (Vec<&'a Column>, Vec<Warning>) {
     let mut warnings: Vec<Warning> = dropped
         .into_iter()
         .map(|(name, why)| Warning {
-            file: file.clone(),
+            file: file.into(),
             location: format!("column {name}"),
             message: format!("{why}: dropped this column ({} rows)", df.height()),
         })
@@ -192,7 +228,7 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
         let name = col.name().to_string();
         if !col.dtype().is_primitive_numeric() && !col.dtype().is_bool() {
             warnings.push(Warning {
-                file: file.clone(),
+                file: file.into(),
                 location: format!("column {name}"),
                 message: format!(
                     "type {} is not numeric: dropped this column ({} rows)",
@@ -204,12 +240,7 @@ fn read_polars(path: &Path, bytes: &[u8], axis: Option<&str>) -> Result<RunLog, 
         }
         kept.push(col);
     }
-    // Each column to one contiguous f64 buffer (polars holds one array per
-    // row group): the columns spread over the cores.
-    let columns = crate::parallel::map(kept, |col| to_raw(col).map_err(pq_err))
-        .into_iter()
-        .collect::<Result<Vec<_>, _>>()?;
-    finish(path, columns, kv, warnings, axis)
+    (kept, warnings)
 }
 
 /// How a Parquet column of Arrow type `t` is read.

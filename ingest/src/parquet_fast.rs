@@ -61,6 +61,45 @@ pub(crate) type Read = (Vec<RawColumn>, Vec<(String, String)>);
 /// The columns and key-value metadata of a simple file, or `None` (see the
 /// module docs).
 pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
+    let (md, schema) = footer(src, len)?;
+    let md: &FileMetadata = &md;
+    if crate::parquet_footer::rows_problem(md).is_some()
+        || crate::parquet_footer::sum_problem(md).is_some()
+    {
+        return None;
+    }
+    let (names, optional) = flat_doubles(md, &schema)?;
+    let ncol = names.len();
+    let rows = md.num_rows;
+    if (rows as u64).saturating_mul(8 * ncol as u64)
+        > len.saturating_mul(MAX_TABLE_PER_FILE_BYTE) + (256 << 20)
+    {
+        return None;
+    }
+    let mut columns: Vec<Vec<f64>> = (0..ncol)
+        .map(|_| crate::parallel::zeroed_column(rows))
+        .collect();
+    let tasks = chunk_tasks(md, len, &optional, &mut columns)?;
+    let results = decode_chunks(src, len, tasks)?;
+    let out = raw_columns(md, columns, names, results);
+    let kv = md
+        .key_value_metadata()
+        .as_ref()
+        .map(|kv| {
+            kv.iter()
+                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                .collect()
+        })
+        .unwrap_or_default();
+    Some((out, kv))
+}
+
+/// The footer as polars parses it, and the Arrow schema, once the magic at
+/// both ends, the footer's length and its Thrift check hold.
+fn footer(
+    src: PqSrc<'_>,
+    len: u64,
+) -> Option<(std::sync::Arc<FileMetadata>, std::sync::Arc<ArrowSchema>)> {
     let mut buf = Vec::new();
     if len < 12
         || src.get(0..4, &mut buf)? != b"PAR1"
@@ -81,7 +120,7 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
         return None;
     }
     // polars parses the footer (its Thrift decoder can panic on a bad one).
-    let (md, schema) = std::panic::catch_unwind(|| -> Option<_> {
+    std::panic::catch_unwind(|| -> Option<_> {
         let (md, schema) = match src {
             PqSrc::Mem(b) => {
                 let mut r = ParquetReader::new(std::io::Cursor::new(b));
@@ -95,14 +134,12 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
         };
         Some((md, schema))
     })
-    .ok()??;
-    let md: &FileMetadata = &md;
-    if crate::parquet_footer::rows_problem(md).is_some()
-        || crate::parquet_footer::sum_problem(md).is_some()
-    {
-        return None;
-    }
-    // Every column a flat DOUBLE, as Arrow Float64 under the same name.
+    .ok()?
+}
+
+/// Every column a flat DOUBLE, as Arrow Float64 under the same name: their
+/// names, and which are optional.
+fn flat_doubles(md: &FileMetadata, schema: &ArrowSchema) -> Option<(Vec<String>, Vec<bool>)> {
     let leaves = md.schema_descr.columns();
     if leaves.len() != schema.len() || leaves.is_empty() {
         return None;
@@ -123,25 +160,31 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
         names.push(name.to_string());
         optional.push(d.max_def_level == 1);
     }
-    let ncol = names.len();
-    let rows = md.num_rows;
-    if (rows as u64).saturating_mul(8 * ncol as u64)
-        > len.saturating_mul(MAX_TABLE_PER_FILE_BYTE) + (256 << 20)
-    {
-        return None;
-    }
-    // The chunks, checked as the polars path checks them.
-    struct Task<'o> {
-        range: Range<u64>,
-        num_values: i64,
-        zstd: bool,
-        optional: bool,
-        out: &'o mut [f64],
-        slot: (usize, usize),
-    }
-    let mut columns: Vec<Vec<f64>> = (0..ncol)
-        .map(|_| crate::parallel::zeroed_column(rows))
-        .collect();
+    Some((names, optional))
+}
+
+/// One column chunk to decode, into its rows of the output column.
+struct Task<'o> {
+    range: Range<u64>,
+    num_values: i64,
+    zstd: bool,
+    optional: bool,
+    out: &'o mut [f64],
+    slot: (usize, usize),
+}
+
+/// A decoded chunk: its (row group, column), validity and finiteness.
+type Done = ((usize, usize), Option<Vec<bool>>, bool);
+
+/// The chunks, checked as the polars path checks them, each with its share
+/// of its column.
+fn chunk_tasks<'o>(
+    md: &FileMetadata,
+    len: u64,
+    optional: &[bool],
+    columns: &'o mut [Vec<f64>],
+) -> Option<Vec<Task<'o>>> {
+    let ncol = columns.len();
     let mut shares: Vec<Vec<&mut [f64]>> = Vec::with_capacity(ncol);
     for col in columns.iter_mut() {
         let mut rest: &mut [f64] = col;
@@ -177,10 +220,14 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
             });
         }
     }
-    let ngroups = md.row_groups.len();
+    Some(tasks)
+}
+
+/// Decodes the chunks on every core (a small file on the calling thread
+/// alone); `None` once one of them fails.
+fn decode_chunks(src: PqSrc<'_>, len: u64, tasks: Vec<Task<'_>>) -> Option<Vec<Done>> {
     let queue = Mutex::new(tasks.into_iter());
     let failed = std::sync::atomic::AtomicBool::new(false);
-    type Done = ((usize, usize), Option<Vec<bool>>, bool);
     let results: Mutex<Vec<Done>> = Mutex::new(Vec::new());
     let work = || {
         let mut scratch = Scratch::default();
@@ -223,13 +270,27 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
     if failed.into_inner() {
         return None;
     }
+    Some(results.into_inner().expect("results"))
+}
+
+/// The decoded columns with their names, each chunk's validity joined in
+/// row-group order (`None` where no row is null).
+fn raw_columns(
+    md: &FileMetadata,
+    columns: Vec<Vec<f64>>,
+    names: Vec<String>,
+    results: Vec<Done>,
+) -> Vec<RawColumn> {
+    let ncol = columns.len();
+    let rows = md.num_rows;
+    let ngroups = md.row_groups.len();
     let mut masks: Vec<Vec<Option<Vec<bool>>>> = (0..ncol).map(|_| vec![None; ngroups]).collect();
     let mut finite = vec![true; ncol];
-    for ((g, c), valid, fin) in results.into_inner().expect("results") {
+    for ((g, c), valid, fin) in results {
         masks[c][g] = valid;
         finite[c] &= fin;
     }
-    let out = columns
+    columns
         .into_iter()
         .zip(names)
         .zip(masks)
@@ -252,17 +313,7 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
                 finite,
             }
         })
-        .collect();
-    let kv = md
-        .key_value_metadata()
-        .as_ref()
-        .map(|kv| {
-            kv.iter()
-                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                .collect()
-        })
-        .unwrap_or_default();
-    Some((out, kv))
+        .collect()
 }
 
 /// Buffers one worker reuses from chunk to chunk.

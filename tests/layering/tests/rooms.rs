@@ -27,7 +27,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
     ("plant/src/model.rs", "validate", 247),
-    ("ingest/src/parquet_fast.rs", "read", 204),
     ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
     (
@@ -46,7 +45,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("plant/src/subsystem.rs", "simulate_load", 144),
     ("analysis/src/measures/sine.rs", "fit_sines", 136),
     ("plant/src/sim.rs", "from_model", 133),
-    ("ingest/src/parquet.rs", "read_polars", 127),
     ("python/src/checking.rs", "diagnose_", 121),
     ("cli/src/commands/trend.rs", "render", 117),
     ("cli/src/commands/trend.rs", "run", 111),
