@@ -481,29 +481,7 @@ impl RunLog {
         mut warnings: Vec<Warning>,
         sources: Option<Vec<Source>>,
     ) -> Result<RunLog, IngestError> {
-        let found = columns
-            .iter()
-            .map(|c| c.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", ");
-        for (i, c) in columns.iter().enumerate() {
-            if columns[..i].iter().any(|d| d.name == c.name) {
-                return Err(IngestError::DuplicateColumn {
-                    file: file.into(),
-                    column: c.name.clone(),
-                });
-            }
-        }
-        for req in REQUIRED {
-            if !columns.iter().any(|c| c.name == req) {
-                return Err(IngestError::MissingSignal {
-                    file: file.into(),
-                    axis,
-                    signal: req,
-                    found,
-                });
-            }
-        }
+        check_columns(file, &axis, &columns)?;
         let ti = columns.iter().position(|c| c.name == "t").expect("checked");
         // `t` apart (it labels rows by time while the others are consumed);
         // the others keep their order.
@@ -524,6 +502,101 @@ impl RunLog {
             .filter(|(_, c)| REQUIRED.contains(&c.name.as_str()))
             .map(|(i, _)| i)
             .collect();
+        let screen = Screen::rows(&t, &columns, &req_idx, &name_row);
+        screen.warn(file, &columns, &req_idx, &mut warnings);
+        let kept = screen.kept(n);
+        if kept == 0 {
+            return Err(IngestError::NoSamples {
+                file: file.into(),
+                axis,
+                why: if n == 0 {
+                    "the file holds no sample".into()
+                } else {
+                    format!("all {n} rows were dropped; see the warnings: {warnings:?}")
+                },
+            });
+        }
+        let keep = &screen.keep;
+        let mut cols = finish_columns(file, columns, keep, kept, &name_row, &mut warnings);
+        let (t_col, _) = finish_column(t, keep, kept, &|i| format!("row {i}"));
+        cols.insert(0, t_col);
+        let frame = DataFrame::new(kept, cols).map_err(|e| IngestError::Parse {
+            file: file.into(),
+            location: "frame".into(),
+            detail: e.to_string(),
+        })?;
+        let median = median_interval(t_of(&frame));
+        warn_time_gaps(file, t_of(&frame), median, &mut warnings);
+        meta.insert("axis".into(), axis.clone());
+        Ok(RunLog {
+            axis,
+            sources: sources.unwrap_or_else(|| table_source(&frame, median)),
+            frame,
+            meta,
+            warnings,
+        })
+    }
+}
+
+fn warn_at(warnings: &mut Vec<Warning>, file: &str, location: String, message: String) {
+    warnings.push(Warning {
+        file: file.into(),
+        location,
+        message,
+    })
+}
+
+/// Each column once, and every required signal among them.
+fn check_columns(file: &str, axis: &str, columns: &[RawColumn]) -> Result<(), IngestError> {
+    let found = columns
+        .iter()
+        .map(|c| c.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ");
+    for (i, c) in columns.iter().enumerate() {
+        if columns[..i].iter().any(|d| d.name == c.name) {
+            return Err(IngestError::DuplicateColumn {
+                file: file.into(),
+                column: c.name.clone(),
+            });
+        }
+    }
+    for req in REQUIRED {
+        if !columns.iter().any(|c| c.name == req) {
+            return Err(IngestError::MissingSignal {
+                file: file.into(),
+                axis: axis.into(),
+                signal: req,
+                found,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Which rows are kept, and why the others are dropped.
+struct Screen {
+    /// Every row is kept (the usual log): `keep` stays empty.
+    clean: bool,
+    /// Per row, whether it is kept.
+    keep: Vec<bool>,
+    /// Rows whose time is missing or not finite.
+    t_bad: Tally,
+    /// Rows whose time repeats or goes backwards.
+    t_order: Tally,
+    /// Per required signal, rows where it is missing or not finite.
+    req_missing: Vec<Tally>,
+}
+
+impl Screen {
+    /// Screens the rows by `t` and the required columns `req_idx`.
+    fn rows(
+        t: &RawColumn,
+        columns: &[RawColumn],
+        req_idx: &[usize],
+        name_row: &impl Fn(usize) -> String,
+    ) -> Screen {
+        let n = t.values.len();
         let mut t_bad = Tally::default();
         let mut t_order = Tally::default();
         let mut req_missing: Vec<Tally> = req_idx.iter().map(|_| Tally::default()).collect();
@@ -531,7 +604,7 @@ impl RunLog {
         // The usual log: nothing missing, all finite, t increasing: every
         // row is kept (`keep` stays empty), checked in a few vector passes.
         let sound = |c: &RawColumn| c.valid.is_none() && (c.finite || all_finite(&c.values));
-        let clean = sound(&t)
+        let clean = sound(t)
             && req_idx.iter().all(|&ci| sound(&columns[ci]))
             && strictly_increasing(&t.values);
         let mut keep = if clean { Vec::new() } else { vec![false; n] };
@@ -564,104 +637,104 @@ impl RunLog {
                 last_t = ti_v;
             }
         }
-        let warn = |warnings: &mut Vec<Warning>, location: String, message: String| {
-            warnings.push(Warning {
-                file: file.into(),
-                location,
-                message,
-            })
-        };
-        if t_bad.count > 0 {
-            warn(
-                &mut warnings,
+        Screen {
+            clean,
+            keep,
+            t_bad,
+            t_order,
+            req_missing,
+        }
+    }
+
+    /// How many of the `n` rows are kept.
+    fn kept(&self, n: usize) -> usize {
+        if self.clean {
+            n
+        } else {
+            self.keep.iter().filter(|k| **k).count()
+        }
+    }
+
+    /// A warning for each reason rows were dropped.
+    fn warn(
+        &self,
+        file: &str,
+        columns: &[RawColumn],
+        req_idx: &[usize],
+        warnings: &mut Vec<Warning>,
+    ) {
+        if self.t_bad.count > 0 {
+            warn_at(
+                warnings,
+                file,
                 "column t".into(),
                 format!(
                     "dropped {} rows whose time is missing or not finite: {}",
-                    t_bad.count,
-                    t_bad.describe()
+                    self.t_bad.count,
+                    self.t_bad.describe()
                 ),
             );
         }
-        if t_order.count > 0 {
-            warn(
-                &mut warnings,
+        if self.t_order.count > 0 {
+            warn_at(
+                warnings,
+                file,
                 "column t".into(),
                 format!(
                     "dropped {} rows whose time repeats or goes backwards: {}",
-                    t_order.count,
-                    t_order.describe()
+                    self.t_order.count,
+                    self.t_order.describe()
                 ),
             );
         }
         for (k, &ci) in req_idx.iter().enumerate() {
-            if req_missing[k].count > 0 {
-                warn(
-                    &mut warnings,
+            if self.req_missing[k].count > 0 {
+                warn_at(
+                    warnings,
+                    file,
                     format!("column {}", columns[ci].name),
                     format!(
                         "dropped {} rows where this required signal is missing or not finite: {}",
-                        req_missing[k].count,
-                        req_missing[k].describe()
+                        self.req_missing[k].count,
+                        self.req_missing[k].describe()
                     ),
                 );
             }
         }
-        let kept = if clean {
-            n
-        } else {
-            keep.iter().filter(|k| **k).count()
-        };
-        if kept == 0 {
-            return Err(IngestError::NoSamples {
-                file: file.into(),
-                axis,
-                why: if n == 0 {
-                    "the file holds no sample".into()
-                } else {
-                    format!("all {n} rows were dropped; see the warnings: {warnings:?}")
-                },
-            });
-        }
-        // Column order: t first, then as the reader found them. Each raw
-        // buffer is dropped as soon as its table column is built.
-        let mut cols = Vec::with_capacity(columns.len() + 1);
-        let mut blank = Vec::new();
-        // The columns spread over the cores; they are independent.
-        for (col, tally) in
-            crate::parallel::map(columns, |c| finish_column(c, &keep, kept, &name_row))
-        {
-            cols.push(col);
-            blank.extend(tally);
-        }
-        let (t_col, _) = finish_column(t, &keep, kept, &|i| format!("row {i}"));
-        cols.insert(0, t_col);
-        for (name, tally) in blank {
-            warn(
-                &mut warnings,
-                format!("column {name}"),
-                format!(
-                    "{} non-finite values left missing: {}",
-                    tally.count,
-                    tally.describe()
-                ),
-            );
-        }
-        let frame = DataFrame::new(kept, cols).map_err(|e| IngestError::Parse {
-            file: file.into(),
-            location: "frame".into(),
-            detail: e.to_string(),
-        })?;
-        let median = median_interval(t_of(&frame));
-        warn_time_gaps(file, t_of(&frame), median, &mut warnings);
-        meta.insert("axis".into(), axis.clone());
-        Ok(RunLog {
-            axis,
-            sources: sources.unwrap_or_else(|| table_source(&frame, median)),
-            frame,
-            meta,
-            warnings,
-        })
     }
+}
+
+/// The columns other than `t` as table columns, in the reader's order, the
+/// columns spread over the cores (they are independent); a warning for
+/// each column with non-finite values left missing. Each raw buffer is
+/// dropped as soon as its table column is built.
+fn finish_columns(
+    file: &str,
+    columns: Vec<RawColumn>,
+    keep: &[bool],
+    kept: usize,
+    name_row: &(dyn Fn(usize) -> String + Sync),
+    warnings: &mut Vec<Warning>,
+) -> Vec<Column> {
+    let mut cols = Vec::with_capacity(columns.len() + 1);
+    let mut blank = Vec::new();
+    for (col, tally) in crate::parallel::map(columns, |c| finish_column(c, keep, kept, name_row)) {
+        cols.push(col);
+        blank.extend(tally);
+    }
+    for (name, tally) in blank {
+        warn_at(
+            warnings,
+            file,
+            format!("column {name}"),
+            format!(
+                "{} non-finite values left missing: {}",
+                tally.count,
+                tally.describe()
+            ),
+        );
+    }
+    cols
 }
 
 #[cfg(test)]

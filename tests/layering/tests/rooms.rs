@@ -27,7 +27,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
     ("plant/src/model.rs", "validate", 247),
-    ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
     (
         "analysis/src/stiction_estimate.rs",
