@@ -12,7 +12,7 @@ use crate::csv::pick_axis;
 use crate::error::{IngestError, Warning, origin};
 use crate::parquet_fast::PqSrc;
 pub use crate::parquet_footer::MAX_ROWS;
-use crate::parquet_footer::{chunk_range, rows_problem, sum_problem};
+use crate::parquet_footer::{chunk_range, key_values, rows_problem, sum_problem};
 use crate::runlog::{RawColumn, RowLabel, RunLog};
 
 const MAGIC: &[u8; 4] = b"PAR1";
@@ -168,16 +168,7 @@ fn decode(bytes: &[u8]) -> PolarsResult<Decoded> {
     let schema = reader.schema()?;
     let (keep, dropped) = numeric_projection(&schema);
     let mut reader = reader.with_projection(Some(keep));
-    let kv = reader
-        .get_metadata()?
-        .key_value_metadata()
-        .as_ref()
-        .map(|kv| {
-            kv.iter()
-                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                .collect()
-        })
-        .unwrap_or_default();
+    let kv = key_values(reader.get_metadata()?);
     Ok((reader.finish()?, kv, dropped))
 }
 

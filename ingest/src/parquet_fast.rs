@@ -82,15 +82,7 @@ pub(crate) fn read(src: PqSrc<'_>, len: u64) -> Option<Read> {
     let tasks = chunk_tasks(md, len, &optional, &mut columns)?;
     let results = decode_chunks(src, len, tasks)?;
     let out = raw_columns(md, columns, names, results);
-    let kv = md
-        .key_value_metadata()
-        .as_ref()
-        .map(|kv| {
-            kv.iter()
-                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                .collect()
-        })
-        .unwrap_or_default();
+    let kv = crate::parquet_footer::key_values(md);
     Some((out, kv))
 }
 

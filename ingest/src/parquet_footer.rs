@@ -1,7 +1,8 @@
-//! The checks of a Parquet footer's claims that both readers make before
-//! any column is decoded: the polars path (`parquet`) and the fast path
-//! (`parquet_fast`) refuse a file on the same grounds, with the same
-//! words, and neither depends on the other for it.
+//! What both readers take from a Parquet footer before any column is
+//! decoded: the checks of its claims, by which the polars path (`parquet`)
+//! and the fast path (`parquet_fast`) refuse a file on the same grounds,
+//! with the same words, and its key-value metadata; neither reader depends
+//! on the other for it.
 
 /// Most rows accepted from one file (18.6 h at 4 kHz): a guard against a
 /// corrupt footer making the decoder allocate without bound.
@@ -68,4 +69,16 @@ pub(crate) fn chunk_range(
         return Err(bad("column chunk end", end));
     }
     Ok(start as u64..end as u64)
+}
+
+/// The footer's key-value metadata, a key without value as an empty one.
+pub(crate) fn key_values(md: &polars::io::parquet::read::FileMetadata) -> Vec<(String, String)> {
+    md.key_value_metadata()
+        .as_ref()
+        .map(|kv| {
+            kv.iter()
+                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                .collect()
+        })
+        .unwrap_or_default()
 }
