@@ -17,19 +17,11 @@ const MAX_FILE_LINES: usize = 800;
 const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
-const FILES_TOO_LONG: &[(&str, usize)] = &[
-    ("analysis/src/measures/report.rs", 1010),
-    ("ingest/src/live.rs", 878),
-    ("ingest/src/csv.rs", 814),
-];
+const FILES_TOO_LONG: &[(&str, usize)] = &[("analysis/src/measures/report.rs", 1010)];
 
 /// Functions over the limit today: file, name, lines.
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("analysis/src/measures/report.rs", "analyse_run", 426),
-    ("ingest/src/mcap/read.rs", "assemble", 227),
-    ("ingest/src/live.rs", "run", 223),
-    ("ingest/src/parquet_fast.rs", "read", 204),
-    ("ingest/src/runlog.rs", "from_raw", 190),
     ("analysis/src/trend.rs", "trend", 184),
     (
         "analysis/src/stiction_estimate.rs",
@@ -37,13 +29,7 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
         183,
     ),
     ("analysis/src/measures/report.rs", "fmt", 174),
-    ("ingest/src/mcap/read.rs", "read_axes", 169),
-    ("ingest/src/csv.rs", "read_src", 158),
-    ("ingest/src/mcap/records.rs", "walk_records_with", 138),
     ("analysis/src/measures/sine.rs", "fit_sines", 136),
-    ("ingest/src/parquet.rs", "read_polars", 127),
-    ("ingest/src/mcap/align.rs", "align", 122),
-    ("ingest/src/csv.rs", "parse_rows", 106),
     ("analysis/src/measures/lpm.rs", "local_frf", 105),
 ];
 
