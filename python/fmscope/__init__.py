@@ -23,7 +23,7 @@ import sys
 import warnings as _warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Union
+from typing import Any, Union, cast
 
 import polars as pl
 
@@ -368,8 +368,8 @@ def predict(
     """A subsystem driven by the run's measured inputs, as ``validate``
     and ``view`` compute it (the valve and load restarted from the
     measurement every 50 ms): ``t``, then per output ``<signal>``
-    (measured), ``<signal>_model`` and ``<signal>_residual`` (model −
-    measured). Outputs: compensator ``dp_demand``/``drive``, valve ``dp``,
+    (measured), ``<signal>_model`` and ``<signal>_residual`` (measured −
+    model, the viewer's sign). Outputs: compensator ``dp_demand``/``drive``, valve ``dp``,
     load ``rate``, loop ``pos`` and ``dp``."""
     return _frame(_native.predict(model, _logs_arg(log)[0], subsystem, axis))
 
@@ -396,10 +396,10 @@ class Fit:
             {"subsystem": r["subsystem"], "at_bound": None, **p}
             for r in self.results for p in r["params"]
         ]
-        schema = {"subsystem": pl.String, "path": pl.String, "start": pl.Float64,
-                  "value": pl.Float64, "std_error": pl.Float64, "min": pl.Float64,
-                  "max": pl.Float64, "at_bound": pl.String,
-                  "interval_95": pl.List(pl.Float64)}
+        schema: dict[str, pl.DataType | type[pl.DataType]] = {
+            "subsystem": pl.String, "path": pl.String, "start": pl.Float64,
+            "value": pl.Float64, "std_error": pl.Float64, "min": pl.Float64,
+            "max": pl.Float64, "at_bound": pl.String, "interval_95": pl.List(pl.Float64)}
         return pl.DataFrame(rows, schema=schema)
 
     @property
@@ -463,11 +463,11 @@ class Diagnosis:
     @property
     def verdict(self) -> str:
         """``missing_effect``, ``unsupported_effect``, ``adequate`` or ``undecided``."""
-        return self.report["verdict"]
+        return str(self.report["verdict"])
 
     @property
     def reason(self) -> str:
-        return self.report["reason"]
+        return str(self.report["reason"])
 
     @property
     def _last(self) -> dict[str, Any]:
@@ -480,7 +480,7 @@ class Diagnosis:
         d = self.report["iterations"][0] if "iterations" in self.report else self.report
         r = d["ranking"]
         if d["verdict"] == "missing_effect" and r and r[0]["significant"]:
-            return r[0]["effect"]
+            return str(r[0]["effect"])
         return None
 
     @property
@@ -631,15 +631,15 @@ class Trend:
 
     @property
     def fit(self) -> dict[str, Any] | None:
-        return self.report["fit"]
+        return cast("dict[str, Any] | None", self.report["fit"])
 
     @property
     def alert(self) -> dict[str, Any] | None:
-        return self.report["alert"]
+        return cast("dict[str, Any] | None", self.report["alert"])
 
     @property
     def forecast(self) -> dict[str, Any] | None:
-        return self.report["forecast"]
+        return cast("dict[str, Any] | None", self.report["forecast"])
 
     @property
     def change_points(self) -> pl.DataFrame:
@@ -647,7 +647,7 @@ class Trend:
 
     @property
     def threshold(self) -> float:
-        return self.report["threshold"]
+        return float(self.report["threshold"])
 
     def __repr__(self) -> str:
         used = sum(r["used"] for r in self.report["runs"])

@@ -3,15 +3,31 @@
 :class:`ArrowTable` (an Arrow C stream)."""
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Self, final
 
-from typing_extensions import Self
+__all__ = [
+    "Model",
+    "ArrowTable",
+    "read_log",
+    "write_log",
+    "simulate",
+    "metrics",
+    "validate",
+    "fit",
+    "diagnose",
+    "record",
+    "predict",
+    "trend",
+    "catalogue",
+    "__version__",
+]
 
 __version__: str
 
 _Progress = Callable[[str, int, int, str], object] | None
 _Logs = Sequence[str | tuple[str, str, Any] | tuple[str, str, Any, dict[str, str]]]
 
+@final
 class ArrowTable:
     """A table to hand to an Arrow consumer (``polars.DataFrame(t)``,
     ``pyarrow.table(t)``): the log's columns, shared, not copied."""
@@ -19,6 +35,7 @@ class ArrowTable:
     def __arrow_c_stream__(self, requested_schema: object | None = None) -> object: ...
     def __len__(self) -> int: ...
 
+@final
 class Model:
     """A simulated axis: controller, valve, actuator, load, sensors, the
     effects on and the free parameters of a fit. Changing methods change
@@ -59,7 +76,7 @@ class Model:
     def copy(self) -> Model: ...
     def __copy__(self) -> Model: ...
     def __deepcopy__(self, memo: object) -> Model: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, value: object, /) -> bool: ...
 
 def read_log(
     path: str, axis: str | None = None
@@ -81,13 +98,13 @@ def metrics(
     margin: float | None = None,
 ) -> tuple[list[tuple[str, str, str]], list[str]]: ...
 def validate(
-    model: Model, logs: _Logs, subsystems: Sequence[str] = (), axis: str | None = None
+    model: Model, logs: _Logs, subsystems: Sequence[str] = ..., axis: str | None = None
 ) -> tuple[str, str, list[str]]: ...
 def fit(
     model: Model,
     logs: _Logs,
-    subsystems: Sequence[str] = (),
-    add: Sequence[str] = (),
+    subsystems: Sequence[str] = ...,
+    add: Sequence[str] = ...,
     max_iterations: int = 30,
     axis: str | None = None,
     progress: _Progress = None,
@@ -96,7 +113,7 @@ def diagnose(
     model: Model,
     logs: _Logs,
     held_out: _Logs | None = None,
-    candidates: Sequence[str] = (),
+    candidates: Sequence[str] = ...,
     iterate: bool = False,
     max_rounds: int = 4,
     max_iterations: int = 30,
@@ -105,14 +122,16 @@ def diagnose(
     save: str | None = None,
     progress: _Progress = None,
     keep_every_run: bool = False,
+    min_margin_pct: float = 5.0,
+    max_adequate_error: float = 0.05,
 ) -> tuple[str, str, list[str], Model | None]: ...
 def record(
     logs: _Logs,
-    models: Sequence[Model] = (),
+    models: Sequence[Model] = ...,
     save: str | None = None,
     connect: str | None = None,
     spawn: bool = False,
-    subsystems: Sequence[str] = (),
+    subsystems: Sequence[str] = ...,
     epsilon: float | None = None,
     margin: float | None = None,
     open_on: str | None = None,

@@ -316,7 +316,8 @@ pub(crate) fn record_diagnosis(
 /// and `view` compute it (`fit::predict`; the valve and load restarted
 /// from the measurement every 50 ms): a table of `t`, then for each
 /// output `<signal>` (measured), `<signal>_model` and `<signal>_residual`
-/// (model − measured).
+/// (measured − model: what the table did that the model did not, the
+/// viewer's sign).
 #[pyfunction]
 #[pyo3(signature = (model, log, subsystem, axis=None))]
 pub(crate) fn predict<'py>(
@@ -338,10 +339,10 @@ pub(crate) fn predict<'py>(
             let mut cols = vec![Column::new("t".into(), run.t.clone())];
             for p in preds {
                 let res: Vec<f64> = p
-                    .predicted
+                    .measured
                     .iter()
-                    .zip(&p.measured)
-                    .map(|(a, b)| a - b)
+                    .zip(&p.predicted)
+                    .map(|(measured, model)| measured - model)
                     .collect();
                 cols.push(Column::new(p.signal.into(), p.measured));
                 cols.push(Column::new(

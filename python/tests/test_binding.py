@@ -126,6 +126,17 @@ def test_inv_validate_the_true_model_fits(logs: dict[str, Path]) -> None:
     assert "valve" in str(v)
 
 
+def test_inv_predict_residual_is_measured_minus_model(logs: dict[str, Path]) -> None:
+    # One sign everywhere, the viewer's: the residual is what the table did
+    # that the model did not (measured − model), on a model off enough that
+    # the residual is not noise alone.
+    flow = fmscope.Model.default().get("valve.rated_flow_lpm")
+    slow = fmscope.Model.default().set("valve.rated_flow_lpm", 0.6 * flow)
+    p = fmscope.predict(slow, logs["step"], "valve")
+    assert ((p["dp_residual"] - (p["dp"] - p["dp_model"])).abs() < 1e-12).all()
+    assert p["dp_residual"].abs().max() > 1.0, p["dp_residual"].abs().max()
+
+
 def test_inv_fit_recovers_a_shifted_inertia(logs: dict[str, Path]) -> None:
     # The inertia moved 30 % off and freed: the load fit brings it back to
     # within 2 % (README: J within 0.7 % on the standard test set; these
