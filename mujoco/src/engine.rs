@@ -106,7 +106,7 @@ impl MujocoLoad {
 
     /// Compile `axis`'s MJCF.
     pub fn new(axis: AxisMechanics) -> Result<Self, EngineError> {
-        let xml = axis.mjcf();
+        let xml = axis.mjcf_for_stepper();
         let model =
             MjModel::from_xml_string(&xml).map_err(|e| EngineError::Compile(e.to_string()))?;
         let joint = |name: &'static str| -> Result<usize, EngineError> {

@@ -81,8 +81,30 @@ pub struct AxisMechanics {
     pub timestep_s: f64,
     /// Hydraulic displacement Dm [m³/rad] (the actuator's control is Dm·Δp).
     pub dm_m3_per_rad: f64,
-    /// The model's table/axis names, for the file's title.
+    /// The actuator's stall torque Dm·Ps [N·m]: the written file's control
+    /// range (a user driving it in MuJoCo cannot ask more of the actuator
+    /// than its supply gives).
+    pub stall_torque_n_m: f64,
+    /// The model's table/axis names, for the file's title (as given: the
+    /// text is escaped where it is written).
     pub title: String,
+}
+
+/// `s` as the text of an XML attribute in double quotes.
+fn xml_attr(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// `s` as the text of an XML comment, which may not hold `--`.
+fn xml_comment(s: &str) -> String {
+    let mut out = s.to_string();
+    while out.contains("--") {
+        out = out.replace("--", "- -");
+    }
+    out
 }
 
 /// Why a model cannot be written as MJCF.
@@ -144,6 +166,9 @@ impl AxisMechanics {
             stops_rad: (stops_deg > 0.0).then_some(stops_deg * PI / 180.0),
             timestep_s,
             dm_m3_per_rad: model.actuator.dm_m3_per_rad,
+            stall_torque_n_m: model.actuator.dm_m3_per_rad
+                * model.actuator.supply_pressure_bar
+                * 1e5,
             title: format!("fmscope axis {}/{}", model.run.table, model.run.axis),
         })
     }
@@ -182,17 +207,35 @@ impl AxisMechanics {
         v
     }
 
-    /// The MJCF text.
+    /// The MJCF text as `fmscope mjcf` writes it: the actuator's control
+    /// limited to ±[`AxisMechanics::stall_torque_n_m`].
     pub fn mjcf(&self) -> String {
+        self.document(true)
+    }
+
+    /// The MJCF text MuJoCo steps inside fmscope's loop: the actuator's
+    /// control unlimited, since the plant's Δp (which may pass the supply
+    /// pressure in a transient) sets it and MuJoCo must not clip it.
+    pub fn mjcf_for_stepper(&self) -> String {
+        self.document(false)
+    }
+
+    fn document(&self, limited: bool) -> String {
         let mut x = String::new();
         self.write_comment(&mut x);
-        let _ = writeln!(x, r#"<mujoco model="{}">"#, self.title);
+        let _ = writeln!(x, r#"<mujoco model="{}">"#, xml_attr(&self.title));
         self.write_options(&mut x);
         self.write_worldbody(&mut x);
         let _ = writeln!(x, "  <actuator>");
+        let range = if limited {
+            let t = self.stall_torque_n_m;
+            format!(r#" ctrllimited="true" ctrlrange="{} {t}""#, -t)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             x,
-            r#"    <motor name="hydraulic_torque" joint="axis" gear="1"/>"#
+            r#"    <motor name="hydraulic_torque" joint="axis" gear="1"{range}/>"#
         );
         let _ = writeln!(x, "  </actuator>");
         let _ = writeln!(x, "</mujoco>");
@@ -205,7 +248,7 @@ impl AxisMechanics {
         let _ = writeln!(
             x,
             "<!-- {}: the load of an fmscope model as MJCF.",
-            self.title
+            xml_comment(&self.title)
         );
         let _ = writeln!(
             x,
@@ -227,7 +270,12 @@ impl AxisMechanics {
                 let _ = writeln!(x, "       - {a}");
             }
         }
-        let _ = writeln!(x, "     Open it: python -m mujoco.viewer --mjcf FILE -->");
+        // An XML comment may not hold a double hyphen, so the viewer's
+        // option is not spelled out here.
+        let _ = writeln!(
+            x,
+            "     Open it in MuJoCo's viewer: python -m mujoco.viewer, then drop the file on its window -->"
+        );
     }
 
     /// The compiler and the simulation options: radians, the given
@@ -377,6 +425,6 @@ mod tests {
             },
         )
         .unwrap();
-        assert!(none.stops_rad.is_none() && !none.mjcf().contains("range="));
+        assert!(none.stops_rad.is_none() && !none.mjcf().contains(" range="));
     }
 }

@@ -37,6 +37,30 @@ fn val_mujoco_mjcf_rigid_load_compiles_with_the_model_values() {
     assert_eq!(m.jnt_solref()[0][0], 2.0 * a.timestep_s);
 }
 
+/// The file `fmscope mjcf` writes limits the motor's control to the
+/// actuator's stall torque Dm·Ps (a user driving it in MuJoCo's viewer
+/// cannot ask more), while the model fmscope's loop steps leaves it
+/// unlimited (the plant's Δp sets it, and may pass the supply in a
+/// transient). Names from the model file are escaped: a table called
+/// `lab "A" <2> & --b` still makes a file MuJoCo compiles, with no `--`
+/// inside its opening comment, as XML requires.
+#[test]
+fn val_mujoco_mjcf_motor_limited_to_the_stall_torque_and_names_escaped() {
+    let mut m = Model::default_with("pressure_rate", &[]).unwrap();
+    m.run.table = r#"lab "A" <2> & --b"#.into();
+    let a = AxisMechanics::from_model(&m, &MjcfOptions::default()).unwrap();
+    let stall = m.actuator.dm_m3_per_rad * m.actuator.supply_pressure_bar * 1e5;
+    assert_eq!(a.stall_torque_n_m, stall);
+    let written = mujoco_rs::prelude::MjModel::from_xml_string(&a.mjcf()).unwrap();
+    assert_eq!(written.ffi().nu, 1);
+    assert_eq!(written.actuator_ctrlrange()[0], [-stall, stall]);
+    assert!(written.actuator_ctrllimited()[0]);
+    let comment_end = a.mjcf().find("-->").unwrap();
+    assert!(!a.mjcf()[4..comment_end].contains("--"), "{}", a.mjcf());
+    let stepped = MujocoLoad::new(a).unwrap();
+    assert!(!stepped.model().actuator_ctrllimited()[0]);
+}
+
 /// The two-inertia load: two bodies, the twist hinge with k and c, the
 /// table inertia Jt = 0.6 J, the actuator side Jm = 0.4 J; the relative
 /// joint's stiffness is k = Jt·(2π·120 Hz)².
