@@ -19,7 +19,6 @@ const MAX_FN_LINES: usize = 100;
 const FILES_TOO_LONG: &[(&str, usize)] = &[
     ("plant/src/model.rs", 1253),
     ("plant/src/sim.rs", 1057),
-    ("analysis/src/measures/report.rs", 1010),
     ("plant/src/subsystem.rs", 894),
     ("ingest/src/live.rs", 878),
     ("ingest/src/csv.rs", 814),
@@ -27,7 +26,6 @@ const FILES_TOO_LONG: &[(&str, usize)] = &[
 
 /// Functions over the limit today: file, name, lines.
 const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
-    ("analysis/src/measures/report.rs", "analyse_run", 426),
     ("plant/src/model.rs", "validate", 247),
     ("ingest/src/mcap/read.rs", "assemble", 227),
     ("ingest/src/live.rs", "run", 223),
@@ -39,7 +37,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
         "estimate_stiction",
         183,
     ),
-    ("analysis/src/measures/report.rs", "fmt", 174),
     ("service/src/page.rs", "render", 171),
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
