@@ -311,7 +311,52 @@ pub fn trend(
             expected: "a fraction of the spool span above 0",
         });
     }
+    let runs = placed_in_time(estimates);
+    let used: Vec<Used> = runs
+        .iter()
+        .filter_map(|(t, e)| match (t, e.used, e.estimate) {
+            (Some(t), true, Some(v)) => Some((*t, e, v)),
+            _ => None,
+        })
+        .collect();
     let mut warnings = Vec::new();
+    let left_out = runs.len() - used.len();
+    if left_out > 0 {
+        warnings.push(format!(
+            "{left_out} of {} runs left out (see each run's reason)",
+            runs.len()
+        ));
+    }
+    let mut out = Trend {
+        table: table.to_string(),
+        axis: axis.to_string(),
+        threshold: opts.threshold,
+        runs: runs.iter().map(|(_, e)| e.clone()).collect(),
+        fit: None,
+        change_points: Vec::new(),
+        alert: threshold_alert(&used, opts.threshold),
+        forecast: None,
+        warnings,
+    };
+    if used.len() < opts.min_runs.max(2) {
+        out.warnings.push(format!(
+            "{} usable runs: a trend needs at least {}",
+            used.len(),
+            opts.min_runs.max(2)
+        ));
+        return Ok(out);
+    }
+    fit_used_runs(&used, opts, &mut out);
+    Ok(out)
+}
+
+/// A used run: its instant, its estimate and the estimated value.
+type Used<'a> = (DateTime<Utc>, &'a RunEstimate, f64);
+
+/// The runs in `started_at` order (then by name), each with its instant;
+/// a run whose `started_at` cannot be read is no longer used, with the
+/// reason.
+fn placed_in_time(estimates: &[RunEstimate]) -> Vec<(Option<DateTime<Utc>>, RunEstimate)> {
     let mut runs: Vec<(Option<DateTime<Utc>>, RunEstimate)> = estimates
         .iter()
         .map(|e| {
@@ -332,53 +377,29 @@ pub fn trend(
         })
         .collect();
     runs.sort_by(|a, b| a.0.cmp(&b.0).then_with(|| a.1.run.cmp(&b.1.run)));
-    let used: Vec<(DateTime<Utc>, &RunEstimate, f64)> = runs
-        .iter()
-        .filter_map(|(t, e)| match (t, e.used, e.estimate) {
-            (Some(t), true, Some(v)) => Some((*t, e, v)),
-            _ => None,
-        })
-        .collect();
-    let left_out = runs.len() - used.len();
-    if left_out > 0 {
-        warnings.push(format!(
-            "{left_out} of {} runs left out (see each run's reason)",
-            runs.len()
-        ));
-    }
-    let mut out = Trend {
-        table: table.to_string(),
-        axis: axis.to_string(),
-        threshold: opts.threshold,
-        runs: runs.iter().map(|(_, e)| e.clone()).collect(),
-        fit: None,
-        change_points: Vec::new(),
-        alert: None,
-        forecast: None,
-        warnings,
-    };
-    // Alert on the threshold: the first used run above it.
-    if let Some((t, e, v)) = used.iter().find(|(_, _, v)| *v > opts.threshold) {
-        out.alert = Some(Alert {
-            run: e.run.clone(),
-            started_at: format_time(*t),
-            kind: "threshold",
-            reason: format!(
-                "stiction {v:.4} of the spool span ({:.4}–{:.4}) is over the threshold {}: change the valve",
-                e.lo.unwrap_or(*v),
-                e.hi.unwrap_or(*v),
-                opts.threshold
-            ),
-        });
-    }
-    if used.len() < opts.min_runs.max(2) {
-        out.warnings.push(format!(
-            "{} usable runs: a trend needs at least {}",
-            used.len(),
-            opts.min_runs.max(2)
-        ));
-        return Ok(out);
-    }
+    runs
+}
+
+/// The alert on the threshold: the first used run above it.
+fn threshold_alert(used: &[Used], threshold: f64) -> Option<Alert> {
+    let (t, e, v) = used.iter().find(|(_, _, v)| *v > threshold)?;
+    Some(Alert {
+        run: e.run.clone(),
+        started_at: format_time(*t),
+        kind: "threshold",
+        reason: format!(
+            "stiction {v:.4} of the spool span ({:.4}–{:.4}) is over the threshold {}: change the valve",
+            e.lo.unwrap_or(*v),
+            e.hi.unwrap_or(*v),
+            threshold
+        ),
+    })
+}
+
+/// The change points, the alert on a rate jump when none is on the
+/// threshold, the fit of the last segment and the forecast, on enough used
+/// runs.
+fn fit_used_runs(used: &[Used], opts: &TrendOptions, out: &mut Trend) {
     let t0 = used[0].0;
     let days: Vec<f64> = used
         .iter()
@@ -396,91 +417,127 @@ pub fn trend(
     let mut bounds = vec![0];
     bounds.extend(&cps);
     bounds.push(used.len());
-    for (w, &k) in cps.iter().enumerate() {
-        let (a, b, c) = (bounds[w], k, bounds[w + 2]);
+    out.change_points = changes_of_rate(used, &days, &y, &bounds, opts.rate_jump_factor);
+    if out.alert.is_none() {
+        out.alert = rate_jump_alert(&out.change_points);
+    }
+    // The fit and the forecast are on the last segment.
+    let a = *bounds[bounds.len() - 2..].first().unwrap_or(&0);
+    let Some(fit) = last_segment_fit(used, &days, &y, a) else {
+        out.warnings
+            .push("the last segment's runs share one instant: no slope".into());
+        return;
+    };
+    out.fit = Some(fit);
+    out.forecast = forecast(used, &days, &y, a, opts);
+}
+
+/// The change of slope at each change point (`bounds` holds 0, the change
+/// points and the number of runs), a rate jump where the new slope is
+/// `rate_jump_factor` times the old one and its lower bound above 0.
+fn changes_of_rate(
+    used: &[Used],
+    days: &[f64],
+    y: &[f64],
+    bounds: &[usize],
+    rate_jump_factor: f64,
+) -> Vec<ChangePoint> {
+    let mut out = Vec::new();
+    for w in 0..bounds.len().saturating_sub(2) {
+        let (a, b, c) = (bounds[w], bounds[w + 1], bounds[w + 2]);
         let before = theil_sen(&days[a..b], &y[a..b]);
         let after = theil_sen(&days[b..c], &y[b..c]);
         let (Some(before), Some(after)) = (before, after) else {
             continue;
         };
         let floor = 1e-7; // per day: 0.0000365 of the span a year
-        let rate_jump = after.0 >= opts.rate_jump_factor * before.0.max(floor) && after.2 > 0.0;
-        out.change_points.push(ChangePoint {
-            run: used[k].1.run.clone(),
-            started_at: format_time(used[k].0),
+        let rate_jump = after.0 >= rate_jump_factor * before.0.max(floor) && after.2 > 0.0;
+        out.push(ChangePoint {
+            run: used[b].1.run.clone(),
+            started_at: format_time(used[b].0),
             slope_before_per_day: before.0,
             slope_after_per_day: after.0,
             rate_jump,
         });
     }
-    if out.alert.is_none()
-        && let Some(cp) = out.change_points.iter().find(|c| c.rate_jump)
-    {
-        out.alert = Some(Alert {
-            run: cp.run.clone(),
-            started_at: cp.started_at.clone(),
-            kind: "rate_jump",
-            reason: format!(
-                "the stiction's growth jumped from {:.2e} to {:.2e} of the span per day",
-                cp.slope_before_per_day, cp.slope_after_per_day
-            ),
-        });
-    }
-    let a = *bounds[bounds.len() - 2..].first().unwrap_or(&0);
+    out
+}
+
+/// The alert on the first change point where the growth rate jumped.
+fn rate_jump_alert(change_points: &[ChangePoint]) -> Option<Alert> {
+    let cp = change_points.iter().find(|c| c.rate_jump)?;
+    Some(Alert {
+        run: cp.run.clone(),
+        started_at: cp.started_at.clone(),
+        kind: "rate_jump",
+        reason: format!(
+            "the stiction's growth jumped from {:.2e} to {:.2e} of the span per day",
+            cp.slope_before_per_day, cp.slope_after_per_day
+        ),
+    })
+}
+
+/// The Theil–Sen fit of the runs from `a` on; `None` when they share one
+/// instant.
+fn last_segment_fit(used: &[Used], days: &[f64], y: &[f64], a: usize) -> Option<TrendFit> {
     let (xs, ys) = (&days[a..], &y[a..]);
-    let Some((slope, intercept, s_lo, s_hi)) = theil_sen(xs, ys) else {
-        out.warnings
-            .push("the last segment's runs share one instant: no slope".into());
-        return Ok(out);
-    };
+    let (slope, intercept, s_lo, s_hi) = theil_sen(xs, ys)?;
     let last = days[days.len() - 1];
-    let level_at_last = intercept + slope * last;
-    out.fit = Some(TrendFit {
+    Some(TrendFit {
         method: "theil_sen",
         runs: xs.len(),
         since: format_time(used[a].0),
         slope_per_day: slope,
         slope_lo_per_day: s_lo,
         slope_hi_per_day: s_hi,
-        level_at_last,
-        kendall_tau: kendall_tau(&days, &y),
-    });
-    // The forecast: the recent growth, the last `forecast_runs` of the
-    // segment.
+        level_at_last: intercept + slope * last,
+        kendall_tau: kendall_tau(days, y),
+    })
+}
+
+/// The forecast: where the recent growth (the last `forecast_runs` of the
+/// segment from `a`) reaches the threshold, with the dates of its bounds;
+/// `None` when it does not grow, has crossed already or crosses beyond any
+/// date.
+fn forecast(
+    used: &[Used],
+    days: &[f64],
+    y: &[f64],
+    a: usize,
+    opts: &TrendOptions,
+) -> Option<Forecast> {
+    let last = days[days.len() - 1];
     let f0 = a.max(days.len().saturating_sub(opts.forecast_runs.max(3)));
     let (fx, fy) = (&days[f0..], &y[f0..]);
-    if let Some((fb, fa, fb_lo, fb_hi)) = theil_sen(fx, fy)
-        && fb > 0.0
-        && fa + fb * last < opts.threshold
-    {
-        let day_of = |d: f64| t0 + chrono::Duration::seconds((d * 86_400.0).round() as i64);
-        let cross = (opts.threshold - fa) / fb;
-        // The bounds' lines through the median point, moved by the median's
-        // standard error (1.2533 · 1.4826 · MAD / √n).
-        let (xm, ym) = (median(fx), median(fy));
-        let res: Vec<f64> = fx.iter().zip(fy).map(|(u, v)| v - fa - fb * u).collect();
-        let mad = median(&res.iter().map(|r| r.abs()).collect::<Vec<_>>());
-        let se = 1.2533 * 1.4826 * mad / (fx.len() as f64).sqrt();
-        let through = |b: f64, y0: f64| (b > 0.0).then(|| xm + (opts.threshold - y0) / b);
-        let lo = through(fb_hi, ym + se)
-            .unwrap_or(cross)
-            .min(cross)
-            .max(last);
-        let hi = through(fb_lo, ym - se).map(|h| h.max(cross));
-        // Days beyond ~270 years do not fit a date; say "not in sight".
-        let ok = |d: f64| d.is_finite() && d < 1e5;
-        if ok(cross) {
-            out.forecast = Some(Forecast {
-                crossing_date: format_time(day_of(cross)),
-                lo_date: format_time(day_of(lo)),
-                hi_date: hi.filter(|h| ok(*h)).map(|h| format_time(day_of(h))),
-                days_from_last: cross - last,
-                runs: fx.len(),
-                since: format_time(used[f0].0),
-            });
-        }
+    let (fb, fa, fb_lo, fb_hi) = theil_sen(fx, fy)?;
+    if !(fb > 0.0 && fa + fb * last < opts.threshold) {
+        return None;
     }
-    Ok(out)
+    let t0 = used[0].0;
+    let day_of = |d: f64| t0 + chrono::Duration::seconds((d * 86_400.0).round() as i64);
+    let cross = (opts.threshold - fa) / fb;
+    // The bounds' lines through the median point, moved by the median's
+    // standard error (1.2533 · 1.4826 · MAD / √n).
+    let (xm, ym) = (median(fx), median(fy));
+    let res: Vec<f64> = fx.iter().zip(fy).map(|(u, v)| v - fa - fb * u).collect();
+    let mad = median(&res.iter().map(|r| r.abs()).collect::<Vec<_>>());
+    let se = 1.2533 * 1.4826 * mad / (fx.len() as f64).sqrt();
+    let through = |b: f64, y0: f64| (b > 0.0).then(|| xm + (opts.threshold - y0) / b);
+    let lo = through(fb_hi, ym + se)
+        .unwrap_or(cross)
+        .min(cross)
+        .max(last);
+    let hi = through(fb_lo, ym - se).map(|h| h.max(cross));
+    // Days beyond ~270 years do not fit a date; say "not in sight".
+    let ok = |d: f64| d.is_finite() && d < 1e5;
+    ok(cross).then(|| Forecast {
+        crossing_date: format_time(day_of(cross)),
+        lo_date: format_time(day_of(lo)),
+        hi_date: hi.filter(|h| ok(*h)).map(|h| format_time(day_of(h))),
+        days_from_last: cross - last,
+        runs: fx.len(),
+        since: format_time(used[f0].0),
+    })
 }
 
 /// The whole path from logs to trend: each run's estimate on `reference`

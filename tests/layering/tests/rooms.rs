@@ -31,7 +31,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("ingest/src/live.rs", "run", 223),
     ("ingest/src/parquet_fast.rs", "read", 204),
     ("ingest/src/runlog.rs", "from_raw", 190),
-    ("analysis/src/trend.rs", "trend", 184),
     (
         "analysis/src/stiction_estimate.rs",
         "estimate_stiction",
