@@ -187,22 +187,10 @@ fn dft_pair(u: &[f64], y: &[f64]) -> (Vec<Complex64>, Vec<Complex64>) {
         .unzip()
 }
 
-/// Local estimates of `G` at every DFT bin of the records `u` (demand) and
-/// `y` (response), sampled at `fs_hz`, whose frequency lies in
-/// `[f_min_hz, f_max_hz]`; DC and Nyquist are never estimated, and windows
-/// at the ends of the spectrum are shifted to stay inside it. A bin whose
-/// regression is rank-deficient (no demand around it) is left out. When
-/// more than half the bins of the band hold no demand ([`EMPTY_BIN_REL`]: a
-/// periodic demand, whole periods in the record), only its lines are
-/// estimated, the transient from the empty bins around each.
-pub fn local_frf(
-    u: &[f64],
-    y: &[f64],
-    fs_hz: f64,
-    f_min_hz: f64,
-    f_max_hz: f64,
-    opts: &LocalOptions,
-) -> Result<LocalFrf> {
+/// The records' checks (finite, of one length, valid options and sample
+/// rate, long enough for one window of positive-frequency bins), and
+/// their highest positive-frequency bin below Nyquist.
+fn check_record(u: &[f64], y: &[f64], fs_hz: f64, opts: &LocalOptions) -> Result<usize> {
     check_finite("demand", u)?;
     check_finite("response", y)?;
     check_same_len("demand", u, "response", y)?;
@@ -228,6 +216,27 @@ pub fn local_frf(
             got: format!("{n} samples"),
         });
     }
+    Ok(k_top)
+}
+
+/// Local estimates of `G` at every DFT bin of the records `u` (demand) and
+/// `y` (response), sampled at `fs_hz`, whose frequency lies in
+/// `[f_min_hz, f_max_hz]`; DC and Nyquist are never estimated, and windows
+/// at the ends of the spectrum are shifted to stay inside it. A bin whose
+/// regression is rank-deficient (no demand around it) is left out. When
+/// more than half the bins of the band hold no demand ([`EMPTY_BIN_REL`]: a
+/// periodic demand, whole periods in the record), only its lines are
+/// estimated, the transient from the empty bins around each.
+pub fn local_frf(
+    u: &[f64],
+    y: &[f64],
+    fs_hz: f64,
+    f_min_hz: f64,
+    f_max_hz: f64,
+    opts: &LocalOptions,
+) -> Result<LocalFrf> {
+    let k_top = check_record(u, y, fs_hz, opts)?;
+    let n = u.len();
     let df = fs_hz / n as f64;
     let k_lo = ((f_min_hz / df).ceil().max(1.0)) as usize;
     let k_hi = ((f_max_hz / df).floor().min(k_top as f64)) as usize;
@@ -249,6 +258,24 @@ pub fn local_frf(
             estimates: periodic_lines(&uf, &yf, k_lo, k_hi, k_top, df, empty, opts),
         });
     }
+    Ok(LocalFrf {
+        periodic: false,
+        estimates: bin_estimates(&uf, &yf, k_lo, k_hi, k_top, df, opts),
+    })
+}
+
+/// The local estimate at every bin `k_lo..=k_hi` of the DFTs `uf`, `yf`
+/// (an aperiodic demand), each on its window of bins inside `1..=k_top`;
+/// a bin whose regression is rank-deficient is left out.
+fn bin_estimates(
+    uf: &[Complex64],
+    yf: &[Complex64],
+    k_lo: usize,
+    k_hi: usize,
+    k_top: usize,
+    df: f64,
+    opts: &LocalOptions,
+) -> Vec<LocalEstimate> {
     let hw = opts.half_width as isize;
     let m = opts.window_bins();
     let p = opts.unknowns();
@@ -295,10 +322,7 @@ pub fn local_frf(
             transient_free_share,
         });
     }
-    Ok(LocalFrf {
-        periodic: false,
-        estimates: out,
-    })
+    out
 }
 
 /// Degree of the transient polynomial between the lines of a periodic

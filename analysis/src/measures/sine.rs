@@ -6,7 +6,7 @@
 //! (`k = 1`) gives the amplitude and phase, the harmonics `k ≥ 2` the
 //! harmonic distortion.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use serde::Serialize;
 
 use crate::error::{AnalysisError, Result};
@@ -51,6 +51,28 @@ pub fn fit_sines(
     freq_hz: f64,
     n_harmonics: usize,
 ) -> Result<Vec<SineFit>> {
+    check_fit(t, xs, freq_hz, n_harmonics)?;
+    let m = 2 * n_harmonics + 1;
+    let (ata, aty) = normal_equations(t, xs, freq_hz, n_harmonics);
+    let ata = DMatrix::<f64>::from_fn(m, m, |a, b| ata[a.min(b) * m + a.max(b)]);
+    let chol = ata
+        .clone()
+        .cholesky()
+        .ok_or_else(|| AnalysisError::Degenerate("sine fit: singular normal equations".into()))?;
+    Ok(xs
+        .iter()
+        .enumerate()
+        .map(|(j, x)| {
+            let aty = DVector::<f64>::from_column_slice(&aty[j * m..(j + 1) * m]);
+            solved(&chol, &ata, &aty, x, freq_hz, n_harmonics)
+        })
+        .collect())
+}
+
+/// The fit's inputs: finite signals of the length of a valid `t`, a
+/// frequency above 0 with its highest harmonic below Nyquist, at least one
+/// period and twice as many samples as unknowns.
+fn check_fit(t: &[f64], xs: &[&[f64]], freq_hz: f64, n_harmonics: usize) -> Result<()> {
     check_time(t)?;
     for x in xs {
         check_finite("signal", x)?;
@@ -89,13 +111,29 @@ pub fn fit_sines(
             expected: "highest fitted harmonic below the Nyquist frequency",
         });
     }
-    // Normal equations. On a uniform grid (the usual case) AᵀA is formed in
-    // closed form from the Dirichlet sums Σ cos(qθ_i), Σ sin(qθ_i),
-    // q = 0..2K (products of harmonics are sums of harmonics), and the
-    // fundamental advances by a fixed rotation, re-anchored to an exact
-    // sin_cos every 256 samples so rounding cannot accumulate; otherwise AᵀA
-    // is accumulated sample by sample. The regressors are bounded and
-    // near-orthogonal over >= 1 period: the m x m system is well conditioned.
+    Ok(())
+}
+
+/// The normal equations of the fit: the upper triangle of AᵀA (m × m, row
+/// major, `m = 2 n_harmonics + 1`) and Aᵀx of each signal, one after the
+/// other.
+///
+/// On a uniform grid (the usual case) AᵀA is formed in
+/// closed form from the Dirichlet sums Σ cos(qθ_i), Σ sin(qθ_i),
+/// q = 0..2K (products of harmonics are sums of harmonics), and the
+/// fundamental advances by a fixed rotation, re-anchored to an exact
+/// sin_cos every 256 samples so rounding cannot accumulate; otherwise AᵀA
+/// is accumulated sample by sample. The regressors are bounded and
+/// near-orthogonal over >= 1 period: the m x m system is well conditioned.
+fn normal_equations(
+    t: &[f64],
+    xs: &[&[f64]],
+    freq_hz: f64,
+    n_harmonics: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    let m = 2 * n_harmonics + 1;
+    let n = t.len();
+    let duration_s = t[n - 1] - t[0];
     let w = 2.0 * std::f64::consts::PI * freq_hz;
     let t0 = t[0];
     let dt = duration_s / (n - 1) as f64;
@@ -143,43 +181,43 @@ pub fn fit_sines(
     if uniform {
         closed_form_ata(&mut ata, n, w * dt, n_harmonics);
     }
-    let ata = DMatrix::<f64>::from_fn(m, m, |a, b| ata[a.min(b) * m + a.max(b)]);
-    let chol = ata
-        .clone()
-        .cholesky()
-        .ok_or_else(|| AnalysisError::Degenerate("sine fit: singular normal equations".into()))?;
-    Ok(xs
-        .iter()
-        .enumerate()
-        .map(|(j, x)| {
-            let aty = DVector::<f64>::from_column_slice(&aty[j * m..(j + 1) * m]);
-            let coef = chol.solve(&aty);
-            // Residual from the normal equations: |x|² - 2 c·Aᵀx + cᵀAᵀAc.
-            let xx: f64 = x.iter().map(|v| v * v).sum();
-            let rss = (xx - 2.0 * coef.dot(&aty) + coef.dot(&(&ata * &coef))).max(0.0);
-            let amplitudes: Vec<f64> = (0..n_harmonics)
-                .map(|k| coef[1 + 2 * k].hypot(coef[2 + 2 * k]))
-                .collect();
-            // a cos + b sin = A sin(θ + φ) with φ = atan2(a, b).
-            let phases_deg: Vec<f64> = (0..n_harmonics)
-                .map(|k| coef[1 + 2 * k].atan2(coef[2 + 2 * k]).to_degrees())
-                .collect();
-            let harm: f64 = amplitudes.iter().skip(1).map(|a| a * a).sum::<f64>().sqrt();
-            let thd_pct = if amplitudes[0] > 0.0 {
-                harm / amplitudes[0] * 100.0
-            } else {
-                0.0
-            };
-            SineFit {
-                freq_hz,
-                offset: coef[0],
-                amplitudes,
-                phases_deg,
-                thd_pct,
-                residual_rms: (rss / n as f64).sqrt(),
-            }
-        })
-        .collect())
+    (ata, aty)
+}
+
+/// The fit of one signal `x` from its Aᵀx and the factored AᵀA.
+fn solved(
+    chol: &Cholesky<f64, Dyn>,
+    ata: &DMatrix<f64>,
+    aty: &DVector<f64>,
+    x: &[f64],
+    freq_hz: f64,
+    n_harmonics: usize,
+) -> SineFit {
+    let coef = chol.solve(aty);
+    // Residual from the normal equations: |x|² - 2 c·Aᵀx + cᵀAᵀAc.
+    let xx: f64 = x.iter().map(|v| v * v).sum();
+    let rss = (xx - 2.0 * coef.dot(aty) + coef.dot(&(ata * &coef))).max(0.0);
+    let amplitudes: Vec<f64> = (0..n_harmonics)
+        .map(|k| coef[1 + 2 * k].hypot(coef[2 + 2 * k]))
+        .collect();
+    // a cos + b sin = A sin(θ + φ) with φ = atan2(a, b).
+    let phases_deg: Vec<f64> = (0..n_harmonics)
+        .map(|k| coef[1 + 2 * k].atan2(coef[2 + 2 * k]).to_degrees())
+        .collect();
+    let harm: f64 = amplitudes.iter().skip(1).map(|a| a * a).sum::<f64>().sqrt();
+    let thd_pct = if amplitudes[0] > 0.0 {
+        harm / amplitudes[0] * 100.0
+    } else {
+        0.0
+    };
+    SineFit {
+        freq_hz,
+        offset: coef[0],
+        amplitudes,
+        phases_deg,
+        thd_pct,
+        residual_rms: (rss / x.len() as f64).sqrt(),
+    }
 }
 
 /// Upper triangle of AᵀA for the regressors `\[1, cos(hθ_i), sin(hθ_i)\]`,

@@ -47,7 +47,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("viewer/src/measures.rs", "markdown", 149),
     ("plant/src/subsystem.rs", "simulate_load", 144),
     ("ingest/src/mcap/records.rs", "walk_records_with", 138),
-    ("analysis/src/measures/sine.rs", "fit_sines", 136),
     ("plant/src/sim.rs", "from_model", 133),
     ("ingest/src/parquet.rs", "read_polars", 127),
     ("ingest/src/mcap/align.rs", "align", 122),
@@ -57,7 +56,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("viewer/src/trend.rs", "record", 107),
     ("viewer/src/record.rs", "record_failures", 107),
     ("ingest/src/csv.rs", "parse_rows", 106),
-    ("analysis/src/measures/lpm.rs", "local_frf", 105),
     ("plant/src/procedure.rs", "parse", 103),
     ("mujoco/src/mjcf.rs", "mjcf", 103),
 ];
