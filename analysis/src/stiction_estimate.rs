@@ -339,178 +339,280 @@ pub fn estimate_stiction(
     let reference = reference_model(reference)?;
     let mut out = RunEstimate::unusable(run, started_at, String::new());
     if let Some(name) = run.missing(&["drive", "dp", "pos"]) {
-        // What the position alone says, where it can.
-        let stuck = if run.get("pos").is_some() && run.get("demand_pos").is_some() {
-            stuck_time_pct(run)
-        } else {
-            None
-        };
-        out.stuck_time_pct = stuck;
-        out.reason = Some(match stuck {
-            Some(p) => {
-                out.source = EstimateSource::Signature;
-                format!(
-                    "no `{name}` signal: the spool-span estimate needs `drive`, `dp` and `pos`; the model-free stuck-time signature reads {p:.1} % (not in spool units, and blind to stiction under dither), left out"
-                )
-            }
-            None => {
-                format!("no `{name}` signal: the estimate needs `drive`, `dp` and `pos`, left out")
-            }
-        });
+        signature_only(run, name, &mut out);
         return Ok(out);
     }
+    match fit_on_windows(run, &reference, opts, &mut out) {
+        Ok(()) => {
+            out.used = true;
+            out.reason = None;
+        }
+        Err(why) => out.reason = Some(why),
+    }
+    Ok(out)
+}
+
+/// What the position alone says of a run without the channel `name` the
+/// estimate needs, where it can: the model-free stuck-time signature.
+fn signature_only(run: &RunData, name: &str, out: &mut RunEstimate) {
+    let stuck = if run.get("pos").is_some() && run.get("demand_pos").is_some() {
+        stuck_time_pct(run)
+    } else {
+        None
+    };
+    out.stuck_time_pct = stuck;
+    out.reason = Some(match stuck {
+        Some(p) => {
+            out.source = EstimateSource::Signature;
+            format!(
+                "no `{name}` signal: the spool-span estimate needs `drive`, `dp` and `pos`; the model-free stuck-time signature reads {p:.1} % (not in spool units, and blind to stiction under dither), left out"
+            )
+        }
+        None => {
+            format!("no `{name}` signal: the estimate needs `drive`, `dp` and `pos`, left out")
+        }
+    });
+}
+
+/// The level fitted on windows of the run, with its interval, into `out`;
+/// `Err` with the reason when the run cannot tell it (what was found on the
+/// way stays in `out`).
+fn fit_on_windows(
+    run: &RunData,
+    reference: &Model,
+    opts: &EstimateOptions,
+    out: &mut RunEstimate,
+) -> std::result::Result<(), String> {
     let n = run.t.len();
     let duration = if n >= 2 { run.t[n - 1] - run.t[0] } else { 0.0 };
     if n < 16 || duration < opts.min_duration_s {
-        out.reason = Some(format!(
+        return Err(format!(
             "too short: {duration:.2} s, {n} samples (needs {} s)",
             opts.min_duration_s
         ));
-        return Ok(out);
     }
     let fs = (n - 1) as f64 / duration;
     let drive = run.get("drive").unwrap_or_default();
     if let Some(i) = drive.iter().position(|v| !v.is_finite()) {
-        out.reason = Some(format!("`drive` is not finite at row {i}, left out"));
-        return Ok(out);
+        return Err(format!("`drive` is not finite at row {i}, left out"));
     }
-    let c = &reference.controller;
-    out.dither_amp_v = Some(tone_amplitude(drive, fs, c.dither_freq_hz));
-    let u = crate::checking::validate::spool_command(drive, c.drive_limit_v, fs, c.dither_freq_hz);
-    let (lo, hi) = u
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
-    let h = (opts.reversal_frac * (hi - lo)).max(opts.reversal_min);
-    out.reversals = crate::checking::validate::turning_times_s(&run.t, &u, h).len();
-    if out.reversals < opts.min_reversals {
-        out.reason = Some(format!(
-            "the test does not move the valve through reversals: {} reversals of the spool command by more than {h:.4} of its span (needs {})",
-            out.reversals, opts.min_reversals
+    out.dither_amp_v = Some(tone_amplitude(
+        drive,
+        fs,
+        reference.controller.dither_freq_hz,
+    ));
+    let (reversals, h) = spool_reversals(run, drive, fs, reference, opts);
+    out.reversals = reversals;
+    if reversals < opts.min_reversals {
+        return Err(format!(
+            "the test does not move the valve through reversals: {reversals} reversals of the spool command by more than {h:.4} of its span (needs {})",
+            opts.min_reversals
         ));
-        return Ok(out);
     }
-    // Windows spread evenly over the run.
-    let k = opts.windows;
-    let w = opts.window_s.min(duration / k as f64);
-    let wn = ((w * fs).round() as usize).clamp(16, n);
-    let windows: Vec<RunData> = (0..k)
-        .map(|j| {
-            let i0 = if k > 1 { j * (n - wn) / (k - 1) } else { 0 };
-            window(run, i0, i0 + wn, j)
-        })
-        .collect();
-    let eval = |level: f64| -> Vec<f64> {
-        let m = reference.with_params(&[
-            (STATIC_PATH, level),
-            (COULOMB_PATH, opts.coulomb_ratio * level),
-        ]);
-        windows
-            .iter()
-            .map(|win| {
-                m.as_ref()
-                    .ok()
-                    .and_then(|m| {
-                        subsystem_cost(m, Subsystem::Valve, std::slice::from_ref(win)).ok()
-                    })
-                    .filter(|c| c.is_finite())
-                    .unwrap_or(f64::INFINITY)
-            })
-            .collect()
-    };
-    // Coarse grid: 0, then steps of × GRID_RATIO.
-    let mut levels = vec![0.0];
-    let mut l = opts.min_level;
-    while l < opts.max_level {
-        levels.push(l);
-        l *= GRID_RATIO;
-    }
-    levels.push(opts.max_level);
-    let mut costs: Vec<Vec<f64>> = levels.iter().map(|&l| eval(l)).collect();
-    let total = |costs: &[Vec<f64>]| -> Vec<f64> { costs.iter().map(|c| c.iter().sum()).collect() };
-    let tot = total(&costs);
-    if tot.iter().all(|c| !c.is_finite()) {
-        out.reason = Some(
-            "the valve subsystem does not simulate on this run at any stiction level (non-finite output)"
-                .into(),
-        );
-        return Ok(out);
-    }
-    // Refine around the two lowest local minima of the summed cost: the
-    // cost of a stick-slip level can be a needle a few per cent wide
-    // (`search::stick_slip_start`), which a coarse step can straddle.
-    let mut minima: Vec<usize> = (0..levels.len())
-        .filter(|&i| {
-            (i == 0 || tot[i] <= tot[i - 1]) && (i + 1 == levels.len() || tot[i] <= tot[i + 1])
-        })
-        .collect();
-    minima.sort_by(|&a, &b| tot[a].total_cmp(&tot[b]));
-    let coarse = levels.clone();
-    for &i in minima.iter().take(2) {
-        let centre = coarse[i].max(opts.min_level);
-        for j in -REFINE_STEPS..=REFINE_STEPS {
-            let l = centre * GRID_RATIO.powf(j as f64 / (REFINE_STEPS + 1) as f64);
-            if j != 0 && l > 0.0 && l <= opts.max_level {
-                levels.push(l);
-                costs.push(eval(l));
-            }
-        }
-    }
-    let mut order: Vec<usize> = (0..levels.len()).collect();
-    order.sort_by(|&a, &b| levels[a].total_cmp(&levels[b]));
-    let levels: Vec<f64> = order.iter().map(|&i| levels[i]).collect();
-    let costs: Vec<Vec<f64>> = order.iter().map(|&i| costs[i].clone()).collect();
-    let tot = total(&costs);
-    let est = curve_min(&levels, &tot);
-    // A spool stuck throughout: every level from some point on gives the
-    // same cost (the model's spool never breaks loose either), and the run
-    // says only that the stiction is at least that.
-    let cmin = tot.iter().copied().fold(f64::INFINITY, f64::min);
-    let flat: Vec<f64> = levels
-        .iter()
-        .zip(&tot)
-        .filter(|(_, c)| (**c - cmin).abs() <= 1e-9 * cmin.abs().max(1e-300))
-        .map(|(l, _)| *l)
-        .collect();
-    if flat.len() >= 2 && flat[flat.len() - 1] > GRID_RATIO * flat[0] {
-        out.reason = Some(format!(
-            "the run cannot tell: the spool stays stuck through it at any stiction from {:.4} to {:.4} of the span (at least {:.4}; the drive never reverses by more than that)",
-            flat[0],
-            flat[flat.len() - 1],
-            flat[0]
-        ));
-        return Ok(out);
-    }
-    let per: Vec<f64> = (0..k)
-        .map(|j| {
-            let c: Vec<f64> = costs.iter().map(|c| c[j]).collect();
-            curve_min(&levels, &c)
-        })
-        .collect();
-    let mean = per.iter().sum::<f64>() / k as f64;
-    let sd = (per.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1) as f64).sqrt();
-    let half = (t975(k - 1) * sd / (k as f64).sqrt())
-        .max(opts.floor_abs)
-        .max(opts.floor_rel * est);
-    // The interval holds every window's own estimate too.
-    let (wmin, wmax) = per
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
-    let (lo, hi) = ((est - half).min(wmin).max(0.0), (est + half).max(wmax));
+    let windows = spread_windows(run, duration, fs, opts);
+    let scan = LevelCosts::scan(reference, &windows, opts)?;
+    let tot = scan.total();
+    let est = curve_min(&scan.levels, &tot);
+    stuck_throughout(&scan.levels, &tot)?;
+    let per = scan.window_estimates();
+    let (lo, hi) = interval(est, &per, opts);
     out.estimate = Some(est);
     out.lo = Some(lo);
     out.hi = Some(hi);
     out.window_estimates = per;
     out.source = EstimateSource::Fit;
     if hi - lo > opts.max_width {
-        out.reason = Some(format!(
+        return Err(format!(
             "the run cannot tell: its windows disagree ({lo:.4}–{hi:.4} of the span, wider than {})",
             opts.max_width
         ));
-        return Ok(out);
     }
-    out.used = true;
-    out.reason = None;
-    Ok(out)
+    Ok(())
+}
+
+/// The reversals of the spool command (the drive less its dither, through
+/// the drive limit) by more than the hysteresis `h`, and `h`.
+fn spool_reversals(
+    run: &RunData,
+    drive: &[f64],
+    fs: f64,
+    reference: &Model,
+    opts: &EstimateOptions,
+) -> (usize, f64) {
+    let c = &reference.controller;
+    let u = crate::checking::validate::spool_command(drive, c.drive_limit_v, fs, c.dither_freq_hz);
+    let (lo, hi) = u
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+    let h = (opts.reversal_frac * (hi - lo)).max(opts.reversal_min);
+    let reversals = crate::checking::validate::turning_times_s(&run.t, &u, h).len();
+    (reversals, h)
+}
+
+/// `opts.windows` windows of the run, spread evenly over it.
+fn spread_windows(run: &RunData, duration: f64, fs: f64, opts: &EstimateOptions) -> Vec<RunData> {
+    let n = run.t.len();
+    let k = opts.windows;
+    let w = opts.window_s.min(duration / k as f64);
+    let wn = ((w * fs).round() as usize).clamp(16, n);
+    (0..k)
+        .map(|j| {
+            let i0 = if k > 1 { j * (n - wn) / (k - 1) } else { 0 };
+            window(run, i0, i0 + wn, j)
+        })
+        .collect()
+}
+
+/// The valve subsystem's cost on each window at the stiction `level` (the
+/// Coulomb level in its ratio); infinite where it does not simulate.
+fn window_costs(
+    reference: &Model,
+    windows: &[RunData],
+    level: f64,
+    opts: &EstimateOptions,
+) -> Vec<f64> {
+    let m = reference.with_params(&[
+        (STATIC_PATH, level),
+        (COULOMB_PATH, opts.coulomb_ratio * level),
+    ]);
+    windows
+        .iter()
+        .map(|win| {
+            m.as_ref()
+                .ok()
+                .and_then(|m| subsystem_cost(m, Subsystem::Valve, std::slice::from_ref(win)).ok())
+                .filter(|c| c.is_finite())
+                .unwrap_or(f64::INFINITY)
+        })
+        .collect()
+}
+
+/// The windows' costs over the stiction levels scanned, in increasing
+/// level.
+struct LevelCosts {
+    levels: Vec<f64>,
+    /// Per level, each window's cost.
+    costs: Vec<Vec<f64>>,
+}
+
+impl LevelCosts {
+    /// The costs on a coarse grid (0, then steps of × [`GRID_RATIO`]),
+    /// refined around its two lowest local minima; `Err` when the valve
+    /// simulates at no level.
+    fn scan(
+        reference: &Model,
+        windows: &[RunData],
+        opts: &EstimateOptions,
+    ) -> std::result::Result<Self, String> {
+        let mut levels = vec![0.0];
+        let mut l = opts.min_level;
+        while l < opts.max_level {
+            levels.push(l);
+            l *= GRID_RATIO;
+        }
+        levels.push(opts.max_level);
+        let costs = levels
+            .iter()
+            .map(|&l| window_costs(reference, windows, l, opts))
+            .collect();
+        let mut scan = LevelCosts { levels, costs };
+        if scan.total().iter().all(|c| !c.is_finite()) {
+            return Err(
+                "the valve subsystem does not simulate on this run at any stiction level (non-finite output)"
+                    .into(),
+            );
+        }
+        scan.refine(reference, windows, opts);
+        Ok(scan.sorted())
+    }
+
+    /// The summed cost of the windows at each level.
+    fn total(&self) -> Vec<f64> {
+        self.costs.iter().map(|c| c.iter().sum()).collect()
+    }
+
+    /// Levels added around the two lowest local minima of the summed cost:
+    /// the cost of a stick-slip level can be a needle a few per cent wide
+    /// (`search::stick_slip_start`), which a coarse step can straddle.
+    fn refine(&mut self, reference: &Model, windows: &[RunData], opts: &EstimateOptions) {
+        let tot = self.total();
+        let coarse = self.levels.clone();
+        let mut minima: Vec<usize> = (0..coarse.len())
+            .filter(|&i| {
+                (i == 0 || tot[i] <= tot[i - 1]) && (i + 1 == coarse.len() || tot[i] <= tot[i + 1])
+            })
+            .collect();
+        minima.sort_by(|&a, &b| tot[a].total_cmp(&tot[b]));
+        for &i in minima.iter().take(2) {
+            let centre = coarse[i].max(opts.min_level);
+            for j in -REFINE_STEPS..=REFINE_STEPS {
+                let l = centre * GRID_RATIO.powf(j as f64 / (REFINE_STEPS + 1) as f64);
+                if j != 0 && l > 0.0 && l <= opts.max_level {
+                    self.levels.push(l);
+                    self.costs.push(window_costs(reference, windows, l, opts));
+                }
+            }
+        }
+    }
+
+    /// The same, in increasing level.
+    fn sorted(self) -> Self {
+        let mut order: Vec<usize> = (0..self.levels.len()).collect();
+        order.sort_by(|&a, &b| self.levels[a].total_cmp(&self.levels[b]));
+        LevelCosts {
+            levels: order.iter().map(|&i| self.levels[i]).collect(),
+            costs: order.iter().map(|&i| self.costs[i].clone()).collect(),
+        }
+    }
+
+    /// Each window's own estimate: the minimum of its cost curve.
+    fn window_estimates(&self) -> Vec<f64> {
+        let k = self.costs.first().map_or(0, Vec::len);
+        (0..k)
+            .map(|j| {
+                let c: Vec<f64> = self.costs.iter().map(|c| c[j]).collect();
+                curve_min(&self.levels, &c)
+            })
+            .collect()
+    }
+}
+
+/// `Err` with the reason when the spool stays stuck throughout: every level
+/// from some point on gives the same cost (the model's spool never breaks
+/// loose either), and the run says only that the stiction is at least that.
+fn stuck_throughout(levels: &[f64], tot: &[f64]) -> std::result::Result<(), String> {
+    let cmin = tot.iter().copied().fold(f64::INFINITY, f64::min);
+    let flat: Vec<f64> = levels
+        .iter()
+        .zip(tot)
+        .filter(|(_, c)| (**c - cmin).abs() <= 1e-9 * cmin.abs().max(1e-300))
+        .map(|(l, _)| *l)
+        .collect();
+    if flat.len() >= 2 && flat[flat.len() - 1] > GRID_RATIO * flat[0] {
+        return Err(format!(
+            "the run cannot tell: the spool stays stuck through it at any stiction from {:.4} to {:.4} of the span (at least {:.4}; the drive never reverses by more than that)",
+            flat[0],
+            flat[flat.len() - 1],
+            flat[0]
+        ));
+    }
+    Ok(())
+}
+
+/// The interval of the estimate `est`: Student's over the windows' own
+/// estimates `per`, at least the floors of `opts`, holding every one of
+/// them.
+fn interval(est: f64, per: &[f64], opts: &EstimateOptions) -> (f64, f64) {
+    let k = per.len();
+    let mean = per.iter().sum::<f64>() / k as f64;
+    let sd = (per.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1) as f64).sqrt();
+    let half = (t975(k - 1) * sd / (k as f64).sqrt())
+        .max(opts.floor_abs)
+        .max(opts.floor_rel * est);
+    let (wmin, wmax) = per
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
+    ((est - half).min(wmin).max(0.0), (est + half).max(wmax))
 }
 
 /// [`estimate_stiction`] of many runs (`(run, started_at)`), on every core,

@@ -31,11 +31,6 @@ const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
     ("ingest/src/live.rs", "run", 223),
     ("ingest/src/parquet_fast.rs", "read", 204),
     ("ingest/src/runlog.rs", "from_raw", 190),
-    (
-        "analysis/src/stiction_estimate.rs",
-        "estimate_stiction",
-        183,
-    ),
     ("service/src/page.rs", "render", 171),
     ("ingest/src/mcap/read.rs", "read_axes", 169),
     ("cli/src/commands/demo.rs", "fit_story", 168),
