@@ -22,11 +22,7 @@ pub(super) fn dwells_and_stiction(
     let mut stiction_dwells: Vec<(DwellStiction, f64)> = Vec::new();
     let mut inner_loop = Vec::new();
     for seg in segments {
-        let SegmentKind::SineDwell {
-            freq_hz,
-            amplitude_deg,
-        } = seg.kind
-        else {
+        let Some((freq_hz, amplitude_deg)) = sine_dwell(seg) else {
             continue;
         };
         let (f, fitted) = fit_dwell(run, seg, freq_hz, opts);
@@ -65,6 +61,17 @@ pub(super) fn dwells_and_stiction(
         stiction_index_definition: stiction::STICTION_INDEX_DEFINITION,
     });
     (dwells, stiction)
+}
+
+/// A sine dwell's frequency \[Hz\] and amplitude, if the segment is one.
+fn sine_dwell(seg: &Segment) -> Option<(f64, f64)> {
+    match seg.kind {
+        SegmentKind::SineDwell {
+            freq_hz,
+            amplitude_deg,
+        } => Some((freq_hz, amplitude_deg)),
+        _ => None,
+    }
 }
 
 /// The dwell's frequency (fitted, else the segmentation's) and its response
@@ -126,11 +133,7 @@ fn inner_loop_test(run: &Run, segments: &[Segment], opts: &ReportOptions) -> Vec
     };
     let mut out = Vec::new();
     for seg in segs {
-        let SegmentKind::SineDwell {
-            freq_hz,
-            amplitude_deg,
-        } = seg.kind
-        else {
+        let Some((freq_hz, amplitude_deg)) = sine_dwell(&seg) else {
             continue;
         };
         if segments
