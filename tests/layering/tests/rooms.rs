@@ -17,21 +17,10 @@ const MAX_FILE_LINES: usize = 800;
 const MAX_FN_LINES: usize = 100;
 
 /// Files over the limit today, with their lines (outside tests).
-const FILES_TOO_LONG: &[(&str, usize)] = &[("analysis/src/measures/report.rs", 1010)];
+const FILES_TOO_LONG: &[(&str, usize)] = &[];
 
 /// Functions over the limit today: file, name, lines.
-const FNS_TOO_LONG: &[(&str, &str, usize)] = &[
-    ("analysis/src/measures/report.rs", "analyse_run", 426),
-    ("analysis/src/trend.rs", "trend", 184),
-    (
-        "analysis/src/stiction_estimate.rs",
-        "estimate_stiction",
-        183,
-    ),
-    ("analysis/src/measures/report.rs", "fmt", 174),
-    ("analysis/src/measures/sine.rs", "fit_sines", 136),
-    ("analysis/src/measures/lpm.rs", "local_frf", 105),
-];
+const FNS_TOO_LONG: &[(&str, &str, usize)] = &[];
 
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
