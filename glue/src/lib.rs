@@ -393,12 +393,11 @@ pub fn diagnosis_scene<'a>(
 
 /// Records `scene` into the .rrd file `path` (its view warnings returned).
 pub fn save_scene(
-    app: &'static str,
     path: &std::path::Path,
     scene: &fmscope_viewer::Scene,
 ) -> anyhow::Result<Vec<String>> {
     let sink = fmscope_viewer::Sink::Save(path.to_path_buf());
-    let rec = fmscope_viewer::open(app, &sink, Some(scene.blueprint()))?;
+    let rec = fmscope_viewer::open_scene(&sink, scene)?;
     scene.record(&rec)?;
     fmscope_viewer::finish(&rec, &sink)?;
     drop(rec);

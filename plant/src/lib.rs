@@ -46,7 +46,7 @@ pub use load::{Load, Resonance};
 pub use mechanics::{LoadMechanics, LoadState};
 pub use model::{
     DEFAULT_LEAKAGE_EXPONENT, EFFECT_NAMES, Effect, FitSpec, FreeParam, LEAKAGE_TRANSITION_FRAC,
-    Model, STRUCTURE_NAMES, StictionForm, Structure, leakage_null_slope_factor,
+    MODEL_FILE_HEADER, Model, STRUCTURE_NAMES, StictionForm, Structure, leakage_null_slope_factor,
 };
 pub use procedure::{
     DIAGNOSIS_FIT_SET, DIAGNOSIS_HELD_SET, Demand, Procedure, STANDARD_TEST_SET, SampledDemand,

@@ -29,6 +29,11 @@ pub use params::{
 };
 pub use structure::{STRUCTURE_NAMES, Structure};
 
+/// The first line of a model file fmscope writes (`fmscope model`, the
+/// binding's `Model.save`): what the numbers are and where each is
+/// described, for a reader who has the file and not the source.
+pub const MODEL_FILE_HEADER: &str = "# fmscope model file: SI physics, units in every name; each parameter is described in fmscope's docs/plant.md (the model file)\n";
+
 /// One simulated axis: controller, servo amplifier, servo valve, actuator,
 /// load, sensors and the effects switched on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -385,7 +385,7 @@ pub(crate) fn record_scene(
     sink: &fmscope_viewer::Sink,
     scene: &fmscope_viewer::Scene,
 ) -> anyhow::Result<Vec<String>> {
-    let rec = fmscope_viewer::open("fmscope", sink, Some(scene.blueprint()))?;
+    let rec = fmscope_viewer::open_scene(sink, scene)?;
     scene.record(&rec)?;
     fmscope_viewer::finish(&rec, sink)?;
     drop(rec);

@@ -11,7 +11,7 @@ use pyo3::types::{PyDict, PyList};
 use crate::errors::{IntoPy, ModelFile, glue};
 
 /// The header `fmscope model` prints above a model file.
-pub const HEADER: &str = "# fmscope model file: SI physics, units in every name; see plant/src/model.rs for each parameter\n";
+pub const HEADER: &str = fmscope_plant::MODEL_FILE_HEADER;
 
 /// A simulated axis: controller, valve, actuator, load, sensors, the
 /// effects switched on and the parameters a fit may change.

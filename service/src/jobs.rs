@@ -445,7 +445,7 @@ fn run_job(ctx: &Ctx, job: &Job, rep: &Reporter) -> anyhow::Result<Outcome> {
 /// Saves a scene as an .rrd in the store.
 fn store_scene(ctx: &Ctx, scene: &fmscope_viewer::Scene) -> anyhow::Result<String> {
     let tmp = ctx.store.tmp_path("rrd");
-    glue::save_scene("fmscope", &tmp, scene)?;
+    glue::save_scene(&tmp, scene)?;
     Ok(ctx.store.put_file(&tmp)?)
 }
 

@@ -114,7 +114,7 @@ fn race(
     let only = dir.join(format!("{tag}.rrd"));
     let (rust_s, _) = median(reps, || {
         let sink = Sink::Save(only.clone());
-        let rec = fmscope_viewer::open("fmscope-bench", &sink, None).unwrap();
+        let rec = fmscope_viewer::open(fmscope_viewer::App::Runs, &sink, None).unwrap();
         for (p, v) in series {
             fmscope_viewer::columns::send_many(&rec, p, t, v).unwrap();
         }
@@ -207,7 +207,7 @@ fn main() {
     let full = dir.path().join("full.rrd");
     let (full_s, _) = median(REPS, || {
         let sink = Sink::Save(full.clone());
-        let rec = fmscope_viewer::open("fmscope-bench", &sink, Some(scene.blueprint())).unwrap();
+        let rec = fmscope_viewer::open_scene(&sink, &scene).unwrap();
         scene.record(&rec).unwrap();
         fmscope_viewer::finish(&rec, &sink).unwrap();
     });

@@ -31,7 +31,7 @@
 //! assert!(scene.warnings.iter().any(|w| w.contains("valve") && w.contains("drive")));
 //! let path = std::env::temp_dir().join(format!("fmscope-doc-{}.rrd", std::process::id()));
 //! let sink = Sink::Save(path.clone());
-//! let rec = fmscope_viewer::open("fmscope", &sink, Some(scene.blueprint()))?;
+//! let rec = fmscope_viewer::open_scene(&sink, &scene)?;
 //! scene.record(&rec)?;
 //! fmscope_viewer::finish(&rec, &sink)?;
 //! assert!(std::fs::metadata(&path).unwrap().len() > 0);
@@ -43,6 +43,7 @@ mod bode;
 pub mod columns;
 pub mod docs;
 mod error;
+mod identity;
 mod layout;
 mod measures;
 mod paths;
@@ -53,13 +54,14 @@ pub mod stream;
 pub mod trend;
 
 pub use error::{Result, ViewerError};
+pub use identity::App;
 pub use paths::entity_key;
 pub use rerun::RecordingStream;
 pub use scene::{
     Documents, Measured, ModelInput, ModelSummary, ModelTrace, OutputScene, RunScene, Scene,
     SceneOptions, SubsystemScene, Tab,
 };
-pub use sink::{DEFAULT_URL, Sink, finish, normalise_url, open, probe};
+pub use sink::{DEFAULT_URL, Sink, finish, normalise_url, open, open_scene, probe};
 
 /// The one timeline of every recording: the run's own time since its start
 /// \[s\] (a duration timeline).

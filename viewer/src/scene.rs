@@ -157,6 +157,9 @@ pub struct ModelSummary {
     pub structure: String,
     pub effects: Vec<String>,
     pub fitted_on: Vec<String>,
+    /// A hash of the model's file (its TOML), 16 hex digits: two
+    /// recordings of the same label name the same model only when equal.
+    pub file_hash: String,
 }
 
 impl ModelSummary {
@@ -166,6 +169,11 @@ impl ModelSummary {
             structure: model.controller.structure.name().to_string(),
             effects: model.effects.iter().map(|e| e.name().to_string()).collect(),
             fitted_on: model.fit.fitted_on.clone(),
+            file_hash: {
+                let mut h = crate::identity::Hasher::new();
+                h.text(&model.to_toml());
+                format!("{:016x}", h.finish())
+            },
         }
     }
 }

@@ -12,6 +12,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use rerun::RecordingStreamBuilder;
+
+use crate::identity::App;
+use crate::scene::Scene;
 use rerun::blueprint::Blueprint;
 
 use crate::error::{Result, ViewerError};
@@ -89,15 +92,37 @@ pub fn probe(url: &str) -> Result<SocketAddr> {
     })
 }
 
-/// A recording stream on `sink`, application `app_id`, laid out by
-/// `blueprint` (sent first, and made active). `Connect` probes the viewer
-/// first and fails with [`ViewerError::NoViewer`] when nothing listens.
-pub fn open(
-    app_id: &'static str,
+/// A recording stream on `sink`, of kind `app`, laid out by `blueprint`
+/// (sent first, and made active). `Connect` probes the viewer first and
+/// fails with [`ViewerError::NoViewer`] when nothing listens.
+pub fn open(app: App, sink: &Sink, blueprint: Option<Blueprint>) -> Result<rerun::RecordingStream> {
+    open_as(app, None, sink, blueprint)
+}
+
+/// The recording of `scene` on `sink` ([`open`]): of the scene's kind,
+/// under its recording id, laid out by its blueprint, with the properties
+/// that say what it holds ([`Scene::send_properties`]).
+pub fn open_scene(sink: &Sink, scene: &Scene) -> Result<rerun::RecordingStream> {
+    let rec = open_as(
+        scene.app(),
+        Some(scene.recording_id()),
+        sink,
+        Some(scene.blueprint()),
+    )?;
+    scene.send_properties(&rec)?;
+    Ok(rec)
+}
+
+fn open_as(
+    app: App,
+    recording_id: Option<String>,
     sink: &Sink,
     blueprint: Option<Blueprint>,
 ) -> Result<rerun::RecordingStream> {
-    let mut b = RecordingStreamBuilder::new(app_id);
+    let mut b = RecordingStreamBuilder::new(app.id());
+    if let Some(id) = recording_id {
+        b = b.recording_id(id);
+    }
     if let Some(bp) = blueprint {
         b = b.with_blueprint(bp);
     }

@@ -132,7 +132,7 @@ fn capture(scene: &Scene, shot: &Path, name: &str, done: impl Fn(&Path) -> bool)
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("shown.rrd");
     let sink = Sink::Save(rrd.clone());
-    let rec = fmscope_viewer::open("fmscope", &sink, Some(scene.blueprint())).unwrap();
+    let rec = fmscope_viewer::open_scene(&sink, &scene).unwrap();
     scene.record(&rec).unwrap();
     fmscope_viewer::finish(&rec, &sink).unwrap();
     drop(rec);

@@ -25,9 +25,42 @@ fn models() -> Vec<ModelInput> {
 
 fn write(scene: &Scene, path: &std::path::Path) {
     let sink = Sink::Save(path.to_path_buf());
-    let rec = fmscope_viewer::open("fmscope-test", &sink, Some(scene.blueprint())).unwrap();
+    let rec = fmscope_viewer::open_scene(&sink, &scene).unwrap();
     scene.record(&rec).unwrap();
     fmscope_viewer::finish(&rec, &sink).unwrap();
+}
+
+/// The recording id is the scene's content: the same runs and models
+/// computed again give the same id (a viewer shown the view twice holds
+/// one recording), one sample changed or another model gives another; a
+/// scene with a diagnosis is of its own application.
+#[test]
+fn inv_recording_id_follows_the_runs_and_models_and_the_kind_its_application() {
+    let runs = scene_runs();
+    let models = models();
+    let opts = SceneOptions {
+        measures: false,
+        ..SceneOptions::default()
+    };
+    let a = Scene::compute(&runs, &models, &opts);
+    let b = Scene::compute(&runs, &models, &opts);
+    assert_eq!(a.recording_id(), b.recording_id());
+    assert!(
+        a.recording_id().starts_with("fmscope-"),
+        "{}",
+        a.recording_id()
+    );
+    let mut changed = runs.clone();
+    changed[1].signals.get_mut("pos").unwrap()[100] += 1e-9;
+    let c = Scene::compute(&changed, &models, &opts);
+    assert_ne!(a.recording_id(), c.recording_id());
+    let d = Scene::compute(&runs, &models[..1], &opts);
+    assert_ne!(a.recording_id(), d.recording_id());
+    assert_eq!(a.app(), fmscope_viewer::App::Runs);
+    let mut e = Scene::compute(&runs, &models, &opts);
+    e.documents.diagnosis = Some("ranking".into());
+    assert_eq!(e.app(), fmscope_viewer::App::Diagnosis);
+    assert_ne!(e.app().id(), a.app().id());
 }
 
 #[test]
@@ -49,6 +82,17 @@ fn val_rerun_sdk_reads_back_entities_timelines_counts_and_values() {
     let v = read_rrd(&path, dir.path(), &dump);
     assert_eq!(v["recordings"], 1);
     assert_eq!(v["blueprints"], 1, "the recording holds its blueprint");
+    // A view of runs, under the id its content makes, saying what it holds.
+    assert_eq!(v["stores"][0]["application_id"], "fmscope-runs");
+    assert_eq!(v["stores"][0]["recording_id"], scene.recording_id());
+    let props = &v["entities"]["/__properties/runs/step_10"];
+    assert!(
+        props["components"].as_array().is_some_and(|c| c
+            .iter()
+            .any(|c| c.as_str().is_some_and(|c| c.contains("test")))),
+        "{props}"
+    );
+    assert!(v["entities"]["/__properties/models/with_valve_stiction"].is_object());
     let ents = &v["entities"];
 
     // Every time series: on the `t` timeline, one row per sample with one
@@ -298,7 +342,7 @@ fn inv_replay_sends_every_sample_once() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("replay.rrd");
     let sink = Sink::Save(path.clone());
-    let rec = fmscope_viewer::open("fmscope-test", &sink, Some(scene.blueprint())).unwrap();
+    let rec = fmscope_viewer::open_scene(&sink, &scene).unwrap();
     let mut slices = 0;
     // 40× the recorded pace: 1.5 s of run in about 40 ms.
     let took = fmscope_viewer::stream::replay(&rec, &scene, 40.0, |_, _| slices += 1).unwrap();

@@ -644,6 +644,6 @@ fn record(
     println!(
         "\nThe recording: the held-out runs of the sticky table, the model before and after side by side"
     );
-    println!("  {}", super::record_scene("fmscope-demo", &sink, &scene)?);
+    println!("  {}", super::record_scene(&sink, &scene)?);
     Ok(())
 }

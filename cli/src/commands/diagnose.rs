@@ -22,7 +22,7 @@ pub fn record_diagnosis(
     fit: &FitOptions,
 ) -> anyhow::Result<()> {
     let scene = fmscope_glue::diagnosis_scene(model, fit_runs, held, d, fit)?;
-    eprintln!("{}", super::record_scene("fmscope", sink, &scene)?);
+    eprintln!("{}", super::record_scene(sink, &scene)?);
     Ok(())
 }
 

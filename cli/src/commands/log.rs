@@ -60,7 +60,7 @@ fn live_view(
             match m {
                 Tapped::Announce { axis, signals } => {
                     let bp = fmscope_viewer::stream::Live::blueprint(&axis, &signals);
-                    let rec = fmscope_viewer::open("fmscope-live", &sink, Some(bp))?;
+                    let rec = fmscope_viewer::open(fmscope_viewer::App::Live, &sink, Some(bp))?;
                     let live = fmscope_viewer::stream::Live::new(&rec, &axis, &signals)?;
                     state = Some((rec, live));
                 }

@@ -145,7 +145,6 @@ impl SinkArgs {
 /// of views that cannot be drawn go to stderr; returns where it went (for
 /// a file its size and how to open it), in words.
 pub fn record_scene(
-    app: &'static str,
     sink: &fmscope_viewer::Sink,
     scene: &fmscope_viewer::Scene,
 ) -> anyhow::Result<String> {
@@ -153,7 +152,7 @@ pub fn record_scene(
         eprintln!("warning: {w}");
     }
     let started = std::time::Instant::now();
-    let rec = fmscope_viewer::open(app, sink, Some(scene.blueprint()))?;
+    let rec = fmscope_viewer::open_scene(sink, scene)?;
     scene.record(&rec)?;
     fmscope_viewer::finish(&rec, sink)?;
     drop(rec);

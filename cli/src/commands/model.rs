@@ -43,9 +43,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         None => anyhow::bail!("say --default (print the default model) or --check FILE"),
     };
-    print!(
-        "# fmscope model file: SI physics, units in every name; see plant/src/model.rs for each parameter\n{}",
-        model.to_toml()
-    );
+    print!("{}{}", fmscope_plant::MODEL_FILE_HEADER, model.to_toml());
     Ok(())
 }

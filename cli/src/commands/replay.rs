@@ -49,7 +49,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         eprintln!("warning: {w}");
     }
     // Probe and open before the replay starts: no viewer, no wait.
-    let rec = fmscope_viewer::open("fmscope", &sink, Some(scene.blueprint()))?;
+    let rec = fmscope_viewer::open_scene(&sink, &scene)?;
     let span = runs[0].t.last().copied().unwrap_or(0.0) - runs[0].t[0];
     eprintln!(
         "replaying {} ({span:.1} s of run) at {}× the recorded pace",

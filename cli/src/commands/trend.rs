@@ -350,7 +350,11 @@ impl Logs {
 /// The trend recorded for rerun to `sink`.
 fn record(sink: &fmscope_viewer::Sink, tr: &Trend) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
-    let rec = fmscope_viewer::open("fmscope", sink, Some(fmscope_viewer::trend::blueprint()))?;
+    let rec = fmscope_viewer::open(
+        fmscope_viewer::App::Trend,
+        sink,
+        Some(fmscope_viewer::trend::blueprint()),
+    )?;
     fmscope_viewer::trend::record(&rec, tr)?;
     fmscope_viewer::finish(&rec, sink)?;
     drop(rec);

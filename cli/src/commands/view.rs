@@ -87,6 +87,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     opts.first_tab = a.open_on;
     let sink = a.sink.or_save(default_rrd(&a.logs[0]));
     let scene = Scene::compute(&runs, &models, &opts);
-    println!("{}", record_scene("fmscope", &sink, &scene)?);
+    println!("{}", record_scene(&sink, &scene)?);
     Ok(())
 }

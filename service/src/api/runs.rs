@@ -423,7 +423,7 @@ pub async fn run_rrd(
         let runs = [run];
         let scene = fmscope_viewer::Scene::compute(&runs, &[], &Default::default());
         let tmp = app2.store.tmp_path("rrd");
-        fmscope_glue::save_scene("fmscope", &tmp, &scene)?;
+        fmscope_glue::save_scene(&tmp, &scene)?;
         let sha = app2.store.put_file(&tmp).map_err(anyhow::Error::from)?;
         app2.catalog.set_run_rrd(id, &sha)?;
         Ok(app2.store.read(&sha).map_err(anyhow::Error::from)?)

@@ -2,7 +2,8 @@
 
 usage: read_rrd.py FILE.rrd [DUMP_DIR ENTITY...]
 
-Prints {"recordings", "blueprints", "entities": {path: {...}}} where each
+Prints {"recordings", "blueprints", "stores", "entities": {path: {...}}}
+("stores": each recording's application and recording id) where each
 entity has: static (every chunk static), rows, timelines, components, and
 for a series' style its names, for Scalars the number of values and of rows, the values per row (width),
 their sum, the first and last row's values and times [ns]; for text the
@@ -27,6 +28,10 @@ def main() -> None:
     out = {
         "recordings": len(reader.recordings()),
         "blueprints": len(reader.blueprints()),
+        "stores": [
+            {"application_id": r.application_id, "recording_id": r.recording_id}
+            for r in reader.recordings()
+        ],
         "entities": {},
     }
     series = {}
